@@ -1,0 +1,133 @@
+# Default run profile: the embedded SR-800 emulator, DTSMNAC, eq. (60), 30 s, lockstep.
+# Every key here is a contract (DESIGN.md §8): other profiles and `--set KEY=VALUE`
+# override these values; a key that is not in this file is rejected.
+
+loop:
+  period_s: 0.001            # T0 of the paper, also the drives' 0x1006 cycle period
+  pacing: lockstep           # lockstep | realtime
+  duration_s: 30.0           # control cycles = duration_s / period_s (start-up not counted)
+  recv_timeout_s: 0.0008     # bounded wait for the cycle's encoder frames (realtime)
+  missed_frames_trip: 5      # consecutive cycles without a node's encoder frame -> safe stop
+  overruns_trip: 10          # consecutive overruns -> safe stop (realtime)
+  spin_us: 200               # realtime: sleep until this long before the deadline, then spin
+  startup_timeout_s: 2.0     # boot-up / heartbeat / enable sequence must finish within this
+  stop_ramp_cycles: 20       # safe stop: torque ramps to zero over this many cycles
+  progress: true             # progress bar on stderr (--no-progress turns it off)
+
+realtime:                    # applied when loop.pacing = realtime
+  sched_fifo: true
+  priority: 80
+  mlockall: true
+  cpu: 1                     # CPU to pin the loop to; null = leave affinity alone
+  gc_freeze: true
+  require: false             # --require-rt: refuse to start unless every setting took effect
+
+bus:
+  interface: sr800sim        # any python-can interface; sr800sim = the embedded emulator
+  channel: sr800
+  bitrate: 1000000
+
+protocol:                    # CiA 301/402 ids (DESIGN.md §3)
+  nodes: [1, 2]              # node id of joint 1, joint 2
+  master_node_id: 127        # the bridge's own heartbeat is 0x700 + this id
+  sync_id: 0x080
+  sync_counter: true         # send the 1-byte CiA 301 SYNC counter (1..240)
+  tpdo1_base: 0x180
+  rpdo1_base: 0x200
+  emcy_base: 0x080
+  sdo_response_base: 0x580
+  sdo_request_base: 0x600
+  heartbeat_base: 0x700
+  producer_heartbeat_ms: 100 # written to each drive's 0x1017
+  consumer_heartbeat_ms: 50  # written to each drive's 0x1016 (the master's heartbeat)
+  master_heartbeat_ms: 20    # how often the bridge sends its own heartbeat
+  heartbeat_timeout_ms: 300  # a drive heartbeat older than this -> safe stop
+  rpdo_loss_syncs: 10        # drive reaction after this many SYNCs without an RPDO
+  abort_connection_option: 2 # 0x6007: 1 = fault, 2 = disable voltage, 3 = quick stop (all take the torque off)
+
+# Per-joint scaling. ASSUMPTIONS: no SR-800 datasheet was found; 2048-line encoders (x4),
+# 50:1 gears, 40 / 20 N·m rated, 250 % max torque. Change them for your drives.
+joints:
+  - name: j1
+    counts_per_rev: 8192
+    gear_ratio: 50.0
+    direction: 1
+    zero_offset_counts: 0
+    rated_torque_nm: 40.0
+    max_torque_permille: 2500   # 0x6072, in 0.1 % of rated torque
+    position_limit_rad: [-2.53, 2.53]
+    speed_limit_rad_s: 3.0
+  - name: j2
+    counts_per_rev: 8192
+    gear_ratio: 50.0
+    direction: 1
+    zero_offset_counts: 0
+    rated_torque_nm: 20.0
+    max_torque_permille: 2500
+    position_limit_rad: [-2.53, 2.53]
+    speed_limit_rad_s: 3.0
+
+robot:
+  l1_m: 0.45                 # link lengths: not in the paper; SR-800 is the 800 mm-reach model
+  l2_m: 0.35
+  elbow: 1                   # sign of q2 chosen by inverse kinematics
+
+safety:
+  torque_limit_nm: [100.0, 50.0]    # clamp, at most the drives' max torque
+  torque_slew_nm_per_cycle: [5.0, 2.5]
+  position_margin_rad: 0.0          # extra margin inside joints[].position_limit_rad
+  absurd_speed_rad_s: 50.0          # an encoder jump faster than this is a bad reading
+
+trajectory:
+  kind: ellipse              # ellipse = eq. (60) as printed; eight = 2:1 Lissajous, same centre/amplitudes
+  period_s: 10.0
+  centre_m: [0.0, 0.55]
+  amplitude_m: [0.30, 0.20]
+  approach_s: 2.0            # smooth blend from the measured pose onto the trajectory
+
+controller:
+  kind: dtsmnac              # dtsmnac | pid (--controller sets it)
+  pid:
+    kp: [0.0, 0.0]           # 0 = derive from the nominal model (see controller/pid.py)
+    ki: [0.0, 0.0]
+    kd: [0.0, 0.0]
+    bandwidth_hz: 0.0        # 0 = default of the tuning procedure
+    derivative_filter_hz: 100.0
+  dtsmnac: {}                # filled in by controller/dtsmnac.py defaults (documented there)
+
+# The emulator's true plant. The default scenario deliberately differs from the paper's
+# nominal model (the uncertainty Δ of eq. (3)): a payload and mismatched friction.
+plant:
+  payload_kg: 1.0
+  scale:
+    inertia: 1.0
+    viscous: 1.15
+    coulomb: 1.25
+  stiction_ratio: 1.3        # breakaway torque / Coulomb torque
+  substeps: 10               # integrator substeps per period
+  q0_rad: [1.0, 1.0]         # pose at power-on
+  hard_stop_rad: [2.62, 2.62]
+  encoder_noise_counts: 0.0
+  disturbance: []            # list of {joint, kind: pulse|sine, start_s, duration_s, amplitude_nm, freq_hz}
+  payload_change: []         # list of {at_s, payload_kg}: a payload picked up mid-run
+
+faults:
+  seed: 1
+  node: null                 # which node the faults hit; null = all
+  drop_rate: 0.0
+  delay_us: 0.0
+  jitter_us: 0.0
+  silence_at_s: null
+  drive_fault_at_s: null
+  malformed_rate: 0.0
+  encoder_glitch_rate: 0.0
+  error_frame_rate: 0.0
+
+log:
+  dir: logs
+  path: null                 # null = logs/<time>-<controller>.mcap
+  chunk_size: 262144
+  compression: zstd
+  weights_every: 10          # NN weights every N cycles
+  joint_states_every: 10     # foxglove JointStates every N cycles
+  raw_frames: true

@@ -1,0 +1,315 @@
+"""CiA 301/402 cyclic-synchronous-torque frames of DESIGN.md §3: ids, codecs and scaling.
+
+Pure functions over bytes and numbers, no I/O. Decoders never raise on wire data: they
+return None for a frame of the wrong length, so the caller can count it and move on.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+# NMT commands (CiA 301)
+NMT_START = 0x01
+NMT_STOP = 0x02
+NMT_PRE_OPERATIONAL = 0x80
+NMT_RESET_NODE = 0x81
+NMT_RESET_COMMUNICATION = 0x82
+
+# NMT states as carried by heartbeat frames
+HB_BOOTUP = 0x00
+HB_STOPPED = 0x04
+HB_OPERATIONAL = 0x05
+HB_PRE_OPERATIONAL = 0x7F
+
+# CiA 402 controlword commands
+CW_DISABLE_VOLTAGE = 0x0000
+CW_QUICK_STOP = 0x0002
+CW_SHUTDOWN = 0x0006
+CW_SWITCH_ON = 0x0007
+CW_ENABLE_OPERATION = 0x000F
+CW_FAULT_RESET = 0x0080
+
+# CiA 402 states: (statusword & mask) == value
+SW_NOT_READY = (0x4F, 0x00)
+SW_SWITCH_ON_DISABLED = (0x4F, 0x40)
+SW_READY_TO_SWITCH_ON = (0x6F, 0x21)
+SW_SWITCHED_ON = (0x6F, 0x23)
+SW_OPERATION_ENABLED = (0x6F, 0x27)
+SW_QUICK_STOP_ACTIVE = (0x6F, 0x07)
+SW_FAULT_REACTION_ACTIVE = (0x4F, 0x0F)
+SW_FAULT = (0x4F, 0x08)
+
+MODE_CST = 10  # cyclic synchronous torque
+
+_TPDO1_S = struct.Struct("<Hih")
+_RPDO1 = struct.Struct("<Hh")    # controlword u16, target torque i16
+_EMCY = struct.Struct("<HB5s")
+_SDO = struct.Struct("<BHB4s")   # command, index, subindex, data
+
+
+def sw_is(statusword: int, state: tuple[int, int]) -> bool:
+    mask, value = state
+    return (statusword & mask) == value
+
+
+def state_name(statusword: int) -> str:
+    for name, state in (
+        ("fault", SW_FAULT),
+        ("fault reaction active", SW_FAULT_REACTION_ACTIVE),
+        ("operation enabled", SW_OPERATION_ENABLED),
+        ("quick stop active", SW_QUICK_STOP_ACTIVE),
+        ("switched on", SW_SWITCHED_ON),
+        ("ready to switch on", SW_READY_TO_SWITCH_ON),
+        ("switch on disabled", SW_SWITCH_ON_DISABLED),
+        ("not ready to switch on", SW_NOT_READY),
+    ):
+        if sw_is(statusword, state):
+            return name
+    return f"unknown (0x{statusword:04X})"
+
+
+@dataclass(frozen=True)
+class ProtocolIds:
+    """COB-IDs of the profile; all configurable (config key `protocol`)."""
+
+    nodes: tuple[int, int] = (1, 2)
+    master_node_id: int = 127
+    sync_id: int = 0x080
+    tpdo1_base: int = 0x180
+    rpdo1_base: int = 0x200
+    emcy_base: int = 0x080
+    sdo_response_base: int = 0x580
+    sdo_request_base: int = 0x600
+    heartbeat_base: int = 0x700
+    nmt_id: int = 0x000
+
+    @classmethod
+    def from_config(cls, config: dict) -> ProtocolIds:
+        p = config["protocol"]
+        return cls(
+            nodes=(int(p["nodes"][0]), int(p["nodes"][1])),
+            master_node_id=int(p["master_node_id"]),
+            sync_id=int(p["sync_id"]),
+            tpdo1_base=int(p["tpdo1_base"]),
+            rpdo1_base=int(p["rpdo1_base"]),
+            emcy_base=int(p["emcy_base"]),
+            sdo_response_base=int(p["sdo_response_base"]),
+            sdo_request_base=int(p["sdo_request_base"]),
+            heartbeat_base=int(p["heartbeat_base"]),
+        )
+
+    def tpdo1(self, node: int) -> int:
+        return self.tpdo1_base + node
+
+    def rpdo1(self, node: int) -> int:
+        return self.rpdo1_base + node
+
+    def emcy(self, node: int) -> int:
+        return self.emcy_base + node
+
+    def heartbeat(self, node: int) -> int:
+        return self.heartbeat_base + node
+
+    def sdo_request(self, node: int) -> int:
+        return self.sdo_request_base + node
+
+    def sdo_response(self, node: int) -> int:
+        return self.sdo_response_base + node
+
+    def master_ids(self) -> list[int]:
+        """Ids the bridge receives: TPDO1, EMCY, heartbeat and SDO responses of its drives."""
+        ids = []
+        for node in self.nodes:
+            ids += [self.tpdo1(node), self.emcy(node), self.heartbeat(node), self.sdo_response(node)]
+        return ids
+
+
+# --- SYNC, NMT, heartbeat ---------------------------------------------------------------
+
+def encode_sync(counter: int | None) -> bytes:
+    return b"" if counter is None else bytes((counter,))
+
+
+def decode_sync(data: bytes) -> int | None | bool:
+    """Counter (1..240), None for a SYNC without counter, False if malformed."""
+    if len(data) == 0:
+        return None
+    if len(data) == 1 and 1 <= data[0] <= 240:
+        return data[0]
+    return False
+
+
+def next_sync_counter(counter: int) -> int:
+    return 1 if counter >= 240 else counter + 1
+
+
+def encode_nmt(command: int, node: int = 0) -> bytes:
+    return bytes((command, node))
+
+
+def decode_nmt(data: bytes) -> tuple[int, int] | None:
+    return (data[0], data[1]) if len(data) == 2 else None
+
+
+def encode_heartbeat(state: int) -> bytes:
+    return bytes((state,))
+
+
+def decode_heartbeat(data: bytes) -> int | None:
+    return data[0] if len(data) == 1 else None
+
+
+# --- PDOs -------------------------------------------------------------------------------
+
+def encode_tpdo1(statusword: int, position: int, torque: int) -> bytes:
+    return _TPDO1_S.pack(statusword, position, torque)
+
+
+def decode_tpdo1(data: bytes) -> tuple[int, int, int] | None:
+    """(statusword, position actual in counts, torque actual in 0.1 % of rated) or None."""
+    if len(data) != 8:
+        return None
+    return _TPDO1_S.unpack(data)
+
+
+def encode_rpdo1(controlword: int, torque: int) -> bytes:
+    return _RPDO1.pack(controlword, torque)
+
+
+def decode_rpdo1(data: bytes) -> tuple[int, int] | None:
+    """(controlword, target torque in 0.1 % of rated) or None."""
+    if len(data) != 4:
+        return None
+    return _RPDO1.unpack(data)
+
+
+# --- EMCY -------------------------------------------------------------------------------
+
+EMCY_NO_ERROR = 0x0000
+EMCY_GENERIC = 0x1000
+EMCY_HEARTBEAT = 0x8130          # life guard / heartbeat error
+EMCY_RPDO_TIMEOUT = 0x8250       # RPDO timeout
+EMCY_DEVICE_SPECIFIC = 0xFF00
+EMCY_MOTOR = 0x7120              # drive fault (motor)
+
+
+def encode_emcy(code: int, register: int, vendor: bytes = b"\0" * 5) -> bytes:
+    return _EMCY.pack(code, register, vendor[:5].ljust(5, b"\0"))
+
+
+def decode_emcy(data: bytes) -> tuple[int, int, bytes] | None:
+    if len(data) != 8:
+        return None
+    return _EMCY.unpack(data)
+
+
+# --- SDO (expedited only) ---------------------------------------------------------------
+
+SDO_ABORT = 0x80
+SDO_ABORT_UNSUPPORTED = 0x06010000     # unsupported access to an object
+SDO_ABORT_READ_ONLY = 0x06010002
+SDO_ABORT_NO_OBJECT = 0x06020000
+SDO_ABORT_VALUE_RANGE = 0x06090030     # value range of parameter exceeded
+SDO_ABORT_NO_SUBINDEX = 0x06090011
+SDO_ABORT_COMMAND = 0x05040001         # command specifier not valid
+SDO_ABORT_GENERAL = 0x08000000
+SDO_ABORT_STATE = 0x08000022           # cannot transfer because of present device state
+
+
+def encode_sdo_download(index: int, sub: int, value: bytes) -> bytes:
+    """Expedited download request (1..4 bytes, size indicated)."""
+    n = len(value)
+    if not 1 <= n <= 4:
+        raise ValueError("expedited SDO carries 1 to 4 bytes")
+    command = 0x23 | ((4 - n) << 2)
+    return _SDO.pack(command, index, sub, value.ljust(4, b"\0"))
+
+
+def encode_sdo_upload(index: int, sub: int) -> bytes:
+    return _SDO.pack(0x40, index, sub, b"\0" * 4)
+
+
+def encode_sdo_upload_response(index: int, sub: int, value: bytes) -> bytes:
+    n = len(value)
+    command = 0x43 | ((4 - n) << 2)
+    return _SDO.pack(command, index, sub, value.ljust(4, b"\0"))
+
+
+def encode_sdo_download_response(index: int, sub: int) -> bytes:
+    return _SDO.pack(0x60, index, sub, b"\0" * 4)
+
+
+def encode_sdo_abort(index: int, sub: int, code: int) -> bytes:
+    return _SDO.pack(SDO_ABORT, index, sub, struct.pack("<I", code))
+
+
+def decode_sdo(data: bytes) -> tuple[int, int, int, bytes] | None:
+    """(command specifier byte, index, subindex, 4 data bytes) or None."""
+    if len(data) != 8:
+        return None
+    return _SDO.unpack(data)
+
+
+def sdo_expedited_payload(command: int, data4: bytes) -> bytes:
+    """The meaningful bytes of an expedited transfer (size bit honoured)."""
+    if command & 0x01:
+        return data4[: 4 - ((command >> 2) & 0x03)]
+    return data4
+
+
+# --- per-joint scaling ------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class JointScaling:
+    """Encoder counts <-> joint rad, N·m <-> 0.1 % of rated torque, for one joint."""
+
+    counts_per_rev: float
+    gear_ratio: float
+    direction: int
+    zero_offset_counts: int
+    rated_torque_nm: float
+    max_torque_permille: int
+
+    @classmethod
+    def from_config(cls, joint: dict) -> JointScaling:
+        return cls(
+            counts_per_rev=float(joint["counts_per_rev"]),
+            gear_ratio=float(joint["gear_ratio"]),
+            direction=int(joint["direction"]),
+            zero_offset_counts=int(joint["zero_offset_counts"]),
+            rated_torque_nm=float(joint["rated_torque_nm"]),
+            max_torque_permille=int(joint["max_torque_permille"]),
+        )
+
+    @property
+    def rad_per_count(self) -> float:
+        return 2.0 * math.pi / (self.counts_per_rev * self.gear_ratio)
+
+    @property
+    def nm_per_unit(self) -> float:
+        return self.rated_torque_nm / 1000.0
+
+    @property
+    def max_torque_nm(self) -> float:
+        return self.max_torque_permille * self.nm_per_unit
+
+    def counts_to_rad(self, counts: int) -> float:
+        return self.direction * (counts - self.zero_offset_counts) * self.rad_per_count
+
+    def rad_to_counts(self, rad: float) -> int:
+        """Joint angle to the encoder's integer count (the encoder quantises, floor)."""
+        counts = math.floor(self.direction * rad / self.rad_per_count) + self.zero_offset_counts
+        return max(-0x80000000, min(0x7FFFFFFF, counts))
+
+    def nm_to_units(self, nm: float) -> int:
+        """N·m to target-torque units, rounded and saturated to the drive's max torque."""
+        if nm != nm:  # NaN never reaches the wire
+            return 0
+        units = round(self.direction * nm / self.nm_per_unit)
+        limit = min(self.max_torque_permille, 0x7FFF)
+        return max(-limit, min(limit, units))
+
+    def units_to_nm(self, units: int) -> float:
+        return self.direction * units * self.nm_per_unit

@@ -1,0 +1,1 @@
+"""The bridge: loop, pacing, real-time setup, safety, logging, offline tools, CLI."""

@@ -1,0 +1,71 @@
+"""The fixed layout of one cycle's log record.
+
+One numpy structured dtype, ordered by descending field size so that its bytes are also a
+valid CDR body (every field naturally aligned after the 4-byte CDR header). The loop fills a
+preallocated record in place; the logger copies its bytes into the shared-memory ring; the
+MCAP channel carries the same bytes behind the CDR header; offline tools read a whole
+channel back with one `np.frombuffer`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+N_INTERNALS = 8  # controller internals, see controller.base.Controller.internals
+
+# (name, numpy type, count). Order: 8-byte fields, then 4-byte, then 2-byte, then 1-byte.
+FIELDS: list[tuple[str, str, int]] = [
+    ("t", "f8", 1),               # robot time of this cycle's SYNC, s (k * T0)
+    ("q", "f8", 2),               # measured joint angles, rad
+    ("q_ref", "f8", 2),           # reference joint angles, rad
+    ("e", "f8", 2),               # q - q_ref, rad
+    ("s", "f8", 2),               # sliding surface S(k) (PID: its own equivalent)
+    ("tau_ctrl", "f8", 2),        # controller output before the safety clamp, N·m
+    ("tau_cmd", "f8", 2),         # torque sent in the RPDO, N·m
+    ("tau_act", "f8", 2),         # torque actual reported by the drive (TPDO1), N·m
+    ("xy", "f8", 2),              # measured tool position (forward kinematics), m
+    ("xy_ref", "f8", 2),          # Cartesian reference, m
+    ("internals", "f8", N_INTERNALS),  # controller internals (F̂, Ĝ, δ̂ for DTSMNAC)
+    ("k", "i8", 1),               # cycle index
+    ("mono_ns", "i8", 1),         # monotonic clock at SYNC send, ns
+    ("wake_jitter_us", "f4", 1),  # realtime: wake-up minus deadline; lockstep: 0
+    ("compute_us", "f4", 1),      # decode + safety + controller + encode
+    ("latency_us", "f4", 1),      # SYNC sent -> torque frames sent
+    ("cycle_us", "f4", 1),        # whole cycle, SYNC to SYNC
+    ("bus_load", "f4", 1),        # share of the period the cycle's frames occupy on the wire
+    ("missed", "u2", 2),          # consecutive cycles without this node's encoder frame
+    ("statusword", "u2", 2),      # CiA 402 statusword per drive
+    ("overruns", "u2", 1),        # periods skipped after this cycle (realtime)
+    ("flags", "u1", 1),           # bit0 approach phase, bit1 safe-stop ramp, bit2 torque-off
+    ("pad", "u1", 1),
+]
+
+FLAG_APPROACH = 1
+FLAG_STOPPING = 2
+FLAG_TORQUE_OFF = 4
+
+
+def _dtype() -> np.dtype:
+    spec = [(name, typ, (n,)) if n > 1 else (name, typ) for name, typ, n in FIELDS]
+    return np.dtype(spec)
+
+
+CYCLE_DTYPE = _dtype()
+RECORD_SIZE = CYCLE_DTYPE.itemsize
+
+_ROS_TYPES = {"f8": "float64", "f4": "float32", "i8": "int64", "u2": "uint16", "u1": "uint8"}
+CYCLE_SCHEMA_NAME = "sr800_hil/msg/Cycle"
+
+
+def cycle_msgdef() -> str:
+    """The ros2msg text of the record, field for field."""
+    lines = []
+    for name, typ, n in FIELDS:
+        ros = _ROS_TYPES[typ]
+        lines.append(f"{ros}[{n}] {name}" if n > 1 else f"{ros} {name}")
+    return "\n".join(lines) + "\n"
+
+
+def new_record() -> np.ndarray:
+    """A zeroed record of shape () for the loop to fill in place."""
+    return np.zeros((), dtype=CYCLE_DTYPE)
