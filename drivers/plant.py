@@ -1,0 +1,286 @@
+"""The emulator's TRUE plant of the SR-800: first two joints in the horizontal plane.
+
+    M(q) q̈ + C(q, q̇) q̇ + B q̇ + f(q̇) = τ + τ_dist
+
+This is deliberately its own physics, not the controller's nominal model (DESIGN.md §2):
+the two share parameters through config only. It is written with plain floats and
+`math` (no numpy per substep) because the emulator calls `step()` every 1 ms.
+
+Model (paper eq. (2) made physically consistent, see docs/plant.md):
+- M11 = a1 + 2 b cos q2, M12 = M21 = a2 + b cos q2, M22 = a3, with the paper's
+  a1 = 1.7277, b = 0.0954, a2 = 0.0918, a3 = 0.9184 (× plant.scale.inertia), plus a point
+  payload m at the end effector: a1 += m (l1² + l2²), b += m l1 l2, a2 += m l2², a3 += m l2².
+  ERRATUM: the paper prints M21 = 0.3340 + 0.3418 cos q2 ≠ M12; we use M21 = M12 (as a
+  public model of the same robot does) so that M is symmetric positive definite.
+- C from the Christoffel symbols of that M, so Ṁ − 2C is skew-symmetric and the arm
+  without friction conserves energy: with h = −b sin q2,
+  C q̇ = [h (2 q̇1 q̇2 + q̇2²), −h q̇1²]. The paper's printed C is not consistent with M;
+  its constant diagonal terms 31.8192 and 12.5783 are kept as viscous friction B.
+- Coulomb friction 1.0256 / 1.7842 N·m (× plant.scale.coulomb) with a Karnopp stick/slip
+  switch: inside a small velocity band a joint sticks (velocity exactly 0) unless holding
+  it needs more than the breakaway torque plant.stiction_ratio × Coulomb. Plain sign(q̇)
+  chatters at zero speed in a fixed-step integrator.
+
+Integrator: semi-implicit (symplectic) Euler with plant.substeps fixed substeps per call.
+The fastest mode is the viscous one, |λ| = max eig(M⁻¹B) ≈ 25 1/s, so λh ≈ 0.0025 at
+h = 0.1 ms, far inside the stability limit of 2; symplectic Euler adds no secular energy
+drift to the conservative part, needs one force evaluation per substep (the stick/slip
+switch is decided once per substep, which RK schemes handle badly), and is deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+# Paper eq. (2) inertia constants (kg·m²) and friction (N·m·s/rad, N·m).
+A1, B_COS, A2, A3 = 1.7277, 0.0954, 0.0918, 0.9184
+VISCOUS = (31.8192, 12.5783)
+COULOMB = (1.0256, 1.7842)
+
+# Stick band (rad/s). A joint decelerated by friction alone changes speed by at most about
+# (Fc + Fs)·max(M⁻¹)·h ≈ 6e-4 rad/s per 0.1 ms substep with the defaults, so it cannot skip
+# the band of width 2e-3; a zero-crossing guard catches larger friction settings.
+STICK_BAND = 1e-3
+
+
+class SR800Plant:
+    """Two-joint SR-800 arm: state q, dq (rad, rad/s) and robot time t (s)."""
+
+    def __init__(self, config: dict) -> None:
+        p, r = config["plant"], config["robot"]
+        self.period_s = float(config["loop"]["period_s"])
+        self.substeps = int(p["substeps"])
+        if self.substeps < 1:
+            raise ValueError("plant.substeps must be >= 1")
+        self.l1, self.l2 = float(r["l1_m"]), float(r["l2_m"])
+        scale = p["scale"]
+        self._si = float(scale["inertia"])
+        sv, sc = float(scale["viscous"]), float(scale["coulomb"])
+        self._visc = (VISCOUS[0] * sv, VISCOUS[1] * sv)
+        self._fc = (COULOMB[0] * sc, COULOMB[1] * sc)
+        ratio = float(p["stiction_ratio"])
+        if ratio < 1.0:
+            raise ValueError("plant.stiction_ratio must be >= 1 (breakaway >= Coulomb)")
+        self._fs = (self._fc[0] * ratio, self._fc[1] * ratio)
+        stops = p["hard_stop_rad"]
+        self._stop = (float(stops[0]), float(stops[1]))
+        self._dist = [_parse_disturbance(i, d) for i, d in enumerate(p.get("disturbance") or [])]
+        changes = [_parse_payload_change(i, c) for i, c in enumerate(p.get("payload_change") or [])]
+        self._changes = sorted(changes)
+        self._set_payload(float(p["payload_kg"]))
+        q0 = p["q0_rad"]
+        self.q = np.array([float(q0[0]), float(q0[1])])
+        self.dq = np.zeros(2)
+        self.t = 0.0
+
+    @property
+    def payload_kg(self) -> float:
+        return self._payload
+
+    def _set_payload(self, kg: float) -> None:
+        if kg < 0:
+            raise ValueError("plant.payload_kg must be >= 0")
+        si, l1, l2 = self._si, self.l1, self.l2
+        self._payload = kg
+        self._a1 = A1 * si + kg * (l1 * l1 + l2 * l2)
+        self._b = B_COS * si + kg * l1 * l2
+        self._a2 = A2 * si + kg * l2 * l2
+        self._a3 = A3 * si + kg * l2 * l2
+
+    def mass_matrix(self, q2: float) -> tuple[float, float, float]:
+        """(M11, M12 = M21, M22) at elbow angle q2 with the current payload."""
+        c = math.cos(q2)
+        return self._a1 + 2.0 * self._b * c, self._a2 + self._b * c, self._a3
+
+    def coriolis(self, q2: float, dq1: float, dq2: float) -> tuple[float, float]:
+        """C(q, q̇) q̇ (N·m), from the Christoffel symbols of `mass_matrix`."""
+        h = -self._b * math.sin(q2)
+        return h * (2.0 * dq1 + dq2) * dq2, -h * dq1 * dq1
+
+    def kinetic_energy(self) -> float:
+        """½ q̇ᵀ M(q) q̇ (J)."""
+        m11, m12, m22 = self.mass_matrix(float(self.q[1]))
+        v1, v2 = float(self.dq[0]), float(self.dq[1])
+        return 0.5 * (m11 * v1 * v1 + 2.0 * m12 * v1 * v2 + m22 * v2 * v2)
+
+    def disturbance(self, t: float) -> tuple[float, float]:
+        """External torque (N·m) on (joint 1, joint 2) at robot time t."""
+        d = [0.0, 0.0]
+        for j, sine, start, end, amp, omega in self._dist:
+            if start <= t < end:
+                d[j] += amp * math.sin(omega * (t - start)) if sine else amp
+        return d[0], d[1]
+
+    def step(self, tau: Sequence[float] | np.ndarray, dt: float | None = None) -> None:
+        """Advance dt (default loop.period_s) holding joint torque tau (N·m)."""
+        if dt is None:
+            dt = self.period_s
+        n = self.substeps
+        h = dt / n
+        t1, t2 = float(tau[0]), float(tau[1])
+        q1, q2 = self.q.tolist()
+        v1, v2 = self.dq.tolist()
+        t0 = ts = self.t
+        a1, b, a2, m22 = self._a1, self._b, self._a2, self._a3
+        b2 = 2.0 * b
+        B1, B2 = self._visc
+        fc1, fc2 = self._fc
+        stop1, stop2 = self._stop
+        dist = self._dist
+        next_change = self._changes[0][0] if self._changes else math.inf
+        band = STICK_BAND
+        cos, sin, copysign = math.cos, math.sin, math.copysign
+        for k in range(n):
+            if ts >= next_change:
+                v1, v2 = self._pick_payload(q2, v1, v2)
+                a1, b, a2, m22 = self._a1, self._b, self._a2, self._a3
+                b2 = 2.0 * b
+                next_change = self._changes[0][0] if self._changes else math.inf
+            c = cos(q2)
+            m11 = a1 + b2 * c
+            m12 = a2 + b * c
+            hc = -b * sin(q2)
+            ih = h / (m11 * m22 - m12 * m12)
+            # Everything but Coulomb friction: τ + τ_dist − C q̇ − B q̇.
+            u1 = t1 - hc * (2.0 * v1 + v2) * v2 - B1 * v1
+            u2 = t2 + hc * v1 * v1 - B2 * v2
+            if dist:
+                d1, d2 = self.disturbance(ts)
+                u1 += d1
+                u2 += d2
+            in1 = -band < v1 < band
+            in2 = -band < v2 < band
+            if in1 or in2:
+                f1, f2, hold1, hold2 = self._stick_slip(m11, m12, m22, u1, u2, v1, v2, in1, in2)
+            else:
+                f1, f2, hold1, hold2 = copysign(fc1, v1), copysign(fc2, v2), False, False
+            w1, w2 = u1 - f1, u2 - f2
+            if hold1:
+                n1 = 0.0
+            else:
+                n1 = v1 + (m22 * w1 - m12 * w2) * ih
+                # Friction can stop a joint but never reverse it within one substep.
+                if not in1 and n1 * v1 < 0.0 and (v1 + (m22 * u1 - m12 * u2) * ih) * v1 > 0.0:
+                    n1 = 0.0
+            if hold2:
+                n2 = 0.0
+            else:
+                n2 = v2 + (m11 * w2 - m12 * w1) * ih
+                if not in2 and n2 * v2 < 0.0 and (v2 + (m11 * u2 - m12 * u1) * ih) * v2 > 0.0:
+                    n2 = 0.0
+            v1, v2 = n1, n2
+            q1 += v1 * h
+            q2 += v2 * h
+            if not (-stop1 <= q1 <= stop1 and -stop2 <= q2 <= stop2):
+                q1, q2, v1, v2 = self._hard_stop(q1, q2, v1, v2, m11, m12, m22)
+            ts = t0 + (k + 1) * h
+        self.t = ts
+        self.q[0], self.q[1] = q1, q2
+        self.dq[0], self.dq[1] = v1, v2
+
+    def _stick_slip(
+        self, m11: float, m12: float, m22: float, u1: float, u2: float,
+        v1: float, v2: float, in1: bool, in2: bool,
+    ) -> tuple[float, float, bool, bool]:
+        """Karnopp switch: Coulomb friction (f1, f2) and which in-band joints stick.
+
+        A joint in the band is held (q̈ = 0) with whatever friction that takes, given the
+        other joint's motion, as long as that is within breakaway; otherwise it is released
+        with the breakaway torque opposing the push. Two joints: at most two rounds.
+        """
+        fc1, fc2 = self._fc
+        fs1, fs2 = self._fs
+        f1 = 0.0 if in1 else math.copysign(fc1, v1)
+        f2 = 0.0 if in2 else math.copysign(fc2, v2)
+        hold1, hold2 = in1, in2
+        while hold1 or hold2:
+            if hold1 and hold2:
+                r1, r2 = u1, u2
+            elif hold1:
+                r1, r2 = u1 - m12 * (u2 - f2) / m22, f2
+            else:
+                r1, r2 = f1, u2 - m12 * (u1 - f1) / m11
+            slip1 = hold1 and abs(r1) > fs1
+            slip2 = hold2 and abs(r2) > fs2
+            if not (slip1 or slip2):
+                return (r1 if hold1 else f1), (r2 if hold2 else f2), hold1, hold2
+            if slip1:
+                hold1, f1 = False, math.copysign(fs1, r1)
+            if slip2:
+                hold2, f2 = False, math.copysign(fs2, r2)
+        return f1, f2, False, False
+
+    def _hard_stop(
+        self, q1: float, q2: float, v1: float, v2: float, m11: float, m12: float, m22: float
+    ) -> tuple[float, float, float, float]:
+        """Inelastic end stops: clamp the angle and cancel the velocity into the stop.
+
+        The stop's impulse acts on one joint only, so it also changes the other joint's
+        speed through M (Δq̇ = M⁻¹ e_i λ): kinetic energy can only drop.
+        """
+        s1, s2 = self._stop
+        hit1 = (q1 > s1 and v1 > 0.0) or (q1 < -s1 and v1 < 0.0)
+        hit2 = (q2 > s2 and v2 > 0.0) or (q2 < -s2 and v2 < 0.0)
+        q1 = min(max(q1, -s1), s1)
+        q2 = min(max(q2, -s2), s2)
+        if hit1 and hit2:
+            return q1, q2, 0.0, 0.0
+        if hit1:
+            return q1, q2, 0.0, v2 + v1 * m12 / m22
+        if hit2:
+            return q1, q2, v1 + v2 * m12 / m11, 0.0
+        return q1, q2, v1, v2
+
+    def _pick_payload(self, q2: float, v1: float, v2: float) -> tuple[float, float]:
+        """Apply the next payload change; return the joint speeds just after it.
+
+        Gripping a payload at rest is an inelastic collision: generalized momentum M q̇ is
+        conserved. Releasing one leaves q̇ unchanged (the payload leaves with its speed).
+        """
+        _, kg = self._changes.pop(0)
+        m11, m12, m22 = self.mass_matrix(q2)
+        p1, p2 = m11 * v1 + m12 * v2, m12 * v1 + m22 * v2
+        grows = kg > self._payload
+        self._set_payload(kg)
+        if not grows:
+            return v1, v2
+        m11, m12, m22 = self.mass_matrix(q2)
+        inv = 1.0 / (m11 * m22 - m12 * m12)
+        return (m22 * p1 - m12 * p2) * inv, (m11 * p2 - m12 * p1) * inv
+
+
+def _parse_disturbance(i: int, d: dict) -> tuple[int, bool, float, float, float, float]:
+    """(joint index, is_sine, start, end, amplitude, ω) from one plant.disturbance entry."""
+    key = f"plant.disturbance[{i}]"
+    if not isinstance(d, dict):
+        raise ValueError(f"{key} must be a mapping")
+    joint, kind = d.get("joint"), d.get("kind", "pulse")
+    if joint not in (1, 2):
+        raise ValueError(f"{key}.joint must be 1 or 2")
+    if kind not in ("pulse", "sine"):
+        raise ValueError(f"{key}.kind must be pulse or sine")
+    try:
+        start = float(d.get("start_s", 0.0))
+        duration = d.get("duration_s")
+        end = math.inf if duration is None else start + float(duration)
+        omega = 2.0 * math.pi * float(d.get("freq_hz", 0.0))
+        amp = float(d["amplitude_nm"])
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"{key} needs numbers amplitude_nm, start_s, duration_s, freq_hz") from None
+    if kind == "sine" and omega <= 0.0:
+        raise ValueError(f"{key}.freq_hz must be > 0 for a sine")
+    return joint - 1, kind == "sine", start, end, amp, omega
+
+
+def _parse_payload_change(i: int, c: dict) -> tuple[float, float]:
+    """(at_s, payload_kg) from one plant.payload_change entry."""
+    try:
+        at, kg = float(c["at_s"]), float(c["payload_kg"])
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"plant.payload_change[{i}] needs numbers at_s and payload_kg") from None
+    if kg < 0:
+        raise ValueError(f"plant.payload_change[{i}].payload_kg must be >= 0")
+    return at, kg
