@@ -182,8 +182,16 @@ class SR800Plant:
         self.dq[0], self.dq[1] = v1, v2
 
     def _stick_slip(
-        self, m11: float, m12: float, m22: float, u1: float, u2: float,
-        v1: float, v2: float, in1: bool, in2: bool,
+        self,
+        m11: float,
+        m12: float,
+        m22: float,
+        u1: float,
+        u2: float,
+        v1: float,
+        v2: float,
+        in1: bool,
+        in2: bool,
     ) -> tuple[float, float, bool, bool]:
         """Karnopp switch: Coulomb friction (f1, f2) and which in-band joints stick.
 

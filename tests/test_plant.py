@@ -46,7 +46,7 @@ def test_payload_adds_point_mass_inertia() -> None:
     m, l1, l2 = 2.0, DEFAULTS["robot"]["l1_m"], DEFAULTS["robot"]["l2_m"]
     bare, loaded = SR800Plant(config(payload_kg=0.0)), SR800Plant(config(payload_kg=m))
     q2 = 0.7
-    d11, d12, d22 = (b - a for a, b in zip(bare.mass_matrix(q2), loaded.mass_matrix(q2)))
+    d11, d12, d22 = (b - a for a, b in zip(bare.mass_matrix(q2), loaded.mass_matrix(q2), strict=True))
     c = math.cos(q2)
     assert d11 == pytest.approx(m * (l1 * l1 + l2 * l2 + 2 * l1 * l2 * c))
     assert d12 == pytest.approx(m * (l2 * l2 + l1 * l2 * c))
@@ -60,7 +60,10 @@ def test_coriolis_makes_mdot_minus_2c_skew() -> None:
     rng = np.random.default_rng(3)
     for q2, v1, v2 in rng.uniform(-3, 3, size=(200, 3)):
         eps = 1e-6
-        dm = [(a - b) / (2 * eps) * v2 for a, b in zip(p.mass_matrix(q2 + eps), p.mass_matrix(q2 - eps))]
+        dm = [
+            (a - b) / (2 * eps) * v2
+            for a, b in zip(p.mass_matrix(q2 + eps), p.mass_matrix(q2 - eps), strict=True)
+        ]
         mdot_quad = dm[0] * v1 * v1 + 2 * dm[1] * v1 * v2 + dm[2] * v2 * v2
         c1, c2 = p.coriolis(q2, v1, v2)
         assert mdot_quad - 2 * (c1 * v1 + c2 * v2) == pytest.approx(0.0, abs=1e-6)
@@ -86,7 +89,7 @@ def test_passive_decay_to_rest() -> None:
     for _ in range(2000):
         p.step([0.0, 0.0])
         energy.append(p.kinetic_energy())
-    assert all(b <= a for a, b in zip(energy, energy[1:]))
+    assert all(b <= a for a, b in zip(energy[:-1], energy[1:], strict=True))
     assert energy[-1] == 0.0
     assert p.dq.tolist() == [0.0, 0.0]
 
@@ -138,8 +141,12 @@ def test_payload_slows_the_response() -> None:
 
 
 def test_payload_pickup_conserves_momentum() -> None:
-    c = config(q0_rad=[0.0, 0.5], payload_kg=0.0, scale={"viscous": 0.0, "coulomb": 0.0},
-               payload_change=[{"at_s": 0.0105, "payload_kg": 2.0}])
+    c = config(
+        q0_rad=[0.0, 0.5],
+        payload_kg=0.0,
+        scale={"viscous": 0.0, "coulomb": 0.0},
+        payload_change=[{"at_s": 0.0105, "payload_kg": 2.0}],
+    )
     p = SR800Plant(c)
     p.dq[:] = [1.0, 0.5]
     run(p, [0.0, 0.0], 0.010)
@@ -156,8 +163,9 @@ def test_payload_pickup_conserves_momentum() -> None:
 def test_scale_inertia_halves_acceleration() -> None:
     dv = []
     for s in (1.0, 2.0):
-        p = SR800Plant(config(q0_rad=[0.0, 0.0], payload_kg=0.0, scale={"inertia": s, "viscous": 0.0,
-                                                                         "coulomb": 0.0}))
+        p = SR800Plant(
+            config(q0_rad=[0.0, 0.0], payload_kg=0.0, scale={"inertia": s, "viscous": 0.0, "coulomb": 0.0})
+        )
         p.step([10.0, 4.0])
         dv.append(p.dq.copy())
     assert dv[1] == pytest.approx(dv[0] / 2, rel=1e-3)
@@ -182,8 +190,9 @@ def test_scale_coulomb_raises_breakaway() -> None:
 
 
 def test_disturbance_pulse_acts_at_its_time() -> None:
-    c = config(disturbance=[{"joint": 2, "kind": "pulse", "start_s": 0.5, "duration_s": 0.1,
-                             "amplitude_nm": 20.0}])
+    c = config(
+        disturbance=[{"joint": 2, "kind": "pulse", "start_s": 0.5, "duration_s": 0.1, "amplitude_nm": 20.0}]
+    )
     p = SR800Plant(c)
     run(p, [0.0, 0.0], 0.499)
     assert p.dq.tolist() == [0.0, 0.0]
@@ -194,15 +203,34 @@ def test_disturbance_pulse_acts_at_its_time() -> None:
 
 
 def test_disturbance_sine_value() -> None:
-    p = SR800Plant(config(disturbance=[{"joint": 1, "kind": "sine", "start_s": 1.0, "duration_s": None,
-                                        "amplitude_nm": 3.0, "freq_hz": 2.0}]))
+    p = SR800Plant(
+        config(
+            disturbance=[
+                {
+                    "joint": 1,
+                    "kind": "sine",
+                    "start_s": 1.0,
+                    "duration_s": None,
+                    "amplitude_nm": 3.0,
+                    "freq_hz": 2.0,
+                }
+            ]
+        )
+    )
     assert p.disturbance(0.9) == (0.0, 0.0)
     assert p.disturbance(1.125)[0] == pytest.approx(3.0)
     assert p.disturbance(100.375)[0] == pytest.approx(-3.0)
 
 
-@pytest.mark.parametrize("bad", [{"joint": 3, "amplitude_nm": 1.0}, {"joint": 1, "kind": "step", "amplitude_nm": 1},
-                                 {"joint": 1, "kind": "sine", "amplitude_nm": 1.0}, {"joint": 1}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"joint": 3, "amplitude_nm": 1.0},
+        {"joint": 1, "kind": "step", "amplitude_nm": 1},
+        {"joint": 1, "kind": "sine", "amplitude_nm": 1.0},
+        {"joint": 1},
+    ],
+)
 def test_bad_disturbance_is_rejected(bad: dict) -> None:
     with pytest.raises(ValueError, match=r"plant\.disturbance\[0\]"):
         SR800Plant(config(disturbance=[bad]))
@@ -226,8 +254,20 @@ def test_bit_identical_reruns() -> None:
     taus = np.random.default_rng(7).uniform(-30, 30, size=(2000, 2))
 
     def trace() -> np.ndarray:
-        p = SR800Plant(config(disturbance=[{"joint": 1, "kind": "sine", "start_s": 0.2, "duration_s": 1.0,
-                                            "amplitude_nm": 2.0, "freq_hz": 3.0}]))
+        p = SR800Plant(
+            config(
+                disturbance=[
+                    {
+                        "joint": 1,
+                        "kind": "sine",
+                        "start_s": 0.2,
+                        "duration_s": 1.0,
+                        "amplitude_nm": 2.0,
+                        "freq_hz": 3.0,
+                    }
+                ]
+            )
+        )
         out = np.empty((len(taus), 4))
         for i, tau in enumerate(taus):
             p.step(tau)
