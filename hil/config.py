@@ -64,6 +64,8 @@ def _merge(base: dict[str, Any], over: dict[str, Any], prefix: str) -> None:
         dotted = f"{prefix}{key}"
         if not isinstance(key, str) or key not in base:
             raise ConfigError(f"config key {dotted!r}: unknown key")
+        if not key:
+            raise ConfigError(f"config key {dotted!r}: empty key")
         current = base[key]
         if isinstance(current, dict) and dotted not in FREE_FORM:
             if not isinstance(value, dict):
@@ -88,7 +90,7 @@ def parse_set(item: str) -> dict[str, Any]:
     try:
         value = yaml.safe_load(raw) if raw.strip() else ""
     except yaml.YAMLError:
-        raise ConfigError(f"--set {key}: value {raw!r} is not valid YAML") from None
+        raise ConfigError(f"--set {key!r}: value {raw!r} is not valid YAML") from None
     node: dict[str, Any] = {}
     root = node
     parts = key.split(".")

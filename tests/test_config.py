@@ -1,0 +1,83 @@
+"""Config loading: defaults, profile, --set, and one-line errors naming the key."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from hil.config import ConfigError, load_config, parse_set
+
+
+def test_defaults_load_and_validate():
+    c = load_config()
+    assert c["loop"]["period_s"] == 0.001
+    assert c["controller"]["kind"] == "dtsmnac"
+    assert c["trajectory"]["kind"] == "ellipse"
+    assert c["bus"]["interface"] == "sr800sim"
+
+
+def test_set_overrides_nested_key_and_coerces_int_to_float():
+    c = load_config(sets=["plant.payload_kg=2", "plant.scale.viscous=1.3", "controller.kind=pid"])
+    assert c["plant"]["payload_kg"] == 2.0 and isinstance(c["plant"]["payload_kg"], float)
+    assert c["plant"]["scale"]["viscous"] == 1.3
+    assert c["controller"]["kind"] == "pid"
+
+
+def test_profile_file_then_set(tmp_path):
+    profile = tmp_path / "p.yaml"
+    profile.write_text("loop:\n  duration_s: 5\ntrajectory:\n  kind: eight\n")
+    c = load_config(profile, ["loop.duration_s=7"])
+    assert c["loop"]["duration_s"] == 7.0
+    assert c["trajectory"]["kind"] == "eight"
+
+
+@pytest.mark.parametrize(
+    ("sets", "names"),
+    [
+        (["plant.payload_kgg=1"], "plant.payload_kgg"),
+        (["plant.payload_kg=heavy"], "plant.payload_kg"),
+        (["plant.payload_kg=-1"], "plant.payload_kg"),
+        (["loop.pacing=fast"], "loop.pacing"),
+        (["controller.kind=lqr"], "controller.kind"),
+        (["trajectory.kind=circle"], "trajectory.kind"),
+        (["loop.period_s=0"], "loop.period_s"),
+        (["faults.drop_rate=2"], "faults.drop_rate"),
+        (["plant=3"], "plant"),
+        (["novalue"], "novalue"),
+        (["protocol.nodes=[1,1]"], "protocol.nodes"),
+        (["safety.torque_limit_nm=[1]"], "safety.torque_limit_nm"),
+    ],
+)
+def test_bad_values_name_the_key(sets, names):
+    with pytest.raises(ConfigError) as err:
+        load_config(sets=sets)
+    message = str(err.value)
+    assert names in message and "\n" not in message
+
+
+def test_bad_yaml_file(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("loop: [unclosed\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(bad)
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "missing.yaml")
+
+
+@given(st.text(max_size=40))
+def test_parse_set_never_crashes_on_any_text(text):
+    try:
+        parsed = parse_set(text)
+    except ConfigError as err:
+        assert "\n" not in str(err)
+        return
+    assert isinstance(parsed, dict)
+
+
+@given(st.text(max_size=30))
+def test_load_config_rejects_or_accepts_any_set_cleanly(text):
+    try:
+        load_config(sets=[f"plant.payload_kg={text}"])
+    except ConfigError:
+        pass
