@@ -9,6 +9,8 @@ channel back with one `np.frombuffer`.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 N_INTERNALS = 8  # controller internals, see controller.base.Controller.internals
@@ -69,3 +71,11 @@ def cycle_msgdef() -> str:
 def new_record() -> np.ndarray:
     """A zeroed record of shape () for the loop to fill in place."""
     return np.zeros((), dtype=CYCLE_DTYPE)
+
+
+EVENT_CONTROL_START = "control_start"
+
+
+def control_start_detail(q0: np.ndarray) -> str:
+    """The event detail replay reads back: the pose the controller was reset at (exact floats)."""
+    return json.dumps({"q0_rad": [float(q0[0]), float(q0[1])]})

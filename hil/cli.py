@@ -1,0 +1,251 @@
+"""The `hil` command line (DESIGN.md §8). Bad input exits 2 with one line, never a traceback."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import yaml
+
+from hil.config import ConfigError, load_config
+
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad flag in one line and exits 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: {message}\n")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+class BadInput(Exception):
+    """Any user mistake that should end in one line and exit 2."""
+
+
+def _config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="YAML profile over configs/default.yaml")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one config key (repeatable), e.g. plant.payload_kg=2.0")
+
+
+def _bus_sets(spec: str | None) -> list[str]:
+    if spec is None:
+        return []
+    interface, _, channel = spec.partition(":")
+    if not interface:
+        raise BadInput(f"--bus {spec!r}: expected INTERFACE:CHANNEL, e.g. socketcan:vcan0")
+    sets = [f"bus.interface={interface}"]
+    if channel:
+        sets.append(f"bus.channel={channel}")
+    return sets
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hil", description="SR-800 hardware-in-the-loop CAN bridge")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run the control loop (default: embedded emulator, DTSMNAC, 30 s)")
+    _config_args(run)
+    run.add_argument("--controller", choices=["dtsmnac", "pid"])
+    run.add_argument("--duration", type=float, metavar="SECONDS")
+    run.add_argument("--pacing", choices=["lockstep", "realtime"])
+    run.add_argument("--bus", metavar="INTERFACE:CHANNEL")
+    run.add_argument("--log", metavar="PATH")
+    run.add_argument("--require-rt", action="store_true", help="refuse to start without full real-time setup")
+    run.add_argument("--torque-off", action="store_true",
+                     help="read encoders, command zero torque (wiring, direction and scaling check)")
+    run.add_argument("--no-progress", action="store_true")
+
+    emulate = sub.add_parser("emulate", help="run the emulated SR-800 drives on a CAN bus")
+    _config_args(emulate)
+    emulate.add_argument("--bus", metavar="INTERFACE:CHANNEL")
+
+    inspect = sub.add_parser("inspect", help="summarise a log")
+    inspect.add_argument("log")
+    inspect.add_argument("--json", action="store_true")
+
+    plot = sub.add_parser("plot", help="figures of a log (PNG)")
+    plot.add_argument("log")
+    plot.add_argument("--out", metavar="DIR")
+
+    compare = sub.add_parser("compare", help="two logs side by side")
+    compare.add_argument("log_a")
+    compare.add_argument("log_b")
+    compare.add_argument("--json", action="store_true")
+    compare.add_argument("--out", metavar="DIR", help="also write overlaid plots here")
+
+    replay = sub.add_parser("replay", help="re-run the logged controller on the logged inputs")
+    replay.add_argument("log")
+    replay.add_argument("--json", action="store_true")
+
+    export = sub.add_parser("export", help="export frames (candump) or cycle records (csv)")
+    export.add_argument("log")
+    export.add_argument("--format", required=True, choices=["candump", "csv"])
+    export.add_argument("--out", metavar="PATH")
+
+    recover = sub.add_parser("recover", help="rewrite an unfinished log as a complete one")
+    recover.add_argument("log")
+    recover.add_argument("--out", metavar="PATH")
+
+    doctor = sub.add_parser("doctor", help="check this machine and bus for real-time CAN")
+    _config_args(doctor)
+    doctor.add_argument("--bus", metavar="INTERFACE:CHANNEL")
+
+    vcan = sub.add_parser("vcan", help="run a command with vcan0 up (natively or in User-Mode Linux)",
+                          add_help=False)
+    vcan.add_argument("rest", nargs=argparse.REMAINDER)
+    return parser
+
+
+def _load(args: argparse.Namespace, extra: list[str]) -> tuple[dict, str]:
+    sets = list(args.sets) + extra
+    config = load_config(args.config, sets)
+    header = [f"# effective configuration; profile: {args.config or 'configs/default.yaml'}"]
+    header += [f"# --set {s}" for s in sets]
+    return config, "\n".join(header) + "\n" + yaml.safe_dump(config, sort_keys=False)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from hil.run import run
+
+    extra = _bus_sets(args.bus)
+    if args.controller:
+        extra.append(f"controller.kind={args.controller}")
+    if args.duration is not None:
+        extra.append(f"loop.duration_s={args.duration!r}")
+    if args.pacing:
+        extra.append(f"loop.pacing={args.pacing}")
+    if args.log:
+        extra.append(f"log.path={json.dumps(args.log)}")
+    if args.require_rt:
+        extra.append("realtime.require=true")
+    if args.no_progress or not sys.stderr.isatty():
+        extra.append("loop.progress=false")
+    config, text = _load(args, extra)
+    return run(config, text, sys.argv, torque_off=args.torque_off)
+
+
+def cmd_emulate(args: argparse.Namespace) -> int:
+    from hil.emulate import emulate
+
+    config, _ = _load(args, _bus_sets(args.bus))
+    return emulate(config)
+
+
+def _print(result: dict, as_json: bool, formatter) -> None:
+    print(json.dumps(result, indent=2) if as_json else formatter(result))
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from hil.inspect import format_inspect, inspect_log
+
+    _print(inspect_log(Path(args.log)), args.json, format_inspect)
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from hil.plot import plot_log
+
+    log = Path(args.log)
+    out = Path(args.out) if args.out else log.with_suffix("")
+    for path in plot_log(log, out):
+        print(path)
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from hil.compare import compare_logs, compare_plots, format_compare
+
+    result = compare_logs(Path(args.log_a), Path(args.log_b))
+    _print(result, args.json, format_compare)
+    if args.out:
+        for path in compare_plots(Path(args.log_a), Path(args.log_b), Path(args.out)):
+            print(path, file=sys.stderr)
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from hil.replay import format_replay, replay_log
+
+    result = replay_log(Path(args.log))
+    _print(result, args.json, format_replay)
+    return 0 if result["identical"] or result["pacing"] != "lockstep" else 1
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from hil.export import export_log
+
+    log = Path(args.log)
+    out = Path(args.out) if args.out else log.with_suffix(".log" if args.format == "candump" else ".csv")
+    n = export_log(log, args.format, out)
+    print(f"{out}: {n} {'frames' if args.format == 'candump' else 'rows'}")
+    return 0
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    from hil.recover import recover_log
+
+    log = Path(args.log)
+    out = Path(args.out) if args.out else log.with_name(log.stem + "-recovered.mcap")
+    print(json.dumps(recover_log(log, out), indent=2))
+    return 0
+
+
+def cmd_doctor(args: argparse.Namespace) -> int:
+    from hil.doctor import format_checks, run_doctor
+
+    config, _ = _load(args, _bus_sets(args.bus))
+    checks = run_doctor(config, args.bus)
+    print(format_checks(checks))
+    return 1 if any(c.status == "fail" for c in checks) else 0
+
+
+def cmd_vcan(args: argparse.Namespace) -> int:
+    from hil.vcan import main as vcan_main
+
+    return vcan_main(args.rest)
+
+
+COMMANDS = {
+    "run": cmd_run, "emulate": cmd_emulate, "inspect": cmd_inspect, "plot": cmd_plot,
+    "compare": cmd_compare, "replay": cmd_replay, "export": cmd_export, "recover": cmd_recover,
+    "doctor": cmd_doctor, "vcan": cmd_vcan,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except (ConfigError, BadInput) as err:
+        print(f"hil {args.command}: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except _bad_input_errors() as err:
+        print(f"hil {args.command}: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def _bad_input_errors() -> tuple[type[BaseException], ...]:
+    """Errors of the other modules that mean the user asked for something impossible."""
+    errors: list[type[BaseException]] = [FileNotFoundError, IsADirectoryError, PermissionError]
+    try:
+        from drivers.bus import BusOpenError
+
+        errors.append(BusOpenError)
+    except ImportError:
+        pass
+    try:
+        from hil.mcapio import LogError
+
+        errors.append(LogError)
+    except ImportError:
+        pass
+    return tuple(errors)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,253 @@
+"""The master's side of the two CiA 402 drives on one python-can bus.
+
+`DriveLink` owns the cyclic I/O (SYNC, encoder frames, torque frames, master heartbeat)
+and the acyclic services the start-up needs (NMT, expedited SDO). Frames are built once and
+their payload rewritten in place each cycle; every frame in or out is handed to the logger;
+malformed, unknown and late frames are counted and ignored, never raised.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import can
+from drivers.bustiming import frame_bits
+
+from drivers import protocol as p
+
+RX, TX = 0, 1
+FLAG_ERROR_FRAME = 1
+
+_RPDO = struct.Struct("<Hh")
+_KIND_TPDO, _KIND_EMCY, _KIND_HEARTBEAT, _KIND_SDO = range(4)
+CAN_ERR_BUSOFF = 0x40
+
+
+class SdoError(RuntimeError):
+    """An SDO transfer was aborted by the drive or got no answer."""
+
+
+@dataclass
+class Counters:
+    """Frames the loop ignored, by reason (reported in the log and by `hil inspect`)."""
+
+    malformed: int = 0
+    unknown: int = 0
+    late: int = 0
+    error_frames: int = 0
+    emcy: int = 0
+    send_errors: int = 0
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class DriveState:
+    """What the master last heard from one drive."""
+
+    node: int
+    statusword: int = 0
+    position: int = 0
+    torque: int = 0
+    fresh: bool = False
+    heartbeat_state: int | None = None
+    heartbeat_t: float = 0.0
+    emcy: list[tuple[int, int]] = field(default_factory=list)
+
+
+class DriveLink:
+    """Cyclic and acyclic CANopen master I/O for the joint drives."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        config: dict,
+        on_frame: Callable[[int, int, bytes, int, int], object] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        tx_clock_ns: Callable[[], int] = time.time_ns,
+    ) -> None:
+        self.bus = bus
+        self.ids = p.ProtocolIds.from_config(config)
+        proto = config["protocol"]
+        self.period = float(config["loop"]["period_s"])
+        self.sync_counter_on = bool(proto["sync_counter"])
+        self.on_frame = on_frame
+        self.clock = clock  # time base of heartbeat ages: robot time in lockstep, monotonic otherwise
+        self.tx_clock_ns = tx_clock_ns  # time stamps of sent frames, on the bus's own time base
+        self.drives = [DriveState(node) for node in self.ids.nodes]
+        self.counters = Counters()
+        self.sync_counter = 0
+        self.sync_msg = can.Message(
+            arbitration_id=self.ids.sync_id, data=b"\x01" if self.sync_counter_on else b"",
+            is_extended_id=False,
+        )
+        self.rpdo_msgs = [
+            can.Message(arbitration_id=self.ids.rpdo1(d.node), data=bytes(4), is_extended_id=False)
+            for d in self.drives
+        ]
+        self.heartbeat_msg = can.Message(
+            arbitration_id=self.ids.heartbeat(self.ids.master_node_id),
+            data=p.encode_heartbeat(p.HB_OPERATIONAL), is_extended_id=False,
+        )
+        self.route: dict[int, tuple[int, int]] = {}
+        for i, d in enumerate(self.drives):
+            self.route[self.ids.tpdo1(d.node)] = (_KIND_TPDO, i)
+            self.route[self.ids.emcy(d.node)] = (_KIND_EMCY, i)
+            self.route[self.ids.heartbeat(d.node)] = (_KIND_HEARTBEAT, i)
+            self.route[self.ids.sdo_response(d.node)] = (_KIND_SDO, i)
+        self.sdo_reply: list[tuple[int, int, int, bytes] | None] = [None, None]
+        self.bus_off = False
+        self.cycle_bits = 0  # bits on the wire since the last SYNC (bus load)
+        self.new_emcy: list[tuple[int, int, int]] = []  # (node, code, register) since last look
+
+    # --- sending -------------------------------------------------------------------------
+
+    def _send(self, msg: can.Message) -> bool:
+        try:
+            self.bus.send(msg)
+        except can.CanError:
+            self.counters.send_errors += 1
+            return False
+        self.cycle_bits += frame_bits(len(msg.data))
+        if self.on_frame is not None:
+            self.on_frame(self.tx_clock_ns(), msg.arbitration_id, msg.data, TX, 0)
+        return True
+
+    def send_sync(self) -> bool:
+        """Start one cycle. Frames already queued are drained first (late ones are counted)."""
+        self.drain()
+        self.cycle_bits = 0
+        for d in self.drives:
+            d.fresh = False
+        if self.sync_counter_on:
+            self.sync_counter = p.next_sync_counter(self.sync_counter)
+            self.sync_msg.data[0] = self.sync_counter
+        return self._send(self.sync_msg)
+
+    def send_torques(self, controlword: int, units0: int, units1: int) -> None:
+        _RPDO.pack_into(self.rpdo_msgs[0].data, 0, controlword, units0)
+        _RPDO.pack_into(self.rpdo_msgs[1].data, 0, controlword, units1)
+        self._send(self.rpdo_msgs[0])
+        self._send(self.rpdo_msgs[1])
+
+    def send_heartbeat(self) -> None:
+        self._send(self.heartbeat_msg)
+
+    def send_nmt(self, command: int, node: int = 0) -> None:
+        self._send(can.Message(arbitration_id=self.ids.nmt_id, data=p.encode_nmt(command, node),
+                               is_extended_id=False))
+
+    # --- receiving -----------------------------------------------------------------------
+
+    def handle(self, msg: can.Message) -> int:
+        """Book one received frame; returns the drive-index bit if it was a fresh TPDO1."""
+        data = msg.data
+        if self.on_frame is not None:
+            self.on_frame(int(msg.timestamp * 1e9), msg.arbitration_id, data, RX,
+                          FLAG_ERROR_FRAME if msg.is_error_frame else 0)
+        if msg.is_error_frame:
+            self.counters.error_frames += 1
+            if msg.arbitration_id & CAN_ERR_BUSOFF:
+                self.bus_off = True
+            return 0
+        self.cycle_bits += frame_bits(len(data))
+        route = self.route.get(msg.arbitration_id)
+        if route is None or msg.is_extended_id or msg.is_remote_frame:
+            self.counters.unknown += 1
+            return 0
+        kind, i = route
+        drive = self.drives[i]
+        if kind == _KIND_TPDO:
+            tpdo = p.decode_tpdo1(data)
+            if tpdo is None:
+                self.counters.malformed += 1
+                return 0
+            drive.statusword, drive.position, drive.torque = tpdo
+            drive.fresh = True
+            return 1 << i
+        if kind == _KIND_HEARTBEAT:
+            state = p.decode_heartbeat(data)
+            if state is None:
+                self.counters.malformed += 1
+                return 0
+            drive.heartbeat_state = state
+            drive.heartbeat_t = self.clock()
+        elif kind == _KIND_EMCY:
+            emcy = p.decode_emcy(data)
+            if emcy is None:
+                self.counters.malformed += 1
+                return 0
+            self.counters.emcy += 1
+            drive.emcy.append((emcy[0], emcy[1]))
+            self.new_emcy.append((drive.node, emcy[0], emcy[1]))
+        else:
+            sdo = p.decode_sdo(data)
+            if sdo is None:
+                self.counters.malformed += 1
+                return 0
+            self.sdo_reply[i] = sdo
+        return 0
+
+    def drain(self) -> None:
+        """Handle everything already queued; a TPDO1 here belongs to a past cycle: late."""
+        recv = self.bus.recv
+        while True:
+            msg = recv(0.0)
+            if msg is None:
+                return
+            if self.handle(msg):
+                self.counters.late += 1
+                for d in self.drives:
+                    d.fresh = False
+
+    def collect(self, timeout_s: float) -> int:
+        """Wait (bounded) for this cycle's encoder frames; returns the bitmask received."""
+        got = 0
+        recv = self.bus.recv
+        deadline = time.perf_counter() + timeout_s
+        while got != 3:
+            remaining = deadline - time.perf_counter()
+            msg = recv(remaining if remaining > 0.0 else 0.0)
+            if msg is None:
+                break
+            got |= self.handle(msg)
+        return got
+
+    def wait_for(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
+        """Handle frames until predicate() holds or the wall-clock timeout passes."""
+        deadline = time.monotonic() + timeout_s
+        while not predicate():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            msg = self.bus.recv(min(remaining, 0.05))
+            if msg is not None:
+                self.handle(msg)
+        return True
+
+    # --- SDO -----------------------------------------------------------------------------
+
+    def _sdo(self, i: int, request: bytes, timeout_s: float) -> tuple[int, int, int, bytes]:
+        node = self.drives[i].node
+        self.sdo_reply[i] = None
+        self._send(can.Message(arbitration_id=self.ids.sdo_request(node), data=request,
+                               is_extended_id=False))
+        if not self.wait_for(lambda: self.sdo_reply[i] is not None, timeout_s):
+            raise SdoError(f"node {node}: no SDO response")
+        reply = self.sdo_reply[i]
+        assert reply is not None
+        if reply[0] == p.SDO_ABORT:
+            code = struct.unpack("<I", reply[3])[0]
+            raise SdoError(f"node {node}: SDO 0x{reply[1]:04X}:{reply[2]} aborted, code 0x{code:08X}")
+        return reply
+
+    def sdo_download(self, i: int, index: int, sub: int, value: bytes, timeout_s: float = 0.5) -> None:
+        self._sdo(i, p.encode_sdo_download(index, sub, value), timeout_s)
+
+    def sdo_upload(self, i: int, index: int, sub: int, timeout_s: float = 0.5) -> bytes:
+        command, _, _, data = self._sdo(i, p.encode_sdo_upload(index, sub), timeout_s)
+        return p.sdo_expedited_payload(command, data)

@@ -1,0 +1,332 @@
+"""The control cycle (DESIGN.md §6), always in this order:
+
+SYNC → encoder frames (bounded wait) → decode → safety → controller → clamp/slew →
+torque frames → one fixed-size record to the logger.
+
+Everything the cycle touches is built before the first SYNC: frames, arrays, the record
+buffer and its packer. A trip or a signal ends control; the caller then runs the safe stop.
+"""
+
+from __future__ import annotations
+
+import struct
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller.base import Controller
+from controller.kinematics import forward
+from controller.trajectory import JointReference
+from drivers import protocol as p
+from drivers.protocol import JointScaling
+from hil.drives import DriveLink
+from hil.pacing import LockstepPacer, RealtimePacer
+from hil.record import (
+    CYCLE_DTYPE,
+    EVENT_CONTROL_START,
+    FIELDS,
+    FLAG_APPROACH,
+    FLAG_TORQUE_OFF,
+    RECORD_SIZE,
+    control_start_detail,
+)
+from hil.safety import (
+    TRIP_BUS_OFF,
+    TRIP_DRIVE_DISABLED,
+    TRIP_DRIVE_FAULT,
+    TRIP_EMCY,
+    SafetyMonitor,
+    TorqueShaper,
+    Trip,
+)
+
+_STRUCT_CODES = {"f8": "d", "f4": "f", "i8": "q", "u2": "H", "u1": "B"}
+RECORD_STRUCT = struct.Struct("<" + "".join(_STRUCT_CODES[t] * n for _, t, n in FIELDS))
+assert RECORD_STRUCT.size == RECORD_SIZE
+
+
+@dataclass
+class LoopStats:
+    """What the run did, for the summary and the log's closing record."""
+
+    cycles: int = 0
+    overruns: int = 0
+    missed_frames: int = 0
+    glitches: int = 0
+    dropped_records: int = 0
+    trip: Trip | None = None
+    signal: int | None = None
+    extra: dict = field(default_factory=dict)
+
+
+class Bridge:
+    """One run's control loop over a DriveLink; owns no I/O resources itself."""
+
+    def __init__(
+        self,
+        config: dict,
+        link: DriveLink,
+        controller: Controller,
+        reference: JointReference,
+        pacer: LockstepPacer | RealtimePacer,
+        logger,
+        torque_off: bool = False,
+        progress: bool = False,
+    ) -> None:
+        self.config = config
+        self.link = link
+        self.controller = controller
+        self.reference = reference
+        self.pacer = pacer
+        self.logger = logger
+        self.torque_off = torque_off
+        self.progress = progress
+        loop = config["loop"]
+        self.period = float(loop["period_s"])
+        self.cycles_wanted = round(float(loop["duration_s"]) / self.period)
+        self.recv_timeout = float(loop["recv_timeout_s"])
+        self.lockstep = loop["pacing"] == "lockstep"
+        self.heartbeat_every = max(1, round(config["protocol"]["master_heartbeat_ms"] * 1e-3 / self.period))
+        self.weights_every = max(1, int(config["log"]["weights_every"]))
+        self.bitrate = float(config["bus"]["bitrate"])
+        self.l1 = float(config["robot"]["l1_m"])
+        self.l2 = float(config["robot"]["l2_m"])
+        self.scaling = [JointScaling.from_config(j) for j in config["joints"]]
+        self.safety = SafetyMonitor(config)
+        limits = config["safety"]
+        self.shaper = TorqueShaper(limits["torque_limit_nm"], limits["torque_slew_nm_per_cycle"])
+        self.stats = LoopStats()
+        self.stop_signal: int | None = None
+        self.idle_count = 0
+        # preallocated state of the cycle
+        self.q = np.zeros(2)
+        self.q_ref = np.zeros(2)
+        self.q_ref_next = np.zeros(2)
+        self.xy_ref = np.zeros(2)
+        self.tau_sent = np.zeros(2)
+        self.dq = [0.0, 0.0]
+        self.missed = [0, 0]
+        self.rec_buf = bytearray(RECORD_SIZE)
+        self.rec = np.frombuffer(self.rec_buf, dtype=CYCLE_DTYPE).reshape(())
+
+    # --- time bases ----------------------------------------------------------------------
+
+    def robot_time(self) -> float:
+        """Heartbeat ages are measured on this clock: cycles in lockstep, monotonic in real time."""
+        if self.lockstep:
+            return (self.idle_count + self.pacer.index + 1) * self.period
+        return time.monotonic()
+
+    # --- cycles without control (start-up, shut-down) --------------------------------------
+
+    def idle_cycle(self, controlword: int) -> None:
+        """One SYNC with zero torque and `controlword`: drives the CiA 402 state machine."""
+        if not self.lockstep:
+            self.pacer.wait()
+            self.pacer.finish()
+        self.idle_count += 1
+        link = self.link
+        link.send_sync()
+        if self.idle_count % self.heartbeat_every == 0:
+            link.send_heartbeat()
+        link.collect(self.recv_timeout)
+        link.send_torques(controlword, 0, 0)
+
+    def read_pose(self) -> tuple[float, float]:
+        d0, d1 = self.link.drives
+        return self.scaling[0].counts_to_rad(d0.position), self.scaling[1].counts_to_rad(d1.position)
+
+    # --- the control loop ----------------------------------------------------------------
+
+    def run(self) -> LoopStats:
+        """Control cycles until the duration is done, a trip, or a signal."""
+        link = self.link
+        drives = link.drives
+        d0, d1 = drives
+        sc0, sc1 = self.scaling
+        safety = self.safety
+        shaper = self.shaper
+        controller = self.controller
+        reference = self.reference
+        pacer = self.pacer
+        logger = self.logger
+        stats = self.stats
+        q, q_ref, q_ref_next = self.q, self.q_ref, self.q_ref_next
+        xy_ref, tau_sent = self.xy_ref, self.tau_sent
+        dq, missed = self.dq, self.missed
+        period = self.period
+        inv_period = 1.0 / period
+        bits_per_period = self.bitrate * period
+        timeout = self.recv_timeout
+        pack_into = RECORD_STRUCT.pack_into
+        rec_buf, rec = self.rec_buf, self.rec
+        l1, l2 = self.l1, self.l2
+        torque_off = self.torque_off
+        controlword = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
+        want_state = p.SW_SWITCHED_ON if torque_off else p.SW_OPERATION_ENABLED
+        flag_base = FLAG_TORQUE_OFF if torque_off else 0
+        heartbeat_every = self.heartbeat_every
+        weights_every = self.weights_every
+        weights = controller.weights()
+        perf_ns = time.perf_counter_ns
+        mono_ns = time.monotonic_ns
+        q0 = self.read_pose()
+        q[0], q[1] = q0
+        controller.reset(q)
+        reference.start(q)
+        logger.event(0.0, EVENT_CONTROL_START, control_start_detail(q))
+        consecutive_overruns = 0
+        last_cycle_ns = 0
+        progress_every = max(1, self.cycles_wanted // 50) if self.progress else 0
+        trip: Trip | None = None
+        k = 0
+        for k in range(self.cycles_wanted):
+            if self.stop_signal is not None:
+                stats.signal = self.stop_signal
+                break
+            jitter_ns = pacer.wait()
+            t_mono = mono_ns()
+            t0 = perf_ns()
+            link.send_sync()
+            if k % heartbeat_every == 0:
+                link.send_heartbeat()
+            link.collect(timeout)
+            t_rx = perf_ns()
+            # decode
+            for j, d, sc in ((0, d0, sc0), (1, d1, sc1)):
+                if d.fresh:
+                    qn = sc.counts_to_rad(d.position)
+                    if safety.reading_ok(qn, q[j]):
+                        dq[j] = (qn - q[j]) * inv_period
+                        q[j] = qn
+                        missed[j] = 0
+                    else:
+                        stats.glitches += 1
+                        missed[j] += 1
+                else:
+                    missed[j] += 1
+                    stats.missed_frames += 1
+            # safety
+            trip = (
+                safety.check_joint(0, q[0], dq[0], missed[0])
+                or safety.check_joint(1, q[1], dq[1], missed[1])
+                or self._check_drives(want_state)
+            )
+            if trip is not None:
+                break
+            # control
+            t = pacer.index * period
+            approaching = reference.fill(pacer.index, q_ref, q_ref_next, xy_ref)
+            tau = controller.step(q, q_ref, q_ref_next, tau_sent)
+            tau0 = float(tau[0])
+            tau1 = float(tau[1])
+            trip = safety.check_torque(tau0, tau1)
+            if trip is not None:
+                break
+            if torque_off:
+                out0 = out1 = 0.0
+            else:
+                out0 = shaper.shape(tau0, tau_sent[0], 0)
+                out1 = shaper.shape(tau1, tau_sent[1], 1)
+            u0 = sc0.nm_to_units(out0)
+            u1 = sc1.nm_to_units(out1)
+            tau_sent[0] = sc0.units_to_nm(u0)
+            tau_sent[1] = sc1.units_to_nm(u1)
+            link.send_torques(controlword, u0, u1)
+            t_tx = perf_ns()
+            # log
+            x, y = forward(q[0], q[1], l1, l2)
+            s = controller.s
+            overrun = pacer.finish()
+            if overrun:
+                stats.overruns += overrun
+                consecutive_overruns += 1
+            else:
+                consecutive_overruns = 0
+            t_end = perf_ns()
+            pack_into(
+                rec_buf, 0,
+                t, q[0], q[1], q_ref[0], q_ref[1], q[0] - q_ref[0], q[1] - q_ref[1], s[0], s[1],
+                tau0, tau1, tau_sent[0], tau_sent[1],
+                sc0.units_to_nm(d0.torque), sc1.units_to_nm(d1.torque),
+                x, y, xy_ref[0], xy_ref[1], *controller.internals,
+                k, t_mono,
+                jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, last_cycle_ns * 1e-3,
+                link.cycle_bits / bits_per_period,
+                missed[0], missed[1], d0.statusword, d1.statusword, overrun,
+                flag_base | (FLAG_APPROACH if approaching else 0), 0,
+            )
+            if not logger.record(rec):
+                stats.dropped_records += 1
+            if weights is not None and k % weights_every == 0:
+                logger.weights(k, t, weights)
+            last_cycle_ns = t_end - t0 if self.lockstep else perf_ns() - t0
+            if consecutive_overruns:
+                trip = safety.check_overruns(consecutive_overruns)
+                if trip is not None:
+                    stats.cycles = k + 1
+                    break
+            if progress_every and k % progress_every == 0:
+                _progress(k, self.cycles_wanted)
+        else:
+            k = self.cycles_wanted
+        if trip is not None or stats.signal is not None:
+            stats.cycles = max(stats.cycles, k)
+        else:
+            stats.cycles = k
+        stats.trip = trip
+        if progress_every:
+            sys.stderr.write("\r" + " " * 60 + "\r")
+        return stats
+
+    def _check_drives(self, want_state: tuple[int, int]) -> Trip | None:
+        link = self.link
+        if link.bus_off:
+            return Trip(TRIP_BUS_OFF, "CAN controller reported bus-off")
+        if link.new_emcy:
+            node, code, register = link.new_emcy[0]
+            if code != p.EMCY_NO_ERROR:
+                return Trip(TRIP_EMCY, f"node {node}: EMCY 0x{code:04X}, error register 0x{register:02X}")
+            link.new_emcy.clear()
+        now = self.robot_time()
+        for d in link.drives:
+            if d.fresh and not p.sw_is(d.statusword, want_state):
+                kind = TRIP_DRIVE_FAULT if p.sw_is(d.statusword, p.SW_FAULT) else TRIP_DRIVE_DISABLED
+                return Trip(kind, f"node {d.node}: drive in '{p.state_name(d.statusword)}'")
+            trip = self.safety.check_heartbeat(d.node, now - d.heartbeat_t)
+            if trip is not None:
+                return trip
+        return None
+
+    # --- safe stop -----------------------------------------------------------------------
+
+    def ramp_to_zero(self, cycles: int) -> None:
+        """Torque ramps linearly to zero over `cycles` SYNCs, then zero is applied."""
+        link = self.link
+        start0, start1 = float(self.tau_sent[0]), float(self.tau_sent[1])
+        sc0, sc1 = self.scaling
+        controlword = p.CW_SWITCH_ON if self.torque_off else p.CW_ENABLE_OPERATION
+        for i in range(cycles, -1, -1):
+            if not self.lockstep:
+                self.pacer.wait()
+                self.pacer.finish()
+            self.idle_count += 1
+            link.send_sync()
+            link.collect(self.recv_timeout)
+            frac = i / cycles if cycles else 0.0
+            u0 = sc0.nm_to_units(start0 * frac)
+            u1 = sc1.nm_to_units(start1 * frac)
+            link.send_torques(controlword, u0, u1)
+            self.tau_sent[0] = sc0.units_to_nm(u0)
+            self.tau_sent[1] = sc1.units_to_nm(u1)
+        self.tau_sent[:] = 0.0
+
+
+def _progress(k: int, total: int) -> None:
+    done = (k + 1) / total
+    bar = "#" * int(done * 30)
+    sys.stderr.write(f"\r[{bar:<30}] {done * 100:5.1f} %  cycle {k + 1}/{total}")
+    sys.stderr.flush()
+

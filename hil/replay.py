@@ -1,0 +1,73 @@
+"""`hil replay`: re-run the logged controller and config on the logged encoder inputs.
+
+The controller is rebuilt from the config in the log's metadata, reset at the logged start
+pose, and fed each record's measured q, the reference recomputed from the config, and the
+torque actually sent the cycle before. In lockstep its torques must be bit-identical to the
+logged ones; any difference means the controller is not deterministic (or the code changed).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from controller.factory import make_controller
+from controller.trajectory import JointReference
+from hil.mcapio import LogError, read_log
+from hil.record import EVENT_CONTROL_START
+
+
+def replay_log(path: Path) -> dict:
+    log = read_log(path)
+    config = log.metadata.get("config")
+    if not isinstance(config, dict):
+        raise LogError(f"{path}: no config in the log's metadata, cannot replay")
+    start = next((e for e in log.events if e["kind"] == EVENT_CONTROL_START), None)
+    if start is None:
+        raise LogError(f"{path}: no {EVENT_CONTROL_START} event, cannot replay")
+    q0 = np.array(json.loads(start["detail"])["q0_rad"], dtype=float)
+    rec = log.records
+    controller = make_controller(config)
+    reference = JointReference(config)
+    controller.reset(q0.copy())
+    reference.start(q0.copy())
+    q = np.zeros(2)
+    q_ref = np.zeros(2)
+    q_ref_next = np.zeros(2)
+    xy_ref = np.zeros(2)
+    tau_last = np.zeros(2)
+    n = len(rec)
+    tau = np.zeros((n, 2))
+    ref_diff = 0.0
+    period = float(config["loop"]["period_s"])
+    for i in range(n):
+        q[:] = rec["q"][i]
+        index = round(float(rec["t"][i]) / period)
+        reference.fill(index, q_ref, q_ref_next, xy_ref)
+        ref_diff = max(ref_diff, float(np.max(np.abs(q_ref - rec["q_ref"][i]))))
+        tau[i] = controller.step(q, q_ref, q_ref_next, tau_last)
+        tau_last[:] = rec["tau_cmd"][i]
+    logged = rec["tau_ctrl"]
+    diff = float(np.max(np.abs(tau - logged))) if n else 0.0
+    return {
+        "log": str(path),
+        "cycles": n,
+        "controller": config["controller"]["kind"],
+        "pacing": config["loop"]["pacing"],
+        "max_abs_torque_diff_nm": diff,
+        "max_abs_reference_diff_rad": ref_diff,
+        "identical": bool(n and np.array_equal(tau, logged)),
+    }
+
+
+def format_replay(result: dict) -> str:
+    lines = [
+        f"replay of {result['log']} ({result['controller']}, {result['pacing']})",
+        f"  cycles                  {result['cycles']}",
+        f"  max |Δτ| (N·m)          {result['max_abs_torque_diff_nm']:.3e}",
+        f"  max |Δq_ref| (rad)      {result['max_abs_reference_diff_rad']:.3e}",
+        f"  identical               {result['identical']}",
+    ]
+    return "\n".join(lines)

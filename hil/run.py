@@ -1,0 +1,235 @@
+"""`hil run`: one run from config to closed log, with the safe stop on every way out.
+
+The order is fixed: real-time setup, bus, logger, drive bring-up, control loop, then —
+whatever ended the loop (duration, trip, signal, bug) — torque ramped to zero, drives
+disabled, NMT pre-operational, log closed. Exit codes follow DESIGN.md §8.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import platform
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+import yaml
+from drivers.bus import open_bus
+
+from controller.factory import make_controller
+from controller.trajectory import JointReference
+from hil.config import ConfigError
+from hil.drives import DriveLink
+from hil.loop import Bridge, LoopStats
+from hil.pacing import make_pacer
+from hil.safety import Trip
+from hil.startup import StartupError, configure_drives, enable_drives, shut_down, start_operation
+
+EXIT_OK, EXIT_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
+TRIP_STARTUP = "startup_failed"
+TRIP_INTERNAL = "internal_error"
+REPO = Path(__file__).resolve().parent.parent
+
+
+def log_path(config: dict) -> Path:
+    if config["log"]["path"]:
+        return Path(config["log"]["path"])
+    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path(config["log"]["dir"]) / f"{stamp}-{config['controller']['kind']}.mcap"
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def run_metadata(config: dict, rt_report: dict | None, argv: list[str]) -> dict:
+    import mcap
+
+    return {
+        "config": config,
+        "argv": argv,
+        "git_commit": git_commit(),
+        "host": socket.gethostname(),
+        "platform": platform.platform(),
+        "started_utc": dt.datetime.now(dt.timezone.utc).isoformat(),
+        "versions": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "python-can": can.__version__,
+            "mcap": getattr(mcap, "__version__", "unknown"),
+        },
+        "realtime": rt_report,
+    }
+
+
+class _Signals:
+    """SIGINT/SIGTERM become a flag the loop checks once per cycle: the stop stays orderly."""
+
+    def __init__(self, bridge_holder: list) -> None:
+        self.received: int | None = None
+        self.holder = bridge_holder
+        self.previous = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self.previous[sig] = signal.signal(sig, self._handle)
+
+    def _handle(self, signum, _frame) -> None:
+        self.received = signum
+        for bridge in self.holder:
+            bridge.stop_signal = signum
+
+    def restore(self) -> None:
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+
+
+def _emulated_clock_ns(bus: can.BusABC):
+    """Sent frames on the emulator's time base (it stamps its own frames in emulated time)."""
+    emulator = getattr(bus, "emulator", None)
+    if emulator is None:
+        return time.time_ns
+    return lambda: round(emulator.time_s * 1e9)
+
+
+def run(config: dict, config_text: str, argv: list[str], torque_off: bool = False) -> int:
+    """Run the loop as configured; returns the process exit code."""
+    from hil.logger import CycleLogger
+
+    realtime = config["loop"]["pacing"] == "realtime"
+    rt_report = None
+    if realtime:
+        from hil.rtsetup import apply_realtime
+
+        report = apply_realtime(config["realtime"])
+        for line in report.format_lines():
+            print(line, file=sys.stderr)
+        if config["realtime"]["require"] and not report.all_ok:
+            print("hil run: --require-rt: real-time setup incomplete, refusing to start", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        rt_report = report.as_dict()
+
+    try:
+        controller = make_controller(config)
+        reference = JointReference(config)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    bus = open_bus(config, role="master")
+    path = log_path(config)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    weights = controller.weights()
+    logger = CycleLogger.start(path, config, run_metadata(config, rt_report, argv), config_text,
+                               n_weights=0 if weights is None else int(weights.size))
+    link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None,
+                     tx_clock_ns=_emulated_clock_ns(bus))
+    bridge = Bridge(config, link, controller, reference, make_pacer(config), logger,
+                    torque_off=torque_off, progress=bool(config["loop"]["progress"]))
+    link.clock = bridge.robot_time
+    signals = _Signals([bridge])
+    stats = bridge.stats
+    started = time.perf_counter()
+    try:
+        stats = _bring_up_and_run(config, link, bridge, logger, torque_off)
+    except Exception as err:  # a bug must still end in a safe stop with the log closed
+        stats.trip = Trip(TRIP_INTERNAL, f"{type(err).__name__}: {err}")
+    wall = time.perf_counter() - started
+    if stats.signal is None and signals.received is not None:
+        stats.signal = signals.received
+    t_end = bridge.pacer.index * bridge.period
+    if stats.trip is not None:
+        logger.event(t_end, stats.trip.kind, stats.trip.detail)
+        logger.event(t_end, "safe_stop", f"after cycle {stats.cycles}: torque to zero, drives disabled")
+    elif stats.signal is not None:
+        logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}: orderly stop")
+    try:
+        bridge.ramp_to_zero(int(config["loop"]["stop_ramp_cycles"]))
+        shut_down(link, bridge.idle_cycle)
+    except Exception as err:  # the bus itself may be gone; the log still closes
+        logger.event(t_end, "shutdown_error", f"{type(err).__name__}: {err}")
+    finally:
+        signals.restore()
+    exit_code = _exit_code(stats)
+    summary = {
+        "cycles": stats.cycles,
+        "exit_code": exit_code,
+        "exit_reason": _reason(stats),
+        "overruns": stats.overruns,
+        "missed_frames": stats.missed_frames,
+        "glitches": stats.glitches,
+        "dropped_records": logger.dropped_records,
+        "dropped_frames": logger.dropped_frames,
+        "frames_ignored": link.counters.as_dict(),
+        "wall_s": wall,
+    }
+    logger.close(summary)
+    bus.shutdown()
+    _print_summary(path, summary)
+    return exit_code
+
+
+def _bring_up_and_run(config: dict, link: DriveLink, bridge: Bridge, logger, torque_off: bool) -> LoopStats:
+    period = float(config["loop"]["period_s"])
+    timeout = float(config["loop"]["startup_timeout_s"])
+    max_cycles = max(10, round(timeout / period))
+    try:
+        for note in configure_drives(link, config, timeout):
+            logger.event(0.0, "config_mismatch", note)
+        start_operation(link, bridge.idle_cycle, max_cycles)
+        logger.event(0.0, "drives_operational", "NMT operational, heartbeats seen")
+        enable_drives(link, bridge.idle_cycle, max_cycles, operation=not torque_off)
+        logger.event(0.0, "drives_enabled", "switched on (torque off)" if torque_off else "operation enabled")
+    except StartupError as err:
+        bridge.stats.trip = Trip(TRIP_STARTUP, str(err))
+        return bridge.stats
+    if bridge.stop_signal is not None:
+        bridge.stats.signal = bridge.stop_signal
+        return bridge.stats
+    trip = bridge.safety.pose_in_limits(bridge.read_pose())
+    if trip is not None:
+        bridge.stats.trip = trip
+        return bridge.stats
+    bridge.pacer.start()
+    return bridge.run()
+
+
+def _exit_code(stats: LoopStats) -> int:
+    if stats.trip is not None:
+        return EXIT_STOPPED
+    if stats.signal is not None:
+        return 128 + int(stats.signal)
+    return EXIT_OK
+
+
+def _reason(stats: LoopStats) -> str:
+    if stats.trip is not None:
+        return f"{stats.trip.kind}: {stats.trip.detail}"
+    if stats.signal is not None:
+        return f"signal {signal.Signals(stats.signal).name}"
+    return "done"
+
+
+def _print_summary(path: Path, summary: dict) -> None:
+    from hil.inspect import format_inspect, inspect_log
+
+    try:
+        print(format_inspect(inspect_log(path)))
+    except Exception as err:  # the run's outcome is already decided; say what failed to read
+        print(f"(could not summarise {path}: {err})", file=sys.stderr)
+        print(json.dumps(summary, indent=2))
+    print(f"log: {path}")
+    if summary["exit_code"]:
+        print(f"stopped: {summary['exit_reason']}", file=sys.stderr)
+
+
+def dump_config(config: dict) -> str:
+    return yaml.safe_dump(config, sort_keys=False)
+

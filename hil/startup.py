@@ -1,0 +1,97 @@
+"""Bringing the drives up and down (DESIGN.md §6).
+
+Up: NMT reset communication, boot-up seen, drives configured over SDO (CST mode, cycle
+period, heartbeats, comm-loss reaction), NMT start, heartbeats seen, then the CiA 402
+enable sequence driven by the controlword of the cyclic torque frame with zero torque.
+Down: zero torque for a few SYNCs, disable, NMT pre-operational.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+
+from drivers import protocol as p
+from hil.drives import DriveLink, SdoError
+
+
+class StartupError(RuntimeError):
+    """The drives did not come up as asked; the message says which step and node."""
+
+
+IdleCycle = Callable[[int], None]  # one SYNC cycle with zero torque and this controlword
+
+
+def configure_drives(link: DriveLink, config: dict, timeout_s: float) -> list[str]:
+    """Reset communication, wait for boot-up, write the drive parameters; returns notes."""
+    proto = config["protocol"]
+    link.send_nmt(p.NMT_RESET_COMMUNICATION)
+    booted = link.wait_for(lambda: all(d.heartbeat_state == p.HB_BOOTUP for d in link.drives), timeout_s)
+    if not booted:
+        missing = [d.node for d in link.drives if d.heartbeat_state != p.HB_BOOTUP]
+        raise StartupError(f"no boot-up frame from node(s) {missing} after NMT reset communication")
+    period_us = round(float(config["loop"]["period_s"]) * 1e6)
+    consumer = (int(proto["master_node_id"]) << 16) | int(proto["consumer_heartbeat_ms"])
+    notes = []
+    for i, d in enumerate(link.drives):
+        joint = config["joints"][i]
+        try:
+            link.sdo_download(i, 0x6060, 0, struct.pack("<b", p.MODE_CST))
+            link.sdo_download(i, 0x1006, 0, struct.pack("<I", period_us))
+            link.sdo_download(i, 0x1017, 0, struct.pack("<H", int(proto["producer_heartbeat_ms"])))
+            link.sdo_download(i, 0x1016, 1, struct.pack("<I", consumer))
+            link.sdo_download(i, 0x6007, 0, struct.pack("<h", int(proto["abort_connection_option"])))
+            link.sdo_download(i, 0x6072, 0, struct.pack("<H", int(joint["max_torque_permille"])))
+            mode = struct.unpack("<b", link.sdo_upload(i, 0x6061, 0)[:1])[0]
+            rated_mnm = struct.unpack("<I", link.sdo_upload(i, 0x6076, 0).ljust(4, b"\0"))[0]
+        except SdoError as err:
+            raise StartupError(str(err)) from None
+        if mode != p.MODE_CST:
+            raise StartupError(f"node {d.node}: mode of operation display is {mode}, not 10 (CST)")
+        rated_cfg = float(joint["rated_torque_nm"]) * 1000.0
+        if rated_mnm and abs(rated_mnm - rated_cfg) > 0.5:
+            notes.append(
+                f"node {d.node}: drive reports rated torque {rated_mnm / 1000:.3f} N·m, "
+                f"config says {rated_cfg / 1000:.3f} N·m (config is used for scaling)"
+            )
+    return notes
+
+
+def start_operation(link: DriveLink, idle: IdleCycle, max_cycles: int) -> None:
+    """NMT start, then wait for operational heartbeats while SYNC runs."""
+    link.send_nmt(p.NMT_START)
+    for _ in range(max_cycles):
+        idle(p.CW_SHUTDOWN)
+        if all(d.heartbeat_state == p.HB_OPERATIONAL for d in link.drives):
+            return
+    missing = [d.node for d in link.drives if d.heartbeat_state != p.HB_OPERATIONAL]
+    raise StartupError(f"node(s) {missing} did not report operational after NMT start")
+
+
+def _step(link: DriveLink, idle: IdleCycle, controlword: int, state: tuple[int, int],
+          name: str, max_cycles: int) -> None:
+    for _ in range(max_cycles):
+        idle(controlword)
+        if all(d.fresh and p.sw_is(d.statusword, state) for d in link.drives):
+            return
+    states = ", ".join(f"node {d.node}: {p.state_name(d.statusword)}" for d in link.drives)
+    raise StartupError(f"drives did not reach '{name}' ({states})")
+
+
+def enable_drives(link: DriveLink, idle: IdleCycle, max_cycles: int, operation: bool = True) -> None:
+    """CiA 402: fault reset if needed, shutdown, switch on, enable operation (unless torque-off)."""
+    idle(p.CW_SHUTDOWN)
+    if any(p.sw_is(d.statusword, p.SW_FAULT) for d in link.drives):
+        idle(p.CW_DISABLE_VOLTAGE)
+        idle(p.CW_FAULT_RESET)
+    _step(link, idle, p.CW_SHUTDOWN, p.SW_READY_TO_SWITCH_ON, "ready to switch on", max_cycles)
+    _step(link, idle, p.CW_SWITCH_ON, p.SW_SWITCHED_ON, "switched on", max_cycles)
+    if operation:
+        _step(link, idle, p.CW_ENABLE_OPERATION, p.SW_OPERATION_ENABLED, "operation enabled", max_cycles)
+
+
+def shut_down(link: DriveLink, idle: IdleCycle) -> None:
+    """Zero torque applied (one SYNC after it was sent), drives disabled, NMT pre-operational."""
+    for controlword in (p.CW_ENABLE_OPERATION, p.CW_SHUTDOWN, p.CW_DISABLE_VOLTAGE, p.CW_DISABLE_VOLTAGE):
+        idle(controlword)
+    link.send_nmt(p.NMT_PRE_OPERATIONAL)
