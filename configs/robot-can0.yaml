@@ -1,0 +1,62 @@
+# Deployment profile: the real SR-800 on socketcan:can0, conservative first-power-on limits.
+# Use with:  hil run --config configs/robot-can0.yaml --torque-off      (wiring/scaling check)
+#            hil run --config configs/robot-can0.yaml --controller pid  (first closed loop)
+# Raise the limits step by step only after the torque-off check and a low-torque run.
+
+loop:
+  pacing: realtime
+  duration_s: 10.0
+  recv_timeout_s: 0.0006     # encoder frames must be in within 0.6 ms of SYNC
+  missed_frames_trip: 3
+  overruns_trip: 5
+  stop_ramp_cycles: 50
+
+realtime:
+  sched_fifo: true
+  priority: 80
+  mlockall: true
+  cpu: 1                     # isolate it: isolcpus=1 nohz_full=1 on the kernel command line
+  gc_freeze: true
+  require: true              # refuse to run without SCHED_FIFO, mlockall and affinity
+
+bus:
+  interface: socketcan
+  channel: can0
+  bitrate: 1000000
+
+protocol:
+  heartbeat_timeout_ms: 250
+  rpdo_loss_syncs: 5         # drives take the torque off 5 ms after the last torque frame
+  abort_connection_option: 2 # disable voltage on communication loss
+
+safety:
+  torque_limit_nm: [10.0, 5.0]          # 10 % of the drives' max torque
+  torque_slew_nm_per_cycle: [0.5, 0.25]
+  position_margin_rad: 0.15             # stay 8.6° inside the joint limits
+
+joints:
+  - name: j1
+    counts_per_rev: 8192
+    gear_ratio: 50.0
+    direction: 1
+    zero_offset_counts: 0
+    rated_torque_nm: 40.0
+    max_torque_permille: 500            # the drive itself limits to 20 % of rated
+    position_limit_rad: [-2.3, 2.3]
+    speed_limit_rad_s: 1.0
+  - name: j2
+    counts_per_rev: 8192
+    gear_ratio: 50.0
+    direction: 1
+    zero_offset_counts: 0
+    rated_torque_nm: 20.0
+    max_torque_permille: 500
+    position_limit_rad: [-2.3, 2.3]
+    speed_limit_rad_s: 1.0
+
+trajectory:
+  period_s: 20.0             # half the speed of eq. (60) for the first runs
+  approach_s: 5.0
+
+log:
+  dir: logs/robot
