@@ -1,0 +1,89 @@
+"""The paper's nominal SR-800 model, eq. (2) AS PRINTED, and its discretisation, eqs. (4)-(8).
+
+This is the controller's prior knowledge of the arm. It is deliberately kept as printed,
+including the non-symmetric mass matrix (M21 = 0.3340 + 0.3418 cos q2 ≠ M12): the true
+plant (the emulator's physics) is symmetric, and the difference is part of the model
+uncertainty Δ of eq. (3) that the adaptive terms must absorb. M as printed is still
+invertible everywhere (det M ≥ 1.40 for all q2), which is all the controller needs.
+
+Discretisation (paper): q̇(k) = (q(k) − q(k−1))/T0, q̈(k) = (q(k+1) − 2q(k) + q(k−1))/T0², so
+    q(k+1) = F(k) + G(k) τ(k) + δ(k),  G = ψ = M⁻¹ T0²,
+    F = −ψ f̂(q̇) − α q(k−1) − β q(k),  α = I − M⁻¹ C T0,  β = −2I + M⁻¹ C T0.
+ERRATUM (DESIGN.md §5): eq. (7) prints F = +ψ f̂ − …; from eq. (1), q̈ = M⁻¹(τ − C q̇ − f),
+so the friction enters with a minus sign.
+
+Plain floats throughout: this runs every cycle and numpy's per-call overhead would dominate
+2×2 arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+
+# eq. (2): inertia (kg·m²), Coriolis/viscous (N·m·s/rad) and Coulomb (N·m) constants.
+M11_0, M11_C = 1.7277, 0.1908
+M12_0, M12_C = 0.0918, 0.0954
+M21_0, M21_C = 0.3340, 0.3418
+M22_0 = 0.9184
+C11_0, C22_0 = 31.8192, 12.5783
+C_S12, C_S21 = 0.0954, 0.3418
+COULOMB = (1.0256, 1.7842)
+
+
+def mass_matrix(q2: float) -> tuple[float, float, float, float]:
+    """M̂(q) as printed in eq. (2), row-major (M11, M12, M21, M22)."""
+    c = math.cos(q2)
+    return M11_0 + M11_C * c, M12_0 + M12_C * c, M21_0 + M21_C * c, M22_0
+
+
+def coriolis(q2: float, dq1: float, dq2: float) -> tuple[float, float, float, float]:
+    """Ĉ(q, q̇) as printed in eq. (2), row-major; its constant diagonal is viscous friction."""
+    s = math.sin(q2)
+    return C11_0 - C_S12 * s * dq2, -C_S12 * s * (dq1 + dq2), C_S21 * s * dq1, C22_0
+
+
+def _sign(v: float) -> float:
+    """sign() of eq. (19): 0 at exactly 0."""
+    return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+
+
+def friction(dq1: float, dq2: float) -> tuple[float, float]:
+    """f̂(q̇) of eq. (2): Coulomb friction."""
+    return COULOMB[0] * _sign(dq1), COULOMB[1] * _sign(dq2)
+
+
+def inverse_dynamics(
+    q2: float, dq1: float, dq2: float, ddq1: float, ddq2: float
+) -> tuple[float, float]:
+    """τ = M̂ q̈ + Ĉ q̇ + f̂ of eq. (1) with the nominal matrices."""
+    m11, m12, m21, m22 = mass_matrix(q2)
+    c11, c12, c21, c22 = coriolis(q2, dq1, dq2)
+    f1, f2 = friction(dq1, dq2)
+    return (
+        m11 * ddq1 + m12 * ddq2 + c11 * dq1 + c12 * dq2 + f1,
+        m21 * ddq1 + m22 * ddq2 + c21 * dq1 + c22 * dq2 + f2,
+    )
+
+
+def discrete_fg(
+    q1: float, q2: float, p1: float, p2: float, t0: float
+) -> tuple[float, float, float, float, float, float]:
+    """F(k) and G(k) of eqs. (5)-(8) from q(k) = (q1, q2), q(k−1) = (p1, p2), period t0.
+
+    Returns (F1, F2, G11, G12, G21, G22), so that q(k+1) ≈ F + G τ(k).
+    """
+    m11, m12, m21, m22 = mass_matrix(q2)
+    inv = 1.0 / (m11 * m22 - m12 * m21)
+    i11, i12, i21, i22 = m22 * inv, -m12 * inv, -m21 * inv, m11 * inv
+    v1, v2 = (q1 - p1) / t0, (q2 - p2) / t0
+    c11, c12, c21, c22 = coriolis(q2, v1, v2)
+    f1, f2 = friction(v1, v2)
+    # M⁻¹ (C q̇ + f): with q̇ = (q − p)/T0, −α p − β q = 2q − p − M⁻¹ C (q − p) T0.
+    r1 = c11 * v1 + c12 * v2 + f1
+    r2 = c21 * v1 + c22 * v2 + f2
+    tt = t0 * t0
+    return (
+        2.0 * q1 - p1 - (i11 * r1 + i12 * r2) * tt,
+        2.0 * q2 - p2 - (i21 * r1 + i22 * r2) * tt,
+        i11 * tt, i12 * tt, i21 * tt, i22 * tt,
+    )

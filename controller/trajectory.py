@@ -1,0 +1,91 @@
+"""Reference trajectories of the kinematic stage (Fig. 2): Cartesian path -> IK -> q_ref.
+
+`ellipse` is eq. (60) exactly as printed, with its centre and amplitudes from config:
+    X = cx + ax sin(ω t),   Y = cy + ay cos(ω t),   ω = 2π / trajectory.period_s
+(the paper calls it eight-shaped, but both axes share one frequency: an ellipse).
+`eight` is a true figure-eight, the 2:1 Lissajous curve with the same centre and amplitudes
+    X = cx + ax sin(2ω t),  Y = cy + ay cos(ω t)
+which starts at the same point (cx, cy + ay) and crosses itself at the centre (cx, cy) at
+t = T/4 and 3T/4.
+
+Approach: the arm starts wherever it is. Over trajectory.approach_s the reference blends
+from the measured pose q0 onto the moving joint trajectory,
+    q_ref(t) = q0 + s(t/Ta) (q_traj(t) − q0),  s(u) = 10u³ − 15u⁴ + 6u⁵,
+which starts at rest at q0 (s, s', s'' vanish at 0) and joins q_traj with matching
+position, velocity and acceleration (s = 1, s' = s'' = 0 at 1): never a step.
+Trajectory time starts at k = 0, so lap n is [n T, (n+1) T) including the approach.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controller.kinematics import forward, inverse
+
+KINDS = ("ellipse", "eight")
+
+
+class JointReference:
+    """q_ref(k), q_ref(k+1) and the Cartesian reference, filled into preallocated arrays."""
+
+    def __init__(self, config: dict) -> None:
+        tr, rb = config["trajectory"], config["robot"]
+        self.kind = str(tr["kind"])
+        if self.kind not in KINDS:
+            raise ValueError(f"trajectory.kind must be one of {KINDS}, got {self.kind!r}")
+        self.period_s = float(tr["period_s"])
+        if self.period_s <= 0.0:
+            raise ValueError("trajectory.period_s must be > 0")
+        self.approach_s = float(tr["approach_s"])
+        if self.approach_s < 0.0:
+            raise ValueError("trajectory.approach_s must be >= 0")
+        self.t0 = float(config["loop"]["period_s"])
+        self.cx, self.cy = (float(v) for v in tr["centre_m"])
+        self.ax, self.ay = (float(v) for v in tr["amplitude_m"])
+        self.l1, self.l2 = float(rb["l1_m"]), float(rb["l2_m"])
+        self.elbow = int(rb["elbow"])
+        self.omega = 2.0 * math.pi / self.period_s
+        self._fx = 2.0 if self.kind == "eight" else 1.0
+        self._q0 = (0.0, 0.0)
+        self._check_reachable()
+
+    def _check_reachable(self) -> None:
+        """Fail at construction, not mid-run, if any point of the path is out of reach."""
+        for t in np.linspace(0.0, self.period_s, 721):
+            inverse(*self.xy(float(t)), self.l1, self.l2, self.elbow)
+
+    def xy(self, t: float) -> tuple[float, float]:
+        """Cartesian path at time t (s)."""
+        w = self.omega * t
+        return self.cx + self.ax * math.sin(self._fx * w), self.cy + self.ay * math.cos(w)
+
+    def q_traj(self, t: float) -> tuple[float, float]:
+        """Joint trajectory (no approach) at time t: inverse kinematics of the path."""
+        x, y = self.xy(t)
+        return inverse(x, y, self.l1, self.l2, self.elbow)
+
+    def start(self, q_measured: np.ndarray) -> None:
+        """Remember the measured pose at the start of control: the approach starts there."""
+        self._q0 = (float(q_measured[0]), float(q_measured[1]))
+
+    def _q(self, t: float) -> tuple[float, float]:
+        a, b = self.q_traj(t)
+        ta = self.approach_s
+        if t >= ta:
+            return a, b
+        u = t / ta
+        s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+        p, r = self._q0
+        return p + s * (a - p), r + s * (b - r)
+
+    def fill(self, k: int, q_ref: np.ndarray, q_ref_next: np.ndarray, xy_ref: np.ndarray) -> bool:
+        """q_ref(k), q_ref(k+1) and the Cartesian reference at k; True while approaching."""
+        t = k * self.t0
+        a, b = self._q(t)
+        q_ref[0], q_ref[1] = a, b
+        q_ref_next[0], q_ref_next[1] = self._q(t + self.t0)
+        approaching = t < self.approach_s
+        xy_ref[0], xy_ref[1] = forward(a, b, self.l1, self.l2) if approaching else self.xy(t)
+        return approaching

@@ -1,0 +1,96 @@
+"""Test harness: the bridge + emulator cycle of the embedded target, without the CAN bus.
+
+Per cycle k, exactly as the CiA 402 SYNC drives and the loop do it:
+1. SYNC k: the drive latches its encoder: q(k) = counts_to_rad(floor(q_true / count)).
+2. The loop fills q_ref(k), q_ref(k+1) and runs the controller with the torque sent at k−1.
+3. The wish is clamped to safety.torque_limit_nm, slew-limited against the last sent torque
+   (safety.torque_slew_nm_per_cycle), quantised to 0.1 % of rated torque and saturated at
+   the drive's max torque: that is τ(k) on the wire.
+4. The plant integrates [t_k, t_{k+1}] with the torque active since SYNC k, which is the
+   last frame before it: τ(k−1). So τ(k) acts over [t_{k+1}, t_{k+2}] (one period dead time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.base import Controller
+from controller.factory import make_controller
+from controller.kinematics import forward
+from controller.trajectory import JointReference
+from drivers.plant import SR800Plant
+from drivers.protocol import JointScaling
+from hil.config import load_config
+
+
+def config(*sets: str) -> dict:
+    """configs/default.yaml with `--set KEY=VALUE` overrides, validated like the CLI does."""
+    return load_config(None, list(sets))
+
+
+@dataclass
+class Run:
+    """Per-cycle arrays of one closed-loop run (row k = cycle k)."""
+
+    t: np.ndarray         # robot time of SYNC k (s)
+    q: np.ndarray         # measured (quantised) joint angles (rad)
+    q_ref: np.ndarray     # joint reference (rad)
+    xy: np.ndarray        # forward kinematics of the measured q (m)
+    xy_ref: np.ndarray    # Cartesian reference (m)
+    tau: np.ndarray       # torque sent on the wire at k (N·m)
+    weights: np.ndarray   # max |weight| of the controller after step k (0 if it has none)
+    controller: Controller
+
+    def cartesian_error(self) -> np.ndarray:
+        return np.hypot(*(self.xy - self.xy_ref).T)
+
+    def lap_rms(self, period_s: float) -> list[float]:
+        """RMS Cartesian error (m) per lap [n T, (n+1) T)."""
+        per_lap = int(round(period_s / (self.t[1] - self.t[0])))
+        err = self.cartesian_error()
+        return [float(np.sqrt(np.mean(err[i : i + per_lap] ** 2))) for i in range(0, len(err), per_lap)]
+
+
+def run(cfg: dict, duration_s: float | None = None, controller: Controller | None = None) -> Run:
+    """Run the configured controller (or `controller`) against the emulator's true plant."""
+    period = float(cfg["loop"]["period_s"])
+    n = int(round((duration_s or float(cfg["loop"]["duration_s"])) / period))
+    ctrl = controller if controller is not None else make_controller(cfg)
+    plant = SR800Plant(cfg)
+    ref = JointReference(cfg)
+    scales = [JointScaling.from_config(j) for j in cfg["joints"]]
+    limit = [float(v) for v in cfg["safety"]["torque_limit_nm"]]
+    slew = [float(v) for v in cfg["safety"]["torque_slew_nm_per_cycle"]]
+    l1, l2 = float(cfg["robot"]["l1_m"]), float(cfg["robot"]["l2_m"])
+    out = {name: np.zeros((n, 2)) for name in ("q", "q_ref", "xy", "xy_ref", "tau")}
+    wmax = np.zeros(n)
+    q, q_ref, q_ref_next, xy_ref = (np.zeros(2) for _ in range(4))
+    tau_sent = np.zeros(2)
+    active = np.zeros(2)
+
+    def latch() -> None:
+        for j, sc in enumerate(scales):
+            q[j] = sc.counts_to_rad(sc.rad_to_counts(float(plant.q[j])))
+
+    latch()
+    ctrl.reset(q)
+    ref.start(q)
+    for k in range(n):
+        if k:
+            latch()
+        ref.fill(k, q_ref, q_ref_next, xy_ref)
+        want = ctrl.step(q, q_ref, q_ref_next, tau_sent)
+        active[:] = tau_sent
+        for j, sc in enumerate(scales):
+            w = min(limit[j], max(-limit[j], float(want[j])))
+            w = min(tau_sent[j] + slew[j], max(tau_sent[j] - slew[j], w))
+            tau_sent[j] = sc.units_to_nm(sc.nm_to_units(w))
+        out["q"][k], out["q_ref"][k], out["xy_ref"][k], out["tau"][k] = q, q_ref, xy_ref, tau_sent
+        out["xy"][k] = forward(float(q[0]), float(q[1]), l1, l2)
+        w_now = ctrl.weights()
+        if w_now is not None:
+            wmax[k] = np.max(np.abs(w_now))
+        plant.step(active, period)
+    return Run(t=np.arange(n) * period, weights=wmax, controller=ctrl, **out)
