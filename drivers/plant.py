@@ -73,6 +73,8 @@ class SR800Plant:
         self._set_payload(float(p["payload_kg"]))
         q0 = p["q0_rad"]
         self.q = np.array([float(q0[0]), float(q0[1])])
+        if not (abs(self.q[0]) <= self._stop[0] and abs(self.q[1]) <= self._stop[1]):
+            raise ValueError("plant.q0_rad must lie within plant.hard_stop_rad")
         self.dq = np.zeros(2)
         self.t = 0.0
 
@@ -123,17 +125,19 @@ class SR800Plant:
         t1, t2 = float(tau[0]), float(tau[1])
         q1, q2 = self.q.tolist()
         v1, v2 = self.dq.tolist()
-        t0 = ts = self.t
+        t0 = self.t
         a1, b, a2, m22 = self._a1, self._b, self._a2, self._a3
         b2 = 2.0 * b
         B1, B2 = self._visc
         fc1, fc2 = self._fc
+        fs1, fs2 = self._fs
         stop1, stop2 = self._stop
         dist = self._dist
         next_change = self._changes[0][0] if self._changes else math.inf
         band = STICK_BAND
         cos, sin, copysign = math.cos, math.sin, math.copysign
         for k in range(n):
+            ts = t0 + k * h
             if ts >= next_change:
                 v1, v2 = self._pick_payload(q2, v1, v2)
                 a1, b, a2, m22 = self._a1, self._b, self._a2, self._a3
@@ -153,6 +157,9 @@ class SR800Plant:
                 u2 += d2
             in1 = -band < v1 < band
             in2 = -band < v2 < band
+            if in1 and in2 and -fs1 <= u1 <= fs1 and -fs2 <= u2 <= fs2:
+                v1 = v2 = 0.0  # both stuck: the fast path of _stick_slip's first round
+                continue
             if in1 or in2:
                 f1, f2, hold1, hold2 = self._stick_slip(m11, m12, m22, u1, u2, v1, v2, in1, in2)
             else:
@@ -176,8 +183,7 @@ class SR800Plant:
             q2 += v2 * h
             if not (-stop1 <= q1 <= stop1 and -stop2 <= q2 <= stop2):
                 q1, q2, v1, v2 = self._hard_stop(q1, q2, v1, v2, m11, m12, m22)
-            ts = t0 + (k + 1) * h
-        self.t = ts
+        self.t = t0 + n * h
         self.q[0], self.q[1] = q1, q2
         self.dq[0], self.dq[1] = v1, v2
 

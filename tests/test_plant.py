@@ -292,3 +292,8 @@ def test_energy_balance_with_viscous_friction_only() -> None:
         dissipated += 0.5 * h * (b @ (v * v) + b @ (p.dq * p.dq))
     assert work > 1.0
     assert work == pytest.approx(p.kinetic_energy() - e0 + dissipated, rel=5e-3)
+
+
+def test_start_outside_the_hard_stops_is_rejected() -> None:
+    with pytest.raises(ValueError, match="q0_rad"):
+        SR800Plant(config(q0_rad=[0.0, 3.0]))
