@@ -1,0 +1,114 @@
+"""Run metrics from a whole log: pure numpy over channel arrays, no I/O.
+
+Conventions (documented in docs/logs.md):
+- Tracking cycles are those with neither the approach flag (the smooth blend onto the
+  trajectory is not tracking) nor the safe-stop ramp flag. Error metrics (RMS and max of the
+  joint and Cartesian errors, laps) use tracking cycles only; torque and timing metrics use
+  every cycle, since the actuators and the deadline do not care which phase it was.
+- Laps start at the first tracking cycle and last trajectory.period_s; only full laps count.
+  The last-lap metric is the last full lap, or all tracking cycles (flagged) when the run
+  is shorter than one lap.
+- Cycle jitter is |cycle_us − T0| (SYNC-to-SYNC interval against the period) under realtime
+  pacing; lockstep has no deadline, so there it is zero by definition.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hil.record import FLAG_APPROACH, FLAG_STOPPING
+
+
+def percentiles(x: np.ndarray) -> dict[str, float]:
+    """{p50, p99, p999, max} of a sample; zeros for an empty one."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.size == 0:
+        return {"p50": 0.0, "p99": 0.0, "p999": 0.0, "max": 0.0}
+    p50, p99, p999 = np.percentile(x, [50.0, 99.0, 99.9])
+    return {"p50": float(p50), "p99": float(p99), "p999": float(p999), "max": float(x.max())}
+
+
+def tracking_mask(records: np.ndarray) -> np.ndarray:
+    return (records["flags"] & (FLAG_APPROACH | FLAG_STOPPING)) == 0
+
+
+def cartesian_error(records: np.ndarray) -> np.ndarray:
+    """Euclidean tool-position error per cycle, m."""
+    d = records["xy"] - records["xy_ref"]
+    return np.hypot(d[:, 0], d[:, 1])
+
+
+def rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape[axis] == 0:
+        return np.zeros(x.shape[:axis] + x.shape[axis + 1:])
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+def lap_bounds(t: np.ndarray, lap_s: float, period_s: float) -> list[tuple[int, int]]:
+    """Index ranges [start, end) of the full laps of a tracking time series `t` (sorted)."""
+    if t.size == 0 or lap_s <= 0:
+        return []
+    t0 = t[0]
+    n_full = int(np.floor((t[-1] - t0 + period_s) / lap_s + 1e-9))
+    edges = t0 + lap_s * np.arange(n_full + 1)
+    idx = np.searchsorted(t, edges - period_s / 2)
+    return [(int(idx[i]), int(idx[i + 1])) for i in range(n_full)]
+
+
+def _list(x: np.ndarray) -> list[float]:
+    return [float(v) for v in np.asarray(x).ravel()]
+
+
+def summarize(records: np.ndarray, period_s: float, lap_s: float, pacing: str) -> dict[str, Any]:
+    """The numeric part of `hil inspect`: errors, laps, torques, timing, bus, faults."""
+    n = len(records)
+    track = tracking_mask(records)
+    tr = records[track]
+    e = tr["e"]
+    ce = cartesian_error(tr)
+    laps = lap_bounds(tr["t"], lap_s, period_s)
+    per_lap = [float(rms(ce[a:b])) for a, b in laps]
+    if laps:
+        a, b = laps[-1]
+        last_lap, last_lap_partial = float(rms(ce[a:b])), False
+    else:
+        last_lap, last_lap_partial = float(rms(ce)), True
+    cyc = records["cycle_us"]
+    cyc = cyc[cyc > 0]
+    jitter = np.abs(cyc - period_s * 1e6) if pacing == "realtime" else np.zeros(0)
+    k = records["k"]
+    missed = records["missed"] > 0
+    out: dict[str, Any] = {
+        "cycles": n,
+        "tracking_cycles": int(track.sum()),
+        "missing_records": int(k[-1] - k[0] + 1 - n) if n else 0,
+        "rms_joint_error_rad": _list(rms(e)),
+        "max_joint_error_rad": _list(np.abs(e).max(axis=0) if len(e) else np.zeros(2)),
+        "rms_cartesian_error_m": float(rms(ce)),
+        "max_cartesian_error_m": float(ce.max()) if ce.size else 0.0,
+        "rms_cartesian_error_last_lap_m": last_lap,
+        "last_lap_partial": last_lap_partial,
+        "laps": len(laps),
+        "per_lap_rms_cartesian_error_m": per_lap,
+        "max_abs_torque_nm": _list(np.abs(records["tau_cmd"]).max(axis=0) if n else np.zeros(2)),
+        "compute_us": percentiles(records["compute_us"]),
+        "cycle_jitter_us": percentiles(jitter),
+        "wake_jitter_us": percentiles(records["wake_jitter_us"] if pacing == "realtime" else np.zeros(0)),
+        "latency_us": percentiles(records["latency_us"]),
+        "bus_load": {
+            "mean": float(records["bus_load"].mean()) if n else 0.0,
+            "max": float(records["bus_load"].max()) if n else 0.0,
+        },
+        "overruns": int(records["overruns"].sum(dtype=np.int64)),
+        "missed_frames": int(missed.sum()),
+        "missed_frames_per_node": [int(v) for v in missed.sum(axis=0)] if n else [0, 0],
+    }
+    return out
+
+
+def quadratic_error(records: np.ndarray) -> np.ndarray:
+    """‖e‖² per cycle (joint space, rad²): the paper's "quadratic error" figure."""
+    return np.sum(np.square(records["e"]), axis=1)

@@ -1,0 +1,114 @@
+"""`hil inspect`: one JSON object (DESIGN.md §8) and a human table for a log.
+
+Reads the whole log with `mcapio.read_log` (numpy per channel) and leaves the arithmetic to
+`analysis.summarize`; this module only joins it with what the metadata and the writer's
+final summary say (controller, pacing, exit reason, drop counts).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil import analysis
+from hil.mcapio import LogData, read_log
+
+
+def _get(d: dict, dotted: str, default: Any = None) -> Any:
+    for part in dotted.split("."):
+        if not isinstance(d, dict) or part not in d:
+            return default
+        d = d[part]
+    return d
+
+
+def period_of(log: LogData) -> float:
+    """loop.period_s from the config, else the median step of the records' robot time."""
+    p = _get(log.config, "loop.period_s")
+    if isinstance(p, (int, float)) and p > 0:
+        return float(p)
+    t = log.records["t"]
+    return float(np.median(np.diff(t))) if len(t) > 1 else 0.001
+
+
+def summarize_log(log: LogData) -> dict[str, Any]:
+    """The inspect object for a log already read (compare and plot share it)."""
+    period = period_of(log)
+    pacing = _get(log.config, "loop.pacing", "unknown")
+    lap_s = float(_get(log.config, "trajectory.period_s", 10.0))
+    rec = log.records
+    d: dict[str, Any] = {
+        "path": str(log.path),
+        "complete": log.complete,
+        "controller": _get(log.config, "controller.kind", "unknown"),
+        "pacing": pacing,
+        "trajectory": _get(log.config, "trajectory.kind", "unknown"),
+        "period_s": period,
+        "lap_s": lap_s,
+        "duration_s": float(len(rec) * period),
+        "t_first_s": float(rec["t"][0]) if len(rec) else 0.0,
+        "t_last_s": float(rec["t"][-1]) if len(rec) else 0.0,
+    }
+    d.update(analysis.summarize(rec, period, lap_s, pacing))
+    s = log.summary or {}
+    d["exit_reason"] = s.get("exit_reason", "unknown (log unfinished)" if not log.complete else "unknown")
+    d["dropped_records"] = int(s.get("dropped_records", 0))
+    d["dropped_frames"] = int(s.get("dropped_frames", 0))
+    d["dropped_events"] = int(s.get("dropped_events", 0))
+    d["drop_counts_known"] = log.summary is not None
+    d["frames"] = int(len(log.frames))
+    d["weights_samples"] = 0 if log.weights is None else int(len(log.weights))
+    d["events"] = [{"t": e["t"], "kind": e["kind"], "detail": e["detail"]} for e in log.events]
+    if not log.complete:
+        d["incomplete_reason"] = log.stop_reason
+    return d
+
+
+def inspect_log(path: str | Path) -> dict[str, Any]:
+    """`hil inspect LOG --json`. Raises mcapio.LogError for a file that is not a bridge log."""
+    return summarize_log(read_log(path))
+
+
+def _fmt_p(p: dict[str, float]) -> str:
+    return f"p50 {p['p50']:.1f}  p99 {p['p99']:.1f}  p99.9 {p['p999']:.1f}  max {p['max']:.1f}"
+
+
+def _pair(v: list[float], scale: float = 1.0, fmt: str = ".4f") -> str:
+    return "  ".join(f"{x * scale:{fmt}}" for x in v)
+
+
+def format_inspect(d: dict[str, Any]) -> str:
+    """The human table of `hil inspect LOG`."""
+    rows = [
+        ("log", d["path"] + ("" if d["complete"] else f"   [INCOMPLETE: {d.get('incomplete_reason', '')}]")),
+        ("controller / pacing", f"{d['controller']} / {d['pacing']}   trajectory {d['trajectory']}"),
+        ("cycles", f"{d['cycles']} ({d['tracking_cycles']} tracking)   {d['duration_s']:.3f} s at "
+                   f"T0 = {d['period_s'] * 1e3:g} ms"),
+        ("exit", d["exit_reason"]),
+        ("RMS joint error", f"{_pair(d['rms_joint_error_rad'], 1e3, '.3f')} mrad"),
+        ("max joint error", f"{_pair(d['max_joint_error_rad'], 1e3, '.3f')} mrad"),
+        ("RMS Cartesian error", f"{d['rms_cartesian_error_m'] * 1e3:.3f} mm   max "
+                                f"{d['max_cartesian_error_m'] * 1e3:.3f} mm"),
+        ("last lap RMS", f"{d['rms_cartesian_error_last_lap_m'] * 1e3:.3f} mm"
+                         + ("   (run shorter than a lap: whole run)" if d["last_lap_partial"] else "")),
+        ("per-lap RMS", "  ".join(f"{x * 1e3:.3f}" for x in d["per_lap_rms_cartesian_error_m"]) + " mm"
+                        if d["per_lap_rms_cartesian_error_m"] else "-"),
+        ("max |torque|", f"{_pair(d['max_abs_torque_nm'], 1.0, '.2f')} N·m"),
+        ("compute", _fmt_p(d["compute_us"]) + " µs"),
+        ("cycle jitter", _fmt_p(d["cycle_jitter_us"]) + " µs"),
+        ("latency", _fmt_p(d["latency_us"]) + " µs"),
+        ("bus load", f"mean {d['bus_load']['mean'] * 100:.1f} %  max {d['bus_load']['max'] * 100:.1f} %"),
+        ("overruns / missed", f"{d['overruns']} overruns, {d['missed_frames']} missed encoder frames"),
+        ("dropped", f"{d['dropped_records']} records, {d['dropped_frames']} frames"
+                    + ("" if d["drop_counts_known"] else " (unknown: no final summary)")
+                    + (f", {d['missing_records']} records missing" if d["missing_records"] else "")),
+        ("events", str(len(d["events"]))),
+    ]
+    width = max(len(k) for k, _ in rows)
+    lines = [f"{k:<{width}}  {v}" for k, v in rows]
+    lines += [f"  {e['t']:10.3f} s  {e['kind']:<12} {e['detail']}" for e in d["events"][:20]]
+    if len(d["events"]) > 20:
+        lines.append(f"  … {len(d['events']) - 20} more (see --json)")
+    return "\n".join(lines)

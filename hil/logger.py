@@ -1,0 +1,384 @@
+"""Logging off the loop's path: the loop-side `CycleLogger` and the MCAP writer process.
+
+Why a process and rings: an MCAP writer in the control process would share its GIL and
+compress chunks (milliseconds) on a thread the loop waits for (DESIGN.md §6-7). Here the
+loop only copies fixed-size items into shared-memory rings (`hil.ring`), a few hundred ns
+each, and never waits; what does not fit is counted. A writer process, started with the
+'spawn' context (a fresh interpreter: no state or locks inherited from the real-time
+process), drains the rings in batches and owns the MCAP file.
+
+Crash safety: the writer closes a chunk whenever it reaches log.chunk_size (≤ 256 KiB) or
+FLUSH_S of wall time has passed, so a crash loses at most about FLUSH_S plus one poll.
+If the bridge dies (even by SIGKILL) the writer sees its pipe reach EOF or its parent
+change, drains what is left in the rings, and finishes the file with exit reason
+"bridge process died". If both die, the file is unfinished and `hil recover` repairs it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil import mcapio
+from hil.record import CYCLE_DTYPE
+from hil.ring import Ring
+
+FLUSH_S = 0.5          # wall time between forced chunk flushes in the writer
+POLL_S = 0.002         # writer sleep when every ring is empty
+CLOSE_TIMEOUT_S = 30.0  # close() waits this long for the writer to finish the file
+EVENT_TEXT = 448       # bytes of an event's detail kept in its ring slot (utf-8, cut beyond)
+EVENT_DTYPE = np.dtype([("t", "<f8"), ("kind", "S56"), ("detail", f"S{EVENT_TEXT}")])
+
+
+@dataclass(frozen=True)
+class RingSizes:
+    """Slots per ring. Defaults hold ~16 s of a 1 kHz loop, so a writer stall of seconds
+    (disk, a chunk flush, a busy CPU) is absorbed without drops."""
+
+    records: int = 16384
+    frames: int = 131072
+    weights: int = 4096
+    events: int = 1024
+
+
+class CycleLogger:
+    """What the loop calls: cheap, never blocking (unless asked to), counting what it drops.
+
+    `blocking=True` makes `record()` wait for room instead of dropping: right for lockstep
+    pacing, where there is no deadline and a complete log matters more than speed.
+    """
+
+    def __init__(self, rings: dict[str, Ring], proc: subprocess.Popen, raw_frames: bool, blocking: bool):
+        self._rings = rings
+        self._rec = rings["records"]
+        self._frm = rings["frames"]
+        self._wts = rings.get("weights")
+        self._evt = rings["events"]
+        self._wscratch = np.zeros((), self._wts.dtype) if self._wts is not None else None
+        self._frame_buf = self._frm.shm.buf
+        self._pack_frame = mcapio.FRAME_STRUCT.pack_into
+        self._proc = proc
+        self._raw_frames = raw_frames
+        self._blocking = blocking
+        self._stats: dict[str, Any] | None = None
+        self.waited_records = 0  # blocking mode: records that had to wait for room
+
+    @classmethod
+    def start(cls, path: Path, config: dict, metadata: dict, config_text: str, n_weights: int,
+              *, rings: RingSizes | None = None, blocking: bool = False) -> CycleLogger:
+        """Create the rings and spawn the writer; returns once the writer has the file open.
+
+        Raises OSError (one line) if the writer cannot create the log file.
+        """
+        sizes = rings or RingSizes()
+        made = {
+            "records": Ring.create(CYCLE_DTYPE, sizes.records),
+            "frames": Ring.create(mcapio.FRAME_DTYPE, sizes.frames),
+            "events": Ring.create(EVENT_DTYPE, sizes.events),
+        }
+        if n_weights > 0:
+            made["weights"] = Ring.create(mcapio.weights_dtype(n_weights), sizes.weights)
+        log_cfg = config.get("log", {})
+        job = {
+            "path": str(path),
+            "rings": {k: [r.name, r.capacity, r.dtype.descr] for k, r in made.items()},
+            "config": config,
+            "metadata": metadata,
+            "config_text": config_text,
+            "n_weights": n_weights,
+            "compression": log_cfg.get("compression", "zstd"),
+            "chunk_size": min(int(log_cfg.get("chunk_size", 262144)), 262144),
+            "joint_states_every": int(log_cfg.get("joint_states_every", 10)),
+            "joint_names": [j.get("name", f"j{i + 1}") for i, j in enumerate(config.get("joints", []))]
+            or ["j1", "j2"],
+            "avoid_cpu": _loop_cpu(config),
+            "parent_pid": os.getpid(),
+        }
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [_PKG_ROOT, env.get("PYTHONPATH")]))
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "hil.logger"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            env=env, close_fds=True,
+        )
+        try:
+            _send(proc, job)
+            reply = _receive(proc, CLOSE_TIMEOUT_S) or {"error": "writer did not start"}
+        except OSError as err:
+            reply = {"error": f"writer did not start ({err.strerror})"}
+        if "error" in reply:
+            proc.kill()
+            proc.wait()
+            for r in made.values():
+                r.close()
+            raise OSError(f"log {path}: {reply['error']}")
+        return cls(made, proc, bool(log_cfg.get("raw_frames", True)), blocking)
+
+    # -- the loop's per-cycle calls --------------------------------------------------------
+
+    def record(self, rec: np.ndarray) -> bool:
+        """Hand one 0-d CYCLE_DTYPE record to the writer; False (counted) if the ring is full."""
+        if self._blocking and self._rec.free() == 0 and self._stats is None:
+            self.waited_records += 1
+            while self._rec.free() == 0 and self._proc.poll() is None:
+                time.sleep(0.0002)
+        return self._rec.push(rec)
+
+    def frame(self, t_ns: int, can_id: int, data: bytes, direction: int, flags: int = 0) -> bool:
+        """One raw CAN frame (t_ns on the clock of the record's mono_ns); False (counted) if full."""
+        if not self._raw_frames:
+            return True
+        ring = self._frm
+        off = ring.reserve()
+        if off < 0:
+            return False
+        self._pack_frame(self._frame_buf, off, t_ns, can_id, len(data), direction, flags, 0, data)
+        ring.commit()
+        return True
+
+    def weights(self, k: int, t: float, w: np.ndarray) -> bool:
+        """Decimated NN weights (the caller decimates); False (counted) if full or no weights channel."""
+        if self._wts is None:
+            return False
+        scratch = self._wscratch
+        scratch["k"] = k
+        scratch["t"] = t
+        scratch["w"] = w
+        return self._wts.push(scratch)
+
+    def event(self, t: float, kind: str, detail: str) -> None:
+        """A rare event (state change, fault, overrun, safe stop); dropped (counted) if full."""
+        self._evt.push(np.array((t, kind.encode()[:56], detail.encode()[:EVENT_TEXT]), dtype=EVENT_DTYPE))
+
+    @property
+    def dropped_records(self) -> int:
+        return self._rec.dropped if self._stats is None else self._stats["dropped_records"]
+
+    @property
+    def dropped_frames(self) -> int:
+        return self._frm.dropped if self._stats is None else self._stats["dropped_frames"]
+
+    @property
+    def writer_pid(self) -> int | None:
+        return self._proc.pid
+
+    # -- shutdown ------------------------------------------------------------------------------
+
+    def close(self, summary: dict | None = None) -> dict:
+        """Let the writer drain the rings, write `summary` and finish the file; return its stats.
+
+        Idempotent and safe on a safe-stop path: it never raises, and a second call returns
+        the first call's stats.
+        """
+        if self._stats is not None:
+            return self._stats
+        stats: dict[str, Any] = {}
+        try:
+            _send(self._proc, {"summary": dict(summary or {})})
+            stats = _receive(self._proc, CLOSE_TIMEOUT_S) or {
+                "error": f"writer did not finish within {CLOSE_TIMEOUT_S:.0f} s"}
+        except OSError as err:
+            stats = {"error": f"writer gone ({err.strerror or err.__class__.__name__})"}
+        try:
+            self._proc.wait(5.0)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        stats.setdefault("dropped_records", self._rec.dropped)
+        stats.setdefault("dropped_frames", self._frm.dropped)
+        stats["waited_records"] = self.waited_records
+        self._frame_buf = None
+        for ring in self._rings.values():
+            ring.close()
+        for stream in (self._proc.stdin, self._proc.stdout):
+            with contextlib.suppress(OSError):
+                stream.close()
+        self._stats = stats
+        return stats
+
+
+_PKG_ROOT = str(Path(__file__).resolve().parent.parent)
+
+
+def _send(proc: subprocess.Popen, msg: dict) -> None:
+    """One JSON line to the writer's stdin (the bridge's only channel to it)."""
+    proc.stdin.write(json.dumps(msg, default=str).encode() + b"\n")
+    proc.stdin.flush()
+
+
+def _receive(proc: subprocess.Popen, timeout: float) -> dict | None:
+    """One JSON line from the writer's stdout, or None on timeout / EOF."""
+    ready, _, _ = select.select([proc.stdout], [], [], timeout)
+    line = proc.stdout.readline() if ready else b""
+    return json.loads(line) if line else None
+
+
+def _loop_cpu(config: dict) -> int | None:
+    """The CPU the real-time loop pins itself to, which the writer then stays off."""
+    if config.get("loop", {}).get("pacing") != "realtime":
+        return None
+    cpu = config.get("realtime", {}).get("cpu")
+    return cpu if isinstance(cpu, int) else None
+
+
+# ---------------------------------------------------------------------------------------------
+# The writer process
+
+
+def _detach_from_loop(avoid_cpu: int | None) -> None:
+    """Never compete with the loop: ignore the terminal's signals (the bridge decides when the
+    log ends), drop any inherited real-time policy, and leave the loop's CPU alone."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        if os.sched_getscheduler(0) != os.SCHED_OTHER:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        cpus = os.sched_getaffinity(0)
+        if avoid_cpu is not None and len(cpus) > 1 and avoid_cpu in cpus:
+            os.sched_setaffinity(0, cpus - {avoid_cpu})
+    except (OSError, AttributeError):
+        pass
+
+
+class _Writer:
+    """Drains the rings into a LogWriter. One instance per log, inside the writer process."""
+
+    def __init__(self, job: dict):
+        self.job = job
+        self.rings = {k: Ring.attach(name, _dtype(descr), cap)
+                      for k, (name, cap, descr) in job["rings"].items()}
+        self.out = mcapio.LogWriter(Path(job["path"]), job["compression"], job["chunk_size"])
+        self.js_every = max(0, job["joint_states_every"])
+        self.out.add_standard_channels(job["n_weights"], self.js_every > 0)
+        meta = dict(job["metadata"])
+        meta["format"] = mcapio.LOG_FORMAT
+        meta["config"] = job["config"]
+        meta["n_weights"] = job["n_weights"]
+        self.out.metadata(mcapio.METADATA_NAME, meta)
+        self.out.attachment("config.yaml", "application/yaml", job["config_text"].encode())
+        self.out.flush()
+        # Robot time of the last record written, and its monotonic time: frame batches are
+        # stamped with the robot time their first frame corresponds to (see docs/logs.md).
+        self.anchor_t_ns = 0
+        self.anchor_mono = None
+        self.last_flush = time.monotonic()
+        self.unflushed = 0
+
+    def drain(self) -> int:
+        """Write whatever the rings hold; returns how many items were written."""
+        n = 0
+        evt = self.rings["events"].pop_all()
+        for e in evt:
+            kind, detail = e["kind"].decode(errors="replace"), e["detail"].decode(errors="replace")
+            self.out.event(float(e["t"]), kind, detail)
+        n += len(evt)
+        recs = self.rings["records"].pop_all()
+        if len(recs):
+            self.out.cycles(recs)
+            if self.js_every:
+                sel = recs[recs["k"] % self.js_every == 0]
+                if len(sel):
+                    self.out.joint_states(sel, self.job["joint_names"])
+            last = recs[-1]
+            self.anchor_t_ns = mcapio.robot_ns(float(last["t"]))
+            self.anchor_mono = int(last["mono_ns"])
+            n += len(recs)
+        frames = self.rings["frames"].pop_all()
+        if len(frames):
+            first = int(frames["t_ns"][0])
+            log_time = 0 if self.anchor_mono is None else max(0, self.anchor_t_ns + first - self.anchor_mono)
+            self.out.frames(frames, log_time)
+            n += len(frames)
+        if "weights" in self.rings:
+            w = self.rings["weights"].pop_all()
+            if len(w):
+                self.out.weights(w)
+                n += len(w)
+        self.unflushed += n
+        now = time.monotonic()
+        if self.unflushed and now - self.last_flush >= FLUSH_S:
+            self.out.flush()
+            self.unflushed = 0
+            self.last_flush = now
+        return n
+
+    def finish(self, summary: dict, finished_by: str) -> dict:
+        while self.drain():
+            pass
+        stats = {
+            "records": self.out.counts.get(mcapio.TOPIC_CYCLE, 0),
+            "frames": self.out.frames_written,
+            "events": self.out.counts.get(mcapio.TOPIC_EVENTS, 0),
+            "weights": self.out.counts.get(mcapio.TOPIC_WEIGHTS, 0),
+            "joint_states": self.out.counts.get(mcapio.TOPIC_JOINTS, 0),
+            "dropped_records": self.rings["records"].dropped,
+            "dropped_frames": self.rings["frames"].dropped,
+            "dropped_events": self.rings["events"].dropped,
+            "dropped_weights": self.rings["weights"].dropped if "weights" in self.rings else 0,
+            "finished_by": finished_by,
+        }
+        full = dict(summary)
+        for key, value in stats.items():
+            full.setdefault(key, value)
+        self.out.finish(full)
+        stats["path"] = self.job["path"]
+        stats["bytes"] = os.path.getsize(self.job["path"])
+        for r in self.rings.values():
+            r.close()
+        return stats
+
+
+def _dtype(descr: list) -> np.dtype:
+    """numpy dtype from its JSON-transported `descr` (lists back to tuples)."""
+    return np.dtype([(f[0], f[1], tuple(f[2])) if len(f) > 2 else (f[0], f[1]) for f in descr])
+
+
+def _parent_gone(parent: int) -> bool:
+    return os.getppid() != parent
+
+
+def writer_main() -> int:
+    """Entry point of the writer process (`python -m hil.logger`): job on stdin, stats on stdout."""
+    stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
+    job = json.loads(stdin.readline())
+    _detach_from_loop(job["avoid_cpu"])
+    try:
+        w = _Writer(job)
+    except Exception as err:  # any failure to open the log goes back to start() as one line
+        stdout.write(json.dumps({"error": f"{err.__class__.__name__}: {err}"}).encode() + b"\n")
+        stdout.flush()
+        return 1
+    stdout.write(json.dumps({"ok": os.getpid()}).encode() + b"\n")
+    stdout.flush()
+    died = {"exit_reason": "bridge process died"}
+    while True:
+        busy = w.drain()
+        # select() on stdin is both the idle sleep and the wait for close(); EOF there (or a
+        # new parent) means the bridge died and the writer finishes the file on its own.
+        ready, _, _ = select.select([stdin], [], [], 0 if busy else POLL_S)
+        if ready:
+            line = stdin.readline()
+            summary, finished_by = (json.loads(line)["summary"], "close") if line else (died, "parent_died")
+            break
+        if _parent_gone(job["parent_pid"]):
+            summary, finished_by = died, "parent_died"
+            break
+    stats = w.finish(summary, finished_by)
+    with contextlib.suppress(OSError):
+        stdout.write(json.dumps(stats, default=str).encode() + b"\n")
+        stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(writer_main())
