@@ -22,7 +22,7 @@ Model (paper eq. (2) made physically consistent, see docs/plant.md):
   chatters at zero speed in a fixed-step integrator.
 
 Integrator: semi-implicit (symplectic) Euler with plant.substeps fixed substeps per call.
-The fastest mode is the viscous one, |λ| = max eig(M⁻¹B) ≈ 25 1/s, so λh ≈ 0.0025 at
+The fastest mode is the viscous one, |λ| = max eig(M⁻¹B) ≈ 24 1/s, so λh ≈ 0.0024 at
 h = 0.1 ms, far inside the stability limit of 2; symplectic Euler adds no secular energy
 drift to the conservative part, needs one force evaluation per substep (the stick/slip
 switch is decided once per substep, which RK schemes handle badly), and is deterministic.
