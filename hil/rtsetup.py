@@ -119,7 +119,8 @@ def _apply_mlockall(report: RtReport) -> None:
         soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
         limit = "unlimited" if soft == resource.RLIM_INFINITY else f"{soft // 1024} KiB"
         why = {
-            errno.ENOMEM: f"RLIMIT_MEMLOCK {limit} too small — set memlock unlimited in limits.conf",
+            errno.ENOMEM: f"RLIMIT_MEMLOCK {limit} too small — set memlock unlimited"
+            " in /etc/security/limits.conf",
             errno.EPERM: "no CAP_IPC_LOCK — run as root or raise memlock in /etc/security/limits.conf",
         }.get(err, os.strerror(err))
         report.add("mlockall", False, f"{errno.errorcode.get(err, 'error')}: {why}")

@@ -297,3 +297,14 @@ def test_energy_balance_with_viscous_friction_only() -> None:
 def test_start_outside_the_hard_stops_is_rejected() -> None:
     with pytest.raises(ValueError, match="q0_rad"):
         SR800Plant(config(q0_rad=[0.0, 3.0]))
+
+
+def test_strong_friction_stops_without_reversing() -> None:
+    """Coulomb 20×: friction changes speed by more than the stick band per substep."""
+    p = SR800Plant(config(q0_rad=[0.0, 0.0], scale={"coulomb": 20.0}))
+    p.dq[:] = [2.0, -3.0]
+    signs = np.sign(p.dq)
+    for _ in range(500):
+        p.step([0.0, 0.0])
+        assert np.all(np.sign(p.dq) * signs >= 0.0)
+    assert p.dq.tolist() == [0.0, 0.0]
