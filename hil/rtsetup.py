@@ -33,7 +33,7 @@ _clock_nanosleep = getattr(_libc, "clock_nanosleep", None)
 if _clock_nanosleep is not None:
     _clock_nanosleep.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.POINTER(_Timespec), ctypes.c_void_p]
     _clock_nanosleep.restype = ctypes.c_int
-# Preallocated so that the loop's sleep allocates no ctypes objects per cycle.
+# Preallocated so that the loop's sleep allocates no ctypes objects per cycle (one loop thread).
 _deadline = _Timespec()
 _deadline_ref = ctypes.byref(_deadline)
 
