@@ -118,12 +118,24 @@ class ProtocolIds:
     def sdo_response(self, node: int) -> int:
         return self.sdo_response_base + node
 
+    @property
+    def master_heartbeat(self) -> int:
+        """COB-ID of the master's own heartbeat (the drives' 0x1016 consumer watches it)."""
+        return self.heartbeat(self.master_node_id)
+
     def master_ids(self) -> list[int]:
         """Ids the bridge receives: TPDO1, EMCY, heartbeat and SDO responses of its drives."""
         ids = []
         for node in self.nodes:
             ids += [self.tpdo1(node), self.emcy(node), self.heartbeat(node), self.sdo_response(node)]
         return ids
+
+    def drive_ids(self) -> list[int]:
+        """Ids the drives receive: NMT, SYNC, their RPDO1 and SDO requests, the master heartbeat."""
+        ids = [self.nmt_id, self.sync_id]
+        for node in self.nodes:
+            ids += [self.rpdo1(node), self.sdo_request(node)]
+        return ids + [self.master_heartbeat]
 
 
 # --- SYNC, NMT, heartbeat ---------------------------------------------------------------
@@ -213,6 +225,7 @@ SDO_ABORT_READ_ONLY = 0x06010002
 SDO_ABORT_NO_OBJECT = 0x06020000
 SDO_ABORT_VALUE_RANGE = 0x06090030     # value range of parameter exceeded
 SDO_ABORT_NO_SUBINDEX = 0x06090011
+SDO_ABORT_LENGTH = 0x06070010          # data type / length of service parameter does not match
 SDO_ABORT_COMMAND = 0x05040001         # command specifier not valid
 SDO_ABORT_GENERAL = 0x08000000
 SDO_ABORT_STATE = 0x08000022           # cannot transfer because of present device state

@@ -1,0 +1,49 @@
+"""Opening the CAN bus of a run: any python-can interface, with the role's receive filters.
+
+The filters are exact-id (mask 0x7FF, standard ids only). On SocketCAN they are applied in
+the kernel, so the loop never wakes for a frame it does not want; error frames are not
+subject to them (SocketCAN's error mask, and sr800sim, pass them through).
+"""
+
+from __future__ import annotations
+
+import can
+
+from drivers.protocol import ProtocolIds
+
+ROLES = ("master", "drives")
+
+
+class BusOpenError(RuntimeError):
+    """The bus could not be opened; the message is one line naming interface, channel, reason."""
+
+
+def receive_filters(config: dict, role: str) -> list[dict]:
+    """python-can `can_filters` for the ids `role` receives."""
+    ids = ProtocolIds.from_config(config)
+    if role == "master":
+        wanted = ids.master_ids()
+    elif role == "drives":
+        wanted = ids.drive_ids()
+    else:
+        raise ValueError(f"bus role must be one of {ROLES}, not {role!r}")
+    return [{"can_id": cob, "can_mask": 0x7FF, "extended": False} for cob in wanted]
+
+
+def open_bus(config: dict, role: str = "master", interface: str | None = None,
+             channel: str | None = None) -> can.BusABC:
+    """Open config bus.interface / bus.channel (or the overrides) for `role`."""
+    interface = interface or str(config["bus"]["interface"])
+    channel = channel if channel is not None else config["bus"]["channel"]
+    kwargs: dict = {"can_filters": receive_filters(config, role)}
+    if interface == "sr800sim":
+        kwargs["config"] = config
+    else:
+        kwargs["bitrate"] = int(config["bus"]["bitrate"])
+    try:
+        return can.Bus(interface=interface, channel=channel, **kwargs)
+    except Exception as err:  # python-can raises anything from CanError to OSError and ImportError
+        reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        if isinstance(err, OSError) and err.errno == 97:
+            reason += " (this kernel has no SocketCAN support)"
+        raise BusOpenError(f"cannot open CAN bus {interface}:{channel}: {reason}") from err

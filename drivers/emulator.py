@@ -1,0 +1,276 @@
+"""The SR-800's two servo amplifiers and the arm they move, as a frames-in/frames-out core.
+
+`Emulator(config)` holds two CiA 402 drives (drivers/cia402.py), the true plant
+(drivers/plant.py), the fault injector and a model of the wire. It does no I/O: frames
+come in through `receive(msg)`, frames go out through the deque `outbox` in wire order.
+sr800sim.py wraps it as a python-can bus, emulator_node.py runs it on a real one.
+
+Time. Emulated time advances exactly one loop.period_s per SYNC, so a lockstep run is
+bit-for-bit reproducible. On SYNC k (t_k = k T0): the plant integrates [t_{k-1}, t_k]
+with the torque active since SYNC k-1, each drive applies the last RPDO1 received before
+this SYNC (that torque acts during [t_k, t_{k+1}]), latches its encoder and sends TPDO1.
+Frames between SYNCs happen at t_{k-1} plus the time the wire needs.
+
+Wire. One cursor holds the time the bus becomes free. A frame starts when it is ready and
+the bus is free; among frames ready at once the lowest id wins (arbitration). Each takes
+`frame_bits(dlc)` bit times (worst-case stuffing) and is stamped with its END, the moment a
+receiver has it. SYNC k starts at t_k (later if the previous cycle's frames still occupy
+the bus); replies are ready when it ends, plus faults.delay_us / jitter_us. The master's
+frames are assumed sent as soon as the bus is free. Drive processing time is not modelled.
+
+Standalone processes call `supervise_wallclock(now_s)`: while SYNCs keep coming nothing
+changes; once the master has sent none for `free_run_after_s` of wall time, the drives'
+clock follows the wall clock (ticks without SYNC), so heartbeat supervision and the RPDO
+watchdog notice a dead master and take the torque off.
+"""
+
+from __future__ import annotations
+
+import random
+from collections import deque
+from functools import partial
+
+import can
+
+from drivers import protocol as p
+from drivers.bustiming import ERROR_FRAME_BITS, BusLoad, frame_bits
+from drivers.cia402 import Drive, DriveSettings
+from drivers.faults import FaultInjector, FaultSettings
+from drivers.plant import SR800Plant
+
+# Error frame as SocketCAN reports one: protocol violation (0x08) | bus error (0x80), stuff error.
+ERROR_FRAME_ID = 0x088
+ERROR_FRAME_DATA = bytes((0, 0, 0x04, 0, 0, 0, 0, 0))
+
+STAT_KEYS = ("rx", "rx_ignored", "rx_malformed", "syncs", "free_run_ticks", "tx", "emcy")
+
+
+class Emulator:
+    """Two emulated SR-800 drives on one wire, with the arm's true dynamics behind them."""
+
+    def __init__(self, config: dict, plant: SR800Plant | None = None) -> None:
+        self.period_s = float(config["loop"]["period_s"])
+        self._period_us = round(self.period_s * 1e6)
+        bitrate = float(config["bus"]["bitrate"])
+        self.bitrate = bitrate
+        self._frame_s = tuple(frame_bits(n) / bitrate for n in range(9))
+        self._error_s = ERROR_FRAME_BITS / bitrate
+        self.ids = ids = p.ProtocolIds.from_config(config)
+        self.plant = plant if plant is not None else SR800Plant(config)
+        self.stats: dict[str, int] = dict.fromkeys(STAT_KEYS, 0)
+        settings = FaultSettings.from_config(config)
+        self.faults = FaultInjector(settings, self.stats)
+        self._tx: list[tuple[int, int, bytes]] = []
+        self.drives = tuple(Drive(DriveSettings.from_config(config, i), self._tx) for i in range(2))
+        self._velocity_factor = tuple(
+            d.settings.scaling.direction / d.settings.scaling.rad_per_count for d in self.drives
+        )
+        self._noise = float(config["plant"]["encoder_noise_counts"])
+        self._noise_rng = random.Random(f"{settings.seed}:encoder")
+        self.outbox: deque[can.Message] = deque()
+        self.k = 0
+        self.bus_load = 0.0  # share of the last complete cycle the wire was busy
+        self._load = BusLoad(self.period_s, bitrate)
+        self._bus_t = 0.0
+        self._tpdo_ids = frozenset(ids.tpdo1(n) for n in ids.nodes)
+        self._emcy_ids = frozenset(ids.emcy(n) for n in ids.nodes)
+        self._routes = {ids.nmt_id: self._on_nmt}
+        for d in self.drives:
+            self._routes[ids.rpdo1(d.node)] = partial(self._on_rpdo, d)
+            self._routes[ids.sdo_request(d.node)] = partial(self._on_sdo, d)
+        proto = config["protocol"]
+        self.free_run_after_s = max(int(proto["rpdo_loss_syncs"]) * self.period_s,
+                                    int(proto["consumer_heartbeat_ms"]) * 1e-3)
+        self._wall_syncs = 0
+        self._wall_ref = 0.0
+        self._wall_k = 0
+        q, dq = self.plant.q.tolist(), self.plant.dq.tolist()
+        for i, d in enumerate(self.drives):
+            d.position, d.velocity = self._encoder(i, q[i], dq[i])
+            d.boot(0)
+        self._emit(0.0)
+
+    @property
+    def time_s(self) -> float:
+        """Emulated robot time: k periods after power-on."""
+        return self.k * self.period_s
+
+    # --- frames in -----------------------------------------------------------------------
+
+    def receive(self, msg: can.Message) -> None:
+        """One frame the master (or anyone else) put on the bus."""
+        stats = self.stats
+        stats["rx"] += 1
+        if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id or msg.is_fd:
+            stats["rx_ignored"] += 1
+            return
+        cob, data = msg.arbitration_id, msg.data
+        if cob == self.ids.sync_id:
+            self._on_sync(data)
+            return
+        now = self.k * self.period_s
+        self._bus_t = (self._bus_t if self._bus_t > now else now) + self._frame_s[len(data)]
+        self._load.add(len(data))
+        handler = self._routes.get(cob)
+        if handler is not None:
+            handler(data)
+            return
+        node = cob - self.ids.heartbeat_base
+        if 0 < node < 128 and node not in self.ids.nodes and len(data) == 1:
+            now_us = self.k * self._period_us
+            for d in self.drives:
+                if not self.faults.silenced(d.node, now_us):
+                    d.on_heartbeat(node, now_us)
+            return
+        stats["rx_ignored"] += 1
+
+    def _on_sync(self, data: bytes) -> None:
+        if p.decode_sync(data) is False:
+            self.stats["rx_malformed"] += 1
+            return
+        self.stats["syncs"] += 1
+        self.bus_load = self._load.end_cycle()
+        self.k += 1
+        t = self.k * self.period_s
+        self._bus_t = (t if t > self._bus_t else self._bus_t) + self._frame_s[len(data)]
+        self._load.add(len(data))
+        self._cycle(True)
+
+    def _on_nmt(self, data: bytes) -> None:
+        nmt = p.decode_nmt(data)
+        if nmt is None:
+            self.stats["rx_malformed"] += 1
+            return
+        command, target = nmt
+        now_us = self.k * self._period_us
+        for d in self.drives:
+            if target in (0, d.node) and self._hears(d, now_us):
+                d.on_nmt(command, now_us)
+        self._emit(self._bus_t)
+
+    def _on_rpdo(self, drive: Drive, data: bytes) -> None:
+        if self._hears(drive, self.k * self._period_us) and not drive.on_rpdo(data):
+            self.stats["rx_malformed"] += 1
+
+    def _on_sdo(self, drive: Drive, data: bytes) -> None:
+        if not self._hears(drive, self.k * self._period_us):
+            return
+        if not drive.on_sdo(data):
+            self.stats["rx_malformed"] += 1
+        self._emit(self._bus_t)
+
+    def _hears(self, drive: Drive, now_us: int) -> bool:
+        if self.faults.silenced(drive.node, now_us):
+            self.stats["silenced_rx"] += 1
+            return False
+        return True
+
+    # --- the drive cycle -----------------------------------------------------------------
+
+    def _cycle(self, sync: bool) -> None:
+        """Advance one period: plant, faults due, each drive's cycle, then its frames."""
+        now_us = self.k * self._period_us
+        d0, d1 = self.drives
+        plant = self.plant
+        plant.step((d0.torque_nm, d1.torque_nm), self.period_s)
+        faults = self.faults
+        if faults.drive_fault_due(now_us):
+            for d in self.drives:
+                if faults.hits(d.node):
+                    self.stats["drive_faults"] += 1
+                    d.inject_fault(p.EMCY_MOTOR)
+        q, dq = plant.q.tolist(), plant.dq.tolist()
+        for i, d in enumerate(self.drives):
+            counts, velocity = self._encoder(i, q[i], dq[i])
+            d.on_sync(now_us, counts, velocity, sync and not faults.silenced(d.node, now_us))
+        if sync and faults.error_frame():
+            self._bus_t += self._error_s
+            self._load.add_bits(ERROR_FRAME_BITS)
+            self.outbox.append(can.Message(timestamp=self._bus_t, arbitration_id=ERROR_FRAME_ID,
+                                           data=ERROR_FRAME_DATA, is_error_frame=True,
+                                           is_extended_id=False, check=False))
+        self._emit(self._bus_t)
+
+    def _encoder(self, i: int, q: float, dq: float) -> tuple[int, int]:
+        """(position counts, velocity counts/s) the drive's encoder reads."""
+        counts = self.drives[i].settings.scaling.rad_to_counts(q)
+        if self._noise > 0.0:
+            counts += round(self._noise_rng.gauss(0.0, self._noise))
+        return counts, round(dq * self._velocity_factor[i])
+
+    # --- frames out ----------------------------------------------------------------------
+
+    def _emit(self, ready: float) -> None:
+        """Put the drives' pending frames on the wire, through the faults, by arbitration."""
+        tx = self._tx
+        if not tx:
+            return
+        faults, stats = self.faults, self.stats
+        now_us = self.k * self._period_us
+        items = []
+        for node, cob, data in tx:
+            if faults.silenced(node, now_us):
+                stats["silenced_tx"] += 1
+                continue
+            if faults.frame_faults and cob in self._tpdo_ids:
+                frame = faults.tpdo(node, cob, data)
+                if frame is None:
+                    continue
+                cob, data = frame
+            if cob in self._emcy_ids:
+                stats["emcy"] += 1
+            items.append((ready + faults.delay_s(node) if faults.timing_faults else ready, cob, data))
+        tx.clear()
+        if len(items) > 1:
+            items.sort()
+        frame_s, outbox, load = self._frame_s, self.outbox, self._load
+        bus_t = self._bus_t
+        while items:
+            free = bus_t if bus_t > items[0][0] else items[0][0]
+            j = 0
+            for idx in range(1, len(items)):
+                if items[idx][0] > free:
+                    break
+                if items[idx][1] < items[j][1]:
+                    j = idx
+            _, cob, data = items.pop(j)
+            bus_t = free + frame_s[len(data)]
+            load.add(len(data))
+            outbox.append(can.Message(timestamp=bus_t, arbitration_id=cob, data=data,
+                                      is_extended_id=False, check=False))
+            stats["tx"] += 1
+        self._bus_t = bus_t
+
+    # --- standalone supervision ----------------------------------------------------------
+
+    def supervise_wallclock(self, now_s: float) -> None:
+        """Let the drives' clock follow the wall clock once SYNCs have stopped (dead master).
+
+        Starts with the first SYNC; call it often (every poll of the receive loop).
+        """
+        syncs = self.stats["syncs"]
+        if syncs == 0:
+            return
+        if syncs != self._wall_syncs:
+            self._wall_syncs, self._wall_ref, self._wall_k = syncs, now_s, self.k
+            return
+        elapsed = now_s - self._wall_ref
+        if elapsed < self.free_run_after_s:
+            return
+        for _ in range(int(elapsed / self.period_s) - (self.k - self._wall_k)):
+            self.k += 1
+            self.stats["free_run_ticks"] += 1
+            self._cycle(False)
+
+    def report(self) -> dict:
+        """Counters and each drive's final state, JSON-ready."""
+        return {
+            **self.stats,
+            "time_s": self.time_s,
+            "drives": [
+                {"node": d.node, "nmt": d.nmt, "state": p.state_name(d.statusword),
+                 "statusword": d.statusword, "position": d.position, "torque_actual": d.torque_actual,
+                 "error_code": d.error_code}
+                for d in self.drives
+            ],
+        }

@@ -1,0 +1,142 @@
+"""Seeded fault injection for the emulated drives (config `faults.*`, DESIGN.md §4).
+
+Every kind of fault draws from its own random stream, seeded from `faults.seed` and the
+kind's name: a run is reproducible, and switching one fault on does not change the
+sequence of another. Streams are only drawn from when their rate is above zero, so a
+fault-free run costs one attribute test per frame. Every injected fault is counted in the
+emulator's stats dict.
+
+Frame faults (drop, malformed, encoder glitch) hit the cyclic encoder frame (TPDO1) only:
+start-up services (NMT, SDO, heartbeat, EMCY) stay reliable, so a scenario exercises the
+loop, not the start-up's retries. Delay and jitter apply to every frame of the node.
+"""
+
+from __future__ import annotations
+
+import random
+import struct
+from dataclasses import dataclass
+
+_POSITION = struct.Struct("<i")
+UNKNOWN_ID_BASE = 0x480  # TPDO3's default range: nothing of this profile uses it
+
+
+def _optional(value: float | None) -> float | None:
+    return None if value is None else float(value)
+
+
+@dataclass(frozen=True)
+class FaultSettings:
+    """The `faults` section of the config; all off by default."""
+
+    seed: int = 1
+    node: int | None = None
+    drop_rate: float = 0.0
+    delay_us: float = 0.0
+    jitter_us: float = 0.0
+    silence_at_s: float | None = None
+    drive_fault_at_s: float | None = None
+    malformed_rate: float = 0.0
+    encoder_glitch_rate: float = 0.0
+    error_frame_rate: float = 0.0
+
+    @classmethod
+    def from_config(cls, config: dict) -> FaultSettings:
+        f = config["faults"]
+        settings = cls(
+            seed=int(f["seed"]),
+            node=None if f["node"] is None else int(f["node"]),
+            drop_rate=float(f["drop_rate"]),
+            delay_us=float(f["delay_us"]),
+            jitter_us=float(f["jitter_us"]),
+            silence_at_s=_optional(f["silence_at_s"]),
+            drive_fault_at_s=_optional(f["drive_fault_at_s"]),
+            malformed_rate=float(f["malformed_rate"]),
+            encoder_glitch_rate=float(f["encoder_glitch_rate"]),
+            error_frame_rate=float(f["error_frame_rate"]),
+        )
+        for key in ("drop_rate", "malformed_rate", "encoder_glitch_rate", "error_frame_rate"):
+            if not 0.0 <= getattr(settings, key) <= 1.0:
+                raise ValueError(f"faults.{key} must be between 0 and 1")
+        if settings.delay_us < 0 or settings.jitter_us < 0:
+            raise ValueError("faults.delay_us and faults.jitter_us must be >= 0")
+        return settings
+
+
+class FaultInjector:
+    """Decides, reproducibly, which frames and cycles a fault hits; counts into `stats`."""
+
+    def __init__(self, settings: FaultSettings, stats: dict[str, int]) -> None:
+        self.settings = settings
+        self.stats = stats
+        seed = settings.seed
+
+        def stream(kind: str) -> random.Random:
+            return random.Random(f"{seed}:{kind}")
+
+        self._drop, self._malformed, self._glitch = stream("drop"), stream("malformed"), stream("glitch")
+        self._jitter, self._error = stream("jitter"), stream("error_frame")
+        s = settings
+        self.frame_faults = s.drop_rate > 0 or s.malformed_rate > 0 or s.encoder_glitch_rate > 0
+        self.timing_faults = s.delay_us > 0 or s.jitter_us > 0
+        self._silence_us = None if s.silence_at_s is None else round(s.silence_at_s * 1e6)
+        self._fault_us = None if s.drive_fault_at_s is None else round(s.drive_fault_at_s * 1e6)
+        for key in ("dropped", "malformed_dlc", "malformed_id", "malformed_garbage", "encoder_glitches",
+                    "error_frames", "silenced_tx", "silenced_rx", "drive_faults", "delayed"):
+            stats.setdefault(key, 0)
+
+    def hits(self, node: int) -> bool:
+        return self.settings.node is None or self.settings.node == node
+
+    def silenced(self, node: int, now_us: int) -> bool:
+        """The node's cable is pulled from faults.silence_at_s on: it neither hears nor talks."""
+        return self._silence_us is not None and now_us >= self._silence_us and self.hits(node)
+
+    def drive_fault_due(self, now_us: int) -> bool:
+        """True once, on the first cycle at or after faults.drive_fault_at_s."""
+        if self._fault_us is None or now_us < self._fault_us:
+            return False
+        self._fault_us = None
+        return True
+
+    def delay_s(self, node: int) -> float:
+        """Extra latency of one reply: faults.delay_us plus uniform [0, jitter_us)."""
+        if not self.hits(node):
+            return 0.0
+        s = self.settings
+        self.stats["delayed"] += 1
+        jitter = self._jitter.random() * s.jitter_us if s.jitter_us > 0 else 0.0
+        return (s.delay_us + jitter) * 1e-6
+
+    def tpdo(self, node: int, cob_id: int, data: bytes) -> tuple[int, bytes] | None:
+        """The encoder frame as it reaches the wire: None if dropped, else (id, bytes)."""
+        if not self.hits(node):
+            return cob_id, data
+        s, stats = self.settings, self.stats
+        if s.drop_rate > 0 and self._drop.random() < s.drop_rate:
+            stats["dropped"] += 1
+            return None
+        if s.encoder_glitch_rate > 0 and self._glitch.random() < s.encoder_glitch_rate:
+            stats["encoder_glitches"] += 1
+            wild = self._glitch.randrange(-0x80000000, 0x80000000)
+            data = data[:2] + _POSITION.pack(wild) + data[6:]
+        if s.malformed_rate > 0 and self._malformed.random() < s.malformed_rate:
+            rng = self._malformed
+            kind = rng.randrange(3)
+            if kind == 0:  # wrong DLC
+                stats["malformed_dlc"] += 1
+                return cob_id, data[: rng.randrange(8)]
+            if kind == 1:  # an id nobody expects
+                stats["malformed_id"] += 1
+                return UNKNOWN_ID_BASE + node, data
+            stats["malformed_garbage"] += 1
+            return cob_id, rng.randbytes(8)
+        return cob_id, data
+
+    def error_frame(self) -> bool:
+        """Whether this cycle carries an error frame (faults.error_frame_rate per SYNC)."""
+        rate = self.settings.error_frame_rate
+        if rate > 0 and self._error.random() < rate:
+            self.stats["error_frames"] += 1
+            return True
+        return False
