@@ -1,0 +1,100 @@
+"""`hil run` end to end on the embedded emulator, as a user runs it: real processes, real logs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hil.mcapio import read_log
+
+HIL = [sys.executable, "-m", "hil.cli"]
+
+
+def hil(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([*HIL, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def inspect(log: Path) -> dict:
+    out = hil("inspect", str(log), "--json")
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+@pytest.fixture(scope="module")
+def pid_runs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("runs")
+    logs = {}
+    for name, extra in (("a", []), ("b", []), ("heavy", ["--set", "plant.payload_kg=2.0"])):
+        log = d / f"{name}.mcap"
+        out = hil("run", "--controller", "pid", "--duration", "5", "--no-progress", "--log", str(log), *extra)
+        assert out.returncode == 0, out.stderr
+        logs[name] = log
+    return logs
+
+
+def test_run_completes_and_inspect_reports_every_key(pid_runs):
+    result = inspect(pid_runs["a"])
+    assert result["cycles"] == 5000
+    assert result["complete"] is True
+    assert result["dropped_records"] == 0
+    assert result["controller"] == "pid"
+    assert result["pacing"] == "lockstep"
+    assert result["period_s"] == 0.001
+    assert result["duration_s"] == pytest.approx(5.0, abs=0.002)
+    for key in ("overruns", "missed_frames", "rms_joint_error_rad", "max_joint_error_rad",
+                "rms_cartesian_error_m", "max_cartesian_error_m", "rms_cartesian_error_last_lap_m",
+                "max_abs_torque_nm", "compute_us", "cycle_jitter_us", "bus_load", "events"):
+        assert key in result, key
+    for key in ("p50", "p99", "p999", "max"):
+        assert key in result["compute_us"] and key in result["cycle_jitter_us"]
+    assert result["missed_frames"] == 0
+    kinds = [e["kind"] for e in result["events"]]
+    assert "drives_enabled" in kinds and "control_start" in kinds
+
+
+def test_lockstep_reruns_are_bit_identical_and_payload_changes_the_run(pid_runs):
+    a = read_log(pid_runs["a"]).records
+    b = read_log(pid_runs["b"]).records
+    heavy = read_log(pid_runs["heavy"]).records
+    for field in ("q", "tau_cmd", "tau_ctrl", "tau_act"):
+        assert np.array_equal(a[field], b[field]), field
+    assert not np.array_equal(a["q"], heavy["q"])
+    assert not np.array_equal(a["tau_cmd"], heavy["tau_cmd"])
+
+
+def test_replay_is_identical(pid_runs):
+    out = hil("replay", str(pid_runs["a"]), "--json")
+    assert out.returncode == 0, out.stdout + out.stderr
+    result = json.loads(out.stdout)
+    assert result["cycles"] == 5000
+    assert result["identical"] is True
+    assert result["max_abs_torque_diff_nm"] == 0.0
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["run", "--controller", "lqr"], "--controller"),
+        (["run", "--duration", "abc"], "--duration"),
+        (["run", "--bogus"], "--bogus"),
+        (["run", "--set", "plant.payload_kg=heavy"], "plant.payload_kg"),
+        (["run", "--set", "plant.nope=1"], "plant.nope"),
+        (["run", "--duration", "-1"], "loop.duration_s"),
+        (["run", "--config", "/nonexistent.yaml"], "/nonexistent.yaml"),
+        (["run", "--bus", "nosuchinterface:x"], "nosuchinterface"),
+        (["run", "--set", "controller.dtsmnac={nosuchgain: 1}"], "controller.dtsmnac"),
+        (["inspect", "/nonexistent.mcap"], "/nonexistent.mcap"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
+    out = hil(*args, "--log", str(tmp_path / "x.mcap")) if args[0] == "run" else hil(*args)
+    assert out.returncode == 2, (out.returncode, out.stderr)
+    lines = [line for line in out.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, out.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in out.stderr
