@@ -3,7 +3,9 @@
 `DriveLink` owns the cyclic I/O (SYNC, encoder frames, torque frames, master heartbeat)
 and the acyclic services the start-up needs (NMT, expedited SDO). Frames are built once and
 their payload rewritten in place each cycle; every frame in or out is handed to the logger;
-malformed, unknown and late frames are counted and ignored, never raised.
+malformed, unknown and late frames are counted and ignored, never raised. Logged frames
+are stamped on the loop's monotonic clock when the loop handled them, the same clock as the
+cycle record's `mono_ns` (python-can's own stamps are user-space too, FIELD-NOTES).
 """
 
 from __future__ import annotations
@@ -14,9 +16,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import can
-from drivers.bustiming import frame_bits
 
 from drivers import protocol as p
+from drivers.bustiming import frame_bits
 
 RX, TX = 0, 1
 FLAG_ERROR_FRAME = 1
@@ -68,7 +70,6 @@ class DriveLink:
         config: dict,
         on_frame: Callable[[int, int, bytes, int, int], object] | None = None,
         clock: Callable[[], float] = time.monotonic,
-        tx_clock_ns: Callable[[], int] = time.time_ns,
     ) -> None:
         self.bus = bus
         self.ids = p.ProtocolIds.from_config(config)
@@ -77,7 +78,6 @@ class DriveLink:
         self.sync_counter_on = bool(proto["sync_counter"])
         self.on_frame = on_frame
         self.clock = clock  # time base of heartbeat ages: robot time in lockstep, monotonic otherwise
-        self.tx_clock_ns = tx_clock_ns  # time stamps of sent frames, on the bus's own time base
         self.drives = [DriveState(node) for node in self.ids.nodes]
         self.counters = Counters()
         self.sync_counter = 0
@@ -114,7 +114,7 @@ class DriveLink:
             return False
         self.cycle_bits += frame_bits(len(msg.data))
         if self.on_frame is not None:
-            self.on_frame(self.tx_clock_ns(), msg.arbitration_id, msg.data, TX, 0)
+            self.on_frame(time.monotonic_ns(), msg.arbitration_id, msg.data, TX, 0)
         return True
 
     def send_sync(self) -> bool:
@@ -147,7 +147,7 @@ class DriveLink:
         """Book one received frame; returns the drive-index bit if it was a fresh TPDO1."""
         data = msg.data
         if self.on_frame is not None:
-            self.on_frame(int(msg.timestamp * 1e9), msg.arbitration_id, data, RX,
+            self.on_frame(time.monotonic_ns(), msg.arbitration_id, data, RX,
                           FLAG_ERROR_FRAME if msg.is_error_frame else 0)
         if msg.is_error_frame:
             self.counters.error_frames += 1

@@ -20,10 +20,10 @@ from pathlib import Path
 import can
 import numpy as np
 import yaml
-from drivers.bus import open_bus
 
 from controller.factory import make_controller
 from controller.trajectory import JointReference
+from drivers.bus import open_bus
 from hil.config import ConfigError
 from hil.drives import DriveLink
 from hil.loop import Bridge, LoopStats
@@ -93,14 +93,6 @@ class _Signals:
             signal.signal(sig, handler)
 
 
-def _emulated_clock_ns(bus: can.BusABC):
-    """Sent frames on the emulator's time base (it stamps its own frames in emulated time)."""
-    emulator = getattr(bus, "emulator", None)
-    if emulator is None:
-        return time.time_ns
-    return lambda: round(emulator.time_s * 1e9)
-
-
 def run(config: dict, config_text: str, argv: list[str], torque_off: bool = False) -> int:
     """Run the loop as configured; returns the process exit code."""
     from hil.logger import CycleLogger
@@ -129,8 +121,7 @@ def run(config: dict, config_text: str, argv: list[str], torque_off: bool = Fals
     weights = controller.weights()
     logger = CycleLogger.start(path, config, run_metadata(config, rt_report, argv), config_text,
                                n_weights=0 if weights is None else int(weights.size))
-    link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None,
-                     tx_clock_ns=_emulated_clock_ns(bus))
+    link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None)
     bridge = Bridge(config, link, controller, reference, make_pacer(config), logger,
                     torque_off=torque_off, progress=bool(config["loop"]["progress"]))
     link.clock = bridge.robot_time
