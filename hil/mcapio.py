@@ -274,8 +274,8 @@ _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 
 _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 9, 12, 15
 _U64 = struct.Struct("<Q")
 _U16 = struct.Struct("<H")
-_MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log_time, publish_time
-_MSG_HEAD_SIZE = _MSG_HEAD.size     # 22
+MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log_time, publish_time
+_MSG_HEAD_SIZE = MSG_HEAD.size     # 22
 _CHUNK_HEAD = struct.Struct("<QQQI")
 
 
@@ -285,7 +285,10 @@ class RawChunk:
 
     data: bytes
     messages: dict[int, list[int]]
-    lengths: dict[int, list[int]]
+
+    def body_end(self, off: int) -> int:
+        """End of the message whose body starts at `off` (its record length sits just before)."""
+        return off + _U64.unpack_from(self.data, off - 8)[0]
 
 
 @dataclass
@@ -330,7 +333,6 @@ def _parse_chunk(buf: memoryview, pos: int, end: int) -> tuple[bytes, str]:
 def _index_chunk(data: bytes, res: WalkResult) -> RawChunk:
     """Message offsets per channel; schemas and channels found inside the chunk go to `res`."""
     messages: dict[int, list[int]] = {}
-    lengths: dict[int, list[int]] = {}
     pos, n = 0, len(data)
     u64, u16 = _U64.unpack_from, _U16.unpack_from
     while pos + 9 <= n:
@@ -342,9 +344,7 @@ def _index_chunk(data: bytes, res: WalkResult) -> RawChunk:
             lst = messages.get(cid)
             if lst is None:
                 lst = messages[cid] = []
-                lengths[cid] = []
             lst.append(body)
-            lengths[cid].append(ln)
         elif op == _OP_SCHEMA:
             s = Schema.read(ReadDataStream(BytesIO(data[body:body + ln])))
             res.schemas[s.id] = s
@@ -352,7 +352,7 @@ def _index_chunk(data: bytes, res: WalkResult) -> RawChunk:
             c = Channel.read(ReadDataStream(BytesIO(data[body:body + ln])))
             res.channels[c.id] = c
         pos = body + ln
-    return RawChunk(data, messages, lengths)
+    return RawChunk(data, messages)
 
 
 def walk(path: Path, res: WalkResult) -> Iterator[RawChunk]:
@@ -440,7 +440,8 @@ class LogData:
     message_counts: dict[str, int]
 
 
-def _decode_meta(values: dict[str, str]) -> dict[str, Any]:
+def decode_metadata(values: dict[str, str]) -> dict[str, Any]:
+    """Inverse of the writer's str -> str encoding: JSON values decoded, plain strings kept."""
     out: dict[str, Any] = {}
     for k, v in values.items():
         try:
@@ -450,11 +451,10 @@ def _decode_meta(values: dict[str, str]) -> dict[str, Any]:
     return out
 
 
-def _gather(chunk: bytes, offsets: list[int], skip: int, size: int) -> np.ndarray:
-    """Rows of `size` bytes starting `skip` bytes into each message body: one numpy gather."""
-    u8 = np.frombuffer(chunk, dtype=np.uint8)
-    idx = np.asarray(offsets, dtype=np.int64)[:, None] + (skip + np.arange(size, dtype=np.int64))
-    return u8[idx]
+def _gather(chunk: bytes, offsets: list[int], skip: int, size: int) -> bytes:
+    """The `size` bytes starting `skip` bytes into each message body, back to back."""
+    mv = memoryview(chunk)
+    return b"".join([mv[o + skip:o + skip + size] for o in offsets])
 
 
 def read_log(path: str | Path) -> LogData:
@@ -462,8 +462,8 @@ def read_log(path: str | Path) -> LogData:
     path = Path(path)
     res = WalkResult()
     topic_of: dict[int, str] = {}
-    cycle_parts: list[np.ndarray] = []
-    weight_parts: list[np.ndarray] = []
+    cycle_parts: list[bytes] = []
+    weight_parts: list[bytes] = []
     frame_parts: list[bytes] = []
     events: list[dict[str, Any]] = []
     counts: dict[str, int] = {}
@@ -483,31 +483,30 @@ def read_log(path: str | Path) -> LogData:
             elif topic == TOPIC_WEIGHTS:
                 weight_parts.append(_gather(chunk.data, offs, skip, weights_dtype(n_weights).itemsize))
             elif topic == TOPIC_FRAMES:
-                for off, ln in zip(offs, chunk.lengths[cid], strict=True):
-                    frame_parts.append(chunk.data[off + _MSG_HEAD_SIZE + _FRAMES_PREFIX.size:off + ln])
+                frame_parts += [chunk.data[off + _MSG_HEAD_SIZE + _FRAMES_PREFIX.size:chunk.body_end(off)]
+                                for off in offs]
             elif topic == TOPIC_EVENTS:
-                for off, ln in zip(offs, chunk.lengths[cid], strict=True):
-                    m = json.loads(chunk.data[off + _MSG_HEAD_SIZE:off + ln])
+                for off in offs:
+                    m = json.loads(chunk.data[off + _MSG_HEAD_SIZE:chunk.body_end(off)])
                     ts = m["timestamp"]
                     events.append({"t": ts["sec"] + ts["nsec"] * 1e-9, "kind": m["name"],
                                    "detail": m["message"], "level": m["level"]})
     meta = next((m for m in res.metadata if m.name == METADATA_NAME), None)
     if meta is None and TOPIC_CYCLE not in {c.topic for c in res.channels.values()}:
         raise LogError(f"{path}: not an sr800_hil log (no {TOPIC_CYCLE} channel, no {METADATA_NAME} record)")
-    metadata = _decode_meta(meta.metadata) if meta else {}
+    metadata = decode_metadata(meta.metadata) if meta else {}
     summary_rec = next((m for m in res.metadata if m.name == SUMMARY_NAME), None)
-    records = (np.concatenate(cycle_parts).reshape(-1).view(CYCLE_DTYPE) if cycle_parts
-               else np.zeros(0, CYCLE_DTYPE))
+    records = np.frombuffer(b"".join(cycle_parts), dtype=CYCLE_DTYPE)
     weights = None
     if n_weights:
         wd = weights_dtype(n_weights)
-        weights = np.concatenate(weight_parts).reshape(-1).view(wd) if weight_parts else np.zeros(0, wd)
+        weights = np.frombuffer(b"".join(weight_parts), dtype=wd)
     frames = np.frombuffer(b"".join(frame_parts), dtype=FRAME_DTYPE)
     config = metadata.get("config") if isinstance(metadata.get("config"), dict) else {}
     return LogData(
         path=path, complete=res.complete, stop_reason=res.stop_reason, records=records,
         frames=frames, events=events, weights=weights, metadata=metadata, config=config,
-        summary=_decode_meta(summary_rec.metadata) if summary_rec else None,
+        summary=decode_metadata(summary_rec.metadata) if summary_rec else None,
         attachments=res.attachments, message_counts=counts,
     )
 

@@ -18,6 +18,7 @@ from hil.inspect import inspect_log
 from hil.logger import CycleLogger, RingSizes
 from hil.mcapio import read_log
 from hil.record import CYCLE_DTYPE, new_record
+from hil.recover import recover_log
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -174,6 +175,9 @@ def test_sigkill_of_bridge_and_writer_leaves_a_readable_unfinished_log(tmp_path)
     assert 0 < d["cycles"] <= info["pushed"]
     assert d["missing_records"] == 0 and d["t_first_s"] == 0.0  # a clean prefix of the run
     assert d["drop_counts_known"] is False and d["exit_reason"].startswith("unknown")
+    rep = recover_log(path, tmp_path / "fixed.mcap")
+    fixed = inspect_log(tmp_path / "fixed.mcap")
+    assert fixed["complete"] is True and fixed["cycles"] == rep["cycles"] == d["cycles"]
 
 
 def test_sigkill_of_bridge_alone_lets_the_writer_finish_the_file(tmp_path):

@@ -1,0 +1,92 @@
+"""`hil compare A B`: the inspect metrics of two runs side by side, their ratio, overlaid plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from hil import plot
+from hil.inspect import summarize_log
+from hil.mcapio import read_log
+
+# (key in the inspect object, label, scale for the table, unit)
+METRICS = [
+    ("rms_cartesian_error_m", "RMS Cartesian error", 1e3, "mm"),
+    ("max_cartesian_error_m", "max Cartesian error", 1e3, "mm"),
+    ("rms_cartesian_error_last_lap_m", "last-lap RMS Cartesian", 1e3, "mm"),
+    ("rms_joint_error_rad", "RMS joint error", 1e3, "mrad"),
+    ("max_joint_error_rad", "max joint error", 1e3, "mrad"),
+    ("max_abs_torque_nm", "max |torque|", 1.0, "N·m"),
+    ("compute_us.p50", "compute p50", 1.0, "µs"),
+    ("compute_us.p999", "compute p99.9", 1.0, "µs"),
+    ("cycle_jitter_us.p999", "cycle jitter p99.9", 1.0, "µs"),
+    ("overruns", "overruns", 1.0, ""),
+    ("missed_frames", "missed frames", 1.0, ""),
+    ("dropped_records", "dropped records", 1.0, ""),
+    ("cycles", "cycles", 1.0, ""),
+]
+
+
+def _get(d: dict, dotted: str) -> Any:
+    for part in dotted.split("."):
+        d = d[part]
+    return d
+
+
+def _ratio(a: Any, b: Any) -> Any:
+    """b / a elementwise; None where a is 0."""
+    if isinstance(a, list):
+        return [_ratio(x, y) for x, y in zip(a, b, strict=True)]
+    return None if not a else float(b) / float(a)
+
+
+def compare_logs(a: str | Path, b: str | Path) -> dict[str, Any]:
+    """Both inspect objects plus, per metric, {a, b, ratio = b / a}; per-lap errors aligned."""
+    da, db = summarize_log(read_log(a)), summarize_log(read_log(b))
+    metrics = {key: {"a": _get(da, key), "b": _get(db, key), "ratio": _ratio(_get(da, key), _get(db, key))}
+               for key, *_ in METRICS}
+    la, lb = da["per_lap_rms_cartesian_error_m"], db["per_lap_rms_cartesian_error_m"]
+    laps = [{"lap": i + 1, "a": x, "b": y, "ratio": _ratio(x, y)}
+            for i, (x, y) in enumerate(zip(la, lb, strict=False))]  # laps both runs have
+    return {"a": da, "b": db, "metrics": metrics, "per_lap_rms_cartesian_error_m": laps}
+
+
+def _cell(v: Any, scale: float) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, list):
+        return " ".join(_cell(x, scale) for x in v)
+    if isinstance(v, int) and scale == 1.0:
+        return str(v)
+    return f"{v * scale:.4g}"
+
+
+def format_compare(d: dict[str, Any]) -> str:
+    a, b = d["a"], d["b"]
+    head = [("", "A", "B", "B/A"),
+            ("log", Path(a["path"]).name, Path(b["path"]).name, ""),
+            ("controller", a["controller"], b["controller"], ""),
+            ("complete", str(a["complete"]), str(b["complete"]), "")]
+    rows = head + [
+        (f"{label} [{unit}]" if unit else label, _cell(d["metrics"][key]["a"], scale),
+         _cell(d["metrics"][key]["b"], scale), _cell(d["metrics"][key]["ratio"], 1.0))
+        for key, label, scale, unit in METRICS
+    ] + [(f"lap {lap['lap']} RMS [mm]", _cell(lap["a"], 1e3), _cell(lap["b"], 1e3), _cell(lap["ratio"], 1.0))
+         for lap in d["per_lap_rms_cartesian_error_m"]]
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    return "\n".join("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in
+                               enumerate(zip(r, widths, strict=True))).rstrip() for r in rows)
+
+
+def compare_plots(a: str | Path, b: str | Path, out_dir: str | Path) -> list[Path]:
+    """Overlaid XY paths and error curves of both runs."""
+    la, lb = read_log(a), read_log(b)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    names = [f"A: {la.config.get('controller', {}).get('kind', Path(a).stem)}",
+             f"B: {lb.config.get('controller', {}).get('kind', Path(b).stem)}"]
+    runs = list(zip(names, (la, lb), strict=True))
+    paths: list[Path] = []
+    plot.plot_xy(runs, out, paths, "compare_xy.png")
+    plot.plot_error(runs, out, paths, "compare_error.png")
+    return paths

@@ -1,0 +1,255 @@
+"""Offline tools on synthetic logs with known answers: analysis, inspect, plot, compare,
+export (candump read back by python-can, CSV) and recover of a torn file."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import can
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from hil import analysis
+from hil.compare import compare_logs, compare_plots, format_compare
+from hil.config import load_config
+from hil.export import csv_columns, export_log
+from hil.inspect import format_inspect, inspect_log
+from hil.mcapio import (
+    FRAME_DTYPE,
+    METADATA_NAME,
+    LogError,
+    LogWriter,
+    read_log,
+    robot_ns,
+    weights_dtype,
+)
+from hil.plot import plot_log
+from hil.record import CYCLE_DTYPE, FLAG_APPROACH, FLAG_STOPPING
+from hil.recover import recover_log
+
+T0 = 0.001
+
+
+def records(n: int, approach: int = 0, e=(0.01, -0.02), dxy=(0.003, 0.004)) -> np.ndarray:
+    r = np.zeros(n, CYCLE_DTYPE)
+    r["k"] = np.arange(n)
+    r["t"] = r["k"] * T0
+    r["e"] = e
+    r["xy_ref"] = np.stack([np.cos(r["t"]), np.sin(r["t"])], axis=1)
+    r["xy"] = r["xy_ref"] + dxy
+    r["tau_cmd"] = np.stack([np.linspace(-3, 2, n), np.full(n, 1.5)], axis=1)
+    r["compute_us"] = np.arange(n) % 100
+    r["cycle_us"] = 1000.0
+    r["bus_load"] = 0.5
+    r["flags"][:approach] = FLAG_APPROACH
+    r["e"][:approach] = (1.0, 1.0)  # huge approach error: must not count
+    return r
+
+
+def write_log(path, recs, frames=None, events=(), weights=None, summary=None, flush_every=0, config=None):
+    cfg = config or load_config()
+    out = LogWriter(path, "zstd", 65536)
+    out.add_standard_channels(0 if weights is None else weights.dtype["w"].shape[0], joint_states=True)
+    out.metadata(METADATA_NAME, {"config": cfg, "git_commit": "deadbee"})
+    out.attachment("config.yaml", "application/yaml", b"loop: {}\n")
+    step = flush_every or len(recs) or 1
+    for i in range(0, len(recs), step):
+        out.cycles(recs[i:i + step])
+        out.joint_states(recs[i:i + step][::10], ["j1", "j2"])
+        if flush_every:
+            out.flush()
+    if frames is not None:
+        out.frames(frames, 0)
+    for t, kind, detail in events:
+        out.event(t, kind, detail)
+    if weights is not None:
+        out.weights(weights)
+    if summary is None:
+        out.mcap.flush()  # leave it unfinished: no summary, no footer
+        out._file.close()
+        return path
+    out.finish(summary)
+    return path
+
+
+def test_constant_errors_give_known_rms_and_approach_is_excluded():
+    r = records(25_000, approach=2000)
+    s = analysis.summarize(r, T0, 10.0, "lockstep")
+    assert s["cycles"] == 25_000 and s["tracking_cycles"] == 23_000
+    assert s["rms_joint_error_rad"] == pytest.approx([0.01, 0.02])
+    assert s["max_joint_error_rad"] == pytest.approx([0.01, 0.02])
+    assert s["rms_cartesian_error_m"] == pytest.approx(0.005)
+    assert s["max_cartesian_error_m"] == pytest.approx(0.005)
+    assert s["laps"] == 2 and s["last_lap_partial"] is False
+    assert s["per_lap_rms_cartesian_error_m"] == pytest.approx([0.005, 0.005])
+    assert s["max_abs_torque_nm"] == pytest.approx([3.0, 1.5])
+    assert s["compute_us"]["max"] == 99 and s["compute_us"]["p50"] == pytest.approx(49.5, abs=0.5)
+    assert s["cycle_jitter_us"] == {"p50": 0.0, "p99": 0.0, "p999": 0.0, "max": 0.0}  # lockstep
+    assert s["bus_load"]["mean"] == pytest.approx(0.5)
+
+
+def test_per_lap_and_last_lap_follow_the_error_of_each_lap():
+    r = records(30_000)
+    lap = (r["t"] // 10.0).astype(int)
+    r["xy"] = r["xy_ref"] + np.stack([np.zeros(len(r)), (lap + 1) * 1e-3], axis=1)
+    s = analysis.summarize(r, T0, 10.0, "realtime")
+    assert s["per_lap_rms_cartesian_error_m"] == pytest.approx([1e-3, 2e-3, 3e-3])
+    assert s["rms_cartesian_error_last_lap_m"] == pytest.approx(3e-3)
+    assert s["rms_cartesian_error_m"] == pytest.approx(math.sqrt((1 + 4 + 9) / 3) * 1e-3)
+    r["cycle_us"][::100] = 1040.0
+    s = analysis.summarize(r, T0, 10.0, "realtime")
+    assert s["cycle_jitter_us"]["max"] == pytest.approx(40.0) and s["cycle_jitter_us"]["p50"] == 0.0
+
+
+def test_short_run_uses_the_whole_run_and_says_so():
+    r = records(3000)
+    r["flags"][-100:] = FLAG_STOPPING
+    r["xy"][-100:] += 1.0  # the stop ramp is not tracking either
+    s = analysis.summarize(r, T0, 10.0, "lockstep")
+    assert s["laps"] == 0 and s["last_lap_partial"] is True
+    assert s["rms_cartesian_error_last_lap_m"] == pytest.approx(0.005)
+
+
+def test_inspect_json_has_the_contract_keys_and_values(tmp_path):
+    r = records(12_000, approach=1000)
+    r["overruns"][5] = 3
+    r["missed"][7] = (1, 0)
+    events = [(0.5, "state", "operation enabled"), (11.9, "safe_stop", "x")]
+    p = write_log(tmp_path / "a.mcap", r, events=events,
+                  summary={"exit_reason": "duration reached", "dropped_records": 2, "dropped_frames": 1})
+    d = inspect_log(p)
+    for key in ("cycles", "duration_s", "period_s", "controller", "pacing", "complete", "dropped_records",
+                "overruns", "missed_frames", "rms_joint_error_rad", "max_joint_error_rad",
+                "rms_cartesian_error_m", "max_cartesian_error_m", "rms_cartesian_error_last_lap_m",
+                "per_lap_rms_cartesian_error_m", "max_abs_torque_nm", "compute_us", "cycle_jitter_us",
+                "latency_us", "bus_load", "events", "exit_reason", "dropped_frames"):
+        assert key in d, key
+    assert d["complete"] is True and d["cycles"] == 12_000 and d["duration_s"] == pytest.approx(12.0)
+    assert (d["controller"], d["pacing"], d["period_s"]) == ("dtsmnac", "lockstep", 0.001)
+    assert d["overruns"] == 3 and d["missed_frames"] == 1
+    assert (d["dropped_records"], d["dropped_frames"], d["exit_reason"]) == (2, 1, "duration reached")
+    assert d["events"] == [{"t": 0.5, "kind": "state", "detail": "operation enabled"},
+                           {"t": 11.9, "kind": "safe_stop", "detail": "x"}]
+    assert d["laps"] == 1 and d["rms_cartesian_error_last_lap_m"] == pytest.approx(0.005)
+    json.dumps(d)  # serialisable as is
+    text = format_inspect(d)
+    assert "dtsmnac" in text and "5.000 mm" in text and "safe_stop" in text
+
+
+def test_torn_log_is_read_as_incomplete_and_recovered_complete(tmp_path):
+    r = records(5000)
+    full = write_log(tmp_path / "full.mcap", r, flush_every=500, summary=None)
+    torn = tmp_path / "torn.mcap"
+    data = full.read_bytes()
+    torn.write_bytes(data[: len(data) - 3000])  # cut inside the last chunk
+    d = inspect_log(torn)
+    assert d["complete"] is False and d["incomplete_reason"]
+    assert 4000 < d["cycles"] < 5000 and d["missing_records"] == 0 and d["t_first_s"] == 0.0
+    rep = recover_log(torn, tmp_path / "fixed.mcap")
+    assert rep["was_complete"] is False and rep["cycles"] == d["cycles"] and rep["bytes_dropped"] > 0
+    fixed = read_log(tmp_path / "fixed.mcap")
+    assert fixed.complete and np.array_equal(fixed.records, read_log(torn).records)
+    assert fixed.metadata["git_commit"] == "deadbee"
+    assert [a.name for a in fixed.attachments] == ["config.yaml"]
+    assert fixed.summary["exit_reason"].startswith("unknown")
+    with open(tmp_path / "fixed.mcap", "rb") as f:  # indexed: the seeking reader's summary works
+        assert make_reader(f).get_summary().statistics.channel_message_counts
+
+
+def test_recover_refuses_to_overwrite_its_input(tmp_path):
+    p = write_log(tmp_path / "a.mcap", records(10), summary={})
+    with pytest.raises(LogError, match="must differ"):
+        recover_log(p, p)
+
+
+def test_not_a_log_is_a_one_line_log_error(tmp_path):
+    bad = tmp_path / "x.mcap"
+    bad.write_text("hello")
+    with pytest.raises(LogError, match="not an MCAP file"):
+        inspect_log(bad)
+    with pytest.raises(LogError, match="cannot read"):
+        inspect_log(tmp_path / "missing.mcap")
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    with pytest.raises(LogError, match="not an MCAP"):
+        inspect_log(tmp_path / "empty.mcap")
+
+
+def _frames() -> np.ndarray:
+    f = np.zeros(5, FRAME_DTYPE)
+    f["t_ns"] = [1_000_000_000, 1_000_250_000, 1_000_500_000, 1_001_000_000, 1_002_000_000]
+    f["can_id"] = [0x080, 0x181, 0x201, 0x1ABCDEF0, 0x602]
+    f["dlc"] = [1, 8, 4, 2, 0]
+    f["direction"] = [1, 0, 1, 1, 1]
+    f["flags"] = [0, 0, 0, 0, 2]  # the last is a remote frame
+    f["data"][0, :1] = [7]
+    f["data"][1] = [1, 2, 3, 4, 5, 6, 7, 8]
+    f["data"][2, :4] = [0x0F, 0, 0x10, 0]
+    f["data"][3, :2] = [0xAA, 0x55]
+    return f
+
+
+def test_candump_export_reads_back_with_python_can(tmp_path):
+    f = _frames()
+    p = write_log(tmp_path / "a.mcap", records(10), frames=f, summary={})
+    out = tmp_path / "a.log"
+    assert export_log(p, "candump", out) == 5
+    assert out.read_text().splitlines()[1] == "(1.000250) can0 181#0102030405060708 R"
+    back = list(can.LogReader(out))
+    assert len(back) == 5
+    for m, row in zip(back, f, strict=True):
+        assert m.arbitration_id == row["can_id"]
+        assert m.timestamp == pytest.approx(row["t_ns"] / 1e9, abs=1e-6)
+        assert m.is_rx == (row["direction"] == 0)
+        assert m.is_remote_frame == bool(row["flags"] & 2)
+        assert m.dlc == row["dlc"]
+        if not m.is_remote_frame:
+            assert bytes(m.data) == bytes(row["data"][: row["dlc"]])
+    assert back[3].is_extended_id and not back[1].is_extended_id
+
+
+def test_csv_export_has_one_row_per_cycle_with_every_field(tmp_path):
+    r = records(50)
+    r["statusword"] = (0x27, 0x637)
+    p = write_log(tmp_path / "a.mcap", r, summary={})
+    out = tmp_path / "a.csv"
+    assert export_log(p, "csv", out) == 50
+    rows = list(csv.DictReader(out.open()))
+    assert len(rows) == 50 and list(rows[0]) == csv_columns()
+    assert float(rows[7]["t"]) == r["t"][7] and float(rows[7]["xy_1"]) == r["xy"][7, 1]
+    assert int(rows[3]["statusword_1"]) == 0x637 and int(rows[49]["k"]) == 49
+
+
+def test_plot_and_compare(tmp_path):
+    wd = weights_dtype(3)
+    w = np.zeros(20, wd)
+    w["t"] = np.arange(20) * 0.1
+    w["w"] = np.arange(60).reshape(20, 3)
+    a = write_log(tmp_path / "a.mcap", records(21_000), weights=w, summary={"exit_reason": "done"})
+    cfg = load_config()
+    cfg["controller"]["kind"] = "pid"
+    b = write_log(tmp_path / "b.mcap", records(21_000, e=(0.02, -0.04), dxy=(0.006, 0.008)), config=cfg,
+                  summary={"exit_reason": "done"})
+    pngs = plot_log(a, tmp_path / "fig")
+    assert {p.name for p in pngs} == {"torques.png", "joints.png", "xy.png", "error.png", "weights.png",
+                                      "timing.png"}
+    assert all(p.stat().st_size > 5000 and p.read_bytes()[:4] == b"\x89PNG" for p in pngs)
+    d = compare_logs(a, b)
+    assert d["metrics"]["rms_cartesian_error_m"]["ratio"] == pytest.approx(2.0)
+    assert d["metrics"]["rms_joint_error_rad"]["ratio"] == pytest.approx([2.0, 2.0])
+    assert [lap["ratio"] for lap in d["per_lap_rms_cartesian_error_m"]] == pytest.approx([2.0, 2.0])
+    text = format_compare(d)
+    assert "pid" in text and "dtsmnac" in text and "lap 2 RMS" in text
+    assert {p.name for p in compare_plots(a, b, tmp_path / "cmp")} == {"compare_xy.png", "compare_error.png"}
+
+
+def test_weights_and_frames_round_trip_through_read_log(tmp_path):
+    wd = weights_dtype(4)
+    w = np.zeros(3, wd)
+    w["k"], w["t"], w["w"] = [0, 10, 20], [0.0, 0.01, 0.02], np.arange(12.0).reshape(3, 4)
+    p = write_log(tmp_path / "a.mcap", records(30), frames=_frames(), weights=w, summary={})
+    d = read_log(p)
+    assert d.weights.tobytes() == w.tobytes() and d.frames.tobytes() == _frames().tobytes()
+    assert robot_ns(0.0125) == 12_500_000  # log_time of every channel: robot time in ns
