@@ -40,7 +40,11 @@ def _measure_one(kind: str, n: int) -> dict[str, float]:
         dt[k] = clock() - t0
         tau[:] = out
     us = dt / 1000.0
-    return {"median_us": float(np.median(us)), "p999_us": float(np.percentile(us, 99.9)), "max_us": float(us.max())}
+    return {
+        "median_us": float(np.median(us)),
+        "p999_us": float(np.percentile(us, 99.9)),
+        "max_us": float(us.max()),
+    }
 
 
 def measure(n: int) -> dict:

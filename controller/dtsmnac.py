@@ -166,7 +166,8 @@ class DTSMNAC(Controller):
         cf = _centres(p["centres_f"], m, d, rng, "centres_f")
         cg = _centres(p["centres_g"], m, d, rng, "centres_g")
         cd = _centres(p["centres_delta"], m, d, rng, "centres_delta")
-        self._zeta_net = RBFLayer(np.vstack([cf, cg]), np.r_[np.full(m, p["sigma_f"]), np.full(m, p["sigma_g"])])
+        widths = np.r_[np.full(m, p["sigma_f"]), np.full(m, p["sigma_g"])]
+        self._zeta_net = RBFLayer(np.vstack([cf, cg]), widths)
         self._ups_net = RBFLayer(cd, np.full(m, p["sigma_delta"]))
         self.theta_f = np.zeros((2, m))
         self.theta_g = np.zeros((2, m))
