@@ -9,6 +9,7 @@ buffer and its packer. A trip or a signal ends control; the caller then runs the
 
 from __future__ import annotations
 
+import math
 import struct
 import sys
 import time
@@ -100,6 +101,7 @@ class Bridge:
         self.stats = LoopStats()
         self.stop_signal: int | None = None
         self.idle_count = 0
+        self.pose = (0.0, 0.0)  # the settled start pose (settle_pose)
         # preallocated state of the cycle
         self.q = np.zeros(2)
         self.q_ref = np.zeros(2)
@@ -108,6 +110,8 @@ class Bridge:
         self.tau_sent = np.zeros(2)
         self.dq = [0.0, 0.0]
         self.missed = [0, 0]
+        self.sw = [0, 0]            # last accepted statusword per drive
+        self.torque_act = [0, 0]    # last accepted torque actual, drive units
         self.rec_buf = bytearray(RECORD_SIZE)
         self.rec = np.frombuffer(self.rec_buf, dtype=CYCLE_DTYPE).reshape(())
 
@@ -138,6 +142,23 @@ class Bridge:
         d0, d1 = self.link.drives
         return self.scaling[0].counts_to_rad(d0.position), self.scaling[1].counts_to_rad(d1.position)
 
+    def settle_pose(self, controlword: int, agree: int, max_cycles: int) -> tuple[float, float] | None:
+        """The start pose, believed only after `agree` consecutive consistent encoder frames
+        per joint (a glitch must not become the controller's initial state); None if the
+        encoders never agree within max_cycles."""
+        streak = [0, 0]
+        last = [math.nan, math.nan]
+        for _ in range(max_cycles):
+            self.idle_cycle(controlword)
+            for j, d in enumerate(self.link.drives):
+                qn = self.scaling[j].counts_to_rad(d.position)
+                ok = d.fresh and self.safety.frame_ok(d.statusword, qn, last[j])
+                streak[j] = streak[j] + 1 if ok else 0
+                last[j] = qn if d.fresh else math.nan
+            if min(streak) >= agree:
+                return last[0], last[1]
+        return None
+
     # --- the control loop ----------------------------------------------------------------
 
     def run(self) -> LoopStats:
@@ -156,6 +177,7 @@ class Bridge:
         q, q_ref, q_ref_next = self.q, self.q_ref, self.q_ref_next
         xy_ref, tau_sent = self.xy_ref, self.tau_sent
         dq, missed = self.dq, self.missed
+        sw, torque_act = self.sw, self.torque_act
         period = self.period
         inv_period = 1.0 / period
         bits_per_period = self.bitrate * period
@@ -172,13 +194,12 @@ class Bridge:
         weights = controller.weights()
         perf_ns = time.perf_counter_ns
         mono_ns = time.monotonic_ns
-        q0 = self.read_pose()
-        q[0], q[1] = q0
+        q[0], q[1] = self.pose
         controller.reset(q)
         reference.start(q)
         logger.event(0.0, EVENT_CONTROL_START, control_start_detail(q))
         consecutive_overruns = 0
-        last_cycle_ns = 0
+        prev_t0 = 0
         progress_every = max(1, self.cycles_wanted // 50) if self.progress else 0
         trip: Trip | None = None
         k = 0
@@ -189,6 +210,8 @@ class Bridge:
             jitter_ns = pacer.wait()
             t_mono = mono_ns()
             t0 = perf_ns()
+            sync_to_sync_ns = t0 - prev_t0 if prev_t0 else 0
+            prev_t0 = t0
             link.send_sync()
             if k % heartbeat_every == 0:
                 link.send_heartbeat()
@@ -198,11 +221,14 @@ class Bridge:
             for j, d, sc in ((0, d0, sc0), (1, d1, sc1)):
                 if d.fresh:
                     qn = sc.counts_to_rad(d.position)
-                    if safety.reading_ok(qn, q[j]):
+                    if safety.frame_ok(d.statusword, qn, q[j]):
                         dq[j] = (qn - q[j]) * inv_period
                         q[j] = qn
+                        sw[j] = d.statusword
+                        torque_act[j] = d.torque
                         missed[j] = 0
-                    else:
+                    else:  # garbage or a glitch: the whole frame is ignored, like a lost one
+                        d.fresh = False
                         stats.glitches += 1
                         missed[j] += 1
                 else:
@@ -245,24 +271,22 @@ class Bridge:
                 consecutive_overruns += 1
             else:
                 consecutive_overruns = 0
-            t_end = perf_ns()
             pack_into(
                 rec_buf, 0,
                 t, q[0], q[1], q_ref[0], q_ref[1], q[0] - q_ref[0], q[1] - q_ref[1], s[0], s[1],
                 tau0, tau1, tau_sent[0], tau_sent[1],
-                sc0.units_to_nm(d0.torque), sc1.units_to_nm(d1.torque),
+                sc0.units_to_nm(torque_act[0]), sc1.units_to_nm(torque_act[1]),
                 x, y, xy_ref[0], xy_ref[1], *controller.internals,
                 k, t_mono,
-                jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, last_cycle_ns * 1e-3,
+                jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, sync_to_sync_ns * 1e-3,
                 link.cycle_bits / bits_per_period,
-                missed[0], missed[1], d0.statusword, d1.statusword, overrun,
+                missed[0], missed[1], sw[0], sw[1], overrun,
                 flag_base | (FLAG_APPROACH if approaching else 0), 0,
             )
             if not logger.record(rec):
                 stats.dropped_records += 1
             if weights is not None and k % weights_every == 0:
                 logger.weights(k, t, weights)
-            last_cycle_ns = t_end - t0 if self.lockstep else perf_ns() - t0
             if consecutive_overruns:
                 trip = safety.check_overruns(consecutive_overruns)
                 if trip is not None:
@@ -291,10 +315,10 @@ class Bridge:
                 return Trip(TRIP_EMCY, f"node {node}: EMCY 0x{code:04X}, error register 0x{register:02X}")
             link.new_emcy.clear()
         now = self.robot_time()
-        for d in link.drives:
-            if d.fresh and not p.sw_is(d.statusword, want_state):
-                kind = TRIP_DRIVE_FAULT if p.sw_is(d.statusword, p.SW_FAULT) else TRIP_DRIVE_DISABLED
-                return Trip(kind, f"node {d.node}: drive in '{p.state_name(d.statusword)}'")
+        for d, statusword in zip(link.drives, self.sw, strict=True):
+            if d.fresh and not p.sw_is(statusword, want_state):
+                kind = TRIP_DRIVE_FAULT if p.sw_is(statusword, p.SW_FAULT) else TRIP_DRIVE_DISABLED
+                return Trip(kind, f"node {d.node}: drive in '{p.state_name(statusword)}'")
             trip = self.safety.check_heartbeat(d.node, now - d.heartbeat_t)
             if trip is not None:
                 return trip

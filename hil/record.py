@@ -33,7 +33,7 @@ FIELDS: list[tuple[str, str, int]] = [
     ("wake_jitter_us", "f4", 1),  # realtime: wake-up minus deadline; lockstep: 0
     ("compute_us", "f4", 1),      # decode + safety + controller + encode
     ("latency_us", "f4", 1),      # SYNC sent -> torque frames sent
-    ("cycle_us", "f4", 1),        # whole cycle, SYNC to SYNC
+    ("cycle_us", "f4", 1),        # previous SYNC to this SYNC (0 in the first cycle)
     ("bus_load", "f4", 1),        # share of the period the cycle's frames occupy on the wire
     ("missed", "u2", 2),          # consecutive cycles without this node's encoder frame
     ("statusword", "u2", 2),      # CiA 402 statusword per drive

@@ -23,17 +23,19 @@ import yaml
 
 from controller.factory import make_controller
 from controller.trajectory import JointReference
+from drivers import protocol as p
 from drivers.bus import open_bus
 from hil.config import ConfigError
 from hil.drives import DriveLink
 from hil.loop import Bridge, LoopStats
 from hil.pacing import make_pacer
-from hil.safety import Trip
+from hil.safety import TRIP_ENCODER_TIMEOUT, Trip
 from hil.startup import StartupError, configure_drives, enable_drives, shut_down, start_operation
 
 EXIT_OK, EXIT_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
 TRIP_STARTUP = "startup_failed"
 TRIP_INTERNAL = "internal_error"
+POSE_AGREEMENT_FRAMES = 3  # consecutive consistent encoder frames before the pose is believed
 REPO = Path(__file__).resolve().parent.parent
 
 
@@ -184,10 +186,16 @@ def _bring_up_and_run(config: dict, link: DriveLink, bridge: Bridge, logger, tor
     if bridge.stop_signal is not None:
         bridge.stats.signal = bridge.stop_signal
         return bridge.stats
-    trip = bridge.safety.pose_in_limits(bridge.read_pose())
+    controlword = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
+    pose = bridge.settle_pose(controlword, POSE_AGREEMENT_FRAMES, max_cycles)
+    if pose is None:
+        bridge.stats.trip = Trip(TRIP_ENCODER_TIMEOUT, "no consistent encoder reading before control")
+        return bridge.stats
+    trip = bridge.safety.pose_in_limits(pose)
     if trip is not None:
         bridge.stats.trip = trip
         return bridge.stats
+    bridge.pose = pose
     bridge.pacer.start()
     return bridge.run()
 

@@ -10,6 +10,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from drivers import protocol as p
+
+KNOWN_STATES = (
+    p.SW_NOT_READY, p.SW_SWITCH_ON_DISABLED, p.SW_READY_TO_SWITCH_ON, p.SW_SWITCHED_ON,
+    p.SW_OPERATION_ENABLED, p.SW_QUICK_STOP_ACTIVE, p.SW_FAULT_REACTION_ACTIVE, p.SW_FAULT,
+)
+
 # Trip reasons (event kinds in the log).
 TRIP_POSITION = "position_limit"
 TRIP_SPEED = "speed_limit"
@@ -71,6 +78,12 @@ class SafetyMonitor:
     def reading_ok(self, q_new: float, q_last: float) -> bool:
         """False for a sample no real joint could produce after the last one."""
         return math.isfinite(q_new) and abs(q_new - q_last) <= self.absurd_step
+
+    def frame_ok(self, statusword: int, q_new: float, q_last: float) -> bool:
+        """An encoder frame is believed only whole: a CiA 402 state and a plausible position."""
+        return any((statusword & mask) == value for mask, value in KNOWN_STATES) and self.reading_ok(
+            q_new, q_last
+        )
 
     def pose_in_limits(self, q: list[float] | tuple[float, ...]) -> Trip | None:
         for j in range(2):
