@@ -17,6 +17,14 @@ DEFAULT_CONFIG = CONFIG_DIR / "default.yaml"
 
 # Keys whose value is a free-form structure, checked by their consumer rather than by type.
 FREE_FORM = {"plant.disturbance", "plant.payload_change", "controller.dtsmnac", "joints"}
+# Keys whose default is null, with the type a non-null value must have.
+NULLABLE: dict[str, Any] = {
+    "faults.silence_at_s": 0.0,
+    "faults.drive_fault_at_s": 0.0,
+    "faults.node": 0,
+    "realtime.cpu": 0,
+    "log.path": "",
+}
 
 
 class ConfigError(ValueError):
@@ -42,8 +50,8 @@ def _read_yaml(path: Path) -> dict[str, Any]:
 
 
 def _type_ok(default: Any, value: Any) -> bool:
-    if default is None or value is None:
-        return True
+    if value is None:
+        return default is None
     if isinstance(default, bool):
         return isinstance(value, bool)
     if isinstance(default, float):
@@ -72,9 +80,12 @@ def _merge(base: dict[str, Any], over: dict[str, Any], prefix: str) -> None:
                 raise ConfigError(f"config key {dotted!r}: expected a mapping, got {_describe(value)}")
             _merge(current, value, dotted + ".")
             continue
-        if dotted not in FREE_FORM and not _type_ok(current, value):
+        expected = NULLABLE.get(dotted, current) if current is None else current
+        if dotted in NULLABLE and value is None:
+            expected = None
+        if dotted not in FREE_FORM and not _type_ok(expected, value):
             raise ConfigError(
-                f"config key {dotted!r}: expected {_describe(current)}, got {value!r}"
+                f"config key {dotted!r}: expected {_describe(expected)}, got {value!r}"
             )
         if isinstance(current, float) and isinstance(value, int):
             value = float(value)

@@ -47,6 +47,9 @@ def test_profile_file_then_set(tmp_path):
         (["novalue"], "novalue"),
         (["protocol.nodes=[1,1]"], "protocol.nodes"),
         (["safety.torque_limit_nm=[1]"], "safety.torque_limit_nm"),
+        (["plant.payload_kg=null"], "plant.payload_kg"),
+        (["faults.silence_at_s=abc"], "faults.silence_at_s"),
+        (["realtime.cpu=one"], "realtime.cpu"),
     ],
 )
 def test_bad_values_name_the_key(sets, names):
@@ -54,6 +57,12 @@ def test_bad_values_name_the_key(sets, names):
         load_config(sets=sets)
     message = str(err.value)
     assert names in message and "\n" not in message
+
+
+def test_nullable_keys_take_null_or_their_type():
+    c = load_config(sets=["faults.silence_at_s=2", "realtime.cpu=null"])
+    assert c["faults"]["silence_at_s"] == 2.0
+    assert c["realtime"]["cpu"] is None
 
 
 def test_bad_yaml_file(tmp_path):
