@@ -100,6 +100,7 @@ def loop_side_cost(cycles: int, tmp: Path) -> dict:
     rec = new_record()
     data = b"\x01\x02\x03\x04\x05\x06\x07\x08"
     cost = np.zeros(cycles, np.int64)
+    empty = np.zeros(cycles, np.int64)
     clock = time.perf_counter_ns
     for k in range(cycles):
         rec["k"] = k
@@ -108,7 +109,9 @@ def loop_side_cost(cycles: int, tmp: Path) -> dict:
         log.record(rec)
         for i in range(FRAMES_PER_CYCLE):
             log.frame(t0, 0x180 + i, data, 0)
-        cost[k] = clock() - t0
+        t1 = clock()
+        cost[k] = t1 - t0
+        empty[k] = clock() - t1  # same conditions, nothing measured: the machine's own tail
         while clock() - t0 < 20_000:  # ~50 kHz: leaves the writer room, like a loop waiting on I/O
             pass
     t_close = time.perf_counter()
@@ -119,6 +122,8 @@ def loop_side_cost(cycles: int, tmp: Path) -> dict:
         "record_frames_us_median": float(np.median(us)),
         "record_frames_us_p999": float(np.percentile(us, 99.9)),
         "record_frames_us_max": float(us.max()),
+        "empty_interval_us_p999": float(np.percentile(empty / 1e3, 99.9)),
+        "empty_interval_us_max": float(empty.max() / 1e3),
         "dropped": stats["dropped_records"] + stats["dropped_frames"],
         "close_s": close_s,
     }
@@ -167,6 +172,8 @@ def main() -> int:
         ("record() + 5 frame() per cycle, median", f"{r['record_frames_us_median']:.2f} µs"),
         ("record() + 5 frame() per cycle, p99.9", f"{r['record_frames_us_p999']:.2f} µs"),
         ("record() + 5 frame() per cycle, max", f"{r['record_frames_us_max']:.1f} µs"),
+        ("same loop, empty interval, p99.9 / max", f"{r['empty_interval_us_p999']:.2f} / "
+                                                   f"{r['empty_interval_us_max']:.1f} µs"),
         ("record() alone, mean (tight loop)", f"{r['record_us_mean']:.2f} µs"),
         ("drops in the loop-side run", str(r["dropped"])),
         ("writer throughput (records + 5 frames each)", f"{r['writer_records_per_s']:,.0f} records/s"),

@@ -66,10 +66,10 @@ def summarize(records: np.ndarray, period_s: float, lap_s: float, pacing: str) -
     """The numeric part of `hil inspect`: errors, laps, torques, timing, bus, faults."""
     n = len(records)
     track = tracking_mask(records)
-    tr = records[track]
-    e = tr["e"]
-    ce = cartesian_error(tr)
-    laps = lap_bounds(tr["t"], lap_s, period_s)
+    e = records["e"][track]  # field by field: copying whole records of a 1-hour run costs 1 GB
+    d = records["xy"][track] - records["xy_ref"][track]
+    ce = np.hypot(d[:, 0], d[:, 1])
+    laps = lap_bounds(records["t"][track], lap_s, period_s)
     per_lap = [float(rms(ce[a:b])) for a, b in laps]
     if laps:
         a, b = laps[-1]

@@ -42,7 +42,7 @@ def _ratio(a: Any, b: Any) -> Any:
 
 def compare_logs(a: str | Path, b: str | Path) -> dict[str, Any]:
     """Both inspect objects plus, per metric, {a, b, ratio = b / a}; per-lap errors aligned."""
-    da, db = summarize_log(read_log(a)), summarize_log(read_log(b))
+    da, db = summarize_log(read_log(a, frames=False)), summarize_log(read_log(b, frames=False))
     metrics = {key: {"a": _get(da, key), "b": _get(db, key), "ratio": _ratio(_get(da, key), _get(db, key))}
                for key, *_ in METRICS}
     la, lb = da["per_lap_rms_cartesian_error_m"], db["per_lap_rms_cartesian_error_m"]
@@ -80,7 +80,7 @@ def format_compare(d: dict[str, Any]) -> str:
 
 def compare_plots(a: str | Path, b: str | Path, out_dir: str | Path) -> list[Path]:
     """Overlaid XY paths and error curves of both runs."""
-    la, lb = read_log(a), read_log(b)
+    la, lb = read_log(a, frames=False), read_log(b, frames=False)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     names = [f"A: {la.config.get('controller', {}).get('kind', Path(a).stem)}",

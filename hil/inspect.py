@@ -58,7 +58,7 @@ def summarize_log(log: LogData) -> dict[str, Any]:
     d["dropped_frames"] = int(s.get("dropped_frames", 0))
     d["dropped_events"] = int(s.get("dropped_events", 0))
     d["drop_counts_known"] = log.summary is not None
-    d["frames"] = int(len(log.frames))
+    d["frames"] = log.frame_count
     d["weights_samples"] = 0 if log.weights is None else int(len(log.weights))
     d["events"] = [{"t": e["t"], "kind": e["kind"], "detail": e["detail"]} for e in log.events]
     if not log.complete:
@@ -68,7 +68,7 @@ def summarize_log(log: LogData) -> dict[str, Any]:
 
 def inspect_log(path: str | Path) -> dict[str, Any]:
     """`hil inspect LOG --json`. Raises mcapio.LogError for a file that is not a bridge log."""
-    return summarize_log(read_log(path))
+    return summarize_log(read_log(path, frames=False))
 
 
 def _fmt_p(p: dict[str, float]) -> str:

@@ -135,14 +135,16 @@ class CycleLogger:
         return self._rec.push(rec)
 
     def frame(self, t_ns: int, can_id: int, data: bytes, direction: int, flags: int = 0) -> bool:
-        """One raw CAN frame (t_ns on the clock of the record's mono_ns); False (counted) if full."""
+        """One raw classic CAN frame (t_ns on the clock of the record's mono_ns; data beyond 8 bytes
+        is cut); False (counted) if the ring is full."""
         if not self._raw_frames:
             return True
         ring = self._frm
         off = ring.reserve()
         if off < 0:
             return False
-        self._pack_frame(self._frame_buf, off, t_ns, can_id, len(data), direction, flags, 0, data)
+        n = len(data)
+        self._pack_frame(self._frame_buf, off, t_ns, can_id, n if n <= 8 else 8, direction, flags, 0, data)
         ring.commit()
         return True
 

@@ -274,6 +274,7 @@ _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 
 _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 9, 12, 15
 _U64 = struct.Struct("<Q")
 _U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
 MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log_time, publish_time
 _MSG_HEAD_SIZE = MSG_HEAD.size     # 22
 _CHUNK_HEAD = struct.Struct("<QQQI")
@@ -430,7 +431,8 @@ class LogData:
     complete: bool
     stop_reason: str
     records: np.ndarray            # CYCLE_DTYPE, in cycle order
-    frames: np.ndarray             # FRAME_DTYPE, in file order
+    frames: np.ndarray             # FRAME_DTYPE, in file order (empty if read with frames=False)
+    frame_count: int
     events: list[dict[str, Any]]   # {t, kind, detail, level}
     weights: np.ndarray | None     # weights_dtype(n) rows, None if the run had no NN weights
     metadata: dict[str, Any]       # the "sr800_hil" record, JSON values decoded
@@ -457,8 +459,12 @@ def _gather(chunk: bytes, offsets: list[int], skip: int, size: int) -> bytes:
     return b"".join([mv[o + skip:o + skip + size] for o in offsets])
 
 
-def read_log(path: str | Path) -> LogData:
-    """Read a bridge log, finished or not (see the module docstring for how and why)."""
+def read_log(path: str | Path, *, frames: bool = True) -> LogData:
+    """Read a bridge log, finished or not (see the module docstring for how and why).
+
+    frames=False skips joining the raw CAN frames (LogData.frames is then empty; the count is
+    still in message_counts and frame_count): `hil inspect` needs only the count.
+    """
     path = Path(path)
     res = WalkResult()
     topic_of: dict[int, str] = {}
@@ -467,7 +473,7 @@ def read_log(path: str | Path) -> LogData:
     frame_parts: list[bytes] = []
     events: list[dict[str, Any]] = []
     counts: dict[str, int] = {}
-    n_weights = 0
+    n_weights = n_frames = 0
     for chunk in walk(path, res):
         for cid, offs in chunk.messages.items():
             if cid not in topic_of:
@@ -483,8 +489,10 @@ def read_log(path: str | Path) -> LogData:
             elif topic == TOPIC_WEIGHTS:
                 weight_parts.append(_gather(chunk.data, offs, skip, weights_dtype(n_weights).itemsize))
             elif topic == TOPIC_FRAMES:
-                frame_parts += [chunk.data[off + _MSG_HEAD_SIZE + _FRAMES_PREFIX.size:chunk.body_end(off)]
-                                for off in offs]
+                n_frames += sum(_U32.unpack_from(chunk.data, off + _MSG_HEAD_SIZE + 4)[0] for off in offs)
+                if frames:
+                    frame_parts += [chunk.data[off + _MSG_HEAD_SIZE + _FRAMES_PREFIX.size:chunk.body_end(off)]
+                                    for off in offs]
             elif topic == TOPIC_EVENTS:
                 for off in offs:
                     m = json.loads(chunk.data[off + _MSG_HEAD_SIZE:chunk.body_end(off)])
@@ -501,11 +509,11 @@ def read_log(path: str | Path) -> LogData:
     if n_weights:
         wd = weights_dtype(n_weights)
         weights = np.frombuffer(b"".join(weight_parts), dtype=wd)
-    frames = np.frombuffer(b"".join(frame_parts), dtype=FRAME_DTYPE)
     config = metadata.get("config") if isinstance(metadata.get("config"), dict) else {}
     return LogData(
         path=path, complete=res.complete, stop_reason=res.stop_reason, records=records,
-        frames=frames, events=events, weights=weights, metadata=metadata, config=config,
+        frames=np.frombuffer(b"".join(frame_parts), dtype=FRAME_DTYPE), frame_count=n_frames,
+        events=events, weights=weights, metadata=metadata, config=config,
         summary=decode_metadata(summary_rec.metadata) if summary_rec else None,
         attachments=res.attachments, message_counts=counts,
     )

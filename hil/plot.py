@@ -136,7 +136,7 @@ def plot_timing(log: LogData, out_dir: Path, paths: list[Path]) -> None:
 
 def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
     """Write the figures of one log into out_dir (created); returns the PNG paths."""
-    log = read_log(path)
+    log = read_log(path, frames=False)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []

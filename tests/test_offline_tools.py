@@ -252,4 +252,6 @@ def test_weights_and_frames_round_trip_through_read_log(tmp_path):
     p = write_log(tmp_path / "a.mcap", records(30), frames=_frames(), weights=w, summary={})
     d = read_log(p)
     assert d.weights.tobytes() == w.tobytes() and d.frames.tobytes() == _frames().tobytes()
+    light = read_log(p, frames=False)
+    assert len(light.frames) == 0 and light.frame_count == d.frame_count == 5
     assert robot_ns(0.0125) == 12_500_000  # log_time of every channel: robot time in ns
