@@ -199,6 +199,9 @@ class CycleLogger:
         stats.setdefault("dropped_records", self._rec.dropped)
         stats.setdefault("dropped_frames", self._frm.dropped)
         stats["waited_records"] = self.waited_records
+        # Late calls (a frame callback during bus shutdown) must not touch unmapped rings.
+        self.record = self.frame = self.weights = _refuse  # type: ignore[method-assign]
+        self.event = _refuse  # type: ignore[method-assign]
         self._frame_buf = None
         for ring in self._rings.values():
             ring.close()
@@ -207,6 +210,11 @@ class CycleLogger:
                 stream.close()
         self._stats = stats
         return stats
+
+
+def _refuse(*_args: Any, **_kwargs: Any) -> bool:
+    """What the logging calls become after close(): nothing is logged any more."""
+    return False
 
 
 _PKG_ROOT = str(Path(__file__).resolve().parent.parent)

@@ -59,6 +59,7 @@ def test_records_frames_weights_events_read_back_exactly(tmp_path):
     frames.append((1, 0x81, b"", 0, 1))
     stats = log.close({"cycles": n, "exit_reason": "duration reached"})
     assert log.close({"ignored": True}) == stats  # idempotent
+    assert log.record(rec) is False and log.frame(0, 1, b"", 0) is False  # after close: refused
     assert stats["records"] == n and stats["dropped_records"] == 0 and stats["dropped_frames"] == 0
 
     d = read_log(path)
