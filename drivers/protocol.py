@@ -312,8 +312,12 @@ class JointScaling:
         return self.direction * (counts - self.zero_offset_counts) * self.rad_per_count
 
     def rad_to_counts(self, rad: float) -> int:
-        """Joint angle to the encoder's integer count (the encoder quantises, floor)."""
-        counts = math.floor(self.direction * rad / self.rad_per_count) + self.zero_offset_counts
+        """Joint angle to the encoder's integer count (the encoder quantises, floor).
+
+        The 1e-6 count guard makes counts -> rad -> counts exact: without it a decoded angle
+        lands a few ulp below its count and floors to the one before.
+        """
+        counts = math.floor(self.direction * rad / self.rad_per_count + 1e-6) + self.zero_offset_counts
         return max(-0x80000000, min(0x7FFFFFFF, counts))
 
     def nm_to_units(self, nm: float) -> int:

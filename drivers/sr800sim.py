@@ -52,7 +52,7 @@ class SR800SimBus(can.BusABC):
                  can_filters: can.typechecking.CanFilters | None = None, **kwargs: object) -> None:
         try:
             self.emulator = Emulator(load_config(config))
-        except (OSError, ValueError, KeyError, TypeError) as err:
+        except (OSError, ValueError, KeyError, IndexError, TypeError) as err:
             raise can.CanInitializationError(f"sr800sim: bad emulator config ({err})") from err
         self.channel = channel if channel is not None else "sr800"
         nodes = ", ".join(str(d.node) for d in self.emulator.drives)
@@ -83,7 +83,7 @@ class SR800SimBus(can.BusABC):
                         msg.channel = self.channel
                         return msg, True
                 if self._closed:
-                    return None, True
+                    raise can.CanOperationError("sr800sim: bus is shut down")
                 if deadline is None:
                     self._cond.wait()
                     continue

@@ -1,0 +1,96 @@
+"""Bus arithmetic (drivers/bustiming.py) and bus opening with role filters (drivers/bus.py)."""
+
+from __future__ import annotations
+
+import copy
+
+import can
+import pytest
+
+from drivers import protocol as p
+from drivers.bus import BusOpenError, open_bus, receive_filters
+from drivers.bustiming import BusLoad, bus_load, frame_bits, frame_time_s
+from drivers.sr800sim import SR800SimBus, load_config
+
+
+def test_frame_bits_worst_case_stuffing():
+    assert [frame_bits(n) for n in (0, 1, 4, 8)] == [55, 65, 95, 135]
+    assert all(frame_bits(n) == 34 + 8 * n + 13 + (34 + 8 * n - 1) // 4 for n in range(9))
+    for bad in (-1, 9):
+        with pytest.raises(ValueError):
+            frame_bits(bad)
+
+
+def test_frame_time_and_cycle_load():
+    assert frame_time_s(8, 1_000_000) == pytest.approx(135e-6)
+    assert frame_time_s(8, 500_000) == pytest.approx(270e-6)
+    # SYNC(1) + 2 TPDO(8) + 2 RPDO(4) at 1 kHz and 1 Mbit/s
+    load = BusLoad(0.001, 1_000_000)
+    for dlc in (1, 8, 8, 4, 4):
+        load.add(dlc)
+    assert load.bits == 525
+    assert load.end_cycle() == pytest.approx(0.525)
+    assert load.bits == 0 and load.end_cycle() == 0.0
+    assert bus_load(525, 0.001, 1_000_000) == pytest.approx(0.525)
+
+
+def test_filters_per_role():
+    cfg = load_config(None)
+    ids = p.ProtocolIds.from_config(cfg)
+    master = receive_filters(cfg, "master")
+    assert [f["can_id"] for f in master] == ids.master_ids()
+    assert all(f["can_mask"] == 0x7FF and f["extended"] is False for f in master)
+    assert [f["can_id"] for f in receive_filters(cfg, "drives")] == ids.drive_ids()
+    with pytest.raises(ValueError):
+        receive_filters(cfg, "sniffer")
+
+
+def test_open_bus_sr800sim_master_filters_and_error_frames():
+    cfg = load_config(None)
+    cfg["faults"]["error_frame_rate"] = 1.0  # an error frame every cycle
+    bus = open_bus(cfg, role="master")
+    try:
+        assert isinstance(bus, SR800SimBus)
+        assert bus.emulator.faults.settings.error_frame_rate == 1.0  # the config went through
+        # A frame the master does not receive: SDO response of a node not in the profile.
+        bus.emulator.outbox.append(can.Message(arbitration_id=0x585, data=bytes(8), is_extended_id=False))
+        bus.send(can.Message(arbitration_id=0x080, data=b"\x01", is_extended_id=False))
+        got = []
+        while (msg := bus.recv(0.0)) is not None:
+            got.append(msg)
+        # boot-ups at power-on, then the error frame of the SYNC cycle; no 0x585, no TPDO (pre-op)
+        assert [m.arbitration_id for m in got if not m.is_error_frame] == [0x701, 0x702]
+        assert sum(m.is_error_frame for m in got) == 1
+    finally:
+        bus.shutdown()
+
+
+def test_open_bus_overrides_and_virtual_interface():
+    cfg = load_config(None)
+    drives = open_bus(cfg, role="drives", interface="virtual", channel="t_bus")
+    master = open_bus(cfg, role="master", interface="virtual", channel="t_bus")
+    try:
+        master.send(can.Message(arbitration_id=0x201, data=bytes(4), is_extended_id=False))
+        master.send(can.Message(arbitration_id=0x181, data=bytes(8), is_extended_id=False))  # not for drives
+        assert drives.recv(1.0).arbitration_id == 0x201
+        assert drives.recv(0.0) is None
+        drives.send(can.Message(arbitration_id=0x181, data=bytes(8), is_extended_id=False))
+        drives.send(can.Message(arbitration_id=0x201, data=bytes(4), is_extended_id=False))  # not for master
+        assert master.recv(1.0).arbitration_id == 0x181
+        assert master.recv(0.0) is None
+    finally:
+        drives.shutdown()
+        master.shutdown()
+
+
+def test_open_bus_errors_are_one_line():
+    cfg = load_config(None)
+    with pytest.raises(BusOpenError, match=r"^cannot open CAN bus nosuch:x: .+") as err:
+        open_bus(cfg, interface="nosuch", channel="x")
+    assert "\n" not in str(err.value)
+    with pytest.raises(BusOpenError, match=r"^cannot open CAN bus socketcan:nocan9: "):
+        open_bus(cfg, interface="socketcan", channel="nocan9")  # no such device, or no SocketCAN at all
+    broken = copy.deepcopy(cfg)
+    broken["joints"] = []
+    with pytest.raises(BusOpenError, match="sr800sim:sr800"):
+        open_bus(broken)

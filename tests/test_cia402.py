@@ -1,0 +1,383 @@
+"""One emulated drive (drivers/cia402.py): state machine, SDO objects, NMT, heartbeats, comm loss."""
+
+from __future__ import annotations
+
+import struct
+
+import pytest
+
+from drivers import protocol as p
+from drivers.cia402 import (
+    FAULT,
+    OPERATION_ENABLED,
+    QUICK_STOP_ACTIVE,
+    READY_TO_SWITCH_ON,
+    SWITCH_ON_DISABLED,
+    SWITCHED_ON,
+    Drive,
+    DriveSettings,
+    next_state,
+)
+from drivers.sr800sim import load_config
+
+SOD, RTSO, SO = SWITCH_ON_DISABLED, READY_TO_SWITCH_ON, SWITCHED_ON
+OE, QSA = OPERATION_ENABLED, QUICK_STOP_ACTIVE
+
+# (CiA 402 transition, state, controlword, previous controlword, next state)
+TABLE = [
+    ("2 shutdown", SOD, 0x06, 0x00, RTSO),
+    ("3 switch on", RTSO, 0x07, 0x06, SO),
+    ("3+4 switch on + enable", RTSO, 0x0F, 0x06, OE),
+    ("4 enable operation", SO, 0x0F, 0x07, OE),
+    ("5 disable operation", OE, 0x07, 0x0F, SO),
+    ("6 shutdown", SO, 0x06, 0x07, RTSO),
+    ("7 disable voltage", RTSO, 0x00, 0x06, SOD),
+    ("7 quick stop", RTSO, 0x02, 0x06, SOD),
+    ("8 shutdown", OE, 0x06, 0x0F, RTSO),
+    ("8 shutdown, bit 3 set", OE, 0x0E, 0x0F, RTSO),
+    ("9 disable voltage", OE, 0x00, 0x0F, SOD),
+    ("10 disable voltage", SO, 0x00, 0x07, SOD),
+    ("10 quick stop", SO, 0x02, 0x07, SOD),
+    ("11 quick stop", OE, 0x02, 0x0F, QSA),
+    ("12 disable voltage", QSA, 0x00, 0x02, SOD),
+    ("15 fault reset, rising edge", FAULT, 0x80, 0x00, SOD),
+    ("15 fault reset held: no edge", FAULT, 0x80, 0x80, FAULT),
+    ("fault ignores enable", FAULT, 0x0F, 0x00, FAULT),
+    ("16 enable from quick stop", QSA, 0x0F, 0x02, OE),
+    ("quick stop stays", QSA, 0x02, 0x02, QSA),
+    ("quick stop ignores shutdown", QSA, 0x06, 0x02, QSA),
+    ("quick stop ignores switch on", QSA, 0x07, 0x02, QSA),
+    ("disabled ignores switch on", SOD, 0x07, 0x00, SOD),
+    ("disabled ignores enable", SOD, 0x0F, 0x00, SOD),
+    ("disabled stays on quick stop", SOD, 0x02, 0x00, SOD),
+    ("enabled stays enabled", OE, 0x0F, 0x0F, OE),
+    ("halt bit keeps the state", OE, 0x10F, 0x0F, OE),
+    ("bit 7 outside fault: no command", OE, 0x86, 0x0F, OE),
+]
+
+
+@pytest.mark.parametrize("row", TABLE, ids=[r[0] for r in TABLE])
+def test_transition_table(row):
+    _, state, controlword, previous, expected = row
+    assert next_state(state, controlword, previous) == expected
+
+
+class Rig:
+    """One drive, its frames, and its clock in integer µs (1 ms SYNC period)."""
+
+    def __init__(self, **proto) -> None:
+        self.cfg = load_config(None)
+        self.cfg["protocol"].update(proto)
+        self.tx: list[tuple[int, int, bytes]] = []
+        self.drive = Drive(DriveSettings.from_config(self.cfg, 0), self.tx)
+        self.now_us = 0
+        self.drive.boot(0)
+
+    def frames(self) -> list[tuple[int, bytes]]:
+        out = [(cob, data) for _, cob, data in self.tx]
+        self.tx.clear()
+        return out
+
+    def sync(self, heard: bool = True, position: int = 0) -> list[tuple[int, bytes]]:
+        self.now_us += 1000
+        self.drive.on_sync(self.now_us, position, 0, heard)
+        return self.frames()
+
+    def sdo(self, request: bytes) -> tuple[int, int, int, bytes]:
+        self.frames()
+        assert self.drive.on_sdo(request)
+        (cob, data), = self.frames()
+        assert cob == 0x581
+        return p.decode_sdo(data)
+
+    def write(self, index: int, sub: int, fmt: str, value: int) -> int:
+        """0 if the drive accepted it, else the abort code."""
+        command, i, s, data4 = self.sdo(p.encode_sdo_download(index, sub, struct.pack(fmt, value)))
+        assert (i, s) == (index, sub)
+        return struct.unpack("<I", data4)[0] if command == p.SDO_ABORT else (0 if command == 0x60 else -1)
+
+    def read(self, index: int, sub: int, fmt: str) -> int:
+        command, i, s, data4 = self.sdo(p.encode_sdo_upload(index, sub))
+        assert command != p.SDO_ABORT, hex(struct.unpack("<I", data4)[0])
+        assert (i, s) == (index, sub)
+        value = p.sdo_expedited_payload(command, data4)
+        assert len(value) == struct.calcsize(fmt)
+        return struct.unpack(fmt, value)[0]
+
+    def abort(self, request: bytes) -> int:
+        command, _, _, data4 = self.sdo(request)
+        assert command == p.SDO_ABORT
+        return struct.unpack("<I", data4)[0]
+
+    def rpdo(self, controlword: int, torque: int = 0) -> None:
+        assert self.drive.on_rpdo(p.encode_rpdo1(controlword, torque))
+
+    def start(self) -> None:
+        self.drive.on_nmt(p.NMT_START, self.now_us)
+        self.frames()
+
+    def enable(self, torque: int = 0) -> None:
+        """CST, NMT start, shutdown -> switch on -> enable, each through RPDO1 + SYNC."""
+        assert self.write(0x6060, 0, "<b", p.MODE_CST) == 0
+        self.start()
+        for controlword in (p.CW_SHUTDOWN, p.CW_SWITCH_ON, p.CW_ENABLE_OPERATION):
+            self.rpdo(controlword, torque)
+            self.sync()
+        assert self.drive.state == OE
+
+
+def tpdo(frames: list[tuple[int, bytes]]) -> tuple[int, int, int]:
+    (data,) = [data for cob, data in frames if cob == 0x181]
+    return p.decode_tpdo1(data)
+
+
+def test_statusword_per_state_matches_the_protocol_masks():
+    rig = Rig()
+    d = rig.drive
+    expected = {SOD: p.SW_SWITCH_ON_DISABLED, RTSO: p.SW_READY_TO_SWITCH_ON, SO: p.SW_SWITCHED_ON,
+                OE: p.SW_OPERATION_ENABLED, QSA: p.SW_QUICK_STOP_ACTIVE, FAULT: p.SW_FAULT}
+    for state, mask_value in expected.items():
+        d.state = state
+        assert p.sw_is(d.statusword, mask_value), (state, hex(d.statusword))
+        assert d.statusword & 0x0200  # remote
+    d.state = OE
+    assert not d.statusword & 0x1000  # mode 0: not following a torque target
+    d.mode = p.MODE_CST
+    assert d.statusword == 0x1237
+
+
+def test_controlword_over_sdo_walks_the_state_machine():
+    rig = Rig()
+    states = []
+    for controlword in (0x06, 0x07, 0x0F, 0x02, 0x00):
+        assert rig.write(0x6040, 0, "<H", controlword) == 0
+        states.append(rig.read(0x6041, 0, "<H") & 0x6F)
+    assert states == [0x21, 0x23, 0x27, 0x07, 0x40]
+    assert rig.read(0x6040, 0, "<H") == 0
+
+
+def test_sdo_reads_every_object():
+    rig = Rig()
+    reads = {
+        (0x1000, 0, "<I"): 0x00020192, (0x1001, 0, "<B"): 0, (0x1006, 0, "<I"): 1000,
+        (0x1016, 0, "<B"): 1, (0x1016, 1, "<I"): (127 << 16) | 50, (0x1017, 0, "<H"): 100,
+        (0x1018, 0, "<B"): 4, (0x1018, 4, "<I"): 1, (0x603F, 0, "<H"): 0, (0x6007, 0, "<h"): 2,
+        (0x6040, 0, "<H"): 0, (0x6041, 0, "<H"): 0x0240, (0x6060, 0, "<b"): 0, (0x6061, 0, "<b"): 0,
+        (0x6064, 0, "<i"): 0, (0x606C, 0, "<i"): 0, (0x6071, 0, "<h"): 0, (0x6072, 0, "<H"): 2500,
+        (0x6076, 0, "<I"): 40000, (0x6077, 0, "<h"): 0, (0x6502, 0, "<I"): 1 << 9,
+    }
+    for (index, sub, fmt), value in reads.items():
+        assert rig.read(index, sub, fmt) == value, hex(index)
+    rig.start()
+    rig.sync(position=-123456)
+    assert rig.read(0x6064, 0, "<i") == -123456
+
+
+def test_sdo_writes_are_stored():
+    rig = Rig()
+    writes = [(0x6060, 0, "<b", 10), (0x1006, 0, "<I", 500), (0x1017, 0, "<H", 20),
+              (0x1016, 1, "<I", (100 << 16) | 30), (0x6007, 0, "<h", 3), (0x6072, 0, "<H", 1200),
+              (0x6071, 0, "<h", -345)]
+    for index, sub, fmt, value in writes:
+        assert rig.write(index, sub, fmt, value) == 0, hex(index)
+        read_index = 0x6061 if index == 0x6060 else index
+        assert rig.read(read_index, sub, fmt) == value, hex(index)
+
+
+def test_sdo_aborts():
+    rig = Rig()
+    assert rig.abort(p.encode_sdo_upload(0x2000, 0)) == p.SDO_ABORT_NO_OBJECT
+    assert rig.abort(p.encode_sdo_upload(0x6040, 1)) == p.SDO_ABORT_NO_SUBINDEX
+    assert rig.abort(p.encode_sdo_download(0x2000, 0, b"\x01")) == p.SDO_ABORT_NO_OBJECT
+    for index, fmt, value in ((0x6041, "<H", 0), (0x6061, "<b", 10), (0x6064, "<i", 0), (0x6076, "<I", 1),
+                              (0x6077, "<h", 0), (0x1000, "<I", 0)):
+        assert rig.write(index, 0, fmt, value) == p.SDO_ABORT_READ_ONLY, hex(index)
+    for index, fmt, value in ((0x6060, "<b", 1), (0x6060, "<b", 0), (0x6060, "<b", -1), (0x6007, "<h", 0),
+                              (0x6007, "<h", 4), (0x6072, "<H", 40000), (0x1006, "<I", 0)):
+        assert rig.write(index, 0, fmt, value) == p.SDO_ABORT_VALUE_RANGE, (hex(index), value)
+    assert rig.write(0x6040, 0, "<B", 6) == p.SDO_ABORT_LENGTH
+    assert rig.write(0x6060, 0, "<H", 10) == p.SDO_ABORT_LENGTH
+    # block upload (ccs 5), an upload segment without a transfer, and a segmented download
+    for command in (0xA0, 0x60):
+        assert rig.abort(bytes((command, 0x41, 0x60, 0, 0, 0, 0, 0))) == p.SDO_ABORT_COMMAND
+    assert rig.abort(bytes((0x21, 0x40, 0x60, 0, 2, 0, 0, 0))) == p.SDO_ABORT_COMMAND
+    assert rig.read(0x6061, 0, "<b") == 0  # a refused mode leaves the mode alone
+    assert not rig.drive.on_sdo(b"\x40\x41\x60\x00")  # malformed: no answer
+    assert rig.frames() == []
+
+
+def test_expedited_download_without_size_indicated():
+    rig = Rig()
+    command, _, _, _ = rig.sdo(bytes((0x22, 0x60, 0x60, 0, 10, 0, 0, 0)))
+    assert command == 0x60
+    assert rig.read(0x6061, 0, "<b") == 10
+
+
+def test_nmt_states_gate_sdo_and_pdo():
+    rig = Rig()
+    d = rig.drive
+    assert rig.frames() == [(0x701, b"\x00")]  # boot-up
+    assert rig.sync() == []  # pre-operational: no TPDO
+    assert d.on_rpdo(p.encode_rpdo1(0x06, 0)) and rig.sync() == [] and d.state == SOD  # RPDO ignored
+    d.on_nmt(p.NMT_START, rig.now_us)
+    assert rig.frames() == [(0x701, b"\x05")]  # heartbeat on the state change
+    assert tpdo(rig.sync())[0] == 0x0240
+    d.on_nmt(p.NMT_STOP, rig.now_us)
+    assert rig.frames() == [(0x701, b"\x04")]
+    assert rig.sync() == []
+    assert d.on_sdo(p.encode_sdo_upload(0x6041, 0)) and rig.frames() == []  # stopped: no SDO
+    d.on_nmt(p.NMT_PRE_OPERATIONAL, rig.now_us)
+    assert rig.frames() == [(0x701, b"\x7f")]
+    assert rig.read(0x6041, 0, "<H") == 0x0240
+    d.on_nmt(p.NMT_PRE_OPERATIONAL, rig.now_us)
+    assert rig.frames() == []  # no change, no heartbeat
+
+
+def test_reset_node_and_reset_communication():
+    rig = Rig()
+    assert rig.frames() == [(0x701, b"\x00")]  # boot-up
+    assert rig.write(0x6060, 0, "<b", 10) == 0
+    assert rig.write(0x1017, 0, "<H", 20) == 0
+    rig.drive.on_nmt(p.NMT_RESET_COMMUNICATION, rig.now_us)
+    assert rig.frames() == [(0x701, b"\x00")]
+    assert rig.drive.nmt == p.HB_PRE_OPERATIONAL
+    assert rig.read(0x1017, 0, "<H") == 100  # communication area back to power-on values
+    assert rig.read(0x6061, 0, "<b") == 10  # application area kept
+    rig.drive.on_nmt(p.NMT_RESET_NODE, rig.now_us)
+    assert rig.frames() == [(0x701, b"\x00")]
+    assert rig.read(0x6061, 0, "<b") == 0
+
+
+def test_rpdo_applies_from_the_next_sync():
+    rig = Rig()
+    rig.enable()
+    d = rig.drive
+    rig.rpdo(p.CW_ENABLE_OPERATION, 500)
+    assert d.torque_actual == 0 and d.torque_nm == 0.0  # stored, not yet applied
+    assert tpdo(rig.sync()) == (0x1237, 0, 500)
+    assert d.torque_nm == pytest.approx(500 * 40.0 / 1000)
+    rig.rpdo(p.CW_ENABLE_OPERATION, 100)
+    rig.rpdo(p.CW_ENABLE_OPERATION, -200)  # the last one before SYNC wins
+    assert tpdo(rig.sync())[2] == -200
+    assert tpdo(rig.sync())[2] == -200  # one missed RPDO: the target holds
+
+
+def test_torque_saturates_at_max_torque_and_halt_and_mode():
+    rig = Rig()
+    rig.enable()
+    assert rig.write(0x6072, 0, "<H", 300) == 0
+    rig.rpdo(p.CW_ENABLE_OPERATION, -800)
+    sw, _, torque = tpdo(rig.sync())
+    assert torque == -300 and sw & 0x0800  # internal limit active
+    assert rig.read(0x6077, 0, "<h") == -300
+    rig.rpdo(p.CW_ENABLE_OPERATION | 0x100, 200)  # halt
+    sw, _, torque = tpdo(rig.sync())
+    assert torque == 0 and p.sw_is(sw, p.SW_OPERATION_ENABLED) and not sw & 0x0800
+    rig2 = Rig()
+    rig2.start()
+    for controlword in (p.CW_SHUTDOWN, p.CW_SWITCH_ON, p.CW_ENABLE_OPERATION, p.CW_ENABLE_OPERATION):
+        rig2.rpdo(controlword, 200)
+        sw, _, torque = tpdo(rig2.sync())
+    assert p.sw_is(sw, p.SW_OPERATION_ENABLED) and torque == 0 and not sw & 0x1000  # mode 0: no torque
+
+
+def test_heartbeat_producer_period():
+    rig = Rig()
+    rig.start()
+    beats = []
+    for _ in range(1000):
+        if (0x701, b"\x05") in rig.sync():
+            beats.append(rig.now_us)
+    assert beats == list(range(100_000, 1_000_001, 100_000))
+    assert rig.write(0x1017, 0, "<H", 30) == 0  # restarts the timer
+    start = rig.now_us
+    beats = [rig.now_us - start for _ in range(100) if (0x701, b"\x05") in rig.sync()]
+    assert beats == [30_000, 60_000, 90_000]
+    assert rig.write(0x1017, 0, "<H", 0) == 0
+    assert all((0x701, b"\x05") not in rig.sync() for _ in range(500))
+
+
+def emcy(frames: list[tuple[int, bytes]]) -> list[int]:
+    return [p.decode_emcy(data)[0] for cob, data in frames if cob == 0x081]
+
+
+@pytest.mark.parametrize("option, state", [(1, FAULT), (2, SOD), (3, QSA)])
+def test_rpdo_loss_reaction_counted_in_syncs(option, state):
+    rig = Rig(abort_connection_option=option, rpdo_loss_syncs=10)
+    rig.enable()
+    rig.rpdo(p.CW_ENABLE_OPERATION, 400)  # the last RPDO
+    assert tpdo(rig.sync())[2] == 400  # applied at this SYNC
+    for _ in range(9):  # nine SYNCs without RPDO: still enabled, torque held
+        frames = rig.sync()
+        assert tpdo(frames) == (0x1237, 0, 400) and emcy(frames) == []
+    frames = rig.sync()  # the tenth
+    assert emcy(frames) == [p.EMCY_RPDO_TIMEOUT]
+    sw, _, torque = tpdo(frames)
+    assert torque == 0 and not p.sw_is(sw, p.SW_OPERATION_ENABLED)
+    assert rig.drive.state == state and rig.drive.torque_nm == 0.0
+    assert [cob for cob, _ in frames] == [0x081, 0x181]
+    assert rig.read(0x1001, 0, "<B") == 0x11  # generic + communication
+
+
+def test_rpdo_loss_only_while_enabled():
+    rig = Rig(rpdo_loss_syncs=3)
+    rig.start()
+    assert all(emcy(rig.sync()) == [] for _ in range(20))  # switch on disabled: nothing to lose
+
+
+def test_fault_reset_on_rising_edge_and_error_reset_emcy():
+    rig = Rig(abort_connection_option=1, rpdo_loss_syncs=2)
+    rig.enable()
+    rig.sync()
+    assert emcy(rig.sync()) == [p.EMCY_RPDO_TIMEOUT]
+    assert rig.drive.state == FAULT and rig.read(0x603F, 0, "<H") == p.EMCY_RPDO_TIMEOUT
+    rig.rpdo(p.CW_ENABLE_OPERATION)
+    assert p.sw_is(tpdo(rig.sync())[0], p.SW_FAULT)  # enable does nothing in fault
+    rig.rpdo(p.CW_FAULT_RESET)
+    frames = rig.sync()
+    assert p.sw_is(tpdo(frames)[0], p.SW_SWITCH_ON_DISABLED)
+    assert emcy(frames) == [p.EMCY_NO_ERROR]
+    assert rig.read(0x603F, 0, "<H") == 0 and rig.read(0x1001, 0, "<B") == 0
+    rig.drive.inject_fault(p.EMCY_MOTOR)
+    assert emcy(rig.frames()) == [p.EMCY_MOTOR]
+    rig.rpdo(p.CW_FAULT_RESET)  # bit 7 still set from before: no edge
+    assert p.sw_is(tpdo(rig.sync())[0], p.SW_FAULT)
+    rig.rpdo(p.CW_DISABLE_VOLTAGE)
+    rig.sync()
+    rig.rpdo(p.CW_FAULT_RESET)
+    assert p.sw_is(tpdo(rig.sync())[0], p.SW_SWITCH_ON_DISABLED)
+
+
+def test_master_heartbeat_loss():
+    rig = Rig(consumer_heartbeat_ms=50, abort_connection_option=2)
+    rig.enable(torque=100)
+    for _ in range(200):  # no master heartbeat yet: not supervised
+        rig.rpdo(p.CW_ENABLE_OPERATION, 100)
+        assert emcy(rig.sync()) == []
+    for _ in range(5):
+        rig.drive.on_heartbeat(127, rig.now_us)
+        for _ in range(20):
+            rig.rpdo(p.CW_ENABLE_OPERATION, 100)
+            assert emcy(rig.sync()) == []
+    last = rig.now_us - 20_000  # the last heartbeat was 20 SYNCs ago
+    rig.drive.on_heartbeat(5, rig.now_us)  # another node's heartbeat does not count
+    lost_at = None
+    for _ in range(60):
+        rig.rpdo(p.CW_ENABLE_OPERATION, 100)
+        frames = rig.sync()
+        if emcy(frames):
+            lost_at = rig.now_us
+            break
+    assert emcy(frames) == [p.EMCY_HEARTBEAT]
+    assert lost_at - last == 51_000  # first SYNC more than 50 ms after the last heartbeat
+    assert tpdo(frames)[2] == 0 and rig.drive.state == SOD
+    assert all(emcy(rig.sync()) == [] for _ in range(100))  # reported once
+
+
+def test_leaving_operational_takes_torque_off():
+    rig = Rig(abort_connection_option=2)
+    rig.enable(torque=100)
+    rig.drive.on_nmt(p.NMT_PRE_OPERATIONAL, rig.now_us)
+    frames = rig.frames()
+    assert emcy(frames) == [0x8100] and (0x701, b"\x7f") in frames
+    assert rig.drive.state == SOD and rig.drive.torque_nm == 0.0

@@ -1,0 +1,142 @@
+"""Codecs and scaling of drivers/protocol.py: every frame round-trips, wrong lengths give None."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from drivers import protocol as p
+from drivers.sr800sim import load_config
+
+u8, u16, u32 = (st.integers(0, 2**n - 1) for n in (8, 16, 32))
+i16, i32 = st.integers(-(2**15), 2**15 - 1), st.integers(-(2**31), 2**31 - 1)
+
+
+def wrong_length(good: int) -> st.SearchStrategy[bytes]:
+    return st.binary(max_size=12).filter(lambda b: len(b) != good)
+
+
+@given(st.none() | st.integers(1, 240))
+def test_sync_round_trip(counter):
+    assert p.decode_sync(p.encode_sync(counter)) == counter
+
+
+@given(st.binary(min_size=1, max_size=8))
+def test_sync_malformed(data):
+    if len(data) == 1 and 1 <= data[0] <= 240:
+        return
+    assert p.decode_sync(data) is False
+
+
+def test_sync_counter_wraps():
+    assert [p.next_sync_counter(c) for c in (1, 239, 240)] == [2, 240, 1]
+
+
+@given(u8, u8)
+def test_nmt_round_trip(command, node):
+    assert p.decode_nmt(p.encode_nmt(command, node)) == (command, node)
+
+
+@given(u8)
+def test_heartbeat_round_trip(state):
+    assert p.decode_heartbeat(p.encode_heartbeat(state)) == state
+
+
+@given(u16, i32, i16)
+def test_tpdo1_round_trip(statusword, position, torque):
+    data = p.encode_tpdo1(statusword, position, torque)
+    assert len(data) == 8
+    assert p.decode_tpdo1(data) == (statusword, position, torque)
+
+
+@given(u16, i16)
+def test_rpdo1_round_trip(controlword, torque):
+    data = p.encode_rpdo1(controlword, torque)
+    assert len(data) == 4
+    assert p.decode_rpdo1(data) == (controlword, torque)
+
+
+@given(u16, u8, st.binary(min_size=5, max_size=5))
+def test_emcy_round_trip(code, register, vendor):
+    assert p.decode_emcy(p.encode_emcy(code, register, vendor)) == (code, register, vendor)
+
+
+@given(u16, u8, st.binary(min_size=1, max_size=4))
+def test_sdo_expedited_round_trips(index, sub, value):
+    for encode, ccs in ((p.encode_sdo_download, 1), (p.encode_sdo_upload_response, 2)):
+        command, i, s, data4 = p.decode_sdo(encode(index, sub, value))
+        assert (command >> 5, i, s) == (ccs, index, sub)
+        assert p.sdo_expedited_payload(command, data4) == value
+
+
+@given(u16, u8, u32)
+def test_sdo_upload_download_response_and_abort(index, sub, code):
+    assert p.decode_sdo(p.encode_sdo_upload(index, sub)) == (0x40, index, sub, b"\0" * 4)
+    assert p.decode_sdo(p.encode_sdo_download_response(index, sub)) == (0x60, index, sub, b"\0" * 4)
+    command, i, s, data4 = p.decode_sdo(p.encode_sdo_abort(index, sub, code))
+    assert (command, i, s, int.from_bytes(data4, "little")) == (p.SDO_ABORT, index, sub, code)
+
+
+def test_sdo_download_refuses_non_expedited_sizes():
+    for value in (b"", b"12345"):
+        with pytest.raises(ValueError):
+            p.encode_sdo_download(0x6040, 0, value)
+
+
+@given(wrong_length(8), wrong_length(4), wrong_length(2), wrong_length(1))
+def test_wrong_lengths_decode_to_none(eight, four, two, one):
+    assert p.decode_tpdo1(eight) is None
+    assert p.decode_emcy(eight) is None
+    assert p.decode_sdo(eight) is None
+    assert p.decode_rpdo1(four) is None
+    assert p.decode_nmt(two) is None
+    assert p.decode_heartbeat(one) is None
+
+
+def test_state_names_cover_the_table():
+    table = {0x00: "not ready to switch on", 0x40: "switch on disabled", 0x21: "ready to switch on",
+             0x23: "switched on", 0x27: "operation enabled", 0x07: "quick stop active",
+             0x0F: "fault reaction active", 0x08: "fault"}
+    for statusword, name in table.items():
+        assert p.state_name(statusword | 0x0200) == name
+
+
+def test_ids_of_the_default_profile():
+    ids = p.ProtocolIds.from_config(load_config(None))
+    assert ids.master_ids() == [0x181, 0x081, 0x701, 0x581, 0x182, 0x082, 0x702, 0x582]
+    assert ids.drive_ids() == [0x000, 0x080, 0x201, 0x601, 0x202, 0x602, 0x77F]
+    assert ids.master_heartbeat == 0x77F
+
+
+SCALINGS = [p.JointScaling(8192, 50.0, 1, 0, 40.0, 2500), p.JointScaling(8192, 50.0, -1, 1234, 20.0, 2500),
+            p.JointScaling(4096, 101.0, 1, -77, 7.5, 3000)]
+
+
+@pytest.mark.parametrize("sc", SCALINGS)
+@given(counts=st.integers(-(2**26), 2**26))
+def test_counts_rad_counts_is_exact(sc, counts):
+    assert sc.rad_to_counts(sc.counts_to_rad(counts)) == counts
+
+
+@pytest.mark.parametrize("sc", SCALINGS)
+@given(rad=st.floats(-10.0, 10.0))
+def test_encoder_floors_to_one_count(sc, rad):
+    below = sc.direction * (rad - sc.counts_to_rad(sc.rad_to_counts(rad)))  # what floor cut off
+    assert -1e-6 * sc.rad_per_count - 1e-12 <= below < sc.rad_per_count * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("sc", SCALINGS)
+@given(units=st.integers(-2500, 2500))
+def test_torque_units_round_trip(sc, units):
+    units = max(-sc.max_torque_permille, min(sc.max_torque_permille, units))
+    assert sc.nm_to_units(sc.units_to_nm(units)) == units
+
+
+def test_torque_saturates_and_never_sends_nan():
+    sc = SCALINGS[0]
+    assert sc.nm_to_units(1e9) == 2500 and sc.nm_to_units(-1e9) == -2500
+    assert sc.nm_to_units(math.nan) == 0
+    assert sc.units_to_nm(1000) == pytest.approx(40.0)
