@@ -29,6 +29,7 @@ from __future__ import annotations
 import random
 from collections import deque
 from functools import partial
+from operator import itemgetter
 
 import can
 
@@ -41,6 +42,8 @@ from drivers.plant import SR800Plant
 # Error frame as SocketCAN reports one: protocol violation (0x08) | bus error (0x80), stuff error.
 ERROR_FRAME_ID = 0x088
 ERROR_FRAME_DATA = bytes((0, 0, 0x04, 0, 0, 0, 0, 0))
+
+_by_id = itemgetter(1)
 
 STAT_KEYS = ("rx", "rx_ignored", "rx_malformed", "syncs", "free_run_ticks", "tx", "emcy")
 
@@ -207,6 +210,9 @@ class Emulator:
             return
         faults, stats = self.faults, self.stats
         now_us = self.k * self._period_us
+        if not (faults.frame_faults or faults.timing_faults or faults.silence_due(now_us)):
+            self._send_all(ready)  # the common case: all ready at once, lowest id first
+            return
         items = []
         for node, cob, data in tx:
             if faults.silenced(node, now_us):
@@ -239,6 +245,23 @@ class Emulator:
             outbox.append(can.Message(timestamp=bus_t, arbitration_id=cob, data=data,
                                       is_extended_id=False, check=False))
             stats["tx"] += 1
+        self._bus_t = bus_t
+
+    def _send_all(self, ready: float) -> None:
+        tx = self._tx
+        if len(tx) > 1:
+            tx.sort(key=_by_id)
+        frame_s, outbox, load, emcy_ids = self._frame_s, self.outbox, self._load, self._emcy_ids
+        bus_t = self._bus_t if self._bus_t > ready else ready
+        for _, cob, data in tx:
+            bus_t += frame_s[len(data)]
+            load.add(len(data))
+            outbox.append(can.Message(timestamp=bus_t, arbitration_id=cob, data=data,
+                                      is_extended_id=False, check=False))
+            if cob in emcy_ids:
+                self.stats["emcy"] += 1
+        self.stats["tx"] += len(tx)
+        tx.clear()
         self._bus_t = bus_t
 
     # --- standalone supervision ----------------------------------------------------------

@@ -88,6 +88,10 @@ class FaultInjector:
     def hits(self, node: int) -> bool:
         return self.settings.node is None or self.settings.node == node
 
+    def silence_due(self, now_us: int) -> bool:
+        """Whether the cable pull has happened (for some node) by now."""
+        return self._silence_us is not None and now_us >= self._silence_us
+
     def silenced(self, node: int, now_us: int) -> bool:
         """The node's cable is pulled from faults.silence_at_s on: it neither hears nor talks."""
         return self._silence_us is not None and now_us >= self._silence_us and self.hits(node)
