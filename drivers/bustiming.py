@@ -35,10 +35,11 @@ def bus_load(bits: int, period_s: float, bitrate: float) -> float:
 class BusLoad:
     """Bits on the wire in the current cycle; `end_cycle()` gives its load and starts anew."""
 
-    __slots__ = ("bits", "_capacity")
+    __slots__ = ("bits", "_period_s", "_bitrate")
 
     def __init__(self, period_s: float, bitrate: float) -> None:
-        self._capacity = period_s * bitrate
+        self._period_s = period_s
+        self._bitrate = bitrate
         self.bits = 0
 
     def add(self, dlc: int) -> None:
@@ -48,6 +49,6 @@ class BusLoad:
         self.bits += bits
 
     def end_cycle(self) -> float:
-        load = self.bits / self._capacity
+        load = bus_load(self.bits, self._period_s, self._bitrate)
         self.bits = 0
         return load

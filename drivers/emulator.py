@@ -34,7 +34,7 @@ from operator import itemgetter
 import can
 
 from drivers import protocol as p
-from drivers.bustiming import ERROR_FRAME_BITS, BusLoad, frame_bits
+from drivers.bustiming import ERROR_FRAME_BITS, BusLoad, frame_time_s
 from drivers.cia402 import Drive, DriveSettings
 from drivers.faults import FaultInjector, FaultSettings
 from drivers.plant import SR800Plant
@@ -56,7 +56,7 @@ class Emulator:
         self._period_us = round(self.period_s * 1e6)
         bitrate = float(config["bus"]["bitrate"])
         self.bitrate = bitrate
-        self._frame_s = tuple(frame_bits(n) / bitrate for n in range(9))
+        self._frame_s = tuple(frame_time_s(n, bitrate) for n in range(9))
         self._error_s = ERROR_FRAME_BITS / bitrate
         self.ids = ids = p.ProtocolIds.from_config(config)
         self.plant = plant if plant is not None else SR800Plant(config)
