@@ -430,7 +430,8 @@ class Drive:
         self.error_register |= register
         if code:
             self.error_code = code
-        self.tx.append((self.node, self._emcy_id, p.encode_emcy(code, self.error_register)))
+        if self.nmt != p.HB_STOPPED:  # CiA 301: no EMCY in stopped
+            self.tx.append((self.node, self._emcy_id, p.encode_emcy(code, self.error_register)))
 
     def _send_heartbeat(self, now_us: int) -> None:
         self.tx.append((self.node, self._hb_id, bytes((self.nmt,))))

@@ -381,3 +381,11 @@ def test_leaving_operational_takes_torque_off():
     frames = rig.frames()
     assert emcy(frames) == [0x8100] and (0x701, b"\x7f") in frames
     assert rig.drive.state == SOD and rig.drive.torque_nm == 0.0
+
+
+def test_no_emcy_in_stopped():
+    rig = Rig()
+    rig.drive.on_nmt(p.NMT_STOP, rig.now_us)
+    rig.frames()
+    rig.drive.inject_fault(p.EMCY_MOTOR)
+    assert rig.frames() == [] and rig.drive.state == FAULT and rig.drive.error_code == p.EMCY_MOTOR
