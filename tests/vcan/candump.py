@@ -13,6 +13,7 @@ from pathlib import Path
 import can
 
 SENTINEL_ID = 0x7FF  # outside every id of the SR-800 profile
+RCVBUF = 64 << 20
 
 
 class Candump:
@@ -37,7 +38,10 @@ class Candump:
 
     def start(self) -> Candump:
         out = self.path.open("wb")
-        self.proc = subprocess.Popen(["stdbuf", "-oL", "candump", "-L", self.channel], stdout=out)
+        # a big receive buffer (root: SO_RCVBUFFORCE): in UML candump shares one slow CPU with
+        # the bridge and the emulator and would otherwise drop frames; -d reports any drop
+        cmd = ["stdbuf", "-oL", "candump", "-L", "-d", "-r", str(RCVBUF), self.channel]
+        self.proc = subprocess.Popen(cmd, stdout=out)
         out.close()
         self._sync(0xC0FFEE00)
         return self
@@ -48,6 +52,8 @@ class Candump:
         self._sync(0xC0FFEEFF)
         self.proc.terminate()
         self.proc.wait(10)
+        text = self.path.read_text()
+        assert "DROPCOUNT" not in text, "candump lost frames: " + text[text.index("DROPCOUNT"):][:200]
         frames = can.LogReader(str(self.path))
         return [m for m in frames if m.arbitration_id != SENTINEL_ID or m.is_error_frame]
 
