@@ -59,6 +59,8 @@ def summarize_log(log: LogData) -> dict[str, Any]:
     d["dropped_events"] = int(s.get("dropped_events", 0))
     d["drop_counts_known"] = log.summary is not None
     d["frames"] = log.frame_count
+    d["frames_ignored"] = dict(s.get("frames_ignored", {}))  # malformed, unknown, late, error frames, ...
+    d["glitches"] = int(s.get("glitches", 0))
     d["weights_samples"] = 0 if log.weights is None else int(len(log.weights))
     d["events"] = [{"t": e["t"], "kind": e["kind"], "detail": e["detail"]} for e in log.events]
     if not log.complete:

@@ -121,8 +121,10 @@ def run(config: dict, config_text: str, argv: list[str], torque_off: bool = Fals
     path = log_path(config)
     path.parent.mkdir(parents=True, exist_ok=True)
     weights = controller.weights()
+    # Lockstep has no deadline to keep, so a full ring waits for the writer instead of dropping.
     logger = CycleLogger.start(path, config, run_metadata(config, rt_report, argv), config_text,
-                               n_weights=0 if weights is None else int(weights.size))
+                               n_weights=0 if weights is None else int(weights.size),
+                               blocking=not realtime)
     link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None)
     bridge = Bridge(config, link, controller, reference, make_pacer(config), logger,
                     torque_off=torque_off, progress=bool(config["loop"]["progress"]))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hil.config import ConfigError, load_config, parse_set
@@ -84,9 +84,13 @@ def test_parse_set_never_crashes_on_any_text(text):
     assert isinstance(parsed, dict)
 
 
+@settings(deadline=None)
 @given(st.text(max_size=30))
 def test_load_config_rejects_or_accepts_any_set_cleanly(text):
+    """Any value either loads as a number >= 0 or is refused with one line naming the key."""
     try:
-        load_config(sets=[f"plant.payload_kg={text}"])
-    except ConfigError:
-        pass
+        c = load_config(sets=[f"plant.payload_kg={text}"])
+    except ConfigError as err:
+        assert "plant.payload_kg" in str(err) and "\n" not in str(err)
+    else:
+        assert c["plant"]["payload_kg"] >= 0

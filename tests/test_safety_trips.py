@@ -36,10 +36,9 @@ HEARTBEAT = (0x701, 0x702)
 
 def hil_run(tmp_path: Path, *args: str, name: str = "run") -> tuple[subprocess.CompletedProcess, Path]:
     log = tmp_path / f"{name}.mcap"
-    out = subprocess.run(
-        [sys.executable, "-m", "hil.cli", "run", "--controller", "pid", "--no-progress", "--log", str(log), *args],
-        capture_output=True, text=True, timeout=300,
-    )
+    command = [sys.executable, "-m", "hil.cli", "run", "--controller", "pid", "--no-progress",
+               "--log", str(log)]
+    out = subprocess.run([*command, *args], capture_output=True, text=True, timeout=300)
     return out, log
 
 
@@ -214,8 +213,9 @@ def test_require_rt_refuses_cleanly_without_privileges(tmp_path):
     os.chmod(tmp_path, 0o777)
     log = tmp_path / "never.mcap"
     out = subprocess.run(
-        ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-m", "hil.cli", "run",
-         "--pacing", "realtime", "--require-rt", "--duration", "1", "--no-progress", "--log", str(log)],
+        ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-m", "hil.cli",
+         "run", "--pacing", "realtime", "--require-rt", "--duration", "1", "--no-progress",
+         "--log", str(log)],
         capture_output=True, text=True, timeout=60, cwd=Path(__file__).resolve().parent.parent,
     )
     assert out.returncode == 2, out.stderr
