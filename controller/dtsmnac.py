@@ -4,51 +4,54 @@ Per cycle k (q(k) measured, τ(k−1) = the torque sent last cycle):
   e(k) = q(k) − q_ref(k),  S(k) = e(k) + λ T0 Σ_{i<k} e(i)                        (12)-(13)
   ρ = diag(λ T0 − 1)                                                                (14)
   τ = Ĝ⁻¹ [−F̂ − δ̂ + q_ref⁺ − ρ e − K_d T0 S − η T0 sat(S/φ) + τ_Δ],  τ_Δ = −Δ sat(S/φ)  (25)
+  F̂ = θ̂_Fᵀ ξ(ζ), Ĝ = θ̂_Gᵀ ξ_G(ζ), δ̂ = θ̂_δᵀ χ(υ)  on the nominal prior       (26)-(28)
+  θ̂_F,i += γ_F S_i ξ,  θ̂_G,i += γ_G S_i ξ_G u_i,  θ̂_δ,i += γ_δ S_i χ             (39)-(41)
 
-Choices where the paper is silent, ambiguous or wrong (see docs/controller.md):
+Choices where the paper is silent, ambiguous or wrong (docs/controller.md says why):
 - Dead time. On the CiA 402 bus τ(k) acts over [t_{k+1}, t_{k+2}], not [t_k, t_{k+1}] as
-  eq. (6) assumes. The law is therefore applied one step ahead: q(k+1) is predicted with
-  the model of eq. (6) and the torque τ(k−1) already on its way,
+  eq. (6) assumes. q(k+1) is predicted with eq. (6) and the torque already on its way,
       q̂(k+1) = F̂(k) + Ĝ(k) τ(k−1) + δ̂(k),
   and (25) is evaluated at k+1 with q̂(k+1), q(k), q_ref(k+2) (extrapolated linearly from
   q_ref(k), q_ref(k+1): an error of T0² q̈_ref ≈ 1e-7 rad, far below one encoder count).
   The nets are evaluated once per cycle, at the step-ahead regressor, and those outputs
   are reused next cycle for the prediction (they describe exactly that transition).
-- Nominal prior and units. F̂ = F_nom + G_nom f_NN, δ̂ = G_nom d_NN (f_NN, d_NN in N·m),
-  Ĝ = diag(1 + g_NN) G_nom (g_NN dimensionless): the nets learn torque-like corrections
-  of order 1 instead of G ≈ 1e-6 directly. F_nom, G_nom are eqs. (4)-(8) of the printed
-  eq. (2) (controller/nominal.py).
-- Regressors. ζ = [q(k)…q(k−n), τ, q_ref⁺] is fed in well-conditioned coordinates, an
-  invertible linear map of the same samples: q(k) and the n backward-difference
-  velocities, each scaled to O(1) (positions about the mid pose, / 1 rad; velocities
-  / velocity_scale; torque / torque_scale). Raw q(k), q(k−1) differ by 1e-4 rad and a
-  Gaussian of them could not see velocity, which the friction mismatch depends on.
-  υ = [S(k)…S(k−n), τ, q_ref⁺] likewise, S / s_scale. τ in the regressors is τ(k−1),
-  the latest torque known.
+- Zero-order hold. Euler's q̈(k) is, for torque held over each period, exactly the mean
+  acceleration of the two periods around t_k: the prediction uses (τ(k−1) + τ(k−2))/2.
+  The law's output is sent as is (inverting the mean has an undamped mode at z = −1).
+- Encoder quantisation. The one-step law has gain M/T0² (30 N·m per count). q(k), q(k−1)
+  in F and the prediction come from a critically damped α-β filter around the model's
+  own prediction (observer_hz); S, hence the integral action and the adaptation, use the
+  measured q. 25 Hz, not 40: at 40 Hz the loop lives at the slew limit and after ~50 s a
+  50 Hz limit cycle on joint 2 grows until the clamp (tests/test_dtsmnac.py).
+- Nominal prior and units. F̂ = F_nom + G_nom f, δ̂ = G_nom d (f, d in N·m), Ĝ = diag(1 + g)
+  G_nom (g dimensionless): the nets learn torque-like corrections of order 1, not G ≈ 1e-6.
+- ζ is the reference, not the measurement: ζ(k) = [q_ref(k+2) − q_mid, q̇_ref(k+2)/v_s],
+  the state the torque τ(k) is for. Measured q carries ±½ count of quantisation that never
+  repeats; the reference repeats exactly every lap, so what the net learns on one lap it
+  applies at the same place on the next (the mismatch F − F_nom is, along the path, a
+  function of the reference state to within the tracking error, a few µrad).
+- Centres of F̂ and Ĝ default to m points spaced evenly in time along one lap of the
+  configured path in ζ-coordinates, widths σ = PATH_OVERLAP × their spacing: each neuron
+  is excited once a lap (persistent excitation, so no weight direction drifts unexcited)
+  and the net can represent a correction that varies along the lap. Random centres in
+  [−1, 1]^d (the paper) leave most of them far from the path and the rest nearly collinear.
+- υ = [Ŝ(k+1), S(k)…S(k−n+1), τ(k−1), q_ref(k+2)] (scaled) as in (28); χ uses seeded uniform
+  centres in [−1, 1]^d. It is skipped while γ_δ = 0 (its output is then exactly 0).
 - Adaptation (39)-(41) are written for θ̃ = θ* − θ̂. From (38), ΔS = θ̃ᵀξ + …, so the
-  estimate moves the other way: θ̂_F,i += γ_F (S_i/s_scale) ξ, θ̂_G,i += γ_G (S_i/s_scale)
-  ξ_G u_i, θ̂_δ,i += γ_δ (S_i/s_scale) χ, with u = M̂⁻¹τ / accel_scale (the τ_i of (40)
-  in the units of Ĝ's correction).
-- Pairing. S(k) measures the torque computed two cycles earlier (one period dead time
-  plus the step ahead), so it updates the weights with the regressor of THAT step
-  (a ring of `pairing_delay` = 2 regressors), not the current one.
+  estimate moves the other way: θ̂ += γ (S/s_scale) ξ (`update_sign` = +1). u_i is the
+  i-th component of Ĝ's regressor, M̂⁻¹τ / accel_scale; (40) is normalised,
+  γ_G / (1 + u_i² ‖ξ_G‖²), because u swings with the torque while ξ is bounded by 1.
+- σ-modification: θ̂ ← (1 − leakage) θ̂ + Δθ̂, a slow pull toward the prior (zero correction)
+  that bounds the weights without persistent excitation; with it and the projection the
+  weights stay bounded whatever S does (300 s test).
+- Pairing. S(k) measures the torque computed two cycles earlier (one period dead time plus
+  the step ahead), so S(k) updates the weights with the regressor of THAT step (a ring of
+  `pairing_delay` = 2 regressors), not with the current one.
 - Projection onto Ω_θ: after each update every row is projected onto ‖θ_i‖₂ ≤ bound.
   For Ĝ the radius is bound_g/√m: with 0 < ξ_j ≤ 1, |g_i| ≤ ‖θ_G,i‖₂ ‖ξ‖₂ ≤ bound_g < 1,
   so Ĝ = diag(1 + g) G_nom stays invertible (det M̂ ≥ 1.40) whatever the input.
-- Zero-order hold. Euler's q̈(k) is, for torque held over each period, exactly the mean
-  acceleration of the two periods around t_k, so the torque of eq. (6) is the mean of the
-  two torques acting there; the prediction uses (τ(k−1) + τ(k−2))/2. The law's output is
-  sent as is: inverting the mean exactly (τ = 2τ̄ − τ(k−1)) has an undamped mode at z = −1.
-- Encoder quantisation. The one-step law reacts to q(k) − q(k−1) with gain M/T0²: one
-  count (1.5e-5 rad) would be 30 N·m, beyond the slew limit. q(k), q(k−1) in F, the
-  prediction and ζ are therefore those of a critically damped α-β filter around the
-  model's own prediction q̂(k|k−1) (bandwidth observer_hz, α = 1 − θ², β = (1 − θ)²,
-  θ = exp(−2π f T0)); S, and hence the integral action and the adaptation, use the
-  measured q.
-- Separate centres c_G for Ĝ (eq. (27) prints c_F). Centres default to a seeded uniform
-  draw in [−1, 1]^d (the paper starts from random values), widths σ per net.
-- (58) is garbled: τ_Δ = −Δ sat(S/φ), and the η T0 sign(S) of the reaching law is also
-  smoothed with the same boundary layer φ (the paper's "chattering" remark).
+- Separate centres c_G for Ĝ (eq. (27) prints c_F). (58) is garbled: τ_Δ = −Δ sat(S/φ), and
+  the η T0 sign(S) of the reaching law is smoothed with the same boundary layer φ.
 """
 
 from __future__ import annotations
@@ -61,37 +64,54 @@ import numpy as np
 from controller import nominal
 from controller.base import Controller
 from controller.kinematics import inverse
-from controller.rbf import RBFLayer, project_rows
+from controller.rbf import RBFLayer, RBFWeights
+from controller.trajectory import JointReference
+
+PATH_OVERLAP = 1.5   # σ of path-placed neurons, in units of the spacing of their centres
 
 DEFAULTS: dict[str, Any] = {
     "lambda": [40.0, 40.0],          # 1/s: e decays like (1 − λT0)^k on the surface
-    "kd": [150.0, 150.0],             # 1/s: reaching law, S(k+1) − S(k) = −K_d T0 S(k) − …
+    "kd": [100.0, 100.0],            # 1/s: reaching law, S(k+1) − S(k) = −K_d T0 S(k) − …
     "eta": [0.0, 0.0],               # rad/s: η T0 sat(S/φ) of the reaching law
     "delta": [0.0, 0.0],             # rad: robust term τ_Δ = −Δ sat(S/φ)
     "phi": [1e-4, 1e-4],             # rad: boundary layer of sat(S/φ)
-    "neurons": 5,                    # m, per net (paper: 5)
-    "history": 1,                    # n: q(k)…q(k−n), S(k)…S(k−n) in the regressors
-    "sigma_f": 2.0,                  # widths of the F̂, Ĝ, δ̂ Gaussians (regressor units)
-    "sigma_g": 2.0,
+    "neurons": 32,                   # m of F̂ and Ĝ (paper: 5)
+    "neurons_delta": 5,              # m of δ̂ (paper: 5)
+    "history": 1,                    # n: S(k)…S(k−n+1) in υ
+    "sigma_f": None,                 # widths (regressor units); null = PATH_OVERLAP × spacing
+    "sigma_g": None,
     "sigma_delta": 2.0,
-    "centres_f": None,               # m × d lists; null = seeded uniform draw in [−1, 1]^d
+    "centres_f": None,               # m × 4 lists; null = along the reference path
     "centres_g": None,
-    "centres_delta": None,
+    "centres_delta": None,           # m × (2n + 6) lists; null = seeded uniform in [−1, 1]^d
     "seed": 1,
-    "gamma_f": 3e-4,                 # N·m per unit of S/s_scale per cycle
-    "gamma_g": 0.0,                  # 1 per unit of (S/s_scale)·(u/accel_scale) per cycle
-    "gamma_delta": 0.0,             # N·m per unit of S/s_scale per cycle
-    "bound_f": 10.0,                 # ‖θ_F,i‖₂ ≤ bound_f (N·m)
+    "gamma_f": 1e-3,                 # N·m per unit of (update signal)/s_scale per cycle
+    "gamma_g": 0.0,                  # per unit of (S/s_scale)·u per cycle (normalised)
+    "gamma_delta": 0.0,              # N·m per unit of S/s_scale per cycle
+    "leakage": 1e-5,                 # σ-modification per cycle (time constant 100 s)
+    "bound_f": 20.0,                 # ‖θ_F,i‖₂ ≤ bound_f (N·m)
     "bound_g": 0.5,                  # |g_i| ≤ bound_g < 1 (ball radius bound_g/√m)
     "bound_delta": 10.0,             # ‖θ_δ,i‖₂ ≤ bound_delta (N·m)
-    "s_scale": 1e-5,                 # rad: S in the regressor and the update laws
+    "s_scale": 1e-5,                 # rad: S in υ and in the update laws
     "velocity_scale": 0.5,           # rad/s
     "torque_scale": 20.0,            # N·m
     "accel_scale": 10.0,             # rad/s²
-    "pairing_delay": 2,              # cycles from a regressor to the S that measures it (0, 1: latest)
-    "observer_hz": 40.0,             # bandwidth of the α-β state filter on the encoder
+    "pairing_delay": 2,              # cycles from a regressor to the S that measures it
+    "observer_hz": 30.0,             # bandwidth of the α-β state filter on the encoder
+    "composite": 1.0,                # weight of the prediction error ν in the update signal
+    "s_weight": 0.0,                 # weight of S in the update signal
     "adapt": True,                   # false = frozen weights (the nominal-model law)
 }
+
+_TWO = ("lambda", "kd", "eta", "delta", "phi")
+_INTS = ("neurons", "neurons_delta", "history", "seed", "pairing_delay")
+_POSITIVE = ("sigma_delta", "s_scale", "velocity_scale", "torque_scale", "accel_scale",
+             "bound_f", "bound_delta", "observer_hz")
+_NONNEGATIVE = ("gamma_f", "gamma_g", "gamma_delta", "leakage", "composite", "s_weight")
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def dtsmnac_params(user: dict | None) -> dict[str, Any]:
@@ -101,47 +121,74 @@ def dtsmnac_params(user: dict | None) -> dict[str, Any]:
         if key not in DEFAULTS:
             raise ValueError(f"controller.dtsmnac.{key}: unknown key (known: {', '.join(DEFAULTS)})")
         params[key] = value
-    for key in ("lambda", "kd", "eta", "delta", "phi"):
+    for key in _TWO:
         v = params[key]
-        if not (isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)):
+        if not (isinstance(v, list) and len(v) == 2 and all(_number(x) for x in v)):
             raise ValueError(f"controller.dtsmnac.{key}: must be two numbers")
         params[key] = [float(x) for x in v]
         if min(params[key]) < 0.0 or (key == "phi" and min(params[key]) <= 0.0):
             raise ValueError(f"controller.dtsmnac.{key}: must be >= 0 (phi > 0)")
-    for key in ("neurons", "history", "seed", "pairing_delay"):
+    for key in _INTS:
         if not isinstance(params[key], int) or isinstance(params[key], bool) or params[key] < 0:
             raise ValueError(f"controller.dtsmnac.{key}: must be an integer >= 0")
-    if params["neurons"] < 1 or params["history"] < 1:
-        raise ValueError("controller.dtsmnac.neurons and .history must be >= 1")
+    for key in ("neurons", "neurons_delta", "history"):
+        if params[key] < 1:
+            raise ValueError(f"controller.dtsmnac.{key}: must be >= 1")
     if not isinstance(params["adapt"], bool):
         raise ValueError("controller.dtsmnac.adapt: must be true or false")
-    for key in ("sigma_f", "sigma_g", "sigma_delta", "s_scale", "velocity_scale", "torque_scale",
-                "accel_scale", "bound_f", "bound_delta"):
-        if not isinstance(params[key], (int, float)) or params[key] <= 0:
+    for key in ("sigma_f", "sigma_g"):
+        if params[key] is not None and not (_number(params[key]) and params[key] > 0):
+            raise ValueError(f"controller.dtsmnac.{key}: must be null or a number > 0")
+    for key in _POSITIVE:
+        if not (_number(params[key]) and params[key] > 0):
             raise ValueError(f"controller.dtsmnac.{key}: must be a number > 0")
         params[key] = float(params[key])
-    for key in ("gamma_f", "gamma_g", "gamma_delta"):
-        if not isinstance(params[key], (int, float)) or params[key] < 0:
+    for key in _NONNEGATIVE:
+        if not (_number(params[key]) and params[key] >= 0):
             raise ValueError(f"controller.dtsmnac.{key}: must be a number >= 0")
         params[key] = float(params[key])
-    if not 0.0 < float(params["bound_g"]) < 1.0:
+    if params["leakage"] >= 1.0:
+        raise ValueError("controller.dtsmnac.leakage: must be < 1")
+    if not (_number(params["bound_g"]) and 0.0 < params["bound_g"] < 1.0):
         raise ValueError("controller.dtsmnac.bound_g: must be in (0, 1) so Ĝ stays invertible")
     params["bound_g"] = float(params["bound_g"])
     return params
 
 
-def _centres(given: Any, m: int, d: int, rng: np.random.Generator, key: str) -> np.ndarray:
-    drawn = rng.uniform(-1.0, 1.0, size=(m, d))  # always drawn: the seed's stream is stable
+def path_centres(config: dict, m: int, qc: tuple[float, float], vs: float) -> np.ndarray:
+    """m points of ζ = [q − q_mid, q̇ / v_s] evenly spaced in time along one lap of the path."""
+    ref = JointReference(config)
+    period, h = ref.period_s, 1e-4
+    out = np.empty((m, 4))
+    for j in range(m):
+        t = period * j / m
+        a1, a2 = ref.q_traj(t - h)
+        b1, b2 = ref.q_traj(t + h)
+        c1, c2 = ref.q_traj(t)
+        out[j] = (c1 - qc[0], c2 - qc[1], (b1 - a1) / (2 * h * vs), (b2 - a2) / (2 * h * vs))
+    return out
+
+
+def _centres(given: Any, default: np.ndarray, key: str) -> np.ndarray:
     if given is None:
-        return drawn
+        return default
     c = np.asarray(given, dtype=float)
-    if c.shape != (m, d):
-        raise ValueError(f"controller.dtsmnac.{key}: must be {m} × {d} (neurons × regressor size)")
+    if c.shape != default.shape or not np.all(np.isfinite(c)):
+        raise ValueError(f"controller.dtsmnac.{key}: must be {default.shape[0]} × "
+                         f"{default.shape[1]} numbers (neurons × regressor size)")
     return c
 
 
+def _width(given: float | None, centres: np.ndarray) -> float:
+    """σ: as given, or PATH_OVERLAP × the mean distance between consecutive centres."""
+    if given is not None:
+        return float(given)
+    step = np.linalg.norm(np.diff(np.vstack([centres, centres[:1]]), axis=0), axis=1)
+    return PATH_OVERLAP * float(np.mean(step)) if step.size and np.mean(step) > 0 else 1.0
+
+
 class DTSMNAC(Controller):
-    """The paper's controller with the nominal model as prior and one-step-ahead law."""
+    """The paper's controller with the nominal model as prior and a one-step-ahead law."""
 
     name = "dtsmnac"
 
@@ -156,64 +203,60 @@ class DTSMNAC(Controller):
         self.rho = [lam * t0 - 1.0 for lam in self.lam]
         self.adapt = p["adapt"]
         self.update_sign = 1.0   # +1: θ̂ moves opposite to (39)-(41)'s θ̃ (derived from (38))
-        m, n = p["neurons"], p["history"]
+        m, md, n = p["neurons"], p["neurons_delta"], p["history"]
         self.m, self.n = m, n
         rb = config["robot"]
         cx, cy = (float(v) for v in config["trajectory"]["centre_m"])
         self._qc = inverse(cx, cy, float(rb["l1_m"]), float(rb["l2_m"]), int(rb["elbow"]))
-        d = 2 * (n + 1) + 4
-        rng = np.random.default_rng(p["seed"])
-        cf = _centres(p["centres_f"], m, d, rng, "centres_f")
-        cg = _centres(p["centres_g"], m, d, rng, "centres_g")
-        cd = _centres(p["centres_delta"], m, d, rng, "centres_delta")
-        widths = np.r_[np.full(m, p["sigma_f"]), np.full(m, p["sigma_g"])]
+        on_path = path_centres(config, m, self._qc, p["velocity_scale"])
+        cf = _centres(p["centres_f"], on_path, "centres_f")
+        cg = _centres(p["centres_g"], on_path, "centres_g")
+        d_ups = 2 * (n + 1) + 4
+        drawn = np.random.default_rng(p["seed"]).uniform(-1.0, 1.0, size=(md, d_ups))
+        cd = _centres(p["centres_delta"], drawn, "centres_delta")
+        widths = np.r_[np.full(m, _width(p["sigma_f"], cf)), np.full(m, _width(p["sigma_g"], cg))]
         self._zeta_net = RBFLayer(np.vstack([cf, cg]), widths)
-        self._ups_net = RBFLayer(cd, np.full(m, p["sigma_delta"]))
-        self.theta_f = np.zeros((2, m))
-        self.theta_g = np.zeros((2, m))
-        self.theta_d = np.zeros((2, m))
-        self._weights = np.zeros(6 * m)
-        self.zeta = np.zeros(d)
-        self.upsilon = np.zeros(d)
+        self._ups_net = RBFLayer(cd, np.full(md, p["sigma_delta"]))
+        self.net_f = RBFWeights(m, p["bound_f"])
+        self.net_g = RBFWeights(m, p["bound_g"] / math.sqrt(m))
+        self.net_d = RBFWeights(md, p["bound_delta"])
+        self._use_delta = p["gamma_delta"] > 0.0
+        self._weights = np.zeros(4 * m + 2 * md)
         depth = max(p["pairing_delay"], 1)
         self._ring_xi = np.zeros((depth, 2 * m))   # [ξ_F, ξ_G] of past steps
-        self._ring_chi = np.zeros((depth, m))
+        self._ring_chi = np.zeros((depth, md))
         self._ring_u = np.zeros((depth, 2))        # u = M̂⁻¹τ / accel_scale of past steps
-        self._g_ball = p["bound_g"] / math.sqrt(m)
-        if not isinstance(p["observer_hz"], (int, float)) or p["observer_hz"] <= 0:
-            raise ValueError("controller.dtsmnac.observer_hz: must be a number > 0")
-        th = math.exp(-2.0 * math.pi * float(p["observer_hz"]) * t0)
+        self._keep = 1.0 - p["leakage"]
+        th = math.exp(-2.0 * math.pi * p["observer_hz"] * t0)
         self._alpha, self._beta = 1.0 - th * th, (1.0 - th) ** 2
         self.reset(np.zeros(2))
 
     # -- state ------------------------------------------------------------------------
     def reset(self, q0: np.ndarray) -> None:
-        self.theta_f[:] = 0.0
-        self.theta_g[:] = 0.0
-        self.theta_d[:] = 0.0
+        for net in (self.net_f, self.net_g, self.net_d):
+            net.theta[:] = 0.0
+            net.y[:] = 0.0
         self._ring_xi[:] = 0.0
         self._ring_chi[:] = 0.0
         self._ring_u[:] = 0.0
+        self._zeta_net.out[:] = 0.0
+        self._ups_net.out[:] = 0.0
         self._k = 0
+        self._sh = [[0.0, 0.0] for _ in range(self.n)]  # S(k−1), … (newest first)
+        self._sum = [0.0, 0.0]                          # Σ_{i<k} e(i) T0
+        self._tau_prev = [0.0, 0.0]                     # τ(k−2)
         q1, q2 = float(q0[0]), float(q0[1])
-        self._qh = [[q1, q2] for _ in range(self.n + 1)]   # q(k−1), q(k−2), … (newest first)
-        self._sh = [[0.0, 0.0] for _ in range(self.n + 1)]  # S(k−1), …
-        self._sum = [0.0, 0.0]                              # Σ_{i<k} e(i) T0
-        self._f_nn = [0.0, 0.0]                             # last cycle's net outputs (N·m, 1)
-        self._g_nn = [0.0, 0.0]
-        self._d_nn = [0.0, 0.0]
-        self._tau_prev = [0.0, 0.0]                         # τ(k−2)
-        self._est = [q1, q2, q1, q2]                        # q̃(k−1), q̂(k|k−1)
+        self._est = [q1, q2, q1, q2]                    # filtered q(k−1), prediction q̂(k|k−1)
         self.tau[:] = 0.0
         self.s[:] = 0.0
         self.internals[:] = 0.0
 
     def weights(self) -> np.ndarray:
-        m = self.m
-        w = self._weights
-        w[: 2 * m] = self.theta_f.ravel()
-        w[2 * m : 4 * m] = self.theta_g.ravel()
-        w[4 * m :] = self.theta_d.ravel()
+        """[θ_F, θ_G, θ_δ] flattened row by row (joint 1 then joint 2)."""
+        m, w = self.m, self._weights
+        w[: 2 * m] = self.net_f.theta.ravel()
+        w[2 * m : 4 * m] = self.net_g.theta.ravel()
+        w[4 * m :] = self.net_d.theta.ravel()
         return w
 
     # -- one cycle --------------------------------------------------------------------
@@ -221,21 +264,28 @@ class DTSMNAC(Controller):
         """(39)-(41) with the derived sign, S(k) paired with the regressor that produced it."""
         p, m = self.params, self.m
         slot = self._k % self._ring_xi.shape[0]
-        xi, chi, u = self._ring_xi[slot], self._ring_chi[slot], self._ring_u[slot]
+        xi = self._ring_xi[slot]
         sc = self.update_sign / p["s_scale"]
-        for i, s in ((0, s1), (1, s2)):
-            a = s * sc
-            self.theta_f[i] += (p["gamma_f"] * a) * xi[:m]
-            self.theta_g[i] += (p["gamma_g"] * a * float(u[i])) * xi[m:]
-            self.theta_d[i] += (p["gamma_delta"] * a) * chi
-        project_rows(self.theta_f, p["bound_f"])
-        project_rows(self.theta_g, self._g_ball)
-        project_rows(self.theta_d, p["bound_delta"])
+        a1, a2 = s1 * sc, s2 * sc
+        nf, ng = self.net_f, self.net_g
+        nf.a[0, 0], nf.a[1, 0] = p["gamma_f"] * a1, p["gamma_f"] * a2
+        nf.update(xi[:m], self._keep)
+        if p["gamma_g"] > 0.0:
+            xg = xi[m:]
+            x2 = float(xg @ xg)
+            u1, u2 = float(self._ring_u[slot, 0]), float(self._ring_u[slot, 1])
+            ng.a[0, 0] = p["gamma_g"] * a1 * u1 / (1.0 + u1 * u1 * x2)
+            ng.a[1, 0] = p["gamma_g"] * a2 * u2 / (1.0 + u2 * u2 * x2)
+            ng.update(xg, self._keep)
+        if self._use_delta:
+            nd = self.net_d
+            nd.a[0, 0], nd.a[1, 0] = p["gamma_delta"] * a1, p["gamma_delta"] * a2
+            nd.update(self._ring_chi[slot], self._keep)
 
     def step(
         self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray
     ) -> np.ndarray:
-        p, t0, n, m = self.params, self.t0, self.n, self.m
+        p, t0, n = self.params, self.t0, self.n
         q1, q2 = float(q[0]), float(q[1])
         r1, r2 = float(q_ref[0]), float(q_ref[1])
         n1, n2 = float(q_ref_next[0]), float(q_ref_next[1])
@@ -245,110 +295,104 @@ class DTSMNAC(Controller):
         o = self._tau_prev
         m1, m2 = 0.5 * (u1 + o[0]), 0.5 * (u2 + o[1])
         o[0], o[1] = u1, u2
-        qh, sh, sm = self._qh, self._sh, self._sum
+        es, sm = self._est, self._sum
         if self._k == 0:
-            for h in qh:
-                h[0], h[1] = q1, q2
-            es = self._est
             es[0] = es[2] = q1
             es[1] = es[3] = q2
         # (12)-(13): S(k) = e(k) + λ T0 Σ_{i<k} e(i)
         e1, e2 = q1 - r1, q2 - r2
         s1 = e1 + self.lam[0] * sm[0]
         s2 = e2 + self.lam[1] * sm[1]
+        # α-β filter of q(k), q(k−1) around the model's own prediction q̂(k|k−1)
+        al, be = self._alpha, self._beta
+        nu1, nu2 = q1 - es[2], q2 - es[3]
         if self.adapt and self._k >= p["pairing_delay"]:
-            self._adapt(s1, s2)
+            ws, wc = p["s_weight"], p["composite"]
+            self._adapt(ws * s1 + wc * nu1, ws * s2 + wc * nu2)
         sm[0] += e1 * t0
         sm[1] += e2 * t0
-        # α-β filter: the encoder's count steps would reach τ with gain M/T0² (30 N·m per
-        # count); filter q(k), q(k−1) against the model's own prediction q̂(k|k−1)
-        es, al, be = self._est, self._alpha, self._beta
-        nu1, nu2 = q1 - es[2], q2 - es[3]
         p1, p2 = es[0] + (al - be) * nu1, es[1] + (al - be) * nu2
         y1, y2 = es[2] + al * nu1, es[3] + al * nu2
         es[0], es[1] = y1, y2
-        # prediction of q(k+1) with eq. (6) and τ(k−1), the torque acting over [t_k, t_k+1]
+        # prediction of q(k+1) with eq. (6), τ(k−1) and last cycle's net outputs
         f1, f2, g11, g12, g21, g22 = nominal.discrete_fg(y1, y2, p1, p2, t0)
-        fn, gn, dn = self._f_nn, self._g_nn, self._d_nn
-        a1 = fn[0] + dn[0]
-        a2 = fn[1] + dn[1]
-        b1 = (1.0 + gn[0]) * (g11 * m1 + g12 * m2)
-        b2 = (1.0 + gn[1]) * (g21 * m1 + g22 * m2)
-        x1 = f1 + g11 * a1 + g12 * a2 + b1
-        x2 = f2 + g21 * a1 + g22 * a2 + b2
+        fy, gy, dy = self.net_f.y, self.net_g.y, self.net_d.y
+        fn1, fn2 = float(fy[0]), float(fy[1])
+        gn1, gn2 = float(gy[0]), float(gy[1])
+        dn1, dn2 = float(dy[0]), float(dy[1])
+        a1, a2 = fn1 + dn1, fn2 + dn2
+        x1 = f1 + g11 * a1 + g12 * a2 + (1.0 + gn1) * (g11 * m1 + g12 * m2)
+        x2 = f2 + g21 * a1 + g22 * a2 + (1.0 + gn2) * (g21 * m1 + g22 * m2)
         es[2], es[3] = x1, x2
-        q1, q2 = y1, y2
         # the step-ahead quantities: ê(k+1), Ŝ(k+1), q_ref(k+2)
         w1, w2 = 2.0 * n1 - r1, 2.0 * n2 - r2
         he1, he2 = x1 - n1, x2 - n2
         hs1 = he1 + self.lam[0] * sm[0]
         hs2 = he2 + self.lam[1] * sm[1]
-        # regressors ζ̂(k+1), υ̂(k+1)
-        z, y = self.zeta, self.upsilon
+        # ζ(k): the reference state τ(k) is for; ξ_F, ξ_G and this step's net outputs
         qc1, qc2 = self._qc
-        vs, ts, ss = p["velocity_scale"], p["torque_scale"], p["s_scale"]
-        z[0], z[1] = x1 - qc1, x2 - qc2
-        z[2], z[3] = (x1 - q1) / (t0 * vs), (x2 - q2) / (t0 * vs)
-        y[0], y[1] = hs1 / ss, hs2 / ss
-        y[2], y[3] = s1 / ss, s2 / ss
-        prev1, prev2 = q1, q2
-        for j in range(1, n):
-            o1, o2 = qh[j - 1]
-            z[2 + 2 * j], z[3 + 2 * j] = (prev1 - o1) / (t0 * vs), (prev2 - o2) / (t0 * vs)
-            prev1, prev2 = o1, o2
-            y[2 + 2 * j], y[3 + 2 * j] = sh[j - 1][0] / ss, sh[j - 1][1] / ss
-        base = 2 * (n + 1)
-        z[base], z[base + 1] = u1 / ts, u2 / ts
-        z[base + 2], z[base + 3] = w1 - qc1, w2 - qc2
-        y[base:] = z[base:]
-        xi = self._zeta_net.activate(z)
-        chi = self._ups_net.activate(y)
-        fn[0], fn[1] = float(self.theta_f[0] @ xi[:m]), float(self.theta_f[1] @ xi[:m])
-        gn[0], gn[1] = float(self.theta_g[0] @ xi[m:]), float(self.theta_g[1] @ xi[m:])
-        dn[0], dn[1] = float(self.theta_d[0] @ chi), float(self.theta_d[1] @ chi)
+        iv = 1.0 / (t0 * p["velocity_scale"])
+        z = self._zeta_net.x
+        z[0], z[1] = w1 - qc1, w2 - qc2
+        z[2], z[3] = (w1 - n1) * iv, (w2 - n2) * iv
+        xi = self._zeta_net.activate()
+        m = self.m
+        fy = self.net_f.output(xi[:m])
+        gy = self.net_g.output(xi[m:])
+        if self._use_delta:
+            self._regress_upsilon(hs1, hs2, s1, s2, u1, u2, w1 - qc1, w2 - qc2)
+            dy = self.net_d.output(self._ups_net.activate())
+        fn1, fn2 = float(fy[0]), float(fy[1])
+        gn1, gn2 = float(gy[0]), float(gy[1])
+        dn1, dn2 = float(dy[0]), float(dy[1])
         # F̂(k+1), Ĝ(k+1), δ̂(k+1) on the nominal prior
-        F1, F2, G11, G12, G21, G22 = nominal.discrete_fg(x1, x2, q1, q2, t0)
-        a1, a2 = fn[0] + dn[0], fn[1] + dn[1]
-        c1 = G11 * fn[0] + G12 * fn[1]
-        c2 = G21 * fn[0] + G22 * fn[1]
-        d1 = G11 * dn[0] + G12 * dn[1]
-        d2 = G21 * dn[0] + G22 * dn[1]
+        F1, F2, G11, G12, G21, G22 = nominal.discrete_fg(x1, x2, y1, y2, t0)
+        c1, c2 = G11 * fn1 + G12 * fn2, G21 * fn1 + G22 * fn2
+        d1, d2 = G11 * dn1 + G12 * dn2, G21 * dn1 + G22 * dn2
         # (25) at k+1
         rob1 = (self.eta[0] * t0 + self.delta[0]) * _sat(hs1 / self.phi[0])
         rob2 = (self.eta[1] * t0 + self.delta[1]) * _sat(hs2 / self.phi[1])
-        v1 = -(F1 + c1) - d1 + w1 - self.rho[0] * he1 - self.kd[0] * t0 * hs1 - rob1
-        v2 = -(F2 + c2) - d2 + w2 - self.rho[1] * he2 - self.kd[1] * t0 * hs2 - rob2
-        v1 /= 1.0 + gn[0]
-        v2 /= 1.0 + gn[1]
-        m11, m12, m21, m22 = nominal.mass_matrix(x2)
+        v1 = (-(F1 + c1) - d1 + w1 - self.rho[0] * he1 - self.kd[0] * t0 * hs1 - rob1) / (1.0 + gn1)
+        v2 = (-(F2 + c2) - d2 + w2 - self.rho[1] * he2 - self.kd[1] * t0 * hs2 - rob2) / (1.0 + gn2)
+        mm11, mm12, mm21, mm22 = nominal.mass_matrix(x2)
         it = 1.0 / (t0 * t0)
         out = self.tau
-        tau1 = (m11 * v1 + m12 * v2) * it
-        tau2 = (m21 * v1 + m22 * v2) * it
         lim1, lim2 = self.limit
-        out[0] = min(max(tau1, -lim1), lim1)
-        out[1] = min(max(tau2, -lim2), lim2)
-        # remember this step's regressor for the update that S(k + pairing_delay) will make
+        out[0] = min(max((mm11 * v1 + mm12 * v2) * it, -lim1), lim1)
+        out[1] = min(max((mm21 * v1 + mm22 * v2) * it, -lim2), lim2)
+        # remember this step's regressors for the update S(k + pairing_delay) will make
         slot = self._k % self._ring_xi.shape[0]
         self._ring_xi[slot] = xi
-        self._ring_chi[slot] = chi
-        as_ = p["accel_scale"]
-        self._ring_u[slot, 0] = (G11 * out[0] + G12 * out[1]) * it / as_
-        self._ring_u[slot, 1] = (G21 * out[0] + G22 * out[1]) * it / as_
-        # histories
-        for j in range(n, 0, -1):
-            qh[j][0], qh[j][1] = qh[j - 1]
+        if self._use_delta:
+            self._ring_chi[slot] = self._ups_net.out
+        t1, t2 = float(out[0]), float(out[1])
+        ia = it / p["accel_scale"]
+        self._ring_u[slot, 0] = (G11 * t1 + G12 * t2) * ia
+        self._ring_u[slot, 1] = (G21 * t1 + G22 * t2) * ia
+        sh = self._sh
+        for j in range(n - 1, 0, -1):
             sh[j][0], sh[j][1] = sh[j - 1]
-        qh[0][0], qh[0][1] = q1, q2
         sh[0][0], sh[0][1] = s1, s2
         self.s[0], self.s[1] = s1, s2
         ii = self.internals
         ii[0], ii[1] = F1 + c1, F2 + c2
-        ii[2], ii[3] = (1.0 + gn[0]) * G11 * 1e6, (1.0 + gn[0]) * G12 * 1e6
-        ii[4], ii[5] = (1.0 + gn[1]) * G21 * 1e6, (1.0 + gn[1]) * G22 * 1e6
+        ii[2], ii[3] = (1.0 + gn1) * G11 * 1e6, (1.0 + gn1) * G12 * 1e6
+        ii[4], ii[5] = (1.0 + gn2) * G21 * 1e6, (1.0 + gn2) * G22 * 1e6
         ii[6], ii[7] = d1 * 1e6, d2 * 1e6
         self._k += 1
         return out
+
+    def _regress_upsilon(self, hs1: float, hs2: float, s1: float, s2: float,
+                         u1: float, u2: float, w1: float, w2: float) -> None:
+        """υ(k) = [Ŝ(k+1), S(k)…S(k−n+1), τ(k−1), q_ref(k+2) − q_mid], scaled, into χ's input."""
+        p, n, y = self.params, self.n, self._ups_net.x
+        ss, ts = p["s_scale"], p["torque_scale"]
+        y[0], y[1] = hs1 / ss, hs2 / ss
+        y[2], y[3] = s1 / ss, s2 / ss
+        for j in range(1, n):
+            y[2 + 2 * j], y[3 + 2 * j] = self._sh[j - 1][0] / ss, self._sh[j - 1][1] / ss
+        b = 2 * (n + 1)
+        y[b], y[b + 1], y[b + 2], y[b + 3] = u1 / ts, u2 / ts, w1, w2
 
 
 def _sat(x: float) -> float:

@@ -1,65 +1,157 @@
-"""DTSMNAC in the closed-loop harness: accuracy, boundedness, determinism, errata choices."""
+"""DTSMNAC in the closed-loop harness (and once through `hil run`): accuracy, learning,
+boundedness, determinism, and one test per errata choice that fails if it is reversed."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from closed_loop import config, run
 
 from controller.dtsmnac import DEFAULTS, DTSMNAC, dtsmnac_params
+from controller.rbf import RBFLayer
+from controller.trajectory import JointReference
+
+ROOT = Path(__file__).resolve().parents[1]
+LAP = 10.0
+# lap-periodic 8 N·m on joint 1: the nominal model cannot explain it, the nets can learn it
+SINE = ("plant.disturbance=[{joint: 1, kind: sine, start_s: 0, duration_s: 1000, "
+        "amplitude_nm: 8, freq_hz: 0.1}]")
 
 
-def test_beats_pid_by_five_on_the_default_scenario() -> None:
-    dts = run(config()).lap_rms(10.0)
-    pid = run(config("controller.kind=pid")).lap_rms(10.0)
+def laps(r, start_s: float = 2.0) -> list[float]:
+    """RMS Cartesian error per full lap from the end of the approach, as `hil inspect` cuts them."""
+    ce = r.cartesian_error()
+    a, n = int(round(start_s / 1e-3)), int(round(LAP / 1e-3))
+    return [float(np.sqrt(np.mean(ce[i : i + n] ** 2))) for i in range(a, ce.size - n + 1, n)]
+
+
+def frozen(*sets: str) -> dict:
+    return config(*sets, "controller.dtsmnac={adapt: false}")
+
+
+def test_beats_pid_by_five_and_learns_lap_to_lap_on_the_default_scenario() -> None:
+    dts = laps(run(config(), duration_s=42.0))
+    pid = laps(run(config("controller.kind=pid"), duration_s=22.0))
     assert dts[-1] < 100e-6
-    assert dts[-1] <= pid[-1] / 5
-    assert dts[-1] < 6e-6        # a fraction of a count at the tip (1 count ≈ 12 µm)
+    assert dts[1] <= pid[1] / 5          # the last lap of the 30 s `hil run`
+    assert all(b < a for a, b in zip(dts, dts[1:], strict=False)), dts
+
+
+def test_adaptation_beats_frozen_weights_on_a_lap_periodic_disturbance() -> None:
+    ad = laps(run(config(SINE), duration_s=32.0))
+    fr = laps(run(frozen(SINE), duration_s=32.0))
+    assert ad[-1] < 0.75 * fr[-1], (ad, fr)
+    assert ad[-1] < ad[0]
 
 
 def test_weights_and_torques_stay_bounded_for_300_s() -> None:
     r = run(config(), duration_s=300.0)
     assert np.all(np.isfinite(r.tau)) and np.all(np.isfinite(r.weights))
-    laps = r.lap_rms(10.0)
-    assert max(laps[1:]) < 10e-6
-    p = DEFAULTS
-    assert r.weights.max() <= max(p["bound_f"], p["bound_delta"]) + 1e-12
-    assert np.abs(r.tau[2000:]).max(axis=0) == pytest.approx([26.0, 13.0], rel=0.25)
+    assert max(laps(r)) < 6e-6           # no limit cycle, no drift: every lap near the floor
+    assert r.weights.max() <= DEFAULTS["bound_f"] + 1e-12
+    assert r.weights[-10_000:].max() < 0.5 * DEFAULTS["bound_f"]   # σ-modification: not at the wall
+    assert np.abs(r.tau[3000:]).max(axis=0) == pytest.approx([24.0, 11.0], rel=0.25)
 
 
-def test_flipped_update_sign_worsens_tracking() -> None:
-    """(39)-(41) read literally as updates of θ̂ (the sign of θ̃) make learning hurt."""
-    cfg = config("controller.dtsmnac={gamma_f: 0.01}")
-    good = run(cfg, duration_s=20.0).lap_rms(10.0)
+def test_flipped_update_sign_makes_learning_hurt() -> None:
+    """(39)-(41) read literally as updates of θ̂ (the sign of θ̃) must be worse than frozen."""
+    cfg = config(SINE)
+    good = laps(run(cfg, duration_s=22.0))
     flipped = DTSMNAC(cfg)
     flipped.update_sign = -1.0
-    bad = run(cfg, duration_s=20.0, controller=flipped).lap_rms(10.0)
-    assert bad[-1] > 1.5 * good[-1]
+    bad = laps(run(cfg, duration_s=22.0, controller=flipped))
+    fr = laps(run(frozen(SINE), duration_s=22.0))
+    assert good[-1] < fr[-1] < bad[-1], (good, fr, bad)
+
+
+def test_update_pairs_the_error_with_the_regressor_of_two_cycles_back() -> None:
+    """ν(k) measures the torque computed at k − 2 (dead time + step ahead): the update at k
+    must use ξ(ζ(k − 2)), built from q_ref(k − 2) and q_ref(k − 1), not ξ(ζ(k − 1)) or ξ(ζ(k))."""
+    cfg = config("controller.dtsmnac={leakage: 0.0}")
+    c = DTSMNAC(cfg)
+    width = float(np.sqrt(-1.0 / c._zeta_net._w[0, 4]))
+    layer = RBFLayer(c._zeta_net.centres[: c.m], np.full(c.m, width))
+    qc, iv = c._qc, 1.0 / (1e-3 * c.params["velocity_scale"])
+
+    def xi(r2: np.ndarray, r1: np.ndarray) -> np.ndarray:
+        """ξ_F of the step whose q_ref(j + 2) = r2 and q_ref(j + 1) = r1."""
+        layer.x[:4] = (r2[0] - qc[0], r2[1] - qc[1], (r2[0] - r1[0]) * iv, (r2[1] - r1[1]) * iv)
+        return layer.activate().copy()
+
+    ref = JointReference(cfg)
+    ref.start(np.array(cfg["plant"]["q0_rad"], dtype=float))
+    k0, n = 5000, 12                      # on the path, after the approach
+    rs = np.zeros((n + 1, 2))
+    nxt, xy = np.zeros(2), np.zeros(2)
+    for j in range(n + 1):
+        ref.fill(k0 + j, rs[j], nxt, xy)
+    c.reset(rs[0])
+    tau = np.zeros(2)
+    for k in range(n):
+        before = c.net_f.theta.copy()
+        q_meas = rs[k] + (1.5e-5 if k % 3 else -1.5e-5)
+        nu = q_meas - np.array(c._est[2:4])
+        c.step(q_meas, rs[k], rs[k + 1], tau)
+        tau[:] = c.tau
+        if k < 2:
+            assert np.array_equal(c.net_f.theta, before)
+            continue
+        step = (c.net_f.theta - before) / (DEFAULTS["gamma_f"] * nu[:, None] / 1e-5)
+        assert np.allclose(step, xi(2 * rs[k - 1] - rs[k - 2], rs[k - 1]), rtol=1e-9, atol=0.0)
+        for newer in (xi(2 * rs[k] - rs[k - 1], rs[k]), xi(2 * rs[k + 1] - rs[k], rs[k + 1])):
+            assert not np.allclose(step, newer, rtol=1e-6, atol=0.0)
 
 
 def test_torques_are_bit_identical_across_runs() -> None:
-    a = run(config(), duration_s=3.0)
-    b = run(config(), duration_s=3.0)
+    a = run(config(SINE), duration_s=3.0)
+    b = run(config(SINE), duration_s=3.0)
     assert np.array_equal(a.tau, b.tau)
     assert np.array_equal(a.controller.weights(), b.controller.weights())
+    assert np.abs(a.controller.weights()).max() > 0.0   # the weights did move
 
 
 def test_g_projection_keeps_g_hat_invertible_under_adversarial_input() -> None:
+    """Without the bound_g/√m ball, |g| could exceed 1 and Ĝ = diag(1 + g) G_nom turn singular."""
     cfg = config("controller.dtsmnac={gamma_g: 1000.0, bound_g: 0.5}")
     c = DTSMNAC(cfg)
     rng = np.random.default_rng(7)
-    q = np.array([1.0, 1.5])
-    c.reset(q)
+    path = c._zeta_net.centres[: c.m, :2] + np.array(c._qc)   # near the nets' centres
+    c.reset(path[0])
     tau = np.zeros(2)
-    for _ in range(3000):
-        qm = q + rng.normal(0.0, 0.05, 2)
-        qr = q + rng.normal(0.0, 0.05, 2)
+    g_max = 0.0
+    for k in range(3000):
+        qr = path[k % c.m] + rng.normal(0.0, 0.02, 2)
+        qn = qr + rng.normal(0.0, 5e-4, 2)
+        qm = qr + rng.normal(0.0, 0.05, 2)
         tau[:] = rng.uniform(-100.0, 100.0, 2)
-        c.step(qm, qr, qr, tau)
+        c.step(qm, qr, qn, tau)
+        g = c.net_g.y
+        g_max = max(g_max, float(np.abs(g).max()))
+        assert np.all(np.abs(g) <= 0.5 + 1e-12)
         g_hat = c.internals[2:6].reshape(2, 2) * 1e-6
         assert abs(np.linalg.det(g_hat)) > 0.0
-        assert np.all(np.linalg.norm(c.theta_g, axis=1) <= 0.5 / np.sqrt(c.m) + 1e-12)
-    # the net was driven hard: Ĝ moved, yet |g_i| ≤ bound_g keeps it invertible
-    assert np.abs(c.theta_g).max() > 0.05
+        assert np.all(np.linalg.norm(c.net_g.theta, axis=1) <= 0.5 / np.sqrt(c.m) + 1e-12)
+    assert g_max > 0.1                  # the net was driven hard, yet |g_i| ≤ bound_g < 1
     assert np.isfinite(c.tau).all()
+
+
+def test_hil_run_dtsmnac_end_to_end(tmp_path: Path) -> None:
+    log = tmp_path / "dtsmnac.mcap"
+    cmd = [sys.executable, "-m", "hil.cli", "run", "--controller", "dtsmnac", "--no-progress",
+           "--log", str(log)]
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, timeout=300)
+    out = subprocess.run([sys.executable, "-m", "hil.cli", "inspect", str(log), "--json"],
+                         cwd=ROOT, check=True, capture_output=True, text=True, timeout=120)
+    d = json.loads(out.stdout)
+    assert d["complete"] and not d["last_lap_partial"]
+    per_lap = d["per_lap_rms_cartesian_error_m"]
+    assert d["rms_cartesian_error_last_lap_m"] < 6e-6
+    assert per_lap[-1] < per_lap[0]
 
 
 def test_unknown_key_and_bad_values_are_named() -> None:
@@ -67,4 +159,8 @@ def test_unknown_key_and_bad_values_are_named() -> None:
         dtsmnac_params({"gamm_f": 1.0})
     with pytest.raises(ValueError, match="controller.dtsmnac.bound_g"):
         dtsmnac_params({"bound_g": 1.0})
+    with pytest.raises(ValueError, match="controller.dtsmnac.leakage"):
+        dtsmnac_params({"leakage": 1.0})
+    with pytest.raises(ValueError, match="controller.dtsmnac.centres_f"):
+        DTSMNAC(config("controller.dtsmnac={neurons: 3, centres_f: [[0, 0, 0, 0]]}"))
     assert dtsmnac_params({"neurons": 7})["neurons"] == 7
