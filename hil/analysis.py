@@ -82,7 +82,8 @@ def summarize(records: np.ndarray, period_s: float, lap_s: float, pacing: str) -
     k = records["k"]
     missed = records["missed"] > 0
     out: dict[str, Any] = {
-        "cycles": n,
+        "cycles": int(np.count_nonzero((records["flags"] & FLAG_STOPPING) == 0)),
+        "stop_cycles": int(np.count_nonzero(records["flags"] & FLAG_STOPPING)),
         "tracking_cycles": int(track.sum()),
         "missing_records": int(k[-1] - k[0] + 1 - n) if n else 0,
         "rms_joint_error_rad": _list(rms(e)),

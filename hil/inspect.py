@@ -14,6 +14,7 @@ import numpy as np
 
 from hil import analysis
 from hil.mcapio import LogData, read_log
+from hil.record import FLAG_STOPPING
 
 
 def _get(d: dict, dotted: str, default: Any = None) -> Any:
@@ -47,7 +48,7 @@ def summarize_log(log: LogData) -> dict[str, Any]:
         "trajectory": _get(log.config, "trajectory.kind", "unknown"),
         "period_s": period,
         "lap_s": lap_s,
-        "duration_s": float(len(rec) * period),
+        "duration_s": float(np.count_nonzero((rec["flags"] & FLAG_STOPPING) == 0) * period),
         "t_first_s": float(rec["t"][0]) if len(rec) else 0.0,
         "t_last_s": float(rec["t"][-1]) if len(rec) else 0.0,
     }

@@ -29,6 +29,7 @@ from hil.record import (
     EVENT_CONTROL_START,
     FIELDS,
     FLAG_APPROACH,
+    FLAG_STOPPING,
     FLAG_TORQUE_OFF,
     RECORD_SIZE,
     control_start_detail,
@@ -114,6 +115,11 @@ class Bridge:
         self.torque_act = [0, 0]    # last accepted torque actual, drive units
         self.rec_buf = bytearray(RECORD_SIZE)
         self.rec = np.frombuffer(self.rec_buf, dtype=CYCLE_DTYPE).reshape(())
+        self.pack_into = RECORD_STRUCT.pack_into
+        self.inv_period = 1.0 / self.period
+        self.load_per_bit = 1.0 / (self.bitrate * self.period)
+        self.prev_t0 = 0
+        self.next_k = 0  # cycle index of the first stop-ramp record
 
     # --- time bases ----------------------------------------------------------------------
 
@@ -162,10 +168,11 @@ class Bridge:
     # --- the control loop ----------------------------------------------------------------
 
     def run(self) -> LoopStats:
-        """Control cycles until the duration is done, a trip, or a signal."""
+        """Control cycles until the duration is done, a trip, or a signal.
+
+        Every cycle is logged, the one that trips too (flagged as stopping, with the torque
+        that was in force), so the log shows what the safety checks saw."""
         link = self.link
-        drives = link.drives
-        d0, d1 = drives
         sc0, sc1 = self.scaling
         safety = self.safety
         shaper = self.shaper
@@ -177,14 +184,8 @@ class Bridge:
         q, q_ref, q_ref_next = self.q, self.q_ref, self.q_ref_next
         xy_ref, tau_sent = self.xy_ref, self.tau_sent
         dq, missed = self.dq, self.missed
-        sw, torque_act = self.sw, self.torque_act
         period = self.period
-        inv_period = 1.0 / period
-        bits_per_period = self.bitrate * period
         timeout = self.recv_timeout
-        pack_into = RECORD_STRUCT.pack_into
-        rec_buf, rec = self.rec_buf, self.rec
-        l1, l2 = self.l1, self.l2
         torque_off = self.torque_off
         controlword = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
         want_state = p.SW_SWITCHED_ON if torque_off else p.SW_OPERATION_ENABLED
@@ -194,12 +195,12 @@ class Bridge:
         weights = controller.weights()
         perf_ns = time.perf_counter_ns
         mono_ns = time.monotonic_ns
+        decode, record = self._decode, self._record
         q[0], q[1] = self.pose
         controller.reset(q)
         reference.start(q)
         logger.event(0.0, EVENT_CONTROL_START, control_start_detail(q))
         consecutive_overruns = 0
-        prev_t0 = 0
         progress_every = max(1, self.cycles_wanted // 50) if self.progress else 0
         trip: Trip | None = None
         k = 0
@@ -210,46 +211,27 @@ class Bridge:
             jitter_ns = pacer.wait()
             t_mono = mono_ns()
             t0 = perf_ns()
-            sync_to_sync_ns = t0 - prev_t0 if prev_t0 else 0
-            prev_t0 = t0
             link.send_sync()
             if k % heartbeat_every == 0:
                 link.send_heartbeat()
             link.collect(timeout)
             t_rx = perf_ns()
-            # decode
-            for j, d, sc in ((0, d0, sc0), (1, d1, sc1)):
-                if d.fresh:
-                    qn = sc.counts_to_rad(d.position)
-                    if safety.frame_ok(d.statusword, qn, q[j]):
-                        dq[j] = (qn - q[j]) * inv_period
-                        q[j] = qn
-                        sw[j] = d.statusword
-                        torque_act[j] = d.torque
-                        missed[j] = 0
-                    else:  # garbage or a glitch: the whole frame is ignored, like a lost one
-                        d.fresh = False
-                        stats.glitches += 1
-                        missed[j] += 1
-                else:
-                    missed[j] += 1
-                    stats.missed_frames += 1
-            # safety
+            decode()
+            t = pacer.index * period
             trip = (
                 safety.check_joint(0, q[0], dq[0], missed[0])
                 or safety.check_joint(1, q[1], dq[1], missed[1])
                 or self._check_drives(want_state)
             )
-            if trip is not None:
-                break
-            # control
-            t = pacer.index * period
-            approaching = reference.fill(pacer.index, q_ref, q_ref_next, xy_ref)
-            tau = controller.step(q, q_ref, q_ref_next, tau_sent)
-            tau0 = float(tau[0])
-            tau1 = float(tau[1])
-            trip = safety.check_torque(tau0, tau1)
-            if trip is not None:
+            if trip is None:
+                approaching = reference.fill(pacer.index, q_ref, q_ref_next, xy_ref)
+                tau = controller.step(q, q_ref, q_ref_next, tau_sent)
+                tau0 = float(tau[0])
+                tau1 = float(tau[1])
+                trip = safety.check_torque(tau0, tau1)
+            if trip is not None:  # this cycle sends nothing new: the safe stop takes over
+                record(t, k, t_mono, 0, t_rx, perf_ns(), t0, 0.0, 0.0, 0, FLAG_STOPPING | flag_base)
+                self.next_k = k + 1
                 break
             if torque_off:
                 out0 = out1 = 0.0
@@ -262,48 +244,75 @@ class Bridge:
             tau_sent[1] = sc1.units_to_nm(u1)
             link.send_torques(controlword, u0, u1)
             t_tx = perf_ns()
-            # log
-            x, y = forward(q[0], q[1], l1, l2)
-            s = controller.s
             overrun = pacer.finish()
+            record(t, k, t_mono, jitter_ns, t_rx, t_tx, t0, tau0, tau1, overrun,
+                   flag_base | (FLAG_APPROACH if approaching else 0))
+            if weights is not None and k % weights_every == 0:
+                logger.weights(k, t, weights)
             if overrun:
                 stats.overruns += overrun
                 consecutive_overruns += 1
-            else:
-                consecutive_overruns = 0
-            pack_into(
-                rec_buf, 0,
-                t, q[0], q[1], q_ref[0], q_ref[1], q[0] - q_ref[0], q[1] - q_ref[1], s[0], s[1],
-                tau0, tau1, tau_sent[0], tau_sent[1],
-                sc0.units_to_nm(torque_act[0]), sc1.units_to_nm(torque_act[1]),
-                x, y, xy_ref[0], xy_ref[1], *controller.internals,
-                k, t_mono,
-                jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, sync_to_sync_ns * 1e-3,
-                link.cycle_bits / bits_per_period,
-                missed[0], missed[1], sw[0], sw[1], overrun,
-                flag_base | (FLAG_APPROACH if approaching else 0), 0,
-            )
-            if not logger.record(rec):
-                stats.dropped_records += 1
-            if weights is not None and k % weights_every == 0:
-                logger.weights(k, t, weights)
-            if consecutive_overruns:
                 trip = safety.check_overruns(consecutive_overruns)
                 if trip is not None:
-                    stats.cycles = k + 1
+                    k += 1
+                    self.next_k = k
                     break
+            else:
+                consecutive_overruns = 0
             if progress_every and k % progress_every == 0:
                 _progress(k, self.cycles_wanted)
         else:
             k = self.cycles_wanted
-        if trip is not None or stats.signal is not None:
-            stats.cycles = max(stats.cycles, k)
-        else:
-            stats.cycles = k
+        if trip is None:
+            self.next_k = k
+        stats.cycles = k
         stats.trip = trip
         if progress_every:
             sys.stderr.write("\r" + " " * 60 + "\r")
         return stats
+
+    def _decode(self) -> None:
+        """Accept each fresh encoder frame that passes frame_ok; count the rest as missed."""
+        stats, safety, q, dq, missed = self.stats, self.safety, self.q, self.dq, self.missed
+        for j, d in enumerate(self.link.drives):
+            if d.fresh:
+                qn = self.scaling[j].counts_to_rad(d.position)
+                if safety.frame_ok(d.statusword, qn, q[j]):
+                    dq[j] = (qn - q[j]) * self.inv_period
+                    q[j] = qn
+                    self.sw[j] = d.statusword
+                    self.torque_act[j] = d.torque
+                    missed[j] = 0
+                    continue
+                d.fresh = False  # garbage or a glitch: the whole frame is ignored, like a lost one
+                stats.glitches += 1
+            else:
+                stats.missed_frames += 1
+            missed[j] += 1
+
+    def _record(self, t: float, k: int, t_mono: int, jitter_ns: int, t_rx: int, t_tx: int, t0: int,
+                tau0: float, tau1: float, overrun: int, flags: int) -> None:
+        """Pack this cycle into the preallocated record and hand it to the logger."""
+        q, q_ref, xy_ref, tau_sent = self.q, self.q_ref, self.xy_ref, self.tau_sent
+        sw, missed = self.sw, self.missed
+        sc0, sc1 = self.scaling
+        x, y = forward(q[0], q[1], self.l1, self.l2)
+        s = self.controller.s
+        sync_to_sync_ns = t0 - self.prev_t0 if self.prev_t0 else 0
+        self.prev_t0 = t0
+        self.pack_into(
+            self.rec_buf, 0,
+            t, q[0], q[1], q_ref[0], q_ref[1], q[0] - q_ref[0], q[1] - q_ref[1], s[0], s[1],
+            tau0, tau1, tau_sent[0], tau_sent[1],
+            sc0.units_to_nm(self.torque_act[0]), sc1.units_to_nm(self.torque_act[1]),
+            x, y, xy_ref[0], xy_ref[1], *self.controller.internals,
+            k, t_mono,
+            jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, sync_to_sync_ns * 1e-3,
+            self.link.cycle_bits * self.load_per_bit,
+            missed[0], missed[1], sw[0], sw[1], overrun, flags, 0,
+        )
+        if not self.logger.record(self.rec):
+            self.stats.dropped_records += 1
 
     def _check_drives(self, want_state: tuple[int, int]) -> Trip | None:
         link = self.link
@@ -327,24 +336,33 @@ class Bridge:
     # --- safe stop -----------------------------------------------------------------------
 
     def ramp_to_zero(self, cycles: int) -> None:
-        """Torque ramps linearly to zero over `cycles` SYNCs, then zero is applied."""
-        link = self.link
+        """Torque ramps linearly to zero over `cycles` SYNCs, then zero is applied; each of
+        these cycles is logged, flagged as stopping."""
+        link, pacer = self.link, self.pacer
         start0, start1 = float(self.tau_sent[0]), float(self.tau_sent[1])
         sc0, sc1 = self.scaling
         controlword = p.CW_SWITCH_ON if self.torque_off else p.CW_ENABLE_OPERATION
+        flags = FLAG_STOPPING | (FLAG_TORQUE_OFF if self.torque_off else 0)
+        k = self.next_k
         for i in range(cycles, -1, -1):
-            if not self.lockstep:
-                self.pacer.wait()
-                self.pacer.finish()
-            self.idle_count += 1
+            jitter_ns = pacer.wait()
+            t_mono = time.monotonic_ns()
+            t0 = time.perf_counter_ns()
             link.send_sync()
             link.collect(self.recv_timeout)
+            t_rx = time.perf_counter_ns()
+            self._decode()
             frac = i / cycles if cycles else 0.0
             u0 = sc0.nm_to_units(start0 * frac)
             u1 = sc1.nm_to_units(start1 * frac)
-            link.send_torques(controlword, u0, u1)
             self.tau_sent[0] = sc0.units_to_nm(u0)
             self.tau_sent[1] = sc1.units_to_nm(u1)
+            link.send_torques(controlword, u0, u1)
+            t_tx = time.perf_counter_ns()
+            overrun = pacer.finish()
+            self._record(pacer.index * self.period, k, t_mono, jitter_ns, t_rx, t_tx, t0,
+                         0.0, 0.0, overrun, flags)
+            k += 1
         self.tau_sent[:] = 0.0
 
 

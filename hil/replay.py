@@ -16,7 +16,7 @@ import numpy as np
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from hil.mcapio import LogError, read_log
-from hil.record import EVENT_CONTROL_START
+from hil.record import EVENT_CONTROL_START, FLAG_STOPPING
 
 
 def replay_log(path: Path) -> dict:
@@ -28,7 +28,7 @@ def replay_log(path: Path) -> dict:
     if start is None:
         raise LogError(f"{path}: no {EVENT_CONTROL_START} event, cannot replay")
     q0 = np.array(json.loads(start["detail"])["q0_rad"], dtype=float)
-    rec = log.records
+    rec = log.records[(log.records["flags"] & FLAG_STOPPING) == 0]  # control cycles only
     controller = make_controller(config)
     reference = JointReference(config)
     controller.reset(q0.copy())

@@ -23,6 +23,7 @@ import pytest
 from drivers import protocol as p
 from hil.config import load_config
 from hil.mcapio import DIR_RX, DIR_TX, read_log
+from hil.record import FLAG_STOPPING
 
 CONFIG = load_config()
 RAMP = CONFIG["loop"]["stop_ramp_cycles"]
@@ -142,8 +143,12 @@ def test_speed_limit_trips(tmp_path):
     out, log = hil_run(tmp_path, "--duration", "4", "--set", push)
     assert out.returncode == 1, out.stderr
     records = read_log(log).records
-    dq = np.diff(records["q"][:, 1]) / CONFIG["loop"]["period_s"]
-    assert np.abs(dq).max() <= CONFIG["joints"][1]["speed_limit_rad_s"]
+    stopping = (records["flags"] & FLAG_STOPPING) != 0
+    trip_cycle = int(np.argmax(stopping))
+    dq = np.diff(records["q"][: trip_cycle + 1, 1]) / CONFIG["loop"]["period_s"]
+    limit = CONFIG["joints"][1]["speed_limit_rad_s"]
+    assert np.abs(dq[:-1]).max() <= limit < abs(dq[-1])  # tripped on the first cycle beyond
+    assert stopping[trip_cycle:].all() and len(records) - trip_cycle == 1 + RAMP + 1
     assert_safe_stop(log, "speed_limit", lambda frames: 0, len(records) + RAMP + 50)
 
 
@@ -154,7 +159,7 @@ def test_persistent_absurd_readings_trip_and_single_glitches_are_ignored(tmp_pat
     out, log = hil_run(tmp_path, "--duration", "2", "--set", "faults.encoder_glitch_rate=0.01", name="ok")
     assert out.returncode == 0, out.stderr
     records = read_log(log).records
-    assert len(records) == 2000
+    assert np.count_nonzero((records["flags"] & FLAG_STOPPING) == 0) == 2000
     assert records["missed"].max() < MISSED_TRIP
     step = np.abs(np.diff(records["q"], axis=0)).max()
     assert step < CONFIG["safety"]["absurd_speed_rad_s"] * CONFIG["loop"]["period_s"]
@@ -168,7 +173,7 @@ def test_garbage_and_error_frames_are_counted_and_ignored(tmp_path):
     ignored = data.summary["frames_ignored"]
     assert ignored["malformed"] + ignored["unknown"] > 0
     assert ignored["error_frames"] > 0
-    assert len(data.records) == 2000
+    assert np.count_nonzero((data.records["flags"] & FLAG_STOPPING) == 0) == 2000
     error_frames = np.count_nonzero(data.frames["flags"] & 1)
     assert error_frames == ignored["error_frames"]
 
@@ -199,7 +204,7 @@ def test_sigterm_stops_orderly_with_exit_143(tmp_path):
     data = read_log(log)
     assert data.complete
     assert "signal" in [e["kind"] for e in data.events]
-    assert 0 < len(data.records) < 600_000
+    assert 0 < np.count_nonzero((data.records["flags"] & FLAG_STOPPING) == 0) < 600_000
     frames = data.frames
     for node_rpdo in RPDO:
         last = frames[frames_of(frames, node_rpdo, DIR_TX)[-1]]
