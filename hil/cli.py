@@ -9,7 +9,9 @@ from pathlib import Path
 
 import yaml
 
+from drivers.bus import BusOpenError
 from hil.config import ConfigError, load_config
+from hil.mcapio import LogError
 
 EXIT_BAD_INPUT = 2
 
@@ -221,30 +223,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)
-    except (ConfigError, BadInput) as err:
+    except (ConfigError, BadInput, BusOpenError, LogError, OSError) as err:
         print(f"hil {args.command}: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except _bad_input_errors() as err:
-        print(f"hil {args.command}: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-
-
-def _bad_input_errors() -> tuple[type[BaseException], ...]:
-    """Errors of the other modules that mean the user asked for something impossible."""
-    errors: list[type[BaseException]] = [FileNotFoundError, IsADirectoryError, PermissionError]
-    try:
-        from drivers.bus import BusOpenError
-
-        errors.append(BusOpenError)
-    except ImportError:
-        pass
-    try:
-        from hil.mcapio import LogError
-
-        errors.append(LogError)
-    except ImportError:
-        pass
-    return tuple(errors)
 
 
 if __name__ == "__main__":
