@@ -63,6 +63,16 @@ def _type_ok(default: Any, value: Any) -> bool:
     return isinstance(value, type(default))
 
 
+def _yaml11_float(value: Any) -> Any:
+    """YAML 1.1 (PyYAML) reads `1e-3` as a string; a user who wrote it meant the number."""
+    if isinstance(value, str):
+        try:
+            return float(value) if any(ch.isdigit() for ch in value) and "e" in value.lower() else value
+        except ValueError:
+            return value
+    return value
+
+
 def _describe(value: Any) -> str:
     return "null" if value is None else type(value).__name__.replace("str", "string")
 
@@ -80,6 +90,7 @@ def _merge(base: dict[str, Any], over: dict[str, Any], prefix: str) -> None:
                 raise ConfigError(f"config key {dotted!r}: expected a mapping, got {_describe(value)}")
             _merge(current, value, dotted + ".")
             continue
+        value = _yaml11_float(value)
         expected = NULLABLE.get(dotted, current) if current is None else current
         if dotted in NULLABLE and value is None:
             expected = None

@@ -59,6 +59,11 @@ def test_bad_values_name_the_key(sets, names):
     assert names in message and "\n" not in message
 
 
+def test_exponent_notation_is_a_number():
+    c = load_config(sets=["loop.period_s=1e-3", "plant.payload_kg=2E0"])
+    assert c["loop"]["period_s"] == 0.001 and c["plant"]["payload_kg"] == 2.0
+
+
 def test_nullable_keys_take_null_or_their_type():
     c = load_config(sets=["faults.silence_at_s=2", "realtime.cpu=null"])
     assert c["faults"]["silence_at_s"] == 2.0

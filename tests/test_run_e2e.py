@@ -98,3 +98,16 @@ def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
     assert len(lines) == 1, out.stderr
     assert needle in lines[0]
     assert "Traceback" not in out.stderr
+
+
+def test_ten_minute_lockstep_run_logs_every_cycle(tmp_path):
+    log = tmp_path / "ten.mcap"
+    out = hil("run", "--controller", "pid", "--duration", "600", "--no-progress", "--log", str(log), timeout=900)
+    assert out.returncode == 0, out.stderr
+    result = inspect(log)
+    assert result["cycles"] == 600_000
+    assert result["complete"] is True
+    assert result["dropped_records"] == 0 and result["dropped_frames"] == 0
+    assert result["missing_records"] == 0
+    records = read_log(log, frames=False).records
+    assert np.array_equal(records["k"], np.arange(len(records)))
