@@ -102,7 +102,8 @@ def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
 
 def test_ten_minute_lockstep_run_logs_every_cycle(tmp_path):
     log = tmp_path / "ten.mcap"
-    out = hil("run", "--controller", "pid", "--duration", "600", "--no-progress", "--log", str(log), timeout=900)
+    out = hil("run", "--controller", "pid", "--duration", "600", "--no-progress", "--log", str(log),
+              timeout=900)
     assert out.returncode == 0, out.stderr
     result = inspect(log)
     assert result["cycles"] == 600_000
