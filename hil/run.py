@@ -147,7 +147,7 @@ def run(config: dict, config_text: str, argv: list[str], torque_off: bool = Fals
         logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}: orderly stop")
     try:
         bridge.ramp_to_zero(int(config["loop"]["stop_ramp_cycles"]))
-        shut_down(link, bridge.idle_cycle)
+        shut_down(link, bridge.idle_cycle, p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION)
     except Exception as err:  # the bus itself may be gone; the log still closes
         logger.event(t_end, "shutdown_error", f"{type(err).__name__}: {err}")
     finally:

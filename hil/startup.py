@@ -90,8 +90,9 @@ def enable_drives(link: DriveLink, idle: IdleCycle, max_cycles: int, operation: 
         _step(link, idle, p.CW_ENABLE_OPERATION, p.SW_OPERATION_ENABLED, "operation enabled", max_cycles)
 
 
-def shut_down(link: DriveLink, idle: IdleCycle) -> None:
-    """Zero torque applied (one SYNC after it was sent), drives disabled, NMT pre-operational."""
-    for controlword in (p.CW_ENABLE_OPERATION, p.CW_SHUTDOWN, p.CW_DISABLE_VOLTAGE, p.CW_DISABLE_VOLTAGE):
+def shut_down(link: DriveLink, idle: IdleCycle, holding: int = p.CW_ENABLE_OPERATION) -> None:
+    """Zero torque applied (one SYNC after it was sent, still in the `holding` state), drives
+    disabled, NMT pre-operational."""
+    for controlword in (holding, p.CW_SHUTDOWN, p.CW_DISABLE_VOLTAGE, p.CW_DISABLE_VOLTAGE):
         idle(controlword)
     link.send_nmt(p.NMT_PRE_OPERATIONAL)

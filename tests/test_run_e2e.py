@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from drivers import protocol as p
 from hil.mcapio import read_log
+from hil.record import FLAG_TORQUE_OFF
 
 HIL = [sys.executable, "-m", "hil.cli"]
 
@@ -112,3 +117,48 @@ def test_ten_minute_lockstep_run_logs_every_cycle(tmp_path):
     assert result["missing_records"] == 0
     records = read_log(log, frames=False).records
     assert np.array_equal(records["k"], np.arange(len(records)))
+
+
+def test_kill_9_mid_run_leaves_an_unfinished_log_that_inspect_reads_and_recover_completes(tmp_path):
+    """A power cut: bridge and writer die at once (SIGKILL to the process group)."""
+    log = tmp_path / "killed.mcap"
+    proc = subprocess.Popen([*HIL, "run", "--controller", "pid", "--duration", "600", "--no-progress",
+                             "--log", str(log)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 2_000_000):
+        time.sleep(0.05)
+    killed_at_ns = time.monotonic_ns()
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    torn = inspect(log)
+    assert torn["complete"] is False
+    assert torn["cycles"] > 1000
+    assert torn["events"] and torn["controller"] == "pid"
+    records = read_log(log, frames=False).records
+    assert np.array_equal(records["k"], np.arange(len(records)))  # a prefix, nothing scrambled
+    lost_s = (killed_at_ns - int(records["mono_ns"][-1])) * 1e-9
+    print(f"kill -9: {len(records)} cycles kept, last one {lost_s:.3f} s of wall time before the kill")
+    fixed = tmp_path / "fixed.mcap"
+    out = hil("recover", str(log), "--out", str(fixed))
+    assert out.returncode == 0, out.stderr
+    recovered = inspect(fixed)
+    assert recovered["complete"] is True
+    assert recovered["cycles"] == torn["cycles"]
+    assert np.array_equal(read_log(fixed, frames=False).records, records)
+
+
+def test_torque_off_reads_encoders_and_never_enables_the_drives(tmp_path):
+    log = tmp_path / "off.mcap"
+    push = "plant.disturbance=[{joint: 1, kind: pulse, start_s: 0.5, duration_s: 0.5, amplitude_nm: 15}]"
+    out = hil("run", "--torque-off", "--duration", "2", "--no-progress", "--log", str(log), "--set", push)
+    assert out.returncode == 0, out.stderr
+    data = read_log(log)
+    rec = data.records
+    assert np.all(rec["tau_cmd"] == 0.0)
+    assert np.all(rec["flags"] & FLAG_TORQUE_OFF)
+    assert all(p.sw_is(int(s), p.SW_SWITCHED_ON) for s in rec["statusword"][:, 0])
+    assert np.ptp(rec["q"][:, 0]) > 0.01          # the push by hand is seen by the encoder
+    rpdo = data.frames[(data.frames["can_id"] == 0x201) & (data.frames["direction"] == 1)]
+    controlwords = {int(f["data"][0]) | int(f["data"][1]) << 8 for f in rpdo}
+    assert p.CW_ENABLE_OPERATION not in controlwords
