@@ -80,7 +80,8 @@ def summarize(records: np.ndarray, period_s: float, lap_s: float, pacing: str) -
     cyc = cyc[cyc > 0]
     jitter = np.abs(cyc - period_s * 1e6) if pacing == "realtime" else np.zeros(0)
     k = records["k"]
-    missed = records["missed"] > 0
+    # Frames missed while controlling; the stop ramp after a dead bus would only repeat them.
+    missed = records["missed"][(records["flags"] & FLAG_STOPPING) == 0] > 0
     out: dict[str, Any] = {
         "cycles": int(np.count_nonzero((records["flags"] & FLAG_STOPPING) == 0)),
         "stop_cycles": int(np.count_nonzero(records["flags"] & FLAG_STOPPING)),
