@@ -209,7 +209,10 @@ def measure(quick: bool = False) -> dict:
         tmp = Path(d)
         res = {"neurons": neurons(2_000 if quick else 20_000, 1_000 if quick else 10_000, tmp)}
         minutes = (0.1, 0.5) if quick else (1.0, 10.0, 60.0)
-        res["offline"] = offline(minutes, tmp)
+        # at 60 min the exports are left out (they are linear in the log's length, see 10 min) to
+        # keep the whole suite within its time budget
+        long_tools = ("inspect", "replay", "compare", "plot")
+        res["offline"] = offline(minutes, tmp, {minutes[-1]: long_tools} if not quick else None)
         res["minutes"] = list(minutes)
     return res
 

@@ -550,6 +550,11 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
                 f"{f(r.get('write_s'), 1)} | " + " | ".join(cells) + " |"
             )
         add("")
+        add(
+            "A `–` in a tool's column: not run at that length (to keep the suite's time budget; those tools "
+            "are linear in the log's length, the shorter logs give their rate)."
+        )
+        add("")
         errs = [
             (mn, t, x["error"])
             for mn in mins
@@ -694,12 +699,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="short smoke run (same sections)")
     ap.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"))
     ap.add_argument("--json", default=None, help="also write the raw results here")
+    ap.add_argument("--from-json", default=None, metavar="PATH", help="only render the report from a saved --json")
     args = ap.parse_args(argv)
     command = ".venv/bin/python -m bench.run_all" + (" --quick" if args.quick else "")
-    res = run(args.quick)
+    if args.from_json:  # re-render a saved run (e.g. after a change to the report's layout)
+        res = json.loads(Path(args.from_json).read_text())
+        command = ".venv/bin/python -m bench.run_all" + (" --quick" if res.get("quick") else "")
+    else:
+        res = run(args.quick)
     text = report(res, command)
     Path(args.out).write_text(text)
-    if args.json:
+    if args.json and not args.from_json:
         Path(args.json).write_text(json.dumps(_clean(res), indent=1, default=str))
     print(f"wrote {args.out}" + (f" and {args.json}" if args.json else ""), file=sys.stderr)
     return 0
