@@ -20,12 +20,13 @@ import can
 BUS = "socketcan:vcan0"
 PERIOD_S = 0.001
 # Inside User-Mode Linux a cycle costs milliseconds of wall time (slow system calls, one
-# CPU for both processes), so wall-clock supervision gets room; robot time is unchanged.
+# CPU for both processes, and a host that may be busy), so wall-clock supervision gets
+# seconds of room; robot time is unchanged, so the trips still come after the stated cycles.
 SLOW_BUS_SETS = [
-    "loop.recv_timeout_s=0.25",
-    "loop.startup_timeout_s=30",
-    "protocol.consumer_heartbeat_ms=1500",
-    "protocol.heartbeat_timeout_ms=3000",
+    "loop.recv_timeout_s=1.0",
+    "loop.startup_timeout_s=60",
+    "protocol.consumer_heartbeat_ms=5000",
+    "protocol.heartbeat_timeout_ms=10000",
 ]
 RPDO1 = 0x200
 CW_ENABLE_OPERATION = 0x000F
