@@ -1,11 +1,12 @@
 """DTSMNAC: discrete-time sliding-mode neuro-adaptive control, paper §3-5 with DESIGN.md §5.
 
 Per cycle k (q(k) measured, τ(k−1) = the torque sent last cycle):
-  e(k) = q(k) − q_ref(k),  S(k) = e(k) + λ T0 Σ_{i<k} e(i)                        (12)-(13)
+  e(k) = q(k) − q_ref(k),  S(k) = e(k) + λ T0 Σ_{i<k} sat_c(e(i))                  (12)-(13)
   ρ = diag(λ T0 − 1)                                                                (14)
   τ = Ĝ⁻¹ [−F̂ − δ̂ + q_ref⁺ − ρ e − K_d T0 S − η T0 sat(S/φ) + τ_Δ],  τ_Δ = −Δ sat(S/φ)  (25)
   F̂ = θ̂_Fᵀ ξ(ζ), Ĝ = θ̂_Gᵀ ξ_G(ζ), δ̂ = θ̂_δᵀ χ(υ)  on the nominal prior       (26)-(28)
-  θ̂_F,i += γ_F S_i ξ,  θ̂_G,i += γ_G S_i ξ_G u_i,  θ̂_δ,i += γ_δ S_i χ             (39)-(41)
+  θ̂_F,i += γ_F c_i ξ,  θ̂_G,i += γ_G c_i ξ_G u_i,  θ̂_δ,i += γ_δ c_i χ             (39)-(41)
+  (S_i of the paper replaced by the robust composite signal c_i, see below)
 
 Choices where the paper is silent, ambiguous or wrong (docs/controller.md says why):
 - Dead time. On the CiA 402 bus τ(k) acts over [t_{k+1}, t_{k+2}], not [t_k, t_{k+1}] as
@@ -37,10 +38,22 @@ Choices where the paper is silent, ambiguous or wrong (docs/controller.md says w
   [−1, 1]^d (the paper) leave most of them far from the path and the rest nearly collinear.
 - υ = [Ŝ(k+1), S(k)…S(k−n+1), τ(k−1), q_ref(k+2)] (scaled) as in (28); χ uses seeded uniform
   centres in [−1, 1]^d. It is skipped while γ_δ = 0 (its output is then exactly 0).
+- Anti-windup of the surface: the sum in (13) integrates e clipped to ±integral_clip
+  (1e-4 rad, ~7 counts; tracking errors stay within ±3). After a 1 → 5 kg pick-up the
+  joint-1 error reaches ~600 µrad while the slew limit ramps the torque; the unclipped sum
+  stores λΣe ≈ e, and S → 0 then forces e through an overshoot of the same size.
 - Adaptation (39)-(41) are written for θ̃ = θ* − θ̂. From (38), ΔS = θ̃ᵀξ + …, so the
-  estimate moves the other way: θ̂ += γ (S/s_scale) ξ (`update_sign` = +1). u_i is the
-  i-th component of Ĝ's regressor, M̂⁻¹τ / accel_scale; (40) is normalised,
-  γ_G / (1 + u_i² ‖ξ_G‖²), because u swings with the torque while ξ is bounded by 1.
+  estimate moves the other way: θ̂ += γ c ξ (`update_sign` = +1), c the update signal
+  (below). Ĝ's regressor u_i is ∂q̂_i/∂g_i of the prediction that c measures: the i-th
+  component of M̂⁻¹ τ̄ / accel_scale with τ̄ the mean of the torques ON THE WIRE. (The law's
+  wish differs from the wire torque by the slew limit exactly when u is large, in a
+  transient, and a gradient on the wish taught Ĝ the wrong sign there.) (40) is
+  normalised, γ_G / (1 + u_i² ‖ξ_G‖²), because u swings with the torque while ξ ≤ 1.
+- Robust update signal: c = a/(1 + κ a²), a = (s_weight S + composite ν)/s_scale. Linear
+  for the ~0.1-1 count mismatch of steady tracking, it falls off as 1/(κ a) for the
+  innovations of a transient (a pick-up: tens of counts) that are the response to an
+  impulse, not a repeatable mismatch; unnormalised, those taught F̂ near the pick-up a
+  torque bias and the Ĝ update went unstable within the pick-up lap.
 - σ-modification: θ̂ ← (1 − leakage) θ̂ + Δθ̂, a slow pull toward the prior (zero correction)
   that bounds the weights without persistent excitation; with it and the projection the
   weights stay bounded whatever S does (300 s test).
@@ -85,8 +98,8 @@ DEFAULTS: dict[str, Any] = {
     "centres_g": None,
     "centres_delta": None,           # m × (2n + 6) lists; null = seeded uniform in [−1, 1]^d
     "seed": 1,
-    "gamma_f": 1e-3,                 # N·m per unit of (update signal)/s_scale per cycle
-    "gamma_g": 0.0,                  # per unit of (S/s_scale)·u per cycle (normalised)
+    "gamma_f": 1e-3,                 # N·m per unit of the update signal c per cycle
+    "gamma_g": 1e-3,                 # per unit of c·u per cycle (normalised)
     "gamma_delta": 0.0,              # N·m per unit of S/s_scale per cycle
     "leakage": 1e-5,                 # σ-modification per cycle (time constant 100 s)
     "bound_f": 20.0,                 # ‖θ_F,i‖₂ ≤ bound_f (N·m)
@@ -100,14 +113,16 @@ DEFAULTS: dict[str, Any] = {
     "observer_hz": 30.0,             # bandwidth of the α-β state filter on the encoder
     "composite": 1.0,                # weight of the prediction error ν in the update signal
     "s_weight": 0.0,                 # weight of S in the update signal
+    "kappa": 0.05,                   # robust update signal c/(1 + κ c²), c in s_scale units
+    "integral_clip": 1e-4,           # rad: e is clipped to ±this in the surface's sum
     "adapt": True,                   # false = frozen weights (the nominal-model law)
 }
 
 _TWO = ("lambda", "kd", "eta", "delta", "phi")
 _INTS = ("neurons", "neurons_delta", "history", "seed", "pairing_delay")
-_POSITIVE = ("sigma_delta", "s_scale", "velocity_scale", "torque_scale", "accel_scale",
+_POSITIVE = ("integral_clip", "sigma_delta", "s_scale", "velocity_scale", "torque_scale", "accel_scale",
              "bound_f", "bound_delta", "observer_hz")
-_NONNEGATIVE = ("gamma_f", "gamma_g", "gamma_delta", "leakage", "composite", "s_weight")
+_NONNEGATIVE = ("gamma_f", "gamma_g", "gamma_delta", "leakage", "composite", "s_weight", "kappa")
 
 
 def _number(v: Any) -> bool:
@@ -225,7 +240,7 @@ class DTSMNAC(Controller):
         depth = max(p["pairing_delay"], 1)
         self._ring_xi = np.zeros((depth, 2 * m))   # [ξ_F, ξ_G] of past steps
         self._ring_chi = np.zeros((depth, md))
-        self._ring_u = np.zeros((depth, 2))        # u = M̂⁻¹τ / accel_scale of past steps
+        self._u = [0.0, 0.0]   # Ĝ's regressor of the last prediction: M̂⁻¹ τ̄ / accel_scale
         self._keep = 1.0 - p["leakage"]
         th = math.exp(-2.0 * math.pi * p["observer_hz"] * t0)
         self._alpha, self._beta = 1.0 - th * th, (1.0 - th) ** 2
@@ -238,7 +253,7 @@ class DTSMNAC(Controller):
             net.y[:] = 0.0
         self._ring_xi[:] = 0.0
         self._ring_chi[:] = 0.0
-        self._ring_u[:] = 0.0
+        self._u[0] = self._u[1] = 0.0
         self._zeta_net.out[:] = 0.0
         self._ups_net.out[:] = 0.0
         self._k = 0
@@ -261,19 +276,22 @@ class DTSMNAC(Controller):
 
     # -- one cycle --------------------------------------------------------------------
     def _adapt(self, s1: float, s2: float) -> None:
-        """(39)-(41) with the derived sign, S(k) paired with the regressor that produced it."""
+        """(39)-(41) with the derived sign and the robust signal c, paired with the regressors
+        of the prediction that (s1, s2) measure: ξ of two steps back, u of the last prediction."""
         p, m = self.params, self.m
         slot = self._k % self._ring_xi.shape[0]
         xi = self._ring_xi[slot]
         sc = self.update_sign / p["s_scale"]
         a1, a2 = s1 * sc, s2 * sc
+        kp = p["kappa"]
+        a1, a2 = a1 / (1.0 + kp * a1 * a1), a2 / (1.0 + kp * a2 * a2)
         nf, ng = self.net_f, self.net_g
         nf.a[0, 0], nf.a[1, 0] = p["gamma_f"] * a1, p["gamma_f"] * a2
         nf.update(xi[:m], self._keep)
         if p["gamma_g"] > 0.0:
             xg = xi[m:]
             x2 = float(xg @ xg)
-            u1, u2 = float(self._ring_u[slot, 0]), float(self._ring_u[slot, 1])
+            u1, u2 = self._u
             ng.a[0, 0] = p["gamma_g"] * a1 * u1 / (1.0 + u1 * u1 * x2)
             ng.a[1, 0] = p["gamma_g"] * a2 * u2 / (1.0 + u2 * u2 * x2)
             ng.update(xg, self._keep)
@@ -309,8 +327,9 @@ class DTSMNAC(Controller):
         if self.adapt and self._k >= p["pairing_delay"]:
             ws, wc = p["s_weight"], p["composite"]
             self._adapt(ws * s1 + wc * nu1, ws * s2 + wc * nu2)
-        sm[0] += e1 * t0
-        sm[1] += e2 * t0
+        ec = p["integral_clip"]
+        sm[0] += min(max(e1, -ec), ec) * t0
+        sm[1] += min(max(e2, -ec), ec) * t0
         p1, p2 = es[0] + (al - be) * nu1, es[1] + (al - be) * nu2
         y1, y2 = es[2] + al * nu1, es[3] + al * nu2
         es[0], es[1] = y1, y2
@@ -324,6 +343,8 @@ class DTSMNAC(Controller):
         x1 = f1 + g11 * a1 + g12 * a2 + (1.0 + gn1) * (g11 * m1 + g12 * m2)
         x2 = f2 + g21 * a1 + g22 * a2 + (1.0 + gn2) * (g21 * m1 + g22 * m2)
         es[2], es[3] = x1, x2
+        ia = 1.0 / (t0 * t0 * p["accel_scale"])
+        self._u[0], self._u[1] = (g11 * m1 + g12 * m2) * ia, (g21 * m1 + g22 * m2) * ia
         # the step-ahead quantities: ê(k+1), Ŝ(k+1), q_ref(k+2)
         w1, w2 = 2.0 * n1 - r1, 2.0 * n2 - r2
         he1, he2 = x1 - n1, x2 - n2
@@ -365,10 +386,6 @@ class DTSMNAC(Controller):
         self._ring_xi[slot] = xi
         if self._use_delta:
             self._ring_chi[slot] = self._ups_net.out
-        t1, t2 = float(out[0]), float(out[1])
-        ia = it / p["accel_scale"]
-        self._ring_u[slot, 0] = (G11 * t1 + G12 * t2) * ia
-        self._ring_u[slot, 1] = (G21 * t1 + G22 * t2) * ia
         sh = self._sh
         for j in range(n - 1, 0, -1):
             sh[j][0], sh[j][1] = sh[j - 1]

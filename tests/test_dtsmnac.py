@@ -3,6 +3,7 @@ boundedness, determinism, and one test per errata choice that fails if it is rev
 
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 import sys
@@ -21,6 +22,10 @@ LAP = 10.0
 # lap-periodic 8 N·m on joint 1: the nominal model cannot explain it, the nets can learn it
 SINE = ("plant.disturbance=[{joint: 1, kind: sine, start_s: 0, duration_s: 1000, "
         "amplitude_nm: 8, freq_hz: 0.1}]")
+# 1 → 5 kg picked up at 12 s of the emulator's clock, which in `hil run` runs 12 start-up cycles
+# ahead of the loop's robot time: the pick-up lands 12 ms before the lap [12 s, 22 s), the last
+# full lap of the default 30 s run, so that lap holds the whole pick-up transient
+PICKUP = "plant.payload_change=[{at_s: 11.988, payload_kg: 5}]"
 
 
 def laps(r, start_s: float = 2.0) -> list[float]:
@@ -32,6 +37,12 @@ def laps(r, start_s: float = 2.0) -> list[float]:
 
 def frozen(*sets: str) -> dict:
     return config(*sets, "controller.dtsmnac={adapt: false}")
+
+
+@functools.cache
+def lap_rms(*sets: str, duration_s: float = 32.0) -> list[float]:
+    """laps() of one harness run, shared by the tests that compare against it."""
+    return laps(run(config(*sets), duration_s=duration_s))
 
 
 def test_beats_pid_by_five_and_learns_lap_to_lap_on_the_default_scenario() -> None:
@@ -47,6 +58,25 @@ def test_adaptation_beats_frozen_weights_on_a_lap_periodic_disturbance() -> None
     fr = laps(run(frozen(SINE), duration_s=32.0))
     assert ad[-1] < 0.75 * fr[-1], (ad, fr)
     assert ad[-1] < ad[0]
+
+
+def test_adaptation_beats_frozen_weights_on_a_mid_run_payload_pick_up() -> None:
+    """A payload is an inertia change the nominal model cannot explain. Ĝ learns it from the
+    large torques of the recovery, F̂ the new torque along the path; frozen weights cannot."""
+    ad = lap_rms(PICKUP)
+    fr = lap_rms(PICKUP, "controller.dtsmnac={adapt: false}")
+    assert ad[1] < 0.95 * fr[1], (ad, fr)   # the pick-up lap: the last lap of the 30 s `hil run`
+    assert ad[2] < 0.97 * fr[2], (ad, fr)   # the first lap without the transient
+    assert ad[2] < 5e-6                     # back near the floor
+
+
+def test_clipped_surface_sum_stops_the_pick_up_overshoot() -> None:
+    """With the paper's unclipped Σe the ~600 µrad pick-up error winds up λΣe and S → 0 drives
+    e through an overshoot of the same size: the frozen law's pick-up lap is >5 % worse."""
+    clipped = lap_rms(PICKUP, "controller.dtsmnac={adapt: false}")
+    wound = lap_rms(PICKUP, "controller.dtsmnac={adapt: false, integral_clip: 1.0}")
+    assert clipped[1] < 0.95 * wound[1], (clipped, wound)
+    assert clipped[2] < 1.05 * wound[2], (clipped, wound)   # and costs nothing once it is over
 
 
 def test_weights_and_torques_stay_bounded_for_300_s() -> None:
@@ -101,7 +131,9 @@ def test_update_pairs_the_error_with_the_regressor_of_two_cycles_back() -> None:
         if k < 2:
             assert np.array_equal(c.net_f.theta, before)
             continue
-        step = (c.net_f.theta - before) / (DEFAULTS["gamma_f"] * nu[:, None] / 1e-5)
+        sig = nu / 1e-5
+        sig = sig / (1.0 + DEFAULTS["kappa"] * sig * sig)       # the robust update signal
+        step = (c.net_f.theta - before) / (DEFAULTS["gamma_f"] * sig[:, None])
         assert np.allclose(step, xi(2 * rs[k - 1] - rs[k - 2], rs[k - 1]), rtol=1e-9, atol=0.0)
         for newer in (xi(2 * rs[k] - rs[k - 1], rs[k]), xi(2 * rs[k + 1] - rs[k], rs[k + 1])):
             assert not np.allclose(step, newer, rtol=1e-6, atol=0.0)
