@@ -81,6 +81,7 @@ class DriveLink:
         self.drives = [DriveState(node) for node in self.ids.nodes]
         self.counters = Counters()
         self.sync_counter = 0
+        self.syncs_sent = 0  # the emulated plant's clock: one period per SYNC
         self.sync_msg = can.Message(
             arbitration_id=self.ids.sync_id, data=b"\x01" if self.sync_counter_on else b"",
             is_extended_id=False,
@@ -126,6 +127,7 @@ class DriveLink:
         if self.sync_counter_on:
             self.sync_counter = p.next_sync_counter(self.sync_counter)
             self.sync_msg.data[0] = self.sync_counter
+        self.syncs_sent += 1
         return self._send(self.sync_msg)
 
     def send_torques(self, controlword: int, units0: int, units1: int) -> None:

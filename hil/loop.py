@@ -76,6 +76,7 @@ class Bridge:
         logger,
         torque_off: bool = False,
         progress: bool = False,
+        emulated_clock: bool = False,
     ) -> None:
         self.config = config
         self.link = link
@@ -90,6 +91,9 @@ class Bridge:
         self.cycles_wanted = round(float(loop["duration_s"]) / self.period)
         self.recv_timeout = float(loop["recv_timeout_s"])
         self.lockstep = loop["pacing"] == "lockstep"
+        # On an emulated plant time is the SYNC count (one period per SYNC, whatever the wall
+        # clock did); on the robot it is the wall clock.
+        self.sync_clock = self.lockstep or emulated_clock
         self.heartbeat_every = max(1, round(config["protocol"]["master_heartbeat_ms"] * 1e-3 / self.period))
         self.weights_every = max(1, int(config["log"]["weights_every"]))
         self.bitrate = float(config["bus"]["bitrate"])
@@ -101,7 +105,6 @@ class Bridge:
         self.shaper = TorqueShaper(limits["torque_limit_nm"], limits["torque_slew_nm_per_cycle"])
         self.stats = LoopStats()
         self.stop_signal: int | None = None
-        self.idle_count = 0
         self.pose = (0.0, 0.0)  # the settled start pose (settle_pose)
         # preallocated state of the cycle
         self.q = np.zeros(2)
@@ -111,6 +114,7 @@ class Bridge:
         self.tau_sent = np.zeros(2)
         self.dq = [0.0, 0.0]
         self.missed = [0, 0]
+        self.since = [0, 0]         # periods since the last accepted encoder frame
         self.sw = [0, 0]            # last accepted statusword per drive
         self.torque_act = [0, 0]    # last accepted torque actual, drive units
         self.rec_buf = bytearray(RECORD_SIZE)
@@ -124,9 +128,9 @@ class Bridge:
     # --- time bases ----------------------------------------------------------------------
 
     def robot_time(self) -> float:
-        """Heartbeat ages are measured on this clock: cycles in lockstep, monotonic in real time."""
-        if self.lockstep:
-            return (self.idle_count + self.pacer.index + 1) * self.period
+        """The plant's clock, on which heartbeat ages are measured (see sync_clock)."""
+        if self.sync_clock:
+            return self.link.syncs_sent * self.period
         return time.monotonic()
 
     # --- cycles without control (start-up, shut-down) --------------------------------------
@@ -136,10 +140,9 @@ class Bridge:
         if not self.lockstep:
             self.pacer.wait()
             self.pacer.finish()
-        self.idle_count += 1
         link = self.link
         link.send_sync()
-        if self.idle_count % self.heartbeat_every == 0:
+        if link.syncs_sent % self.heartbeat_every == 0:
             link.send_heartbeat()
         link.collect(self.recv_timeout)
         link.send_torques(controlword, 0, 0)
@@ -158,7 +161,7 @@ class Bridge:
             self.idle_cycle(controlword)
             for j, d in enumerate(self.link.drives):
                 qn = self.scaling[j].counts_to_rad(d.position)
-                ok = d.fresh and self.safety.frame_ok(d.statusword, qn, last[j])
+                ok = d.fresh and self.safety.frame_ok(d.statusword, qn, last[j], 1)
                 streak[j] = streak[j] + 1 if ok else 0
                 last[j] = qn if d.fresh else math.nan
             if min(streak) >= agree:
@@ -201,6 +204,8 @@ class Bridge:
         reference.start(q)
         logger.event(0.0, EVENT_CONTROL_START, control_start_detail(q))
         consecutive_overruns = 0
+        sync_clock = self.sync_clock
+        gap = 1
         progress_every = max(1, self.cycles_wanted // 50) if self.progress else 0
         trip: Trip | None = None
         k = 0
@@ -216,15 +221,15 @@ class Bridge:
                 link.send_heartbeat()
             link.collect(timeout)
             t_rx = perf_ns()
-            decode()
-            t = pacer.index * period
+            decode(gap)
+            t = k * period
             trip = (
                 safety.check_joint(0, q[0], dq[0], missed[0])
                 or safety.check_joint(1, q[1], dq[1], missed[1])
                 or self._check_drives(want_state)
             )
             if trip is None:
-                approaching = reference.fill(pacer.index, q_ref, q_ref_next, xy_ref)
+                approaching = reference.fill(k, q_ref, q_ref_next, xy_ref)
                 tau = controller.step(q, q_ref, q_ref_next, tau_sent)
                 tau0 = float(tau[0])
                 tau1 = float(tau[1])
@@ -245,6 +250,7 @@ class Bridge:
             link.send_torques(controlword, u0, u1)
             t_tx = perf_ns()
             overrun = pacer.finish()
+            gap = 1 if sync_clock else 1 + overrun
             record(t, k, t_mono, jitter_ns, t_rx, t_tx, t0, tau0, tau1, overrun,
                    flag_base | (FLAG_APPROACH if approaching else 0))
             if weights is not None and k % weights_every == 0:
@@ -271,24 +277,32 @@ class Bridge:
             sys.stderr.write("\r" + " " * 60 + "\r")
         return stats
 
-    def _decode(self) -> None:
-        """Accept each fresh encoder frame that passes frame_ok; count the rest as missed."""
-        stats, safety, q, dq, missed = self.stats, self.safety, self.q, self.dq, self.missed
+    def _decode(self, gap: int) -> None:
+        """Accept each fresh encoder frame that passes frame_ok; count the rest as missed.
+
+        `gap` is the number of periods since the previous cycle (more than one after an
+        overrun on the wall clock); speeds divide by the time since the last accepted frame,
+        so neither a lost frame nor a skipped period inflates them."""
+        stats, safety, q, dq = self.stats, self.safety, self.q, self.dq
+        missed, since = self.missed, self.since
         for j, d in enumerate(self.link.drives):
+            periods = since[j] + gap
             if d.fresh:
                 qn = self.scaling[j].counts_to_rad(d.position)
-                if safety.frame_ok(d.statusword, qn, q[j]):
-                    dq[j] = (qn - q[j]) * self.inv_period
+                if safety.frame_ok(d.statusword, qn, q[j], periods):
+                    dq[j] = (qn - q[j]) * self.inv_period / periods
                     q[j] = qn
                     self.sw[j] = d.statusword
                     self.torque_act[j] = d.torque
                     missed[j] = 0
+                    since[j] = 0
                     continue
                 d.fresh = False  # garbage or a glitch: the whole frame is ignored, like a lost one
                 stats.glitches += 1
             else:
                 stats.missed_frames += 1
             missed[j] += 1
+            since[j] = periods
 
     def _record(self, t: float, k: int, t_mono: int, jitter_ns: int, t_rx: int, t_tx: int, t0: int,
                 tau0: float, tau1: float, overrun: int, flags: int) -> None:
@@ -351,7 +365,7 @@ class Bridge:
             link.send_sync()
             link.collect(self.recv_timeout)
             t_rx = time.perf_counter_ns()
-            self._decode()
+            self._decode(1)
             frac = i / cycles if cycles else 0.0
             u0 = sc0.nm_to_units(start0 * frac)
             u1 = sc1.nm_to_units(start1 * frac)
@@ -360,7 +374,7 @@ class Bridge:
             link.send_torques(controlword, u0, u1)
             t_tx = time.perf_counter_ns()
             overrun = pacer.finish()
-            self._record(pacer.index * self.period, k, t_mono, jitter_ns, t_rx, t_tx, t0,
+            self._record(k * self.period, k, t_mono, jitter_ns, t_rx, t_tx, t0,
                          0.0, 0.0, overrun, flags)
             k += 1
         self.tau_sent[:] = 0.0

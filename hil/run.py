@@ -25,6 +25,7 @@ from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers import protocol as p
 from drivers.bus import open_bus
+from drivers.sr800sim import SR800SimBus
 from hil.config import ConfigError
 from hil.drives import DriveLink
 from hil.loop import Bridge, LoopStats
@@ -127,7 +128,8 @@ def run(config: dict, config_text: str, argv: list[str], torque_off: bool = Fals
                                blocking=not realtime)
     link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None)
     bridge = Bridge(config, link, controller, reference, make_pacer(config), logger,
-                    torque_off=torque_off, progress=bool(config["loop"]["progress"]))
+                    torque_off=torque_off, progress=bool(config["loop"]["progress"]),
+                    emulated_clock=isinstance(bus, SR800SimBus))
     link.clock = bridge.robot_time
     signals = _Signals([bridge])
     stats = bridge.stats
@@ -139,7 +141,7 @@ def run(config: dict, config_text: str, argv: list[str], torque_off: bool = Fals
     wall = time.perf_counter() - started
     if stats.signal is None and signals.received is not None:
         stats.signal = signals.received
-    t_end = bridge.pacer.index * bridge.period
+    t_end = bridge.next_k * bridge.period
     if stats.trip is not None:
         logger.event(t_end, stats.trip.kind, stats.trip.detail)
         logger.event(t_end, "safe_stop", f"after cycle {stats.cycles}: torque to zero, drives disabled")

@@ -75,14 +75,14 @@ class SafetyMonitor:
         self.overruns_trip = int(config["loop"]["overruns_trip"])
         self.heartbeat_timeout = float(config["protocol"]["heartbeat_timeout_ms"]) * 1e-3
 
-    def reading_ok(self, q_new: float, q_last: float) -> bool:
-        """False for a sample no real joint could produce after the last one."""
-        return math.isfinite(q_new) and abs(q_new - q_last) <= self.absurd_step
+    def reading_ok(self, q_new: float, q_last: float, periods: int = 1) -> bool:
+        """False for a sample no real joint could produce `periods` after the last one."""
+        return math.isfinite(q_new) and abs(q_new - q_last) <= self.absurd_step * periods
 
-    def frame_ok(self, statusword: int, q_new: float, q_last: float) -> bool:
+    def frame_ok(self, statusword: int, q_new: float, q_last: float, periods: int = 1) -> bool:
         """An encoder frame is believed only whole: a CiA 402 state and a plausible position."""
         return any((statusword & mask) == value for mask, value in KNOWN_STATES) and self.reading_ok(
-            q_new, q_last
+            q_new, q_last, periods
         )
 
     def pose_in_limits(self, q: list[float] | tuple[float, ...]) -> Trip | None:
