@@ -49,6 +49,8 @@ class JointReference:
         self.omega = 2.0 * math.pi / self.period_s
         self._fx = 2.0 if self.kind == "eight" else 1.0
         self._q0 = (0.0, 0.0)
+        self._next_k = -1
+        self._next_q = (0.0, 0.0)
         self._check_reachable()
 
     def _check_reachable(self) -> None:
@@ -69,6 +71,7 @@ class JointReference:
     def start(self, q_measured: np.ndarray) -> None:
         """Remember the measured pose at the start of control: the approach starts there."""
         self._q0 = (float(q_measured[0]), float(q_measured[1]))
+        self._next_k = -1
 
     def _q(self, t: float) -> tuple[float, float]:
         a, b = self.q_traj(t)
@@ -81,11 +84,19 @@ class JointReference:
         return p + s * (a - p), r + s * (b - r)
 
     def fill(self, k: int, q_ref: np.ndarray, q_ref_next: np.ndarray, xy_ref: np.ndarray) -> bool:
-        """q_ref(k), q_ref(k+1) and the Cartesian reference at k; True while approaching."""
+        """q_ref(k), q_ref(k+1) and the Cartesian reference at k; True while approaching.
+
+        Cycles come in order, so q_ref(k) is usually the q_ref(k+1) of the call before:
+        one inverse kinematics per cycle instead of two (same floats either way)."""
         t = k * self.t0
-        a, b = self._q(t)
+        if k == self._next_k:
+            a, b = self._next_q
+        else:
+            a, b = self._q(t)
         q_ref[0], q_ref[1] = a, b
-        q_ref_next[0], q_ref_next[1] = self._q(t + self.t0)
+        self._next_q = self._q((k + 1) * self.t0)
+        self._next_k = k + 1
+        q_ref_next[0], q_ref_next[1] = self._next_q
         approaching = t < self.approach_s
         xy_ref[0], xy_ref[1] = forward(a, b, self.l1, self.l2) if approaching else self.xy(t)
         return approaching

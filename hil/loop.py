@@ -307,19 +307,21 @@ class Bridge:
     def _record(self, t: float, k: int, t_mono: int, jitter_ns: int, t_rx: int, t_tx: int, t0: int,
                 tau0: float, tau1: float, overrun: int, flags: int) -> None:
         """Pack this cycle into the preallocated record and hand it to the logger."""
-        q, q_ref, xy_ref, tau_sent = self.q, self.q_ref, self.xy_ref, self.tau_sent
+        q0, q1 = self.q.tolist()  # one conversion each: cheaper than indexing numpy per element
+        r0, r1 = self.q_ref.tolist()
+        c0, c1 = self.tau_sent.tolist()
+        x_ref, y_ref = self.xy_ref.tolist()
+        s0, s1 = self.controller.s.tolist()
         sw, missed = self.sw, self.missed
         sc0, sc1 = self.scaling
-        x, y = forward(q[0], q[1], self.l1, self.l2)
-        s = self.controller.s
+        x, y = forward(q0, q1, self.l1, self.l2)
         sync_to_sync_ns = t0 - self.prev_t0 if self.prev_t0 else 0
         self.prev_t0 = t0
         self.pack_into(
             self.rec_buf, 0,
-            t, q[0], q[1], q_ref[0], q_ref[1], q[0] - q_ref[0], q[1] - q_ref[1], s[0], s[1],
-            tau0, tau1, tau_sent[0], tau_sent[1],
+            t, q0, q1, r0, r1, q0 - r0, q1 - r1, s0, s1, tau0, tau1, c0, c1,
             sc0.units_to_nm(self.torque_act[0]), sc1.units_to_nm(self.torque_act[1]),
-            x, y, xy_ref[0], xy_ref[1], *self.controller.internals,
+            x, y, x_ref, y_ref, *self.controller.internals.tolist(),
             k, t_mono,
             jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, sync_to_sync_ns * 1e-3,
             self.link.cycle_bits * self.load_per_bit,

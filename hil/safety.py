@@ -16,6 +16,10 @@ KNOWN_STATES = (
     p.SW_NOT_READY, p.SW_SWITCH_ON_DISABLED, p.SW_READY_TO_SWITCH_ON, p.SW_SWITCHED_ON,
     p.SW_OPERATION_ENABLED, p.SW_QUICK_STOP_ACTIVE, p.SW_FAULT_REACTION_ACTIVE, p.SW_FAULT,
 )
+# The same states as two set lookups (masks 0x4F and 0x6F): the check runs every cycle.
+_STATES_4F = frozenset(v for m, v in KNOWN_STATES if m == 0x4F)
+_STATES_6F = frozenset(v for m, v in KNOWN_STATES if m == 0x6F)
+assert len(_STATES_4F) + len(_STATES_6F) == len(KNOWN_STATES)
 
 # Trip reasons (event kinds in the log).
 TRIP_POSITION = "position_limit"
@@ -81,9 +85,8 @@ class SafetyMonitor:
 
     def frame_ok(self, statusword: int, q_new: float, q_last: float, periods: int = 1) -> bool:
         """An encoder frame is believed only whole: a CiA 402 state and a plausible position."""
-        return any((statusword & mask) == value for mask, value in KNOWN_STATES) and self.reading_ok(
-            q_new, q_last, periods
-        )
+        known = (statusword & 0x4F) in _STATES_4F or (statusword & 0x6F) in _STATES_6F
+        return known and self.reading_ok(q_new, q_last, periods)
 
     def pose_in_limits(self, q: list[float] | tuple[float, ...]) -> Trip | None:
         for j in range(2):
