@@ -58,6 +58,7 @@ class RBFWeights:
         self.a = np.zeros((2, 1))   # per-joint step size × error signal of the update
         self._outer = np.zeros((2, m))
         self._n2 = np.zeros(2)
+        self._flat = self.theta.reshape(-1)   # a view: ‖θ‖² in one dot
 
     def output(self, xi: np.ndarray) -> np.ndarray:
         """θ ξ into self.y (returned)."""
@@ -70,6 +71,10 @@ class RBFWeights:
         if keep != 1.0:
             np.multiply(th, keep, out=th)
         np.add(th, self._outer, out=th)
+        # each row's ‖θ_i‖² ≤ ‖θ‖²: one dot decides that no row needs projecting (the usual case,
+        # weights well inside the ball) at a third of the cost of the per-row norms
+        if float(self._flat @ self._flat) <= self.bound2:
+            return
         np.einsum("ij,ij->i", th, th, out=self._n2)
         for i in (0, 1):
             n2 = float(self._n2[i])
