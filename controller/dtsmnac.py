@@ -22,7 +22,7 @@ Choices where the paper is silent, ambiguous or wrong (docs/controller.md says w
 - Encoder quantisation. The one-step law has gain M/T0² (30 N·m per count). q(k), q(k−1)
   in F and the prediction come from a critically damped α-β filter around the model's
   own prediction (observer_hz); S, hence the integral action and the adaptation, use the
-  measured q. 25 Hz, not 40: at 40 Hz the loop lives at the slew limit and after ~50 s a
+  measured q. 30 Hz, not 40: at 40 Hz the loop lives at the slew limit and after ~50 s a
   50 Hz limit cycle on joint 2 grows until the clamp (tests/test_dtsmnac.py).
 - Nominal prior and units. F̂ = F_nom + G_nom f, δ̂ = G_nom d (f, d in N·m), Ĝ = diag(1 + g)
   G_nom (g dimensionless): the nets learn torque-like corrections of order 1, not G ≈ 1e-6.
