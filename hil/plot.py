@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 
 from hil import analysis  # noqa: E402
 from hil.mcapio import LogData, read_log  # noqa: E402
+from hil.record import FLAG_STOPPING  # noqa: E402
 
 MAX_POINTS = 20000
 
@@ -69,13 +70,19 @@ def plot_joints(log: LogData, out_dir: Path, paths: list[Path]) -> None:
     _save(fig, out_dir, "joints.png", paths)
 
 
+def _controlled(log: LogData) -> np.ndarray:
+    """Control cycles only: in the stop ramp the reference is frozen, its "error" means nothing."""
+    r = log.records[(log.records["flags"] & FLAG_STOPPING) == 0]
+    return r[thin(len(r))]
+
+
 def plot_xy(logs: list[tuple[str, LogData]], out_dir: Path, paths: list[Path], name: str = "xy.png") -> None:
     fig, ax = plt.subplots(figsize=(6, 6))
     ref = logs[0][1].records
     ref = ref[thin(len(ref))]
     ax.plot(ref["xy_ref"][:, 0], ref["xy_ref"][:, 1], "k--", lw=1.0, label="reference")
     for label, log in logs:
-        r = log.records[thin(len(log.records))]
+        r = _controlled(log)
         ax.plot(r["xy"][:, 0], r["xy"][:, 1], lw=0.8, label=label)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
@@ -90,7 +97,7 @@ def plot_error(logs: list[tuple[str, LogData]], out_dir: Path, paths: list[Path]
                name: str = "error.png") -> None:
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
     for label, log in logs:
-        r = log.records[thin(len(log.records))]
+        r = _controlled(log)
         axes[0].semilogy(r["t"], np.maximum(analysis.quadratic_error(r), 1e-16), lw=0.8, label=label)
         axes[1].plot(r["t"], analysis.cartesian_error(r) * 1e3, lw=0.8, label=label)
     axes[0].set_ylabel("‖e‖² [rad²]")
