@@ -195,7 +195,7 @@ class Bridge:
         flag_base = FLAG_TORQUE_OFF if torque_off else 0
         heartbeat_every = self.heartbeat_every
         weights_every = self.weights_every
-        weights = controller.weights()
+        has_weights = controller.weights() is not None
         perf_ns = time.perf_counter_ns
         mono_ns = time.monotonic_ns
         decode, record = self._decode, self._record
@@ -253,8 +253,8 @@ class Bridge:
             gap = 1 if sync_clock else 1 + overrun
             record(t, k, t_mono, jitter_ns, t_rx, t_tx, t0, tau0, tau1, overrun,
                    flag_base | (FLAG_APPROACH if approaching else 0))
-            if weights is not None and k % weights_every == 0:
-                logger.weights(k, t, weights)
+            if has_weights and k % weights_every == 0:
+                logger.weights(k, t, controller.weights())  # refills the controller's own buffer
             if overrun:
                 stats.overruns += overrun
                 consecutive_overruns += 1

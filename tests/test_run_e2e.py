@@ -162,3 +162,15 @@ def test_torque_off_reads_encoders_and_never_enables_the_drives(tmp_path):
     rpdo = data.frames[(data.frames["can_id"] == 0x201) & (data.frames["direction"] == 1)]
     controlwords = {int(f["data"][0]) | int(f["data"][1]) << 8 for f in rpdo}
     assert p.CW_ENABLE_OPERATION not in controlwords
+
+
+def test_dtsmnac_weights_are_logged_as_they_learn(tmp_path):
+    log = tmp_path / "w.mcap"
+    out = hil("run", "--duration", "4", "--no-progress", "--log", str(log))
+    assert out.returncode == 0, out.stderr
+    data = read_log(log)
+    weights = data.weights
+    assert weights is not None and len(weights) == 4000 // data.config["log"]["weights_every"]
+    assert np.all(np.isfinite(weights["w"]))
+    assert not np.array_equal(weights["w"][0], weights["w"][-1])  # the nets adapted during the run
+    assert np.array_equal(weights["k"], np.arange(0, 4000, data.config["log"]["weights_every"]))
