@@ -13,7 +13,7 @@ import math
 import struct
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -60,7 +60,6 @@ class LoopStats:
     dropped_records: int = 0
     trip: Trip | None = None
     signal: int | None = None
-    extra: dict = field(default_factory=dict)
 
 
 class Bridge:
@@ -85,6 +84,8 @@ class Bridge:
         self.pacer = pacer
         self.logger = logger
         self.torque_off = torque_off
+        # The controlword of every torque frame while in control: torque-off never enables.
+        self.holding = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
         self.progress = progress
         loop = config["loop"]
         self.period = float(loop["period_s"])
@@ -190,7 +191,7 @@ class Bridge:
         period = self.period
         timeout = self.recv_timeout
         torque_off = self.torque_off
-        controlword = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
+        controlword = self.holding
         want_state = p.SW_SWITCHED_ON if torque_off else p.SW_OPERATION_ENABLED
         flag_base = FLAG_TORQUE_OFF if torque_off else 0
         heartbeat_every = self.heartbeat_every
@@ -357,7 +358,7 @@ class Bridge:
         link, pacer = self.link, self.pacer
         start0, start1 = float(self.tau_sent[0]), float(self.tau_sent[1])
         sc0, sc1 = self.scaling
-        controlword = p.CW_SWITCH_ON if self.torque_off else p.CW_ENABLE_OPERATION
+        controlword = self.holding
         flags = FLAG_STOPPING | (FLAG_TORQUE_OFF if self.torque_off else 0)
         k = self.next_k
         for i in range(cycles, -1, -1):

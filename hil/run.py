@@ -23,7 +23,6 @@ import yaml
 
 from controller.factory import make_controller
 from controller.trajectory import JointReference
-from drivers import protocol as p
 from drivers.bus import open_bus
 from drivers.sr800sim import SR800SimBus
 from hil.config import ConfigError
@@ -149,7 +148,7 @@ def run(config: dict, config_text: str, argv: list[str], torque_off: bool = Fals
         logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}: orderly stop")
     try:
         bridge.ramp_to_zero(int(config["loop"]["stop_ramp_cycles"]))
-        shut_down(link, bridge.idle_cycle, p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION)
+        shut_down(link, bridge.idle_cycle, bridge.holding)
     except Exception as err:  # the bus itself may be gone; the log still closes
         logger.event(t_end, "shutdown_error", f"{type(err).__name__}: {err}")
     finally:
@@ -190,8 +189,7 @@ def _bring_up_and_run(config: dict, link: DriveLink, bridge: Bridge, logger, tor
     if bridge.stop_signal is not None:
         bridge.stats.signal = bridge.stop_signal
         return bridge.stats
-    controlword = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
-    pose = bridge.settle_pose(controlword, POSE_AGREEMENT_FRAMES, max_cycles)
+    pose = bridge.settle_pose(bridge.holding, POSE_AGREEMENT_FRAMES, max_cycles)
     if pose is None:
         bridge.stats.trip = Trip(TRIP_ENCODER_TIMEOUT, "no consistent encoder reading before control")
         return bridge.stats
