@@ -92,11 +92,11 @@ def format_inspect(d: dict[str, Any]) -> str:
         ("exit", d["exit_reason"]),
         ("RMS joint error", f"{_pair(d['rms_joint_error_rad'], 1e3, '.3f')} mrad"),
         ("max joint error", f"{_pair(d['max_joint_error_rad'], 1e3, '.3f')} mrad"),
-        ("RMS Cartesian error", f"{d['rms_cartesian_error_m'] * 1e3:.3f} mm   max "
-                                f"{d['max_cartesian_error_m'] * 1e3:.3f} mm"),
-        ("last lap RMS", f"{d['rms_cartesian_error_last_lap_m'] * 1e3:.3f} mm"
+        ("RMS Cartesian error", f"{d['rms_cartesian_error_m'] * 1e6:.2f} µm   max "
+                                f"{d['max_cartesian_error_m'] * 1e6:.2f} µm"),
+        ("last lap RMS", f"{d['rms_cartesian_error_last_lap_m'] * 1e6:.2f} µm"
                          + ("   (run shorter than a lap: whole run)" if d["last_lap_partial"] else "")),
-        ("per-lap RMS", "  ".join(f"{x * 1e3:.3f}" for x in d["per_lap_rms_cartesian_error_m"]) + " mm"
+        ("per-lap RMS", "  ".join(f"{x * 1e6:.2f}" for x in d["per_lap_rms_cartesian_error_m"]) + " µm"
                         if d["per_lap_rms_cartesian_error_m"] else "-"),
         ("max |torque|", f"{_pair(d['max_abs_torque_nm'], 1.0, '.2f')} N·m"),
         ("compute", _fmt_p(d["compute_us"]) + " µs"),

@@ -136,7 +136,7 @@ def test_inspect_json_has_the_contract_keys_and_values(tmp_path):
     assert d["laps"] == 1 and d["rms_cartesian_error_last_lap_m"] == pytest.approx(0.005)
     json.dumps(d)  # serialisable as is
     text = format_inspect(d)
-    assert "dtsmnac" in text and "5.000 mm" in text and "safe_stop" in text
+    assert "dtsmnac" in text and "5000.00 µm" in text and "safe_stop" in text
 
 
 def test_torn_log_is_read_as_incomplete_and_recovered_complete(tmp_path):
