@@ -35,7 +35,9 @@ from hil.record import CYCLE_DTYPE
 from hil.ring import Ring
 
 FLUSH_S = 0.5          # wall time between forced chunk flushes in the writer
-POLL_S = 0.002         # writer sleep when every ring is empty
+POLL_S = 0.005         # writer sleep between drains: batches of ~5 ms of data, and the CPU
+                       # (often the loop's SMT sibling) left alone in between
+CATCH_UP_ITEMS = 4096  # a drain this big means the writer is behind: drain again at once
 CLOSE_TIMEOUT_S = 30.0  # close() waits this long for the writer to finish the file
 EVENT_TEXT = 448       # bytes of an event's detail kept in its ring slot (utf-8, cut beyond)
 EVENT_DTYPE = np.dtype([("t", "<f8"), ("kind", "S56"), ("detail", f"S{EVENT_TEXT}")])
@@ -375,7 +377,7 @@ def writer_main() -> int:
         busy = w.drain()
         # select() on stdin is both the idle sleep and the wait for close(); EOF there (or a
         # new parent) means the bridge died and the writer finishes the file on its own.
-        ready, _, _ = select.select([stdin], [], [], 0 if busy else POLL_S)
+        ready, _, _ = select.select([stdin], [], [], 0 if busy >= CATCH_UP_ITEMS else POLL_S)
         if ready:
             line = stdin.readline()
             summary, finished_by = (json.loads(line)["summary"], "close") if line else (died, "parent_died")
