@@ -232,14 +232,15 @@ class DTSMNAC(Controller):
         widths = np.r_[np.full(m, _width(p["sigma_f"], cf)), np.full(m, _width(p["sigma_g"], cg))]
         self._zeta_net = RBFLayer(np.vstack([cf, cg]), widths)
         self._ups_net = RBFLayer(cd, np.full(md, p["sigma_delta"]))
-        self.net_f = RBFWeights(m, p["bound_f"])
-        self.net_g = RBFWeights(m, p["bound_g"] / math.sqrt(m))
-        self.net_d = RBFWeights(md, p["bound_delta"])
+        self._fg = RBFWeights(m, (p["bound_f"], p["bound_g"] / math.sqrt(m)))   # F̂ and Ĝ
+        self._d = RBFWeights(md, (p["bound_delta"],))                           # δ̂
+        self.net_f, self.net_g = self._fg.nets
+        self.net_d = self._d.nets[0]
         self._use_delta = p["gamma_delta"] > 0.0
         self._weights = np.zeros(4 * m + 2 * md)
         depth = max(p["pairing_delay"], 1)
-        self._ring_xi = np.zeros((depth, 2 * m))   # [ξ_F, ξ_G] of past steps
-        self._ring_chi = np.zeros((depth, md))
+        self._ring_xi = np.zeros((depth, *self._fg.theta.shape))   # [ξ_F, ξ_G] of past steps,
+        self._ring_chi = np.zeros((depth, md))                     # spread as the update uses them
         self._u = [0.0, 0.0]   # Ĝ's regressor of the last prediction: M̂⁻¹ τ̄ / accel_scale
         self._keep = 1.0 - p["leakage"]
         th = math.exp(-2.0 * math.pi * p["observer_hz"] * t0)
@@ -248,9 +249,9 @@ class DTSMNAC(Controller):
 
     # -- state ------------------------------------------------------------------------
     def reset(self, q0: np.ndarray) -> None:
-        for net in (self.net_f, self.net_g, self.net_d):
-            net.theta[:] = 0.0
-            net.y[:] = 0.0
+        for nets in (self._fg, self._d):
+            nets.theta[:] = 0.0
+            nets.y[:] = 0.0
         self._ring_xi[:] = 0.0
         self._ring_chi[:] = 0.0
         self._u[0] = self._u[1] = 0.0
@@ -269,36 +270,35 @@ class DTSMNAC(Controller):
     def weights(self) -> np.ndarray:
         """[θ_F, θ_G, θ_δ] flattened row by row (joint 1 then joint 2)."""
         m, w = self.m, self._weights
-        w[: 2 * m] = self.net_f.theta.ravel()
-        w[2 * m : 4 * m] = self.net_g.theta.ravel()
-        w[4 * m :] = self.net_d.theta.ravel()
+        w[: 2 * m].reshape(2, m)[:] = self.net_f.theta
+        w[2 * m : 4 * m].reshape(2, m)[:] = self.net_g.theta
+        w[4 * m :].reshape(self.net_d.theta.shape)[:] = self.net_d.theta
         return w
 
     # -- one cycle --------------------------------------------------------------------
     def _adapt(self, s1: float, s2: float) -> None:
         """(39)-(41) with the derived sign and the robust signal c, paired with the regressors
         of the prediction that (s1, s2) measure: ξ of two steps back, u of the last prediction."""
-        p, m = self.params, self.m
+        p = self.params
         slot = self._k % self._ring_xi.shape[0]
-        xi = self._ring_xi[slot]
+        xi_rows = self._ring_xi[slot]
         sc = self.update_sign / p["s_scale"]
         a1, a2 = s1 * sc, s2 * sc
         kp = p["kappa"]
         a1, a2 = a1 / (1.0 + kp * a1 * a1), a2 / (1.0 + kp * a2 * a2)
-        nf, ng = self.net_f, self.net_g
-        nf.a[0, 0], nf.a[1, 0] = p["gamma_f"] * a1, p["gamma_f"] * a2
-        nf.update(xi[:m], self._keep)
+        a = self._fg.a_flat   # rows: F̂ joint 1, 2, Ĝ joint 1, 2
+        a[0], a[1] = p["gamma_f"] * a1, p["gamma_f"] * a2
         if p["gamma_g"] > 0.0:
-            xg = xi[m:]
-            x2 = float(xg @ xg)
+            xg = xi_rows[2]   # ξ_G in Ĝ's block, zeros elsewhere
+            x2 = float(np.dot(xg, xg))
             u1, u2 = self._u
-            ng.a[0, 0] = p["gamma_g"] * a1 * u1 / (1.0 + u1 * u1 * x2)
-            ng.a[1, 0] = p["gamma_g"] * a2 * u2 / (1.0 + u2 * u2 * x2)
-            ng.update(xg, self._keep)
+            a[2] = p["gamma_g"] * a1 * u1 / (1.0 + u1 * u1 * x2)
+            a[3] = p["gamma_g"] * a2 * u2 / (1.0 + u2 * u2 * x2)
+        self._fg.update(xi_rows, self._keep)
         if self._use_delta:
-            nd = self.net_d
-            nd.a[0, 0], nd.a[1, 0] = p["gamma_delta"] * a1, p["gamma_delta"] * a2
-            nd.update(self._ring_chi[slot], self._keep)
+            ad = self._d.a_flat
+            ad[0], ad[1] = p["gamma_delta"] * a1, p["gamma_delta"] * a2
+            self._d.update(self._ring_chi[slot], self._keep)
 
     def step(
         self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray
@@ -335,10 +335,8 @@ class DTSMNAC(Controller):
         es[0], es[1] = y1, y2
         # prediction of q(k+1) with eq. (6), τ(k−1) and last cycle's net outputs
         f1, f2, g11, g12, g21, g22 = nominal.discrete_fg(y1, y2, p1, p2, t0)
-        fy, gy, dy = self.net_f.y, self.net_g.y, self.net_d.y
-        fn1, fn2 = float(fy[0]), float(fy[1])
-        gn1, gn2 = float(gy[0]), float(gy[1])
-        dn1, dn2 = float(dy[0]), float(dy[1])
+        fn1, fn2, gn1, gn2 = self._fg.y.tolist()
+        dn1, dn2 = self._d.y.tolist()
         a1, a2 = fn1 + dn1, fn2 + dn2
         x1 = f1 + g11 * a1 + g12 * a2 + (1.0 + gn1) * (g11 * m1 + g12 * m2)
         x2 = f2 + g21 * a1 + g22 * a2 + (1.0 + gn2) * (g21 * m1 + g22 * m2)
@@ -353,19 +351,11 @@ class DTSMNAC(Controller):
         # ζ(k): the reference state τ(k) is for; ξ_F, ξ_G and this step's net outputs
         qc1, qc2 = self._qc
         iv = 1.0 / (t0 * p["velocity_scale"])
-        z = self._zeta_net.x
-        z[0], z[1] = w1 - qc1, w2 - qc2
-        z[2], z[3] = (w1 - n1) * iv, (w2 - n2) * iv
-        xi = self._zeta_net.activate()
-        m = self.m
-        fy = self.net_f.output(xi[:m])
-        gy = self.net_g.output(xi[m:])
+        xi = self._zeta_net.activate((w1 - qc1, w2 - qc2, (w1 - n1) * iv, (w2 - n2) * iv))
+        fn1, fn2, gn1, gn2 = self._fg.output(xi).tolist()
         if self._use_delta:
-            self._regress_upsilon(hs1, hs2, s1, s2, u1, u2, w1 - qc1, w2 - qc2)
-            dy = self.net_d.output(self._ups_net.activate())
-        fn1, fn2 = float(fy[0]), float(fy[1])
-        gn1, gn2 = float(gy[0]), float(gy[1])
-        dn1, dn2 = float(dy[0]), float(dy[1])
+            ups = self._upsilon(hs1, hs2, s1, s2, u1, u2, w1 - qc1, w2 - qc2)
+            dn1, dn2 = self._d.output(self._ups_net.activate(ups)).tolist()
         # F̂(k+1), Ĝ(k+1), δ̂(k+1) on the nominal prior
         F1, F2, G11, G12, G21, G22 = nominal.discrete_fg(x1, x2, y1, y2, t0)
         c1, c2 = G11 * fn1 + G12 * fn2, G21 * fn1 + G22 * fn2
@@ -383,7 +373,7 @@ class DTSMNAC(Controller):
         out[1] = min(max((mm21 * v1 + mm22 * v2) * it, -lim2), lim2)
         # remember this step's regressors for the update S(k + pairing_delay) will make
         slot = self._k % self._ring_xi.shape[0]
-        self._ring_xi[slot] = xi
+        self._fg.masked(xi, self._ring_xi[slot])
         if self._use_delta:
             self._ring_chi[slot] = self._ups_net.out
         sh = self._sh
@@ -399,17 +389,16 @@ class DTSMNAC(Controller):
         self._k += 1
         return out
 
-    def _regress_upsilon(self, hs1: float, hs2: float, s1: float, s2: float,
-                         u1: float, u2: float, w1: float, w2: float) -> None:
-        """υ(k) = [Ŝ(k+1), S(k)…S(k−n+1), τ(k−1), q_ref(k+2) − q_mid], scaled, into χ's input."""
-        p, n, y = self.params, self.n, self._ups_net.x
+    def _upsilon(self, hs1: float, hs2: float, s1: float, s2: float,
+                 u1: float, u2: float, w1: float, w2: float) -> list[float]:
+        """υ(k) = [Ŝ(k+1), S(k)…S(k−n+1), τ(k−1), q_ref(k+2) − q_mid], scaled: χ's input."""
+        p = self.params
         ss, ts = p["s_scale"], p["torque_scale"]
-        y[0], y[1] = hs1 / ss, hs2 / ss
-        y[2], y[3] = s1 / ss, s2 / ss
-        for j in range(1, n):
-            y[2 + 2 * j], y[3 + 2 * j] = self._sh[j - 1][0] / ss, self._sh[j - 1][1] / ss
-        b = 2 * (n + 1)
-        y[b], y[b + 1], y[b + 2], y[b + 3] = u1 / ts, u2 / ts, w1, w2
+        y = [hs1 / ss, hs2 / ss, s1 / ss, s2 / ss]
+        for a, b in self._sh[: self.n - 1]:
+            y += (a / ss, b / ss)
+        y += (u1 / ts, u2 / ts, w1, w2)
+        return y
 
 
 def _sat(x: float) -> float:

@@ -8,8 +8,9 @@ its deadline must budget for the longest frame the data can produce. Pure functi
 
 from __future__ import annotations
 
-# Bits of a frame with 0..8 data bytes (tabulated: the loop asks for these every cycle).
-_BITS = tuple(34 + 8 * s + 13 + (34 + 8 * s - 1) // 4 for s in range(9))
+# Bits of a frame with 0..8 data bytes, indexed by the data length (tabulated: the loop
+# looks these up for every frame, without a call).
+FRAME_BITS = tuple(34 + 8 * s + 13 + (34 + 8 * s - 1) // 4 for s in range(9))
 
 # An error frame: 6-bit flag (up to 12 with superposition) + 8-bit delimiter + 3-bit IFS.
 ERROR_FRAME_BITS = 23
@@ -19,7 +20,7 @@ def frame_bits(dlc: int) -> int:
     """Bits on the wire of a classic frame with `dlc` data bytes, worst-case stuffing."""
     if not 0 <= dlc <= 8:
         raise ValueError(f"classic CAN carries 0 to 8 data bytes, not {dlc}")
-    return _BITS[dlc]
+    return FRAME_BITS[dlc]
 
 
 def frame_time_s(dlc: int, bitrate: float) -> float:
@@ -43,7 +44,7 @@ class BusLoad:
         self.bits = 0
 
     def add(self, dlc: int) -> None:
-        self.bits += _BITS[dlc]
+        self.bits += FRAME_BITS[dlc]
 
     def add_bits(self, bits: int) -> None:
         self.bits += bits

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 # NMT commands (CiA 301)
 NMT_START = 0x01
@@ -296,17 +296,21 @@ class JointScaling:
             max_torque_permille=int(joint["max_torque_permille"]),
         )
 
-    @property
-    def rad_per_count(self) -> float:
-        return 2.0 * math.pi / (self.counts_per_rev * self.gear_ratio)
+    # Derived once (the loop converts every frame): the same expressions, evaluated once.
+    rad_per_count: float = field(init=False, repr=False, compare=False)
+    nm_per_unit: float = field(init=False, repr=False, compare=False)
+    max_torque_nm: float = field(init=False, repr=False, compare=False)
+    _unit_limit: int = field(init=False, repr=False, compare=False)
 
-    @property
-    def nm_per_unit(self) -> float:
-        return self.rated_torque_nm / 1000.0
-
-    @property
-    def max_torque_nm(self) -> float:
-        return self.max_torque_permille * self.nm_per_unit
+    def __post_init__(self) -> None:
+        derived = {
+            "rad_per_count": 2.0 * math.pi / (self.counts_per_rev * self.gear_ratio),
+            "nm_per_unit": self.rated_torque_nm / 1000.0,
+            "_unit_limit": min(self.max_torque_permille, 0x7FFF),
+        }
+        derived["max_torque_nm"] = self.max_torque_permille * derived["nm_per_unit"]
+        for name, value in derived.items():
+            object.__setattr__(self, name, value)
 
     def counts_to_rad(self, counts: int) -> float:
         return self.direction * (counts - self.zero_offset_counts) * self.rad_per_count
@@ -325,8 +329,8 @@ class JointScaling:
         if nm != nm:  # NaN never reaches the wire
             return 0
         units = round(self.direction * nm / self.nm_per_unit)
-        limit = min(self.max_torque_permille, 0x7FFF)
-        return max(-limit, min(limit, units))
+        limit = self._unit_limit
+        return -limit if units < -limit else (limit if units > limit else units)
 
     def units_to_nm(self, units: int) -> float:
         return self.direction * units * self.nm_per_unit

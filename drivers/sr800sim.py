@@ -57,43 +57,65 @@ class SR800SimBus(can.BusABC):
         self.channel = channel if channel is not None else "sr800"
         nodes = ", ".join(str(d.node) for d in self.emulator.drives)
         self.channel_info = f"sr800sim {self.channel}: emulated SR-800 drives (nodes {nodes})"
-        self._cond = threading.Condition()
+        # A plain lock under the condition: `with lock` costs a tenth of `with condition`, and
+        # only a reader that found nothing waits (and is counted, so senders notify only then).
+        self._lock = threading.Lock()
+        self._cond = threading.Condition(self._lock)
+        self._waiting = 0
+        self._accepts: dict[tuple[int, bool], bool] = {}
         self._closed = False
         super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
 
+    def _apply_filters(self, filters: can.typechecking.CanFilters | None) -> None:
+        """Filters act where the frames arrive, like SocketCAN's kernel filters: decided once
+        per id, then looked up."""
+        self._accepts = {}
+
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        with self._cond:
+        with self._lock:
             if self._closed:
                 raise can.CanOperationError("sr800sim: bus is shut down")
             outbox = self.emulator.outbox
             before = len(outbox)
             self.emulator.receive(msg)
-            if len(outbox) != before:
+            if self._waiting and len(outbox) != before:
                 self._cond.notify_all()
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        deadline = None if timeout is None else time.monotonic() + timeout
-        with self._cond:
+        deadline = None
+        accepts = self._accepts
+        with self._lock:
             outbox = self.emulator.outbox
             while True:
                 while outbox:
                     msg = outbox.popleft()
                     # Error frames pass every filter, as SocketCAN's error mask does.
-                    if msg.is_error_frame or self._matches_filters(msg):
-                        msg.channel = self.channel
-                        return msg, True
+                    if not msg.is_error_frame:
+                        key = (msg.arbitration_id, msg.is_extended_id)
+                        ok = accepts.get(key)
+                        if ok is None:
+                            ok = accepts[key] = self._matches_filters(msg)
+                        if not ok:
+                            continue
+                    msg.channel = self.channel
+                    return msg, True
                 if self._closed:
                     raise can.CanOperationError("sr800sim: bus is shut down")
-                if deadline is None:
-                    self._cond.wait()
-                    continue
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
-                    return None, True
-                self._cond.wait(remaining)
+                if timeout is not None:
+                    now = time.monotonic()
+                    if deadline is None:
+                        deadline = now + timeout
+                    remaining = deadline - now
+                    if remaining <= 0.0:
+                        return None, True
+                self._waiting += 1
+                try:
+                    self._cond.wait(None if timeout is None else remaining)
+                finally:
+                    self._waiting -= 1
 
     def shutdown(self) -> None:
-        with self._cond:
+        with self._lock:
             self._closed = True
             self._cond.notify_all()
         super().shutdown()

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import can
 
 from drivers import protocol as p
-from drivers.bustiming import frame_bits
+from drivers.bustiming import FRAME_BITS
 
 RX, TX = 0, 1
 FLAG_ERROR_FRAME = 1
@@ -113,9 +113,11 @@ class DriveLink:
         except can.CanError:
             self.counters.send_errors += 1
             return False
-        self.cycle_bits += frame_bits(len(msg.data))
+        data = msg.data
+        n = len(data)
+        self.cycle_bits += FRAME_BITS[n if n <= 8 else 8]
         if self.on_frame is not None:
-            self.on_frame(time.monotonic_ns(), msg.arbitration_id, msg.data, TX, 0)
+            self.on_frame(time.monotonic_ns(), msg.arbitration_id, data, TX, 0)
         return True
 
     def send_sync(self) -> bool:
@@ -156,7 +158,8 @@ class DriveLink:
             if msg.arbitration_id & CAN_ERR_BUSOFF:
                 self.bus_off = True
             return 0
-        self.cycle_bits += frame_bits(len(data))
+        n = len(data)
+        self.cycle_bits += FRAME_BITS[n if n <= 8 else 8]   # (an FD frame counts as 8 bytes)
         route = self.route.get(msg.arbitration_id)
         if route is None or msg.is_extended_id or msg.is_remote_frame:
             self.counters.unknown += 1

@@ -110,8 +110,8 @@ def test_update_pairs_the_error_with_the_regressor_of_two_cycles_back() -> None:
 
     def xi(r2: np.ndarray, r1: np.ndarray) -> np.ndarray:
         """ξ_F of the step whose q_ref(j + 2) = r2 and q_ref(j + 1) = r1."""
-        layer.x[:4] = (r2[0] - qc[0], r2[1] - qc[1], (r2[0] - r1[0]) * iv, (r2[1] - r1[1]) * iv)
-        return layer.activate().copy()
+        return layer.activate((r2[0] - qc[0], r2[1] - qc[1], (r2[0] - r1[0]) * iv,
+                               (r2[1] - r1[1]) * iv)).copy()
 
     ref = JointReference(cfg)
     ref.start(np.array(cfg["plant"]["q0_rad"], dtype=float))
