@@ -136,13 +136,16 @@ class SR800Plant:
         next_change = self._changes[0][0] if self._changes else math.inf
         band = STICK_BAND
         cos, sin, copysign = math.cos, math.sin, math.copysign
+        # substep times matter only with a disturbance or a payload change due in this step
+        timed = bool(dist) or next_change <= t0 + (n - 1) * h
         for k in range(n):
-            ts = t0 + k * h
-            if ts >= next_change:
-                v1, v2 = self._pick_payload(q2, v1, v2)
-                a1, b, a2, m22 = self._a1, self._b, self._a2, self._a3
-                b2 = 2.0 * b
-                next_change = self._changes[0][0] if self._changes else math.inf
+            if timed:
+                ts = t0 + k * h
+                if ts >= next_change:
+                    v1, v2 = self._pick_payload(q2, v1, v2)
+                    a1, b, a2, m22 = self._a1, self._b, self._a2, self._a3
+                    b2 = 2.0 * b
+                    next_change = self._changes[0][0] if self._changes else math.inf
             c = cos(q2)
             m11 = a1 + b2 * c
             m12 = a2 + b * c

@@ -68,7 +68,6 @@ class CycleLogger:
         self._wts = rings.get("weights")
         self._evt = rings["events"]
         self._wscratch = np.zeros((), self._wts.dtype) if self._wts is not None else None
-        self._frame_buf = self._frm.shm.buf
         self._pack_frame = mcapio.FRAME_STRUCT.pack_into
         self._proc = proc
         self._raw_frames = raw_frames
@@ -141,14 +140,8 @@ class CycleLogger:
         is cut); False (counted) if the ring is full."""
         if not self._raw_frames:
             return True
-        ring = self._frm
-        off = ring.reserve()
-        if off < 0:
-            return False
         n = len(data)
-        self._pack_frame(self._frame_buf, off, t_ns, can_id, n if n <= 8 else 8, direction, flags, 0, data)
-        ring.commit()
-        return True
+        return self._frm.pack(self._pack_frame, t_ns, can_id, n if n <= 8 else 8, direction, flags, 0, data)
 
     def weights(self, k: int, t: float, w: np.ndarray) -> bool:
         """Decimated NN weights (the caller decimates); False (counted) if full or no weights channel."""
@@ -204,7 +197,6 @@ class CycleLogger:
         # Late calls (a frame callback during bus shutdown) must not touch unmapped rings.
         self.record = self.frame = self.weights = _refuse  # type: ignore[method-assign]
         self.event = _refuse  # type: ignore[method-assign]
-        self._frame_buf = None
         for ring in self._rings.values():
             ring.close()
         for stream in (self._proc.stdin, self._proc.stdout):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import sys
+from collections.abc import Callable
 from multiprocessing import resource_tracker, shared_memory
 
 import numpy as np
@@ -35,6 +36,8 @@ class Ring:
         self.capacity = capacity
         self._owner = owner
         self._ctr = shm.buf[:_HEADER].cast("Q")  # memoryview stores cost less than numpy's
+        self._buf = shm.buf
+        self._itemsize = self.dtype.itemsize
         self.slots = np.ndarray((capacity,), dtype=self.dtype, buffer=shm.buf, offset=_HEADER)
         # Producer-side caches: the producer is the only writer of head, so it never has to
         # read it back, and it re-reads tail only when the cached value says "full".
@@ -84,23 +87,20 @@ class Ring:
         self._ctr[_HEAD] = head + 1
         return True
 
-    def reserve(self) -> int:
-        """Byte offset in `shm.buf` of the next free slot, or -1 (a drop is counted) when full.
-
-        Fill it (e.g. one `struct.pack_into`, cheaper than building a numpy element for a CAN
-        frame) and publish it with `commit()`.
-        """
+    def pack(self, pack_into: Callable[..., None], *values: object) -> bool:
+        """Fill the next slot in place with `pack_into(buffer, offset, *values)` (a struct's:
+        cheaper than building a numpy element for a CAN frame); False (and count a drop) if
+        the ring is full."""
         head = self._head
         if head - self._tail_seen >= self.capacity:
             self._tail_seen = int(self._ctr[_TAIL])
             if head - self._tail_seen >= self.capacity:
                 self._ctr[_DROPPED] += 1
-                return -1
-        return _HEADER + (head % self.capacity) * self.dtype.itemsize
-
-    def commit(self) -> None:
-        self._head += 1
-        self._ctr[_HEAD] = self._head
+                return False
+        pack_into(self._buf, _HEADER + (head % self.capacity) * self._itemsize, *values)
+        self._head = head + 1
+        self._ctr[_HEAD] = head + 1
+        return True
 
     def free(self) -> int:
         return self.capacity - (self._head - int(self._ctr[_TAIL]))
@@ -144,6 +144,7 @@ class Ring:
         # The numpy views hold exports of shm.buf; drop them before closing the mapping.
         self._ctr.release()
         self._ctr = None
+        self._buf = None
         self.slots = None
         shm, self.shm = self.shm, None
         try:

@@ -54,15 +54,13 @@ def test_attach_sees_what_the_creator_pushed_and_shares_counters():
     other = Ring.attach(ring.name, FRAME_DTYPE, 16)
     try:
         for i in range(20):
-            off = ring.reserve()
-            if off >= 0:
-                FRAME_STRUCT.pack_into(ring.shm.buf, off, i, 0x180 + i, 2, 0, 0, 0, b"\xab\xcd")
-                ring.commit()
+            assert ring.pack(FRAME_STRUCT.pack_into, i, 0x180 + i, 2, 0, 0, 0, b"\xab\xcd") == (i < 16)
         out = other.pop_all()
         assert out["t_ns"].tolist() == list(range(16))
         assert bytes(out["data"][3][:2]) == b"\xab\xcd" and out["dlc"][3] == 2
         assert other.dropped == 4
-        assert ring.reserve() >= 0  # the consumer's tail is visible to the producer
+        assert ring.pack(FRAME_STRUCT.pack_into, 99, 0x180, 0, 0, 0, 0, b"")  # the consumer's tail
+        # is visible to the producer
     finally:
         other.close()
         ring.close()
