@@ -216,6 +216,12 @@ class DTSMNAC(Controller):
         self.lam = p["lambda"]
         self.kd, self.eta, self.delta, self.phi = p["kd"], p["eta"], p["delta"], p["phi"]
         self.rho = [lam * t0 - 1.0 for lam in self.lam]
+        # products of constants the step would otherwise form every cycle (same floats)
+        self._kd_t0 = [kd * t0 for kd in self.kd]
+        self._robust = [eta * t0 + delta for eta, delta in zip(self.eta, self.delta, strict=True)]
+        self._inv_accel = 1.0 / (t0 * t0 * p["accel_scale"])
+        self._inv_velocity = 1.0 / (t0 * p["velocity_scale"])
+        self._inv_t0_2 = 1.0 / (t0 * t0)
         self.adapt = p["adapt"]
         self.update_sign = 1.0   # +1: θ̂ moves opposite to (39)-(41)'s θ̃ (derived from (38))
         m, md, n = p["neurons"], p["neurons_delta"], p["history"]
@@ -304,10 +310,10 @@ class DTSMNAC(Controller):
         self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray
     ) -> np.ndarray:
         p, t0, n = self.params, self.t0, self.n
-        q1, q2 = float(q[0]), float(q[1])
-        r1, r2 = float(q_ref[0]), float(q_ref[1])
-        n1, n2 = float(q_ref_next[0]), float(q_ref_next[1])
-        u1, u2 = float(tau_last[0]), float(tau_last[1])
+        q1, q2 = q.tolist()
+        r1, r2 = q_ref.tolist()
+        n1, n2 = q_ref_next.tolist()
+        u1, u2 = tau_last.tolist()
         # Euler's q̈(k) is the mean acceleration of the two intervals around t_k (exact for a
         # zero-order hold): the torque of eq. (6) is the mean of τ(k−1) and τ(k−2).
         o = self._tau_prev
@@ -341,7 +347,7 @@ class DTSMNAC(Controller):
         x1 = f1 + g11 * a1 + g12 * a2 + (1.0 + gn1) * (g11 * m1 + g12 * m2)
         x2 = f2 + g21 * a1 + g22 * a2 + (1.0 + gn2) * (g21 * m1 + g22 * m2)
         es[2], es[3] = x1, x2
-        ia = 1.0 / (t0 * t0 * p["accel_scale"])
+        ia = self._inv_accel
         self._u[0], self._u[1] = (g11 * m1 + g12 * m2) * ia, (g21 * m1 + g22 * m2) * ia
         # the step-ahead quantities: ê(k+1), Ŝ(k+1), q_ref(k+2)
         w1, w2 = 2.0 * n1 - r1, 2.0 * n2 - r2
@@ -350,7 +356,7 @@ class DTSMNAC(Controller):
         hs2 = he2 + self.lam[1] * sm[1]
         # ζ(k): the reference state τ(k) is for; ξ_F, ξ_G and this step's net outputs
         qc1, qc2 = self._qc
-        iv = 1.0 / (t0 * p["velocity_scale"])
+        iv = self._inv_velocity
         xi = self._zeta_net.activate((w1 - qc1, w2 - qc2, (w1 - n1) * iv, (w2 - n2) * iv))
         fn1, fn2, gn1, gn2 = self._fg.output(xi).tolist()
         if self._use_delta:
@@ -361,12 +367,13 @@ class DTSMNAC(Controller):
         c1, c2 = G11 * fn1 + G12 * fn2, G21 * fn1 + G22 * fn2
         d1, d2 = G11 * dn1 + G12 * dn2, G21 * dn1 + G22 * dn2
         # (25) at k+1
-        rob1 = (self.eta[0] * t0 + self.delta[0]) * _sat(hs1 / self.phi[0])
-        rob2 = (self.eta[1] * t0 + self.delta[1]) * _sat(hs2 / self.phi[1])
-        v1 = (-(F1 + c1) - d1 + w1 - self.rho[0] * he1 - self.kd[0] * t0 * hs1 - rob1) / (1.0 + gn1)
-        v2 = (-(F2 + c2) - d2 + w2 - self.rho[1] * he2 - self.kd[1] * t0 * hs2 - rob2) / (1.0 + gn2)
+        rb, kt, rho, phi = self._robust, self._kd_t0, self.rho, self.phi
+        rob1 = rb[0] * _sat(hs1 / phi[0])
+        rob2 = rb[1] * _sat(hs2 / phi[1])
+        v1 = (-(F1 + c1) - d1 + w1 - rho[0] * he1 - kt[0] * hs1 - rob1) / (1.0 + gn1)
+        v2 = (-(F2 + c2) - d2 + w2 - rho[1] * he2 - kt[1] * hs2 - rob2) / (1.0 + gn2)
         mm11, mm12, mm21, mm22 = nominal.mass_matrix(x2)
-        it = 1.0 / (t0 * t0)
+        it = self._inv_t0_2
         out = self.tau
         lim1, lim2 = self.limit
         out[0] = min(max((mm11 * v1 + mm12 * v2) * it, -lim1), lim1)

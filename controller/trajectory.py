@@ -50,7 +50,7 @@ class JointReference:
         self._fx = 2.0 if self.kind == "eight" else 1.0
         self._q0 = (0.0, 0.0)
         self._next_k = -1
-        self._next_q = (0.0, 0.0)
+        self._next = (0.0, 0.0, 0.0, 0.0)   # _q of cycle _next_k
         self._check_reachable()
 
     def _check_reachable(self) -> None:
@@ -73,15 +73,17 @@ class JointReference:
         self._q0 = (float(q_measured[0]), float(q_measured[1]))
         self._next_k = -1
 
-    def _q(self, t: float) -> tuple[float, float]:
-        a, b = self.q_traj(t)
+    def _q(self, t: float) -> tuple[float, float, float, float]:
+        """(q_ref1, q_ref2, x, y) at time t: the approach blend and the path point."""
+        x, y = self.xy(t)
+        a, b = inverse(x, y, self.l1, self.l2, self.elbow)
         ta = self.approach_s
         if t >= ta:
-            return a, b
+            return a, b, x, y
         u = t / ta
         s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
         p, r = self._q0
-        return p + s * (a - p), r + s * (b - r)
+        return p + s * (a - p), r + s * (b - r), x, y
 
     def fill(self, k: int, q_ref: np.ndarray, q_ref_next: np.ndarray, xy_ref: np.ndarray) -> bool:
         """q_ref(k), q_ref(k+1) and the Cartesian reference at k; True while approaching.
@@ -89,14 +91,11 @@ class JointReference:
         Cycles come in order, so q_ref(k) is usually the q_ref(k+1) of the call before:
         one inverse kinematics per cycle instead of two (same floats either way)."""
         t = k * self.t0
-        if k == self._next_k:
-            a, b = self._next_q
-        else:
-            a, b = self._q(t)
+        a, b, x, y = self._next if k == self._next_k else self._q(t)
         q_ref[0], q_ref[1] = a, b
-        self._next_q = self._q((k + 1) * self.t0)
+        nxt = self._next = self._q((k + 1) * self.t0)
         self._next_k = k + 1
-        q_ref_next[0], q_ref_next[1] = self._next_q
+        q_ref_next[0], q_ref_next[1] = nxt[0], nxt[1]
         approaching = t < self.approach_s
-        xy_ref[0], xy_ref[1] = forward(a, b, self.l1, self.l2) if approaching else self.xy(t)
+        xy_ref[0], xy_ref[1] = forward(a, b, self.l1, self.l2) if approaching else (x, y)
         return approaching
