@@ -160,27 +160,21 @@ class SR800Plant:
                 u2 += d2
             in1 = -band < v1 < band
             in2 = -band < v2 < band
-            if in1 and in2 and -fs1 <= u1 <= fs1 and -fs2 <= u2 <= fs2:
-                v1 = v2 = 0.0  # both stuck: the fast path of _stick_slip's first round
-                continue
             if in1 or in2:
+                if in1 and in2 and -fs1 <= u1 <= fs1 and -fs2 <= u2 <= fs2:
+                    v1 = v2 = 0.0  # both stuck: the fast path of _stick_slip's first round
+                    continue
                 f1, f2, hold1, hold2 = self._stick_slip(m11, m12, m22, u1, u2, v1, v2, in1, in2)
-            else:
+            else:  # both moving, the common case
                 f1, f2, hold1, hold2 = copysign(fc1, v1), copysign(fc2, v2), False, False
             w1, w2 = u1 - f1, u2 - f2
-            if hold1:
+            n1 = 0.0 if hold1 else v1 + (m22 * w1 - m12 * w2) * ih
+            n2 = 0.0 if hold2 else v2 + (m11 * w2 - m12 * w1) * ih
+            # Friction can stop a joint but never reverse it within one substep.
+            if n1 * v1 < 0.0 and not in1 and (v1 + (m22 * u1 - m12 * u2) * ih) * v1 > 0.0:
                 n1 = 0.0
-            else:
-                n1 = v1 + (m22 * w1 - m12 * w2) * ih
-                # Friction can stop a joint but never reverse it within one substep.
-                if not in1 and n1 * v1 < 0.0 and (v1 + (m22 * u1 - m12 * u2) * ih) * v1 > 0.0:
-                    n1 = 0.0
-            if hold2:
+            if n2 * v2 < 0.0 and not in2 and (v2 + (m11 * u2 - m12 * u1) * ih) * v2 > 0.0:
                 n2 = 0.0
-            else:
-                n2 = v2 + (m11 * w2 - m12 * w1) * ih
-                if not in2 and n2 * v2 < 0.0 and (v2 + (m11 * u2 - m12 * u1) * ih) * v2 > 0.0:
-                    n2 = 0.0
             v1, v2 = n1, n2
             q1 += v1 * h
             q2 += v2 * h
