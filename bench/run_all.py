@@ -78,6 +78,16 @@ def verdict(ok: bool | None) -> str:
     return "–" if ok is None else ("**met**" if ok else "**not met**")
 
 
+WELL_UNDER = 0.8   # "well under" a limit: at most 80 % of it
+
+
+def well_under(x: float, limit: float) -> str:
+    """The verdict on a "well under `limit`" goal: met, merely under, or not met."""
+    if x <= WELL_UNDER * limit:
+        return "**met**"
+    return f"**under {limit:g}, not well under**" if x < limit else "**not met**"
+
+
 # ---------------------------------------------------------------------------------------------
 
 
@@ -245,11 +255,11 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
     if cyc:
         d = cyc["dtsmnac"]["cycle_log"]["p50"]
         add(
-            f"| whole lockstep cycle with logging, DTSMNAC, median | well under 100 µs | {f(d)} µs | {verdict(d < 100)} |"
+            f"| whole lockstep cycle with logging, DTSMNAC, median | well under 100 µs (≤ 80) | {f(d)} µs | {well_under(d, 100)} |"
         )
         p = cyc["pid"]["cycle_log"]["p50"]
         add(
-            f"| whole lockstep cycle with logging, PID, median | well under 100 µs | {f(p)} µs | {verdict(p < 100)} |"
+            f"| whole lockstep cycle with logging, PID, median | well under 100 µs (≤ 80) | {f(p)} µs | {well_under(p, 100)} |"
         )
         t = cyc["throughput_dtsmnac_log"]["x_realtime"]
         add(
