@@ -196,3 +196,28 @@ def test_unknown_key_and_bad_values_are_named() -> None:
     with pytest.raises(ValueError, match="controller.dtsmnac.centres_f"):
         DTSMNAC(config("controller.dtsmnac={neurons: 3, centres_f: [[0, 0, 0, 0]]}"))
     assert dtsmnac_params({"neurons": 7})["neurons"] == 7
+
+
+def test_delta_net_learns_within_its_ball_and_keeps_tracking() -> None:
+    """δ̂ (28) is off by default (γ_δ = 0); switched on, with a history of n = 3 surfaces, its
+    weights move, stay in ‖θ_δ,i‖ ≤ bound_delta, and the tracking stays near the floor."""
+    cfg = config(SINE, "controller.dtsmnac={gamma_delta: 0.001, history: 3, bound_delta: 0.05}")
+    r = run(cfg, duration_s=22.0)
+    c = r.controller
+    theta_d = c.net_d.theta
+    assert np.abs(theta_d).max() > 0.0
+    assert np.all(np.linalg.norm(theta_d, axis=1) <= 0.05 + 1e-12)
+    assert np.all(np.isfinite(r.tau))
+    assert laps(r)[-1] < 10e-6
+
+
+def test_upsilon_is_the_surface_history_torque_and_reference_scaled() -> None:
+    """υ(k) = [Ŝ(k+1), S(k), S(k−1), S(k−2), τ(k−1), q_ref(k+2) − q_mid] of (28), scaled."""
+    c = DTSMNAC(config("controller.dtsmnac={history: 3}"))
+    ss, ts = c.params["s_scale"], c.params["torque_scale"]
+    c._sh = [[1e-5, 2e-5], [3e-5, 4e-5], [5e-5, 6e-5]]   # S(k−1), S(k−2), S(k−3)
+    ups = c._upsilon(7e-5, 8e-5, 9e-5, 1e-4, 10.0, -20.0, 0.1, -0.2)
+    expect = [7e-5 / ss, 8e-5 / ss, 9e-5 / ss, 1e-4 / ss, 1e-5 / ss, 2e-5 / ss, 3e-5 / ss, 4e-5 / ss,
+              10.0 / ts, -20.0 / ts, 0.1, -0.2]
+    assert ups == pytest.approx(expect, rel=1e-15)
+    assert len(ups) == c._ups_net.d
