@@ -24,6 +24,9 @@ RX, TX = 0, 1
 FLAG_ERROR_FRAME = 1
 
 _RPDO = struct.Struct("<Hh")
+# Wire bits by data length, for the bus-load count: a CAN FD frame (up to 64 bytes) that
+# reaches us counts as a classic 8-byte one (the bridge runs classic CAN; it is only counted).
+_BITS_BY_LENGTH = FRAME_BITS + (FRAME_BITS[8],) * (64 - 8)
 _KIND_TPDO, _KIND_EMCY, _KIND_HEARTBEAT, _KIND_SDO = range(4)
 CAN_ERR_BUSOFF = 0x40
 
@@ -114,8 +117,7 @@ class DriveLink:
             self.counters.send_errors += 1
             return False
         data = msg.data
-        n = len(data)
-        self.cycle_bits += FRAME_BITS[n if n <= 8 else 8]
+        self.cycle_bits += _BITS_BY_LENGTH[len(data)]
         if self.on_frame is not None:
             self.on_frame(time.monotonic_ns(), msg.arbitration_id, data, TX, 0)
         return True
@@ -158,8 +160,7 @@ class DriveLink:
             if msg.arbitration_id & CAN_ERR_BUSOFF:
                 self.bus_off = True
             return 0
-        n = len(data)
-        self.cycle_bits += FRAME_BITS[n if n <= 8 else 8]   # (an FD frame counts as 8 bytes)
+        self.cycle_bits += _BITS_BY_LENGTH[len(data)]
         route = self.route.get(msg.arbitration_id)
         if route is None or msg.is_extended_id or msg.is_remote_frame:
             self.counters.unknown += 1

@@ -341,14 +341,13 @@ class Bridge:
                 return Trip(TRIP_EMCY, f"node {node}: EMCY 0x{code:04X}, error register 0x{register:02X}")
             link.new_emcy.clear()
         now = self.robot_time()
-        mask, value = want_state
-        timeout = self.safety.heartbeat_timeout
         for d, statusword in zip(link.drives, self.sw, strict=True):
-            if d.fresh and (statusword & mask) != value:
+            if d.fresh and not p.sw_is(statusword, want_state):
                 kind = TRIP_DRIVE_FAULT if p.sw_is(statusword, p.SW_FAULT) else TRIP_DRIVE_DISABLED
                 return Trip(kind, f"node {d.node}: drive in '{p.state_name(statusword)}'")
-            if now - d.heartbeat_t > timeout:   # checked inline: this runs every cycle
-                return self.safety.check_heartbeat(d.node, now - d.heartbeat_t)
+            trip = self.safety.check_heartbeat(d.node, now - d.heartbeat_t)
+            if trip is not None:
+                return trip
         return None
 
     # --- safe stop -----------------------------------------------------------------------

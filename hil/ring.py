@@ -76,16 +76,10 @@ class Ring:
 
     def push(self, item: np.ndarray) -> bool:
         """Copy one element into the next slot; False (and count a drop) if the ring is full."""
-        head = self._head
-        if head - self._tail_seen >= self.capacity:
-            self._tail_seen = int(self._ctr[_TAIL])
-            if head - self._tail_seen >= self.capacity:
-                self._ctr[_DROPPED] += 1
-                return False
-        self.slots[head % self.capacity] = item
-        self._head = head + 1
-        self._ctr[_HEAD] = head + 1
-        return True
+        return self.pack(self._put, item)
+
+    def _put(self, _buf: memoryview, offset: int, item: np.ndarray) -> None:
+        self.slots[(offset - _HEADER) // self._itemsize] = item
 
     def pack(self, pack_into: Callable[..., None], *values: object) -> bool:
         """Fill the next slot in place with `pack_into(buffer, offset, *values)` (a struct's:
