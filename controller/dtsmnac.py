@@ -245,8 +245,8 @@ class DTSMNAC(Controller):
         self._use_delta = p["gamma_delta"] > 0.0
         self._weights = np.zeros(4 * m + 2 * md)
         depth = max(p["pairing_delay"], 1)
-        self._ring_xi = np.zeros((depth, *self._fg.theta.shape))   # [ξ_F, ξ_G] of past steps,
-        self._ring_chi = np.zeros((depth, md))                     # spread as the update uses them
+        self._ring_xi = np.zeros((depth, 2 * m))   # [ξ_F, ξ_G] of the past steps
+        self._ring_chi = np.zeros((depth, md))      # χ of the past steps
         self._u = [0.0, 0.0]   # Ĝ's regressor of the last prediction: M̂⁻¹ τ̄ / accel_scale
         self._keep = 1.0 - p["leakage"]
         th = math.exp(-2.0 * math.pi * p["observer_hz"] * t0)
@@ -261,8 +261,6 @@ class DTSMNAC(Controller):
         self._ring_xi[:] = 0.0
         self._ring_chi[:] = 0.0
         self._u[0] = self._u[1] = 0.0
-        self._zeta_net.out[:] = 0.0
-        self._ups_net.out[:] = 0.0
         self._k = 0
         self._sh = [[0.0, 0.0] for _ in range(self.n)]  # S(k−1), … (newest first)
         self._sum = [0.0, 0.0]                          # Σ_{i<k} e(i) T0
@@ -287,22 +285,21 @@ class DTSMNAC(Controller):
         of the prediction that (s1, s2) measure: ξ of two steps back, u of the last prediction."""
         p = self.params
         slot = self._k % self._ring_xi.shape[0]
-        xi_rows = self._ring_xi[slot]
+        xi = self._ring_xi[slot]
         sc = self.update_sign / p["s_scale"]
         a1, a2 = s1 * sc, s2 * sc
         kp = p["kappa"]
         a1, a2 = a1 / (1.0 + kp * a1 * a1), a2 / (1.0 + kp * a2 * a2)
-        a = self._fg.a_flat   # rows: F̂ joint 1, 2, Ĝ joint 1, 2
+        a = self._fg.a   # rows: F̂ joint 1, 2, Ĝ joint 1, 2
         a[0], a[1] = p["gamma_f"] * a1, p["gamma_f"] * a2
         if p["gamma_g"] > 0.0:
-            xg = xi_rows[2]   # ξ_G in Ĝ's block, zeros elsewhere
-            x2 = float(np.dot(xg, xg))
+            x2 = self._fg.block_norm2(xi, 1)   # ‖ξ_G‖²
             u1, u2 = self._u
             a[2] = p["gamma_g"] * a1 * u1 / (1.0 + u1 * u1 * x2)
             a[3] = p["gamma_g"] * a2 * u2 / (1.0 + u2 * u2 * x2)
-        self._fg.update(xi_rows, self._keep)
+        self._fg.update(xi, self._keep)
         if self._use_delta:
-            ad = self._d.a_flat
+            ad = self._d.a
             ad[0], ad[1] = p["gamma_delta"] * a1, p["gamma_delta"] * a2
             self._d.update(self._ring_chi[slot], self._keep)
 
@@ -357,11 +354,15 @@ class DTSMNAC(Controller):
         # ζ(k): the reference state τ(k) is for; ξ_F, ξ_G and this step's net outputs
         qc1, qc2 = self._qc
         iv = self._inv_velocity
-        xi = self._zeta_net.activate((w1 - qc1, w2 - qc2, (w1 - n1) * iv, (w2 - n2) * iv))
+        # (kept in the ring for the update S(k + pairing_delay) will make)
+        slot = self._k % self._ring_xi.shape[0]
+        xi = self._zeta_net.activate((w1 - qc1, w2 - qc2, (w1 - n1) * iv, (w2 - n2) * iv),
+                                     self._ring_xi[slot])
         fn1, fn2, gn1, gn2 = self._fg.output(xi).tolist()
         if self._use_delta:
             ups = self._upsilon(hs1, hs2, s1, s2, u1, u2, w1 - qc1, w2 - qc2)
-            dn1, dn2 = self._d.output(self._ups_net.activate(ups)).tolist()
+            chi = self._ups_net.activate(ups, self._ring_chi[slot])
+            dn1, dn2 = self._d.output(chi).tolist()
         # F̂(k+1), Ĝ(k+1), δ̂(k+1) on the nominal prior
         F1, F2, G11, G12, G21, G22 = nominal.discrete_fg(x1, x2, y1, y2, t0)
         c1, c2 = G11 * fn1 + G12 * fn2, G21 * fn1 + G22 * fn2
@@ -378,11 +379,6 @@ class DTSMNAC(Controller):
         lim1, lim2 = self.limit
         out[0] = min(max((mm11 * v1 + mm12 * v2) * it, -lim1), lim1)
         out[1] = min(max((mm21 * v1 + mm22 * v2) * it, -lim2), lim2)
-        # remember this step's regressors for the update S(k + pairing_delay) will make
-        slot = self._k % self._ring_xi.shape[0]
-        self._fg.masked(xi, self._ring_xi[slot])
-        if self._use_delta:
-            self._ring_chi[slot] = self._ups_net.out
         sh = self._sh
         for j in range(n - 1, 0, -1):
             sh[j][0], sh[j][1] = sh[j - 1]

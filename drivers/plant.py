@@ -3,8 +3,10 @@
     M(q) q̈ + C(q, q̇) q̇ + B q̇ + f(q̇) = τ + τ_dist
 
 This is deliberately its own physics, not the controller's nominal model (DESIGN.md §2):
-the two share parameters through config only. It is written with plain floats and
-`math` (no numpy per substep) because the emulator calls `step()` every 1 ms.
+the two share parameters through config only. The substeps are one loop compiled with
+numba at import (explicit signatures; `cache=True`), because the emulator calls `step()`
+every 1 ms and ten substeps of interpreted float arithmetic cost ~7 µs of the lockstep
+cycle; compiled, under 1 µs.
 
 Model (paper eq. (2) made physically consistent, see docs/plant.md):
 - M11 = a1 + 2 b cos q2, M12 = M21 = a2 + b cos q2, M22 = a3, with the paper's
@@ -35,6 +37,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from numeric.jit import kernel
+
 # Paper eq. (2) inertia constants (kg·m²) and friction (N·m·s/rad, N·m).
 A1, B_COS, A2, A3 = 1.7277, 0.0954, 0.0918, 0.9184
 VISCOUS = (31.8192, 12.5783)
@@ -44,6 +48,10 @@ COULOMB = (1.0256, 1.7842)
 # (Fc + Fs)·max(M⁻¹)·h ≈ 6e-4 rad/s per 0.1 ms substep with the defaults, so it cannot skip
 # the band of width 2e-3; a zero-crossing guard catches larger friction settings.
 STICK_BAND = 1e-3
+
+
+# Layout of the constants array the compiled substeps read (SR800Plant._c).
+_A1, _B, _A2, _A3, _VISC1, _VISC2, _FC1, _FC2, _FS1, _FS2, _STOP1, _STOP2 = range(12)
 
 
 class SR800Plant:
@@ -59,23 +67,26 @@ class SR800Plant:
         scale = p["scale"]
         self._si = float(scale["inertia"])
         sv, sc = float(scale["viscous"]), float(scale["coulomb"])
-        self._visc = (VISCOUS[0] * sv, VISCOUS[1] * sv)
-        self._fc = (COULOMB[0] * sc, COULOMB[1] * sc)
         ratio = float(p["stiction_ratio"])
         if ratio < 1.0:
             raise ValueError("plant.stiction_ratio must be >= 1 (breakaway >= Coulomb)")
-        self._fs = (self._fc[0] * ratio, self._fc[1] * ratio)
         stops = p["hard_stop_rad"]
-        self._stop = (float(stops[0]), float(stops[1]))
-        self._dist = [_parse_disturbance(i, d) for i, d in enumerate(p.get("disturbance") or [])]
-        changes = [_parse_payload_change(i, c) for i, c in enumerate(p.get("payload_change") or [])]
+        self._c = np.zeros(12)
+        c = self._c
+        c[_VISC1], c[_VISC2] = VISCOUS[0] * sv, VISCOUS[1] * sv
+        c[_FC1], c[_FC2] = COULOMB[0] * sc, COULOMB[1] * sc
+        c[_FS1], c[_FS2] = c[_FC1] * ratio, c[_FC2] * ratio
+        c[_STOP1], c[_STOP2] = float(stops[0]), float(stops[1])
+        rows = [_parse_disturbance(i, d) for i, d in enumerate(p.get("disturbance") or [])]
+        self._dist = np.array(rows, dtype=float).reshape(len(rows), 6)
+        changes = [_parse_payload_change(i, ch) for i, ch in enumerate(p.get("payload_change") or [])]
         self._changes = sorted(changes)
         self._set_payload(float(p["payload_kg"]))
         q0 = p["q0_rad"]
-        self.q = np.array([float(q0[0]), float(q0[1])])
-        if not (abs(self.q[0]) <= self._stop[0] and abs(self.q[1]) <= self._stop[1]):
+        self._x = np.array([float(q0[0]), float(q0[1]), 0.0, 0.0])   # q1, q2, q̇1, q̇2
+        self.q, self.dq = self._x[:2], self._x[2:]
+        if not (abs(self.q[0]) <= c[_STOP1] and abs(self.q[1]) <= c[_STOP2]):
             raise ValueError("plant.q0_rad must lie within plant.hard_stop_rad")
-        self.dq = np.zeros(2)
         self.t = 0.0
 
     @property
@@ -85,21 +96,22 @@ class SR800Plant:
     def _set_payload(self, kg: float) -> None:
         if kg < 0:
             raise ValueError("plant.payload_kg must be >= 0")
-        si, l1, l2 = self._si, self.l1, self.l2
+        si, l1, l2, c = self._si, self.l1, self.l2, self._c
         self._payload = kg
-        self._a1 = A1 * si + kg * (l1 * l1 + l2 * l2)
-        self._b = B_COS * si + kg * l1 * l2
-        self._a2 = A2 * si + kg * l2 * l2
-        self._a3 = A3 * si + kg * l2 * l2
+        c[_A1] = A1 * si + kg * (l1 * l1 + l2 * l2)
+        c[_B] = B_COS * si + kg * l1 * l2
+        c[_A2] = A2 * si + kg * l2 * l2
+        c[_A3] = A3 * si + kg * l2 * l2
 
     def mass_matrix(self, q2: float) -> tuple[float, float, float]:
         """(M11, M12 = M21, M22) at elbow angle q2 with the current payload."""
-        c = math.cos(q2)
-        return self._a1 + 2.0 * self._b * c, self._a2 + self._b * c, self._a3
+        c, b = self._c, float(self._c[_B])
+        cq = math.cos(q2)
+        return float(c[_A1]) + 2.0 * b * cq, float(c[_A2]) + b * cq, float(c[_A3])
 
     def coriolis(self, q2: float, dq1: float, dq2: float) -> tuple[float, float]:
         """C(q, q̇) q̇ (N·m), from the Christoffel symbols of `mass_matrix`."""
-        h = -self._b * math.sin(q2)
+        h = -float(self._c[_B]) * math.sin(q2)
         return h * (2.0 * dq1 + dq2) * dq2, -h * dq1 * dq1
 
     def kinetic_energy(self) -> float:
@@ -110,161 +122,172 @@ class SR800Plant:
 
     def disturbance(self, t: float) -> tuple[float, float]:
         """External torque (N·m) on (joint 1, joint 2) at robot time t."""
-        d = [0.0, 0.0]
-        for j, sine, start, end, amp, omega in self._dist:
-            if start <= t < end:
-                d[j] += amp * math.sin(omega * (t - start)) if sine else amp
-        return d[0], d[1]
+        return _disturbance(self._dist, t)
 
     def step(self, tau: Sequence[float] | np.ndarray, dt: float | None = None) -> None:
-        """Advance dt (default loop.period_s) holding joint torque tau (N·m)."""
+        """Advance dt (default loop.period_s) holding joint torque tau (N·m).
+
+        A payload change due within the step splits it: the substeps before the change,
+        the change (momentum exchange, in Python: it happens once), the substeps after."""
         if dt is None:
             dt = self.period_s
         n = self.substeps
         h = dt / n
         t1, t2 = float(tau[0]), float(tau[1])
-        q1, q2 = self.q.tolist()
-        v1, v2 = self.dq.tolist()
         t0 = self.t
-        a1, b, a2, m22 = self._a1, self._b, self._a2, self._a3
-        b2 = 2.0 * b
-        B1, B2 = self._visc
-        fc1, fc2 = self._fc
-        fs1, fs2 = self._fs
-        stop1, stop2 = self._stop
-        dist = self._dist
-        next_change = self._changes[0][0] if self._changes else math.inf
-        band = STICK_BAND
-        cos, sin, copysign = math.cos, math.sin, math.copysign
-        # substep times matter only with a disturbance or a payload change due in this step
-        timed = bool(dist) or next_change <= t0 + (n - 1) * h
-        for k in range(n):
-            if timed:
-                ts = t0 + k * h
-                if ts >= next_change:
-                    v1, v2 = self._pick_payload(q2, v1, v2)
-                    a1, b, a2, m22 = self._a1, self._b, self._a2, self._a3
-                    b2 = 2.0 * b
-                    next_change = self._changes[0][0] if self._changes else math.inf
-            c = cos(q2)
-            m11 = a1 + b2 * c
-            m12 = a2 + b * c
-            hc = -b * sin(q2)
-            ih = h / (m11 * m22 - m12 * m12)
-            # Everything but Coulomb friction: τ + τ_dist − C q̇ − B q̇.
-            u1 = t1 - hc * (2.0 * v1 + v2) * v2 - B1 * v1
-            u2 = t2 + hc * v1 * v1 - B2 * v2
-            if dist:
-                d1, d2 = self.disturbance(ts)
-                u1 += d1
-                u2 += d2
-            in1 = -band < v1 < band
-            in2 = -band < v2 < band
-            if in1 or in2:
-                if in1 and in2 and -fs1 <= u1 <= fs1 and -fs2 <= u2 <= fs2:
-                    v1 = v2 = 0.0  # both stuck: the fast path of _stick_slip's first round
-                    continue
-                f1, f2, hold1, hold2 = self._stick_slip(m11, m12, m22, u1, u2, v1, v2, in1, in2)
-            else:  # both moving, the common case
-                f1, f2, hold1, hold2 = copysign(fc1, v1), copysign(fc2, v2), False, False
-            w1, w2 = u1 - f1, u2 - f2
-            n1 = 0.0 if hold1 else v1 + (m22 * w1 - m12 * w2) * ih
-            n2 = 0.0 if hold2 else v2 + (m11 * w2 - m12 * w1) * ih
-            # Friction can stop a joint but never reverse it within one substep.
-            if n1 * v1 < 0.0 and not in1 and (v1 + (m22 * u1 - m12 * u2) * ih) * v1 > 0.0:
-                n1 = 0.0
-            if n2 * v2 < 0.0 and not in2 and (v2 + (m11 * u2 - m12 * u1) * ih) * v2 > 0.0:
-                n2 = 0.0
-            v1, v2 = n1, n2
-            q1 += v1 * h
-            q2 += v2 * h
-            if not (-stop1 <= q1 <= stop1 and -stop2 <= q2 <= stop2):
-                q1, q2, v1, v2 = self._hard_stop(q1, q2, v1, v2, m11, m12, m22)
+        k = 0
+        changes = self._changes
+        while changes and changes[0][0] <= t0 + (n - 1) * h:
+            kc = k
+            while t0 + kc * h < changes[0][0]:
+                kc += 1
+            _substeps(self._x, self._c, self._dist, t1, t2, t0, h, k, kc)
+            self._pick_payload()
+            k = kc
+        _substeps(self._x, self._c, self._dist, t1, t2, t0, h, k, n)
         self.t = t0 + n * h
-        self.q[0], self.q[1] = q1, q2
-        self.dq[0], self.dq[1] = v1, v2
 
-    def _stick_slip(
-        self,
-        m11: float,
-        m12: float,
-        m22: float,
-        u1: float,
-        u2: float,
-        v1: float,
-        v2: float,
-        in1: bool,
-        in2: bool,
-    ) -> tuple[float, float, bool, bool]:
-        """Karnopp switch: Coulomb friction (f1, f2) and which in-band joints stick.
-
-        A joint in the band is held (q̈ = 0) with whatever friction that takes, given the
-        other joint's motion, as long as that is within breakaway; otherwise it is released
-        with the breakaway torque opposing the push. Two joints: at most two rounds.
-        """
-        fc1, fc2 = self._fc
-        fs1, fs2 = self._fs
-        f1 = 0.0 if in1 else math.copysign(fc1, v1)
-        f2 = 0.0 if in2 else math.copysign(fc2, v2)
-        hold1, hold2 = in1, in2
-        while hold1 or hold2:
-            if hold1 and hold2:
-                r1, r2 = u1, u2
-            elif hold1:
-                r1, r2 = u1 - m12 * (u2 - f2) / m22, f2
-            else:
-                r1, r2 = f1, u2 - m12 * (u1 - f1) / m11
-            slip1 = hold1 and abs(r1) > fs1
-            slip2 = hold2 and abs(r2) > fs2
-            if not (slip1 or slip2):
-                return (r1 if hold1 else f1), (r2 if hold2 else f2), hold1, hold2
-            if slip1:
-                hold1, f1 = False, math.copysign(fs1, r1)
-            if slip2:
-                hold2, f2 = False, math.copysign(fs2, r2)
-        return f1, f2, False, False
-
-    def _hard_stop(
-        self, q1: float, q2: float, v1: float, v2: float, m11: float, m12: float, m22: float
-    ) -> tuple[float, float, float, float]:
-        """Inelastic end stops: clamp the angle and cancel the velocity into the stop.
-
-        The stop's impulse acts on one joint only, so it also changes the other joint's
-        speed through M (Δq̇ = M⁻¹ e_i λ): kinetic energy can only drop.
-        """
-        s1, s2 = self._stop
-        hit1 = (q1 > s1 and v1 > 0.0) or (q1 < -s1 and v1 < 0.0)
-        hit2 = (q2 > s2 and v2 > 0.0) or (q2 < -s2 and v2 < 0.0)
-        q1 = min(max(q1, -s1), s1)
-        q2 = min(max(q2, -s2), s2)
-        if hit1 and hit2:
-            return q1, q2, 0.0, 0.0
-        if hit1:
-            return q1, q2, 0.0, v2 + v1 * m12 / m22
-        if hit2:
-            return q1, q2, v1 + v2 * m12 / m11, 0.0
-        return q1, q2, v1, v2
-
-    def _pick_payload(self, q2: float, v1: float, v2: float) -> tuple[float, float]:
-        """Apply the next payload change; return the joint speeds just after it.
+    def _pick_payload(self) -> None:
+        """Apply the next payload change to the state.
 
         Gripping a payload at rest is an inelastic collision: generalized momentum M q̇ is
         conserved. Releasing one leaves q̇ unchanged (the payload leaves with its speed).
         """
         _, kg = self._changes.pop(0)
+        q2, v1, v2 = float(self._x[1]), float(self._x[2]), float(self._x[3])
         m11, m12, m22 = self.mass_matrix(q2)
         p1, p2 = m11 * v1 + m12 * v2, m12 * v1 + m22 * v2
         grows = kg > self._payload
         self._set_payload(kg)
         if not grows:
-            return v1, v2
+            return
         m11, m12, m22 = self.mass_matrix(q2)
         inv = 1.0 / (m11 * m22 - m12 * m12)
-        return (m22 * p1 - m12 * p2) * inv, (m11 * p2 - m12 * p1) * inv
+        self._x[2], self._x[3] = (m22 * p1 - m12 * p2) * inv, (m11 * p2 - m12 * p1) * inv
+
+
+@kernel("UniTuple(f8, 2)(f8[:, ::1], f8)")
+def _disturbance(dist: np.ndarray, t: float) -> tuple[float, float]:
+    """Sum of the rows [joint index, is_sine, start, end, amplitude, ω] active at t."""
+    d1 = d2 = 0.0
+    for r in range(dist.shape[0]):
+        j, sine, start, end, amp, omega = dist[r]
+        if start <= t < end:
+            v = amp * math.sin(omega * (t - start)) if sine != 0.0 else amp
+            if j == 0.0:
+                d1 += v
+            else:
+                d2 += v
+    return d1, d2
+
+
+@kernel("Tuple((f8, f8, b1, b1))(f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, b1, b1)")
+def _stick_slip(
+    fc1: float, fc2: float, fs1: float, fs2: float, m11: float, m12: float, m22: float,
+    u1: float, u2: float, v1: float, v2: float, in1: bool, in2: bool,
+) -> tuple[float, float, bool, bool]:
+    """Karnopp switch: Coulomb friction (f1, f2) and which in-band joints stick.
+
+    A joint in the band is held (q̈ = 0) with whatever friction that takes, given the
+    other joint's motion, as long as that is within breakaway; otherwise it is released
+    with the breakaway torque opposing the push. Two joints: at most two rounds.
+    """
+    f1 = 0.0 if in1 else math.copysign(fc1, v1)
+    f2 = 0.0 if in2 else math.copysign(fc2, v2)
+    hold1, hold2 = in1, in2
+    while hold1 or hold2:
+        if hold1 and hold2:
+            r1, r2 = u1, u2
+        elif hold1:
+            r1, r2 = u1 - m12 * (u2 - f2) / m22, f2
+        else:
+            r1, r2 = f1, u2 - m12 * (u1 - f1) / m11
+        slip1 = hold1 and abs(r1) > fs1
+        slip2 = hold2 and abs(r2) > fs2
+        if not (slip1 or slip2):
+            return (r1 if hold1 else f1), (r2 if hold2 else f2), hold1, hold2
+        if slip1:
+            hold1, f1 = False, math.copysign(fs1, r1)
+        if slip2:
+            hold2, f2 = False, math.copysign(fs2, r2)
+    return f1, f2, False, False
+
+
+@kernel("UniTuple(f8, 4)(f8, f8, f8, f8, f8, f8, f8, f8, f8)")
+def _hard_stop(
+    s1: float, s2: float, q1: float, q2: float, v1: float, v2: float, m11: float, m12: float, m22: float
+) -> tuple[float, float, float, float]:
+    """Inelastic end stops: clamp the angle and cancel the velocity into the stop.
+
+    The stop's impulse acts on one joint only, so it also changes the other joint's
+    speed through M (Δq̇ = M⁻¹ e_i λ): kinetic energy can only drop.
+    """
+    hit1 = (q1 > s1 and v1 > 0.0) or (q1 < -s1 and v1 < 0.0)
+    hit2 = (q2 > s2 and v2 > 0.0) or (q2 < -s2 and v2 < 0.0)
+    q1 = min(max(q1, -s1), s1)
+    q2 = min(max(q2, -s2), s2)
+    if hit1 and hit2:
+        return q1, q2, 0.0, 0.0
+    if hit1:
+        return q1, q2, 0.0, v2 + v1 * m12 / m22
+    if hit2:
+        return q1, q2, v1 + v2 * m12 / m11, 0.0
+    return q1, q2, v1, v2
+
+
+@kernel("void(f8[::1], f8[::1], f8[:, ::1], f8, f8, f8, f8, i8, i8)")
+def _substeps(x: np.ndarray, c: np.ndarray, dist: np.ndarray, t1: float, t2: float,
+              t0: float, h: float, k0: int, k1: int) -> None:
+    """Substeps k0 … k1−1 (of length h, of a step that began at t0) on x = [q1, q2, q̇1, q̇2]."""
+    q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
+    a1, b, a2, m22 = c[_A1], c[_B], c[_A2], c[_A3]
+    b2 = 2.0 * b
+    B1, B2 = c[_VISC1], c[_VISC2]
+    fc1, fc2, fs1, fs2 = c[_FC1], c[_FC2], c[_FS1], c[_FS2]
+    stop1, stop2 = c[_STOP1], c[_STOP2]
+    band = STICK_BAND
+    timed = dist.shape[0] > 0
+    for k in range(k0, k1):
+        cq = math.cos(q2)
+        m11 = a1 + b2 * cq
+        m12 = a2 + b * cq
+        hc = -b * math.sin(q2)
+        ih = h / (m11 * m22 - m12 * m12)
+        # Everything but Coulomb friction: τ + τ_dist − C q̇ − B q̇.
+        u1 = t1 - hc * (2.0 * v1 + v2) * v2 - B1 * v1
+        u2 = t2 + hc * v1 * v1 - B2 * v2
+        if timed:
+            d1, d2 = _disturbance(dist, t0 + k * h)
+            u1 += d1
+            u2 += d2
+        in1 = -band < v1 < band
+        in2 = -band < v2 < band
+        if in1 or in2:
+            if in1 and in2 and -fs1 <= u1 <= fs1 and -fs2 <= u2 <= fs2:
+                v1 = v2 = 0.0  # both stuck: the fast path of _stick_slip's first round
+                continue
+            f1, f2, hold1, hold2 = _stick_slip(fc1, fc2, fs1, fs2, m11, m12, m22, u1, u2, v1, v2, in1, in2)
+        else:  # both moving, the common case
+            f1, f2, hold1, hold2 = math.copysign(fc1, v1), math.copysign(fc2, v2), False, False
+        w1, w2 = u1 - f1, u2 - f2
+        n1 = 0.0 if hold1 else v1 + (m22 * w1 - m12 * w2) * ih
+        n2 = 0.0 if hold2 else v2 + (m11 * w2 - m12 * w1) * ih
+        # Friction can stop a joint but never reverse it within one substep.
+        if n1 * v1 < 0.0 and not in1 and (v1 + (m22 * u1 - m12 * u2) * ih) * v1 > 0.0:
+            n1 = 0.0
+        if n2 * v2 < 0.0 and not in2 and (v2 + (m11 * u2 - m12 * u1) * ih) * v2 > 0.0:
+            n2 = 0.0
+        v1, v2 = n1, n2
+        q1 += v1 * h
+        q2 += v2 * h
+        if not (-stop1 <= q1 <= stop1 and -stop2 <= q2 <= stop2):
+            q1, q2, v1, v2 = _hard_stop(stop1, stop2, q1, q2, v1, v2, m11, m12, m22)
+    x[0], x[1], x[2], x[3] = q1, q2, v1, v2
 
 
 def _parse_disturbance(i: int, d: dict) -> tuple[int, bool, float, float, float, float]:
-    """(joint index, is_sine, start, end, amplitude, ω) from one plant.disturbance entry."""
+    """(joint index, is_sine, start, end, amplitude, ω) from one plant.disturbance entry:
+    a row of the array `_disturbance` reads."""
     key = f"plant.disturbance[{i}]"
     if not isinstance(d, dict):
         raise ValueError(f"{key} must be a mapping")

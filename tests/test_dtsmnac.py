@@ -104,8 +104,7 @@ def test_update_pairs_the_error_with_the_regressor_of_two_cycles_back() -> None:
     must use ξ(ζ(k − 2)), built from q_ref(k − 2) and q_ref(k − 1), not ξ(ζ(k − 1)) or ξ(ζ(k))."""
     cfg = config("controller.dtsmnac={leakage: 0.0}")
     c = DTSMNAC(cfg)
-    width = float(np.sqrt(-1.0 / c._zeta_net._w[0, 4]))
-    layer = RBFLayer(c._zeta_net.centres[: c.m], np.full(c.m, width))
+    layer = RBFLayer(c._zeta_net.centres[: c.m], c._zeta_net.widths[: c.m])
     qc, iv = c._qc, 1.0 / (1e-3 * c.params["velocity_scale"])
 
     def xi(r2: np.ndarray, r1: np.ndarray) -> np.ndarray:

@@ -10,7 +10,8 @@ import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-NEEDED = ("configs/default.yaml", "configs/robot-can0.yaml", "configs/sr800.dbc", "hil/uml_xstate.c")
+NEEDED = ("configs/default.yaml", "configs/robot-can0.yaml", "configs/sr800.dbc", "hil/uml_xstate.c",
+          "numeric/jit.py")
 
 
 def test_the_wheel_carries_the_configs_the_dbc_and_the_entry_points(tmp_path: Path) -> None:
