@@ -74,11 +74,12 @@ from typing import Any
 
 import numpy as np
 
-from controller import nominal
-from controller.base import Controller
+from controller import nominal, rbf
+from controller.base import N_INTERNALS, Controller
 from controller.kinematics import inverse
 from controller.rbf import RBFLayer, RBFWeights
 from controller.trajectory import JointReference
+from numeric.jit import kernel
 
 PATH_OVERLAP = 1.5   # σ of path-placed neurons, in units of the spacing of their centres
 
@@ -202,8 +203,27 @@ def _width(given: float | None, centres: np.ndarray) -> float:
     return PATH_OVERLAP * float(np.mean(step)) if step.size and np.mean(step) > 0 else 1.0
 
 
+# Layout of the constants array the compiled step reads (DTSMNAC._c); pairs are joint 1, 2.
+(_LAM, _RHO, _KDT, _ROB, _PHI, _LIM, _QC) = (0, 2, 4, 6, 8, 10, 12)   # two each
+(_T0, _INV_ACCEL, _INV_VEL, _INV_T0_2, _ALPHA, _BETA, _SIGNAL, _KAPPA, _GAMMA_F, _GAMMA_G,
+ _GAMMA_D, _KEEP, _S_WEIGHT, _COMPOSITE, _CLIP, _S_SCALE, _TORQUE_SCALE, _ADAPT, _DELAY,
+ _USE_DELTA, _HISTORY) = range(14, 35)
+_BOUND2_FG, _BOUND2_D = 35, 37   # the squared ball radii of F̂, Ĝ (two) and δ̂ (one)
+_N_CONST = 38
+# Layout of the state array (DTSMNAC._st): the α-β filter [q(k−1), q̂(k|k−1)], Σ clip(e) T0,
+# τ(k−2), Ĝ's regressor u, the update's per-row step sizes a (F̂, Ĝ: four; δ̂: two), ζ, then
+# υ and the surface history S(k−1)…S(k−n) (newest first), whose sizes depend on n.
+_EST, _SUM, _TAU_PREV, _U, _A_FG, _A_D, _ZETA, _UPS = 0, 4, 6, 8, 10, 14, 16, 20
+
+
+def _ups_size(n: int) -> int:
+    return 2 * (n + 1) + 4
+
+
 class DTSMNAC(Controller):
-    """The paper's controller with the nominal model as prior and a one-step-ahead law."""
+    """The paper's controller with the nominal model as prior and a one-step-ahead law.
+
+    The arrays live here; one compiled call (`_step`) does a whole cycle on them."""
 
     name = "dtsmnac"
 
@@ -212,18 +232,6 @@ class DTSMNAC(Controller):
         p = dtsmnac_params(config["controller"].get("dtsmnac"))
         self.params = p
         self.t0 = t0 = float(config["loop"]["period_s"])
-        self.limit = [float(v) for v in config["safety"]["torque_limit_nm"]]
-        self.lam = p["lambda"]
-        self.kd, self.eta, self.delta, self.phi = p["kd"], p["eta"], p["delta"], p["phi"]
-        self.rho = [lam * t0 - 1.0 for lam in self.lam]
-        # products of constants the step would otherwise form every cycle (same floats)
-        self._kd_t0 = [kd * t0 for kd in self.kd]
-        self._robust = [eta * t0 + delta for eta, delta in zip(self.eta, self.delta, strict=True)]
-        self._inv_accel = 1.0 / (t0 * t0 * p["accel_scale"])
-        self._inv_velocity = 1.0 / (t0 * p["velocity_scale"])
-        self._inv_t0_2 = 1.0 / (t0 * t0)
-        self.adapt = p["adapt"]
-        self.update_sign = 1.0   # +1: θ̂ moves opposite to (39)-(41)'s θ̃ (derived from (38))
         m, md, n = p["neurons"], p["neurons_delta"], p["history"]
         self.m, self.n = m, n
         rb = config["robot"]
@@ -232,8 +240,7 @@ class DTSMNAC(Controller):
         on_path = path_centres(config, m, self._qc, p["velocity_scale"])
         cf = _centres(p["centres_f"], on_path, "centres_f")
         cg = _centres(p["centres_g"], on_path, "centres_g")
-        d_ups = 2 * (n + 1) + 4
-        drawn = np.random.default_rng(p["seed"]).uniform(-1.0, 1.0, size=(md, d_ups))
+        drawn = np.random.default_rng(p["seed"]).uniform(-1.0, 1.0, size=(md, _ups_size(n)))
         cd = _centres(p["centres_delta"], drawn, "centres_delta")
         widths = np.r_[np.full(m, _width(p["sigma_f"], cf)), np.full(m, _width(p["sigma_g"], cg))]
         self._zeta_net = RBFLayer(np.vstack([cf, cg]), widths)
@@ -242,16 +249,59 @@ class DTSMNAC(Controller):
         self._d = RBFWeights(md, (p["bound_delta"],))                           # δ̂
         self.net_f, self.net_g = self._fg.nets
         self.net_d = self._d.nets[0]
-        self._use_delta = p["gamma_delta"] > 0.0
         self._weights = np.zeros(4 * m + 2 * md)
         depth = max(p["pairing_delay"], 1)
         self._ring_xi = np.zeros((depth, 2 * m))   # [ξ_F, ξ_G] of the past steps
         self._ring_chi = np.zeros((depth, md))      # χ of the past steps
-        self._u = [0.0, 0.0]   # Ĝ's regressor of the last prediction: M̂⁻¹ τ̄ / accel_scale
-        self._keep = 1.0 - p["leakage"]
-        th = math.exp(-2.0 * math.pi * p["observer_hz"] * t0)
-        self._alpha, self._beta = 1.0 - th * th, (1.0 - th) ** 2
+        self._c = self._constants(p, config, t0)
+        self._st = np.zeros(_UPS + _ups_size(n) + 2 * n)
+        self._est = self._st[_EST : _EST + 4]
+        # tau, s and internals as views of one array: the step writes them in one call
+        self._out = np.zeros(4 + N_INTERNALS)
+        self.tau, self.s, self.internals = self._out[:2], self._out[2:4], self._out[4:]
+        self.update_sign = 1.0   # +1: θ̂ moves opposite to (39)-(41)'s θ̃ (derived from (38))
         self.reset(np.zeros(2))
+
+    def _constants(self, p: dict, config: dict, t0: float) -> np.ndarray:
+        """Every constant of the law, precomputed as the step uses it (the same floats)."""
+        c = np.zeros(_N_CONST)
+        limit = [float(v) for v in config["safety"]["torque_limit_nm"]]
+        for j in range(2):
+            c[_LAM + j] = p["lambda"][j]
+            c[_RHO + j] = p["lambda"][j] * t0 - 1.0
+            c[_KDT + j] = p["kd"][j] * t0
+            c[_ROB + j] = p["eta"][j] * t0 + p["delta"][j]
+            c[_PHI + j] = p["phi"][j]
+            c[_LIM + j] = limit[j]
+            c[_QC + j] = self._qc[j]
+        th = math.exp(-2.0 * math.pi * p["observer_hz"] * t0)
+        c[_T0] = t0
+        c[_INV_ACCEL] = 1.0 / (t0 * t0 * p["accel_scale"])
+        c[_INV_VEL] = 1.0 / (t0 * p["velocity_scale"])
+        c[_INV_T0_2] = 1.0 / (t0 * t0)
+        c[_ALPHA], c[_BETA] = 1.0 - th * th, (1.0 - th) ** 2
+        c[_KAPPA], c[_GAMMA_F], c[_GAMMA_G], c[_GAMMA_D] = (
+            p["kappa"], p["gamma_f"], p["gamma_g"], p["gamma_delta"])
+        c[_KEEP] = 1.0 - p["leakage"]
+        c[_S_WEIGHT], c[_COMPOSITE], c[_CLIP] = p["s_weight"], p["composite"], p["integral_clip"]
+        c[_S_SCALE], c[_TORQUE_SCALE] = p["s_scale"], p["torque_scale"]
+        c[_ADAPT] = 1.0 if p["adapt"] else 0.0
+        c[_DELAY] = p["pairing_delay"]
+        c[_USE_DELTA] = 1.0 if p["gamma_delta"] > 0.0 else 0.0   # else δ̂ is exactly 0
+        c[_HISTORY] = p["history"]
+        c[_BOUND2_FG : _BOUND2_FG + 2] = self._fg.bound2
+        c[_BOUND2_D] = self._d.bound2[0]
+        return c
+
+    @property
+    def update_sign(self) -> float:
+        """+1 or −1: the direction the estimate moves for a positive update signal."""
+        return self._update_sign
+
+    @update_sign.setter
+    def update_sign(self, sign: float) -> None:
+        self._update_sign = float(sign)
+        self._c[_SIGNAL] = self._update_sign / self.params["s_scale"]
 
     # -- state ------------------------------------------------------------------------
     def reset(self, q0: np.ndarray) -> None:
@@ -260,149 +310,170 @@ class DTSMNAC(Controller):
             nets.y[:] = 0.0
         self._ring_xi[:] = 0.0
         self._ring_chi[:] = 0.0
-        self._u[0] = self._u[1] = 0.0
         self._k = 0
-        self._sh = [[0.0, 0.0] for _ in range(self.n)]  # S(k−1), … (newest first)
-        self._sum = [0.0, 0.0]                          # Σ_{i<k} e(i) T0
-        self._tau_prev = [0.0, 0.0]                     # τ(k−2)
+        self._st[:] = 0.0
         q1, q2 = float(q0[0]), float(q0[1])
-        self._est = [q1, q2, q1, q2]                    # filtered q(k−1), prediction q̂(k|k−1)
-        self.tau[:] = 0.0
-        self.s[:] = 0.0
-        self.internals[:] = 0.0
+        self._est[:] = (q1, q2, q1, q2)   # filtered q(k−1), prediction q̂(k|k−1)
+        self._out[:] = 0.0
 
     def weights(self) -> np.ndarray:
         """[θ_F, θ_G, θ_δ] flattened row by row (joint 1 then joint 2)."""
         m, w = self.m, self._weights
-        w[: 2 * m].reshape(2, m)[:] = self.net_f.theta
-        w[2 * m : 4 * m].reshape(2, m)[:] = self.net_g.theta
-        w[4 * m :].reshape(self.net_d.theta.shape)[:] = self.net_d.theta
+        w[: 4 * m] = self._fg.theta.reshape(-1)
+        w[4 * m :] = self._d.theta.reshape(-1)
         return w
 
     # -- one cycle --------------------------------------------------------------------
-    def _adapt(self, s1: float, s2: float) -> None:
-        """(39)-(41) with the derived sign and the robust signal c, paired with the regressors
-        of the prediction that (s1, s2) measure: ξ of two steps back, u of the last prediction."""
-        p = self.params
-        slot = self._k % self._ring_xi.shape[0]
-        xi = self._ring_xi[slot]
-        sc = self.update_sign / p["s_scale"]
-        a1, a2 = s1 * sc, s2 * sc
-        kp = p["kappa"]
-        a1, a2 = a1 / (1.0 + kp * a1 * a1), a2 / (1.0 + kp * a2 * a2)
-        a = self._fg.a   # rows: F̂ joint 1, 2, Ĝ joint 1, 2
-        a[0], a[1] = p["gamma_f"] * a1, p["gamma_f"] * a2
-        if p["gamma_g"] > 0.0:
-            x2 = self._fg.block_norm2(xi, 1)   # ‖ξ_G‖²
-            u1, u2 = self._u
-            a[2] = p["gamma_g"] * a1 * u1 / (1.0 + u1 * u1 * x2)
-            a[3] = p["gamma_g"] * a2 * u2 / (1.0 + u2 * u2 * x2)
-        self._fg.update(xi, self._keep)
-        if self._use_delta:
-            ad = self._d.a
-            ad[0], ad[1] = p["gamma_delta"] * a1, p["gamma_delta"] * a2
-            self._d.update(self._ring_chi[slot], self._keep)
-
     def step(
         self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray
     ) -> np.ndarray:
-        p, t0, n = self.params, self.t0, self.n
-        q1, q2 = q.tolist()
-        r1, r2 = q_ref.tolist()
-        n1, n2 = q_ref_next.tolist()
-        u1, u2 = tau_last.tolist()
-        # Euler's q̈(k) is the mean acceleration of the two intervals around t_k (exact for a
-        # zero-order hold): the torque of eq. (6) is the mean of τ(k−1) and τ(k−2).
-        o = self._tau_prev
-        m1, m2 = 0.5 * (u1 + o[0]), 0.5 * (u2 + o[1])
-        o[0], o[1] = u1, u2
-        es, sm = self._est, self._sum
-        if self._k == 0:
-            es[0] = es[2] = q1
-            es[1] = es[3] = q2
-        # (12)-(13): S(k) = e(k) + λ T0 Σ_{i<k} e(i)
-        e1, e2 = q1 - r1, q2 - r2
-        s1 = e1 + self.lam[0] * sm[0]
-        s2 = e2 + self.lam[1] * sm[1]
-        # α-β filter of q(k), q(k−1) around the model's own prediction q̂(k|k−1)
-        al, be = self._alpha, self._beta
-        nu1, nu2 = q1 - es[2], q2 - es[3]
-        if self.adapt and self._k >= p["pairing_delay"]:
-            ws, wc = p["s_weight"], p["composite"]
-            self._adapt(ws * s1 + wc * nu1, ws * s2 + wc * nu2)
-        ec = p["integral_clip"]
-        sm[0] += min(max(e1, -ec), ec) * t0
-        sm[1] += min(max(e2, -ec), ec) * t0
-        p1, p2 = es[0] + (al - be) * nu1, es[1] + (al - be) * nu2
-        y1, y2 = es[2] + al * nu1, es[3] + al * nu2
-        es[0], es[1] = y1, y2
-        # prediction of q(k+1) with eq. (6), τ(k−1) and last cycle's net outputs
-        f1, f2, g11, g12, g21, g22 = nominal.discrete_fg(y1, y2, p1, p2, t0)
-        fn1, fn2, gn1, gn2 = self._fg.y.tolist()
-        dn1, dn2 = self._d.y.tolist()
-        a1, a2 = fn1 + dn1, fn2 + dn2
-        x1 = f1 + g11 * a1 + g12 * a2 + (1.0 + gn1) * (g11 * m1 + g12 * m2)
-        x2 = f2 + g21 * a1 + g22 * a2 + (1.0 + gn2) * (g21 * m1 + g22 * m2)
-        es[2], es[3] = x1, x2
-        ia = self._inv_accel
-        self._u[0], self._u[1] = (g11 * m1 + g12 * m2) * ia, (g21 * m1 + g22 * m2) * ia
-        # the step-ahead quantities: ê(k+1), Ŝ(k+1), q_ref(k+2)
-        w1, w2 = 2.0 * n1 - r1, 2.0 * n2 - r2
-        he1, he2 = x1 - n1, x2 - n2
-        hs1 = he1 + self.lam[0] * sm[0]
-        hs2 = he2 + self.lam[1] * sm[1]
-        # ζ(k): the reference state τ(k) is for; ξ_F, ξ_G and this step's net outputs
-        qc1, qc2 = self._qc
-        iv = self._inv_velocity
-        # (kept in the ring for the update S(k + pairing_delay) will make)
-        slot = self._k % self._ring_xi.shape[0]
-        xi = self._zeta_net.activate((w1 - qc1, w2 - qc2, (w1 - n1) * iv, (w2 - n2) * iv),
-                                     self._ring_xi[slot])
-        fn1, fn2, gn1, gn2 = self._fg.output(xi).tolist()
-        if self._use_delta:
-            ups = self._upsilon(hs1, hs2, s1, s2, u1, u2, w1 - qc1, w2 - qc2)
-            chi = self._ups_net.activate(ups, self._ring_chi[slot])
-            dn1, dn2 = self._d.output(chi).tolist()
-        # F̂(k+1), Ĝ(k+1), δ̂(k+1) on the nominal prior
-        F1, F2, G11, G12, G21, G22 = nominal.discrete_fg(x1, x2, y1, y2, t0)
-        c1, c2 = G11 * fn1 + G12 * fn2, G21 * fn1 + G22 * fn2
-        d1, d2 = G11 * dn1 + G12 * dn2, G21 * dn1 + G22 * dn2
-        # (25) at k+1
-        rb, kt, rho, phi = self._robust, self._kd_t0, self.rho, self.phi
-        rob1 = rb[0] * _sat(hs1 / phi[0])
-        rob2 = rb[1] * _sat(hs2 / phi[1])
-        v1 = (-(F1 + c1) - d1 + w1 - rho[0] * he1 - kt[0] * hs1 - rob1) / (1.0 + gn1)
-        v2 = (-(F2 + c2) - d2 + w2 - rho[1] * he2 - kt[1] * hs2 - rob2) / (1.0 + gn2)
-        mm11, mm12, mm21, mm22 = nominal.mass_matrix(x2)
-        it = self._inv_t0_2
-        out = self.tau
-        lim1, lim2 = self.limit
-        out[0] = min(max((mm11 * v1 + mm12 * v2) * it, -lim1), lim1)
-        out[1] = min(max((mm21 * v1 + mm22 * v2) * it, -lim2), lim2)
-        sh = self._sh
-        for j in range(n - 1, 0, -1):
-            sh[j][0], sh[j][1] = sh[j - 1]
-        sh[0][0], sh[0][1] = s1, s2
-        self.s[0], self.s[1] = s1, s2
-        ii = self.internals
-        ii[0], ii[1] = F1 + c1, F2 + c2
-        ii[2], ii[3] = (1.0 + gn1) * G11 * 1e6, (1.0 + gn1) * G12 * 1e6
-        ii[4], ii[5] = (1.0 + gn2) * G21 * 1e6, (1.0 + gn2) * G22 * 1e6
-        ii[6], ii[7] = d1 * 1e6, d2 * 1e6
+        _step(self._c, self._st, self._k, q, q_ref, q_ref_next, tau_last, self._out,
+              self._zeta_net.table, self._fg.theta, self._fg.y, self._ring_xi,
+              self._ups_net.table, self._d.theta, self._d.y, self._ring_chi)
         self._k += 1
-        return out
-
-    def _upsilon(self, hs1: float, hs2: float, s1: float, s2: float,
-                 u1: float, u2: float, w1: float, w2: float) -> list[float]:
-        """υ(k) = [Ŝ(k+1), S(k)…S(k−n+1), τ(k−1), q_ref(k+2) − q_mid], scaled: χ's input."""
-        p = self.params
-        ss, ts = p["s_scale"], p["torque_scale"]
-        y = [hs1 / ss, hs2 / ss, s1 / ss, s2 / ss]
-        for a, b in self._sh[: self.n - 1]:
-            y += (a / ss, b / ss)
-        y += (u1 / ts, u2 / ts, w1, w2)
-        return y
+        return self.tau
 
 
+@kernel("f8(f8)")
 def _sat(x: float) -> float:
     return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+
+
+@kernel("void(f8[::1], f8[::1], f8, f8, f8, f8, f8, f8, f8, f8)")
+def fill_upsilon(c: np.ndarray, st: np.ndarray, hs1: float, hs2: float, s1: float, s2: float,
+                 u1: float, u2: float, w1: float, w2: float) -> None:
+    """υ(k) = [Ŝ(k+1), S(k)…S(k−n+1), τ(k−1), q_ref(k+2) − q_mid], scaled: χ's input, into
+    the state array after _UPS (the history S(k−1)… follows it)."""
+    ss, ts = c[_S_SCALE], c[_TORQUE_SCALE]
+    n = int(c[_HISTORY])
+    y = st[_UPS : _UPS + 2 * n + 6]
+    sh = st[_UPS + 2 * n + 6 :]
+    y[0], y[1], y[2], y[3] = hs1 / ss, hs2 / ss, s1 / ss, s2 / ss
+    for j in range(n - 1):
+        y[4 + 2 * j], y[5 + 2 * j] = sh[2 * j] / ss, sh[2 * j + 1] / ss
+    i = 2 * n + 2
+    y[i], y[i + 1], y[i + 2], y[i + 3] = u1 / ts, u2 / ts, w1, w2
+
+
+@kernel("void(f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], f8, f8)")
+def _adapt(c: np.ndarray, st: np.ndarray, xi: np.ndarray, fg_theta: np.ndarray, d_theta: np.ndarray,
+           chi: np.ndarray, u: np.ndarray, s1: float, s2: float) -> None:
+    """(39)-(41) with the derived sign and the robust signal c, paired with the regressors
+    of the prediction that (s1, s2) measure: ξ and χ of two steps back, u of the last
+    prediction."""
+    sc = c[_SIGNAL]
+    a1, a2 = s1 * sc, s2 * sc
+    kp = c[_KAPPA]
+    a1, a2 = a1 / (1.0 + kp * a1 * a1), a2 / (1.0 + kp * a2 * a2)
+    a = st[_A_FG : _A_FG + 4]   # rows: F̂ joint 1, 2, Ĝ joint 1, 2 (Ĝ's stay 0 if γ_G = 0)
+    a[0], a[1] = c[_GAMMA_F] * a1, c[_GAMMA_F] * a2
+    gg = c[_GAMMA_G]
+    if gg > 0.0:
+        m = fg_theta.shape[1]
+        x2 = rbf.norm2(xi, m, 2 * m)   # ‖ξ_G‖²
+        u1, u2 = u[0], u[1]
+        a[2] = gg * a1 * u1 / (1.0 + u1 * u1 * x2)
+        a[3] = gg * a2 * u2 / (1.0 + u2 * u2 * x2)
+    keep = c[_KEEP]
+    rbf.update(fg_theta, xi, a, keep, c[_BOUND2_FG : _BOUND2_FG + 2])
+    if c[_USE_DELTA] != 0.0:
+        ad = st[_A_D : _A_D + 2]
+        ad[0], ad[1] = c[_GAMMA_D] * a1, c[_GAMMA_D] * a2
+        rbf.update(d_theta, chi, ad, keep, c[_BOUND2_D : _BOUND2_D + 1])
+
+
+@kernel("void(f8[::1], f8[::1], i8, f8[:], f8[:], f8[:], f8[:], f8[::1], f8[:, ::1], f8[:, ::1],"
+        " f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1])")
+def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarray,
+          q_ref_next: np.ndarray, tau_last: np.ndarray, out: np.ndarray,
+          zeta_table: np.ndarray, fg_theta: np.ndarray, fg_y: np.ndarray, ring_xi: np.ndarray,
+          ups_table: np.ndarray, d_theta: np.ndarray, d_y: np.ndarray, ring_chi: np.ndarray) -> None:
+    """Cycle k of the law on the arrays of one DTSMNAC; out = [τ(k), S(k), internals]."""
+    t0 = c[_T0]
+    q1, q2 = q[0], q[1]
+    r1, r2 = q_ref[0], q_ref[1]
+    n1, n2 = q_ref_next[0], q_ref_next[1]
+    u1, u2 = tau_last[0], tau_last[1]
+    # Euler's q̈(k) is the mean acceleration of the two intervals around t_k (exact for a
+    # zero-order hold): the torque of eq. (6) is the mean of τ(k−1) and τ(k−2).
+    o = st[_TAU_PREV : _TAU_PREV + 2]
+    m1, m2 = 0.5 * (u1 + o[0]), 0.5 * (u2 + o[1])
+    o[0], o[1] = u1, u2
+    es, sm, u = st[_EST : _EST + 4], st[_SUM : _SUM + 2], st[_U : _U + 2]
+    if k == 0:
+        es[0] = es[2] = q1
+        es[1] = es[3] = q2
+    # (12)-(13): S(k) = e(k) + λ T0 Σ_{i<k} e(i)
+    e1, e2 = q1 - r1, q2 - r2
+    s1 = e1 + c[_LAM] * sm[0]
+    s2 = e2 + c[_LAM + 1] * sm[1]
+    # α-β filter of q(k), q(k−1) around the model's own prediction q̂(k|k−1)
+    al, be = c[_ALPHA], c[_BETA]
+    nu1, nu2 = q1 - es[2], q2 - es[3]
+    depth = ring_xi.shape[0]
+    slot = k % depth
+    xi, chi = ring_xi[slot], ring_chi[slot]   # the regressors of the step two cycles back
+    if c[_ADAPT] != 0.0 and k >= c[_DELAY]:
+        ws, wc = c[_S_WEIGHT], c[_COMPOSITE]
+        _adapt(c, st, xi, fg_theta, d_theta, chi, u, ws * s1 + wc * nu1, ws * s2 + wc * nu2)
+    ec = c[_CLIP]
+    sm[0] += min(max(e1, -ec), ec) * t0
+    sm[1] += min(max(e2, -ec), ec) * t0
+    p1, p2 = es[0] + (al - be) * nu1, es[1] + (al - be) * nu2
+    y1, y2 = es[2] + al * nu1, es[3] + al * nu2
+    es[0], es[1] = y1, y2
+    # prediction of q(k+1) with eq. (6), τ(k−1) and last cycle's net outputs
+    f1, f2, g11, g12, g21, g22 = nominal.discrete_fg(y1, y2, p1, p2, t0)
+    fn1, fn2, gn1, gn2 = fg_y[0], fg_y[1], fg_y[2], fg_y[3]
+    dn1, dn2 = d_y[0], d_y[1]
+    a1, a2 = fn1 + dn1, fn2 + dn2
+    x1 = f1 + g11 * a1 + g12 * a2 + (1.0 + gn1) * (g11 * m1 + g12 * m2)
+    x2 = f2 + g21 * a1 + g22 * a2 + (1.0 + gn2) * (g21 * m1 + g22 * m2)
+    es[2], es[3] = x1, x2
+    ia = c[_INV_ACCEL]
+    u[0], u[1] = (g11 * m1 + g12 * m2) * ia, (g21 * m1 + g22 * m2) * ia
+    # the step-ahead quantities: ê(k+1), Ŝ(k+1), q_ref(k+2)
+    w1, w2 = 2.0 * n1 - r1, 2.0 * n2 - r2
+    he1, he2 = x1 - n1, x2 - n2
+    hs1 = he1 + c[_LAM] * sm[0]
+    hs2 = he2 + c[_LAM + 1] * sm[1]
+    # ζ(k): the reference state τ(k) is for; ξ_F, ξ_G (kept in the ring for the update
+    # S(k + pairing_delay) will make) and this step's net outputs
+    qc1, qc2 = c[_QC], c[_QC + 1]
+    iv = c[_INV_VEL]
+    zeta = st[_ZETA : _ZETA + 4]
+    zeta[0], zeta[1], zeta[2], zeta[3] = w1 - qc1, w2 - qc2, (w1 - n1) * iv, (w2 - n2) * iv
+    rbf.activate(zeta_table, zeta, xi)
+    rbf.output(fg_theta, xi, fg_y)
+    fn1, fn2, gn1, gn2 = fg_y[0], fg_y[1], fg_y[2], fg_y[3]
+    if c[_USE_DELTA] != 0.0:
+        fill_upsilon(c, st, hs1, hs2, s1, s2, u1, u2, w1 - qc1, w2 - qc2)
+        n = int(c[_HISTORY])
+        rbf.activate(ups_table, st[_UPS : _UPS + 2 * n + 6], chi)
+        rbf.output(d_theta, chi, d_y)
+        dn1, dn2 = d_y[0], d_y[1]
+    # F̂(k+1), Ĝ(k+1), δ̂(k+1) on the nominal prior
+    F1, F2, G11, G12, G21, G22 = nominal.discrete_fg(x1, x2, y1, y2, t0)
+    c1, c2 = G11 * fn1 + G12 * fn2, G21 * fn1 + G22 * fn2
+    d1, d2 = G11 * dn1 + G12 * dn2, G21 * dn1 + G22 * dn2
+    # (25) at k+1
+    rob1 = c[_ROB] * _sat(hs1 / c[_PHI])
+    rob2 = c[_ROB + 1] * _sat(hs2 / c[_PHI + 1])
+    v1 = (-(F1 + c1) - d1 + w1 - c[_RHO] * he1 - c[_KDT] * hs1 - rob1) / (1.0 + gn1)
+    v2 = (-(F2 + c2) - d2 + w2 - c[_RHO + 1] * he2 - c[_KDT + 1] * hs2 - rob2) / (1.0 + gn2)
+    mm11, mm12, mm21, mm22 = nominal.mass_matrix(x2)
+    it = c[_INV_T0_2]
+    lim1, lim2 = c[_LIM], c[_LIM + 1]
+    out[0] = min(max((mm11 * v1 + mm12 * v2) * it, -lim1), lim1)
+    out[1] = min(max((mm21 * v1 + mm22 * v2) * it, -lim2), lim2)
+    # the surface history S(k−1)… for υ, newest first
+    n = int(c[_HISTORY])
+    sh = st[_UPS + 2 * n + 6 :]
+    for j in range(n - 1, 0, -1):
+        sh[2 * j], sh[2 * j + 1] = sh[2 * j - 2], sh[2 * j - 1]
+    sh[0], sh[1] = s1, s2
+    out[2], out[3] = s1, s2
+    out[4], out[5] = F1 + c1, F2 + c2
+    out[6], out[7] = (1.0 + gn1) * G11 * 1e6, (1.0 + gn1) * G12 * 1e6
+    out[8], out[9] = (1.0 + gn2) * G21 * 1e6, (1.0 + gn2) * G22 * 1e6
+    out[10], out[11] = d1 * 1e6, d2 * 1e6

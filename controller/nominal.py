@@ -12,13 +12,15 @@ Discretisation (paper): q̇(k) = (q(k) − q(k−1))/T0, q̈(k) = (q(k+1) − 2q
 ERRATUM (DESIGN.md §5): eq. (7) prints F = +ψ f̂ − …; from eq. (1), q̈ = M⁻¹(τ − C q̇ − f),
 so the friction enters with a minus sign.
 
-Plain floats throughout: this runs every cycle and numpy's per-call overhead would dominate
-2×2 arithmetic.
+Plain floats throughout, compiled with numba (numeric/jit.py): DTSMNAC's compiled step calls
+these every cycle, and numpy's per-call overhead would dominate 2×2 arithmetic.
 """
 
 from __future__ import annotations
 
 import math
+
+from numeric.jit import kernel
 
 # eq. (2): inertia (kg·m²), Coriolis/viscous (N·m·s/rad) and Coulomb (N·m) constants.
 M11_0, M11_C = 1.7277, 0.1908
@@ -30,41 +32,33 @@ C_S12, C_S21 = 0.0954, 0.3418
 COULOMB = (1.0256, 1.7842)
 
 
+@kernel("UniTuple(f8, 4)(f8)")
 def mass_matrix(q2: float) -> tuple[float, float, float, float]:
     """M̂(q) as printed in eq. (2), row-major (M11, M12, M21, M22)."""
     c = math.cos(q2)
     return M11_0 + M11_C * c, M12_0 + M12_C * c, M21_0 + M21_C * c, M22_0
 
 
+@kernel("UniTuple(f8, 4)(f8, f8, f8)")
 def coriolis(q2: float, dq1: float, dq2: float) -> tuple[float, float, float, float]:
     """Ĉ(q, q̇) as printed in eq. (2), row-major; its constant diagonal is viscous friction."""
     s = math.sin(q2)
     return C11_0 - C_S12 * s * dq2, -C_S12 * s * (dq1 + dq2), C_S21 * s * dq1, C22_0
 
 
+@kernel("f8(f8)")
 def _sign(v: float) -> float:
     """sign() of eq. (19): 0 at exactly 0."""
     return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
 
 
+@kernel("UniTuple(f8, 2)(f8, f8)")
 def friction(dq1: float, dq2: float) -> tuple[float, float]:
     """f̂(q̇) of eq. (2): Coulomb friction."""
     return COULOMB[0] * _sign(dq1), COULOMB[1] * _sign(dq2)
 
 
-def inverse_dynamics(
-    q2: float, dq1: float, dq2: float, ddq1: float, ddq2: float
-) -> tuple[float, float]:
-    """τ = M̂ q̈ + Ĉ q̇ + f̂ of eq. (1) with the nominal matrices."""
-    m11, m12, m21, m22 = mass_matrix(q2)
-    c11, c12, c21, c22 = coriolis(q2, dq1, dq2)
-    f1, f2 = friction(dq1, dq2)
-    return (
-        m11 * ddq1 + m12 * ddq2 + c11 * dq1 + c12 * dq2 + f1,
-        m21 * ddq1 + m22 * ddq2 + c21 * dq1 + c22 * dq2 + f2,
-    )
-
-
+@kernel("UniTuple(f8, 6)(f8, f8, f8, f8, f8)")
 def discrete_fg(
     q1: float, q2: float, p1: float, p2: float, t0: float
 ) -> tuple[float, float, float, float, float, float]:

@@ -1,16 +1,12 @@
-"""Gaussian radial-basis nets of eqs. (23), (26)-(28), evaluated and adapted in place.
+"""Gaussian radial-basis nets of eqs. (23), (26)-(28): their arrays and their compiled loops.
 
 ξ_j(x) = exp(−‖x − c_j‖² / σ_j²);  y_i = θ_i · ξ;  θ_i ← (1 − ℓ) θ_i + a_i ξ, then θ_i is
 projected onto ‖θ_i‖₂ ≤ bound (the update of (39)-(41) and the projection onto Ω_θ).
 
-The loops are compiled with numba when this module is imported (explicit signatures, so
-nothing compiles inside the loop; `cache=True`: compiled once per machine, then loaded from
-__pycache__). The arrays passed must be C-contiguous float64, as the classes below
-preallocate them. At these sizes (m ≤ ~100, d ≤ ~10) the arithmetic is a few hundred
-nanoseconds and what counts is the number of calls from Python: a numpy call costs 1-2 µs
-inside the 1 kHz cycle, a compiled loop the same, and numpy needs four to ten of them where
-one loop does the whole job (BENCHMARKS.md, bench/README.md). The kernels are plain loops
-over preallocated arrays, in a fixed order: bit-identical from run to run.
+The loops are numba kernels (numeric/jit.py) that DTSMNAC's compiled step calls; at these
+sizes (m ≤ ~100, d ≤ ~10) the arithmetic is a few hundred nanoseconds, where numpy needed
+four to ten calls of 1-2 µs each inside the 1 kHz cycle. They are plain loops in a fixed
+order over preallocated arrays: bit-identical from run to run.
 
 Several nets that share one input (F̂ and Ĝ share ζ, each with its own centres) are
 stacked into one layer; `RBFWeights` holds the output weights of those nets, two rows (one
@@ -27,19 +23,21 @@ import numpy as np
 from numeric.jit import kernel
 
 
-@kernel("void(f8[:, ::1], f8[::1], f8[::1], f8[::1])")
-def _activate(centres: np.ndarray, inv_w2: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
-    m, d = centres.shape
+@kernel("void(f8[:, ::1], f8[:], f8[:])")
+def activate(table: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """ξ(x) into out; table = [centres | 1/σ²], one row per neuron."""
+    m, d = table.shape[0], table.shape[1] - 1
     for j in range(m):
         s = 0.0
         for i in range(d):
-            dx = x[i] - centres[j, i]
+            dx = x[i] - table[j, i]
             s += dx * dx
-        out[j] = math.exp(-s * inv_w2[j])
+        out[j] = math.exp(-s * table[j, d])
 
 
-@kernel("void(f8[:, ::1], f8[::1], f8[::1])")
-def _output(theta: np.ndarray, xi: np.ndarray, y: np.ndarray) -> None:
+@kernel("void(f8[:, ::1], f8[:], f8[:])")
+def output(theta: np.ndarray, xi: np.ndarray, y: np.ndarray) -> None:
+    """y = θ ξ, row pair j of θ against block j of the stacked ξ."""
     rows, m = theta.shape
     for r in range(rows):
         base = (r // 2) * m
@@ -49,8 +47,9 @@ def _output(theta: np.ndarray, xi: np.ndarray, y: np.ndarray) -> None:
         y[r] = s
 
 
-@kernel("void(f8[:, ::1], f8[::1], f8[::1], f8, f8[::1])")
-def _update(theta: np.ndarray, xi: np.ndarray, a: np.ndarray, keep: float, bound2: np.ndarray) -> None:
+@kernel("void(f8[:, ::1], f8[:], f8[:], f8, f8[:])")
+def update(theta: np.ndarray, xi: np.ndarray, a: np.ndarray, keep: float, bound2: np.ndarray) -> None:
+    """θ_i ← keep·θ_i + a_i ξ_(net of i), then row i onto ‖θ_i‖² ≤ bound2[net of i]."""
     rows, m = theta.shape
     for r in range(rows):
         base = (r // 2) * m
@@ -67,8 +66,9 @@ def _update(theta: np.ndarray, xi: np.ndarray, a: np.ndarray, keep: float, bound
                 theta[r, i] *= shrink
 
 
-@kernel("f8(f8[::1], i8, i8)")
-def _norm2(xi: np.ndarray, start: int, stop: int) -> float:
+@kernel("f8(f8[:], i8, i8)")
+def norm2(xi: np.ndarray, start: int, stop: int) -> float:
+    """‖ξ[start:stop]‖²."""
     s = 0.0
     for i in range(start, stop):
         s += xi[i] * xi[i]
@@ -76,59 +76,44 @@ def _norm2(xi: np.ndarray, start: int, stop: int) -> float:
 
 
 class RBFLayer:
-    """m Gaussian neurons over a d-dimensional input; `activate` allocates nothing."""
+    """m Gaussian neurons over a d-dimensional input, as the table `activate` reads."""
 
     def __init__(self, centres: np.ndarray, widths: np.ndarray) -> None:
-        c = np.ascontiguousarray(centres, dtype=float)
+        c = np.asarray(centres, dtype=float)
         m, d = c.shape
         w = np.broadcast_to(np.asarray(widths, dtype=float), (m,))
         if np.any(w <= 0.0):
             raise ValueError("RBF widths must be > 0")
-        self.centres = c
+        self.table = np.empty((m, d + 1))
+        self.table[:, :d] = c
+        self.table[:, d] = 1.0 / (w * w)
+        self.centres = self.table[:, :d]
         self.widths = np.array(w)
         self.d = d
-        self._inv_w2 = 1.0 / (self.widths * self.widths)
         self._x = np.zeros(d)
         self.out = np.zeros(m)
 
-    def activate(self, x: Sequence[float], out: np.ndarray | None = None) -> np.ndarray:
-        """ξ(x) for the d floats x, into `out` (default self.out), which is returned."""
-        xs = self._x
-        xs[:] = x
-        if out is None:
-            out = self.out
-        _activate(self.centres, self._inv_w2, xs, out)
-        return out
+    def activate(self, x: Sequence[float]) -> np.ndarray:
+        """ξ(x) for the d floats x, into self.out (returned)."""
+        self._x[:] = x
+        activate(self.table, self._x, self.out)
+        return self.out
 
 
 class RBFWeights:
     """θ of n nets whose outputs read one stacked ξ = [ξ_1, …, ξ_n] (m each).
 
-    `theta` is (2n × m): rows 2j, 2j+1 are net j's weights for joint 1, 2 and read ξ_j.
-    `nets[j]` views net j's θ rows and outputs. The caller sets `a` (per-row step size ×
-    error signal) before `update`."""
+    `theta` is (2n × m): rows 2j, 2j+1 are net j's weights for joint 1, 2 and read ξ_j;
+    `y` their outputs; `bound2` each net's squared ball radius. `nets[j]` views net j's θ
+    rows and outputs."""
 
     def __init__(self, m: int, bounds: tuple[float, ...]) -> None:
         n = len(bounds)
         self.m = m
         self.theta = np.zeros((2 * n, m))
         self.y = np.zeros(2 * n)
-        self.a = np.zeros(2 * n)
-        self._bound2 = np.array([b * b for b in bounds])
+        self.bound2 = np.array([b * b for b in bounds])
         self.nets = [NetView(self.theta[2 * j : 2 * j + 2], self.y[2 * j : 2 * j + 2]) for j in range(n)]
-
-    def output(self, xi: np.ndarray) -> np.ndarray:
-        """θ ξ into self.y (returned): [net 1 joint 1, net 1 joint 2, net 2 joint 1, …]."""
-        _output(self.theta, xi, self.y)
-        return self.y
-
-    def update(self, xi: np.ndarray, keep: float) -> None:
-        """θ_i ← keep·θ_i + a_i ξ_(net of i), then each row onto its net's ball."""
-        _update(self.theta, xi, self.a, keep, self._bound2)
-
-    def block_norm2(self, xi: np.ndarray, j: int) -> float:
-        """‖ξ_j‖², net j's block of a stacked ξ."""
-        return _norm2(xi, j * self.m, (j + 1) * self.m)
 
 
 class NetView:

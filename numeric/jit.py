@@ -1,30 +1,54 @@
-"""`kernel(signature)`: numba's eager, cached compilation with a fallback.
+"""`kernel(signature)`: numba's eager, cached compilation, safe for a 1 kHz loop.
 
-The hot loops (RBF nets, the plant's substeps) are compiled when their module is imported,
-from an explicit signature, so nothing compiles inside the control loop. `cache=True`
-keeps the machine code in __pycache__ (or the user's cache directory) and a later import
-loads it in milliseconds instead of compiling for about a second. A process that can write
-neither (an unprivileged user on a root-owned install, say) still runs: it compiles in
-memory at import instead of failing.
+The hot loops (the DTSMNAC step with its RBF nets, the plant's substeps) are compiled when
+their module is imported, from an explicit signature, and then locked (`disable_compile`):
+nothing compiles inside the control loop, and an argument of the wrong type or layout
+raises instead of compiling a new variant mid-run.
+
+`cache=True` keeps the machine code in __pycache__ (or the user's cache directory), so a
+later import loads it in milliseconds instead of compiling for seconds. numba checks a
+cached kernel only against its own source file, but a kernel here calls kernels of other
+files (DTSMNAC calls the nominal model and the RBF nets): the cache is stamped with every
+source file of the pure packages instead, so an edit to any of them recompiles them all
+rather than loading stale code. A process that can write no cache location (an
+unprivileged user on a root-owned install, say) still runs: it compiles in memory.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from numba import njit
 
+_ROOT = Path(__file__).resolve().parent.parent
+_PURE_PACKAGES = ("controller", "drivers", "numeric")
+
+
+@functools.cache
+def _sources_stamp() -> tuple[tuple[str, int, int], ...]:
+    """(file, mtime_ns, size) of every source of the packages whose kernels call each other."""
+    files = sorted(f for pkg in _PURE_PACKAGES for f in (_ROOT / pkg).glob("*.py"))
+    return tuple((f"{f.parent.name}/{f.name}", f.stat().st_mtime_ns, f.stat().st_size) for f in files)
+
 
 def kernel(signature: str) -> Callable[[Callable[..., Any]], Any]:
-    """numba.njit(signature, cache=True), uncached where no cache location is writable."""
+    """Compile f now for `signature` (cached where possible) and allow no other signature."""
 
     def compile_(f: Callable[..., Any]) -> Any:
         try:
-            return njit(signature, cache=True)(f)
+            compiled = njit(cache=True)(f)
         except RuntimeError as err:   # numba: "cannot cache function …: no locator available"
             if "no locator available" not in str(err):
                 raise
-            return njit(signature)(f)
+            compiled = njit(f)
+        else:
+            # numba's private index stamp: replaced by the stamp of all the pure sources
+            compiled._cache._cache_file._source_stamp = _sources_stamp()
+        compiled.compile(signature)
+        compiled.disable_compile()
+        return compiled
 
     return compile_

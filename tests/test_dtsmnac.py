@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from closed_loop import config, run
 
-from controller.dtsmnac import DEFAULTS, DTSMNAC, dtsmnac_params
+from controller.dtsmnac import _UPS, DEFAULTS, DTSMNAC, dtsmnac_params, fill_upsilon
 from controller.rbf import RBFLayer
 from controller.trajectory import JointReference
 
@@ -214,9 +214,11 @@ def test_upsilon_is_the_surface_history_torque_and_reference_scaled() -> None:
     """υ(k) = [Ŝ(k+1), S(k), S(k−1), S(k−2), τ(k−1), q_ref(k+2) − q_mid] of (28), scaled."""
     c = DTSMNAC(config("controller.dtsmnac={history: 3}"))
     ss, ts = c.params["s_scale"], c.params["torque_scale"]
-    c._sh = [[1e-5, 2e-5], [3e-5, 4e-5], [5e-5, 6e-5]]   # S(k−1), S(k−2), S(k−3)
-    ups = c._upsilon(7e-5, 8e-5, 9e-5, 1e-4, 10.0, -20.0, 0.1, -0.2)
+    d = c._ups_net.d
+    history = c._st[_UPS + d :]
+    history[:] = [1e-5, 2e-5, 3e-5, 4e-5, 5e-5, 6e-5]   # S(k−1), S(k−2), S(k−3)
+    fill_upsilon(c._c, c._st, 7e-5, 8e-5, 9e-5, 1e-4, 10.0, -20.0, 0.1, -0.2)
     expect = [7e-5 / ss, 8e-5 / ss, 9e-5 / ss, 1e-4 / ss, 1e-5 / ss, 2e-5 / ss, 3e-5 / ss, 4e-5 / ss,
               10.0 / ts, -20.0 / ts, 0.1, -0.2]
-    assert ups == pytest.approx(expect, rel=1e-15)
-    assert len(ups) == c._ups_net.d
+    assert d == len(expect)
+    assert c._st[_UPS : _UPS + d].tolist() == pytest.approx(expect, rel=1e-15)
