@@ -118,6 +118,7 @@ def machine() -> dict:
         if dirty:
             commit += " (+ uncommitted changes in the work tree)"
     import can
+    import numba
     import numpy
 
     try:
@@ -132,6 +133,7 @@ def machine() -> dict:
         "kernel": platform.release(),
         "python": platform.python_version(),
         "numpy": numpy.__version__,
+        "numba": numba.__version__,
         "python-can": can.__version__,
         "canopen": canopen_v,
         "git": commit,

@@ -231,7 +231,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
     add("")
     add("| | |")
     add("|---|---|")
-    for k in ("cpu", "cores", "kernel", "python", "numpy", "python-can", "canopen", "git"):
+    for k in ("cpu", "cores", "kernel", "python", "numpy", "numba", "python-can", "canopen", "git"):
         add(f"| {k} | {m.get(k)} |")
     la = res["loadavg"]
     add(f"| load average (1/5/15 min) | start {la.get('start')}; end {la.get('end')} |")
