@@ -334,12 +334,12 @@ class DTSMNAC(Controller):
         return self.tau
 
 
-@kernel("f8(f8)")
+@kernel()
 def _sat(x: float) -> float:
     return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
 
 
-@kernel("void(f8[::1], f8[::1], f8, f8, f8, f8, f8, f8, f8, f8)")
+@kernel()
 def fill_upsilon(c: np.ndarray, st: np.ndarray, hs1: float, hs2: float, s1: float, s2: float,
                  u1: float, u2: float, w1: float, w2: float) -> None:
     """υ(k) = [Ŝ(k+1), S(k)…S(k−n+1), τ(k−1), q_ref(k+2) − q_mid], scaled: χ's input, into
@@ -355,7 +355,7 @@ def fill_upsilon(c: np.ndarray, st: np.ndarray, hs1: float, hs2: float, s1: floa
     y[i], y[i + 1], y[i + 2], y[i + 3] = u1 / ts, u2 / ts, w1, w2
 
 
-@kernel("void(f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], f8, f8)")
+@kernel()
 def _adapt(c: np.ndarray, st: np.ndarray, xi: np.ndarray, fg_theta: np.ndarray, d_theta: np.ndarray,
            chi: np.ndarray, u: np.ndarray, s1: float, s2: float) -> None:
     """(39)-(41) with the derived sign and the robust signal c, paired with the regressors

@@ -32,33 +32,33 @@ C_S12, C_S21 = 0.0954, 0.3418
 COULOMB = (1.0256, 1.7842)
 
 
-@kernel("UniTuple(f8, 4)(f8)")
+@kernel()
 def mass_matrix(q2: float) -> tuple[float, float, float, float]:
     """M̂(q) as printed in eq. (2), row-major (M11, M12, M21, M22)."""
     c = math.cos(q2)
     return M11_0 + M11_C * c, M12_0 + M12_C * c, M21_0 + M21_C * c, M22_0
 
 
-@kernel("UniTuple(f8, 4)(f8, f8, f8)")
+@kernel()
 def coriolis(q2: float, dq1: float, dq2: float) -> tuple[float, float, float, float]:
     """Ĉ(q, q̇) as printed in eq. (2), row-major; its constant diagonal is viscous friction."""
     s = math.sin(q2)
     return C11_0 - C_S12 * s * dq2, -C_S12 * s * (dq1 + dq2), C_S21 * s * dq1, C22_0
 
 
-@kernel("f8(f8)")
+@kernel()
 def _sign(v: float) -> float:
     """sign() of eq. (19): 0 at exactly 0."""
     return 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
 
 
-@kernel("UniTuple(f8, 2)(f8, f8)")
+@kernel()
 def friction(dq1: float, dq2: float) -> tuple[float, float]:
     """f̂(q̇) of eq. (2): Coulomb friction."""
     return COULOMB[0] * _sign(dq1), COULOMB[1] * _sign(dq2)
 
 
-@kernel("UniTuple(f8, 6)(f8, f8, f8, f8, f8)")
+@kernel()
 def discrete_fg(
     q1: float, q2: float, p1: float, p2: float, t0: float
 ) -> tuple[float, float, float, float, float, float]:

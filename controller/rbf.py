@@ -23,7 +23,7 @@ import numpy as np
 from numeric.jit import kernel
 
 
-@kernel("void(f8[:, ::1], f8[:], f8[:])")
+@kernel()
 def activate(table: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     """ξ(x) into out; table = [centres | 1/σ²], one row per neuron."""
     m, d = table.shape[0], table.shape[1] - 1
@@ -35,7 +35,7 @@ def activate(table: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
         out[j] = math.exp(-s * table[j, d])
 
 
-@kernel("void(f8[:, ::1], f8[:], f8[:])")
+@kernel()
 def output(theta: np.ndarray, xi: np.ndarray, y: np.ndarray) -> None:
     """y = θ ξ, row pair j of θ against block j of the stacked ξ."""
     rows, m = theta.shape
@@ -47,7 +47,7 @@ def output(theta: np.ndarray, xi: np.ndarray, y: np.ndarray) -> None:
         y[r] = s
 
 
-@kernel("void(f8[:, ::1], f8[:], f8[:], f8, f8[:])")
+@kernel()
 def update(theta: np.ndarray, xi: np.ndarray, a: np.ndarray, keep: float, bound2: np.ndarray) -> None:
     """θ_i ← keep·θ_i + a_i ξ_(net of i), then row i onto ‖θ_i‖² ≤ bound2[net of i]."""
     rows, m = theta.shape
@@ -66,7 +66,7 @@ def update(theta: np.ndarray, xi: np.ndarray, a: np.ndarray, keep: float, bound2
                 theta[r, i] *= shrink
 
 
-@kernel("f8(f8[:], i8, i8)")
+@kernel()
 def norm2(xi: np.ndarray, start: int, stop: int) -> float:
     """‖ξ[start:stop]‖²."""
     s = 0.0

@@ -166,7 +166,7 @@ class SR800Plant:
         self._x[2], self._x[3] = (m22 * p1 - m12 * p2) * inv, (m11 * p2 - m12 * p1) * inv
 
 
-@kernel("UniTuple(f8, 2)(f8[:, ::1], f8)")
+@kernel()
 def _disturbance(dist: np.ndarray, t: float) -> tuple[float, float]:
     """Sum of the rows [joint index, is_sine, start, end, amplitude, ω] active at t."""
     d1 = d2 = 0.0
@@ -181,7 +181,7 @@ def _disturbance(dist: np.ndarray, t: float) -> tuple[float, float]:
     return d1, d2
 
 
-@kernel("Tuple((f8, f8, b1, b1))(f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, b1, b1)")
+@kernel()
 def _stick_slip(
     fc1: float, fc2: float, fs1: float, fs2: float, m11: float, m12: float, m22: float,
     u1: float, u2: float, v1: float, v2: float, in1: bool, in2: bool,
@@ -213,7 +213,7 @@ def _stick_slip(
     return f1, f2, False, False
 
 
-@kernel("UniTuple(f8, 4)(f8, f8, f8, f8, f8, f8, f8, f8, f8)")
+@kernel()
 def _hard_stop(
     s1: float, s2: float, q1: float, q2: float, v1: float, v2: float, m11: float, m12: float, m22: float
 ) -> tuple[float, float, float, float]:

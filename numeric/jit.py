@@ -34,8 +34,11 @@ def _sources_stamp() -> tuple[tuple[str, int, int], ...]:
     return tuple((f"{f.parent.name}/{f.name}", f.stat().st_mtime_ns, f.stat().st_size) for f in files)
 
 
-def kernel(signature: str) -> Callable[[Callable[..., Any]], Any]:
-    """Compile f now for `signature` (cached where possible) and allow no other signature."""
+def kernel(signature: str | None = None) -> Callable[[Callable[..., Any]], Any]:
+    """With a signature: compile f now (cached where possible) and allow no other. Without:
+    compile it for the types of its first caller — for helpers that only compiled code calls
+    (loading their caller from the cache then costs nothing for them: ~15 ms a kernel saved
+    at every start) or that Python calls outside the loop."""
 
     def compile_(f: Callable[..., Any]) -> Any:
         try:
@@ -47,8 +50,9 @@ def kernel(signature: str) -> Callable[[Callable[..., Any]], Any]:
         else:
             # numba's private index stamp: replaced by the stamp of all the pure sources
             compiled._cache._cache_file._source_stamp = _sources_stamp()
-        compiled.compile(signature)
-        compiled.disable_compile()
+        if signature is not None:
+            compiled.compile(signature)
+            compiled.disable_compile()
         return compiled
 
     return compile_

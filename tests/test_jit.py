@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller import rbf
+from drivers.plant import _substeps
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,11 +57,11 @@ def test_an_edit_to_a_called_kernel_recompiles_its_callers(tmp_path: Path) -> No
     assert after == step_in(tmp_path, cache_dir=tmp_path / "fresh")   # all of it recompiled
 
 
-def test_a_kernel_refuses_an_argument_it_was_not_compiled_for() -> None:
-    """No compilation inside the loop: a wrong layout or type raises instead."""
-    table, out = np.zeros((3, 3)), np.zeros(3)
-    rbf.activate(table, np.zeros(2), out)
+def test_a_loop_kernel_refuses_an_argument_it_was_not_compiled_for() -> None:
+    """No compilation inside the loop: a wrong dtype or layout raises instead."""
+    x, c, dist = np.zeros(4), np.ones(12), np.zeros((0, 6))
+    _substeps(x, c, dist, 0.0, 0.0, 0.0, 1e-4, 0, 1)
     with pytest.raises(TypeError):
-        rbf.activate(table, np.zeros(2, dtype=np.float32), out)
+        _substeps(x.astype(np.float32), c, dist, 0.0, 0.0, 0.0, 1e-4, 0, 1)
     with pytest.raises(TypeError):
-        rbf.activate(np.zeros((3, 3))[:, ::-1], np.zeros(2), out)   # not C-contiguous
+        _substeps(np.zeros(8)[::2], c, dist, 0.0, 0.0, 0.0, 1e-4, 0, 1)   # not contiguous
