@@ -216,7 +216,9 @@ _N_CONST = 38
 _EST, _SUM, _TAU_PREV, _U, _A_FG, _A_D, _ZETA, _UPS = 0, 4, 6, 8, 10, 14, 16, 20
 
 
+@kernel()
 def _ups_size(n: int) -> int:
+    """Length of υ with a history of n surfaces: Ŝ(k+1), S(k)…S(k−n+1), τ(k−1), q_ref(k+2)."""
     return 2 * (n + 1) + 4
 
 
@@ -346,8 +348,8 @@ def fill_upsilon(c: np.ndarray, st: np.ndarray, hs1: float, hs2: float, s1: floa
     the state array after _UPS (the history S(k−1)… follows it)."""
     ss, ts = c[_S_SCALE], c[_TORQUE_SCALE]
     n = int(c[_HISTORY])
-    y = st[_UPS : _UPS + 2 * n + 6]
-    sh = st[_UPS + 2 * n + 6 :]
+    d = _ups_size(n)
+    y, sh = st[_UPS : _UPS + d], st[_UPS + d :]
     y[0], y[1], y[2], y[3] = hs1 / ss, hs2 / ss, s1 / ss, s2 / ss
     for j in range(n - 1):
         y[4 + 2 * j], y[5 + 2 * j] = sh[2 * j] / ss, sh[2 * j + 1] / ss
@@ -448,8 +450,7 @@ def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarra
     fn1, fn2, gn1, gn2 = fg_y[0], fg_y[1], fg_y[2], fg_y[3]
     if c[_USE_DELTA] != 0.0:
         fill_upsilon(c, st, hs1, hs2, s1, s2, u1, u2, w1 - qc1, w2 - qc2)
-        n = int(c[_HISTORY])
-        rbf.activate(ups_table, st[_UPS : _UPS + 2 * n + 6], chi)
+        rbf.activate(ups_table, st[_UPS : _UPS + _ups_size(int(c[_HISTORY]))], chi)
         rbf.output(d_theta, chi, d_y)
         dn1, dn2 = d_y[0], d_y[1]
     # F̂(k+1), Ĝ(k+1), δ̂(k+1) on the nominal prior
@@ -468,7 +469,7 @@ def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarra
     out[1] = min(max((mm21 * v1 + mm22 * v2) * it, -lim2), lim2)
     # the surface history S(k−1)… for υ, newest first
     n = int(c[_HISTORY])
-    sh = st[_UPS + 2 * n + 6 :]
+    sh = st[_UPS + _ups_size(n) :]
     for j in range(n - 1, 0, -1):
         sh[2 * j], sh[2 * j + 1] = sh[2 * j - 2], sh[2 * j - 1]
     sh[0], sh[1] = s1, s2
