@@ -17,6 +17,7 @@ unprivileged user on a root-owned install, say) still runs: it compiles in memor
 from __future__ import annotations
 
 import functools
+import hashlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -28,10 +29,13 @@ _PURE_PACKAGES = ("controller", "drivers", "numeric")
 
 
 @functools.cache
-def _sources_stamp() -> tuple[tuple[str, int, int], ...]:
-    """(file, mtime_ns, size) of every source of the packages whose kernels call each other."""
+def _sources_stamp() -> tuple[tuple[str, str], ...]:
+    """(file, SHA-1 of its text) for every source of the packages whose kernels call each
+    other. Content, not mtime: User-Mode Linux's hostfs shows whole-second mtimes, and a
+    stamp that differed between host and guest would make each recompile what the other
+    cached (the vcan lane runs the same tree in both)."""
     files = sorted(f for pkg in _PURE_PACKAGES for f in (_ROOT / pkg).glob("*.py"))
-    return tuple((f"{f.parent.name}/{f.name}", f.stat().st_mtime_ns, f.stat().st_size) for f in files)
+    return tuple((f"{f.parent.name}/{f.name}", hashlib.sha1(f.read_bytes()).hexdigest()) for f in files)
 
 
 def kernel(signature: str | None = None) -> Callable[[Callable[..., Any]], Any]:
