@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 import can
-import yaml
 
+from drivers import yamlconf
 from drivers.emulator import Emulator
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
@@ -36,10 +36,10 @@ def load_config(config: dict | str | Path | None) -> dict:
     """A full config: the dict as given, or a YAML file laid over configs/default.yaml."""
     if isinstance(config, dict):
         return config
-    defaults = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    defaults = yamlconf.load(DEFAULT_CONFIG.read_text())
     if config is None:
         return defaults
-    over = yaml.safe_load(Path(config).read_text()) or {}
+    over = yamlconf.load(Path(config).read_text()) or {}
     if not isinstance(over, dict):
         raise ValueError(f"{config}: top level must be a mapping of config keys")
     return _merged(defaults, over)

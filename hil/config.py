@@ -12,6 +12,8 @@ from typing import Any
 
 import yaml
 
+from drivers import yamlconf
+
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 DEFAULT_CONFIG = CONFIG_DIR / "default.yaml"
 
@@ -37,7 +39,7 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     except OSError as err:
         raise ConfigError(f"--config {path}: cannot read ({err.strerror})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yamlconf.load(text)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark else ""
@@ -63,16 +65,6 @@ def _type_ok(default: Any, value: Any) -> bool:
     return isinstance(value, type(default))
 
 
-def _yaml11_float(value: Any) -> Any:
-    """YAML 1.1 (PyYAML) reads `1e-3` as a string; a user who wrote it meant the number."""
-    if isinstance(value, str):
-        try:
-            return float(value) if any(ch.isdigit() for ch in value) and "e" in value.lower() else value
-        except ValueError:
-            return value
-    return value
-
-
 def _describe(value: Any) -> str:
     return "null" if value is None else type(value).__name__.replace("str", "string")
 
@@ -90,7 +82,6 @@ def _merge(base: dict[str, Any], over: dict[str, Any], prefix: str) -> None:
                 raise ConfigError(f"config key {dotted!r}: expected a mapping, got {_describe(value)}")
             _merge(current, value, dotted + ".")
             continue
-        value = _yaml11_float(value)
         expected = NULLABLE.get(dotted, current) if current is None else current
         if dotted in NULLABLE and value is None:
             expected = None
@@ -110,7 +101,7 @@ def parse_set(item: str) -> dict[str, Any]:
     if not sep or not key:
         raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
+        value = yamlconf.load(raw) if raw.strip() else ""
     except yaml.YAMLError:
         raise ConfigError(f"--set {key!r}: value {raw!r} is not valid YAML") from None
     node: dict[str, Any] = {}

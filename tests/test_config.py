@@ -6,6 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from controller.dtsmnac import DTSMNAC
+from drivers import yamlconf
 from hil.config import ConfigError, load_config, parse_set
 
 
@@ -62,6 +64,26 @@ def test_bad_values_name_the_key(sets, names):
 def test_exponent_notation_is_a_number():
     c = load_config(sets=["loop.period_s=1e-3", "plant.payload_kg=2E0"])
     assert c["loop"]["period_s"] == 0.001 and c["plant"]["payload_kg"] == 2.0
+
+
+def test_exponent_notation_is_a_number_inside_lists_and_mappings_too(tmp_path):
+    """YAML 1.1 (PyYAML) reads 1e-5 as a string; inside a free-form value the controller then
+    refused `phi: [1e-4, 1e-4]` as "must be two numbers"."""
+    profile = tmp_path / "p.yaml"
+    profile.write_text("plant:\n  disturbance: [{joint: 1, amplitude_nm: 5e0, start_s: 1e-1}]\n")
+    c = load_config(profile, ["controller.dtsmnac={phi: [1e-4, 2E-4], delta: [0, 1e-5]}"])
+    assert c["controller"]["dtsmnac"]["phi"] == [1e-4, 2e-4]
+    assert c["controller"]["dtsmnac"]["delta"] == [0, 1e-5]
+    assert c["plant"]["disturbance"][0]["amplitude_nm"] == 5.0
+    assert DTSMNAC(c).params["phi"] == [1e-4, 2e-4]
+
+
+@given(st.integers(-10**6, 10**6), st.integers(-300, 300), st.sampled_from("eE"))
+@settings(max_examples=200)
+def test_any_exponent_literal_reads_as_python_reads_it(mantissa, exponent, e):
+    text = f"{mantissa}{e}{exponent:+d}" if exponent % 2 else f"{mantissa}{e}{exponent}"
+    assert yamlconf.load(text) == float(text)
+    assert yamlconf.load(f"[{text}]") == [float(text)]
 
 
 def test_nullable_keys_take_null_or_their_type():
