@@ -5,8 +5,8 @@
 This is deliberately its own physics, not the controller's nominal model (DESIGN.md §2):
 the two share parameters through config only. The substeps are one loop compiled with
 numba at import (explicit signatures; `cache=True`), because the emulator calls `step()`
-every 1 ms and ten substeps of interpreted float arithmetic cost ~7 µs of the lockstep
-cycle; compiled, under 1 µs.
+every 1 ms and ten substeps of interpreted float arithmetic cost ~7.5 µs of the lockstep
+cycle; compiled, the whole `step()` is ~1.3 µs, most of it the call from Python.
 
 Model (paper eq. (2) made physically consistent, see docs/plant.md):
 - M11 = a1 + 2 b cos q2, M12 = M21 = a2 + b cos q2, M22 = a3, with the paper's
