@@ -41,9 +41,26 @@ def open_bus(config: dict, role: str = "master", interface: str | None = None,
     else:
         kwargs["bitrate"] = int(config["bus"]["bitrate"])
     try:
-        return can.Bus(interface=interface, channel=channel, **kwargs)
+        bus = can.Bus(interface=interface, channel=channel, **kwargs)
     except Exception as err:  # python-can raises anything from CanError to OSError and ImportError
         reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         if isinstance(err, OSError) and err.errno == 97:
             reason += " (this kernel has no SocketCAN support)"
         raise BusOpenError(f"cannot open CAN bus {interface}:{channel}: {reason}") from err
+    if interface == "socketcan":
+        drop_queued_frames(bus)
+    return bus
+
+
+def drop_queued_frames(bus: can.BusABC, limit: int = 10_000) -> int:
+    """Discard what a just-opened bus has queued; returns how many frames that was.
+
+    python-can's socketcan binds the socket before it installs the kernel filters, and
+    trusts the kernel afterwards (no software check): a frame that arrives in between is
+    delivered though no filter matches it (seen in the vcan lane: a heartbeat on a socket
+    filtered for EMCY only). Nothing of value is queued microseconds after opening, before
+    any frame was sent."""
+    dropped = 0
+    while dropped < limit and bus.recv(0.0) is not None:
+        dropped += 1
+    return dropped

@@ -8,7 +8,7 @@ import can
 import pytest
 
 from drivers import protocol as p
-from drivers.bus import BusOpenError, open_bus, receive_filters
+from drivers.bus import BusOpenError, drop_queued_frames, open_bus, receive_filters
 from drivers.bustiming import BusLoad, bus_load, frame_bits, frame_time_s
 from drivers.sr800sim import SR800SimBus, load_config
 
@@ -94,3 +94,14 @@ def test_open_bus_errors_are_one_line():
     broken["joints"] = []
     with pytest.raises(BusOpenError, match="sr800sim:sr800"):
         open_bus(broken)
+
+
+def test_drop_queued_frames_empties_what_a_bus_holds_and_nothing_more():
+    with can.Bus(interface="virtual", channel="drop-q") as rx, \
+            can.Bus(interface="virtual", channel="drop-q") as tx:
+        for i in range(3):
+            tx.send(can.Message(arbitration_id=0x700 + i, data=[5], is_extended_id=False))
+        assert drop_queued_frames(rx) == 3
+        assert rx.recv(0.0) is None
+        tx.send(can.Message(arbitration_id=0x81, data=[0] * 8, is_extended_id=False))
+        assert rx.recv(0.0).arbitration_id == 0x81   # later frames are delivered as usual

@@ -11,6 +11,7 @@ import can
 import pytest
 from procs import Emulator, inspect, start_bridge, wait_for_control
 
+from drivers.bus import drop_queued_frames
 from hil.mcapio import read_log
 
 pytestmark = pytest.mark.vcan
@@ -59,6 +60,7 @@ def test_bridge_killed_drives_take_their_torque_off(tmp_path: Path) -> None:
     """kill -9 of the master: the drives' communication-loss reaction (0x6007) disables them."""
     with Emulator() as emu, can.Bus(interface="socketcan", channel="vcan0", can_filters=[
             {"can_id": i, "can_mask": 0x7FF, "extended": False} for i in EMCY]) as listener:
+        drop_queued_frames(listener)   # frames from before its filter was installed
         bridge = start_bridge(tmp_path / "run.mcap", duration_s=600.0)
         wait_for_control(bridge)
         bridge.send_signal(signal.SIGKILL)
