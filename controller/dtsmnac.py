@@ -353,7 +353,7 @@ def fill_upsilon(c: np.ndarray, st: np.ndarray, hs1: float, hs2: float, s1: floa
     y[0], y[1], y[2], y[3] = hs1 / ss, hs2 / ss, s1 / ss, s2 / ss
     for j in range(n - 1):
         y[4 + 2 * j], y[5 + 2 * j] = sh[2 * j] / ss, sh[2 * j + 1] / ss
-    i = 2 * n + 2
+    i = d - 4
     y[i], y[i + 1], y[i + 2], y[i + 3] = u1 / ts, u2 / ts, w1, w2
 
 

@@ -16,7 +16,6 @@ per joint) for each, and row pair j reads only net j's block of ξ.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -76,7 +75,7 @@ def norm2(xi: np.ndarray, start: int, stop: int) -> float:
 
 
 class RBFLayer:
-    """m Gaussian neurons over a d-dimensional input, as the table `activate` reads."""
+    """m Gaussian neurons over a d-dimensional input, held as the table `activate` reads."""
 
     def __init__(self, centres: np.ndarray, widths: np.ndarray) -> None:
         c = np.asarray(centres, dtype=float)
@@ -90,14 +89,6 @@ class RBFLayer:
         self.centres = self.table[:, :d]
         self.widths = np.array(w)
         self.d = d
-        self._x = np.zeros(d)
-        self.out = np.zeros(m)
-
-    def activate(self, x: Sequence[float]) -> np.ndarray:
-        """ξ(x) for the d floats x, into self.out (returned)."""
-        self._x[:] = x
-        activate(self.table, self._x, self.out)
-        return self.out
 
 
 class RBFWeights:
@@ -109,7 +100,6 @@ class RBFWeights:
 
     def __init__(self, m: int, bounds: tuple[float, ...]) -> None:
         n = len(bounds)
-        self.m = m
         self.theta = np.zeros((2 * n, m))
         self.y = np.zeros(2 * n)
         self.bound2 = np.array([b * b for b in bounds])

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from closed_loop import config, run
 
+from controller import rbf
 from controller.dtsmnac import _UPS, DEFAULTS, DTSMNAC, dtsmnac_params, fill_upsilon
 from controller.rbf import RBFLayer
 from controller.trajectory import JointReference
@@ -105,12 +106,14 @@ def test_update_pairs_the_error_with_the_regressor_of_two_cycles_back() -> None:
     cfg = config("controller.dtsmnac={leakage: 0.0}")
     c = DTSMNAC(cfg)
     layer = RBFLayer(c._zeta_net.centres[: c.m], c._zeta_net.widths[: c.m])
+    out = np.zeros(c.m)
     qc, iv = c._qc, 1.0 / (1e-3 * c.params["velocity_scale"])
 
     def xi(r2: np.ndarray, r1: np.ndarray) -> np.ndarray:
         """ξ_F of the step whose q_ref(j + 2) = r2 and q_ref(j + 1) = r1."""
-        return layer.activate((r2[0] - qc[0], r2[1] - qc[1], (r2[0] - r1[0]) * iv,
-                               (r2[1] - r1[1]) * iv)).copy()
+        x = np.array([r2[0] - qc[0], r2[1] - qc[1], (r2[0] - r1[0]) * iv, (r2[1] - r1[1]) * iv])
+        rbf.activate(layer.table, x, out)
+        return out.copy()
 
     ref = JointReference(cfg)
     ref.start(np.array(cfg["plant"]["q0_rad"], dtype=float))
