@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from controller.base import Samples
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from hil.config import load_config
@@ -30,13 +31,14 @@ def _measure_one(kind: str, n: int) -> dict[str, float]:
         ref.fill(k % 30000, qr, qn, xy)
         refs[k, 0], refs[k, 1] = qr, qn
     tau = np.zeros(2)
+    samples = Samples()
     dt = np.empty(n, dtype=np.int64)
     clock = time.perf_counter_ns
     for k in range(n):
         r = refs[k]
         q[:] = r[0]
         t0 = clock()
-        out = ctrl.step(q, r[0], r[1], tau)
+        out = ctrl.step(q, r[0], r[1], tau, samples)
         dt[k] = clock() - t0
         tau[:] = out
     us = dt / 1000.0

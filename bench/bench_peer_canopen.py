@@ -43,6 +43,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from bench.bench_cycle import bench_config, bring_up_and_run, build_bridge, pct  # noqa: E402
+from controller.base import Samples  # noqa: E402
 from controller.factory import make_controller  # noqa: E402
 from controller.trajectory import JointReference  # noqa: E402
 from drivers import protocol as p  # noqa: E402
@@ -134,6 +135,7 @@ class CanopenPeer:
         self.reference = JointReference(config)
         self.period = float(config["loop"]["period_s"])
         self.q = np.zeros(2)
+        self.samples = Samples()  # this peer has no glitch gate: every sample counts as fresh
         self.q_ref, self.q_ref_next, self.xy = np.zeros(2), np.zeros(2), np.zeros(2)
         self.tau_sent = np.zeros(2)
         self.pos = [0, 0]
@@ -195,7 +197,7 @@ class CanopenPeer:
                 return
         self.k += 1
         self.reference.fill(self.k, self.q_ref, self.q_ref_next, self.xy)
-        tau = self.controller.step(q, self.q_ref, self.q_ref_next, self.tau_sent)
+        tau = self.controller.step(q, self.q_ref, self.q_ref_next, self.tau_sent, self.samples)
         out0 = self.shaper.shape(float(tau[0]), self.tau_sent[0], 0)
         out1 = self.shaper.shape(float(tau[1]), self.tau_sent[1], 1)
         u0, u1 = sc0.nm_to_units(out0), sc1.nm_to_units(out1)

@@ -41,6 +41,7 @@ NEURONS = (5, 10, 20, 30, 50)
 
 
 def controller_step(m: int, n: int) -> dict:
+    from controller.base import Samples
     from controller.factory import make_controller
     from controller.trajectory import JointReference
 
@@ -51,13 +52,14 @@ def controller_step(m: int, n: int) -> dict:
     q[:] = cfg["plant"]["q0_rad"]
     ctrl.reset(q)
     ref.start(q)
+    samples = Samples()
     dt = np.empty(n, np.int64)
     clock = time.perf_counter_ns
     for k in range(n):
         ref.fill(k, qr, qn, xy)
         q[:] = qr
         t0 = clock()
-        out = ctrl.step(q, qr, qn, tau)
+        out = ctrl.step(q, qr, qn, tau, samples)
         dt[k] = clock() - t0
         tau[:] = out
     return pct(dt / 1e3)

@@ -13,6 +13,29 @@ import numpy as np
 
 N_INTERNALS = 8
 
+# What became of a joint's encoder sample this cycle (Samples.kind).
+FRESH, MISSING, LATE, REJECTED = 0, 1, 2, 3
+SAMPLE_KINDS = ("fresh", "missing", "late", "rejected")
+
+
+class Samples:
+    """Per joint, what the loop knows of this cycle's encoder sample; filled in place.
+
+    `kind[j]` is FRESH, MISSING (no frame in the cycle's window), LATE (no frame in the
+    window, but the last one came after its own window) or REJECTED (a frame came but was
+    garbage or physically impossible). `age[j]` is the number of cycles since q[j] was
+    measured: 0 when fresh. A controller must not difference a stale q: it coasts on its
+    own prediction for that joint until a fresh sample comes back.
+    """
+
+    def __init__(self) -> None:
+        self.kind = np.zeros(2, dtype=np.int64)
+        self.age = np.zeros(2, dtype=np.int64)
+
+    def set_fresh(self) -> None:
+        self.kind[:] = FRESH
+        self.age[:] = 0
+
 
 class Controller(ABC):
     """A discrete-time joint-torque controller for the two horizontal joints."""
@@ -35,9 +58,11 @@ class Controller(ABC):
         q_ref: np.ndarray,
         q_ref_next: np.ndarray,
         tau_last: np.ndarray,
+        samples: Samples,
     ) -> np.ndarray:
-        """One period: measured q(k), q_ref(k), q_ref(k+1), and the torque actually sent at
-        k-1 (after the safety clamp). Returns self.tau."""
+        """One period: q(k) (the last accepted sample of each joint: stale where
+        samples.age > 0), q_ref(k), q_ref(k+1), the torque actually sent at k-1 (after the
+        safety clamp), and what became of this cycle's samples. Returns self.tau."""
 
     def weights(self) -> np.ndarray | None:
         """Flat view of the adaptive weights for the decimated log channel; None if none."""

@@ -75,7 +75,7 @@ from typing import Any
 import numpy as np
 
 from controller import nominal, rbf
-from controller.base import N_INTERNALS, Controller
+from controller.base import N_INTERNALS, Controller, Samples
 from controller.kinematics import inverse
 from controller.rbf import RBFLayer, RBFWeights
 from controller.trajectory import JointReference
@@ -85,7 +85,8 @@ PATH_OVERLAP = 1.5   # σ of path-placed neurons, in units of the spacing of the
 
 DEFAULTS: dict[str, Any] = {
     "lambda": [40.0, 40.0],          # 1/s: e decays like (1 − λT0)^k on the surface
-    "kd": [100.0, 100.0],            # 1/s: reaching law, S(k+1) − S(k) = −K_d T0 S(k) − …
+    "kd": [130.0, 130.0],            # 1/s: reaching law, S(k+1) − S(k) = −K_d T0 S(k) − …
+    "reaching_memory": [0.75, 0.75], # μ: ΔS(k+1) = μ ΔS(k) − (1 − μ) K_d T0 S(k) − …; 0 = paper
     "eta": [0.0, 0.0],               # rad/s: η T0 sat(S/φ) of the reaching law
     "delta": [0.0, 0.0],             # rad: robust term τ_Δ = −Δ sat(S/φ)
     "phi": [1e-4, 1e-4],             # rad: boundary layer of sat(S/φ)
@@ -111,7 +112,7 @@ DEFAULTS: dict[str, Any] = {
     "torque_scale": 20.0,            # N·m
     "accel_scale": 10.0,             # rad/s²
     "pairing_delay": 2,              # cycles from a regressor to the S that measures it
-    "observer_hz": 30.0,             # bandwidth of the α-β state filter on the encoder
+    "observer_hz": 40.0,             # bandwidth of the α-β state filter on the encoder
     "composite": 1.0,                # weight of the prediction error ν in the update signal
     "s_weight": 0.0,                 # weight of S in the update signal
     "kappa": 0.05,                   # robust update signal c/(1 + κ c²), c in s_scale units
@@ -119,7 +120,7 @@ DEFAULTS: dict[str, Any] = {
     "adapt": True,                   # false = frozen weights (the nominal-model law)
 }
 
-_TWO = ("lambda", "kd", "eta", "delta", "phi")
+_TWO = ("lambda", "kd", "reaching_memory", "eta", "delta", "phi")
 _INTS = ("neurons", "neurons_delta", "history", "seed", "pairing_delay")
 _POSITIVE = ("integral_clip", "sigma_delta", "s_scale", "velocity_scale", "torque_scale", "accel_scale",
              "bound_f", "bound_delta", "observer_hz")
@@ -144,6 +145,8 @@ def dtsmnac_params(user: dict | None) -> dict[str, Any]:
         params[key] = [float(x) for x in v]
         if min(params[key]) < 0.0 or (key == "phi" and min(params[key]) <= 0.0):
             raise ValueError(f"controller.dtsmnac.{key}: must be >= 0 (phi > 0)")
+    if max(params["reaching_memory"]) >= 1.0:
+        raise ValueError("controller.dtsmnac.reaching_memory: must be in [0, 1)")
     for key in _INTS:
         if not isinstance(params[key], int) or isinstance(params[key], bool) or params[key] < 0:
             raise ValueError(f"controller.dtsmnac.{key}: must be an integer >= 0")
@@ -209,7 +212,8 @@ def _width(given: float | None, centres: np.ndarray) -> float:
  _GAMMA_D, _KEEP, _S_WEIGHT, _COMPOSITE, _CLIP, _S_SCALE, _TORQUE_SCALE, _ADAPT, _DELAY,
  _USE_DELTA, _HISTORY) = range(14, 35)
 _BOUND2_FG, _BOUND2_D = 35, 37   # the squared ball radii of F̂, Ĝ (two) and δ̂ (one)
-_N_CONST = 38
+_MU = 38                          # reaching-law memory μ, two
+_N_CONST = 40
 # Layout of the state array (DTSMNAC._st): the α-β filter [q(k−1), q̂(k|k−1)], Σ clip(e) T0,
 # τ(k−2), Ĝ's regressor u, the update's per-row step sizes a (F̂, Ĝ: four; δ̂: two), ζ, then
 # υ and the surface history S(k−1)…S(k−n) (newest first), whose sizes depend on n.
@@ -271,7 +275,8 @@ class DTSMNAC(Controller):
         for j in range(2):
             c[_LAM + j] = p["lambda"][j]
             c[_RHO + j] = p["lambda"][j] * t0 - 1.0
-            c[_KDT + j] = p["kd"][j] * t0
+            c[_KDT + j] = (1.0 - p["reaching_memory"][j]) * p["kd"][j] * t0
+            c[_MU + j] = p["reaching_memory"][j]
             c[_ROB + j] = p["eta"][j] * t0 + p["delta"][j]
             c[_PHI + j] = p["phi"][j]
             c[_LIM + j] = limit[j]
@@ -327,9 +332,10 @@ class DTSMNAC(Controller):
 
     # -- one cycle --------------------------------------------------------------------
     def step(
-        self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray
+        self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray,
+        samples: Samples,
     ) -> np.ndarray:
-        _step(self._c, self._st, self._k, q, q_ref, q_ref_next, tau_last, self._out,
+        _step(self._c, self._st, self._k, q, q_ref, q_ref_next, tau_last, samples.age, self._out,
               self._zeta_net.table, self._fg.theta, self._fg.y, self._ring_xi,
               self._ups_net.table, self._d.theta, self._d.y, self._ring_chi)
         self._k += 1
@@ -384,15 +390,21 @@ def _adapt(c: np.ndarray, st: np.ndarray, xi: np.ndarray, fg_theta: np.ndarray, 
         rbf.update(d_theta, chi, ad, keep, c[_BOUND2_D : _BOUND2_D + 1])
 
 
-@kernel("void(f8[::1], f8[::1], i8, f8[:], f8[:], f8[:], f8[:], f8[::1], f8[:, ::1], f8[:, ::1],"
-        " f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1])")
+@kernel("void(f8[::1], f8[::1], i8, f8[:], f8[:], f8[:], f8[:], i8[::1], f8[::1], f8[:, ::1],"
+        " f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1])")
 def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarray,
-          q_ref_next: np.ndarray, tau_last: np.ndarray, out: np.ndarray,
+          q_ref_next: np.ndarray, tau_last: np.ndarray, age: np.ndarray, out: np.ndarray,
           zeta_table: np.ndarray, fg_theta: np.ndarray, fg_y: np.ndarray, ring_xi: np.ndarray,
           ups_table: np.ndarray, d_theta: np.ndarray, d_y: np.ndarray, ring_chi: np.ndarray) -> None:
-    """Cycle k of the law on the arrays of one DTSMNAC; out = [τ(k), S(k), internals]."""
+    """Cycle k of the law on the arrays of one DTSMNAC; out = [τ(k), S(k), internals].
+
+    A joint whose sample is stale (age > 0) coasts: its q(k) is the model's prediction
+    q̂(k|k−1), so the filter makes no correction and the weights learn nothing from it."""
     t0 = c[_T0]
-    q1, q2 = q[0], q[1]
+    es = st[_EST : _EST + 4]
+    fresh1, fresh2 = age[0] == 0, age[1] == 0
+    q1 = q[0] if fresh1 else es[2]
+    q2 = q[1] if fresh2 else es[3]
     r1, r2 = q_ref[0], q_ref[1]
     n1, n2 = q_ref_next[0], q_ref_next[1]
     u1, u2 = tau_last[0], tau_last[1]
@@ -401,7 +413,7 @@ def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarra
     o = st[_TAU_PREV : _TAU_PREV + 2]
     m1, m2 = 0.5 * (u1 + o[0]), 0.5 * (u2 + o[1])
     o[0], o[1] = u1, u2
-    es, sm, u = st[_EST : _EST + 4], st[_SUM : _SUM + 2], st[_U : _U + 2]
+    sm, u = st[_SUM : _SUM + 2], st[_U : _U + 2]
     if k == 0:
         es[0] = es[2] = q1
         es[1] = es[3] = q2
@@ -417,8 +429,11 @@ def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarra
     xi, chi = ring_xi[slot], ring_chi[slot]   # the regressors of the step two cycles back
     if c[_ADAPT] != 0.0 and k >= c[_DELAY]:
         ws, wc = c[_S_WEIGHT], c[_COMPOSITE]
-        _adapt(c, st, xi, fg_theta, d_theta, chi, u, ws * s1 + wc * nu1, ws * s2 + wc * nu2)
+        a1 = ws * s1 + wc * nu1 if fresh1 else 0.0
+        a2 = ws * s2 + wc * nu2 if fresh2 else 0.0
+        _adapt(c, st, xi, fg_theta, d_theta, chi, u, a1, a2)
     ec = c[_CLIP]
+    so1, so2 = sm[0], sm[1]
     sm[0] += min(max(e1, -ec), ec) * t0
     sm[1] += min(max(e2, -ec), ec) * t0
     p1, p2 = es[0] + (al - be) * nu1, es[1] + (al - be) * nu2
@@ -460,8 +475,11 @@ def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarra
     # (25) at k+1
     rob1 = c[_ROB] * _sat(hs1 / c[_PHI])
     rob2 = c[_ROB + 1] * _sat(hs2 / c[_PHI + 1])
-    v1 = (-(F1 + c1) - d1 + w1 - c[_RHO] * he1 - c[_KDT] * hs1 - rob1) / (1.0 + gn1)
-    v2 = (-(F2 + c2) - d2 + w2 - c[_RHO + 1] * he2 - c[_KDT + 1] * hs2 - rob2) / (1.0 + gn2)
+    # the reaching law's memory: μ ΔŜ(k+1), ΔŜ(k+1) = Ŝ(k+1) − S(k) on the filtered q(k)
+    mu1 = c[_MU] * (hs1 - (y1 - r1) - c[_LAM] * so1)
+    mu2 = c[_MU + 1] * (hs2 - (y2 - r2) - c[_LAM + 1] * so2)
+    v1 = (-(F1 + c1) - d1 + w1 - c[_RHO] * he1 - c[_KDT] * hs1 - rob1 + mu1) / (1.0 + gn1)
+    v2 = (-(F2 + c2) - d2 + w2 - c[_RHO + 1] * he2 - c[_KDT + 1] * hs2 - rob2 + mu2) / (1.0 + gn2)
     mm11, mm12, mm21, mm22 = nominal.mass_matrix(x2)
     it = c[_INV_T0_2]
     lim1, lim2 = c[_LIM], c[_LIM + 1]

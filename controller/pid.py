@@ -15,7 +15,9 @@ Tuning procedure (controller.pid.kp/ki/kd = 0 means "derive"; all numbers for th
    controller.pid.bandwidth_hz > 0 overrides ω/2π.
 
 Discrete form (T0): P = Kp e, I += Ki T0 e, D = first-order-filtered Kd ė (pole at ω_f,
-exact discretisation, no kick on the first step), e = q_ref − q. Anti-windup by
+exact discretisation, no kick on the first step), e = q_ref − q. A stale sample (lost,
+late or rejected frame) is not differenced: the joint coasts on q extrapolated with the
+same filtered velocity, so D sees no spurious stop and P no jump when the frame returns. Anti-windup by
 conditional integration: the integrator freezes while the output is saturated at
 safety.torque_limit_nm (the same limit DTSMNAC gets) and the error would push it further.
 """
@@ -27,7 +29,7 @@ import math
 import numpy as np
 
 from controller import nominal
-from controller.base import Controller
+from controller.base import Controller, Samples
 from controller.kinematics import inverse
 
 PHASE_BUDGET_RAD = math.pi / 6.0
@@ -88,24 +90,37 @@ class PID(Controller):
         self._i = [0.0, 0.0]
         self._d = [0.0, 0.0]
         self._e_prev = [0.0, 0.0]
+        self._q_prev = [0.0, 0.0]   # the q the last step used (measured or coasted)
+        self._v = [0.0, 0.0]        # first-order-filtered joint speed (pole at ω_f), rad/s
         self._fresh = True
 
     def reset(self, q0: np.ndarray) -> None:
         self._i = [0.0, 0.0]
         self._d = [0.0, 0.0]
         self._e_prev = [0.0, 0.0]
+        self._q_prev = [float(q0[0]), float(q0[1])]
+        self._v = [0.0, 0.0]
         self._fresh = True
         self.tau[:] = 0.0
         self.s[:] = 0.0
         self.internals[:] = 0.0
 
     def step(
-        self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray
+        self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray,
+        samples: Samples,
     ) -> np.ndarray:
         a, t0 = self._a, self.t0
         out, internals = self.tau, self.internals
+        age = samples.age
         for j in (0, 1):
-            e = float(q_ref[j]) - float(q[j])
+            q_prev = self._q_prev[j]
+            if age[j] == 0 or self._fresh:
+                qj = float(q[j])
+                self._v[j] = a * self._v[j] + (1.0 - a) * (qj - q_prev) / t0
+            else:
+                qj = q_prev + self._v[j] * t0
+            self._q_prev[j] = qj
+            e = float(q_ref[j]) - qj
             if self._fresh:
                 self._e_prev[j] = e
             d = a * self._d[j] + self.kd[j] * (1.0 - a) * (e - self._e_prev[j]) / t0

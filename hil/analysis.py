@@ -2,9 +2,11 @@
 
 Conventions (documented in docs/logs.md):
 - Tracking cycles are those with neither the approach flag (the smooth blend onto the
-  trajectory is not tracking) nor the safe-stop ramp flag. Error metrics (RMS and max of the
-  joint and Cartesian errors, laps) use tracking cycles only; torque and timing metrics use
-  every cycle, since the actuators and the deadline do not care which phase it was.
+  trajectory is not tracking) nor the safe-stop ramp flag, and with a fresh sample of both
+  joints: where a frame was lost or rejected the logged q is the last accepted one, and its
+  distance to the current reference is no measurement of anything. Error metrics (RMS and
+  max of the joint and Cartesian errors, laps) use tracking cycles only; torque and timing
+  metrics use every cycle, since the actuators and the deadline do not care which phase it was.
 - Laps start at the first tracking cycle and last trajectory.period_s; only full laps count.
   The last-lap metric is the last full lap, or all tracking cycles (flagged) when the run
   is shorter than one lap.
@@ -31,7 +33,8 @@ def percentiles(x: np.ndarray) -> dict[str, float]:
 
 
 def tracking_mask(records: np.ndarray) -> np.ndarray:
-    return (records["flags"] & (FLAG_APPROACH | FLAG_STOPPING)) == 0
+    measured = (records["missed"][:, 0] == 0) & (records["missed"][:, 1] == 0)
+    return measured & ((records["flags"] & (FLAG_APPROACH | FLAG_STOPPING)) == 0)
 
 
 def cartesian_error(records: np.ndarray) -> np.ndarray:

@@ -59,6 +59,7 @@ class DriveState:
     position: int = 0
     torque: int = 0
     fresh: bool = False
+    late: bool = False  # the encoder frame of the previous SYNC came after its cycle's window
     heartbeat_state: int | None = None
     heartbeat_t: float = 0.0
     emcy: list[tuple[int, int]] = field(default_factory=list)
@@ -123,7 +124,10 @@ class DriveLink:
         return True
 
     def send_sync(self) -> bool:
-        """Start one cycle. Frames already queued are drained first (late ones are counted)."""
+        """Start one cycle. Frames already queued are drained first (late ones are counted
+        and flag their drive as late for this cycle)."""
+        for d in self.drives:
+            d.late = False
         self.drain()
         self.cycle_bits = 0
         for d in self.drives:
@@ -205,10 +209,12 @@ class DriveLink:
             msg = recv(0.0)
             if msg is None:
                 return
-            if self.handle(msg):
+            got = self.handle(msg)
+            if got:
                 self.counters.late += 1
-                for d in self.drives:
-                    d.fresh = False
+                drive = self.drives[got >> 1]
+                drive.fresh = False
+                drive.late = True
 
     def collect(self, timeout_s: float) -> int:
         """Wait (bounded) for this cycle's encoder frames; returns the bitmask received."""

@@ -17,12 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.base import Controller
+from controller.base import FRESH, LATE, MISSING, REJECTED, Controller, Samples
 from controller.kinematics import forward
 from controller.trajectory import JointReference
 from drivers import protocol as p
 from drivers.protocol import JointScaling
 from hil.drives import DriveLink
+from hil.encoder_gate import EncoderGate
 from hil.pacing import LockstepPacer, RealtimePacer
 from hil.record import (
     CYCLE_DTYPE,
@@ -102,6 +103,12 @@ class Bridge:
         self.l2 = float(config["robot"]["l2_m"])
         self.scaling = [JointScaling.from_config(j) for j in config["joints"]]
         self.safety = SafetyMonitor(config)
+        gate_counts = float(config["safety"]["encoder_gate_counts"])
+        self.gate = EncoderGate(
+            self.period, config["safety"]["max_accel_rad_s2"],
+            [j["speed_limit_rad_s"] for j in config["joints"]],
+            [gate_counts * sc.rad_per_count for sc in self.scaling])
+        self.samples = Samples()
         limits = config["safety"]
         self.shaper = TorqueShaper(limits["torque_limit_nm"], limits["torque_slew_nm_per_cycle"])
         self.stats = LoopStats()
@@ -188,6 +195,7 @@ class Bridge:
         q, q_ref, q_ref_next = self.q, self.q_ref, self.q_ref_next
         xy_ref, tau_sent = self.xy_ref, self.tau_sent
         dq, missed = self.dq, self.missed
+        samples = self.samples
         period = self.period
         timeout = self.recv_timeout
         torque_off = self.torque_off
@@ -201,6 +209,7 @@ class Bridge:
         mono_ns = time.monotonic_ns
         decode, record = self._decode, self._record
         q[0], q[1] = self.pose
+        samples.set_fresh()
         controller.reset(q)
         reference.start(q)
         logger.event(0.0, EVENT_CONTROL_START, control_start_detail(q))
@@ -231,7 +240,7 @@ class Bridge:
             )
             if trip is None:
                 approaching = reference.fill(k, q_ref, q_ref_next, xy_ref)
-                tau = controller.step(q, q_ref, q_ref_next, tau_sent)
+                tau = controller.step(q, q_ref, q_ref_next, tau_sent, samples)
                 tau0 = float(tau[0])
                 tau1 = float(tau[1])
                 trip = safety.check_torque(tau0, tau1)
@@ -279,31 +288,39 @@ class Bridge:
         return stats
 
     def _decode(self, gap: int) -> None:
-        """Accept each fresh encoder frame that passes frame_ok; count the rest as missed.
+        """Accept each fresh encoder frame that passes frame_ok and the glitch gate; for the
+        rest, tell the controller why and for how long its joint has had no sample.
 
         `gap` is the number of periods since the previous cycle (more than one after an
         overrun on the wall clock); speeds divide by the time since the last accepted frame,
         so neither a lost frame nor a skipped period inflates them."""
-        stats, safety, q, dq = self.stats, self.safety, self.q, self.dq
+        stats, safety, gate, q, dq = self.stats, self.safety, self.gate, self.q, self.dq
         missed, since = self.missed, self.since
+        kind, age = self.samples.kind, self.samples.age
         for j, d in enumerate(self.link.drives):
             periods = since[j] + gap
             if d.fresh:
                 qn = self.scaling[j].counts_to_rad(d.position)
-                if safety.frame_ok(d.statusword, qn, q[j], periods):
+                if (safety.frame_ok(d.statusword, qn, q[j], periods)
+                        and gate.plausible(j, qn, q[j], dq[j], periods)):
                     dq[j] = (qn - q[j]) * self.inv_period / periods
                     q[j] = qn
                     self.sw[j] = d.statusword
                     self.torque_act[j] = d.torque
                     missed[j] = 0
                     since[j] = 0
+                    kind[j] = FRESH
+                    age[j] = 0
                     continue
                 d.fresh = False  # garbage or a glitch: the whole frame is ignored, like a lost one
                 stats.glitches += 1
+                kind[j] = REJECTED
             else:
                 stats.missed_frames += 1
+                kind[j] = LATE if d.late else MISSING
             missed[j] += 1
             since[j] = periods
+            age[j] = periods
 
     def _record(self, t: float, k: int, t_mono: int, jitter_ns: int, t_rx: int, t_tx: int, t0: int,
                 tau0: float, tau1: float, overrun: int, flags: int) -> None:
@@ -313,6 +330,7 @@ class Bridge:
         c0, c1 = self.tau_sent.tolist()
         x_ref, y_ref = self.xy_ref.tolist()
         s0, s1 = self.controller.s.tolist()
+        kind0, kind1 = self.samples.kind.tolist()
         sw, missed = self.sw, self.missed
         sc0, sc1 = self.scaling
         x, y = forward(q0, q1, self.l1, self.l2)
@@ -326,7 +344,7 @@ class Bridge:
             k, t_mono,
             jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, sync_to_sync_ns * 1e-3,
             self.link.cycle_bits * self.load_per_bit,
-            missed[0], missed[1], sw[0], sw[1], overrun, flags, 0,
+            missed[0], missed[1], sw[0], sw[1], overrun, flags, kind0 | (kind1 << 2),
         )
         if not self.logger.record(self.rec):
             self.stats.dropped_records += 1

@@ -39,7 +39,8 @@ FIELDS: list[tuple[str, str, int]] = [
     ("statusword", "u2", 2),      # CiA 402 statusword per drive
     ("overruns", "u2", 1),        # periods skipped after this cycle (realtime)
     ("flags", "u1", 1),           # bit0 approach phase, bit1 safe-stop ramp, bit2 torque-off
-    ("pad", "u1", 1),
+    ("samples", "u1", 1),         # this cycle's sample per joint (bits 0-1 joint 1, 2-3 joint 2):
+                                  # 0 fresh, 1 missing, 2 late, 3 rejected (controller.base)
 ]
 
 FLAG_APPROACH = 1

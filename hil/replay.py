@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.base import Samples
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from hil.mcapio import LogError, read_log
@@ -38,16 +39,19 @@ def replay_log(path: Path) -> dict:
     q_ref_next = np.zeros(2)
     xy_ref = np.zeros(2)
     tau_last = np.zeros(2)
+    samples = Samples()
     n = len(rec)
     tau = np.zeros((n, 2))
     ref_diff = 0.0
     period = float(config["loop"]["period_s"])
     for i in range(n):
         q[:] = rec["q"][i]
+        samples.age[:] = rec["missed"][i]   # cycles since each q was measured
+        samples.kind[:] = (rec["samples"][i] & 3, rec["samples"][i] >> 2)
         index = round(float(rec["t"][i]) / period)
         reference.fill(index, q_ref, q_ref_next, xy_ref)
         ref_diff = max(ref_diff, float(np.max(np.abs(q_ref - rec["q_ref"][i]))))
-        tau[i] = controller.step(q, q_ref, q_ref_next, tau_last)
+        tau[i] = controller.step(q, q_ref, q_ref_next, tau_last, samples)
         tau_last[:] = rec["tau_cmd"][i]
     logged = rec["tau_ctrl"]
     diff = float(np.max(np.abs(tau - logged))) if n else 0.0

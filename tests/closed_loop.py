@@ -8,21 +8,27 @@ Per cycle k, exactly as the CiA 402 SYNC drives and the loop do it:
    the drive's max torque: that is τ(k) on the wire.
 4. The plant integrates [t_k, t_{k+1}] with the torque active since SYNC k, which is the
    last frame before it: τ(k−1). So τ(k) acts over [t_{k+1}, t_{k+2}] (one period dead time).
+
+`lost` (a set of (cycle, joint)) takes those samples away as a lost or rejected frame does
+in the loop: the controller keeps the last accepted q and is told its age. Encoder noise
+(plant.encoder_noise_counts) is added as the emulator adds it, from the same seeded stream.
 """
 
 from __future__ import annotations
 
+import random
 from dataclasses import dataclass
 
 import numpy as np
 
-from controller.base import Controller
+from controller.base import FRESH, MISSING, Controller, Samples
 from controller.factory import make_controller
 from controller.kinematics import forward
 from controller.trajectory import JointReference
 from drivers.plant import SR800Plant
 from drivers.protocol import JointScaling
 from hil.config import load_config
+from hil.safety import TorqueShaper
 
 
 def config(*sets: str) -> dict:
@@ -53,7 +59,8 @@ class Run:
         return [float(np.sqrt(np.mean(err[i : i + per_lap] ** 2))) for i in range(0, len(err), per_lap)]
 
 
-def run(cfg: dict, duration_s: float | None = None, controller: Controller | None = None) -> Run:
+def run(cfg: dict, duration_s: float | None = None, controller: Controller | None = None,
+        lost: frozenset[tuple[int, int]] = frozenset()) -> Run:
     """Run the configured controller (or `controller`) against the emulator's true plant."""
     period = float(cfg["loop"]["period_s"])
     n = int(round((duration_s or float(cfg["loop"]["duration_s"])) / period))
@@ -61,8 +68,10 @@ def run(cfg: dict, duration_s: float | None = None, controller: Controller | Non
     plant = SR800Plant(cfg)
     ref = JointReference(cfg)
     scales = [JointScaling.from_config(j) for j in cfg["joints"]]
-    limit = [float(v) for v in cfg["safety"]["torque_limit_nm"]]
-    slew = [float(v) for v in cfg["safety"]["torque_slew_nm_per_cycle"]]
+    shaper = TorqueShaper(cfg["safety"]["torque_limit_nm"], cfg["safety"]["torque_slew_nm_per_cycle"])
+    noise = float(cfg["plant"]["encoder_noise_counts"])
+    noise_rng = random.Random(f"{cfg['faults']['seed']}:encoder")
+    samples = Samples()
     l1, l2 = float(cfg["robot"]["l1_m"]), float(cfg["robot"]["l2_m"])
     out = {name: np.zeros((n, 2)) for name in ("q", "q_ref", "xy", "xy_ref", "tau")}
     wmax = np.zeros(n)
@@ -70,22 +79,30 @@ def run(cfg: dict, duration_s: float | None = None, controller: Controller | Non
     tau_sent = np.zeros(2)
     active = np.zeros(2)
 
-    def latch() -> None:
+    def latch(k: int) -> None:
         for j, sc in enumerate(scales):
-            q[j] = sc.counts_to_rad(sc.rad_to_counts(float(plant.q[j])))
+            counts = sc.rad_to_counts(float(plant.q[j]))
+            if noise > 0.0:
+                counts += round(noise_rng.gauss(0.0, noise))
+            if (k, j) in lost:
+                samples.age[j] += 1
+            else:
+                q[j] = sc.counts_to_rad(counts)
+                samples.age[j] = 0
+            samples.kind[j] = MISSING if samples.age[j] else FRESH
 
-    latch()
+    latch(0)
+    samples.set_fresh()
     ctrl.reset(q)
     ref.start(q)
     for k in range(n):
         if k:
-            latch()
+            latch(k)
         ref.fill(k, q_ref, q_ref_next, xy_ref)
-        want = ctrl.step(q, q_ref, q_ref_next, tau_sent)
+        want = ctrl.step(q, q_ref, q_ref_next, tau_sent, samples)
         active[:] = tau_sent
         for j, sc in enumerate(scales):
-            w = min(limit[j], max(-limit[j], float(want[j])))
-            w = min(tau_sent[j] + slew[j], max(tau_sent[j] - slew[j], w))
+            w = shaper.shape(float(want[j]), float(tau_sent[j]), j)
             tau_sent[j] = sc.units_to_nm(sc.nm_to_units(w))
         out["q"][k], out["q_ref"][k], out["xy_ref"][k], out["tau"][k] = q, q_ref, xy_ref, tau_sent
         out["xy"][k] = forward(float(q[0]), float(q[1]), l1, l2)

@@ -14,6 +14,7 @@ import pytest
 from closed_loop import config, run
 
 from controller import rbf
+from controller.base import Samples
 from controller.dtsmnac import _UPS, DEFAULTS, DTSMNAC, dtsmnac_params, fill_upsilon
 from controller.rbf import RBFLayer
 from controller.trajectory import JointReference
@@ -27,6 +28,7 @@ SINE = ("plant.disturbance=[{joint: 1, kind: sine, start_s: 0, duration_s: 1000,
 # ahead of the loop's robot time: the pick-up lands 12 ms before the lap [12 s, 22 s), the last
 # full lap of the default 30 s run, so that lap holds the whole pick-up transient
 PICKUP = "plant.payload_change=[{at_s: 11.988, payload_kg: 5}]"
+ALL_FRESH = Samples()
 
 
 def laps(r, start_s: float = 2.0) -> list[float]:
@@ -128,7 +130,7 @@ def test_update_pairs_the_error_with_the_regressor_of_two_cycles_back() -> None:
         before = c.net_f.theta.copy()
         q_meas = rs[k] + (1.5e-5 if k % 3 else -1.5e-5)
         nu = q_meas - np.array(c._est[2:4])
-        c.step(q_meas, rs[k], rs[k + 1], tau)
+        c.step(q_meas, rs[k], rs[k + 1], tau, ALL_FRESH)
         tau[:] = c.tau
         if k < 2:
             assert np.array_equal(c.net_f.theta, before)
@@ -163,7 +165,7 @@ def test_g_projection_keeps_g_hat_invertible_under_adversarial_input() -> None:
         qn = qr + rng.normal(0.0, 5e-4, 2)
         qm = qr + rng.normal(0.0, 0.05, 2)
         tau[:] = rng.uniform(-100.0, 100.0, 2)
-        c.step(qm, qr, qn, tau)
+        c.step(qm, qr, qn, tau, ALL_FRESH)
         g = c.net_g.y
         g_max = max(g_max, float(np.abs(g).max()))
         assert np.all(np.abs(g) <= 0.5 + 1e-12)

@@ -20,12 +20,13 @@ ROOT = Path(__file__).resolve().parents[1]
 STEP = """
 import sys, yaml, numpy as np
 sys.path.insert(0, '.')
+from controller.base import Samples
 from controller.dtsmnac import DTSMNAC
 config = yaml.safe_load(open(sys.argv[1]))
 c = DTSMNAC(config)
 q = np.array([1.0, 1.0])
 c.reset(q)
-print(repr(c.step(q, q + 1e-6, q + 2e-6, np.zeros(2)).tolist() + c.internals.tolist()))
+print(repr(c.step(q, q + 1e-6, q + 2e-6, np.zeros(2), Samples()).tolist() + c.internals.tolist()))
 """
 
 

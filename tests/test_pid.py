@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from closed_loop import config, run
 
+from controller.base import Samples
 from controller.pid import PID, derive_gains
 
 
@@ -36,12 +37,12 @@ def test_anti_windup_holds_the_integrator_at_the_limit() -> None:
     pid.reset(q)
     ref = np.array([1.0, 1.0])
     for _ in range(5000):
-        tau = pid.step(q, ref, ref, pid.tau)
+        tau = pid.step(q, ref, ref, pid.tau, Samples())
     assert np.all(tau == 5.0)
     assert np.all(np.abs(pid.internals[2:4]) <= 5.0)
     assert np.all(pid.internals[2:4] == 0.0)  # frozen, not wound up
     # so leaving saturation is quick: once the derivative kick has decayed, a small error
     # gives a small torque
     for _ in range(50):
-        tau = pid.step(q, q + 1e-5, q + 1e-5, pid.tau)
+        tau = pid.step(q, q + 1e-5, q + 1e-5, pid.tau, Samples())
     assert np.all(np.abs(tau) < 1.0)
