@@ -4,7 +4,9 @@ Conventions (documented in docs/logs.md):
 - Tracking cycles are those with neither the approach flag (the smooth blend onto the
   trajectory is not tracking) nor the safe-stop ramp flag. Error metrics (RMS and max of the
   joint and Cartesian errors, laps) use tracking cycles only; torque and timing metrics use
-  every cycle, since the actuators and the deadline do not care which phase it was.
+  every cycle, since the actuators and the deadline do not care which phase it was, except
+  the share of cycles with the torque at the clamp: it qualifies the tracking errors (how
+  often the clamp, not the controller, chose the torque), so it counts the same cycles.
 - Laps start at the first tracking cycle and last trajectory.period_s; only full laps count.
   The last-lap metric is the last full lap, or all tracking cycles (flagged) when the run
   is shorter than one lap.
@@ -14,6 +16,7 @@ Conventions (documented in docs/logs.md):
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -62,10 +65,27 @@ def _list(x: np.ndarray) -> list[float]:
     return [float(v) for v in np.asarray(x).ravel()]
 
 
-def summarize(records: np.ndarray, period_s: float, lap_s: float, pacing: str) -> dict[str, Any]:
-    """The numeric part of `hil inspect`: errors, laps, torques, timing, bus, faults."""
+def torque_at_clamp_share(tau: np.ndarray, clamp_nm: Sequence[float],
+                          unit_nm: Sequence[float]) -> list[float] | None:
+    """Per joint, the share of rows of `tau` (N·m as sent) at the clamp; None without rows.
+
+    What is sent is a whole number of drive units, so "at the clamp" is within half a unit.
+    """
+    if len(tau) == 0:
+        return None
+    at = np.abs(tau) >= np.asarray(clamp_nm, dtype=np.float64) - 0.5 * np.asarray(unit_nm, dtype=np.float64)
+    return _list(at.mean(axis=0))
+
+
+def summarize(records: np.ndarray, period_s: float, lap_s: float, pacing: str,
+              clamp: tuple[Sequence[float], Sequence[float]] | None = None) -> dict[str, Any]:
+    """The numeric part of `hil inspect`: errors, laps, torques, timing, bus, faults.
+
+    `clamp` is (clamp_nm, unit_nm) per joint, for `torque_at_clamp_share` (null without it).
+    """
     n = len(records)
     track = tracking_mask(records)
+    at_clamp = None if clamp is None else torque_at_clamp_share(records["tau_cmd"][track], *clamp)
     e = records["e"][track]  # field by field: copying whole records of a 1-hour run costs 1 GB
     d = records["xy"][track] - records["xy_ref"][track]
     ce = np.hypot(d[:, 0], d[:, 1])
@@ -96,6 +116,7 @@ def summarize(records: np.ndarray, period_s: float, lap_s: float, pacing: str) -
         "laps": len(laps),
         "per_lap_rms_cartesian_error_m": per_lap,
         "max_abs_torque_nm": _list(np.abs(records["tau_cmd"]).max(axis=0) if n else np.zeros(2)),
+        "torque_at_clamp_share": at_clamp,
         "compute_us": percentiles(records["compute_us"]),
         "cycle_jitter_us": percentiles(jitter),
         "wake_jitter_us": percentiles(records["wake_jitter_us"] if pacing == "realtime" else np.zeros(0)),

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from drivers.protocol import JointScaling
 from hil import analysis
 from hil.mcapio import LogData, read_log
 from hil.record import FLAG_STOPPING
@@ -34,6 +35,18 @@ def period_of(log: LogData) -> float:
     return float(np.median(np.diff(t))) if len(t) > 1 else 0.001
 
 
+def clamp_of(config: dict) -> tuple[list[float], list[float]] | None:
+    """(clamp, drive unit) per joint in N·m as the loop sent torques: safety.torque_limit_nm, or
+    the drive's max torque where that is lower (the units saturate there); None without a config."""
+    try:
+        scaling = [JointScaling.from_config(j) for j in config["joints"]]
+        limits = config["safety"]["torque_limit_nm"]
+        return ([min(float(lim), s.max_torque_nm) for lim, s in zip(limits, scaling, strict=True)],
+                [s.nm_per_unit for s in scaling])
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
 def summarize_log(log: LogData) -> dict[str, Any]:
     """The inspect object for a log already read (compare and plot share it)."""
     period = period_of(log)
@@ -52,7 +65,7 @@ def summarize_log(log: LogData) -> dict[str, Any]:
         "t_first_s": float(rec["t"][0]) if len(rec) else 0.0,
         "t_last_s": float(rec["t"][-1]) if len(rec) else 0.0,
     }
-    d.update(analysis.summarize(rec, period, lap_s, pacing))
+    d.update(analysis.summarize(rec, period, lap_s, pacing, clamp_of(log.config)))
     s = log.summary or {}
     d["exit_reason"] = s.get("exit_reason", "unknown (log unfinished)" if not log.complete else "unknown")
     d["dropped_records"] = int(s.get("dropped_records", 0))
@@ -99,6 +112,8 @@ def format_inspect(d: dict[str, Any]) -> str:
         ("per-lap RMS", "  ".join(f"{x * 1e6:.2f}" for x in d["per_lap_rms_cartesian_error_m"]) + " µm"
                         if d["per_lap_rms_cartesian_error_m"] else "-"),
         ("max |torque|", f"{_pair(d['max_abs_torque_nm'], 1.0, '.2f')} N·m"),
+        ("torque at clamp", "n/a" if d["torque_at_clamp_share"] is None
+                            else f"{_pair(d['torque_at_clamp_share'], 100.0, '.2f')} % of tracking cycles"),
         ("compute", _fmt_p(d["compute_us"]) + " µs"),
         ("cycle jitter", _fmt_p(d["cycle_jitter_us"]) + " µs"),
         ("latency", _fmt_p(d["latency_us"]) + " µs"),

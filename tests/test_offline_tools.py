@@ -113,6 +113,23 @@ def test_short_run_uses_the_whole_run_and_says_so():
     assert s["rms_cartesian_error_last_lap_m"] == pytest.approx(0.005)
 
 
+def test_torque_at_clamp_share_counts_tracking_cycles_within_half_a_drive_unit():
+    r = records(10_000, approach=2000)
+    r["tau_cmd"][:2000] = (100.0, 50.0)              # at the clamp while approaching: not counted
+    r["tau_cmd"][2000:4000, 0] = -100.0              # 1/4 of the tracking cycles
+    r["tau_cmd"][4000:6000, 0] = 100.0 - 0.019       # within half a unit (0.04 N·m on j1)
+    r["tau_cmd"][6000:8000, 0] = 100.0 - 0.021       # just outside
+    r["tau_cmd"][2000:2800, 1] = 50.0                # 1/10 on j2
+    r["flags"][-500:] = FLAG_STOPPING                # the stop ramp is not tracking either
+    r["tau_cmd"][-500:] = (100.0, 50.0)
+    clamp = ([100.0, 50.0], [0.04, 0.02])
+    s = analysis.summarize(r, T0, 10.0, "lockstep", clamp)
+    assert s["torque_at_clamp_share"] == pytest.approx([4000 / 7500, 800 / 7500])
+    assert analysis.summarize(r, T0, 10.0, "lockstep")["torque_at_clamp_share"] is None  # no clamp known
+    r["flags"][:] = FLAG_APPROACH  # no tracking cycle: no samples
+    assert analysis.summarize(r, T0, 10.0, "lockstep", clamp)["torque_at_clamp_share"] is None
+
+
 def test_inspect_json_has_the_contract_keys_and_values(tmp_path):
     r = records(12_000, approach=1000)
     r["overruns"][5] = 3
@@ -134,9 +151,11 @@ def test_inspect_json_has_the_contract_keys_and_values(tmp_path):
     assert d["events"] == [{"t": 0.5, "kind": "state", "detail": "operation enabled"},
                            {"t": 11.9, "kind": "safe_stop", "detail": "x"}]
     assert d["laps"] == 1 and d["rms_cartesian_error_last_lap_m"] == pytest.approx(0.005)
+    assert d["torque_at_clamp_share"] == [0.0, 0.0]  # |τ| ≤ 3 N·m against the default 100 / 50 N·m clamp
     json.dumps(d)  # serialisable as is
     text = format_inspect(d)
     assert "dtsmnac" in text and "5000.00 µm" in text and "safe_stop" in text
+    assert "0.00  0.00 % of tracking cycles" in text
 
 
 def test_torn_log_is_read_as_incomplete_and_recovered_complete(tmp_path):

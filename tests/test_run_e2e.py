@@ -58,8 +58,19 @@ def test_run_completes_and_inspect_reports_every_key(pid_runs):
     for key in ("p50", "p99", "p999", "max"):
         assert key in result["compute_us"] and key in result["cycle_jitter_us"]
     assert result["missed_frames"] == 0
+    assert result["torque_at_clamp_share"] == [0.0, 0.0]
     kinds = [e["kind"] for e in result["events"]]
     assert "drives_enabled" in kinds and "control_start" in kinds
+
+
+def test_a_tiny_torque_limit_keeps_the_torque_at_the_clamp(tmp_path):
+    log = tmp_path / "tiny.mcap"
+    out = hil("run", "--controller", "pid", "--duration", "3", "--no-progress", "--log", str(log),
+              "--set", "safety.torque_limit_nm=[1, 1]")
+    assert out.returncode == 0, out.stderr
+    result = inspect(log)
+    assert result["max_abs_torque_nm"] == pytest.approx([1.0, 1.0])
+    assert min(result["torque_at_clamp_share"]) > 0.9
 
 
 def test_lockstep_reruns_are_bit_identical_and_payload_changes_the_run(pid_runs):
