@@ -71,6 +71,11 @@ ROWS: tuple[Row, ...] = (
     Row("payload-5", "payload 1 → 5 kg picked up at 12 s",
         ("plant.payload_change=[{at_s: 12, payload_kg: 5}]",)),
     Row("period-2.5", "fast laps: 2.5 s period", ("trajectory.period_s=2.5",)),
+    Row("heavy", "heavy: 3 kg payload, viscous × 1.3", ("plant.payload_kg=3", "plant.scale.viscous=1.3")),
+    Row("eight", "figure-eight path", ("trajectory.kind=eight",)),
+    Row("sine-0.1", "8 N·m sine on joint 1 at 0.1 Hz (lap-periodic)",
+        ("plant.disturbance=[{joint: 1, kind: sine, start_s: 0, duration_s: 1000, amplitude_nm: 8, "
+         "freq_hz: 0.1}]",)),
 )
 ROW_BY_NAME = {r.name: r for r in ROWS}
 

@@ -32,6 +32,10 @@ EXPECTED_SETS = {
                 "amplitude_nm: 5}]"],
     "payload-5": ["plant.payload_change=[{at_s: 12, payload_kg: 5}]"],
     "period-2.5": ["trajectory.period_s=2.5"],
+    "heavy": ["plant.payload_kg=3", "plant.scale.viscous=1.3"],
+    "eight": ["trajectory.kind=eight"],
+    "sine-0.1": ["plant.disturbance=[{joint: 1, kind: sine, start_s: 0, duration_s: 1000, amplitude_nm: 8, "
+                 "freq_hz: 0.1}]"],
 }
 SEEDED = {"noise-0.5", "noise-1", "noise-2", "drop-0.1", "drop-1", "drop-2", "glitch-0.1", "glitch-0.5"}
 
