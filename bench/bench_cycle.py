@@ -15,7 +15,8 @@ functions). A cycle is pacer.wait() to the next pacer.wait(). Parts:
               bookkeeping (drain, bit counting), excluding the nested parts
   decode      DriveLink.handle (route + TPDO1/heartbeat decode) + counts -> rad
   safety      frame/reading checks, joint limits, drive state/heartbeat/EMCY, torque
-              NaN check, clamp + slew (TorqueShaper), overrun check
+              NaN check, control trips (tracking, saturation, oscillation), clamp + slew
+              (TorqueShaper), overrun check
   reference   JointReference.fill (trajectory + inverse kinematics)
   controller  Controller.step
   encode      N·m -> drive units -> N·m of what was sent
@@ -310,6 +311,7 @@ def instrument(bridge: Bridge, bus, logger, timer: PartTimer) -> None:
         "reading_ok",
         "check_joint",
         "check_torque",
+        "check_control",
         "check_heartbeat",
         "check_overruns",
     ):

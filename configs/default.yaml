@@ -77,6 +77,19 @@ safety:
   torque_slew_nm_per_cycle: [5.0, 2.5]
   position_margin_rad: 0.0          # extra margin inside joints[].position_limit_rad
   absurd_speed_rad_s: 50.0          # an encoder jump faster than this is a bad reading
+  # Trips on what the control does, checked every control cycle from the start of the approach
+  # (not with --torque-off); windows in seconds, counted in cycles of loop.period_s. Worst seen
+  # on the normal emulated scenarios, both controllers (README, "Safety trips"), in brackets.
+  tracking_error_trip_rad: [0.02, 0.02]  # |q - q_ref| beyond this -> tracking_error; 20 mrad is
+                                    # ≈ 10 mm at the tool [1.2 mrad]; .inf switches it off
+  saturation_trip_s: 0.25           # the controller's torque at the same clamp (+ or -) this long
+                                    # in a row -> torque_saturated: blocked or stalled arm
+                                    # [never at the clamp; max 85 of 100 N·m]
+  oscillation_torque_fraction: 0.5  # a reversal: the torque in force swings from >= +f·clamp to
+                                    # <= -f·clamp or back (hysteresis), f in (0, 1]
+  oscillation_reversals: 6          # this many reversals within oscillation_window_s -> oscillation
+                                    # [2]; a 5 Hz bang-bang at the clamp makes 10 per second
+  oscillation_window_s: 1.0
 
 trajectory:
   kind: ellipse              # ellipse = eq. (60) as printed; eight = 2:1 Lissajous, same centre/amplitudes

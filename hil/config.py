@@ -7,6 +7,7 @@ reported as one line naming the key (exit 2) instead of surfacing mid-run.
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 from typing import Any
 
@@ -166,13 +167,23 @@ def validate(c: dict) -> None:
             f"{key}.position_limit_rad",
             "must be [low, high] with low < high",
         )
-    for name in ("torque_limit_nm", "torque_slew_nm_per_cycle"):
-        v = c["safety"][name]
+    safety = c["safety"]
+    for name in ("torque_limit_nm", "torque_slew_nm_per_cycle", "tracking_error_trip_rad"):
+        v = safety[name]
         _need(
             len(v) == 2 and all(isinstance(x, (int, float)) and x > 0 for x in v),
             f"safety.{name}",
             "must be two numbers > 0",
         )
+    for name in ("saturation_trip_s", "oscillation_window_s"):
+        seconds = safety[name]  # counted in cycles: a finite number of them
+        _need(seconds >= loop["period_s"] and math.isfinite(seconds / loop["period_s"]), f"safety.{name}",
+              "must be a finite time >= loop.period_s")
+    fraction = safety["oscillation_torque_fraction"]
+    _need(0 < fraction <= 1, "safety.oscillation_torque_fraction", "must be in (0, 1]")
+    window_cycles = round(safety["oscillation_window_s"] / loop["period_s"])  # as SafetyMonitor counts them
+    _need(2 <= safety["oscillation_reversals"] <= window_cycles, "safety.oscillation_reversals",
+          "must be >= 2 and at most the cycles in safety.oscillation_window_s")
     p = c["plant"]
     _need(p["payload_kg"] >= 0, "plant.payload_kg", "must be >= 0")
     for name, v in p["scale"].items():

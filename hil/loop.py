@@ -202,6 +202,7 @@ class Bridge:
         decode, record = self._decode, self._record
         q[0], q[1] = self.pose
         controller.reset(q)
+        safety.reset_control()
         reference.start(q)
         logger.event(0.0, EVENT_CONTROL_START, control_start_detail(q))
         consecutive_overruns = 0
@@ -235,6 +236,9 @@ class Bridge:
                 tau0 = float(tau[0])
                 tau1 = float(tau[1])
                 trip = safety.check_torque(tau0, tau1)
+                if trip is None and not torque_off:
+                    trip = safety.check_control(q[0] - q_ref[0], q[1] - q_ref[1], tau0, tau1,
+                                                tau_sent[0], tau_sent[1])
             if trip is not None:  # this cycle sends nothing new: the safe stop takes over
                 record(t, k, t_mono, 0, t_rx, perf_ns(), t0, 0.0, 0.0, 0, FLAG_STOPPING | flag_base)
                 self.next_k = k + 1

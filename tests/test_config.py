@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -52,6 +54,21 @@ def test_profile_file_then_set(tmp_path):
         (["plant.payload_kg=null"], "plant.payload_kg"),
         (["faults.silence_at_s=abc"], "faults.silence_at_s"),
         (["realtime.cpu=one"], "realtime.cpu"),
+        (["safety.tracking_error_trip_rad=[0.02]"], "safety.tracking_error_trip_rad"),
+        (["safety.tracking_error_trip_rad=[0.02, 0.02, 0.02]"], "safety.tracking_error_trip_rad"),
+        (["safety.tracking_error_trip_rad=[0.02, 0]"], "safety.tracking_error_trip_rad"),
+        (["safety.tracking_error_trip_rad=[-1, 1]"], "safety.tracking_error_trip_rad"),
+        (["safety.tracking_error_trip_rad=0.02"], "safety.tracking_error_trip_rad"),
+        (["safety.saturation_trip_s=-0.25"], "safety.saturation_trip_s"),
+        (["safety.saturation_trip_s=.inf"], "safety.saturation_trip_s"),
+        (["safety.saturation_trip_s=.nan"], "safety.saturation_trip_s"),
+        (["safety.oscillation_window_s=-1"], "safety.oscillation_window_s"),
+        (["safety.oscillation_window_s=0.0001"], "safety.oscillation_window_s"),
+        (["safety.oscillation_torque_fraction=0"], "safety.oscillation_torque_fraction"),
+        (["safety.oscillation_torque_fraction=1.01"], "safety.oscillation_torque_fraction"),
+        (["safety.oscillation_reversals=1"], "safety.oscillation_reversals"),
+        (["safety.oscillation_reversals=6.5"], "safety.oscillation_reversals"),
+        (["safety.oscillation_reversals=1001"], "safety.oscillation_reversals"),
     ],
 )
 def test_bad_values_name_the_key(sets, names):
@@ -59,6 +76,42 @@ def test_bad_values_name_the_key(sets, names):
         load_config(sets=sets)
     message = str(err.value)
     assert names in message and "\n" not in message
+
+
+def test_an_immovable_payload_and_switched_off_tracking_bound_are_accepted():
+    """`.inf` is YAML's infinity: a blocked arm for the saturation trip's test, a bound never reached."""
+    c = load_config(sets=["plant.payload_kg=.inf", "safety.tracking_error_trip_rad=[.inf, 0.05]",
+                          "safety.oscillation_torque_fraction=1"])
+    assert c["plant"]["payload_kg"] == float("inf")
+    assert c["safety"]["tracking_error_trip_rad"] == [float("inf"), 0.05]
+
+
+def _yaml(x: float) -> str:
+    return {"inf": ".inf", "-inf": "-.inf", "nan": ".nan"}.get(repr(x), repr(x))
+
+
+def _accepted(key: str, value: float) -> bool:
+    try:
+        load_config(sets=[f"{key}={_yaml(value)}"])
+    except ConfigError as err:
+        assert key in str(err) and "\n" not in str(err)
+        return False
+    return True
+
+
+ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True)
+
+
+@settings(deadline=None)
+@given(st.one_of(ANY_FLOAT, st.floats(-0.01, 0.01), st.floats(0.9, 1.1)))
+def test_trip_windows_and_fraction_are_accepted_exactly_in_their_range(x):
+    period, reversals = 0.001, 6
+    finite_cycles = x >= period and math.isfinite(x / period)
+    assert _accepted("safety.saturation_trip_s", x) == finite_cycles
+    # the window must also hold the six reversals (one per cycle at most): shorter ones are
+    # refused naming both keys
+    assert _accepted("safety.oscillation_window_s", x) == (finite_cycles and round(x / period) >= reversals)
+    assert _accepted("safety.oscillation_torque_fraction", x) == (0 < x <= 1)
 
 
 def test_exponent_notation_is_a_number():

@@ -93,6 +93,8 @@ def test_replay_is_identical(pid_runs):
         (["run", "--config", "/nonexistent.yaml"], "/nonexistent.yaml"),
         (["run", "--bus", "nosuchinterface:x"], "nosuchinterface"),
         (["run", "--set", "controller.dtsmnac={nosuchgain: 1}"], "controller.dtsmnac"),
+        (["run", "--set", "safety.oscillation_window_s=-1"], "safety.oscillation_window_s"),
+        (["run", "--set", "safety.tracking_error_trip_rad=[0.02]"], "safety.tracking_error_trip_rad"),
         (["inspect", "/nonexistent.mcap"], "/nonexistent.mcap"),
     ],
 )

@@ -1,4 +1,5 @@
-"""Every safety trip, driven by the emulator's fault injection, ends in a safe stop.
+"""Every safety trip, driven by the emulator's fault injection or plant scenario (or a
+destabilising gain), ends in a safe stop.
 
 Each run is a real `hil run` process on the embedded emulator. From its log we check that
 the stop came within the stated number of cycles, that the last torque frames carry zero
@@ -24,15 +25,22 @@ from drivers import protocol as p
 from hil.config import load_config
 from hil.mcapio import DIR_RX, DIR_TX, read_log
 from hil.record import FLAG_STOPPING
+from hil.safety import SafetyMonitor
 
 CONFIG = load_config()
 RAMP = CONFIG["loop"]["stop_ramp_cycles"]
 MISSED_TRIP = CONFIG["loop"]["missed_frames_trip"]
+T0 = CONFIG["loop"]["period_s"]
+CLAMP = np.array(CONFIG["safety"]["torque_limit_nm"])
 SYNC, NMT = 0x080, 0x000
 TPDO = (0x181, 0x182)
 RPDO = (0x201, 0x202)
 EMCY = (0x081, 0x082)
 HEARTBEAT = (0x701, 0x702)
+# An arm pushed away trips tracking_error (or torque_saturated) long before it reaches a joint
+# or speed limit; the tests of those limits switch these two off.
+LIMITS_ONLY = ("--set", "safety.tracking_error_trip_rad=[.inf, .inf]",
+               "--set", "safety.saturation_trip_s=100")
 
 
 def hil_run(tmp_path: Path, *args: str, name: str = "run") -> tuple[subprocess.CompletedProcess, Path]:
@@ -132,7 +140,7 @@ def _beyond(limit: float, joint: int):
 
 def test_position_limit_trips_when_pushed_beyond_the_torque_limit(tmp_path):
     push = "plant.disturbance=[{joint: 2, kind: pulse, start_s: 0.5, duration_s: 5, amplitude_nm: 80}]"
-    out, log = hil_run(tmp_path, "--duration", "4", "--set", push)
+    out, log = hil_run(tmp_path, "--duration", "4", "--set", push, *LIMITS_ONLY)
     assert out.returncode == 1, out.stderr
     limit = CONFIG["joints"][1]["position_limit_rad"][1]
     assert_safe_stop(log, "position_limit", first_rx(TPDO[1], _beyond(limit, 1)), 1 + RAMP + 1)
@@ -140,7 +148,7 @@ def test_position_limit_trips_when_pushed_beyond_the_torque_limit(tmp_path):
 
 def test_speed_limit_trips(tmp_path):
     push = "plant.disturbance=[{joint: 2, kind: pulse, start_s: 0.5, duration_s: 5, amplitude_nm: 200}]"
-    out, log = hil_run(tmp_path, "--duration", "4", "--set", push)
+    out, log = hil_run(tmp_path, "--duration", "4", "--set", push, *LIMITS_ONLY)
     assert out.returncode == 1, out.stderr
     records = read_log(log).records
     stopping = (records["flags"] & FLAG_STOPPING) != 0
@@ -187,6 +195,103 @@ def test_consecutive_overruns_trip(tmp_path):
     assert "overruns" in [e["kind"] for e in data.events]
     assert data.records["overruns"].sum() >= CONFIG["loop"]["overruns_trip"]
     assert_safe_stop(log, "overruns", lambda frames: 0, 10**6)
+
+
+def sync_of_cycle(records: np.ndarray, k: int):
+    """The SYNC frame of control cycle k: records and frames share the loop's monotonic clock."""
+    def find(frames):
+        syncs = frames_of(frames, SYNC, DIR_TX)
+        return int(syncs[np.searchsorted(frames["t_ns"][syncs], records["mono_ns"][k])])
+    return find
+
+
+def trip_cycle(records: np.ndarray) -> int:
+    """The cycle that tripped: the first one logged as stopping."""
+    return int(np.argmax((records["flags"] & FLAG_STOPPING) != 0))
+
+
+def tripped_joint(detail: str) -> int:
+    """The joint index a control trip's detail names ("joint 2: ..." -> 1)."""
+    return int(detail.split(":")[0].removeprefix("joint ")) - 1
+
+
+def replayed_trip(records: np.ndarray, *sets: str):
+    """(cycle, trip) of a fresh SafetyMonitor fed the logged cycles as the loop feeds it: the
+    tracking error, the controller's wish and the torque in force (sent the cycle before)."""
+    monitor = SafetyMonitor(load_config(sets=list(sets)))
+    monitor.reset_control()
+    e, want = records["e"].tolist(), records["tau_ctrl"].tolist()
+    sent = [[0.0, 0.0], *records["tau_cmd"].tolist()]
+    for k in range(trip_cycle(records) + 1):
+        trip = monitor.check_control(*e[k], *want[k], *sent[k])
+        if trip is not None:
+            return k, trip
+    return None
+
+
+def test_blocked_arm_trips_torque_saturated_within_half_a_second_of_the_clamp(tmp_path):
+    """An arm that cannot move (infinite payload) while the reference leaves: the wish sits at
+    the clamp. The growing tracking error would trip first, so its bound is off here."""
+    no_tracking = "safety.tracking_error_trip_rad=[.inf, .inf]"
+    out, log = hil_run(tmp_path, "--duration", "2", "--set", "plant.payload_kg=.inf", "--set", no_tracking)
+    assert out.returncode == 1, out.stderr
+    data = read_log(log)
+    records = data.records
+    assert np.ptp(records["q"], axis=0).max() < 1e-4              # it really did not move
+    k_trip = trip_cycle(records)
+    at_clamp = np.abs(records["tau_ctrl"][:k_trip]) >= CLAMP
+    first_clamp = int(np.argmax(at_clamp.any(axis=1)))
+    zero_for_good = int(np.flatnonzero((records["tau_cmd"] != 0).any(axis=1))[-1]) + 1
+    assert (zero_for_good - first_clamp) * T0 <= 0.5              # robot time from the clamp to zero torque
+    # tripped on the 250th cycle at the clamp (the tripping cycle logs no wish: 249 are seen)
+    joint = tripped_joint(next(e["detail"] for e in data.events if e["kind"] == "torque_saturated"))
+    held = round(CONFIG["safety"]["saturation_trip_s"] / T0)
+    assert at_clamp[k_trip - held + 1:, joint].all() and not at_clamp[k_trip - held, joint]
+    assert_safe_stop(log, "torque_saturated", sync_of_cycle(records, first_clamp), round(0.5 / T0))
+
+
+def test_tracking_error_trips_on_the_first_cycle_beyond_its_bound(tmp_path):
+    bound = "safety.tracking_error_trip_rad=[1e-4, 1e-4]"   # PID's default run reaches 0.46 mrad
+    out, log = hil_run(tmp_path, "--duration", "2", "--set", bound)
+    assert out.returncode == 1, out.stderr
+    records = read_log(log).records
+    k_trip = trip_cycle(records)
+    error = np.abs(records["e"]).max(axis=1)
+    assert error[:k_trip].max() <= 1e-4 < error[k_trip]
+    assert replayed_trip(records, bound)[0] == k_trip
+    assert_safe_stop(log, "tracking_error", sync_of_cycle(records, k_trip), RAMP + 1)
+
+
+@pytest.mark.parametrize(
+    ("gain", "others_off"),
+    [
+        # kd 10x the tuned value: a 14 Hz limit cycle, the wish bang-bang at the clamp, the torque
+        # in force a slew-limited triangle of about ±65 N·m, |e| < 4 mrad: only this trip sees it
+        ("controller.pid.kd=[2585, 1430]", []),
+        # kp 10x: a 4.7 Hz bang-bang at the clamp with ±70 mrad; the tracking error would trip
+        # first (0.3 s), so it and the saturation trip are off here
+        ("controller.pid.kp=[163890, 87810]",
+         ["safety.tracking_error_trip_rad=[.inf, .inf]", "safety.saturation_trip_s=100"]),
+    ],
+)
+def test_a_destabilising_gain_trips_oscillation_within_a_second(tmp_path, gain, others_off):
+    sets = [gain, *others_off]
+    out, log = hil_run(tmp_path, "--duration", "3", *(a for s in sets for a in ("--set", s)))
+    assert out.returncode == 1, out.stderr
+    records = read_log(log).records
+    k_trip = trip_cycle(records)
+    cycle, trip = replayed_trip(records, *sets)
+    assert (cycle, trip.kind) == (k_trip, "oscillation")      # no other trip came first
+    # a real limit cycle: the tripping joint's wish at the clamp most of the time, its torque in
+    # force through both ±half the clamp, the trip within a second of the first such swing
+    joint = tripped_joint(trip.detail)
+    clamp = CLAMP[joint]
+    torque = records["tau_cmd"][:k_trip, joint]
+    first_swing = int(np.argmax(np.abs(torque) >= 0.5 * clamp))
+    assert (k_trip - first_swing) * T0 < 1.0
+    assert torque[first_swing:].max() >= 0.5 * clamp and torque[first_swing:].min() <= -0.5 * clamp
+    assert np.mean(np.abs(records["tau_ctrl"][first_swing:k_trip, joint]) >= clamp) > 0.5
+    assert_safe_stop(log, "oscillation", sync_of_cycle(records, k_trip), RAMP + 1)
 
 
 def test_sigterm_stops_orderly_with_exit_143(tmp_path):
