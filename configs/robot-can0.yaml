@@ -55,7 +55,9 @@ joints:
     speed_limit_rad_s: 1.0
 
 trajectory:
-  period_s: 20.0             # half the speed of eq. (60) for the first runs
+  period_s: 40.0             # a quarter of eq. (60)'s speed: within the 10 / 5 N·m limits above
+                             # (emulated: 5.1 / 4.2 N·m peak with PID); at 20 s joint 2 needs more
+                             # than 5 N·m and the saturation trip stops the run
   approach_s: 5.0
 
 log:

@@ -66,7 +66,10 @@ def test_run_completes_and_inspect_reports_every_key(pid_runs):
 def test_a_tiny_torque_limit_keeps_the_torque_at_the_clamp(tmp_path):
     log = tmp_path / "tiny.mcap"
     out = hil("run", "--controller", "pid", "--duration", "3", "--no-progress", "--log", str(log),
-              "--set", "safety.torque_limit_nm=[1, 1]")
+              "--set", "safety.torque_limit_nm=[1, 1]",
+              # the trips that stop a stalled arm would end this run within 0.25 s
+              "--set", "safety.saturation_trip_s=1000",
+              "--set", "safety.tracking_error_trip_rad=[.inf, .inf]")
     assert out.returncode == 0, out.stderr
     result = inspect(log)
     assert result["max_abs_torque_nm"] == pytest.approx([1.0, 1.0])
@@ -104,6 +107,8 @@ def test_replay_is_identical(pid_runs):
         (["run", "--config", "/nonexistent.yaml"], "/nonexistent.yaml"),
         (["run", "--bus", "nosuchinterface:x"], "nosuchinterface"),
         (["run", "--set", "controller.dtsmnac={nosuchgain: 1}"], "controller.dtsmnac"),
+        (["run", "--set", "safety.oscillation_window_s=-1"], "safety.oscillation_window_s"),
+        (["run", "--set", "safety.tracking_error_trip_rad=[0.02]"], "safety.tracking_error_trip_rad"),
         (["inspect", "/nonexistent.mcap"], "/nonexistent.mcap"),
     ],
 )
@@ -185,3 +190,19 @@ def test_dtsmnac_weights_are_logged_as_they_learn(tmp_path):
     assert np.all(np.isfinite(weights["w"]))
     assert not np.array_equal(weights["w"][0], weights["w"][-1])  # the nets adapted during the run
     assert np.array_equal(weights["k"], np.arange(0, 4000, data.config["log"]["weights_every"]))
+
+
+@pytest.mark.parametrize("controller", ["pid", "dtsmnac"])
+def test_the_robot_profiles_first_closed_loop_stays_within_its_limits_on_the_emulator(tmp_path, controller):
+    """configs/robot-can0.yaml's low torque limits must suffice for its own trajectory: a first
+    power-on that the saturation trip stops at once would teach the user nothing."""
+    log = tmp_path / "robot.mcap"
+    profile = Path(__file__).resolve().parents[1] / "configs" / "robot-can0.yaml"
+    out = hil("run", "--config", str(profile), "--controller", controller, "--no-progress",
+              "--log", str(log), "--set", "bus.interface=sr800sim", "--set", "bus.channel=sr800",
+              "--set", "loop.pacing=lockstep", "--set", "realtime.require=false")
+    assert out.returncode == 0, out.stderr
+    result = inspect(log)
+    assert result["exit_reason"] == "done"
+    assert max(result["torque_at_clamp_share"]) == 0.0
+    assert max(result["max_joint_error_rad"]) < 1e-3
