@@ -111,7 +111,7 @@ class PID(Controller):
     ) -> np.ndarray:
         a, t0 = self._a, self.t0
         out, internals = self.tau, self.internals
-        age = samples.age
+        age = samples.age.tolist()   # one conversion: indexing numpy per joint costs more
         for j in (0, 1):
             q_prev = self._q_prev[j]
             if age[j] == 0 or self._fresh:
