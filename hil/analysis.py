@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from controller.base import FRESH, SAMPLE_KINDS
 from hil.record import FLAG_APPROACH, FLAG_STOPPING
 
 
@@ -132,8 +133,16 @@ def summarize(records: np.ndarray, period_s: float, lap_s: float, pacing: str,
         "overruns": int(records["overruns"].sum(dtype=np.int64)),
         "missed_frames": int(missed.sum()),
         "missed_frames_per_node": [int(v) for v in missed.sum(axis=0)] if n else [0, 0],
+        "stale_samples": stale_samples(records[(records["flags"] & FLAG_STOPPING) == 0]),
     }
     return out
+
+
+def stale_samples(records: np.ndarray) -> dict[str, list[int]]:
+    """Per kind (missing, late, rejected), how many cycles each joint had no fresh sample."""
+    kinds = np.stack([records["samples"] & 3, records["samples"] >> 2], axis=1)
+    return {name: [int(v) for v in np.count_nonzero(kinds == code, axis=0)]
+            for code, name in enumerate(SAMPLE_KINDS) if code != FRESH}
 
 
 def quadratic_error(records: np.ndarray) -> np.ndarray:

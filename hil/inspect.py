@@ -119,6 +119,7 @@ def format_inspect(d: dict[str, Any]) -> str:
         ("latency", _fmt_p(d["latency_us"]) + " µs"),
         ("bus load", f"mean {d['bus_load']['mean'] * 100:.1f} %  max {d['bus_load']['max'] * 100:.1f} %"),
         ("overruns / missed", f"{d['overruns']} overruns, {d['missed_frames']} missed encoder frames"),
+        ("stale samples", "  ".join(f"{kind} {v[0]} / {v[1]}" for kind, v in d["stale_samples"].items())),
         ("dropped", f"{d['dropped_records']} records, {d['dropped_frames']} frames"
                     + ("" if d["drop_counts_known"] else " (unknown: no final summary)")
                     + (f", {d['missing_records']} records missing" if d["missing_records"] else "")),

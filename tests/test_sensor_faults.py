@@ -24,6 +24,7 @@ from controller.factory import make_controller
 from controller.trajectory import JointReference
 from hil.drives import DriveLink
 from hil.encoder_gate import EncoderGate
+from hil.inspect import inspect_log
 from hil.mcapio import read_log
 
 LAP_CYCLES = 10_000
@@ -220,6 +221,9 @@ def test_glitches_are_rejected_counted_and_logged(tmp_path: Path) -> None:
     summary = log.summary
     assert summary["glitches"] == rejected
     assert summary["missed_frames"] == missing
+    stale = inspect_log(path)["stale_samples"]
+    assert sum(stale["rejected"]) == rejected and sum(stale["missing"]) == missing
+    assert stale["late"] == [0, 0]
     stale = kinds != FRESH
     assert np.array_equal(log.records["missed"] > 0, stale)    # age is logged with the kind
     # the controller coasted: no cycle near the clamp, tracking unharmed
