@@ -2,7 +2,7 @@
 
     .venv/bin/python -m bench.bench_cycle [--cycles N]
 
-How the split is measured: the real `hil.loop.Bridge.run()` runs against the embedded
+How the split is measured: the real `hil.runtime.loop.Bridge.run()` runs against the embedded
 emulator (sr800sim) with the real DriveLink, SafetyMonitor, TorqueShaper, JointScaling,
 controller, JointReference and CycleLogger. Nothing is re-implemented: the collaborators'
 methods are wrapped, on the instances, by a timer that attributes *exclusive* time to a
@@ -51,11 +51,11 @@ if str(ROOT) not in sys.path:
 from controller.factory import make_controller  # noqa: E402
 from controller.trajectory import JointReference  # noqa: E402
 from drivers.bus import open_bus  # noqa: E402
-from hil import loop as hloop  # noqa: E402
+from drivers.canopen_master import DriveLink  # noqa: E402
 from hil.config import load_config  # noqa: E402
-from hil.drives import DriveLink  # noqa: E402
-from hil.loop import Bridge  # noqa: E402
-from hil.pacing import make_pacer  # noqa: E402
+from hil.runtime import loop as hloop  # noqa: E402
+from hil.runtime.loop import Bridge  # noqa: E402
+from hil.runtime.pacing import make_pacer  # noqa: E402
 
 PARTS = ("emulator", "bus", "decode", "safety", "reference", "controller", "encode", "log", "inline")
 BRIDGE_PARTS = ("decode", "safety", "reference", "controller", "encode", "log")
@@ -173,7 +173,7 @@ def build_bridge(config: dict, log_path: Path | None, bus=None):
     """Everything `hil run` builds (not yet brought up); returns (bridge, logger, bus).
 
     log_path None = no logging (NullLogger). `bus` may be given (e.g. a wrapped bus)."""
-    from hil.logger import CycleLogger
+    from hil.log.logger import CycleLogger
 
     controller = make_controller(config)
     reference = JointReference(config)
@@ -192,7 +192,7 @@ def build_bridge(config: dict, log_path: Path | None, bus=None):
         )
     kwargs = {}
     if "tx_clock_ns" in inspect.signature(DriveLink).parameters:  # as hil/run.py does, when it does
-        from hil import run as hrun
+        from hil.runtime import run as hrun
 
         if hasattr(hrun, "_emulated_clock_ns"):
             kwargs["tx_clock_ns"] = hrun._emulated_clock_ns(bus)
@@ -334,7 +334,7 @@ def instrument(bridge: Bridge, bus, logger, timer: PartTimer) -> None:
 
 @contextlib.contextmanager
 def _loop_globals(timer: PartTimer):
-    """Time the record's forward kinematics and pack inside hil.loop (module globals)."""
+    """Time the record's forward kinematics and pack inside hil.runtime.loop (module globals)."""
     fwd, rs = hloop.forward, hloop.RECORD_STRUCT
 
     class _Packer:
@@ -374,7 +374,7 @@ class _CycleClock:
 
 def bring_up_and_run(config: dict, bridge: Bridge, logger):
     """hil/run.py's own bring-up (NMT, SDO, CiA 402 enable, pose) followed by Bridge.run()."""
-    from hil import run as hrun
+    from hil.runtime import run as hrun
 
     stats = hrun._bring_up_and_run(config, bridge.link, bridge, logger, False)
     if stats.trip is not None and stats.cycles == 0:

@@ -23,11 +23,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hil import mcapio  # noqa: E402
 from hil.config import load_config  # noqa: E402
-from hil.inspect import inspect_log  # noqa: E402
-from hil.logger import CycleLogger, RingSizes  # noqa: E402
-from hil.record import CYCLE_DTYPE, new_record  # noqa: E402
+from hil.log import mcapio  # noqa: E402
+from hil.log.logger import CycleLogger, RingSizes  # noqa: E402
+from hil.log.record import CYCLE_DTYPE, new_record  # noqa: E402
+from hil.offline.summary import inspect_log  # noqa: E402
 
 FRAMES_PER_CYCLE = 5  # SYNC + 2 TPDO + 2 RPDO
 N_WEIGHTS = 20

@@ -14,7 +14,7 @@ clamps and slew-limits with the bridge's TorqueShaper, and sends both RPDO1s wit
 `network.send_message`. The CiA 402 enable sequence runs in the same callback from the
 statusword. No safety checks, no logging: the minimum a user would write.
 
-The bridge: `hil.loop.Bridge` in `loop.pacing=realtime` (absolute deadlines, sleep + spin)
+The bridge: `hil.runtime.loop.Bridge` in `loop.pacing=realtime` (absolute deadlines, sleep + spin)
 with logging on, brought up by hil/run.py's own bring-up.
 
 SYNC-to-torque latency is measured identically for both: the bus's `send` is wrapped (on
@@ -49,7 +49,7 @@ from controller.trajectory import JointReference  # noqa: E402
 from drivers import protocol as p  # noqa: E402
 from drivers.bus import open_bus  # noqa: E402
 from drivers.protocol import JointScaling  # noqa: E402
-from hil.safety import TorqueShaper  # noqa: E402
+from hil.runtime.safety import TorqueShaper  # noqa: E402
 
 _TPDO = struct.Struct("<HiH")  # statusword u16, position i32, torque i16 (read as u16 here, unused)
 _RPDO = struct.Struct("<Hh")
@@ -222,7 +222,7 @@ class CanopenPeer:
 
 
 def run_peer(seconds: float, rt: bool) -> dict:
-    from hil.rtsetup import apply_realtime, restore_realtime
+    from hil.runtime.rtsetup import apply_realtime, restore_realtime
 
     cfg = bench_config(() if rt else RT_OFF, **{"loop.pacing": "realtime"})
     bus = open_bus(cfg, role="master")
@@ -259,7 +259,7 @@ def run_peer(seconds: float, rt: bool) -> dict:
 
 
 def run_bridge(seconds: float, rt: bool, tmp: Path) -> dict:
-    from hil.rtsetup import apply_realtime, restore_realtime
+    from hil.runtime.rtsetup import apply_realtime, restore_realtime
 
     cfg = bench_config(() if rt else RT_OFF, **{"loop.pacing": "realtime", "loop.duration_s": seconds})
     report = apply_realtime(cfg["realtime"])

@@ -68,7 +68,7 @@ def hil_cmd() -> list[str]:
 
 
 def run_case(cycles: int, fifo: bool, load: bool, tmp: Path, torque_off: bool = True) -> dict:
-    from hil.mcapio import read_log
+    from hil.log.mcapio import read_log
 
     path = tmp / f"rt-{'load' if load else 'idle'}-{'fifo' if fifo else 'other'}.mcap"
     args = hil_cmd() + [

@@ -94,8 +94,8 @@ def real_log(seconds: float, path: Path) -> float:
 
 def tiled_log(src: Path, dst: Path, seconds: float) -> float:
     """A `seconds` log: src's records/frames/weights tiled through the real CycleLogger."""
-    from hil.logger import CycleLogger, RingSizes
-    from hil.mcapio import read_log
+    from hil.log.logger import CycleLogger, RingSizes
+    from hil.log.mcapio import read_log
 
     log = read_log(src)
     recs, frames, weights = log.records, log.frames, log.weights

@@ -6,7 +6,7 @@
 
 Each run is `python -m hil.cli run --no-progress --log PATH --set ...`, the command a user
 runs (lockstep, the default 30 s unless --duration), on the local cores in parallel; its log
-is read back with `hil.inspect.inspect_log`, the object `hil inspect LOG --json` prints.
+is read back with `hil.offline.summary.inspect_log`, the object `hil inspect LOG --json` prints.
 The table goes between the README's robustness markers (nothing else in the file changes),
 every run's numbers into the JSON. `--check` then evaluates the acceptance criteria
 (`CRITERIA`); the table itself shows what happened, pass or fail.
@@ -33,8 +33,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from bench.bench_cycle import machine  # noqa: E402
-from hil.inspect import inspect_log  # noqa: E402
-from hil.mcapio import LogError  # noqa: E402
+from hil.log.mcapio import LogError  # noqa: E402
+from hil.offline.summary import inspect_log  # noqa: E402
 
 BEGIN, END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
 LAST_LAP = "rms_cartesian_error_last_lap_m"

@@ -412,7 +412,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
             f"Same emulator (`sr800sim`, in-process), same controller (DTSMNAC), same reference, clamp and slew, "
             f"{f(peer['seconds'], 0)} s each, one after the other. The peer is `canopen.Network` + SDO configuration + NMT "
             "+ `SyncProducer` at 1 ms + `network.subscribe` TPDO callbacks that run the controller and send the RPDOs "
-            "(`bench/bench_peer_canopen.py`). The bridge is `hil.loop.Bridge` in real-time pacing, logging on. "
+            "(`bench/bench_peer_canopen.py`). The bridge is `hil.runtime.loop.Bridge` in real-time pacing, logging on. "
             "SYNC-to-torque latency = the second RPDO1 sent after a SYNC minus that SYNC, stamped identically for "
             "both by wrapping `bus.send`. *RT setup* = SCHED_FIFO 80, mlockall, pinned to CPU 1, GC frozen "
             "(the peer's SYNC and Notifier threads inherit it); *no RT* = SCHED_OTHER, no pinning."

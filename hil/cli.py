@@ -11,7 +11,7 @@ import yaml
 
 from drivers.bus import BusOpenError
 from hil.config import ConfigError, load_config
-from hil.mcapio import LogError
+from hil.log.mcapio import LogError
 
 EXIT_BAD_INPUT = 2
 
@@ -97,9 +97,6 @@ def build_parser() -> argparse.ArgumentParser:
     _config_args(doctor)
     doctor.add_argument("--bus", metavar="INTERFACE:CHANNEL")
 
-    vcan = sub.add_parser("vcan", help="run a command with vcan0 up (natively or in User-Mode Linux)",
-                          add_help=False)
-    vcan.add_argument("rest", nargs=argparse.REMAINDER)
     return parser
 
 
@@ -112,7 +109,7 @@ def _load(args: argparse.Namespace, extra: list[str]) -> tuple[dict, str]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from hil.run import run
+    from hil.runtime.run import run
 
     extra = _bus_sets(args.bus)
     if args.controller:
@@ -128,11 +125,27 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.no_progress or not sys.stderr.isatty():
         extra.append("loop.progress=false")
     config, text = _load(args, extra)
-    return run(config, text, sys.argv, torque_off=args.torque_off)
+    summary = run(config, text, sys.argv, torque_off=args.torque_off)
+    if summary["log"] is not None:
+        _print_run_summary(Path(summary["log"]), summary)
+    return summary["exit_code"]
+
+
+def _print_run_summary(path: Path, summary: dict) -> None:
+    from hil.offline.summary import format_inspect, inspect_log
+
+    try:
+        print(format_inspect(inspect_log(path)))
+    except Exception as err:  # the run's outcome is already decided; say what failed to read
+        print(f"(could not summarise {path}: {err})", file=sys.stderr)
+        print(json.dumps(summary, indent=2))
+    print(f"log: {path}")
+    if summary["exit_code"]:
+        print(f"stopped: {summary['exit_reason']}", file=sys.stderr)
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:
-    from hil.emulate import emulate
+    from hil.runtime.emulate import emulate
 
     config, _ = _load(args, _bus_sets(args.bus))
     return emulate(config)
@@ -143,14 +156,14 @@ def _print(result: dict, as_json: bool, formatter) -> None:
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from hil.inspect import format_inspect, inspect_log
+    from hil.offline.summary import format_inspect, inspect_log
 
     _print(inspect_log(Path(args.log)), args.json, format_inspect)
     return 0
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from hil.plot import plot_log
+    from hil.offline.plot import plot_log
 
     log = Path(args.log)
     out = Path(args.out) if args.out else log.with_suffix("")
@@ -160,7 +173,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from hil.compare import compare_logs, compare_plots, format_compare
+    from hil.offline.compare import compare_logs, compare_plots, format_compare
 
     result = compare_logs(Path(args.log_a), Path(args.log_b))
     _print(result, args.json, format_compare)
@@ -171,7 +184,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from hil.replay import format_replay, replay_log
+    from hil.offline.replay import format_replay, replay_log
 
     result = replay_log(Path(args.log))
     _print(result, args.json, format_replay)
@@ -179,7 +192,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from hil.export import export_log
+    from hil.offline.export import export_log
 
     log = Path(args.log)
     out = Path(args.out) if args.out else log.with_suffix(".log" if args.format == "candump" else ".csv")
@@ -189,7 +202,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
-    from hil.recover import recover_log
+    from hil.offline.recover import recover_log
 
     log = Path(args.log)
     out = Path(args.out) if args.out else log.with_name(log.stem + "-recovered.mcap")
@@ -198,7 +211,7 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 
 def cmd_doctor(args: argparse.Namespace) -> int:
-    from hil.doctor import format_checks, run_doctor
+    from hil.runtime.doctor import format_checks, run_doctor
 
     config, _ = _load(args, _bus_sets(args.bus))
     checks = run_doctor(config, args.bus)
@@ -206,16 +219,10 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     return 1 if any(c.status == "fail" for c in checks) else 0
 
 
-def cmd_vcan(args: argparse.Namespace) -> int:
-    from hil.vcan import main as vcan_main
-
-    return vcan_main(args.rest)
-
-
 COMMANDS = {
     "run": cmd_run, "emulate": cmd_emulate, "inspect": cmd_inspect, "plot": cmd_plot,
     "compare": cmd_compare, "replay": cmd_replay, "export": cmd_export, "recover": cmd_recover,
-    "doctor": cmd_doctor, "vcan": cmd_vcan,
+    "doctor": cmd_doctor,
 }
 
 

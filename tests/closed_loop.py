@@ -28,7 +28,7 @@ from controller.trajectory import JointReference
 from drivers.plant import SR800Plant
 from drivers.protocol import JointScaling
 from hil.config import load_config
-from hil.safety import TorqueShaper
+from hil.runtime.safety import TorqueShaper
 
 
 def config(*sets: str) -> dict:

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hil.doctor import Check, Probes, format_checks, run_doctor
+from hil.runtime.doctor import Check, Probes, format_checks, run_doctor
 
 DEFAULTS = yaml.safe_load((Path(__file__).resolve().parent.parent / "configs/default.yaml").read_text())
 RT_OK = {

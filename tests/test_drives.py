@@ -6,8 +6,8 @@ import can
 from hypothesis import given
 from hypothesis import strategies as st
 
+from drivers.canopen_master import DriveLink
 from hil.config import load_config
-from hil.drives import DriveLink
 
 CONFIG = load_config(None, [])
 

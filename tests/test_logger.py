@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from hil.config import load_config
-from hil.inspect import inspect_log
-from hil.logger import CycleLogger, RingSizes
-from hil.mcapio import read_log
-from hil.record import CYCLE_DTYPE, new_record
-from hil.recover import recover_log
+from hil.log.logger import CycleLogger, RingSizes
+from hil.log.mcapio import read_log
+from hil.log.record import CYCLE_DTYPE, new_record
+from hil.offline.recover import recover_log
+from hil.offline.summary import inspect_log
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -132,8 +132,8 @@ _CHILD = """
 import sys, time, json
 from pathlib import Path
 from hil.config import load_config
-from hil.logger import CycleLogger
-from hil.record import new_record
+from hil.log.logger import CycleLogger
+from hil.log.record import new_record
 log = CycleLogger.start(Path(sys.argv[1]), load_config(), {}, "", 0)
 rec = new_record()
 for k in range(1500):

@@ -12,9 +12,9 @@ from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory
 
 from hil.config import load_config
-from hil.logger import CycleLogger
-from hil.mcapio import CDR_HEADER, FRAMES_MSGDEF, robot_ns
-from hil.record import CYCLE_SCHEMA_NAME, cycle_msgdef, new_record
+from hil.log.logger import CycleLogger
+from hil.log.mcapio import CDR_HEADER, FRAMES_MSGDEF, robot_ns
+from hil.log.record import CYCLE_SCHEMA_NAME, cycle_msgdef, new_record
 
 N = 500
 NW = 5

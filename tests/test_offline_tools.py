@@ -12,12 +12,8 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from hil import analysis
-from hil.compare import compare_logs, compare_plots, format_compare
 from hil.config import load_config
-from hil.export import csv_columns, export_log
-from hil.inspect import format_inspect, inspect_log
-from hil.mcapio import (
+from hil.log.mcapio import (
     FRAME_DTYPE,
     METADATA_NAME,
     LogError,
@@ -26,9 +22,13 @@ from hil.mcapio import (
     robot_ns,
     weights_dtype,
 )
-from hil.plot import plot_log
-from hil.record import CYCLE_DTYPE, FLAG_APPROACH, FLAG_STOPPING
-from hil.recover import recover_log
+from hil.log.record import CYCLE_DTYPE, FLAG_APPROACH, FLAG_STOPPING
+from hil.offline import analysis
+from hil.offline.compare import compare_logs, compare_plots, format_compare
+from hil.offline.export import csv_columns, export_log
+from hil.offline.plot import plot_log
+from hil.offline.recover import recover_log
+from hil.offline.summary import format_inspect, inspect_log
 
 T0 = 0.001
 

@@ -10,8 +10,8 @@ import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-NEEDED = ("configs/default.yaml", "configs/robot-can0.yaml", "configs/sr800.dbc", "hil/uml_xstate.c",
-          "numeric/jit.py")
+NEEDED = ("configs/default.yaml", "configs/robot-can0.yaml", "configs/sr800.dbc", "numeric/jit.py",
+          "hil/runtime/loop.py", "hil/log/mcapio.py", "hil/offline/summary.py", "drivers/canopen_master.py")
 
 
 def test_the_wheel_carries_the_configs_the_dbc_and_the_entry_points(tmp_path: Path) -> None:
@@ -28,5 +28,7 @@ def test_the_wheel_carries_the_configs_the_dbc_and_the_entry_points(tmp_path: Pa
         entry_points = next(z.read(n).decode() for n in names if n.endswith("entry_points.txt"))
     missing = [n for n in NEEDED if n not in names]
     assert not missing, missing
+    # CI's User-Mode Linux tooling (and its C shim) stays in the repository
+    assert not [n for n in names if n.endswith(".c") or n.startswith(("tools/", "tests/", "bench/"))]
     assert "sr800sim = drivers.sr800sim:SR800SimBus" in entry_points
     assert "hil = hil.cli:main" in entry_points

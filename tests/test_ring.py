@@ -6,9 +6,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil.mcapio import FRAME_DTYPE, FRAME_STRUCT
-from hil.record import CYCLE_DTYPE, new_record
-from hil.ring import Ring
+from hil.log.mcapio import FRAME_DTYPE, FRAME_STRUCT
+from hil.log.record import CYCLE_DTYPE, new_record
+from hil.log.ring import Ring
 
 
 def _rec(k: int) -> np.ndarray:

@@ -10,8 +10,8 @@ import time
 
 import pytest
 
-from hil import rtsetup
-from hil.rtsetup import RESET_ON_FORK, RtReport, apply_realtime, restore_realtime, sleep_until
+from hil.runtime import rtsetup
+from hil.runtime.rtsetup import RESET_ON_FORK, RtReport, apply_realtime, restore_realtime, sleep_until
 
 OFF = {"sched_fifo": False, "mlockall": False, "cpu": None, "gc_freeze": False}
 NAMES = ["sched_fifo", "mlockall", "cpu_affinity", "gc_freeze"]

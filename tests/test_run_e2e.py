@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from drivers import protocol as p
-from hil.mcapio import read_log
-from hil.record import FLAG_TORQUE_OFF
+from hil.log.mcapio import read_log
+from hil.log.record import FLAG_TORQUE_OFF
 
 HIL = [sys.executable, "-m", "hil.cli"]
 

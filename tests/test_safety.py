@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hil.config import load_config
-from hil.safety import (
+from hil.runtime.safety import (
     TRIP_ENCODER_TIMEOUT,
     TRIP_HEARTBEAT,
     TRIP_OSCILLATION,

@@ -23,9 +23,9 @@ import pytest
 
 from drivers import protocol as p
 from hil.config import load_config
-from hil.mcapio import DIR_RX, DIR_TX, read_log
-from hil.record import FLAG_STOPPING
-from hil.safety import SafetyMonitor
+from hil.log.mcapio import DIR_RX, DIR_TX, read_log
+from hil.log.record import FLAG_STOPPING
+from hil.runtime.safety import SafetyMonitor
 
 CONFIG = load_config()
 RAMP = CONFIG["loop"]["stop_ramp_cycles"]

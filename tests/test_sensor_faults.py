@@ -2,7 +2,7 @@
 
 Each controller coasts on its own prediction for a joint whose sample is stale; the loop
 tells it which samples are stale (controller.base.Samples), rejects physically impossible
-ones (hil.encoder_gate) and logs what became of every sample.
+ones (hil.runtime.encoder_gate) and logs what became of every sample.
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ from hypothesis import strategies as st
 from controller.base import FRESH, LATE, MISSING, REJECTED, Samples
 from controller.factory import make_controller
 from controller.trajectory import JointReference
-from hil.drives import DriveLink
-from hil.encoder_gate import EncoderGate
-from hil.inspect import inspect_log
-from hil.mcapio import read_log
+from drivers.canopen_master import DriveLink
+from hil.log.mcapio import read_log
+from hil.offline.summary import inspect_log
+from hil.runtime.encoder_gate import EncoderGate
 
 LAP_CYCLES = 10_000
 APPROACH = 2_000

@@ -1,4 +1,4 @@
-"""The vcan lane: tests against a real SocketCAN vcan0, run through `hil vcan` (scripts/vcan-lane).
+"""The vcan lane: tests against a real SocketCAN vcan0, run by scripts/vcan-lane (`python -m tools.vcan`).
 
 Without vcan0 every test here is skipped, loudly (header and summary say why); the lane's
 script fails CI in that case, so a skip can never pass for a green lane.
@@ -13,7 +13,7 @@ from pathlib import Path
 import can
 import pytest
 
-from hil.vcan import af_can_works
+from tools.vcan.launch import af_can_works
 
 CHANNEL = "vcan0"
 
@@ -31,7 +31,7 @@ def vcan0_missing() -> str | None:
 
 
 _WHY = vcan0_missing()
-_HINT = "run the lane with scripts/vcan-lane (or `hil vcan -- pytest -m vcan tests/vcan`)"
+_HINT = "run the lane with scripts/vcan-lane (or `python -m tools.vcan -- pytest -m vcan tests/vcan`)"
 
 
 def pytest_report_header(config: pytest.Config) -> str:

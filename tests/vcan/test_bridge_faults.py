@@ -12,7 +12,7 @@ import pytest
 from procs import Emulator, inspect, start_bridge, wait_for_control
 
 from drivers.bus import drop_queued_frames
-from hil.mcapio import read_log
+from hil.log.mcapio import read_log
 
 pytestmark = pytest.mark.vcan
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from hil import plot
-from hil.inspect import summarize_log
-from hil.mcapio import read_log
+from hil.log.mcapio import read_log
+from hil.offline import plot
+from hil.offline.summary import summarize_log
 
 # (key in the inspect object, label, scale for the table, unit)
 METRICS = [

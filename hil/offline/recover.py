@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from hil import mcapio
+from hil.log import mcapio
 
 
 def _default_compression(res: mcapio.WalkResult) -> str:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from controller.base import FRESH, SAMPLE_KINDS
-from hil.record import FLAG_APPROACH, FLAG_STOPPING
+from hil.log.record import FLAG_APPROACH, FLAG_STOPPING
 
 
 def percentiles(x: np.ndarray) -> dict[str, float]:

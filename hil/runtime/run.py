@@ -8,7 +8,6 @@ disabled, NMT pre-operational, log closed. Exit codes follow DESIGN.md §8.
 from __future__ import annotations
 
 import datetime as dt
-import json
 import platform
 import signal
 import socket
@@ -19,18 +18,17 @@ from pathlib import Path
 
 import can
 import numpy as np
-import yaml
 
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers.bus import open_bus
+from drivers.canopen_master import DriveLink
+from drivers.canopen_startup import StartupError, configure_drives, enable_drives, shut_down, start_operation
 from drivers.sr800sim import SR800SimBus
 from hil.config import ConfigError
-from hil.drives import DriveLink
-from hil.loop import Bridge, LoopStats
-from hil.pacing import make_pacer
-from hil.safety import TRIP_ENCODER_TIMEOUT, Trip
-from hil.startup import StartupError, configure_drives, enable_drives, shut_down, start_operation
+from hil.runtime.loop import Bridge, LoopStats
+from hil.runtime.pacing import make_pacer
+from hil.runtime.safety import TRIP_ENCODER_TIMEOUT, Trip
 
 EXIT_OK, EXIT_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
 TRIP_STARTUP = "startup_failed"
@@ -95,21 +93,23 @@ class _Signals:
             signal.signal(sig, handler)
 
 
-def run(config: dict, config_text: str, argv: list[str], torque_off: bool = False) -> int:
-    """Run the loop as configured; returns the process exit code."""
-    from hil.logger import CycleLogger
+def run(config: dict, config_text: str, argv: list[str], torque_off: bool = False) -> dict:
+    """Run the loop as configured; returns the run's summary (its `exit_code` is the
+    process's, `log` the path of the closed log)."""
+    from hil.log.logger import CycleLogger
 
     realtime = config["loop"]["pacing"] == "realtime"
     rt_report = None
     if realtime:
-        from hil.rtsetup import apply_realtime
+        from hil.runtime.rtsetup import apply_realtime
 
         report = apply_realtime(config["realtime"])
         for line in report.format_lines():
             print(line, file=sys.stderr)
         if config["realtime"]["require"] and not report.all_ok:
             print("hil run: --require-rt: real-time setup incomplete, refusing to start", file=sys.stderr)
-            return EXIT_BAD_INPUT
+            return {"exit_code": EXIT_BAD_INPUT, "exit_reason": "--require-rt: real-time setup incomplete",
+                    "log": None}
         rt_report = report.as_dict()
 
     try:
@@ -168,8 +168,8 @@ def run(config: dict, config_text: str, argv: list[str], torque_off: bool = Fals
     }
     logger.close(summary)
     bus.shutdown()
-    _print_summary(path, summary)
-    return exit_code
+    summary["log"] = str(path)
+    return summary
 
 
 def _bring_up_and_run(config: dict, link: DriveLink, bridge: Bridge, logger, torque_off: bool) -> LoopStats:
@@ -216,21 +216,3 @@ def _reason(stats: LoopStats) -> str:
     if stats.signal is not None:
         return f"signal {signal.Signals(stats.signal).name}"
     return "done"
-
-
-def _print_summary(path: Path, summary: dict) -> None:
-    from hil.inspect import format_inspect, inspect_log
-
-    try:
-        print(format_inspect(inspect_log(path)))
-    except Exception as err:  # the run's outcome is already decided; say what failed to read
-        print(f"(could not summarise {path}: {err})", file=sys.stderr)
-        print(json.dumps(summary, indent=2))
-    print(f"log: {path}")
-    if summary["exit_code"]:
-        print(f"stopped: {summary['exit_reason']}", file=sys.stderr)
-
-
-def dump_config(config: dict) -> str:
-    return yaml.safe_dump(config, sort_keys=False)
-

@@ -16,8 +16,8 @@ from typing import TextIO
 
 import numpy as np
 
-from hil.mcapio import FLAG_ERROR_FRAME, FLAG_REMOTE_FRAME, LogError, read_log
-from hil.record import FIELDS
+from hil.log.mcapio import FLAG_ERROR_FRAME, FLAG_REMOTE_FRAME, LogError, read_log
+from hil.log.record import FIELDS
 
 CAN_ERR_FLAG = 0x20000000
 FLAG_EXTENDED_ID = 4

@@ -34,7 +34,7 @@ class RealtimePacer:
     """Absolute deadlines on CLOCK_MONOTONIC: sleep until shortly before, then spin."""
 
     def __init__(self, period_s: float, spin_us: float) -> None:
-        from hil.rtsetup import sleep_until
+        from hil.runtime.rtsetup import sleep_until
 
         self.sleep_until = sleep_until
         self.period_ns = round(period_s * 1e9)

@@ -16,9 +16,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402 - the backend must be chosen first
 import numpy as np  # noqa: E402
 
-from hil import analysis  # noqa: E402
-from hil.mcapio import LogData, read_log  # noqa: E402
-from hil.record import FLAG_STOPPING  # noqa: E402
+from hil.log.mcapio import LogData, read_log  # noqa: E402
+from hil.log.record import FLAG_STOPPING  # noqa: E402
+from hil.offline import analysis  # noqa: E402
 
 MAX_POINTS = 20000
 

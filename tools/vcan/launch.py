@@ -1,10 +1,12 @@
-"""`hil vcan [--auto|--native|--uml] [--timeout S] [--] CMD ...`: run CMD with vcan0 up.
+"""`python -m tools.vcan [--auto|--native|--uml] [--timeout S] [--] CMD ...`: run CMD
+with vcan0 up.
 
-One launcher for CI and for users: where the kernel has CAN and vcan0 exists or can be
-created, CMD runs natively; otherwise (CI's kernels have no CAN at all, DESIGN.md §9) it
-runs inside User-Mode Linux booted with the host filesystem as root. Either way CMD sees
-the same files, environment (plus HIL_VCAN=native|uml) and a working vcan0, and the
-launcher returns CMD's exit status. Missing Debian packages are installed when we can.
+One launcher for CI and developers (it lives in the repository, not in the shipped
+package): where the kernel has CAN and vcan0 exists or can be created, CMD runs natively;
+otherwise (CI's kernels have no CAN at all, docs/vcan.md) it runs inside User-Mode Linux
+booted with the host filesystem as root. Either way CMD sees the same files, environment
+(plus HIL_VCAN=native|uml) and a working vcan0, and the launcher returns CMD's exit
+status. Missing Debian packages are installed when we can.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from hil import uml
+from tools.vcan import user_mode_linux as uml
 
 CAN_UTILS = ("candump", "cansend", "cangen")
 SETUP_ERROR = 2  # the launcher could not provide vcan0 (CMD never ran)
@@ -52,7 +54,7 @@ def ensure_packages(mode: str) -> str | None:
     if os.geteuid() != 0 or not _have("apt-get"):
         return f"missing Debian packages {' '.join(need)}: run `sudo apt-get install -y {' '.join(need)}`"
     env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
-    print(f"hil vcan: installing {' '.join(need)}", file=sys.stderr, flush=True)
+    print(f"tools.vcan: installing {' '.join(need)}", file=sys.stderr, flush=True)
     if not _apt_updated:
         subprocess.run(["apt-get", "update", "-q"], env=env, check=False, stdout=subprocess.DEVNULL)
         _apt_updated = True
@@ -89,8 +91,9 @@ def native_vcan0() -> str | None:
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="hil vcan", description="Run a command with SocketCAN vcan0 up: "
-                                "natively where the kernel has CAN, else inside User-Mode Linux.")
+    p = argparse.ArgumentParser(prog="python -m tools.vcan",
+                                description="Run a command with SocketCAN vcan0 up: natively where the "
+                                "kernel has CAN, else inside User-Mode Linux.")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--auto", dest="mode", action="store_const", const="auto",
                    help="native if possible (default)")
@@ -104,7 +107,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
     if ns.cmd[:1] == ["--"]:
         ns.cmd = ns.cmd[1:]
     if not ns.cmd:
-        p.error("no command given (hil vcan -- CMD ...)")
+        p.error("no command given (python -m tools.vcan -- CMD ...)")
     return ns
 
 
@@ -116,21 +119,18 @@ def main(argv: list[str]) -> int:
         if why_not is None:
             err = ensure_packages("native")
             if err:
-                print(f"hil vcan: {err}", file=sys.stderr)
+                print(f"tools.vcan: {err}", file=sys.stderr)
                 return SETUP_ERROR
-            print("hil vcan: running natively on vcan0", file=sys.stderr, flush=True)
+            print("tools.vcan: running natively on vcan0", file=sys.stderr, flush=True)
             return subprocess.call(ns.cmd, env=dict(os.environ, HIL_VCAN="native"))
         if ns.mode == "native":
-            print(f"hil vcan: {why_not}", file=sys.stderr)
+            print(f"tools.vcan: {why_not}", file=sys.stderr)
             return SETUP_ERROR
     err = ensure_packages("uml")
     if err:
-        print(f"hil vcan: {err}", file=sys.stderr)
+        print(f"tools.vcan: {err}", file=sys.stderr)
         return SETUP_ERROR
     reason = f" ({why_not})" if why_not else ""
-    print(f"hil vcan: running inside User-Mode Linux{reason}", file=sys.stderr, flush=True)
+    print(f"tools.vcan: running inside User-Mode Linux{reason}", file=sys.stderr, flush=True)
     return uml.run(ns.cmd, timeout_s=ns.timeout, mem=ns.mem)
 
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))

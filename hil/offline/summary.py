@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 
 from drivers.protocol import JointScaling
-from hil import analysis
-from hil.mcapio import LogData, read_log
-from hil.record import FLAG_STOPPING
+from hil.log.mcapio import LogData, read_log
+from hil.log.record import FLAG_STOPPING
+from hil.offline import analysis
 
 
 def _get(d: dict, dotted: str, default: Any = None) -> Any:

@@ -16,8 +16,8 @@ import numpy as np
 from controller.base import Samples
 from controller.factory import make_controller
 from controller.trajectory import JointReference
-from hil.mcapio import LogError, read_log
-from hil.record import EVENT_CONTROL_START, FLAG_STOPPING
+from hil.log.mcapio import LogError, read_log
+from hil.log.record import EVENT_CONTROL_START, FLAG_STOPPING
 
 
 def replay_log(path: Path) -> dict:

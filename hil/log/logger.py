@@ -2,7 +2,7 @@
 
 Why a process and rings: an MCAP writer in the control process would share its GIL and
 compress chunks (milliseconds) on a thread the loop waits for (DESIGN.md §6-7). Here the
-loop only copies fixed-size items into shared-memory rings (`hil.ring`), a few hundred ns
+loop only copies fixed-size items into shared-memory rings (`hil.log.ring`), a few hundred ns
 each, and never waits; what does not fit is counted. A writer process, started with the
 'spawn' context (a fresh interpreter: no state or locks inherited from the real-time
 process), drains the rings in batches and owns the MCAP file.
@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from hil import mcapio
-from hil.record import CYCLE_DTYPE
-from hil.ring import Ring
+from hil.log import mcapio
+from hil.log.record import CYCLE_DTYPE
+from hil.log.ring import Ring
 
 FLUSH_S = 0.5          # wall time between forced chunk flushes in the writer
 POLL_S = 0.005         # writer sleep between drains: batches of ~5 ms of data, and the CPU
@@ -109,7 +109,7 @@ class CycleLogger:
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [_PKG_ROOT, env.get("PYTHONPATH")]))
         proc = subprocess.Popen(
-            [sys.executable, "-m", "hil.logger"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            [sys.executable, "-m", "hil.log.logger"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
             env=env, close_fds=True,
         )
         try:
@@ -352,7 +352,7 @@ def _parent_gone(parent: int) -> bool:
 
 
 def writer_main() -> int:
-    """Entry point of the writer process (`python -m hil.logger`): job on stdin, stats on stdout."""
+    """Entry point of the writer process (`python -m hil.log.logger`): job on stdin, stats on stdout."""
     stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
     job = json.loads(stdin.readline())
     _detach_from_loop(job["avoid_cpu"])

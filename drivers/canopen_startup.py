@@ -12,7 +12,7 @@ import struct
 from collections.abc import Callable
 
 from drivers import protocol as p
-from hil.drives import DriveLink, SdoError
+from drivers.canopen_master import DriveLink, SdoError
 
 
 class StartupError(RuntimeError):

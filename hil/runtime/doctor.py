@@ -25,7 +25,7 @@ EMULATOR = "sr800sim"
 # Probe in a child: real-time settings stick to the process that takes them, and the
 # answer must come from the kernel (a limit can look fine and still be refused).
 _RT_PROBE = (
-    "import json, sys; sys.path.insert(0, sys.argv[2]); from hil.rtsetup import apply_realtime; "
+    "import json, sys; sys.path.insert(0, sys.argv[2]); from hil.runtime.rtsetup import apply_realtime; "
     "r = apply_realtime({'sched_fifo': True, 'priority': int(sys.argv[1]), 'mlockall': True, "
     "'cpu': None, 'gc_freeze': False}); print(json.dumps(r.as_dict()))"
 )

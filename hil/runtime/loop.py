@@ -21,11 +21,9 @@ from controller.base import FRESH, LATE, MISSING, REJECTED, Controller, Samples
 from controller.kinematics import forward
 from controller.trajectory import JointReference
 from drivers import protocol as p
+from drivers.canopen_master import DriveLink
 from drivers.protocol import JointScaling
-from hil.drives import DriveLink
-from hil.encoder_gate import EncoderGate
-from hil.pacing import LockstepPacer, RealtimePacer
-from hil.record import (
+from hil.log.record import (
     CYCLE_DTYPE,
     EVENT_CONTROL_START,
     FIELDS,
@@ -35,7 +33,9 @@ from hil.record import (
     RECORD_SIZE,
     control_start_detail,
 )
-from hil.safety import (
+from hil.runtime.encoder_gate import EncoderGate
+from hil.runtime.pacing import LockstepPacer, RealtimePacer
+from hil.runtime.safety import (
     TRIP_BUS_OFF,
     TRIP_DRIVE_DISABLED,
     TRIP_DRIVE_FAULT,

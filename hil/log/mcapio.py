@@ -38,7 +38,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Attachment, Channel, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
-from hil.record import CYCLE_DTYPE, CYCLE_SCHEMA_NAME, RECORD_SIZE, cycle_msgdef
+from hil.log.record import CYCLE_DTYPE, CYCLE_SCHEMA_NAME, RECORD_SIZE, cycle_msgdef
 
 CDR_HEADER = b"\x00\x01\x00\x00"  # CDR little-endian encapsulation, no options
 METADATA_NAME = "sr800_hil"

@@ -1,0 +1,60 @@
+"""The one-way import rules of the layout (README, "Architecture in one page"), checked on
+every import statement of the shipped packages, function-local ones included."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ("hil", "drivers", "controller", "numeric")
+
+# (importing package, imported package): forbidden
+FORBIDDEN = [
+    ("controller", "hil"), ("controller", "drivers"),
+    ("drivers", "hil"), ("drivers", "controller"),
+    ("numeric", "hil"), ("numeric", "drivers"), ("numeric", "controller"),
+    ("hil.log", "hil.runtime"), ("hil.log", "hil.offline"),
+    ("hil.offline", "hil.runtime"),
+    ("hil.runtime", "hil.offline"),
+] + [(pkg, other) for pkg in SHIPPED for other in ("tools", "tests", "bench")]
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports_of(path: Path) -> set[str]:
+    """Every module an import statement in `path` names (absolute, as written)."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return names
+
+
+def within(name: str, package: str) -> bool:
+    return name == package or name.startswith(package + ".")
+
+
+MODULES = sorted(p for pkg in SHIPPED for p in (ROOT / pkg).rglob("*.py"))
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_imports_go_one_way(path: Path) -> None:
+    me = module_name(path)
+    broken = sorted(f"{me} imports {name}" for name in imports_of(path)
+                    for src, dst in FORBIDDEN if within(me, src) and within(name, dst))
+    assert not broken, broken
+
+
+def test_the_rule_checker_sees_a_broken_import(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.py"
+    bad.write_text("def f():\n    from hil.runtime.loop import Bridge\n")
+    assert any(within(n, "hil.runtime") for n in imports_of(bad))

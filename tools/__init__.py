@@ -1,0 +1,1 @@
+"""Developer and CI tooling that does not ship with the bridge (not in the wheel)."""
