@@ -2,7 +2,7 @@
 
     .venv/bin/python -m bench.bench_cycle [--cycles N]
 
-How the split is measured: the real `hil.runtime.loop.Bridge.run()` runs against the embedded
+How the split is measured: the real `hil.runtime.loop.ControlLoop.run()` runs against the embedded
 emulator (sr800sim) with the real DriveLink, SafetyMonitor, TorqueShaper, JointScaling,
 controller, JointReference and CycleLogger. Nothing is re-implemented: the collaborators'
 methods are wrapped, on the instances, by a timer that attributes *exclusive* time to a
@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import inspect
 import io
 import json
 import os
@@ -48,14 +47,9 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from controller.factory import make_controller  # noqa: E402
-from controller.trajectory import JointReference  # noqa: E402
-from drivers.bus import open_bus  # noqa: E402
-from drivers.canopen_master import DriveLink  # noqa: E402
 from hil.config import load_config  # noqa: E402
 from hil.runtime import loop as hloop  # noqa: E402
-from hil.runtime.loop import Bridge  # noqa: E402
-from hil.runtime.pacing import make_pacer  # noqa: E402
+from hil.runtime.loop import ControlLoop  # noqa: E402
 
 PARTS = ("emulator", "bus", "decode", "safety", "reference", "controller", "encode", "log", "inline")
 BRIDGE_PARTS = ("decode", "safety", "reference", "controller", "encode", "log")
@@ -169,37 +163,19 @@ class NullLogger:
         return {}
 
 
-def build_bridge(config: dict, log_path: Path | None, bus=None):
-    """Everything `hil run` builds (not yet brought up); returns (bridge, logger, bus).
+@contextlib.contextmanager
+def assembled(config: dict, log_path: Path | None, bus=None):
+    """The run `hil run` builds (hil.runtime.run.assemble), not yet brought up; yields
+    (loop, logger, bus) and closes the logger and the bus on the way out.
 
     log_path None = no logging (NullLogger). `bus` may be given (e.g. a wrapped bus)."""
-    from hil.log.logger import CycleLogger
+    from hil.runtime.run import assemble
 
-    controller = make_controller(config)
-    reference = JointReference(config)
-    bus = bus if bus is not None else open_bus(config, role="master")
-    if log_path is None:
-        logger = NullLogger()
-    else:
-        weights = controller.weights()
-        logger = CycleLogger.start(
-            log_path,
-            config,
-            {"bench": True},
-            "",
-            0 if weights is None else int(weights.size),
-            blocking=config["loop"]["pacing"] == "lockstep",
-        )
-    kwargs = {}
-    if "tx_clock_ns" in inspect.signature(DriveLink).parameters:  # as hil/run.py does, when it does
-        from hil.runtime import run as hrun
-
-        if hasattr(hrun, "_emulated_clock_ns"):
-            kwargs["tx_clock_ns"] = hrun._emulated_clock_ns(bus)
-    link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None, **kwargs)
-    bridge = Bridge(config, link, controller, reference, make_pacer(config), logger)
-    link.clock = bridge.robot_time
-    return bridge, logger, bus
+    if log_path is not None:
+        config = {**config, "log": {**config["log"], "path": str(log_path)}}
+    with assemble(config, metadata={"bench": True}, bus=bus,
+                  logger=None if log_path is not None else NullLogger()) as run:
+        yield run.loop, run.logger, run.bus
 
 
 # ------------------------------------------------------------------------------------------
@@ -285,7 +261,7 @@ def _calibrate(n: int = 100_000) -> tuple[float, float]:
     return float(min(res_in)), float(max(0.0, min(res_out)))
 
 
-def instrument(bridge: Bridge, bus, logger, timer: PartTimer) -> None:
+def instrument(bridge: ControlLoop, bus, logger, timer: PartTimer) -> None:
     """Wrap the bridge's collaborators (instances and the loop module's globals) with `timer`."""
     w = timer.wrap
     link = bridge.link
@@ -372,11 +348,11 @@ class _CycleClock:
         return np.diff(self.t[:k])
 
 
-def bring_up_and_run(config: dict, bridge: Bridge, logger):
-    """hil/run.py's own bring-up (NMT, SDO, CiA 402 enable, pose) followed by Bridge.run()."""
-    from hil.runtime import run as hrun
+def bring_up_and_run(config: dict, loop: ControlLoop, logger):
+    """hil run's own bring-up (NMT, SDO, CiA 402 enable, pose) followed by ControlLoop.run()."""
+    from hil.runtime.run import bring_up_and_run as bring_up
 
-    stats = hrun._bring_up_and_run(config, bridge.link, bridge, logger, False)
+    stats = bring_up(config, loop.link, loop, logger, False)
     if stats.trip is not None and stats.cycles == 0:
         raise RuntimeError(f"bring-up failed: {stats.trip.kind}: {stats.trip.detail}")
     return stats
@@ -386,9 +362,8 @@ def run_cycles(kind: str, cycles: int, log: bool, tmp: Path, split: bool, sets=(
     """One lockstep run of `cycles` control cycles; with `split`, the per-part rows too."""
     cfg = bench_config([f"controller.kind={kind}", f"loop.duration_s={cycles * 1e-3}", *sets])
     path = tmp / f"cycle-{kind}-{'log' if log else 'nolog'}-{'split' if split else 'whole'}.mcap"
-    bridge, logger, bus = build_bridge(cfg, path if log else None)
     timer = clock = None
-    try:
+    with assembled(cfg, path if log else None) as (bridge, logger, bus):
         if split:
             timer = PartTimer(cycles)
             instrument(bridge, bus, logger, timer)
@@ -404,13 +379,10 @@ def run_cycles(kind: str, cycles: int, log: bool, tmp: Path, split: bool, sets=(
             wall = (t_end - timer.t_first) / 1e9
         else:
             wall = (t_end - clock.t[0]) / 1e9
-    finally:
         t_close = time.perf_counter()
-        logger.close({"cycles": bridge.stats.cycles})
-        close_s = time.perf_counter() - t_close
-        bus.shutdown()
-        with contextlib.suppress(OSError):
-            path.unlink()
+    close_s = time.perf_counter() - t_close  # the log's close (and the bus's)
+    with contextlib.suppress(OSError):
+        path.unlink()
     out = {
         "cycles": stats.cycles,
         "wall_s": wall,

@@ -14,7 +14,7 @@ clamps and slew-limits with the bridge's TorqueShaper, and sends both RPDO1s wit
 `network.send_message`. The CiA 402 enable sequence runs in the same callback from the
 statusword. No safety checks, no logging: the minimum a user would write.
 
-The bridge: `hil.runtime.loop.Bridge` in `loop.pacing=realtime` (absolute deadlines, sleep + spin)
+The bridge: `hil.runtime.loop.ControlLoop` in `loop.pacing=realtime` (absolute deadlines, sleep + spin)
 with logging on, brought up by hil/run.py's own bring-up.
 
 SYNC-to-torque latency is measured identically for both: the bus's `send` is wrapped (on
@@ -42,7 +42,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench.bench_cycle import bench_config, bring_up_and_run, build_bridge, pct  # noqa: E402
+from bench.bench_cycle import assembled, bench_config, bring_up_and_run, pct  # noqa: E402
 from controller.base import Samples  # noqa: E402
 from controller.factory import make_controller  # noqa: E402
 from controller.trajectory import JointReference  # noqa: E402
@@ -264,23 +264,21 @@ def run_bridge(seconds: float, rt: bool, tmp: Path) -> dict:
     cfg = bench_config(() if rt else RT_OFF, **{"loop.pacing": "realtime", "loop.duration_s": seconds})
     report = apply_realtime(cfg["realtime"])
     try:
-        bridge, logger, bus = build_bridge(cfg, tmp / f"peer-bridge-{int(rt)}.mcap")
-        ids = bridge.link.ids
-        rpdo = tuple(ids.rpdo1(n) for n in ids.nodes)
-        stamps = SendStamps(bus, ids.sync_id, rpdo, int(seconds * 3000) + 10000)
-        wait = bridge.pacer.wait
+        with assembled(cfg, tmp / f"peer-bridge-{int(rt)}.mcap") as (bridge, logger, bus):
+            ids = bridge.link.ids
+            rpdo = tuple(ids.rpdo1(n) for n in ids.nodes)
+            stamps = SendStamps(bus, ids.sync_id, rpdo, int(seconds * 3000) + 10000)
+            wait = bridge.pacer.wait
 
-        def first_wait():  # stamp control cycles only, not the bring-up
-            stamps.on = True
-            return wait()
+            def first_wait():  # stamp control cycles only, not the bring-up
+                stamps.on = True
+                return wait()
 
-        bridge.pacer.wait = first_wait
-        try:
-            stats = bring_up_and_run(cfg, bridge, logger)
-        finally:
-            stamps.on = False
-            logger.close({})
-            bus.shutdown()
+            bridge.pacer.wait = first_wait
+            try:
+                stats = bring_up_and_run(cfg, bridge, logger)
+            finally:
+                stamps.on = False
     finally:
         restore_realtime(report)
     out = stamps.latencies(ids.sync_id)

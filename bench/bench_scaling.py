@@ -6,7 +6,7 @@ with the log's length.
 Neurons: `controller.dtsmnac.neurons` m = 5 .. 50 (per net; DTSMNAC has three nets, F̂ and
 Ĝ share one stacked layer). For each m: one controller step alone (the default ellipse's
 references, as bench/bench_controller.py does) and the whole lockstep cycle with logging on
-the real Bridge (bench_cycle.run_cycles), both median / p99 / p99.9.
+the real ControlLoop (bench_cycle.run_cycles), both median / p99 / p99.9.
 
 Log length: the 1-minute log is a real lockstep `hil run --duration 60` (DTSMNAC, default
 scenario). The 10- and 60-minute logs are SYNTHESISED from it: its records, raw frames and

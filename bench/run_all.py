@@ -301,7 +301,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
     add("")
     if cyc:
         add(
-            f"The real `Bridge.run()` against the embedded emulator, {cyc['cycles']:,} control cycles per controller, logging on "
+            f"The real `ControlLoop.run()` against the embedded emulator, {cyc['cycles']:,} control cycles per controller, logging on "
             "(writer process draining). Exclusive time per part in µs, measured on the real code path by wrapping the "
             f"collaborators' methods (wrapper cost calibrated and subtracted: {f(cyc['wrapper_ns']['callee'], 0)} ns "
             f"callee + {f(cyc['wrapper_ns']['caller'], 0)} ns caller per call). "
@@ -361,7 +361,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
     if cyc:
         ds = cyc["default_s"]
         add(
-            f"The default run ({f(ds, 0)} s of robot time, lockstep, embedded emulator). *Loop* = `Bridge.run()` wall time "
+            f"The default run ({f(ds, 0)} s of robot time, lockstep, embedded emulator). *Loop* = `ControlLoop.run()` wall time "
             "in-process (first to last control cycle); *command* = the `hil run` process, start to exit "
             "(interpreter start, writer process, drive bring-up, log close and the summary it prints)."
         )
@@ -412,7 +412,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
             f"Same emulator (`sr800sim`, in-process), same controller (DTSMNAC), same reference, clamp and slew, "
             f"{f(peer['seconds'], 0)} s each, one after the other. The peer is `canopen.Network` + SDO configuration + NMT "
             "+ `SyncProducer` at 1 ms + `network.subscribe` TPDO callbacks that run the controller and send the RPDOs "
-            "(`bench/bench_peer_canopen.py`). The bridge is `hil.runtime.loop.Bridge` in real-time pacing, logging on. "
+            "(`bench/bench_peer_canopen.py`). The bridge is `hil.runtime.loop.ControlLoop` in real-time pacing, logging on. "
             "SYNC-to-torque latency = the second RPDO1 sent after a SYNC minus that SYNC, stamped identically for "
             "both by wrapping `bus.send`. *RT setup* = SCHED_FIFO 80, mlockall, pinned to CPU 1, GC frozen "
             "(the peer's SYNC and Notifier threads inherit it); *no RT* = SCHED_OTHER, no pinning."
@@ -499,7 +499,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
             for kind in ("dtsmnac", "pid"):
                 b = cyc[kind]["split"]["bridge_compute"]
                 add(
-                    f"- Bridge compute per cycle, {kind.upper()} (section 1): median {f(b['p50'])} µs = "
+                    f"- ControlLoop compute per cycle, {kind.upper()} (section 1): median {f(b['p50'])} µs = "
                     f"{f(b['p50'] / fl['left_us'] * 100, 1)} % of what is left, p99.9 {f(b['p999'])} µs = "
                     f"{f(b['p999'] / fl['left_us'] * 100, 1)} %."
                 )
@@ -511,7 +511,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
     if sc:
         add(
             "`controller.dtsmnac.neurons` = m per net (the paper: 5). Controller step alone and the whole lockstep cycle "
-            "with logging (real Bridge), µs."
+            "with logging (real ControlLoop), µs."
         )
         add("")
         add("| m | step median | step p99 | step p99.9 | cycle median | cycle p99 | cycle p99.9 | run |")

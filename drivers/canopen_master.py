@@ -23,7 +23,6 @@ from drivers.bustiming import FRAME_BITS
 RX, TX = 0, 1
 FLAG_ERROR_FRAME = 1
 
-_RPDO = struct.Struct("<Hh")
 # Wire bits by data length, for the bus-load count: a CAN FD frame (up to 64 bytes) that
 # reaches us counts as a classic 8-byte one (the bridge runs classic CAN; it is only counted).
 _BITS_BY_LENGTH = FRAME_BITS + (FRAME_BITS[8],) * (64 - 8)
@@ -139,8 +138,8 @@ class DriveLink:
         return self._send(self.sync_msg)
 
     def send_torques(self, controlword: int, units0: int, units1: int) -> None:
-        _RPDO.pack_into(self.rpdo_msgs[0].data, 0, controlword, units0)
-        _RPDO.pack_into(self.rpdo_msgs[1].data, 0, controlword, units1)
+        p.pack_rpdo1_into(self.rpdo_msgs[0].data, controlword, units0)
+        p.pack_rpdo1_into(self.rpdo_msgs[1].data, controlword, units1)
         self._send(self.rpdo_msgs[0])
         self._send(self.rpdo_msgs[1])
 

@@ -190,6 +190,11 @@ def encode_rpdo1(controlword: int, torque: int) -> bytes:
     return _RPDO1.pack(controlword, torque)
 
 
+def pack_rpdo1_into(buffer: bytearray, controlword: int, torque: int) -> None:
+    """encode_rpdo1 in place: the master rewrites its preallocated torque frames each cycle."""
+    _RPDO1.pack_into(buffer, 0, controlword, torque)
+
+
 def decode_rpdo1(data: bytes) -> tuple[int, int] | None:
     """(controlword, target torque in 0.1 % of rated) or None."""
     if len(data) != 4:

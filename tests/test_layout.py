@@ -56,5 +56,5 @@ def test_imports_go_one_way(path: Path) -> None:
 
 def test_the_rule_checker_sees_a_broken_import(tmp_path: Path) -> None:
     bad = tmp_path / "bad.py"
-    bad.write_text("def f():\n    from hil.runtime.loop import Bridge\n")
+    bad.write_text("def f():\n    from hil.runtime.loop import ControlLoop\n")
     assert any(within(n, "hil.runtime") for n in imports_of(bad))

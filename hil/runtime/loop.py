@@ -63,7 +63,7 @@ class LoopStats:
     signal: int | None = None
 
 
-class Bridge:
+class ControlLoop:
     """One run's control loop over a DriveLink; owns no I/O resources itself."""
 
     def __init__(
@@ -183,8 +183,6 @@ class Bridge:
 
         Every cycle is logged, the one that trips too (flagged as stopping, with the torque
         that was in force), so the log shows what the safety checks saw."""
-        link = self.link
-        sc0, sc1 = self.scaling
         safety = self.safety
         shaper = self.shaper
         controller = self.controller
@@ -197,17 +195,14 @@ class Bridge:
         dq, missed = self.dq, self.missed
         samples = self.samples
         period = self.period
-        timeout = self.recv_timeout
         torque_off = self.torque_off
-        controlword = self.holding
         want_state = p.SW_SWITCHED_ON if torque_off else p.SW_OPERATION_ENABLED
         flag_base = FLAG_TORQUE_OFF if torque_off else 0
         heartbeat_every = self.heartbeat_every
         weights_every = self.weights_every
         has_weights = controller.weights() is not None
         perf_ns = time.perf_counter_ns
-        mono_ns = time.monotonic_ns
-        decode, record = self._decode, self._record
+        sense, actuate, record = self._sense, self._actuate, self._record
         q[0], q[1] = self.pose
         samples.set_fresh()
         controller.reset(q)
@@ -224,15 +219,7 @@ class Bridge:
             if self.stop_signal is not None:
                 stats.signal = self.stop_signal
                 break
-            jitter_ns = pacer.wait()
-            t_mono = mono_ns()
-            t0 = perf_ns()
-            link.send_sync()
-            if k % heartbeat_every == 0:
-                link.send_heartbeat()
-            link.collect(timeout)
-            t_rx = perf_ns()
-            decode(gap)
+            jitter_ns, t_mono, t0, t_rx = sense(k % heartbeat_every == 0, gap)
             t = k * period
             trip = (
                 safety.check_joint(0, q[0], dq[0], missed[0])
@@ -257,12 +244,7 @@ class Bridge:
             else:
                 out0 = shaper.shape(tau0, tau_sent[0], 0)
                 out1 = shaper.shape(tau1, tau_sent[1], 1)
-            u0 = sc0.nm_to_units(out0)
-            u1 = sc1.nm_to_units(out1)
-            tau_sent[0] = sc0.units_to_nm(u0)
-            tau_sent[1] = sc1.units_to_nm(u1)
-            link.send_torques(controlword, u0, u1)
-            t_tx = perf_ns()
+            t_tx = actuate(out0, out1)
             overrun = pacer.finish()
             gap = 1 if sync_clock else 1 + overrun
             record(t, k, t_mono, jitter_ns, t_rx, t_tx, t0, tau0, tau1, overrun,
@@ -290,6 +272,33 @@ class Bridge:
         if progress_every:
             sys.stderr.write("\r" + " " * 60 + "\r")
         return stats
+
+    def _sense(self, heartbeat: bool, gap: int) -> tuple[int, int, int, int]:
+        """The first half of every cycle (control or stop ramp): wait for it, SYNC (and the
+        master's heartbeat), the encoder frames (bounded wait), decoded. Returns the wake-up
+        jitter and the clock stamps (monotonic at SYNC, perf at SYNC and after receiving)."""
+        jitter_ns = self.pacer.wait()
+        t_mono = time.monotonic_ns()
+        t0 = time.perf_counter_ns()
+        link = self.link
+        link.send_sync()
+        if heartbeat:
+            link.send_heartbeat()
+        link.collect(self.recv_timeout)
+        t_rx = time.perf_counter_ns()
+        self._decode(gap)
+        return jitter_ns, t_mono, t0, t_rx
+
+    def _actuate(self, out0: float, out1: float) -> int:
+        """The second half: the torques (N·m) as whole drive units, remembered as sent, out in
+        the torque frames with the holding controlword. Returns the perf stamp after sending."""
+        sc0, sc1 = self.scaling
+        u0 = sc0.nm_to_units(out0)
+        u1 = sc1.nm_to_units(out1)
+        self.tau_sent[0] = sc0.units_to_nm(u0)
+        self.tau_sent[1] = sc1.units_to_nm(u1)
+        self.link.send_torques(self.holding, u0, u1)
+        return time.perf_counter_ns()
 
     def _decode(self, gap: int) -> None:
         """Accept each fresh encoder frame that passes frame_ok and the glitch gate; for the
@@ -377,28 +386,14 @@ class Bridge:
     def ramp_to_zero(self, cycles: int) -> None:
         """Torque ramps linearly to zero over `cycles` SYNCs, then zero is applied; each of
         these cycles is logged, flagged as stopping."""
-        link, pacer = self.link, self.pacer
         start0, start1 = float(self.tau_sent[0]), float(self.tau_sent[1])
-        sc0, sc1 = self.scaling
-        controlword = self.holding
         flags = FLAG_STOPPING | (FLAG_TORQUE_OFF if self.torque_off else 0)
         k = self.next_k
         for i in range(cycles, -1, -1):
-            jitter_ns = pacer.wait()
-            t_mono = time.monotonic_ns()
-            t0 = time.perf_counter_ns()
-            link.send_sync()
-            link.collect(self.recv_timeout)
-            t_rx = time.perf_counter_ns()
-            self._decode(1)
+            jitter_ns, t_mono, t0, t_rx = self._sense(False, 1)
             frac = i / cycles if cycles else 0.0
-            u0 = sc0.nm_to_units(start0 * frac)
-            u1 = sc1.nm_to_units(start1 * frac)
-            self.tau_sent[0] = sc0.units_to_nm(u0)
-            self.tau_sent[1] = sc1.units_to_nm(u1)
-            link.send_torques(controlword, u0, u1)
-            t_tx = time.perf_counter_ns()
-            overrun = pacer.finish()
+            t_tx = self._actuate(start0 * frac, start1 * frac)
+            overrun = self.pacer.finish()
             self._record(k * self.period, k, t_mono, jitter_ns, t_rx, t_tx, t0,
                          0.0, 0.0, overrun, flags)
             k += 1

@@ -14,7 +14,11 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import can
 import numpy as np
@@ -26,7 +30,7 @@ from drivers.canopen_master import DriveLink
 from drivers.canopen_startup import StartupError, configure_drives, enable_drives, shut_down, start_operation
 from drivers.sr800sim import SR800SimBus
 from hil.config import ConfigError
-from hil.runtime.loop import Bridge, LoopStats
+from hil.runtime.loop import ControlLoop, LoopStats
 from hil.runtime.pacing import make_pacer
 from hil.runtime.safety import TRIP_ENCODER_TIMEOUT, Trip
 
@@ -93,14 +97,110 @@ class _Signals:
             signal.signal(sig, handler)
 
 
-def run(config: dict, config_text: str, argv: list[str], torque_off: bool = False) -> dict:
-    """Run the loop as configured; returns the run's summary (its `exit_code` is the
-    process's, `log` the path of the closed log)."""
+@dataclass
+class Assembly:
+    """The parts of one run, built and wired; `summary` is what the log closes with."""
+
+    config: dict
+    bus: can.BusABC
+    logger: Any
+    link: DriveLink
+    loop: ControlLoop
+    log: Path | None
+    summary: dict = field(default_factory=dict)
+
+
+@contextmanager
+def assemble(config: dict, *, metadata: dict | None = None, config_text: str = "",
+             torque_off: bool = False, bus: can.BusABC | None = None,
+             logger: Any = None) -> Iterator[Assembly]:
+    """Build a run: controller, reference, bus, logger, CANopen master, control loop. The
+    logger (with `summary`) and the bus are closed on every way out, an exception included.
+
+    `hil run`, the benchmarks and the tests build their runs here, so they run one thing.
+    `bus` and `logger` may be given (a wrapped bus, the benchmarks' null logger)."""
     from hil.log.logger import CycleLogger
 
-    realtime = config["loop"]["pacing"] == "realtime"
+    try:
+        controller = make_controller(config)
+        reference = JointReference(config)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    bus = bus if bus is not None else open_bus(config, role="master")
+    try:
+        path = None
+        if logger is None:
+            path = log_path(config)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            weights = controller.weights()
+            # Lockstep has no deadline to keep: a full ring waits for the writer instead of dropping.
+            logger = CycleLogger.start(path, config, metadata or {}, config_text,
+                                       n_weights=0 if weights is None else int(weights.size),
+                                       blocking=config["loop"]["pacing"] == "lockstep")
+        assembly = None
+        try:
+            link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None)
+            loop = ControlLoop(config, link, controller, reference, make_pacer(config), logger,
+                               torque_off=torque_off, progress=bool(config["loop"]["progress"]),
+                               emulated_clock=isinstance(bus, SR800SimBus))
+            link.clock = loop.robot_time
+            assembly = Assembly(config, bus, logger, link, loop, path)
+            yield assembly
+        finally:
+            logger.close(assembly.summary if assembly is not None else {})
+    finally:
+        bus.shutdown()
+
+
+def execute(run: Assembly) -> dict:
+    """Bring the drives up, control, then — whatever ended the loop (duration, trip, signal,
+    bug) — ramp the torque to zero, disable the drives and go pre-operational. Returns the
+    summary the log closes with (also left in run.summary)."""
+    config, link, loop, logger = run.config, run.link, run.loop, run.logger
+    signals = _Signals([loop])
+    stats = loop.stats
+    started = time.perf_counter()
+    try:
+        stats = bring_up_and_run(config, link, loop, logger, loop.torque_off)
+    except Exception as err:  # a bug must still end in a safe stop with the log closed
+        stats.trip = Trip(TRIP_INTERNAL, f"{type(err).__name__}: {err}")
+    wall = time.perf_counter() - started
+    if stats.signal is None and signals.received is not None:
+        stats.signal = signals.received
+    t_end = loop.next_k * loop.period
+    if stats.trip is not None:
+        logger.event(t_end, stats.trip.kind, stats.trip.detail)
+        logger.event(t_end, "safe_stop", f"after cycle {stats.cycles}: torque to zero, drives disabled")
+    elif stats.signal is not None:
+        logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}: orderly stop")
+    try:
+        loop.ramp_to_zero(int(config["loop"]["stop_ramp_cycles"]))
+        shut_down(link, loop.idle_cycle, loop.holding)
+    except Exception as err:  # the bus itself may be gone; the log still closes
+        logger.event(t_end, "shutdown_error", f"{type(err).__name__}: {err}")
+    finally:
+        signals.restore()
+    run.summary.update({
+        "cycles": stats.cycles,
+        "exit_code": _exit_code(stats),
+        "exit_reason": _reason(stats),
+        "overruns": stats.overruns,
+        "missed_frames": stats.missed_frames,
+        "glitches": stats.glitches,
+        "dropped_records": logger.dropped_records,
+        "dropped_frames": logger.dropped_frames,
+        "frames_ignored": link.counters.as_dict(),
+        "wall_s": wall,
+    })
+    return run.summary
+
+
+def run(config: dict, config_text: str = "", argv: Sequence[str] = (), torque_off: bool = False) -> dict:
+    """The Python API of `hil run`: one whole run as configured (hil.config.load_config),
+    real-time setup included. Returns its summary: `exit_code` (the process's), `exit_reason`,
+    counters, and `log`, the path of the closed log (None if it refused to start)."""
     rt_report = None
-    if realtime:
+    if config["loop"]["pacing"] == "realtime":
         from hil.runtime.rtsetup import apply_realtime
 
         report = apply_realtime(config["realtime"])
@@ -111,68 +211,17 @@ def run(config: dict, config_text: str, argv: list[str], torque_off: bool = Fals
             return {"exit_code": EXIT_BAD_INPUT, "exit_reason": "--require-rt: real-time setup incomplete",
                     "log": None}
         rt_report = report.as_dict()
-
-    try:
-        controller = make_controller(config)
-        reference = JointReference(config)
-    except ValueError as err:
-        raise ConfigError(str(err)) from None
-    bus = open_bus(config, role="master")
-    path = log_path(config)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    weights = controller.weights()
-    # Lockstep has no deadline to keep, so a full ring waits for the writer instead of dropping.
-    logger = CycleLogger.start(path, config, run_metadata(config, rt_report, argv), config_text,
-                               n_weights=0 if weights is None else int(weights.size),
-                               blocking=not realtime)
-    link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None)
-    bridge = Bridge(config, link, controller, reference, make_pacer(config), logger,
-                    torque_off=torque_off, progress=bool(config["loop"]["progress"]),
-                    emulated_clock=isinstance(bus, SR800SimBus))
-    link.clock = bridge.robot_time
-    signals = _Signals([bridge])
-    stats = bridge.stats
-    started = time.perf_counter()
-    try:
-        stats = _bring_up_and_run(config, link, bridge, logger, torque_off)
-    except Exception as err:  # a bug must still end in a safe stop with the log closed
-        stats.trip = Trip(TRIP_INTERNAL, f"{type(err).__name__}: {err}")
-    wall = time.perf_counter() - started
-    if stats.signal is None and signals.received is not None:
-        stats.signal = signals.received
-    t_end = bridge.next_k * bridge.period
-    if stats.trip is not None:
-        logger.event(t_end, stats.trip.kind, stats.trip.detail)
-        logger.event(t_end, "safe_stop", f"after cycle {stats.cycles}: torque to zero, drives disabled")
-    elif stats.signal is not None:
-        logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}: orderly stop")
-    try:
-        bridge.ramp_to_zero(int(config["loop"]["stop_ramp_cycles"]))
-        shut_down(link, bridge.idle_cycle, bridge.holding)
-    except Exception as err:  # the bus itself may be gone; the log still closes
-        logger.event(t_end, "shutdown_error", f"{type(err).__name__}: {err}")
-    finally:
-        signals.restore()
-    exit_code = _exit_code(stats)
-    summary = {
-        "cycles": stats.cycles,
-        "exit_code": exit_code,
-        "exit_reason": _reason(stats),
-        "overruns": stats.overruns,
-        "missed_frames": stats.missed_frames,
-        "glitches": stats.glitches,
-        "dropped_records": logger.dropped_records,
-        "dropped_frames": logger.dropped_frames,
-        "frames_ignored": link.counters.as_dict(),
-        "wall_s": wall,
-    }
-    logger.close(summary)
-    bus.shutdown()
-    summary["log"] = str(path)
+    with assemble(config, metadata=run_metadata(config, rt_report, list(argv)), config_text=config_text,
+                  torque_off=torque_off) as assembly:
+        summary = execute(assembly)
+    summary["log"] = str(assembly.log)
     return summary
 
 
-def _bring_up_and_run(config: dict, link: DriveLink, bridge: Bridge, logger, torque_off: bool) -> LoopStats:
+def bring_up_and_run(config: dict, link: DriveLink, bridge: ControlLoop, logger,
+                     torque_off: bool) -> LoopStats:
+    """NMT start, SDO configuration, the CiA 402 enable sequence, a settled start pose inside
+    the limits, then the control loop; a failure is a trip (the caller's safe stop follows)."""
     period = float(config["loop"]["period_s"])
     timeout = float(config["loop"]["startup_timeout_s"])
     max_cycles = max(10, round(timeout / period))
