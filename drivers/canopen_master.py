@@ -19,9 +19,7 @@ import can
 
 from drivers import protocol as p
 from drivers.bustiming import FRAME_BITS
-
-RX, TX = 0, 1
-FLAG_ERROR_FRAME = 1
+from drivers.frames import DIR_RX, DIR_TX, FLAG_ERROR_FRAME
 
 _RPDO = struct.Struct("<Hh")
 # Wire bits by data length, for the bus-load count: a CAN FD frame (up to 64 bytes) that
@@ -120,7 +118,7 @@ class DriveLink:
         data = msg.data
         self.cycle_bits += _BITS_BY_LENGTH[len(data)]
         if self.on_frame is not None:
-            self.on_frame(time.monotonic_ns(), msg.arbitration_id, data, TX, 0)
+            self.on_frame(time.monotonic_ns(), msg.arbitration_id, data, DIR_TX, 0)
         return True
 
     def send_sync(self) -> bool:
@@ -157,7 +155,7 @@ class DriveLink:
         """Book one received frame; returns the drive-index bit if it was a fresh TPDO1."""
         data = msg.data
         if self.on_frame is not None:
-            self.on_frame(time.monotonic_ns(), msg.arbitration_id, data, RX,
+            self.on_frame(time.monotonic_ns(), msg.arbitration_id, data, DIR_RX,
                           FLAG_ERROR_FRAME if msg.is_error_frame else 0)
         if msg.is_error_frame:
             self.counters.error_frames += 1

@@ -16,11 +16,11 @@ from typing import TextIO
 
 import numpy as np
 
-from hil.log.mcapio import FLAG_ERROR_FRAME, FLAG_REMOTE_FRAME, LogError, read_log
+from drivers.frames import FLAG_ERROR_FRAME, FLAG_EXTENDED_ID, FLAG_REMOTE_FRAME
+from hil.log.mcapio import LogError, read_log
 from hil.log.record import FIELDS
 
 CAN_ERR_FLAG = 0x20000000
-FLAG_EXTENDED_ID = 4
 
 
 @contextmanager
