@@ -10,6 +10,7 @@ channel back with one `np.frombuffer`.
 from __future__ import annotations
 
 import json
+import struct
 
 import numpy as np
 
@@ -55,6 +56,12 @@ def _dtype() -> np.dtype:
 
 CYCLE_DTYPE = _dtype()
 RECORD_SIZE = CYCLE_DTYPE.itemsize
+
+_STRUCT_CODES = {"f8": "d", "f4": "f", "i8": "q", "u2": "H", "u1": "B"}
+# The same layout as a struct: the loop fills its preallocated record with one pack_into of
+# plain floats and ints, far cheaper per cycle than assigning numpy fields one by one.
+RECORD_STRUCT = struct.Struct("<" + "".join(_STRUCT_CODES[t] * n for _, t, n in FIELDS))
+assert RECORD_STRUCT.size == RECORD_SIZE
 
 _ROS_TYPES = {"f8": "float64", "f4": "float32", "i8": "int64", "u2": "uint16", "u1": "uint8"}
 CYCLE_SCHEMA_NAME = "sr800_hil/msg/Cycle"

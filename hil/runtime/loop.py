@@ -10,7 +10,6 @@ buffer and its packer. A trip or a signal ends control; the caller then runs the
 from __future__ import annotations
 
 import math
-import struct
 import sys
 import time
 from dataclasses import dataclass
@@ -26,11 +25,11 @@ from drivers.protocol import JointScaling
 from hil.log.record import (
     CYCLE_DTYPE,
     EVENT_CONTROL_START,
-    FIELDS,
     FLAG_APPROACH,
     FLAG_STOPPING,
     FLAG_TORQUE_OFF,
     RECORD_SIZE,
+    RECORD_STRUCT,
     control_start_detail,
 )
 from hil.runtime.encoder_gate import EncoderGate
@@ -44,10 +43,6 @@ from hil.runtime.safety import (
     TorqueShaper,
     Trip,
 )
-
-_STRUCT_CODES = {"f8": "d", "f4": "f", "i8": "q", "u2": "H", "u1": "B"}
-RECORD_STRUCT = struct.Struct("<" + "".join(_STRUCT_CODES[t] * n for _, t, n in FIELDS))
-assert RECORD_STRUCT.size == RECORD_SIZE
 
 
 @dataclass
