@@ -24,6 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from hil.config import load_config  # noqa: E402
+from hil.log import channels as ch  # noqa: E402
 from hil.log import mcapio  # noqa: E402
 from hil.log.logger import CycleLogger, RingSizes  # noqa: E402
 from hil.log.record import CYCLE_DTYPE, new_record  # noqa: E402
@@ -60,7 +61,7 @@ def synthetic_records(k0: int, n: int, period_s: float = 0.001, seed: int = 0) -
 
 
 def synthetic_frames(recs: np.ndarray) -> np.ndarray:
-    f = np.zeros(len(recs) * FRAMES_PER_CYCLE, mcapio.FRAME_DTYPE)
+    f = np.zeros(len(recs) * FRAMES_PER_CYCLE, ch.FRAME_DTYPE)
     base = np.repeat(recs["mono_ns"], FRAMES_PER_CYCLE)
     f["t_ns"] = base + np.tile(np.arange(FRAMES_PER_CYCLE) * 100_000, len(recs))
     f["can_id"] = np.tile([0x080, 0x181, 0x182, 0x201, 0x202], len(recs))
@@ -74,21 +75,21 @@ def write_synthetic_log(path: Path, seconds: float, batch: int = 1000) -> dict:
     """A log of `seconds` at 1 kHz through the writer's own code (LogWriter), in-process."""
     cfg = load_config()
     out = mcapio.LogWriter(path, cfg["log"]["compression"], cfg["log"]["chunk_size"])
-    out.add_standard_channels(N_WEIGHTS, joint_states=True)
-    out.metadata(mcapio.METADATA_NAME, {"format": mcapio.LOG_FORMAT, "config": cfg, "n_weights": N_WEIGHTS})
-    out.attachment("config.yaml", "application/yaml", b"# synthetic\n")
+    out.add_standard_channels(ch.LogShape(N_WEIGHTS, joint_states=True))
+    out.metadata(ch.METADATA_NAME, {"format": ch.LOG_FORMAT, "config": cfg, "n_weights": N_WEIGHTS})
+    out.attachment(*ch.CONFIG_ATTACHMENT, b"# synthetic\n")
     n = int(round(seconds * 1000))
-    wd = mcapio.weights_dtype(N_WEIGHTS)
+    wd = ch.weights_dtype(N_WEIGHTS)
     t0 = time.perf_counter()
     for k0 in range(0, n, batch):
         recs = synthetic_records(k0, min(batch, n - k0))
-        out.cycles(recs)
-        out.joint_states(recs[recs["k"] % 10 == 0], ["j1", "j2"])
-        out.frames(synthetic_frames(recs), mcapio.robot_ns(float(recs["t"][0])))
+        out.write(ch.CYCLE, recs)
+        out.write(ch.JOINT_STATES, recs[recs["k"] % 10 == 0], ["j1", "j2"])
+        out.write(ch.FRAMES, synthetic_frames(recs), ch.robot_ns(float(recs["t"][0])))
         w = np.zeros(len(recs) // 10, wd)
         w["k"], w["t"] = recs["k"][::10], recs["t"][::10]
         w["w"] = np.sin(recs["t"][::10, None] + np.arange(N_WEIGHTS))
-        out.weights(w)
+        out.write(ch.WEIGHTS, w)
     out.finish({"cycles": n, "exit_reason": "synthetic", "dropped_records": 0})
     dt = time.perf_counter() - t0
     return {"records": n, "seconds": dt, "bytes": path.stat().st_size}

@@ -12,8 +12,8 @@ from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory
 
 from hil.config import load_config
+from hil.log.channels import CDR_HEADER, FRAMES_MSGDEF, robot_ns
 from hil.log.logger import CycleLogger
-from hil.log.mcapio import CDR_HEADER, FRAMES_MSGDEF, robot_ns
 from hil.log.record import CYCLE_SCHEMA_NAME, cycle_msgdef, new_record
 
 N = 500

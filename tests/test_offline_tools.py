@@ -13,15 +13,9 @@ import pytest
 from mcap.reader import make_reader
 
 from hil.config import load_config
-from hil.log.mcapio import (
-    FRAME_DTYPE,
-    METADATA_NAME,
-    LogError,
-    LogWriter,
-    read_log,
-    robot_ns,
-    weights_dtype,
-)
+from hil.log import channels as ch
+from hil.log.channels import FRAME_DTYPE, METADATA_NAME, robot_ns, weights_dtype
+from hil.log.mcapio import LogError, LogWriter, read_log
 from hil.log.record import CYCLE_DTYPE, FLAG_APPROACH, FLAG_STOPPING
 from hil.offline import analysis
 from hil.offline.compare import compare_logs, compare_plots, format_compare
@@ -52,21 +46,20 @@ def records(n: int, approach: int = 0, e=(0.01, -0.02), dxy=(0.003, 0.004)) -> n
 def write_log(path, recs, frames=None, events=(), weights=None, summary=None, flush_every=0, config=None):
     cfg = config or load_config()
     out = LogWriter(path, "zstd", 65536)
-    out.add_standard_channels(0 if weights is None else weights.dtype["w"].shape[0], joint_states=True)
+    out.add_standard_channels(ch.LogShape(0 if weights is None else weights.dtype["w"].shape[0], True))
     out.metadata(METADATA_NAME, {"config": cfg, "git_commit": "deadbee"})
     out.attachment("config.yaml", "application/yaml", b"loop: {}\n")
     step = flush_every or len(recs) or 1
     for i in range(0, len(recs), step):
-        out.cycles(recs[i:i + step])
-        out.joint_states(recs[i:i + step][::10], ["j1", "j2"])
+        out.write(ch.CYCLE, recs[i:i + step])
+        out.write(ch.JOINT_STATES, recs[i:i + step][::10], ["j1", "j2"])
         if flush_every:
             out.flush()
     if frames is not None:
-        out.frames(frames, 0)
-    for t, kind, detail in events:
-        out.event(t, kind, detail)
+        out.write(ch.FRAMES, frames, 0)
+    out.write(ch.EVENTS, ch.event_slots(events))
     if weights is not None:
-        out.weights(weights)
+        out.write(ch.WEIGHTS, weights)
     if summary is None:
         out.mcap.flush()  # leave it unfinished: no summary, no footer
         out._file.close()

@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil.log.mcapio import FRAME_DTYPE, FRAME_STRUCT
+from hil.log.channels import FRAME_DTYPE, FRAME_STRUCT
 from hil.log.record import CYCLE_DTYPE, new_record
 from hil.log.ring import Ring
 

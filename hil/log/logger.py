@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from hil.log import channels as ch
 from hil.log import mcapio
 from hil.log.record import CYCLE_DTYPE
 from hil.log.ring import Ring
@@ -39,8 +40,6 @@ POLL_S = 0.005         # writer sleep between drains: batches of ~5 ms of data, 
                        # (often the loop's SMT sibling) left alone in between
 CATCH_UP_ITEMS = 4096  # a drain this big means the writer is behind: drain again at once
 CLOSE_TIMEOUT_S = 30.0  # close() waits this long for the writer to finish the file
-EVENT_TEXT = 448       # bytes of an event's detail kept in its ring slot (utf-8, cut beyond)
-EVENT_DTYPE = np.dtype([("t", "<f8"), ("kind", "S56"), ("detail", f"S{EVENT_TEXT}")])
 
 
 @dataclass(frozen=True)
@@ -68,7 +67,7 @@ class CycleLogger:
         self._wts = rings.get("weights")
         self._evt = rings["events"]
         self._wscratch = np.zeros((), self._wts.dtype) if self._wts is not None else None
-        self._pack_frame = mcapio.FRAME_STRUCT.pack_into
+        self._pack_frame = ch.FRAME_STRUCT.pack_into
         self._proc = proc
         self._raw_frames = raw_frames
         self._blocking = blocking
@@ -85,11 +84,11 @@ class CycleLogger:
         sizes = rings or RingSizes()
         made = {
             "records": Ring.create(CYCLE_DTYPE, sizes.records),
-            "frames": Ring.create(mcapio.FRAME_DTYPE, sizes.frames),
-            "events": Ring.create(EVENT_DTYPE, sizes.events),
+            "frames": Ring.create(ch.FRAME_DTYPE, sizes.frames),
+            "events": Ring.create(ch.EVENT_DTYPE, sizes.events),
         }
         if n_weights > 0:
-            made["weights"] = Ring.create(mcapio.weights_dtype(n_weights), sizes.weights)
+            made["weights"] = Ring.create(ch.weights_dtype(n_weights), sizes.weights)
         log_cfg = config.get("log", {})
         job = {
             "path": str(path),
@@ -155,7 +154,7 @@ class CycleLogger:
 
     def event(self, t: float, kind: str, detail: str) -> None:
         """A rare event (state change, fault, overrun, safe stop); dropped (counted) if full."""
-        self._evt.push(np.array((t, kind.encode()[:56], detail.encode()[:EVENT_TEXT]), dtype=EVENT_DTYPE))
+        self._evt.push(ch.event_slots([(t, kind, detail)])[0])
 
     @property
     def dropped_records(self) -> int:
@@ -263,13 +262,13 @@ class _Writer:
                       for k, (name, cap, descr) in job["rings"].items()}
         self.out = mcapio.LogWriter(Path(job["path"]), job["compression"], job["chunk_size"])
         self.js_every = max(0, job["joint_states_every"])
-        self.out.add_standard_channels(job["n_weights"], self.js_every > 0)
+        self.out.add_standard_channels(ch.LogShape(job["n_weights"], self.js_every > 0))
         meta = dict(job["metadata"])
-        meta["format"] = mcapio.LOG_FORMAT
+        meta["format"] = ch.LOG_FORMAT
         meta["config"] = job["config"]
         meta["n_weights"] = job["n_weights"]
-        self.out.metadata(mcapio.METADATA_NAME, meta)
-        self.out.attachment("config.yaml", "application/yaml", job["config_text"].encode())
+        self.out.metadata(ch.METADATA_NAME, meta)
+        self.out.attachment(*ch.CONFIG_ATTACHMENT, job["config_text"].encode())
         self.out.flush()
         # Robot time of the last record written, and its monotonic time: frame batches are
         # stamped with the robot time their first frame corresponds to (see docs/logs.md).
@@ -277,36 +276,37 @@ class _Writer:
         self.anchor_mono = None
         self.last_flush = time.monotonic()
         self.unflushed = 0
+        self.frames_written = 0
 
     def drain(self) -> int:
         """Write whatever the rings hold; returns how many items were written."""
         n = 0
         evt = self.rings["events"].pop_all()
-        for e in evt:
-            kind, detail = e["kind"].decode(errors="replace"), e["detail"].decode(errors="replace")
-            self.out.event(float(e["t"]), kind, detail)
+        if len(evt):
+            self.out.write(ch.EVENTS, evt)
         n += len(evt)
         recs = self.rings["records"].pop_all()
         if len(recs):
-            self.out.cycles(recs)
+            self.out.write(ch.CYCLE, recs)
             if self.js_every:
                 sel = recs[recs["k"] % self.js_every == 0]
                 if len(sel):
-                    self.out.joint_states(sel, self.job["joint_names"])
+                    self.out.write(ch.JOINT_STATES, sel, self.job["joint_names"])
             last = recs[-1]
-            self.anchor_t_ns = mcapio.robot_ns(float(last["t"]))
+            self.anchor_t_ns = ch.robot_ns(float(last["t"]))
             self.anchor_mono = int(last["mono_ns"])
             n += len(recs)
         frames = self.rings["frames"].pop_all()
         if len(frames):
             first = int(frames["t_ns"][0])
             log_time = 0 if self.anchor_mono is None else max(0, self.anchor_t_ns + first - self.anchor_mono)
-            self.out.frames(frames, log_time)
+            self.out.write(ch.FRAMES, frames, log_time)
+            self.frames_written += len(frames)
             n += len(frames)
         if "weights" in self.rings:
             w = self.rings["weights"].pop_all()
             if len(w):
-                self.out.weights(w)
+                self.out.write(ch.WEIGHTS, w)
                 n += len(w)
         self.unflushed += n
         now = time.monotonic()
@@ -320,11 +320,11 @@ class _Writer:
         while self.drain():
             pass
         stats = {
-            "records": self.out.counts.get(mcapio.TOPIC_CYCLE, 0),
-            "frames": self.out.frames_written,
-            "events": self.out.counts.get(mcapio.TOPIC_EVENTS, 0),
-            "weights": self.out.counts.get(mcapio.TOPIC_WEIGHTS, 0),
-            "joint_states": self.out.counts.get(mcapio.TOPIC_JOINTS, 0),
+            "records": self.out.counts.get(ch.CYCLE.topic, 0),
+            "frames": self.frames_written,
+            "events": self.out.counts.get(ch.EVENTS.topic, 0),
+            "weights": self.out.counts.get(ch.WEIGHTS.topic, 0),
+            "joint_states": self.out.counts.get(ch.JOINT_STATES.topic, 0),
             "dropped_records": self.rings["records"].dropped,
             "dropped_frames": self.rings["frames"].dropped,
             "dropped_events": self.rings["events"].dropped,

@@ -11,11 +11,11 @@ import os
 from pathlib import Path
 from typing import Any
 
-from hil.log import mcapio
+from hil.log import channels, mcapio
 
 
 def _default_compression(res: mcapio.WalkResult) -> str:
-    meta = next((m for m in res.metadata if m.name == mcapio.METADATA_NAME), None)
+    meta = next((m for m in res.metadata if m.name == channels.METADATA_NAME), None)
     cfg = mcapio.decode_metadata(meta.metadata).get("config", {}) if meta else {}
     comp = cfg.get("log", {}).get("compression", "zstd") if isinstance(cfg, dict) else "zstd"
     return comp if comp in mcapio.COMPRESSIONS else "zstd"
@@ -38,7 +38,7 @@ def recover_log(path: str | Path, out: str | Path) -> dict[str, Any]:
             if writer is None:
                 writer = mcapio.LogWriter(out, _default_compression(res))
                 for m in res.metadata:
-                    if m.name != mcapio.SUMMARY_NAME:
+                    if m.name != channels.SUMMARY_NAME:
                         writer.mcap.add_metadata(m.name, m.metadata)
                 for a in res.attachments:
                     writer.attachment(a.name, a.media_type, a.data, a.log_time)
@@ -46,8 +46,8 @@ def recover_log(path: str | Path, out: str | Path) -> dict[str, Any]:
             for off, cid in msgs:
                 if cid not in ids:
                     ids[cid] = _copy_channel(writer, res, cid)
-                ch_id, seq, log_time, pub = mcapio.MSG_HEAD.unpack_from(chunk.data, off)
-                data = chunk.data[off + mcapio.MSG_HEAD.size:chunk.body_end(off)]
+                _, seq, log_time, pub = chunk.header(off)
+                data = chunk.data[off:chunk.data_end(off)]
                 writer.mcap.add_message(ids[cid], log_time, data, pub, seq)
                 topic = res.channels[cid].topic
                 counts[topic] = counts.get(topic, 0) + 1
@@ -64,10 +64,10 @@ def recover_log(path: str | Path, out: str | Path) -> dict[str, Any]:
         if writer is not None:
             writer.finish()
         raise
-    original = next((m for m in res.metadata if m.name == mcapio.SUMMARY_NAME), None)
+    original = next((m for m in res.metadata if m.name == channels.SUMMARY_NAME), None)
     summary = dict(original.metadata) if original else {
         "exit_reason": "unknown (recovered from an unfinished log)",
-        "records": str(counts.get(mcapio.TOPIC_CYCLE, 0)),
+        "records": str(counts.get(channels.CYCLE.topic, 0)),
     }
     summary["recovered_from"] = str(path)
     writer.finish(summary)
@@ -77,9 +77,9 @@ def recover_log(path: str | Path, out: str | Path) -> dict[str, Any]:
         "output": str(out),
         "was_complete": res.complete,
         "stop_reason": res.stop_reason,
-        "cycles": counts.get(mcapio.TOPIC_CYCLE, 0),
+        "cycles": counts.get(channels.CYCLE.topic, 0),
         "messages": counts,
-        "metadata_records": len([m for m in res.metadata if m.name != mcapio.SUMMARY_NAME]),
+        "metadata_records": len([m for m in res.metadata if m.name != channels.SUMMARY_NAME]),
         "attachments": len(res.attachments),
         "bytes_in": size,
         "bytes_dropped": size - res.good_bytes,

@@ -1,0 +1,335 @@
+"""The log's layout in one place: every channel, its schema, how it is packed and read back.
+
+Why one table: the writer (`mcapio.LogWriter.add_standard_channels`) and the reader
+(`mcapio.read_log`) both iterate `CHANNELS`, so a topic, schema name or schema text is
+written down once and the two sides cannot drift apart. Every encoding is one Foxglove
+decodes natively (ros2msg + cdr, jsonschema + json); docs/logs.md describes the layout.
+
+A packer turns what the writer process drained from a ring into MCAP messages
+(log_time, data, publish_time, sequence). A decoder gets, chunk by chunk, the decompressed
+chunk (`mcapio.RawChunk`) and the offsets of that channel's message data in it, and returns
+the fields of `mcapio.LogData` it fills. Every log_time is robot time (the record's `t`, k·T0) in ns.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from drivers.frames import DIR_RX, DIR_TX
+from hil.log.record import CYCLE_DTYPE, CYCLE_SCHEMA_NAME, RECORD_SIZE, cycle_msgdef
+
+CDR_HEADER = b"\x00\x01\x00\x00"  # CDR little-endian encapsulation, no options
+
+# The records beside the channels: run metadata (first), the writer's summary (last, only
+# when it finished) and the config file as an attachment.
+METADATA_NAME = "sr800_hil"
+SUMMARY_NAME = "sr800_hil.summary"
+LOG_FORMAT = "sr800_hil-log/1"
+CONFIG_ATTACHMENT = ("config.yaml", "application/yaml")
+
+Message = tuple[int, bytes, int, int]  # log_time, data, publish_time, sequence
+
+
+def robot_ns(t: float) -> int:
+    """Robot time in s -> MCAP log_time in ns (clamped at 0: log times are unsigned)."""
+    return max(0, round(t * 1e9))
+
+
+def _stamp(t_ns: int) -> dict[str, int]:
+    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+
+
+class Chunk(Protocol):
+    """What a decoder reads: a decompressed chunk (`mcapio.RawChunk`)."""
+
+    data: bytes
+
+    def data_end(self, off: int) -> int: ...
+
+
+class Decoder(Protocol):
+    """A channel's reader: fed chunk by chunk, then asked for its LogData fields."""
+
+    def add(self, chunk: Chunk, offsets: list[int]) -> None: ...
+
+    def result(self) -> dict[str, Any]: ...
+
+
+def _gather(data: bytes, offsets: list[int], size: int) -> bytes:
+    """The `size` CDR body bytes of each message (after its CDR header), back to back."""
+    mv = memoryview(data)
+    skip = len(CDR_HEADER)
+    return b"".join([mv[o + skip:o + skip + size] for o in offsets])
+
+
+# --- /cycle -----------------------------------------------------------------------------
+
+
+def pack_cycles(recs: np.ndarray) -> Iterator[Message]:
+    """One message per record: CDR header + the record's bytes; publish_time mono_ns, sequence k."""
+    raw = recs.tobytes()
+    ts = np.maximum(np.rint(recs["t"] * 1e9), 0).astype(np.int64).tolist()
+    mono = recs["mono_ns"].tolist()
+    ks = (recs["k"] & 0xFFFFFFFF).tolist()
+    n = RECORD_SIZE
+    for i, (t_ns, m, k) in enumerate(zip(ts, mono, ks, strict=True)):
+        yield t_ns, CDR_HEADER + raw[i * n:(i + 1) * n], max(m, 0), k
+
+
+class _FixedDecoder:
+    """A fixed-layout channel read back as one numpy array (one gather per chunk)."""
+
+    def __init__(self, field: str, dtype: np.dtype):
+        self.field, self.dtype, self.parts = field, dtype, []
+
+    def add(self, chunk: Chunk, offsets: list[int]) -> None:
+        self.parts.append(_gather(chunk.data, offsets, self.dtype.itemsize))
+
+    def result(self) -> dict[str, Any]:
+        return {self.field: np.frombuffer(b"".join(self.parts), dtype=self.dtype)}
+
+
+# --- /can/frames ------------------------------------------------------------------------
+
+# One raw CAN frame: the shared-memory slot and the CDR element are the same 24 bytes.
+FRAME_DTYPE = np.dtype(
+    [
+        ("t_ns", "<i8"),       # the loop's clock (same as the record's mono_ns), ns
+        ("can_id", "<u4"),
+        ("dlc", "u1"),
+        ("direction", "u1"),   # drivers.frames: DIR_RX, DIR_TX
+        ("flags", "u1"),       # drivers.frames: FLAG_ERROR_FRAME, FLAG_REMOTE_FRAME, FLAG_EXTENDED_ID
+        ("pad", "u1"),
+        ("data", "u1", (8,)),
+    ]
+)
+FRAME_STRUCT = struct.Struct("<qIBBBB8s")  # FRAME_DTYPE, for packing one frame without numpy
+assert FRAME_STRUCT.size == FRAME_DTYPE.itemsize
+FRAMES_PER_MESSAGE = 64
+
+_SEP = "=" * 80
+FRAMES_MSGDEF = (
+    "sr800_hil/CanFrame[] frames\n"
+    f"{_SEP}\nMSG: sr800_hil/CanFrame\n"
+    "int64 t_ns\nuint32 can_id\nuint8 dlc\nuint8 direction\nuint8 flags\nuint8 pad\nuint8[8] data\n"
+)
+# CDR body of a batch: uint32 count, 4 bytes of padding (the int64 of the first element is
+# 8-aligned), then the elements back to back (24 bytes each, so each stays 8-aligned).
+_FRAMES_PREFIX = struct.Struct("<4sI4x")
+assert (DIR_RX, DIR_TX) == (0, 1)  # the msgdef's comment in docs/logs.md
+
+
+def pack_frames(frames: np.ndarray, log_time: int) -> Iterator[Message]:
+    """Batches of ≤ FRAMES_PER_MESSAGE frames, all stamped `log_time` (each keeps its t_ns)."""
+    for i in range(0, len(frames), FRAMES_PER_MESSAGE):
+        batch = frames[i:i + FRAMES_PER_MESSAGE]
+        yield log_time, _FRAMES_PREFIX.pack(CDR_HEADER, len(batch)) + batch.tobytes(), log_time, 0
+
+
+class _FramesDecoder:
+    """Counts the frames; joins them into one FRAME_DTYPE array only if asked (`bulk`)."""
+
+    def __init__(self, bulk: bool):
+        self.bulk, self.count, self.parts = bulk, 0, []
+
+    def add(self, chunk: Chunk, offsets: list[int]) -> None:
+        data, count = chunk.data, _FRAMES_PREFIX.unpack_from
+        self.count += sum(count(data, o)[1] for o in offsets)
+        if self.bulk:
+            self.parts += [data[o + _FRAMES_PREFIX.size:chunk.data_end(o)] for o in offsets]
+
+    def result(self) -> dict[str, Any]:
+        return {"frames": np.frombuffer(b"".join(self.parts), dtype=FRAME_DTYPE), "frame_count": self.count}
+
+
+# --- /events ----------------------------------------------------------------------------
+
+EVENT_TEXT = 448  # bytes of an event's detail kept in its ring slot (utf-8, cut beyond)
+EVENT_DTYPE = np.dtype([("t", "<f8"), ("kind", "S56"), ("detail", f"S{EVENT_TEXT}")])  # the ring slot
+
+_TIME_SCHEMA = {
+    "type": "object",
+    "title": "time",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+LOG_LEVELS = {"UNKNOWN": 0, "DEBUG": 1, "INFO": 2, "WARNING": 3, "ERROR": 4, "FATAL": 5}
+LOG_JSONSCHEMA = {
+    "title": "foxglove.Log",
+    "description": "A log message",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME_SCHEMA,
+        "level": {
+            "title": "foxglove.LogLevel",
+            "type": "integer",
+            "oneOf": [{"title": k, "const": v} for k, v in LOG_LEVELS.items()],
+        },
+        "message": {"type": "string"},
+        "name": {"type": "string"},
+        "file": {"type": "string"},
+        "line": {"type": "integer", "minimum": 0},
+    },
+}
+# Event kinds whose Foxglove level is above INFO; anything else is INFO.
+_EVENT_LEVELS = {
+    "fault": "ERROR", "safe_stop": "ERROR", "emcy": "ERROR", "error": "ERROR",
+    "overrun": "WARNING", "warning": "WARNING", "dropped": "WARNING",
+}
+
+
+def event_level(kind: str) -> int:
+    return LOG_LEVELS[_EVENT_LEVELS.get(kind, "INFO")]
+
+
+def event_slots(events: Iterable[tuple[float, str, str]]) -> np.ndarray:
+    """(t, kind, detail) as EVENT_DTYPE slots, kind and detail cut to fit."""
+    return np.array([(t, kind.encode()[:56], detail.encode()[:EVENT_TEXT]) for t, kind, detail in events],
+                    dtype=EVENT_DTYPE)
+
+
+def pack_events(events: np.ndarray) -> Iterator[Message]:
+    """One foxglove.Log message per EVENT_DTYPE slot (robot time; the kind is the log's name)."""
+    for e in events:
+        t_ns = robot_ns(float(e["t"]))
+        kind, detail = e["kind"].decode(errors="replace"), e["detail"].decode(errors="replace")
+        msg = {"timestamp": _stamp(t_ns), "level": event_level(kind), "message": detail,
+               "name": kind, "file": "", "line": 0}
+        yield t_ns, json.dumps(msg).encode(), t_ns, 0
+
+
+class _EventsDecoder:
+    def __init__(self) -> None:
+        self.events: list[dict[str, Any]] = []
+
+    def add(self, chunk: Chunk, offsets: list[int]) -> None:
+        for o in offsets:
+            m = json.loads(chunk.data[o:chunk.data_end(o)])
+            ts = m["timestamp"]
+            self.events.append({"t": ts["sec"] + ts["nsec"] * 1e-9, "kind": m["name"],
+                                "detail": m["message"], "level": m["level"]})
+
+    def result(self) -> dict[str, Any]:
+        return {"events": self.events}
+
+
+# --- /weights ---------------------------------------------------------------------------
+
+
+def weights_dtype(n: int) -> np.dtype:
+    return np.dtype([("k", "<i8"), ("t", "<f8"), ("w", "<f8", (n,))])
+
+
+def weights_msgdef(n: int) -> str:
+    return f"int64 k\nfloat64 t\nfloat64[{n}] w\n"
+
+
+def weights_count(msgdef: bytes) -> int:
+    """N of a /weights schema: the reader's dtype comes from the file, not from a config."""
+    for line in msgdef.decode().splitlines():
+        if line.startswith("float64[") and line.endswith(" w"):
+            return int(line[len("float64["):line.index("]")])
+    raise ValueError("weights schema without a float64[N] w field")
+
+
+def pack_weights(rows: np.ndarray) -> Iterator[Message]:
+    raw = rows.tobytes()
+    n = rows.dtype.itemsize
+    for i, t in enumerate(rows["t"].tolist()):
+        yield robot_ns(t), CDR_HEADER + raw[i * n:(i + 1) * n], robot_ns(t), 0
+
+
+# --- /joint_states ----------------------------------------------------------------------
+
+JOINTS_JSONSCHEMA = {
+    "title": "foxglove.JointStates",
+    "description": "The state of a set of joints at a given time",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME_SCHEMA,
+        "joints": {
+            "type": "array",
+            "items": {
+                "title": "foxglove.JointState",
+                "type": "object",
+                "properties": {
+                    "name": {"type": "string"},
+                    "position": {"type": "number"},
+                    "velocity": {"type": "number"},
+                    "acceleration": {"type": "number"},
+                    "effort": {"type": "number"},
+                },
+            },
+        },
+    },
+}
+
+
+def pack_joint_states(recs: np.ndarray, names: list[str]) -> Iterator[Message]:
+    """For Foxglove's 3D and Plot panels only: the reader takes the same values from /cycle."""
+    for rec in recs.tolist():  # tuples in CYCLE_DTYPE field order
+        r = dict(zip(CYCLE_DTYPE.names, rec, strict=True))
+        t_ns = robot_ns(r["t"])
+        joints = [{"name": nm, "position": float(r["q"][j]), "effort": float(r["tau_act"][j])}
+                  for j, nm in enumerate(names)]
+        yield t_ns, json.dumps({"timestamp": _stamp(t_ns), "joints": joints}).encode(), t_ns, 0
+
+
+# --- the table --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LogShape:
+    """What varies between runs' logs: which optional channels exist, the weights' length."""
+
+    n_weights: int
+    joint_states: bool
+
+
+@dataclass(frozen=True)
+class LogChannel:
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    message_encoding: str
+    schema: Callable[[LogShape], str]        # the schema text
+    present: Callable[[LogShape], bool]      # is the channel in a log of this shape
+    pack: Callable[..., Iterator[Message]]   # the writer's packer
+    # the reader's decoder, from the schema text in the file and whether to keep bulky data
+    # (the raw frames); None: counted only
+    decoder: Callable[[bytes, bool], Decoder] | None
+    absent: dict[str, Any]                   # LogData fields when the file has no such channel
+
+
+def _always(_shape: LogShape) -> bool:
+    return True
+
+
+CYCLE = LogChannel(
+    "/cycle", CYCLE_SCHEMA_NAME, "ros2msg", "cdr", lambda _s: cycle_msgdef(), _always, pack_cycles,
+    lambda _schema, _bulk: _FixedDecoder("records", CYCLE_DTYPE), {"records": np.zeros(0, CYCLE_DTYPE)})
+FRAMES = LogChannel(
+    "/can/frames", "sr800_hil/msg/CanFrames", "ros2msg", "cdr", lambda _s: FRAMES_MSGDEF, _always,
+    pack_frames, lambda _schema, bulk: _FramesDecoder(bulk),
+    {"frames": np.zeros(0, FRAME_DTYPE), "frame_count": 0})
+EVENTS = LogChannel(
+    "/events", "foxglove.Log", "jsonschema", "json", lambda _s: json.dumps(LOG_JSONSCHEMA), _always,
+    pack_events, lambda _schema, _bulk: _EventsDecoder(), {"events": []})
+WEIGHTS = LogChannel(
+    "/weights", "sr800_hil/msg/Weights", "ros2msg", "cdr", lambda s: weights_msgdef(s.n_weights),
+    lambda s: s.n_weights > 0, pack_weights,
+    lambda schema, _bulk: _FixedDecoder("weights", weights_dtype(weights_count(schema))), {"weights": None})
+JOINT_STATES = LogChannel(
+    "/joint_states", "foxglove.JointStates", "jsonschema", "json", lambda _s: json.dumps(JOINTS_JSONSCHEMA),
+    lambda s: s.joint_states, pack_joint_states, None, {})
+
+CHANNELS: tuple[LogChannel, ...] = (CYCLE, FRAMES, EVENTS, WEIGHTS, JOINT_STATES)
+BY_TOPIC = {c.topic: c for c in CHANNELS}
