@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import inspect
 import io
 import json
 import os
@@ -190,13 +189,7 @@ def build_bridge(config: dict, log_path: Path | None, bus=None):
             0 if weights is None else int(weights.size),
             blocking=config["loop"]["pacing"] == "lockstep",
         )
-    kwargs = {}
-    if "tx_clock_ns" in inspect.signature(DriveLink).parameters:  # as hil/run.py does, when it does
-        from hil.runtime import run as hrun
-
-        if hasattr(hrun, "_emulated_clock_ns"):
-            kwargs["tx_clock_ns"] = hrun._emulated_clock_ns(bus)
-    link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None, **kwargs)
+    link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None)
     bridge = Bridge(config, link, controller, reference, make_pacer(config), logger)
     link.clock = bridge.robot_time
     return bridge, logger, bus
@@ -315,8 +308,7 @@ def instrument(bridge: Bridge, bus, logger, timer: PartTimer) -> None:
         "check_heartbeat",
         "check_overruns",
     ):
-        if hasattr(safety, name):
-            setattr(safety, name, w("safety", getattr(safety, name)))
+        setattr(safety, name, w("safety", getattr(safety, name)))
     bridge._check_drives = w("safety", bridge._check_drives)
     bridge.shaper.shape = w("safety", bridge.shaper.shape)
     bridge.reference.fill = w("reference", bridge.reference.fill)

@@ -6,7 +6,6 @@ reported as one line naming the key (exit 2) instead of surfacing mid-run.
 
 from __future__ import annotations
 
-import copy
 import math
 from pathlib import Path
 from typing import Any
@@ -124,10 +123,6 @@ def load_config(path: str | Path | None = None, sets: list[str] | tuple[str, ...
         _merge(config, parse_set(item), "")
     validate(config)
     return config
-
-
-def copy_config(config: dict) -> dict:
-    return copy.deepcopy(config)
 
 
 def _need(cond: bool, key: str, problem: str) -> None:

@@ -155,10 +155,6 @@ class Bridge:
         link.collect(self.recv_timeout)
         link.send_torques(controlword, 0, 0)
 
-    def read_pose(self) -> tuple[float, float]:
-        d0, d1 = self.link.drives
-        return self.scaling[0].counts_to_rad(d0.position), self.scaling[1].counts_to_rad(d1.position)
-
     def settle_pose(self, controlword: int, agree: int, max_cycles: int) -> tuple[float, float] | None:
         """The start pose, believed only after `agree` consecutive consistent encoder frames
         per joint (a glitch must not become the controller's initial state); None if the
