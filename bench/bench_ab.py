@@ -18,6 +18,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from controller.factory import CONTROLLERS
+
 ROOT = Path(__file__).resolve().parent.parent
 
 # one default run in the tree it is started in (cwd); prints "x_realtime median_cycle_us"
@@ -42,7 +44,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("ref", help="the commit to compare with (any git revision)")
     ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--kinds", nargs="+", default=["dtsmnac", "pid"], choices=["dtsmnac", "pid"])
+    ap.add_argument("--kinds", nargs="+", default=list(CONTROLLERS), choices=list(CONTROLLERS))
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="hil-ab-") as tmp:
         other = Path(tmp) / "ref"

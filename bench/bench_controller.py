@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from controller.base import Samples
-from controller.factory import make_controller
+from controller.factory import CONTROLLERS, make_controller
 from controller.trajectory import JointReference
 from hil.config import load_config
 
@@ -51,7 +51,7 @@ def _measure_one(kind: str, n: int) -> dict[str, float]:
 
 def measure(n: int) -> dict:
     """{'dtsmnac': {...}, 'pid': {...}} with median_us, p999_us, max_us of one step."""
-    return {kind: _measure_one(kind, n) for kind in ("dtsmnac", "pid")}
+    return {kind: _measure_one(kind, n) for kind in CONTROLLERS}
 
 
 def main() -> None:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import yaml
 
+from controller.factory import CONTROLLERS
 from drivers.bus import BusOpenError
 from hil.config import ConfigError, load_config
 from hil.log.mcapio import LogError
@@ -52,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run the control loop (default: embedded emulator, DTSMNAC, 30 s)")
     _config_args(run)
-    run.add_argument("--controller", choices=["dtsmnac", "pid"])
+    run.add_argument("--controller", choices=list(CONTROLLERS))
     run.add_argument("--duration", type=float, metavar="SECONDS")
     run.add_argument("--pacing", choices=["lockstep", "realtime"])
     run.add_argument("--bus", metavar="INTERFACE:CHANNEL")

@@ -12,6 +12,7 @@ from typing import Any
 
 import yaml
 
+from controller.factory import CONTROLLERS
 from drivers import yamlconf
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -114,6 +115,16 @@ def parse_set(item: str) -> dict[str, Any]:
     return root
 
 
+def get_dotted(d: Any, dotted: str, default: Any = None) -> Any:
+    """d["a"]["b"] for "a.b", or `default` where a part is missing: logs written by older
+    versions may lack keys, and one lookup serves configs and inspect objects alike."""
+    for part in dotted.split("."):
+        if not isinstance(d, dict) or part not in d:
+            return default
+        d = d[part]
+    return d
+
+
 def load_config(path: str | Path | None = None, sets: list[str] | tuple[str, ...] = ()) -> dict:
     """Defaults, then the profile file, then each `--set` in order; validated."""
     config = _read_yaml(DEFAULT_CONFIG)
@@ -137,7 +148,8 @@ def validate(c: dict) -> None:
     _need(loop["pacing"] in ("lockstep", "realtime"), "loop.pacing", "must be lockstep or realtime")
     _need(loop["duration_s"] > 0, "loop.duration_s", "must be > 0")
     _need(loop["missed_frames_trip"] >= 1, "loop.missed_frames_trip", "must be >= 1")
-    _need(c["controller"]["kind"] in ("dtsmnac", "pid"), "controller.kind", "must be dtsmnac or pid")
+    _need(c["controller"]["kind"] in CONTROLLERS, "controller.kind",
+          f"must be one of {', '.join(CONTROLLERS)}")
     _need(c["trajectory"]["kind"] in ("ellipse", "eight"), "trajectory.kind", "must be ellipse or eight")
     _need(c["trajectory"]["period_s"] > 0, "trajectory.period_s", "must be > 0")
     nodes = c["protocol"]["nodes"]

@@ -8,9 +8,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from controller.base import Controller
 from controller.dtsmnac import DTSMNAC
+from controller.factory import CONTROLLERS, make_controller
 from drivers import yamlconf
-from hil.config import ConfigError, load_config, parse_set
+from hil.cli import build_parser
+from hil.config import ConfigError, get_dotted, load_config, parse_set
 
 
 def test_defaults_load_and_validate():
@@ -174,3 +177,30 @@ def test_load_config_rejects_or_accepts_any_set_cleanly(text):
         assert "plant.payload_kg" in str(err) and "\n" not in str(err)
     else:
         assert c["plant"]["payload_kg"] >= 0
+
+
+def test_get_dotted_walks_nested_keys_and_defaults_where_one_is_missing():
+    d = {"loop": {"period_s": 0.001, "pacing": None}, "joints": [1, 2]}
+    assert get_dotted(d, "loop.period_s") == 0.001
+    assert get_dotted(d, "loop.pacing", "unknown") is None  # present, even if null
+    assert get_dotted(d, "loop.missing", "unknown") == "unknown"
+    assert get_dotted(d, "joints.0", "unknown") == "unknown"  # not a mapping below
+    assert get_dotted(None, "loop.period_s") is None  # a log without a config
+
+
+@pytest.mark.parametrize("kind", list(CONTROLLERS))
+def test_every_registered_controller_kind_loads_builds_and_is_a_cli_choice(kind):
+    c = load_config(sets=[f"controller.kind={kind}"])
+    assert isinstance(make_controller(c), Controller)
+    assert build_parser().parse_args(["run", "--controller", kind]).controller == kind
+
+
+def test_an_unregistered_controller_kind_is_refused_everywhere():
+    with pytest.raises(ConfigError, match="controller.kind"):
+        load_config(sets=["controller.kind=lqr"])
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["run", "--controller", "lqr"])
+    c = load_config()
+    c["controller"]["kind"] = "lqr"
+    with pytest.raises(ValueError, match="controller.kind"):
+        make_controller(c)

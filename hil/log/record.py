@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 
-N_INTERNALS = 8  # controller internals, see controller.base.Controller.internals
+from controller.base import N_INTERNALS  # the record holds Controller.internals as they are
 
 # (name, numpy type, count). Order: 8-byte fields, then 4-byte, then 2-byte, then 1-byte.
 FIELDS: list[tuple[str, str, int]] = [

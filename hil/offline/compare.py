@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from hil.config import get_dotted
 from hil.log.mcapio import read_log
 from hil.offline import plot
 from hil.offline.summary import summarize_log
@@ -27,12 +28,6 @@ METRICS = [
 ]
 
 
-def _get(d: dict, dotted: str) -> Any:
-    for part in dotted.split("."):
-        d = d[part]
-    return d
-
-
 def _ratio(a: Any, b: Any) -> Any:
     """b / a elementwise; None where a is 0."""
     if isinstance(a, list):
@@ -43,8 +38,10 @@ def _ratio(a: Any, b: Any) -> Any:
 def compare_logs(a: str | Path, b: str | Path) -> dict[str, Any]:
     """Both inspect objects plus, per metric, {a, b, ratio = b / a}; per-lap errors aligned."""
     da, db = summarize_log(read_log(a, frames=False)), summarize_log(read_log(b, frames=False))
-    metrics = {key: {"a": _get(da, key), "b": _get(db, key), "ratio": _ratio(_get(da, key), _get(db, key))}
-               for key, *_ in METRICS}
+    metrics = {}
+    for key, *_ in METRICS:
+        va, vb = get_dotted(da, key), get_dotted(db, key)
+        metrics[key] = {"a": va, "b": vb, "ratio": _ratio(va, vb)}
     la, lb = da["per_lap_rms_cartesian_error_m"], db["per_lap_rms_cartesian_error_m"]
     laps = [{"lap": i + 1, "a": x, "b": y, "ratio": _ratio(x, y)}
             for i, (x, y) in enumerate(zip(la, lb, strict=False))]  # laps both runs have

@@ -13,22 +13,15 @@ from typing import Any
 import numpy as np
 
 from drivers.protocol import JointScaling
+from hil.config import get_dotted
 from hil.log.mcapio import LogData, read_log
 from hil.log.record import FLAG_STOPPING
 from hil.offline import analysis
 
 
-def _get(d: dict, dotted: str, default: Any = None) -> Any:
-    for part in dotted.split("."):
-        if not isinstance(d, dict) or part not in d:
-            return default
-        d = d[part]
-    return d
-
-
 def period_of(log: LogData) -> float:
     """loop.period_s from the config, else the median step of the records' robot time."""
-    p = _get(log.config, "loop.period_s")
+    p = get_dotted(log.config, "loop.period_s")
     if isinstance(p, (int, float)) and p > 0:
         return float(p)
     t = log.records["t"]
@@ -50,15 +43,15 @@ def clamp_of(config: dict) -> tuple[list[float], list[float]] | None:
 def summarize_log(log: LogData) -> dict[str, Any]:
     """The inspect object for a log already read (compare and plot share it)."""
     period = period_of(log)
-    pacing = _get(log.config, "loop.pacing", "unknown")
-    lap_s = float(_get(log.config, "trajectory.period_s", 10.0))
+    pacing = get_dotted(log.config, "loop.pacing", "unknown")
+    lap_s = float(get_dotted(log.config, "trajectory.period_s", 10.0))
     rec = log.records
     d: dict[str, Any] = {
         "path": str(log.path),
         "complete": log.complete,
-        "controller": _get(log.config, "controller.kind", "unknown"),
+        "controller": get_dotted(log.config, "controller.kind", "unknown"),
         "pacing": pacing,
-        "trajectory": _get(log.config, "trajectory.kind", "unknown"),
+        "trajectory": get_dotted(log.config, "trajectory.kind", "unknown"),
         "period_s": period,
         "lap_s": lap_s,
         "duration_s": float(np.count_nonzero((rec["flags"] & FLAG_STOPPING) == 0) * period),
