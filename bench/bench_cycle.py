@@ -365,7 +365,7 @@ class _CycleClock:
 
 
 def bring_up_and_run(config: dict, bridge: Bridge, logger):
-    """hil/run.py's own bring-up (NMT, SDO, CiA 402 enable, pose) followed by Bridge.run()."""
+    """hil/runtime/run.py's own bring-up (NMT, SDO, CiA 402 enable, pose) followed by Bridge.run()."""
     from hil.runtime import run as hrun
 
     stats = hrun._bring_up_and_run(config, bridge.link, bridge, logger, False)

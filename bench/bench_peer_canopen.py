@@ -15,7 +15,7 @@ clamps and slew-limits with the bridge's TorqueShaper, and sends both RPDO1s wit
 statusword. No safety checks, no logging: the minimum a user would write.
 
 The bridge: `hil.runtime.loop.Bridge` in `loop.pacing=realtime` (absolute deadlines, sleep + spin)
-with logging on, brought up by hil/run.py's own bring-up.
+with logging on, brought up by hil/runtime/run.py's own bring-up.
 
 SYNC-to-torque latency is measured identically for both: the bus's `send` is wrapped (on
 the instance) and stamps every SYNC and RPDO1 with time.perf_counter_ns(); latency =

@@ -455,7 +455,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
         add("")
         add(
             "C++ stacks (ros2_control + ros2_canopen) were not measured here: no ROS 2 on this machine. "
-            "What their users report is in `shared/FIELD-NOTES.md` (e.g. ros2_control#808: overruns and 6 ms periods "
+            "What their users report is in docs/design.md §11 (e.g. ros2_control#808: overruns and 6 ms periods "
             "at 500 Hz–1 kHz on PREEMPT_RT); the kernel-level reference points are in section 9."
         )
         add("")
@@ -659,7 +659,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
                 )
         add("")
         add(
-            "For scale (FIELD-NOTES): PREEMPT_RT cyclictest max 30–40 µs at 1 ms; LinuxCNC calls under 20 µs max "
+            "For scale (docs/design.md §11): PREEMPT_RT cyclictest max 30–40 µs at 1 ms; LinuxCNC calls under 20 µs max "
             "jitter very good, 100 µs poor, over 1 ms unusable. This kernel is PREEMPT_DYNAMIC on a shared VM."
         )
         add("")

@@ -1,5 +1,5 @@
 # Default run profile: the embedded SR-800 emulator, DTSMNAC, eq. (60), 30 s, lockstep.
-# Every key here is a contract (DESIGN.md §8): other profiles and `--set KEY=VALUE`
+# Every key here is a contract (docs/design.md §8): other profiles and `--set KEY=VALUE`
 # override these values; a key that is not in this file is rejected.
 
 loop:
@@ -27,7 +27,7 @@ bus:
   channel: sr800
   bitrate: 1000000
 
-protocol:                    # CiA 301/402 ids (DESIGN.md §3)
+protocol:                    # CiA 301/402 ids (docs/design.md §3)
   nodes: [1, 2]              # node id of joint 1, joint 2
   master_node_id: 127        # the bridge's own heartbeat is 0x700 + this id
   sync_id: 0x080
@@ -77,7 +77,7 @@ safety:
   torque_slew_nm_per_cycle: [5.0, 2.5]
   position_margin_rad: 0.0          # extra margin inside joints[].position_limit_rad
   absurd_speed_rad_s: 50.0          # start pose: an encoder jump faster than this is a bad reading
-  # The glitch gate (hil/encoder_gate.py): a sample further from where the joint can be
+  # The glitch gate (hil/runtime/encoder_gate.py): a sample further from where the joint can be
   # (last accepted q + speed·dt, ± ½ max_accel·dt² + encoder_gate_counts; and within the
   # speed limit) is rejected, counted, logged and treated as missing.
   max_accel_rad_s2: [200.0, 200.0]  # ~2-4x what the torque clamp can give the unloaded arm

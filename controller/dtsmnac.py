@@ -1,4 +1,4 @@
-"""DTSMNAC: discrete-time sliding-mode neuro-adaptive control, paper §3-5 with DESIGN.md §5.
+"""DTSMNAC: discrete-time sliding-mode neuro-adaptive control, paper §3-5, errata: docs/controller.md.
 
 Per cycle k (q(k) measured, τ(k−1) = the torque sent last cycle):
   e(k) = q(k) − q_ref(k),  S(k) = e(k) + λ T0 Σ_{i<k} sat_c(e(i))                  (12)-(13)

@@ -9,7 +9,7 @@ invertible everywhere (det M ≥ 1.40 for all q2), which is all the controller n
 Discretisation (paper): q̇(k) = (q(k) − q(k−1))/T0, q̈(k) = (q(k+1) − 2q(k) + q(k−1))/T0², so
     q(k+1) = F(k) + G(k) τ(k) + δ(k),  G = ψ = M⁻¹ T0²,
     F = −ψ f̂(q̇) − α q(k−1) − β q(k),  α = I − M⁻¹ C T0,  β = −2I + M⁻¹ C T0.
-ERRATUM (DESIGN.md §5): eq. (7) prints F = +ψ f̂ − …; from eq. (1), q̈ = M⁻¹(τ − C q̇ − f),
+ERRATUM (docs/design.md §4): eq. (7) prints F = +ψ f̂ − …; from eq. (1), q̈ = M⁻¹(τ − C q̇ − f),
 so the friction enters with a minus sign.
 
 Plain floats throughout, compiled with numba (numeric/jit.py): DTSMNAC's compiled step calls

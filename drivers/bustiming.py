@@ -1,4 +1,4 @@
-"""Time a classic CAN frame takes on the wire, and the bus load of one cycle (DESIGN.md §3).
+"""Time a classic CAN frame takes on the wire, and the bus load of one cycle (docs/design.md §3).
 
 Worst-case bit stuffing, 11-bit id, s data bytes, 3-bit inter-frame space included:
 34 + 8s + 13 + floor((34 + 8s - 1) / 4) bits -> 55 (0 bytes), 65 (1), 95 (4), 135 (8).

@@ -5,7 +5,7 @@ and the acyclic services the start-up needs (NMT, expedited SDO). Frames are bui
 their payload rewritten in place each cycle; every frame in or out is handed to the logger;
 malformed, unknown and late frames are counted and ignored, never raised. Logged frames
 are stamped on the loop's monotonic clock when the loop handled them, the same clock as the
-cycle record's `mono_ns` (python-can's own stamps are user-space too, FIELD-NOTES).
+cycle record's `mono_ns` (python-can's own stamps are user-space too, docs/design.md §11).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Bringing the drives up and down (DESIGN.md §6).
+"""Bringing the drives up and down (docs/design.md §6).
 
 Up: NMT reset communication, boot-up seen, drives configured over SDO (CST mode, cycle
 period, heartbeats, comm-loss reaction), NMT start, heartbeats seen, then the CiA 402

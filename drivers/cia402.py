@@ -4,7 +4,7 @@ I/O-free and deterministic. The emulator hands it received frames and the emulat
 (integer microseconds, so periods compare exactly); the drive appends what it sends to a
 shared list as (node, cob_id, data) and the emulator puts those frames on the wire.
 
-What it models (DESIGN.md §3):
+What it models (docs/design.md §3):
 - NMT: boot-up (boot-up frame 0x00, then pre-operational), operational, stopped, reset
   node / communication. SDO works in pre-operational and operational, PDOs only in
   operational, nothing but NMT and heartbeat in stopped. A heartbeat is also sent right

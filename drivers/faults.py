@@ -1,4 +1,4 @@
-"""Seeded fault injection for the emulated drives (config `faults.*`, DESIGN.md §4).
+"""Seeded fault injection for the emulated drives (config `faults.*`, docs/design.md §4).
 
 Every kind of fault draws from its own random stream, seeded from `faults.seed` and the
 kind's name: a run is reproducible, and switching one fault on does not change the

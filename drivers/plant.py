@@ -2,7 +2,7 @@
 
     M(q) q̈ + C(q, q̇) q̇ + B q̇ + f(q̇) = τ + τ_dist
 
-This is deliberately its own physics, not the controller's nominal model (DESIGN.md §2):
+This is deliberately its own physics, not the controller's nominal model (docs/design.md §2):
 the two share parameters through config only. The substeps are one loop compiled with
 numba at import (explicit signatures; `cache=True`), because the emulator calls `step()`
 every 1 ms and ten substeps of interpreted float arithmetic cost ~7.5 µs of the lockstep

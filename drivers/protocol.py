@@ -1,4 +1,4 @@
-"""CiA 301/402 cyclic-synchronous-torque frames of DESIGN.md §3: ids, codecs and scaling.
+"""CiA 301/402 cyclic-synchronous-torque frames of docs/design.md §3: ids, codecs and scaling.
 
 Pure functions over bytes and numbers, no I/O. Decoders never raise on wire data: they
 return None for a frame of the wrong length, so the caller can count it and move on.

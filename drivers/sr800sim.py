@@ -1,4 +1,4 @@
-"""`sr800sim`: the emulated SR-800 drives as a python-can interface plugin (DESIGN.md §8).
+"""`sr800sim`: the emulated SR-800 drives as a python-can interface plugin (docs/design.md §8).
 
     bus = can.Bus(interface="sr800sim", channel="sr800", config=cfg)
 

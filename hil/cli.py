@@ -1,4 +1,4 @@
-"""The `hil` command line (DESIGN.md §8). Bad input exits 2 with one line, never a traceback."""
+"""The `hil` command line (docs/design.md §8). Bad input exits 2 with one line, never a traceback."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""hil/doctor.py against a fake machine: a /sys tree in tmp_path and canned probe answers."""
+"""hil/runtime/doctor.py against a fake machine: a /sys tree in tmp_path and canned probe answers."""
 
 from __future__ import annotations
 

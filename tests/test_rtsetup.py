@@ -1,4 +1,4 @@
-"""hil/rtsetup.py: the report tells the truth (checked against the kernel), restore works."""
+"""hil/runtime/rtsetup.py: the report tells the truth (checked against the kernel), restore works."""
 
 from __future__ import annotations
 

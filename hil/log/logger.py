@@ -1,7 +1,7 @@
 """Logging off the loop's path: the loop-side `CycleLogger` and the MCAP writer process.
 
 Why a process and rings: an MCAP writer in the control process would share its GIL and
-compress chunks (milliseconds) on a thread the loop waits for (DESIGN.md §6-7). Here the
+compress chunks (milliseconds) on a thread the loop waits for (docs/design.md §6-7). Here the
 loop only copies fixed-size items into shared-memory rings (`hil.log.ring`), a few hundred ns
 each, and never waits; what does not fit is counted. A writer process, started with the
 'spawn' context (a fresh interpreter: no state or locks inherited from the real-time

@@ -1,7 +1,7 @@
 """Single-producer / single-consumer ring of fixed-size slots in POSIX shared memory.
 
 Why a ring in shared memory: the control loop must hand every cycle's record to the MCAP
-writer without blocking and without sharing a GIL with it (DESIGN.md §6). A slot is one
+writer without blocking and without sharing a GIL with it (docs/design.md §6). A slot is one
 numpy structured element, so a push is one memcpy into the shared segment plus an 8-byte
 index store; the writer process maps the same segment and reads whole runs of slots at once.
 

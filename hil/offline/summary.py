@@ -1,4 +1,4 @@
-"""`hil inspect`: one JSON object (DESIGN.md §8) and a human table for a log.
+"""`hil inspect`: one JSON object (docs/design.md §8) and a human table for a log.
 
 Reads the whole log with `mcapio.read_log` (numpy per channel) and leaves the arithmetic to
 `analysis.summarize`; this module only joins it with what the metadata and the writer's

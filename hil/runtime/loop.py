@@ -1,4 +1,4 @@
-"""The control cycle (DESIGN.md §6), always in this order:
+"""The control cycle (docs/design.md §6), always in this order:
 
 SYNC → encoder frames (bounded wait) → decode → safety → controller → clamp/slew →
 torque frames → one fixed-size record to the logger.

@@ -1,7 +1,7 @@
 """Real-time setup of the 1 kHz loop's thread, and an absolute-deadline sleep.
 
 Each setting is applied, then read back: a SCHED_FIFO request can "succeed" and not take
-effect when the login path did not apply rtprio limits (FIELD-NOTES), so the report
+effect when the login path did not apply rtprio limits (docs/design.md §11), so the report
 states what the kernel says, not what was asked. Linux only; call from the loop's thread
 (the scheduling policy is per thread).
 """

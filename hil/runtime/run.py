@@ -2,7 +2,7 @@
 
 The order is fixed: real-time setup, bus, logger, drive bring-up, control loop, then —
 whatever ended the loop (duration, trip, signal, bug) — torque ramped to zero, drives
-disabled, NMT pre-operational, log closed. Exit codes follow DESIGN.md §8.
+disabled, NMT pre-operational, log closed. Exit codes follow docs/design.md §8.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Run one command inside User-Mode Linux with vcan0 up (DESIGN.md §9).
+"""Run one command inside User-Mode Linux with vcan0 up (docs/design.md §9).
 
 The host kernel of CI has no CAN, so the vcan lane boots Debian's `linux.uml` with the
 host filesystem as its root: the same paths, Python and virtual environment, a real
