@@ -291,8 +291,7 @@ def instrument(bridge: ControlLoop, bus, logger, timer: PartTimer) -> None:
         "check_heartbeat",
         "check_overruns",
     ):
-        if hasattr(safety, name):
-            setattr(safety, name, w("safety", getattr(safety, name)))
+        setattr(safety, name, w("safety", getattr(safety, name)))
     bridge._check_drives = w("safety", bridge._check_drives)
     bridge.shaper.shape = w("safety", bridge.shaper.shape)
     bridge.reference.fill = w("reference", bridge.reference.fill)

@@ -1,4 +1,4 @@
-"""The control cycle (DESIGN.md §6), always in this order:
+"""The control cycle (docs/design.md §6), always in this order:
 
 SYNC → encoder frames (bounded wait) → decode → safety → controller → clamp/slew →
 torque frames → one fixed-size record to the logger.
@@ -149,10 +149,6 @@ class ControlLoop:
             link.send_heartbeat()
         link.collect(self.recv_timeout)
         link.send_torques(controlword, 0, 0)
-
-    def read_pose(self) -> tuple[float, float]:
-        d0, d1 = self.link.drives
-        return self.scaling[0].counts_to_rad(d0.position), self.scaling[1].counts_to_rad(d1.position)
 
     def settle_pose(self, controlword: int, agree: int, max_cycles: int) -> tuple[float, float] | None:
         """The start pose, believed only after `agree` consecutive consistent encoder frames
