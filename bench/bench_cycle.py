@@ -283,8 +283,7 @@ def instrument(bridge: ControlLoop, bus, logger, timer: PartTimer) -> None:
         object.__setattr__(sc, "units_to_nm", w("encode", sc.units_to_nm))
     safety = bridge.safety
     for name in (
-        "frame_ok",
-        "reading_ok",
+        "state_known",
         "check_joint",
         "check_torque",
         "check_control",
@@ -293,6 +292,7 @@ def instrument(bridge: ControlLoop, bus, logger, timer: PartTimer) -> None:
     ):
         setattr(safety, name, w("safety", getattr(safety, name)))
     bridge._check_drives = w("safety", bridge._check_drives)
+    bridge.gate.plausible = w("safety", bridge.gate.plausible)
     bridge.shaper.shape = w("safety", bridge.shaper.shape)
     bridge.reference.fill = w("reference", bridge.reference.fill)
     bridge.controller.step = w("controller", bridge.controller.step)

@@ -76,7 +76,7 @@ safety:
   torque_limit_nm: [100.0, 50.0]    # clamp, at most the drives' max torque
   torque_slew_nm_per_cycle: [5.0, 2.5]
   position_margin_rad: 0.0          # extra margin inside joints[].position_limit_rad
-  absurd_speed_rad_s: 50.0          # start pose: an encoder jump faster than this is a bad reading
+  absurd_speed_rad_s: 50.0          # start pose only: a jump faster than this is a bad reading
   # The glitch gate (hil/runtime/encoder_gate.py): a sample further from where the joint can be
   # (last accepted q + speed·dt, ± ½ max_accel·dt² + encoder_gate_counts; and within the
   # speed limit) is rejected, counted, logged and treated as missing.

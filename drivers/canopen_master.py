@@ -209,7 +209,7 @@ class DriveLink:
             got = self.handle(msg)
             if got:
                 self.counters.late += 1
-                drive = self.drives[got >> 1]
+                drive = self.drives[got >> 1]   # handle() returned the bit 1 << i of drive i
                 drive.fresh = False
                 drive.late = True
 

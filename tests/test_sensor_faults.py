@@ -24,7 +24,8 @@ from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers.canopen_master import DriveLink
 from hil.log.mcapio import read_log
-from hil.offline.summary import inspect_log
+from hil.offline.analysis import torque_at_clamp_share
+from hil.offline.summary import clamp_of, inspect_log
 from hil.runtime.encoder_gate import EncoderGate
 
 LAP_CYCLES = 10_000
@@ -48,8 +49,8 @@ def last_lap_um(r, lost: frozenset[tuple[int, int]] = frozenset()) -> float:
 
 
 def clamp_share(r, cfg: dict) -> float:
-    limit = np.array(cfg["safety"]["torque_limit_nm"])
-    return float(np.mean(np.any(np.abs(r.tau) >= limit - 1e-9, axis=1)))
+    """The larger joint's share of cycles at the clamp, as `hil inspect` counts it."""
+    return max(torque_at_clamp_share(r.tau, *clamp_of(cfg)))
 
 
 # --- the controllers coast on a stale sample ------------------------------------------------
@@ -151,7 +152,8 @@ def test_the_papers_deadbeat_reaching_law_limit_cycles_under_one_count_of_noise(
     """Why reaching_memory > 0: with μ = 0 (the paper's law (25)) the same noise shakes."""
     cfg = config("plant.encoder_noise_counts=1",
                  "controller.dtsmnac={reaching_memory: [0.0, 0.0], kd: [100.0, 100.0], observer_hz: 30.0}")
-    assert clamp_share(run(cfg, duration_s=12.0), cfg) > 0.05
+    shaking = run(cfg, duration_s=12.0)
+    assert clamp_share(shaking, cfg) > 0.05
 
 
 # --- the glitch gate --------------------------------------------------------------------------

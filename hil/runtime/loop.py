@@ -292,7 +292,7 @@ class ControlLoop:
         return time.perf_counter_ns()
 
     def _decode(self, gap: int) -> None:
-        """Accept each fresh encoder frame that passes frame_ok and the glitch gate; for the
+        """Accept each fresh encoder frame with a CiA 402 state that passes the glitch gate; for the
         rest, tell the controller why and for how long its joint has had no sample.
 
         `gap` is the number of periods since the previous cycle (more than one after an
@@ -305,8 +305,7 @@ class ControlLoop:
             periods = since[j] + gap
             if d.fresh:
                 qn = self.scaling[j].counts_to_rad(d.position)
-                if (safety.frame_ok(d.statusword, qn, q[j], periods)
-                        and gate.plausible(j, qn, q[j], dq[j], periods)):
+                if safety.state_known(d.statusword) and gate.plausible(j, qn, q[j], dq[j], periods):
                     dq[j] = (qn - q[j]) * self.inv_period / periods
                     q[j] = qn
                     self.sw[j] = d.statusword

@@ -137,9 +137,9 @@ class _ControlWatch:
 class SafetyMonitor:
     """Limits on what the encoders report, how the drives behave and what the control does.
 
-    `check_joint` runs per joint and cycle; `reading_ok` rejects a single absurd encoder
-    sample (a glitch) so that it counts as a missed frame instead of reaching the
-    controller; persistent trouble trips through the missed-frame counter. `check_control`
+    `check_joint` runs per joint and cycle; `frame_ok` judges the frames of the start pose
+    (during control hil.runtime.encoder_gate judges the position); persistent trouble trips
+    through the missed-frame counter. `check_control`
     runs once per control cycle after the controller step; `reset_control` starts it afresh.
     """
 
@@ -171,10 +171,15 @@ class SafetyMonitor:
         """False for a sample no real joint could produce `periods` after the last one."""
         return math.isfinite(q_new) and abs(q_new - q_last) <= self.absurd_step * periods
 
+    @staticmethod
+    def state_known(statusword: int) -> bool:
+        """A statusword that is some CiA 402 state: anything else is a garbage frame."""
+        return (statusword & 0x4F) in _STATES_4F or (statusword & 0x6F) in _STATES_6F
+
     def frame_ok(self, statusword: int, q_new: float, q_last: float, periods: int = 1) -> bool:
-        """An encoder frame is believed only whole: a CiA 402 state and a plausible position."""
-        known = (statusword & 0x4F) in _STATES_4F or (statusword & 0x6F) in _STATES_6F
-        return known and self.reading_ok(q_new, q_last, periods)
+        """Before control, with no speed known yet: a CiA 402 state and a position no faster
+        than absurd_speed_rad_s from the last (during control the glitch gate judges it)."""
+        return self.state_known(statusword) and self.reading_ok(q_new, q_last, periods)
 
     def pose_in_limits(self, q: list[float] | tuple[float, ...]) -> Trip | None:
         for j in range(2):
