@@ -12,18 +12,18 @@ import time
 
 import numpy as np
 
+from configs import load as load_config
 from controller.base import Samples
 from controller.factory import CONTROLLERS, make_controller
 from controller.trajectory import JointReference
-from hil.config import load_config
 
 
 def _measure_one(kind: str, n: int) -> dict[str, float]:
     cfg = load_config(None, [f"controller.kind={kind}"])
     ctrl = make_controller(cfg)
-    ref = JointReference(cfg)
+    ref = JointReference.of(cfg)
     q, qr, qn, xy = (np.zeros(2) for _ in range(4))
-    q[:] = cfg["plant"]["q0_rad"]
+    q[:] = cfg.plant.q0_rad
     ctrl.reset(q)
     ref.start(q)
     refs = np.zeros((n, 2, 2))

@@ -47,7 +47,8 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from hil.config import load_config  # noqa: E402
+import configs  # noqa: E402
+from configs import load as load_config  # noqa: E402
 from hil.runtime import loop as hloop  # noqa: E402
 from hil.runtime.loop import ControlLoop  # noqa: E402
 
@@ -135,7 +136,7 @@ def machine() -> dict:
     }
 
 
-def bench_config(sets=(), **over) -> dict:
+def bench_config(sets=(), **over) -> configs.Config:
     """The default config with --set style overrides; no progress bar, no log dir noise."""
     base = ["loop.progress=false"]
     return load_config(None, base + list(sets) + [f"{k}={v}" for k, v in over.items()])
@@ -164,7 +165,7 @@ class NullLogger:
 
 
 @contextlib.contextmanager
-def assembled(config: dict, log_path: Path | None, bus=None):
+def assembled(config: configs.Config, log_path: Path | None, bus=None):
     """The run `hil run` builds (hil.runtime.run.assemble), not yet brought up; yields
     (loop, logger, bus) and closes the logger and the bus on the way out.
 
@@ -172,7 +173,7 @@ def assembled(config: dict, log_path: Path | None, bus=None):
     from hil.runtime.run import assemble
 
     if log_path is not None:
-        config = {**config, "log": {**config["log"], "path": str(log_path)}}
+        config = configs.override(config, {"log.path": str(log_path)})
     with assemble(config, metadata={"bench": True}, bus=bus,
                   logger=None if log_path is not None else NullLogger()) as run:
         yield run.loop, run.logger, run.bus

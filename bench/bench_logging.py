@@ -23,7 +23,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hil.config import load_config  # noqa: E402
+from configs import load as load_config  # noqa: E402
+from configs import to_dict  # noqa: E402
 from hil.log import channels as ch  # noqa: E402
 from hil.log import mcapio  # noqa: E402
 from hil.log.logger import CycleLogger, RingSizes  # noqa: E402
@@ -74,9 +75,9 @@ def synthetic_frames(recs: np.ndarray) -> np.ndarray:
 def write_synthetic_log(path: Path, seconds: float, batch: int = 1000) -> dict:
     """A log of `seconds` at 1 kHz through the writer's own code (LogWriter), in-process."""
     cfg = load_config()
-    out = mcapio.LogWriter(path, cfg["log"]["compression"], cfg["log"]["chunk_size"])
+    out = mcapio.LogWriter(path, cfg.log.compression, cfg.log.chunk_size)
     out.add_standard_channels(ch.LogShape(N_WEIGHTS, joint_states=True))
-    out.metadata(ch.METADATA_NAME, {"format": ch.LOG_FORMAT, "config": cfg, "n_weights": N_WEIGHTS})
+    out.metadata(ch.METADATA_NAME, {"format": ch.LOG_FORMAT, "config": to_dict(cfg), "n_weights": N_WEIGHTS})
     out.attachment(*ch.CONFIG_ATTACHMENT, b"# synthetic\n")
     n = int(round(seconds * 1000))
     wd = ch.weights_dtype(N_WEIGHTS)

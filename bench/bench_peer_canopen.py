@@ -127,12 +127,12 @@ class CanopenPeer:
             self.network.add_node(canopen.RemoteNode(n, canopen.ObjectDictionary()))
             for n in config["protocol"]["nodes"]
         ]
-        self.ids = p.ProtocolIds.from_config(config)
+        self.ids = p.ProtocolIds.from_config(config.protocol)
         self.scaling = [JointScaling.from_config(j) for j in config["joints"]]
         limits = config["safety"]
         self.shaper = TorqueShaper(limits["torque_limit_nm"], limits["torque_slew_nm_per_cycle"])
         self.controller = make_controller(config)
-        self.reference = JointReference(config)
+        self.reference = JointReference.of(config)
         self.period = float(config["loop"]["period_s"])
         self.q = np.zeros(2)
         self.samples = Samples()  # this peer has no glitch gate: every sample counts as fresh
@@ -228,7 +228,7 @@ def run_peer(seconds: float, rt: bool) -> dict:
     bus = open_bus(cfg, role="master")
     peer = CanopenPeer(cfg, bus)
     stamps = SendStamps(bus, peer.ids.sync_id, peer.rpdo_ids, int(seconds * 3000) + 10000)
-    report = apply_realtime(cfg["realtime"])  # before any thread starts: the threads inherit it
+    report = apply_realtime(cfg.realtime)  # before any thread starts: the threads inherit it
     try:
         peer.start()
         t_wait = time.monotonic() + 3.0
@@ -262,7 +262,7 @@ def run_bridge(seconds: float, rt: bool, tmp: Path) -> dict:
     from hil.runtime.rtsetup import apply_realtime, restore_realtime
 
     cfg = bench_config(() if rt else RT_OFF, **{"loop.pacing": "realtime", "loop.duration_s": seconds})
-    report = apply_realtime(cfg["realtime"])
+    report = apply_realtime(cfg.realtime)
     try:
         with assembled(cfg, tmp / f"peer-bridge-{int(rt)}.mcap") as (bridge, logger, bus):
             ids = bridge.link.ids

@@ -34,6 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+import configs  # noqa: E402
 from bench.bench_cycle import bench_config, pct, run_cycles  # noqa: E402
 from bench.bench_realtime import hil_cmd  # noqa: E402
 
@@ -47,9 +48,9 @@ def controller_step(m: int, n: int) -> dict:
 
     cfg = bench_config(["controller.kind=dtsmnac", f"controller.dtsmnac={{neurons: {m}}}"])
     ctrl = make_controller(cfg)
-    ref = JointReference(cfg)
+    ref = JointReference.of(cfg)
     q, qr, qn, xy, tau = (np.zeros(2) for _ in range(5))
-    q[:] = cfg["plant"]["q0_rad"]
+    q[:] = cfg.plant.q0_rad
     ctrl.reset(q)
     ref.start(q)
     samples = Samples()
@@ -103,7 +104,7 @@ def tiled_log(src: Path, dst: Path, seconds: float) -> float:
     n_src = len(recs)
     span_ns = int(recs["mono_ns"][-1] - recs["mono_ns"][0]) + round(period * 1e9)
     n_w = 0 if weights is None else weights.dtype["w"].shape[0]
-    cfg = log.config or bench_config()
+    cfg = configs.from_mapping(log.config) if log.config else bench_config()
     t0 = time.perf_counter()
     lg = CycleLogger.start(
         dst,

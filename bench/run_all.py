@@ -136,10 +136,11 @@ def floor() -> dict:
     from drivers.bustiming import frame_bits
 
     cfg = bench_cycle.bench_config()
-    bitrate = float(cfg["bus"]["bitrate"])
-    period = float(cfg["loop"]["period_s"])
-    hb_every = max(1, round(cfg["protocol"]["master_heartbeat_ms"] * 1e-3 / period))
-    sync_dlc = 1 if cfg["protocol"]["sync_counter"] else 0
+    bitrate = float(cfg.bus.bitrate)
+    period = cfg.loop.period_s
+    proto = cfg.protocol
+    hb_every = max(1, round(proto.master_heartbeat_ms * 1e-3 / period))
+    sync_dlc = 1 if proto.sync_counter else 0
     frames = [("SYNC", sync_dlc, 1), ("TPDO1 × 2", 8, 2), ("RPDO1 × 2", 4, 2)]
     rows = [(name, dlc, n, n * frame_bits(dlc)) for name, dlc, n in frames]
     bits = sum(r[3] for r in rows)
@@ -155,18 +156,18 @@ def floor() -> dict:
     emu = Emulator(cfg)
     loads = []
     sync = can.Message(
-        arbitration_id=cfg["protocol"]["sync_id"], data=bytes([1]) if sync_dlc else b"", is_extended_id=False
+        arbitration_id=proto.sync_id, data=bytes([1]) if sync_dlc else b"", is_extended_id=False
     )
     rpdo = [
         can.Message(arbitration_id=0x200 + n, data=bytes(4), is_extended_id=False)
-        for n in cfg["protocol"]["nodes"]
+        for n in proto.nodes
     ]
     hb = can.Message(
-        arbitration_id=0x700 + cfg["protocol"]["master_node_id"], data=b"\x05", is_extended_id=False
+        arbitration_id=0x700 + proto.master_node_id, data=b"\x05", is_extended_id=False
     )
     tpdo_end = []
     emu.receive(
-        can.Message(arbitration_id=cfg["protocol"].get("nmt_id", 0), data=b"\x01\x00", is_extended_id=False)
+        can.Message(arbitration_id=0x000, data=b"\x01\x00", is_extended_id=False)
     )
     emu.outbox.clear()
     for k in range(200):

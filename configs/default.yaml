@@ -111,7 +111,41 @@ controller:
     kd: [0.0, 0.0]
     bandwidth_hz: 0.0        # 0 = default of the tuning procedure
     derivative_filter_hz: 100.0
-  dtsmnac: {}                # filled in by controller/dtsmnac.py defaults (documented there)
+  dtsmnac:                   # what each does: controller/dtsmnac.py, docs/controller.md
+    lambda: [40.0, 40.0]            # 1/s: e decays like (1 − λT0)^k on the surface
+    kd: [130.0, 130.0]              # 1/s: reaching law, S(k+1) − S(k) = −K_d T0 S(k) − …
+    reaching_memory: [0.75, 0.75]   # μ: ΔS(k+1) = μ ΔS(k) − (1 − μ) K_d T0 S(k) − …; 0 = paper
+    eta: [0.0, 0.0]                 # rad/s: η T0 sat(S/φ) of the reaching law
+    delta: [0.0, 0.0]               # rad: robust term τ_Δ = −Δ sat(S/φ)
+    phi: [1e-4, 1e-4]               # rad: boundary layer of sat(S/φ)
+    neurons: 32                     # m of F̂ and Ĝ (paper: 5)
+    neurons_delta: 5                # m of δ̂ (paper: 5)
+    history: 1                      # n: S(k)…S(k−n+1) in υ
+    sigma_f: null                   # widths (regressor units); null = PATH_OVERLAP × spacing
+    sigma_g: null
+    sigma_delta: 2.0
+    centres_f: null                 # m × 4 lists; null = along the reference path
+    centres_g: null
+    centres_delta: null             # m × (2n + 6) lists; null = seeded uniform in [−1, 1]^d
+    seed: 1
+    gamma_f: 1e-3                   # N·m per unit of the update signal c per cycle
+    gamma_g: 1e-3                   # per unit of c·u per cycle (normalised)
+    gamma_delta: 0.0                # N·m per unit of S/s_scale per cycle
+    leakage: 1e-5                   # σ-modification per cycle (time constant 100 s)
+    bound_f: 20.0                   # ‖θ_F,i‖₂ ≤ bound_f (N·m)
+    bound_g: 0.5                    # |g_i| ≤ bound_g < 1 (ball radius bound_g/√m)
+    bound_delta: 10.0               # ‖θ_δ,i‖₂ ≤ bound_delta (N·m)
+    s_scale: 1e-5                   # rad: S in υ and in the update laws
+    velocity_scale: 0.5             # rad/s
+    torque_scale: 20.0              # N·m
+    accel_scale: 10.0               # rad/s²
+    pairing_delay: 2                # cycles from a regressor to the S that measures it
+    observer_hz: 40.0               # bandwidth of the α-β state filter on the encoder
+    composite: 1.0                  # weight of the prediction error ν in the update signal
+    s_weight: 0.0                   # weight of S in the update signal
+    kappa: 0.05                     # robust update signal c/(1 + κ c²), c in s_scale units
+    integral_clip: 1e-4             # rad: e is clipped to ±this in the surface's sum
+    adapt: true                     # false = frozen weights (the nominal-model law)
 
 # The emulator's true plant. The default scenario deliberately differs from the paper's
 # nominal model (the uncertainty Δ of eq. (3)): a payload and mismatched friction.

@@ -8,8 +8,11 @@ inputs it returns bit-identical torques (replay and lockstep reruns rely on it).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 
 import numpy as np
+
+from configs.schema import Config, RobotConfig, TrajectoryConfig
 
 N_INTERNALS = 8
 
@@ -35,6 +38,22 @@ class Samples:
     def set_fresh(self) -> None:
         self.kind[:] = FRESH
         self.age[:] = 0
+
+
+@dataclass(frozen=True)
+class ControlTask:
+    """What every controller is told of its job besides its own parameters: the cycle, the
+    arm's geometry, the path (its tuning and its neurons' placement follow it) and the torque
+    it may ask for (anti-windup)."""
+
+    period_s: float
+    robot: RobotConfig
+    trajectory: TrajectoryConfig
+    torque_limit_nm: tuple[float, float]
+
+    @classmethod
+    def of(cls, config: Config) -> ControlTask:
+        return cls(config.loop.period_s, config.robot, config.trajectory, config.safety.torque_limit_nm)
 
 
 class Controller(ABC):

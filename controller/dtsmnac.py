@@ -74,8 +74,9 @@ from typing import Any
 
 import numpy as np
 
+from configs.schema import DtsmnacConfig
 from controller import nominal, rbf
-from controller.base import N_INTERNALS, Controller, Samples
+from controller.base import N_INTERNALS, Controller, ControlTask, Samples
 from controller.kinematics import inverse
 from controller.rbf import RBFLayer, RBFWeights
 from controller.trajectory import JointReference
@@ -83,100 +84,9 @@ from numeric.jit import kernel
 
 PATH_OVERLAP = 1.5   # σ of path-placed neurons, in units of the spacing of their centres
 
-DEFAULTS: dict[str, Any] = {
-    "lambda": [40.0, 40.0],          # 1/s: e decays like (1 − λT0)^k on the surface
-    "kd": [130.0, 130.0],            # 1/s: reaching law, S(k+1) − S(k) = −K_d T0 S(k) − …
-    "reaching_memory": [0.75, 0.75], # μ: ΔS(k+1) = μ ΔS(k) − (1 − μ) K_d T0 S(k) − …; 0 = paper
-    "eta": [0.0, 0.0],               # rad/s: η T0 sat(S/φ) of the reaching law
-    "delta": [0.0, 0.0],             # rad: robust term τ_Δ = −Δ sat(S/φ)
-    "phi": [1e-4, 1e-4],             # rad: boundary layer of sat(S/φ)
-    "neurons": 32,                   # m of F̂ and Ĝ (paper: 5)
-    "neurons_delta": 5,              # m of δ̂ (paper: 5)
-    "history": 1,                    # n: S(k)…S(k−n+1) in υ
-    "sigma_f": None,                 # widths (regressor units); null = PATH_OVERLAP × spacing
-    "sigma_g": None,
-    "sigma_delta": 2.0,
-    "centres_f": None,               # m × 4 lists; null = along the reference path
-    "centres_g": None,
-    "centres_delta": None,           # m × (2n + 6) lists; null = seeded uniform in [−1, 1]^d
-    "seed": 1,
-    "gamma_f": 1e-3,                 # N·m per unit of the update signal c per cycle
-    "gamma_g": 1e-3,                 # per unit of c·u per cycle (normalised)
-    "gamma_delta": 0.0,              # N·m per unit of S/s_scale per cycle
-    "leakage": 1e-5,                 # σ-modification per cycle (time constant 100 s)
-    "bound_f": 20.0,                 # ‖θ_F,i‖₂ ≤ bound_f (N·m)
-    "bound_g": 0.5,                  # |g_i| ≤ bound_g < 1 (ball radius bound_g/√m)
-    "bound_delta": 10.0,             # ‖θ_δ,i‖₂ ≤ bound_delta (N·m)
-    "s_scale": 1e-5,                 # rad: S in υ and in the update laws
-    "velocity_scale": 0.5,           # rad/s
-    "torque_scale": 20.0,            # N·m
-    "accel_scale": 10.0,             # rad/s²
-    "pairing_delay": 2,              # cycles from a regressor to the S that measures it
-    "observer_hz": 40.0,             # bandwidth of the α-β state filter on the encoder
-    "composite": 1.0,                # weight of the prediction error ν in the update signal
-    "s_weight": 0.0,                 # weight of S in the update signal
-    "kappa": 0.05,                   # robust update signal c/(1 + κ c²), c in s_scale units
-    "integral_clip": 1e-4,           # rad: e is clipped to ±this in the surface's sum
-    "adapt": True,                   # false = frozen weights (the nominal-model law)
-}
-
-_TWO = ("lambda", "kd", "reaching_memory", "eta", "delta", "phi")
-_INTS = ("neurons", "neurons_delta", "history", "seed", "pairing_delay")
-_POSITIVE = ("integral_clip", "sigma_delta", "s_scale", "velocity_scale", "torque_scale", "accel_scale",
-             "bound_f", "bound_delta", "observer_hz")
-_NONNEGATIVE = ("gamma_f", "gamma_g", "gamma_delta", "leakage", "composite", "s_weight", "kappa")
-
-
-def _number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def dtsmnac_params(user: dict | None) -> dict[str, Any]:
-    """DEFAULTS with the user's controller.dtsmnac mapping merged over them (validated)."""
-    params = {k: (list(v) if isinstance(v, list) else v) for k, v in DEFAULTS.items()}
-    for key, value in (user or {}).items():
-        if key not in DEFAULTS:
-            raise ValueError(f"controller.dtsmnac.{key}: unknown key (known: {', '.join(DEFAULTS)})")
-        params[key] = value
-    for key in _TWO:
-        v = params[key]
-        if not (isinstance(v, list) and len(v) == 2 and all(_number(x) for x in v)):
-            raise ValueError(f"controller.dtsmnac.{key}: must be two numbers")
-        params[key] = [float(x) for x in v]
-        if min(params[key]) < 0.0 or (key == "phi" and min(params[key]) <= 0.0):
-            raise ValueError(f"controller.dtsmnac.{key}: must be >= 0 (phi > 0)")
-    if max(params["reaching_memory"]) >= 1.0:
-        raise ValueError("controller.dtsmnac.reaching_memory: must be in [0, 1)")
-    for key in _INTS:
-        if not isinstance(params[key], int) or isinstance(params[key], bool) or params[key] < 0:
-            raise ValueError(f"controller.dtsmnac.{key}: must be an integer >= 0")
-    for key in ("neurons", "neurons_delta", "history"):
-        if params[key] < 1:
-            raise ValueError(f"controller.dtsmnac.{key}: must be >= 1")
-    if not isinstance(params["adapt"], bool):
-        raise ValueError("controller.dtsmnac.adapt: must be true or false")
-    for key in ("sigma_f", "sigma_g"):
-        if params[key] is not None and not (_number(params[key]) and params[key] > 0):
-            raise ValueError(f"controller.dtsmnac.{key}: must be null or a number > 0")
-    for key in _POSITIVE:
-        if not (_number(params[key]) and params[key] > 0):
-            raise ValueError(f"controller.dtsmnac.{key}: must be a number > 0")
-        params[key] = float(params[key])
-    for key in _NONNEGATIVE:
-        if not (_number(params[key]) and params[key] >= 0):
-            raise ValueError(f"controller.dtsmnac.{key}: must be a number >= 0")
-        params[key] = float(params[key])
-    if params["leakage"] >= 1.0:
-        raise ValueError("controller.dtsmnac.leakage: must be < 1")
-    if not (_number(params["bound_g"]) and 0.0 < params["bound_g"] < 1.0):
-        raise ValueError("controller.dtsmnac.bound_g: must be in (0, 1) so Ĝ stays invertible")
-    params["bound_g"] = float(params["bound_g"])
-    return params
-
-
-def path_centres(config: dict, m: int, qc: tuple[float, float], vs: float) -> np.ndarray:
+def path_centres(task: ControlTask, m: int, qc: tuple[float, float], vs: float) -> np.ndarray:
     """m points of ζ = [q − q_mid, q̇ / v_s] evenly spaced in time along one lap of the path."""
-    ref = JointReference(config)
+    ref = JointReference(task.trajectory, task.robot, task.period_s)
     period, h = ref.period_s, 1e-4
     out = np.empty((m, 4))
     for j in range(m):
@@ -233,33 +143,32 @@ class DTSMNAC(Controller):
 
     name = "dtsmnac"
 
-    def __init__(self, config: dict) -> None:
+    def __init__(self, p: DtsmnacConfig, task: ControlTask) -> None:
         super().__init__()
-        p = dtsmnac_params(config["controller"].get("dtsmnac"))
         self.params = p
-        self.t0 = t0 = float(config["loop"]["period_s"])
-        m, md, n = p["neurons"], p["neurons_delta"], p["history"]
+        self.t0 = t0 = task.period_s
+        m, md, n = p.neurons, p.neurons_delta, p.history
         self.m, self.n = m, n
-        rb = config["robot"]
-        cx, cy = (float(v) for v in config["trajectory"]["centre_m"])
-        self._qc = inverse(cx, cy, float(rb["l1_m"]), float(rb["l2_m"]), int(rb["elbow"]))
-        on_path = path_centres(config, m, self._qc, p["velocity_scale"])
-        cf = _centres(p["centres_f"], on_path, "centres_f")
-        cg = _centres(p["centres_g"], on_path, "centres_g")
-        drawn = np.random.default_rng(p["seed"]).uniform(-1.0, 1.0, size=(md, _ups_size(n)))
-        cd = _centres(p["centres_delta"], drawn, "centres_delta")
-        widths = np.r_[np.full(m, _width(p["sigma_f"], cf)), np.full(m, _width(p["sigma_g"], cg))]
+        rb = task.robot
+        cx, cy = task.trajectory.centre_m
+        self._qc = inverse(cx, cy, rb.l1_m, rb.l2_m, rb.elbow)
+        on_path = path_centres(task, m, self._qc, p.velocity_scale)
+        cf = _centres(p.centres_f, on_path, "centres_f")
+        cg = _centres(p.centres_g, on_path, "centres_g")
+        drawn = np.random.default_rng(p.seed).uniform(-1.0, 1.0, size=(md, _ups_size(n)))
+        cd = _centres(p.centres_delta, drawn, "centres_delta")
+        widths = np.r_[np.full(m, _width(p.sigma_f, cf)), np.full(m, _width(p.sigma_g, cg))]
         self._zeta_net = RBFLayer(np.vstack([cf, cg]), widths)
-        self._ups_net = RBFLayer(cd, np.full(md, p["sigma_delta"]))
-        self._fg = RBFWeights(m, (p["bound_f"], p["bound_g"] / math.sqrt(m)))   # F̂ and Ĝ
-        self._d = RBFWeights(md, (p["bound_delta"],))                           # δ̂
+        self._ups_net = RBFLayer(cd, np.full(md, p.sigma_delta))
+        self._fg = RBFWeights(m, (p.bound_f, p.bound_g / math.sqrt(m)))   # F̂ and Ĝ
+        self._d = RBFWeights(md, (p.bound_delta,))                           # δ̂
         self.net_f, self.net_g = self._fg.nets
         self.net_d = self._d.nets[0]
         self._weights = np.zeros(4 * m + 2 * md)
-        depth = max(p["pairing_delay"], 1)
+        depth = max(p.pairing_delay, 1)
         self._ring_xi = np.zeros((depth, 2 * m))   # [ξ_F, ξ_G] of the past steps
         self._ring_chi = np.zeros((depth, md))      # χ of the past steps
-        self._c = self._constants(p, config, t0)
+        self._c = self._constants(p, task.torque_limit_nm, t0)
         self._st = np.zeros(_UPS + _ups_size(n) + 2 * n)
         self._est = self._st[_EST : _EST + 4]
         # tau, s and internals as views of one array: the step writes them in one call
@@ -268,34 +177,33 @@ class DTSMNAC(Controller):
         self.update_sign = 1.0   # +1: θ̂ moves opposite to (39)-(41)'s θ̃ (derived from (38))
         self.reset(np.zeros(2))
 
-    def _constants(self, p: dict, config: dict, t0: float) -> np.ndarray:
+    def _constants(self, p: DtsmnacConfig, limit: tuple[float, float], t0: float) -> np.ndarray:
         """Every constant of the law, precomputed as the step uses it (the same floats)."""
         c = np.zeros(_N_CONST)
-        limit = [float(v) for v in config["safety"]["torque_limit_nm"]]
         for j in range(2):
-            c[_LAM + j] = p["lambda"][j]
-            c[_RHO + j] = p["lambda"][j] * t0 - 1.0
-            c[_KDT + j] = (1.0 - p["reaching_memory"][j]) * p["kd"][j] * t0
-            c[_MU + j] = p["reaching_memory"][j]
-            c[_ROB + j] = p["eta"][j] * t0 + p["delta"][j]
-            c[_PHI + j] = p["phi"][j]
+            c[_LAM + j] = p.lambda_[j]
+            c[_RHO + j] = p.lambda_[j] * t0 - 1.0
+            c[_KDT + j] = (1.0 - p.reaching_memory[j]) * p.kd[j] * t0
+            c[_MU + j] = p.reaching_memory[j]
+            c[_ROB + j] = p.eta[j] * t0 + p.delta[j]
+            c[_PHI + j] = p.phi[j]
             c[_LIM + j] = limit[j]
             c[_QC + j] = self._qc[j]
-        th = math.exp(-2.0 * math.pi * p["observer_hz"] * t0)
+        th = math.exp(-2.0 * math.pi * p.observer_hz * t0)
         c[_T0] = t0
-        c[_INV_ACCEL] = 1.0 / (t0 * t0 * p["accel_scale"])
-        c[_INV_VEL] = 1.0 / (t0 * p["velocity_scale"])
+        c[_INV_ACCEL] = 1.0 / (t0 * t0 * p.accel_scale)
+        c[_INV_VEL] = 1.0 / (t0 * p.velocity_scale)
         c[_INV_T0_2] = 1.0 / (t0 * t0)
         c[_ALPHA], c[_BETA] = 1.0 - th * th, (1.0 - th) ** 2
         c[_KAPPA], c[_GAMMA_F], c[_GAMMA_G], c[_GAMMA_D] = (
-            p["kappa"], p["gamma_f"], p["gamma_g"], p["gamma_delta"])
-        c[_KEEP] = 1.0 - p["leakage"]
-        c[_S_WEIGHT], c[_COMPOSITE], c[_CLIP] = p["s_weight"], p["composite"], p["integral_clip"]
-        c[_S_SCALE], c[_TORQUE_SCALE] = p["s_scale"], p["torque_scale"]
-        c[_ADAPT] = 1.0 if p["adapt"] else 0.0
-        c[_DELAY] = p["pairing_delay"]
-        c[_USE_DELTA] = 1.0 if p["gamma_delta"] > 0.0 else 0.0   # else δ̂ is exactly 0
-        c[_HISTORY] = p["history"]
+            p.kappa, p.gamma_f, p.gamma_g, p.gamma_delta)
+        c[_KEEP] = 1.0 - p.leakage
+        c[_S_WEIGHT], c[_COMPOSITE], c[_CLIP] = p.s_weight, p.composite, p.integral_clip
+        c[_S_SCALE], c[_TORQUE_SCALE] = p.s_scale, p.torque_scale
+        c[_ADAPT] = 1.0 if p.adapt else 0.0
+        c[_DELAY] = p.pairing_delay
+        c[_USE_DELTA] = 1.0 if p.gamma_delta > 0.0 else 0.0   # else δ̂ is exactly 0
+        c[_HISTORY] = p.history
         c[_BOUND2_FG : _BOUND2_FG + 2] = self._fg.bound2
         c[_BOUND2_D] = self._d.bound2[0]
         return c
@@ -308,7 +216,7 @@ class DTSMNAC(Controller):
     @update_sign.setter
     def update_sign(self, sign: float) -> None:
         self._update_sign = float(sign)
-        self._c[_SIGNAL] = self._update_sign / self.params["s_scale"]
+        self._c[_SIGNAL] = self._update_sign / self.params.s_scale
 
     # -- state ------------------------------------------------------------------------
     def reset(self, q0: np.ndarray) -> None:

@@ -1,29 +1,22 @@
 """Build the configured controller (controller.kind): the loop's one entry point.
 
-`CONTROLLERS` is the one list of kinds: the CLI's `--controller` choices, the config check
-of `controller.kind` and `make_controller` all read it. Each kind names its module and
-class instead of importing them, so reading the list (e.g. for `hil --help`) stays cheap and
-only the controller a run uses gets imported (and compiled).
+The kinds are configs.schema.CONTROLLERS, the one list the CLI's `--controller` choices and
+the config check also read. Each kind names its module and class instead of importing them,
+so only the controller a run uses gets imported (and compiled). A kind's parameters are the
+config section of the same name (controller.pid, controller.dtsmnac).
 """
 
 from __future__ import annotations
 
 import importlib
 
-from controller.base import Controller
-
-# kind -> (module, class)
-CONTROLLERS: dict[str, tuple[str, str]] = {
-    "dtsmnac": ("controller.dtsmnac", "DTSMNAC"),
-    "pid": ("controller.pid", "PID"),
-}
+from configs.schema import CONTROLLERS, Config
+from controller.base import Controller, ControlTask
 
 
-def make_controller(config: dict) -> Controller:
-    """A fresh controller for config["controller"]["kind"], one of CONTROLLERS."""
-    kind = config["controller"]["kind"]
-    if kind not in CONTROLLERS:
-        raise ValueError(f"controller.kind must be one of {', '.join(CONTROLLERS)}, got {kind!r}")
+def make_controller(config: Config) -> Controller:
+    """A fresh controller for config.controller.kind, given its own section and the task."""
+    kind = config.controller.kind
     module, name = CONTROLLERS[kind]
-    cls: type[Controller] = getattr(importlib.import_module(module), name)
-    return cls(config)
+    cls = getattr(importlib.import_module(module), name)
+    return cls(getattr(config.controller, kind), ControlTask.of(config))

@@ -28,18 +28,19 @@ import math
 
 import numpy as np
 
+from configs.schema import PidConfig
 from controller import nominal
-from controller.base import Controller, Samples
+from controller.base import Controller, ControlTask, Samples
 from controller.kinematics import inverse
 
 PHASE_BUDGET_RAD = math.pi / 6.0
 
 
-def mid_pose_q2(config: dict) -> float:
+def mid_pose_q2(task: ControlTask) -> float:
     """Elbow angle at the trajectory centre: the linearisation point of the tuning."""
-    rb, tr = config["robot"], config["trajectory"]
-    cx, cy = (float(v) for v in tr["centre_m"])
-    return inverse(cx, cy, float(rb["l1_m"]), float(rb["l2_m"]), int(rb["elbow"]))[1]
+    rb = task.robot
+    cx, cy = task.trajectory.centre_m
+    return inverse(cx, cy, rb.l1_m, rb.l2_m, rb.elbow)[1]
 
 
 def default_bandwidth_rad_s(t0: float, derivative_filter_hz: float) -> float:
@@ -48,18 +49,12 @@ def default_bandwidth_rad_s(t0: float, derivative_filter_hz: float) -> float:
     return PHASE_BUDGET_RAD / (3.0 * lag_s)
 
 
-def derive_gains(config: dict) -> tuple[list[float], list[float], list[float], float]:
+def derive_gains(pid: PidConfig, task: ControlTask) -> tuple[list[float], list[float], list[float], float]:
     """(kp, ki, kd, ω) per joint; a configured non-zero gain replaces the derived one."""
-    pid = config["controller"]["pid"]
-    t0 = float(config["loop"]["period_s"])
-    fd = float(pid["derivative_filter_hz"])
-    if fd <= 0.0:
-        raise ValueError("controller.pid.derivative_filter_hz must be > 0")
-    bw = float(pid["bandwidth_hz"])
-    if bw < 0.0:
-        raise ValueError("controller.pid.bandwidth_hz must be >= 0 (0 = derived)")
-    w = 2.0 * math.pi * bw if bw > 0.0 else default_bandwidth_rad_s(t0, fd)
-    m11, _, _, m22 = nominal.mass_matrix(mid_pose_q2(config))
+    t0 = task.period_s
+    bw = pid.bandwidth_hz
+    w = 2.0 * math.pi * bw if bw > 0.0 else default_bandwidth_rad_s(t0, pid.derivative_filter_hz)
+    m11, _, _, m22 = nominal.mass_matrix(mid_pose_q2(task))
     inertia, damping = (m11, m22), (nominal.C11_0, nominal.C22_0)
     derived = {
         "kp": [3.0 * j * w * w for j in inertia],
@@ -68,9 +63,7 @@ def derive_gains(config: dict) -> tuple[list[float], list[float], list[float], f
     }
     out = []
     for name in ("kp", "ki", "kd"):
-        given = [float(v) for v in pid[name]]
-        if len(given) != 2 or min(given) < 0.0:
-            raise ValueError(f"controller.pid.{name} must be two numbers >= 0 (0 = derived)")
+        given = getattr(pid, name)
         out.append([g if g > 0.0 else d for g, d in zip(given, derived[name], strict=True)])
     return out[0], out[1], out[2], w
 
@@ -80,13 +73,12 @@ class PID(Controller):
 
     name = "pid"
 
-    def __init__(self, config: dict) -> None:
+    def __init__(self, params: PidConfig, task: ControlTask) -> None:
         super().__init__()
-        self.t0 = float(config["loop"]["period_s"])
-        self.kp, self.ki, self.kd, self.omega = derive_gains(config)
-        fd = float(config["controller"]["pid"]["derivative_filter_hz"])
-        self._a = math.exp(-2.0 * math.pi * fd * self.t0)
-        self.limit = [float(v) for v in config["safety"]["torque_limit_nm"]]
+        self.t0 = task.period_s
+        self.kp, self.ki, self.kd, self.omega = derive_gains(params, task)
+        self._a = math.exp(-2.0 * math.pi * params.derivative_filter_hz * self.t0)
+        self.limit = list(task.torque_limit_nm)
         self._i = [0.0, 0.0]
         self._d = [0.0, 0.0]
         self._e_prev = [0.0, 0.0]

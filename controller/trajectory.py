@@ -22,36 +22,34 @@ import math
 
 import numpy as np
 
+from configs.schema import Config, RobotConfig, TrajectoryConfig
 from controller.kinematics import forward, inverse
-
-KINDS = ("ellipse", "eight")
 
 
 class JointReference:
     """q_ref(k), q_ref(k+1) and the Cartesian reference, filled into preallocated arrays."""
 
-    def __init__(self, config: dict) -> None:
-        tr, rb = config["trajectory"], config["robot"]
-        self.kind = str(tr["kind"])
-        if self.kind not in KINDS:
-            raise ValueError(f"trajectory.kind must be one of {KINDS}, got {self.kind!r}")
-        self.period_s = float(tr["period_s"])
-        if self.period_s <= 0.0:
-            raise ValueError("trajectory.period_s must be > 0")
-        self.approach_s = float(tr["approach_s"])
-        if self.approach_s < 0.0:
-            raise ValueError("trajectory.approach_s must be >= 0")
-        self.t0 = float(config["loop"]["period_s"])
-        self.cx, self.cy = (float(v) for v in tr["centre_m"])
-        self.ax, self.ay = (float(v) for v in tr["amplitude_m"])
-        self.l1, self.l2 = float(rb["l1_m"]), float(rb["l2_m"])
-        self.elbow = int(rb["elbow"])
+    def __init__(self, trajectory: TrajectoryConfig, robot: RobotConfig, period_s: float) -> None:
+        tr = trajectory
+        self.kind = tr.kind
+        self.period_s = tr.period_s
+        self.approach_s = tr.approach_s
+        self.t0 = period_s
+        self.cx, self.cy = tr.centre_m
+        self.ax, self.ay = tr.amplitude_m
+        self.l1, self.l2 = robot.l1_m, robot.l2_m
+        self.elbow = robot.elbow
         self.omega = 2.0 * math.pi / self.period_s
         self._fx = 2.0 if self.kind == "eight" else 1.0
         self._q0 = (0.0, 0.0)
         self._next_k = -1
         self._next = (0.0, 0.0, 0.0, 0.0)   # _q of cycle _next_k
         self._check_reachable()
+
+    @classmethod
+    def of(cls, config: Config) -> JointReference:
+        """The reference of a run: its trajectory, on its arm, sampled at its period."""
+        return cls(config.trajectory, config.robot, config.loop.period_s)
 
     def _check_reachable(self) -> None:
         """Fail at construction, not mid-run, if any point of the path is out of reach."""

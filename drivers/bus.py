@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import can
 
+from configs import Config
 from drivers.protocol import ProtocolIds
 
 ROLES = ("master", "drives")
@@ -18,9 +19,8 @@ class BusOpenError(RuntimeError):
     """The bus could not be opened; the message is one line naming interface, channel, reason."""
 
 
-def receive_filters(config: dict, role: str) -> list[dict]:
+def receive_filters(ids: ProtocolIds, role: str) -> list[dict]:
     """python-can `can_filters` for the ids `role` receives."""
-    ids = ProtocolIds.from_config(config)
     if role == "master":
         wanted = ids.master_ids()
     elif role == "drives":
@@ -30,16 +30,17 @@ def receive_filters(config: dict, role: str) -> list[dict]:
     return [{"can_id": cob, "can_mask": 0x7FF, "extended": False} for cob in wanted]
 
 
-def open_bus(config: dict, role: str = "master", interface: str | None = None,
-             channel: str | None = None) -> can.BusABC:
-    """Open config bus.interface / bus.channel (or the overrides) for `role`."""
-    interface = interface or str(config["bus"]["interface"])
-    channel = channel if channel is not None else config["bus"]["channel"]
-    kwargs: dict = {"can_filters": receive_filters(config, role)}
+def open_bus(config: Config, role: str = "master", interface: str | None = None,
+             channel: str | int | None = None) -> can.BusABC:
+    """Open config bus.interface / bus.channel (or the overrides) for `role`. The embedded
+    emulator is given the whole config: it is the robot, plant and drives included."""
+    interface = interface or config.bus.interface
+    channel = channel if channel is not None else config.bus.channel
+    kwargs: dict = {"can_filters": receive_filters(ProtocolIds.from_config(config.protocol), role)}
     if interface == "sr800sim":
         kwargs["config"] = config
     else:
-        kwargs["bitrate"] = int(config["bus"]["bitrate"])
+        kwargs["bitrate"] = config.bus.bitrate
     try:
         bus = can.Bus(interface=interface, channel=channel, **kwargs)
     except Exception as err:  # python-can raises anything from CanError to OSError and ImportError

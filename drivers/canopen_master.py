@@ -73,7 +73,7 @@ class DriveLink:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.bus = bus
-        self.ids = p.ProtocolIds.from_config(config)
+        self.ids = p.ProtocolIds.from_config(config.protocol)
         proto = config["protocol"]
         self.period = float(config["loop"]["period_s"])
         self.sync_counter_on = bool(proto["sync_counter"])

@@ -28,6 +28,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
+from configs.schema import JointConfig, ProtocolConfig
 from drivers import protocol as p
 from drivers.protocol import JointScaling, ProtocolIds
 
@@ -88,18 +89,19 @@ class DriveSettings:
     abort_connection_option: int
 
     @classmethod
-    def from_config(cls, config: dict, index: int) -> DriveSettings:
-        proto = config["protocol"]
-        ids = ProtocolIds.from_config(config)
+    def commissioned(cls, proto: ProtocolConfig, joint: JointConfig, index: int,
+                     period_s: float) -> DriveSettings:
+        """Drive `index` (joint index + 1's node) as the bridge would commission it."""
+        ids = ProtocolIds.from_config(proto)
         return cls(
             node=ids.nodes[index],
             ids=ids,
-            scaling=JointScaling.from_config(config["joints"][index]),
-            cycle_period_us=round(float(config["loop"]["period_s"]) * 1e6),
-            producer_heartbeat_ms=int(proto["producer_heartbeat_ms"]),
-            consumer_heartbeat=(ids.master_node_id << 16) | int(proto["consumer_heartbeat_ms"]),
-            rpdo_loss_syncs=int(proto["rpdo_loss_syncs"]),
-            abort_connection_option=int(proto["abort_connection_option"]),
+            scaling=JointScaling.from_config(joint),
+            cycle_period_us=round(period_s * 1e6),
+            producer_heartbeat_ms=proto.producer_heartbeat_ms,
+            consumer_heartbeat=(ids.master_node_id << 16) | proto.consumer_heartbeat_ms,
+            rpdo_loss_syncs=proto.rpdo_loss_syncs,
+            abort_connection_option=proto.abort_connection_option,
         )
 
 

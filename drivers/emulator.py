@@ -33,10 +33,11 @@ from operator import itemgetter
 
 import can
 
+from configs.schema import Config
 from drivers import protocol as p
 from drivers.bustiming import ERROR_FRAME_BITS, BusLoad, frame_time_s
 from drivers.cia402 import Drive, DriveSettings
-from drivers.faults import FaultInjector, FaultSettings
+from drivers.faults import FaultInjector
 from drivers.plant import SR800Plant
 
 # Error frame as SocketCAN reports one: protocol violation (0x08) | bus error (0x80), stuff error.
@@ -51,24 +52,27 @@ STAT_KEYS = ("rx", "rx_ignored", "rx_malformed", "syncs", "free_run_ticks", "tx"
 class Emulator:
     """Two emulated SR-800 drives on one wire, with the arm's true dynamics behind them."""
 
-    def __init__(self, config: dict, plant: SR800Plant | None = None) -> None:
-        self.period_s = float(config["loop"]["period_s"])
+    def __init__(self, config: Config, plant: SR800Plant | None = None) -> None:
+        self.period_s = config.loop.period_s
         self._period_us = round(self.period_s * 1e6)
-        bitrate = float(config["bus"]["bitrate"])
+        bitrate = float(config.bus.bitrate)
         self.bitrate = bitrate
         self._frame_s = tuple(frame_time_s(n, bitrate) for n in range(9))
         self._error_s = ERROR_FRAME_BITS / bitrate
-        self.ids = ids = p.ProtocolIds.from_config(config)
-        self.plant = plant if plant is not None else SR800Plant(config)
+        proto = config.protocol
+        self.ids = ids = p.ProtocolIds.from_config(proto)
+        self.plant = plant if plant is not None else SR800Plant(config.plant, config.robot, self.period_s)
         self.stats: dict[str, int] = dict.fromkeys(STAT_KEYS, 0)
-        settings = FaultSettings.from_config(config)
+        settings = config.faults
         self.faults = FaultInjector(settings, self.stats)
         self._tx: list[tuple[int, int, bytes]] = []
-        self.drives = tuple(Drive(DriveSettings.from_config(config, i), self._tx) for i in range(2))
+        self.drives = tuple(
+            Drive(DriveSettings.commissioned(proto, config.joints[i], i, self.period_s), self._tx)
+            for i in range(2))
         self._velocity_factor = tuple(
             d.settings.scaling.direction / d.settings.scaling.rad_per_count for d in self.drives
         )
-        self._noise = float(config["plant"]["encoder_noise_counts"])
+        self._noise = config.plant.encoder_noise_counts
         self._noise_rng = random.Random(f"{settings.seed}:encoder")
         self.outbox: deque[can.Message] = deque()
         self.k = 0
@@ -81,9 +85,7 @@ class Emulator:
         for d in self.drives:
             self._routes[ids.rpdo1(d.node)] = partial(self._on_rpdo, d)
             self._routes[ids.sdo_request(d.node)] = partial(self._on_sdo, d)
-        proto = config["protocol"]
-        self.free_run_after_s = max(int(proto["rpdo_loss_syncs"]) * self.period_s,
-                                    int(proto["consumer_heartbeat_ms"]) * 1e-3)
+        self.free_run_after_s = max(proto.rpdo_loss_syncs * self.period_s, proto.consumer_heartbeat_ms * 1e-3)
         self._wall_syncs = 0
         self._wall_ref = 0.0
         self._wall_k = 0

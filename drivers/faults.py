@@ -15,58 +15,17 @@ from __future__ import annotations
 
 import random
 import struct
-from dataclasses import dataclass
+
+from configs.schema import FaultsConfig
 
 _POSITION = struct.Struct("<i")
 UNKNOWN_ID_BASE = 0x480  # TPDO3's default range: nothing of this profile uses it
 
 
-def _optional(value: float | None) -> float | None:
-    return None if value is None else float(value)
-
-
-@dataclass(frozen=True)
-class FaultSettings:
-    """The `faults` section of the config; all off by default."""
-
-    seed: int = 1
-    node: int | None = None
-    drop_rate: float = 0.0
-    delay_us: float = 0.0
-    jitter_us: float = 0.0
-    silence_at_s: float | None = None
-    drive_fault_at_s: float | None = None
-    malformed_rate: float = 0.0
-    encoder_glitch_rate: float = 0.0
-    error_frame_rate: float = 0.0
-
-    @classmethod
-    def from_config(cls, config: dict) -> FaultSettings:
-        f = config["faults"]
-        settings = cls(
-            seed=int(f["seed"]),
-            node=None if f["node"] is None else int(f["node"]),
-            drop_rate=float(f["drop_rate"]),
-            delay_us=float(f["delay_us"]),
-            jitter_us=float(f["jitter_us"]),
-            silence_at_s=_optional(f["silence_at_s"]),
-            drive_fault_at_s=_optional(f["drive_fault_at_s"]),
-            malformed_rate=float(f["malformed_rate"]),
-            encoder_glitch_rate=float(f["encoder_glitch_rate"]),
-            error_frame_rate=float(f["error_frame_rate"]),
-        )
-        for key in ("drop_rate", "malformed_rate", "encoder_glitch_rate", "error_frame_rate"):
-            if not 0.0 <= getattr(settings, key) <= 1.0:
-                raise ValueError(f"faults.{key} must be between 0 and 1")
-        if settings.delay_us < 0 or settings.jitter_us < 0:
-            raise ValueError("faults.delay_us and faults.jitter_us must be >= 0")
-        return settings
-
-
 class FaultInjector:
     """Decides, reproducibly, which frames and cycles a fault hits; counts into `stats`."""
 
-    def __init__(self, settings: FaultSettings, stats: dict[str, int]) -> None:
+    def __init__(self, settings: FaultsConfig, stats: dict[str, int]) -> None:
         self.settings = settings
         self.stats = stats
         seed = settings.seed

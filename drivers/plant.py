@@ -37,6 +37,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from configs.schema import Config, Disturbance, PlantConfig, RobotConfig
 from numeric.jit import kernel
 
 # Paper eq. (2) inertia constants (kg·m²) and friction (N·m·s/rad, N·m).
@@ -57,45 +58,40 @@ _A1, _B, _A2, _A3, _VISC1, _VISC2, _FC1, _FC2, _FS1, _FS2, _STOP1, _STOP2 = rang
 class SR800Plant:
     """Two-joint SR-800 arm: state q, dq (rad, rad/s) and robot time t (s)."""
 
-    def __init__(self, config: dict) -> None:
-        p, r = config["plant"], config["robot"]
-        self.period_s = float(config["loop"]["period_s"])
-        self.substeps = int(p["substeps"])
-        if self.substeps < 1:
-            raise ValueError("plant.substeps must be >= 1")
-        self.l1, self.l2 = float(r["l1_m"]), float(r["l2_m"])
-        scale = p["scale"]
-        self._si = float(scale["inertia"])
-        sv, sc = float(scale["viscous"]), float(scale["coulomb"])
-        ratio = float(p["stiction_ratio"])
-        if ratio < 1.0:
-            raise ValueError("plant.stiction_ratio must be >= 1 (breakaway >= Coulomb)")
-        stops = p["hard_stop_rad"]
+    def __init__(self, plant: PlantConfig, robot: RobotConfig, period_s: float) -> None:
+        self.period_s = period_s
+        self.substeps = plant.substeps
+        self.l1, self.l2 = robot.l1_m, robot.l2_m
+        scale = plant.scale
+        self._si = scale.inertia
+        sv, sc = scale.viscous, scale.coulomb
+        ratio = plant.stiction_ratio
+        stops = plant.hard_stop_rad
         self._c = np.zeros(12)
         c = self._c
         c[_VISC1], c[_VISC2] = VISCOUS[0] * sv, VISCOUS[1] * sv
         c[_FC1], c[_FC2] = COULOMB[0] * sc, COULOMB[1] * sc
         c[_FS1], c[_FS2] = c[_FC1] * ratio, c[_FC2] * ratio
         c[_STOP1], c[_STOP2] = float(stops[0]), float(stops[1])
-        rows = [_parse_disturbance(i, d) for i, d in enumerate(p.get("disturbance") or [])]
+        rows = [_disturbance_row(d) for d in plant.disturbance]
         self._dist = np.array(rows, dtype=float).reshape(len(rows), 6)
-        changes = [_parse_payload_change(i, ch) for i, ch in enumerate(p.get("payload_change") or [])]
-        self._changes = sorted(changes)
-        self._set_payload(float(p["payload_kg"]))
-        q0 = p["q0_rad"]
-        self._x = np.array([float(q0[0]), float(q0[1]), 0.0, 0.0])   # q1, q2, q̇1, q̇2
+        self._changes = sorted((ch.at_s, ch.payload_kg) for ch in plant.payload_change)
+        self._set_payload(plant.payload_kg)
+        q0 = plant.q0_rad
+        self._x = np.array([q0[0], q0[1], 0.0, 0.0])   # q1, q2, q̇1, q̇2
         self.q, self.dq = self._x[:2], self._x[2:]
-        if not (abs(self.q[0]) <= c[_STOP1] and abs(self.q[1]) <= c[_STOP2]):
-            raise ValueError("plant.q0_rad must lie within plant.hard_stop_rad")
         self.t = 0.0
+
+    @classmethod
+    def of(cls, config: Config) -> SR800Plant:
+        """The plant a run emulates: its arm, stepped at its period."""
+        return cls(config.plant, config.robot, config.loop.period_s)
 
     @property
     def payload_kg(self) -> float:
         return self._payload
 
     def _set_payload(self, kg: float) -> None:
-        if kg < 0:
-            raise ValueError("plant.payload_kg must be >= 0")
         si, l1, l2, c = self._si, self.l1, self.l2, self._c
         self._payload = kg
         c[_A1] = A1 * si + kg * (l1 * l1 + l2 * l2)
@@ -285,36 +281,8 @@ def _substeps(x: np.ndarray, c: np.ndarray, dist: np.ndarray, t1: float, t2: flo
     x[0], x[1], x[2], x[3] = q1, q2, v1, v2
 
 
-def _parse_disturbance(i: int, d: dict) -> tuple[int, bool, float, float, float, float]:
-    """(joint index, is_sine, start, end, amplitude, ω) from one plant.disturbance entry:
-    a row of the array `_disturbance` reads."""
-    key = f"plant.disturbance[{i}]"
-    if not isinstance(d, dict):
-        raise ValueError(f"{key} must be a mapping")
-    joint, kind = d.get("joint"), d.get("kind", "pulse")
-    if joint not in (1, 2):
-        raise ValueError(f"{key}.joint must be 1 or 2")
-    if kind not in ("pulse", "sine"):
-        raise ValueError(f"{key}.kind must be pulse or sine")
-    try:
-        start = float(d.get("start_s", 0.0))
-        duration = d.get("duration_s")
-        end = math.inf if duration is None else start + float(duration)
-        omega = 2.0 * math.pi * float(d.get("freq_hz", 0.0))
-        amp = float(d["amplitude_nm"])
-    except (KeyError, TypeError, ValueError):
-        raise ValueError(f"{key} needs numbers amplitude_nm, start_s, duration_s, freq_hz") from None
-    if kind == "sine" and omega <= 0.0:
-        raise ValueError(f"{key}.freq_hz must be > 0 for a sine")
-    return joint - 1, kind == "sine", start, end, amp, omega
-
-
-def _parse_payload_change(i: int, c: dict) -> tuple[float, float]:
-    """(at_s, payload_kg) from one plant.payload_change entry."""
-    try:
-        at, kg = float(c["at_s"]), float(c["payload_kg"])
-    except (KeyError, TypeError, ValueError):
-        raise ValueError(f"plant.payload_change[{i}] needs numbers at_s and payload_kg") from None
-    if kg < 0:
-        raise ValueError(f"plant.payload_change[{i}].payload_kg must be >= 0")
-    return at, kg
+def _disturbance_row(d: Disturbance) -> tuple[int, bool, float, float, float, float]:
+    """(joint index, is_sine, start, end, amplitude, ω) of one plant.disturbance entry: a row
+    of the array `_disturbance` reads."""
+    end = math.inf if d.duration_s is None else d.start_s + d.duration_s
+    return d.joint - 1, d.kind == "sine", d.start_s, end, d.amplitude_nm, 2.0 * math.pi * d.freq_hz

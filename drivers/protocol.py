@@ -10,6 +10,8 @@ import math
 import struct
 from dataclasses import dataclass, field
 
+from configs.schema import JointConfig, ProtocolConfig
+
 # NMT commands (CiA 301)
 NMT_START = 0x01
 NMT_STOP = 0x02
@@ -86,18 +88,17 @@ class ProtocolIds:
     nmt_id: int = 0x000
 
     @classmethod
-    def from_config(cls, config: dict) -> ProtocolIds:
-        p = config["protocol"]
+    def from_config(cls, protocol: ProtocolConfig) -> ProtocolIds:
         return cls(
-            nodes=(int(p["nodes"][0]), int(p["nodes"][1])),
-            master_node_id=int(p["master_node_id"]),
-            sync_id=int(p["sync_id"]),
-            tpdo1_base=int(p["tpdo1_base"]),
-            rpdo1_base=int(p["rpdo1_base"]),
-            emcy_base=int(p["emcy_base"]),
-            sdo_response_base=int(p["sdo_response_base"]),
-            sdo_request_base=int(p["sdo_request_base"]),
-            heartbeat_base=int(p["heartbeat_base"]),
+            nodes=protocol.nodes,
+            master_node_id=protocol.master_node_id,
+            sync_id=protocol.sync_id,
+            tpdo1_base=protocol.tpdo1_base,
+            rpdo1_base=protocol.rpdo1_base,
+            emcy_base=protocol.emcy_base,
+            sdo_response_base=protocol.sdo_response_base,
+            sdo_request_base=protocol.sdo_request_base,
+            heartbeat_base=protocol.heartbeat_base,
         )
 
     def tpdo1(self, node: int) -> int:
@@ -291,14 +292,14 @@ class JointScaling:
     max_torque_permille: int
 
     @classmethod
-    def from_config(cls, joint: dict) -> JointScaling:
+    def from_config(cls, joint: JointConfig) -> JointScaling:
         return cls(
-            counts_per_rev=float(joint["counts_per_rev"]),
-            gear_ratio=float(joint["gear_ratio"]),
-            direction=int(joint["direction"]),
-            zero_offset_counts=int(joint["zero_offset_counts"]),
-            rated_torque_nm=float(joint["rated_torque_nm"]),
-            max_torque_permille=int(joint["max_torque_permille"]),
+            counts_per_rev=float(joint.counts_per_rev),
+            gear_ratio=joint.gear_ratio,
+            direction=joint.direction,
+            zero_offset_counts=joint.zero_offset_counts,
+            rated_torque_nm=joint.rated_torque_nm,
+            max_torque_permille=joint.max_torque_permille,
         )
 
     # Derived once (the loop converts every frame): the same expressions, evaluated once.

@@ -18,41 +18,29 @@ from typing import Any
 
 import can
 
-from drivers import yamlconf
+import configs
+from configs import Config
 from drivers.emulator import Emulator
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
 
-
-def _merged(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for key, value in over.items():
-        out[key] = _merged(base[key], value) if isinstance(value, dict) and isinstance(base.get(key), dict) \
-            else value
-    return out
-
-
-def load_config(config: dict | str | Path | None) -> dict:
-    """A full config: the dict as given, or a YAML file laid over configs/default.yaml."""
-    if isinstance(config, dict):
+def emulator_config(config: Config | dict | str | Path | None) -> Config:
+    """The emulator's config: as given, a mapping laid over the defaults, a YAML profile, or
+    the defaults (None)."""
+    if isinstance(config, Config):
         return config
-    defaults = yamlconf.load(DEFAULT_CONFIG.read_text())
-    if config is None:
-        return defaults
-    over = yamlconf.load(Path(config).read_text()) or {}
-    if not isinstance(over, dict):
-        raise ValueError(f"{config}: top level must be a mapping of config keys")
-    return _merged(defaults, over)
+    if isinstance(config, dict):
+        return configs.from_mapping(config)
+    return configs.load(config)
 
 
 class SR800SimBus(can.BusABC):
     """A python-can bus whose other side is two emulated SR-800 servo amplifiers."""
 
-    def __init__(self, channel: Any = "sr800", config: dict | str | Path | None = None,
+    def __init__(self, channel: Any = "sr800", config: Config | dict | str | Path | None = None,
                  can_filters: can.typechecking.CanFilters | None = None, **kwargs: object) -> None:
         try:
-            self.emulator = Emulator(load_config(config))
-        except (OSError, ValueError, KeyError, IndexError, TypeError) as err:
+            self.emulator = Emulator(emulator_config(config))
+        except ValueError as err:   # ConfigError is one
             raise can.CanInitializationError(f"sr800sim: bad emulator config ({err})") from err
         self.channel = channel if channel is not None else "sr800"
         nodes = ", ".join(str(d.node) for d in self.emulator.drives)

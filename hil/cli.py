@@ -9,9 +9,9 @@ from pathlib import Path
 
 import yaml
 
-from controller.factory import CONTROLLERS
+from configs import CONTROLLERS, ConfigError, to_dict
+from configs import load as load_config
 from drivers.bus import BusOpenError
-from hil.config import ConfigError, load_config
 from hil.log.mcapio import LogError
 
 EXIT_BAD_INPUT = 2
@@ -106,7 +106,7 @@ def _load(args: argparse.Namespace, extra: list[str]) -> tuple[dict, str]:
     config = load_config(args.config, sets)
     header = [f"# effective configuration; profile: {args.config or 'configs/default.yaml'}"]
     header += [f"# --set {s}" for s in sets]
-    return config, "\n".join(header) + "\n" + yaml.safe_dump(config, sort_keys=False)
+    return config, "\n".join(header) + "\n" + yaml.safe_dump(to_dict(config), sort_keys=False)
 
 
 def cmd_run(args: argparse.Namespace) -> int:

@@ -21,19 +21,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import configs
+from configs import Config
 from controller.base import FRESH, MISSING, Controller, Samples
 from controller.factory import make_controller
 from controller.kinematics import forward
 from controller.trajectory import JointReference
 from drivers.plant import SR800Plant
 from drivers.protocol import JointScaling
-from hil.config import load_config
 from hil.runtime.safety import TorqueShaper
 
 
-def config(*sets: str) -> dict:
+def config(*sets: str) -> Config:
     """configs/default.yaml with `--set KEY=VALUE` overrides, validated like the CLI does."""
-    return load_config(None, list(sets))
+    return configs.load(None, list(sets))
 
 
 @dataclass
@@ -59,20 +60,20 @@ class Run:
         return [float(np.sqrt(np.mean(err[i : i + per_lap] ** 2))) for i in range(0, len(err), per_lap)]
 
 
-def run(cfg: dict, duration_s: float | None = None, controller: Controller | None = None,
+def run(cfg: Config, duration_s: float | None = None, controller: Controller | None = None,
         lost: frozenset[tuple[int, int]] = frozenset()) -> Run:
     """Run the configured controller (or `controller`) against the emulator's true plant."""
-    period = float(cfg["loop"]["period_s"])
-    n = int(round((duration_s or float(cfg["loop"]["duration_s"])) / period))
+    period = cfg.loop.period_s
+    n = int(round((duration_s or cfg.loop.duration_s) / period))
     ctrl = controller if controller is not None else make_controller(cfg)
-    plant = SR800Plant(cfg)
-    ref = JointReference(cfg)
-    scales = [JointScaling.from_config(j) for j in cfg["joints"]]
-    shaper = TorqueShaper(cfg["safety"]["torque_limit_nm"], cfg["safety"]["torque_slew_nm_per_cycle"])
-    noise = float(cfg["plant"]["encoder_noise_counts"])
-    noise_rng = random.Random(f"{cfg['faults']['seed']}:encoder")
+    plant = SR800Plant(cfg.plant, cfg.robot, period)
+    ref = JointReference(cfg.trajectory, cfg.robot, period)
+    scales = [JointScaling.from_config(j) for j in cfg.joints]
+    shaper = TorqueShaper(cfg.safety.torque_limit_nm, cfg.safety.torque_slew_nm_per_cycle)
+    noise = cfg.plant.encoder_noise_counts
+    noise_rng = random.Random(f"{cfg.faults.seed}:encoder")
     samples = Samples()
-    l1, l2 = float(cfg["robot"]["l1_m"]), float(cfg["robot"]["l2_m"])
+    l1, l2 = cfg.robot.l1_m, cfg.robot.l2_m
     out = {name: np.zeros((n, 2)) for name in ("q", "q_ref", "xy", "xy_ref", "tau")}
     wmax = np.zeros(n)
     q, q_ref, q_ref_next, xy_ref = (np.zeros(2) for _ in range(4))

@@ -8,7 +8,7 @@ from pathlib import Path
 import can
 import pytest
 
-from hil.config import load_config
+from configs import load as load_config
 from hil.log.mcapio import read_log
 from hil.runtime.run import assemble, run
 

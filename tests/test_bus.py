@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import copy
-
 import can
 import pytest
 
+import configs
 from drivers import protocol as p
 from drivers.bus import BusOpenError, drop_queued_frames, open_bus, receive_filters
 from drivers.bustiming import BusLoad, bus_load, frame_bits, frame_time_s
-from drivers.sr800sim import SR800SimBus, load_config
+from drivers.sr800sim import SR800SimBus
 
 
 def test_frame_bits_worst_case_stuffing():
@@ -35,19 +34,17 @@ def test_frame_time_and_cycle_load():
 
 
 def test_filters_per_role():
-    cfg = load_config(None)
-    ids = p.ProtocolIds.from_config(cfg)
-    master = receive_filters(cfg, "master")
+    ids = p.ProtocolIds.from_config(configs.load().protocol)
+    master = receive_filters(ids, "master")
     assert [f["can_id"] for f in master] == ids.master_ids()
     assert all(f["can_mask"] == 0x7FF and f["extended"] is False for f in master)
-    assert [f["can_id"] for f in receive_filters(cfg, "drives")] == ids.drive_ids()
+    assert [f["can_id"] for f in receive_filters(ids, "drives")] == ids.drive_ids()
     with pytest.raises(ValueError):
-        receive_filters(cfg, "sniffer")
+        receive_filters(ids, "sniffer")
 
 
 def test_open_bus_sr800sim_master_filters_and_error_frames():
-    cfg = load_config(None)
-    cfg["faults"]["error_frame_rate"] = 1.0  # an error frame every cycle
+    cfg = configs.load(sets=["faults.error_frame_rate=1.0"])  # an error frame every cycle
     bus = open_bus(cfg, role="master")
     try:
         assert isinstance(bus, SR800SimBus)
@@ -66,7 +63,7 @@ def test_open_bus_sr800sim_master_filters_and_error_frames():
 
 
 def test_open_bus_overrides_and_virtual_interface():
-    cfg = load_config(None)
+    cfg = configs.load()
     drives = open_bus(cfg, role="drives", interface="virtual", channel="t_bus")
     master = open_bus(cfg, role="master", interface="virtual", channel="t_bus")
     try:
@@ -84,16 +81,14 @@ def test_open_bus_overrides_and_virtual_interface():
 
 
 def test_open_bus_errors_are_one_line():
-    cfg = load_config(None)
+    cfg = configs.load()
     with pytest.raises(BusOpenError, match=r"^cannot open CAN bus nosuch:x: .+") as err:
         open_bus(cfg, interface="nosuch", channel="x")
     assert "\n" not in str(err.value)
     with pytest.raises(BusOpenError, match=r"^cannot open CAN bus socketcan:nocan9: "):
         open_bus(cfg, interface="socketcan", channel="nocan9")  # no such device, or no SocketCAN at all
-    broken = copy.deepcopy(cfg)
-    broken["joints"] = []
-    with pytest.raises(BusOpenError, match="sr800sim:sr800"):
-        open_bus(broken)
+    with pytest.raises(can.CanInitializationError, match=r"sr800sim: bad emulator config .*'joints'"):
+        can.Bus(interface="sr800sim", channel="sr800", config={"joints": []})
 
 
 def test_drop_queued_frames_empties_what_a_bus_holds_and_nothing_more():

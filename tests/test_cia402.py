@@ -6,6 +6,7 @@ import struct
 
 import pytest
 
+import configs
 from drivers import protocol as p
 from drivers.cia402 import (
     FAULT,
@@ -18,7 +19,6 @@ from drivers.cia402 import (
     DriveSettings,
     next_state,
 )
-from drivers.sr800sim import load_config
 
 SOD, RTSO, SO = SWITCH_ON_DISABLED, READY_TO_SWITCH_ON, SWITCHED_ON
 OE, QSA = OPERATION_ENABLED, QUICK_STOP_ACTIVE
@@ -66,10 +66,10 @@ class Rig:
     """One drive, its frames, and its clock in integer µs (1 ms SYNC period)."""
 
     def __init__(self, **proto) -> None:
-        self.cfg = load_config(None)
-        self.cfg["protocol"].update(proto)
+        self.cfg = configs.from_mapping({"protocol": proto})
         self.tx: list[tuple[int, int, bytes]] = []
-        self.drive = Drive(DriveSettings.from_config(self.cfg, 0), self.tx)
+        self.drive = Drive(DriveSettings.commissioned(self.cfg.protocol, self.cfg.joints[0], 0,
+                                                      self.cfg.loop.period_s), self.tx)
         self.now_us = 0
         self.drive.boot(0)
 

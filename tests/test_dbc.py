@@ -9,14 +9,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+import configs
 from drivers import protocol as p
-from drivers.sr800sim import load_config
 
 DBC = Path(__file__).resolve().parent.parent / "configs" / "sr800.dbc"
 db = cantools.database.load_file(str(DBC))
-cfg = load_config(None)
-ids = p.ProtocolIds.from_config(cfg)
-scalings = [p.JointScaling.from_config(j) for j in cfg["joints"]]
+cfg = configs.load()
+ids = p.ProtocolIds.from_config(cfg.protocol)
+scalings = [p.JointScaling.from_config(j) for j in cfg.joints]
 
 u8, u16, u32 = (st.integers(0, 2**n - 1) for n in (8, 16, 32))
 i16, i32 = st.integers(-(2**15), 2**15 - 1), st.integers(-(2**31), 2**31 - 1)

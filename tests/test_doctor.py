@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import copy
 from pathlib import Path
 
 import pytest
-import yaml
 
+import configs
 from hil.runtime.doctor import Check, Probes, format_checks, run_doctor
 
-DEFAULTS = yaml.safe_load((Path(__file__).resolve().parent.parent / "configs/default.yaml").read_text())
 RT_OK = {
     "sched_fifo": {"ok": True, "detail": "SCHED_FIFO priority 80"},
     "mlockall": {"ok": True, "detail": "MCL_CURRENT|MCL_FUTURE"},
@@ -82,10 +80,7 @@ def machine(tmp_path: Path):
 
 
 def doctor(probes: Probes, bus_spec: str | None, **config) -> dict[str, Check]:
-    c = copy.deepcopy(DEFAULTS)
-    for section, values in config.items():
-        c[section].update(values)
-    checks = run_doctor(c, bus_spec, probes)
+    checks = run_doctor(configs.from_mapping(config), bus_spec, probes)
     assert len({ch.name for ch in checks}) == len(checks)
     for ch in checks:
         assert ch.status in ("ok", "warn", "fail") and ch.detail

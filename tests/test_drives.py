@@ -6,8 +6,8 @@ import can
 from hypothesis import given
 from hypothesis import strategies as st
 
+from configs import load as load_config
 from drivers.canopen_master import DriveLink
-from hil.config import load_config
 
 CONFIG = load_config(None, [])
 

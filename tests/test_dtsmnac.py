@@ -13,9 +13,11 @@ import numpy as np
 import pytest
 from closed_loop import config, run
 
+from configs import ConfigError
 from controller import rbf
 from controller.base import Samples
-from controller.dtsmnac import _UPS, DEFAULTS, DTSMNAC, dtsmnac_params, fill_upsilon
+from controller.dtsmnac import _UPS, fill_upsilon
+from controller.factory import make_controller
 from controller.rbf import RBFLayer
 from controller.trajectory import JointReference
 
@@ -29,6 +31,7 @@ SINE = ("plant.disturbance=[{joint: 1, kind: sine, start_s: 0, duration_s: 1000,
 # full lap of the default 30 s run, so that lap holds the whole pick-up transient
 PICKUP = "plant.payload_change=[{at_s: 11.988, payload_kg: 5}]"
 ALL_FRESH = Samples()
+DEFAULTS = config().controller.dtsmnac
 
 
 def laps(r, start_s: float = 2.0) -> list[float]:
@@ -86,8 +89,8 @@ def test_weights_and_torques_stay_bounded_for_300_s() -> None:
     r = run(config(), duration_s=300.0)
     assert np.all(np.isfinite(r.tau)) and np.all(np.isfinite(r.weights))
     assert max(laps(r)) < 6e-6           # no limit cycle, no drift: every lap near the floor
-    assert r.weights.max() <= DEFAULTS["bound_f"] + 1e-12
-    assert r.weights[-10_000:].max() < 0.5 * DEFAULTS["bound_f"]   # σ-modification: not at the wall
+    assert r.weights.max() <= DEFAULTS.bound_f + 1e-12
+    assert r.weights[-10_000:].max() < 0.5 * DEFAULTS.bound_f   # σ-modification: not at the wall
     assert np.abs(r.tau[3000:]).max(axis=0) == pytest.approx([24.0, 11.0], rel=0.25)
 
 
@@ -95,7 +98,7 @@ def test_flipped_update_sign_makes_learning_hurt() -> None:
     """(39)-(41) read literally as updates of θ̂ (the sign of θ̃) must be worse than frozen."""
     cfg = config(SINE)
     good = laps(run(cfg, duration_s=22.0))
-    flipped = DTSMNAC(cfg)
+    flipped = make_controller(cfg)
     flipped.update_sign = -1.0
     bad = laps(run(cfg, duration_s=22.0, controller=flipped))
     fr = laps(run(frozen(SINE), duration_s=22.0))
@@ -106,10 +109,10 @@ def test_update_pairs_the_error_with_the_regressor_of_two_cycles_back() -> None:
     """ν(k) measures the torque computed at k − 2 (dead time + step ahead): the update at k
     must use ξ(ζ(k − 2)), built from q_ref(k − 2) and q_ref(k − 1), not ξ(ζ(k − 1)) or ξ(ζ(k))."""
     cfg = config("controller.dtsmnac={leakage: 0.0}")
-    c = DTSMNAC(cfg)
+    c = make_controller(cfg)
     layer = RBFLayer(c._zeta_net.centres[: c.m], c._zeta_net.widths[: c.m])
     out = np.zeros(c.m)
-    qc, iv = c._qc, 1.0 / (1e-3 * c.params["velocity_scale"])
+    qc, iv = c._qc, 1.0 / (1e-3 * c.params.velocity_scale)
 
     def xi(r2: np.ndarray, r1: np.ndarray) -> np.ndarray:
         """ξ_F of the step whose q_ref(j + 2) = r2 and q_ref(j + 1) = r1."""
@@ -117,8 +120,8 @@ def test_update_pairs_the_error_with_the_regressor_of_two_cycles_back() -> None:
         rbf.activate(layer.table, x, out)
         return out.copy()
 
-    ref = JointReference(cfg)
-    ref.start(np.array(cfg["plant"]["q0_rad"], dtype=float))
+    ref = JointReference.of(cfg)
+    ref.start(np.array(cfg.plant.q0_rad, dtype=float))
     k0, n = 5000, 12                      # on the path, after the approach
     rs = np.zeros((n + 1, 2))
     nxt, xy = np.zeros(2), np.zeros(2)
@@ -136,8 +139,8 @@ def test_update_pairs_the_error_with_the_regressor_of_two_cycles_back() -> None:
             assert np.array_equal(c.net_f.theta, before)
             continue
         sig = nu / 1e-5
-        sig = sig / (1.0 + DEFAULTS["kappa"] * sig * sig)       # the robust update signal
-        step = (c.net_f.theta - before) / (DEFAULTS["gamma_f"] * sig[:, None])
+        sig = sig / (1.0 + DEFAULTS.kappa * sig * sig)       # the robust update signal
+        step = (c.net_f.theta - before) / (DEFAULTS.gamma_f * sig[:, None])
         assert np.allclose(step, xi(2 * rs[k - 1] - rs[k - 2], rs[k - 1]), rtol=1e-9, atol=0.0)
         for newer in (xi(2 * rs[k] - rs[k - 1], rs[k]), xi(2 * rs[k + 1] - rs[k], rs[k + 1])):
             assert not np.allclose(step, newer, rtol=1e-6, atol=0.0)
@@ -154,7 +157,7 @@ def test_torques_are_bit_identical_across_runs() -> None:
 def test_g_projection_keeps_g_hat_invertible_under_adversarial_input() -> None:
     """Without the bound_g/√m ball, |g| could exceed 1 and Ĝ = diag(1 + g) G_nom turn singular."""
     cfg = config("controller.dtsmnac={gamma_g: 1000.0, bound_g: 0.5}")
-    c = DTSMNAC(cfg)
+    c = make_controller(cfg)
     rng = np.random.default_rng(7)
     path = c._zeta_net.centres[: c.m, :2] + np.array(c._qc)   # near the nets' centres
     c.reset(path[0])
@@ -191,15 +194,13 @@ def test_hil_run_dtsmnac_end_to_end(tmp_path: Path) -> None:
 
 
 def test_unknown_key_and_bad_values_are_named() -> None:
-    with pytest.raises(ValueError, match="controller.dtsmnac.gamm_f"):
-        dtsmnac_params({"gamm_f": 1.0})
-    with pytest.raises(ValueError, match="controller.dtsmnac.bound_g"):
-        dtsmnac_params({"bound_g": 1.0})
-    with pytest.raises(ValueError, match="controller.dtsmnac.leakage"):
-        dtsmnac_params({"leakage": 1.0})
+    for bad, key in (("{gamm_f: 1.0}", "gamm_f"), ("{bound_g: 1.0}", "bound_g"),
+                     ("{leakage: 1.0}", "leakage"), ("{lambda: [40, -1]}", r"lambda\[1\]")):
+        with pytest.raises(ConfigError, match=f"controller.dtsmnac.{key}"):
+            config(f"controller.dtsmnac={bad}")
     with pytest.raises(ValueError, match="controller.dtsmnac.centres_f"):
-        DTSMNAC(config("controller.dtsmnac={neurons: 3, centres_f: [[0, 0, 0, 0]]}"))
-    assert dtsmnac_params({"neurons": 7})["neurons"] == 7
+        make_controller(config("controller.dtsmnac={neurons: 3, centres_f: [[0, 0, 0, 0]]}"))
+    assert make_controller(config("controller.dtsmnac={neurons: 7}")).m == 7
 
 
 def test_delta_net_learns_within_its_ball_and_keeps_tracking() -> None:
@@ -217,8 +218,8 @@ def test_delta_net_learns_within_its_ball_and_keeps_tracking() -> None:
 
 def test_upsilon_is_the_surface_history_torque_and_reference_scaled() -> None:
     """υ(k) = [Ŝ(k+1), S(k), S(k−1), S(k−2), τ(k−1), q_ref(k+2) − q_mid] of (28), scaled."""
-    c = DTSMNAC(config("controller.dtsmnac={history: 3}"))
-    ss, ts = c.params["s_scale"], c.params["torque_scale"]
+    c = make_controller(config("controller.dtsmnac={history: 3}"))
+    ss, ts = c.params.s_scale, c.params.torque_scale
     d = c._ups_net.d
     history = c._st[_UPS + d :]
     history[:] = [1e-5, 2e-5, 3e-5, 4e-5, 5e-5, 6e-5]   # S(k−1), S(k−2), S(k−3)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import struct
 import threading
 
@@ -10,11 +9,13 @@ import can
 import pytest
 import yaml
 
+import configs
+from configs import Config
 from drivers import protocol as p
 from drivers.emulator import Emulator
 from drivers.emulator_node import serve
 from drivers.plant import SR800Plant
-from drivers.sr800sim import SR800SimBus, load_config
+from drivers.sr800sim import SR800SimBus
 
 US = 1e-6
 
@@ -49,19 +50,19 @@ def rpdos(emu: Emulator, controlword: int, torque: tuple[int, int]) -> None:
     emu.receive(msg(0x202, p.encode_rpdo1(controlword, torque[1])))
 
 
-def counts(cfg: dict, plant: SR800Plant) -> tuple[int, int]:
-    sc = [p.JointScaling.from_config(j) for j in cfg["joints"]]
+def counts(cfg: Config, plant: SR800Plant) -> tuple[int, int]:
+    sc = [p.JointScaling.from_config(j) for j in cfg.joints]
     return sc[0].rad_to_counts(float(plant.q[0])), sc[1].rad_to_counts(float(plant.q[1]))
 
 
 def test_power_on_nmt_and_sync_frames_with_wire_timing():
-    cfg = load_config(None)
+    cfg = configs.load()
     emu = Emulator(cfg)
     assert drain(emu) == [(65 * US, 0x701, b"\x00"), (130 * US, 0x702, b"\x00")]  # boot-up
     emu.receive(msg(0x000, p.encode_nmt(p.NMT_START)))  # 75 bits on the wire
     assert drain(emu) == [(270 * US, 0x701, b"\x05"), (335 * US, 0x702, b"\x05")]
     emu.receive(SYNC)
-    plant = SR800Plant(cfg)
+    plant = SR800Plant.of(cfg)
     plant.step((0.0, 0.0), 0.001)
     c1, c2 = counts(cfg, plant)
     frames = drain(emu)
@@ -77,7 +78,7 @@ def test_power_on_nmt_and_sync_frames_with_wire_timing():
 
 
 def test_sync_without_counter_and_a_busy_bus_delays_the_sync():
-    emu = Emulator(load_config(None))
+    emu = Emulator(configs.load())
     drain(emu)
     emu.receive(msg(0x000, p.encode_nmt(p.NMT_START)))
     for _ in range(4):  # four SDO round trips: 8 x 135 us after the NMT + heartbeats
@@ -89,13 +90,13 @@ def test_sync_without_counter_and_a_busy_bus_delays_the_sync():
 
 def test_torque_acts_from_the_sync_after_the_rpdo():
     """Positions equal a plant stepped directly with the same torques, one period late."""
-    cfg = load_config(None)
+    cfg = configs.load()
     emu = Emulator(cfg)
     ready(emu)
-    plant = SR800Plant(cfg)
+    plant = SR800Plant.of(cfg)
     for _ in range(emu.k):
         plant.step((0.0, 0.0), 0.001)
-    sc = [p.JointScaling.from_config(j) for j in cfg["joints"]]
+    sc = [p.JointScaling.from_config(j) for j in cfg.joints]
     drain(emu)
     active = (0.0, 0.0)
     for k in range(300):
@@ -112,13 +113,13 @@ def test_torque_acts_from_the_sync_after_the_rpdo():
 
 
 def test_lockstep_runs_are_bit_for_bit_identical():
-    cfg = load_config(None)
-    cfg["plant"]["encoder_noise_counts"] = 2.0
-    cfg["faults"].update(drop_rate=0.05, jitter_us=20.0, malformed_rate=0.02, encoder_glitch_rate=0.01,
-                         error_frame_rate=0.02)
+    cfg = configs.from_mapping({
+        "plant": {"encoder_noise_counts": 2.0},
+        "faults": dict(drop_rate=0.05, jitter_us=20.0, malformed_rate=0.02, encoder_glitch_rate=0.01,
+                       error_frame_rate=0.02)})
 
     def run() -> list:
-        emu = Emulator(copy.deepcopy(cfg))
+        emu = Emulator(cfg)
         ready(emu, (100, 50))
         for k in range(500):
             rpdos(emu, p.CW_ENABLE_OPERATION, (300 - k, 100))
@@ -131,7 +132,7 @@ def test_lockstep_runs_are_bit_for_bit_identical():
 
 
 def test_heartbeats_every_producer_period_of_emulated_time():
-    emu = Emulator(load_config(None))
+    emu = Emulator(configs.load())
     emu.receive(msg(0x000, p.encode_nmt(p.NMT_START)))
     drain(emu)
     beats = []
@@ -142,7 +143,7 @@ def test_heartbeats_every_producer_period_of_emulated_time():
 
 
 def test_ignored_and_malformed_frames_are_counted():
-    emu = Emulator(load_config(None))
+    emu = Emulator(configs.load())
     emu.receive(msg(0x000, p.encode_nmt(p.NMT_START)))
     emu.receive(can.Message(arbitration_id=0x201, data=bytes(4), is_extended_id=True))
     emu.receive(can.Message(arbitration_id=0x201, is_remote_frame=True, is_extended_id=False))
@@ -157,7 +158,7 @@ def test_ignored_and_malformed_frames_are_counted():
 
 
 def test_master_heartbeat_supervision_through_the_emulator():
-    cfg = load_config(None)
+    cfg = configs.load()
     emu = Emulator(cfg)
     ready(emu, (100, 100))
     emu.receive(msg(0x77F, b"\x05"))
@@ -171,7 +172,7 @@ def test_master_heartbeat_supervision_through_the_emulator():
 
 
 def test_wallclock_supervision_takes_torque_off_when_syncs_stop():
-    emu = Emulator(load_config(None))
+    emu = Emulator(configs.load())
     emu.supervise_wallclock(100.0)  # before the first SYNC: nothing runs
     assert emu.k == 0
     ready(emu, (300, 300))
@@ -195,7 +196,7 @@ def test_wallclock_supervision_takes_torque_off_when_syncs_stop():
 
 
 def test_report_is_json_ready():
-    emu = Emulator(load_config(None))
+    emu = Emulator(configs.load())
     report = emu.report()
     assert report["drives"][0] == {"node": 1, "nmt": p.HB_PRE_OPERATIONAL, "state": "switch on disabled",
                                    "statusword": 0x0240, "position": report["drives"][0]["position"],
@@ -208,7 +209,7 @@ def test_report_is_json_ready():
 def test_can_bus_sr800sim_from_dict_path_and_defaults(tmp_path):
     profile = tmp_path / "fast.yaml"
     profile.write_text(yaml.safe_dump({"protocol": {"producer_heartbeat_ms": 10}}))
-    for config, beat_ms in ((None, 100), (str(profile), 10), (load_config(profile), 10)):
+    for config, beat_ms in ((None, 100), (str(profile), 10), (configs.load(profile), 10)):
         with can.Bus(interface="sr800sim", channel="sr800", config=config) as bus:
             assert isinstance(bus, SR800SimBus)
             assert bus.emulator.drives[0].producer_heartbeat_ms == beat_ms
@@ -218,7 +219,7 @@ def test_can_bus_sr800sim_from_dict_path_and_defaults(tmp_path):
 
 
 def test_sr800sim_filters_timeout_and_lockstep():
-    cfg = load_config(None)
+    cfg = configs.load()
     with can.Bus(interface="sr800sim", config=cfg,
                  can_filters=[{"can_id": 0x182, "can_mask": 0x7FF, "extended": False}]) as bus:
         assert bus.recv(0.01) is None  # boot-ups filtered out, then nothing: None after the timeout
@@ -227,7 +228,7 @@ def test_sr800sim_filters_timeout_and_lockstep():
         got = bus.recv(0.0)
         assert got.arbitration_id == 0x182 and bus.recv(0.0) is None
     with pytest.raises(can.CanInitializationError):
-        SR800SimBus(config={"loop": {}})
+        SR800SimBus(config={"loop": {"period_s": "fast"}})
 
 
 def test_sr800sim_serves_a_receiver_thread():
@@ -278,7 +279,7 @@ def test_shutdown_wakes_a_blocked_recv():
 # --- the emulator as its own node on a bus ------------------------------------------------
 
 def test_serve_on_a_virtual_bus():
-    cfg = load_config(None)
+    cfg = configs.load()
     drives = can.Bus(interface="virtual", channel="t_serve")
     master = can.Bus(interface="virtual", channel="t_serve")
     stop = threading.Event()
@@ -320,5 +321,5 @@ class FullQueueBus:
 
 def test_serve_counts_send_errors_and_stops_on_a_callable():
     bus = FullQueueBus()
-    result = serve(bus, Emulator(load_config(None)), lambda: bus.calls >= 3, poll_s=0.0)
+    result = serve(bus, Emulator(configs.load()), lambda: bus.calls >= 3, poll_s=0.0)
     assert result["send_errors"] == 2 and result["sent"] == 0 and result["syncs"] == 1

@@ -4,22 +4,20 @@ from __future__ import annotations
 
 import pytest
 
+import configs
+from configs import Config, ConfigError
 from drivers import protocol as p
 from drivers.emulator import Emulator
-from drivers.faults import FaultSettings
-from drivers.sr800sim import load_config
 from tests.test_emulator import SYNC, drain, ready, rpdos
 
 US = 1e-6
 
 
-def cfg_with(**faults) -> dict:
-    cfg = load_config(None)
-    cfg["faults"].update(faults)
-    return cfg
+def cfg_with(**faults) -> Config:
+    return configs.from_mapping({"faults": faults})
 
 
-def run(cfg: dict, cycles: int = 1000, torque: tuple[int, int] = (50, 50)) -> tuple[Emulator, list]:
+def run(cfg: Config, cycles: int = 1000, torque: tuple[int, int] = (50, 50)) -> tuple[Emulator, list]:
     """Enable both drives, then `cycles` SYNC cycles; returns the emulator and its frames per cycle.
 
     The emulator's stats are reset after the enable sequence, so they count the cycles returned.
@@ -44,7 +42,7 @@ def tpdos(cycle: list, cob: int) -> list:
 
 
 def test_no_faults_by_default():
-    emu, cycles = run(load_config(None), 200)
+    emu, cycles = run(configs.load(), 200)
     assert all(len(tpdos(c, 0x181)) == 1 and len(tpdos(c, 0x182)) == 1 for c in cycles)
     for key in ("dropped", "malformed_dlc", "malformed_id", "malformed_garbage", "encoder_glitches",
                 "error_frames", "silenced_tx", "drive_faults"):
@@ -140,5 +138,5 @@ def test_error_frames_per_cycle():
 
 def test_fault_settings_are_validated():
     for key, value in (("drop_rate", 1.5), ("malformed_rate", -0.1), ("jitter_us", -1.0)):
-        with pytest.raises(ValueError, match=key.split("_")[0]):
-            FaultSettings.from_config(cfg_with(**{key: value}))
+        with pytest.raises(ConfigError, match=f"faults.{key}"):
+            cfg_with(**{key: value})

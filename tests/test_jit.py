@@ -18,12 +18,12 @@ ROOT = Path(__file__).resolve().parents[1]
 # one DTSMNAC step from rest, printed exactly: it goes through the compiled _step, which calls
 # the nominal model's kernels in another file
 STEP = """
-import sys, yaml, numpy as np
+import sys, numpy as np
 sys.path.insert(0, '.')
+import configs
 from controller.base import Samples
-from controller.dtsmnac import DTSMNAC
-config = yaml.safe_load(open(sys.argv[1]))
-c = DTSMNAC(config)
+from controller.factory import make_controller
+c = make_controller(configs.load(sys.argv[1]))
 q = np.array([1.0, 1.0])
 c.reset(q)
 print(repr(c.step(q, q + 1e-6, q + 2e-6, np.zeros(2), Samples()).tolist() + c.internals.tolist()))
@@ -44,7 +44,7 @@ def step_in(tree: Path, cache_dir: Path | None = None) -> str:
 def test_an_edit_to_a_called_kernel_recompiles_its_callers(tmp_path: Path) -> None:
     """numba checks a cached kernel against its own file only; _step (dtsmnac.py) calls
     nominal.py's kernels, so an edit there must not load the stale _step from the cache."""
-    for pkg in ("controller", "drivers", "numeric"):
+    for pkg in ("configs", "controller", "drivers", "numeric"):
         shutil.copytree(ROOT / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     before = step_in(tmp_path)
     assert step_in(tmp_path) == before                      # loaded from the cache: same result

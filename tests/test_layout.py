@@ -9,13 +9,14 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ("hil", "drivers", "controller", "numeric")
+SHIPPED = ("hil", "drivers", "controller", "numeric", "configs")
 
 # (importing package, imported package): forbidden
 FORBIDDEN = [
     ("controller", "hil"), ("controller", "drivers"),
     ("drivers", "hil"), ("drivers", "controller"),
     ("numeric", "hil"), ("numeric", "drivers"), ("numeric", "controller"),
+    ("configs", "hil"), ("configs", "drivers"), ("configs", "controller"), ("configs", "numeric"),
     ("hil.log", "hil.runtime"), ("hil.log", "hil.offline"),
     ("hil.offline", "hil.runtime"),
     ("hil.runtime", "hil.offline"),

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.config import load_config
+from configs import load as load_config
+from configs import to_dict
 from hil.log.logger import CycleLogger, RingSizes
 from hil.log.mcapio import read_log
 from hil.log.record import CYCLE_DTYPE, new_record
@@ -76,7 +77,7 @@ def test_records_frames_weights_events_read_back_exactly(tmp_path):
                                                                     (1.0, "state", "lap 1"),
                                                                     (2.0, "state", "lap 2")]
     assert d.metadata["git_commit"] == "abc123" and d.metadata["realtime"] == {"sched_fifo": False}
-    assert d.config == cfg
+    assert d.config == to_dict(cfg)
     assert d.summary["exit_reason"] == "duration reached" and d.summary["records"] == n
     assert [(a.name, a.data) for a in d.attachments] == [("config.yaml", b"loop:\n  period_s: 0.001\n")]
     assert d.message_counts["/joint_states"] == n // cfg["log"]["joint_states_every"]
@@ -131,7 +132,7 @@ def test_bad_path_is_one_line_oserror(tmp_path):
 _CHILD = """
 import sys, time, json
 from pathlib import Path
-from hil.config import load_config
+from configs import load as load_config
 from hil.log.logger import CycleLogger
 from hil.log.record import new_record
 log = CycleLogger.start(Path(sys.argv[1]), load_config(), {}, "", 0)

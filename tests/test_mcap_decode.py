@@ -11,7 +11,8 @@ from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory
 
-from hil.config import load_config
+from configs import load as load_config
+from configs import to_dict
 from hil.log.channels import CDR_HEADER, FRAMES_MSGDEF, robot_ns
 from hil.log.logger import CycleLogger
 from hil.log.record import CYCLE_SCHEMA_NAME, cycle_msgdef, new_record
@@ -123,7 +124,7 @@ def test_summary_metadata_attachment_for_standard_readers(logfile):
         with open(logfile, "rb") as g:
             assert stats.message_count == sum(1 for _ in NonSeekingReader(g).iter_messages())
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
-        assert json.loads(meta["sr800_hil"]["config"]) == load_config()
+        assert json.loads(meta["sr800_hil"]["config"]) == to_dict(load_config())
         assert meta["sr800_hil"]["host"] == "bench"
         assert meta["sr800_hil.summary"]["exit_reason"] == "done"
         (att,) = list(reader.iter_attachments())

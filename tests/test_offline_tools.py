@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from hil.config import load_config
+from configs import load as load_config
+from configs import to_dict
 from hil.log import channels as ch
 from hil.log.channels import FRAME_DTYPE, METADATA_NAME, robot_ns, weights_dtype
 from hil.log.mcapio import LogError, LogWriter, read_log
@@ -44,7 +45,7 @@ def records(n: int, approach: int = 0, e=(0.01, -0.02), dxy=(0.003, 0.004)) -> n
 
 
 def write_log(path, recs, frames=None, events=(), weights=None, summary=None, flush_every=0, config=None):
-    cfg = config or load_config()
+    cfg = to_dict(config or load_config())
     out = LogWriter(path, "zstd", 65536)
     out.add_standard_channels(ch.LogShape(0 if weights is None else weights.dtype["w"].shape[0], True))
     out.metadata(METADATA_NAME, {"config": cfg, "git_commit": "deadbee"})
@@ -253,8 +254,7 @@ def test_plot_and_compare(tmp_path):
     w["t"] = np.arange(20) * 0.1
     w["w"] = np.arange(60).reshape(20, 3)
     a = write_log(tmp_path / "a.mcap", records(21_000), weights=w, summary={"exit_reason": "done"})
-    cfg = load_config()
-    cfg["controller"]["kind"] = "pid"
+    cfg = load_config(sets=["controller.kind=pid"])
     b = write_log(tmp_path / "b.mcap", records(21_000, e=(0.02, -0.04), dxy=(0.006, 0.008)), config=cfg,
                   summary={"exit_reason": "done"})
     pngs = plot_log(a, tmp_path / "fig")

@@ -6,18 +6,19 @@ import numpy as np
 import pytest
 from closed_loop import config, run
 
-from controller.base import Samples
+from controller.base import ControlTask, Samples
 from controller.pid import PID, derive_gains
 
 
 def test_gains_follow_the_tuning_procedure() -> None:
-    kp, ki, kd, w = derive_gains(config())
+    kp, ki, kd, w = derive_gains(config().controller.pid, ControlTask.of(config()))
     assert w == pytest.approx((math.pi / 6) / (3 * (1.5e-3 + 1 / (2 * math.pi * 100))))
     j = [1.7277 + 0.1908 * math.cos(1.6422857766804), 0.9184]
     assert kp == pytest.approx([3 * j[0] * w**2, 3 * j[1] * w**2])
     assert ki == pytest.approx([j[0] * w**3, j[1] * w**3])
     assert kd == pytest.approx([3 * j[0] * w - 31.8192, 3 * j[1] * w - 12.5783])
-    kp2, _, _, w2 = derive_gains(config("controller.pid.bandwidth_hz=5.0", "controller.pid.kp=[1000.0, 0.0]"))
+    tuned = config("controller.pid.bandwidth_hz=5.0", "controller.pid.kp=[1000.0, 0.0]")
+    kp2, _, _, w2 = derive_gains(tuned.controller.pid, ControlTask.of(tuned))
     assert w2 == pytest.approx(2 * math.pi * 5)
     assert kp2[0] == 1000.0 and kp2[1] == pytest.approx(3 * j[1] * w2**2)
 
@@ -32,7 +33,7 @@ def test_pid_converges_in_closed_loop() -> None:
 
 def test_anti_windup_holds_the_integrator_at_the_limit() -> None:
     cfg = config("controller.kind=pid", "safety.torque_limit_nm=[5.0, 5.0]")
-    pid = PID(cfg)
+    pid = PID(cfg.controller.pid, ControlTask.of(cfg))
     q = np.array([0.0, 0.0])
     pid.reset(q)
     ref = np.array([1.0, 1.0])

@@ -2,25 +2,25 @@
 
 from __future__ import annotations
 
-import copy
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
-from drivers.plant import COULOMB, VISCOUS, SR800Plant
+import configs
+from configs import Config
+from drivers.plant import COULOMB, VISCOUS
+from drivers.plant import SR800Plant as _Plant
 
-DEFAULTS = yaml.safe_load((Path(__file__).resolve().parent.parent / "configs/default.yaml").read_text())
+DEFAULTS = configs.load()
 
 
-def config(**plant) -> dict:
+def config(**plant) -> Config:
     """Default config with plant keys overridden; `scale` merges into plant.scale."""
-    c = copy.deepcopy(DEFAULTS)
-    c["plant"]["scale"].update(plant.pop("scale", {}))
-    c["plant"].update(plant)
-    return c
+    return configs.from_mapping({"plant": plant})
+
+
+SR800Plant = _Plant.of  # the plant of a config
 
 
 def run(p: SR800Plant, tau, seconds: float) -> None:
@@ -28,8 +28,8 @@ def run(p: SR800Plant, tau, seconds: float) -> None:
         p.step(tau)
 
 
-def breakaway(c: dict) -> np.ndarray:
-    return np.array(COULOMB) * c["plant"]["scale"]["coulomb"] * c["plant"]["stiction_ratio"]
+def breakaway(c: Config) -> np.ndarray:
+    return np.array(COULOMB) * c.plant.scale.coulomb * c.plant.stiction_ratio
 
 
 @pytest.mark.parametrize("payload", [0.0, 1.0, 5.0])
@@ -43,7 +43,7 @@ def test_mass_matrix_symmetric_positive_definite(payload: float, inertia: float)
 
 
 def test_payload_adds_point_mass_inertia() -> None:
-    m, l1, l2 = 2.0, DEFAULTS["robot"]["l1_m"], DEFAULTS["robot"]["l2_m"]
+    m, l1, l2 = 2.0, DEFAULTS.robot.l1_m, DEFAULTS.robot.l2_m
     bare, loaded = SR800Plant(config(payload_kg=0.0)), SR800Plant(config(payload_kg=m))
     q2 = 0.7
     d11, d12, d22 = (b - a for a, b in zip(bare.mass_matrix(q2), loaded.mass_matrix(q2), strict=True))
@@ -98,7 +98,7 @@ def test_rest_stays_exactly_at_rest() -> None:
     c = config()
     p = SR800Plant(c)
     run(p, [0.0, 0.0], 10.0)
-    assert p.q.tolist() == c["plant"]["q0_rad"]
+    assert p.q.tolist() == list(c.plant.q0_rad)
     assert p.dq.tolist() == [0.0, 0.0]
     assert p.t == pytest.approx(10.0)
 
@@ -109,18 +109,18 @@ def test_below_breakaway_holds_above_moves() -> None:
     held = SR800Plant(c)
     run(held, 0.95 * fs, 1.0)
     assert held.dq.tolist() == [0.0, 0.0]
-    assert held.q.tolist() == c["plant"]["q0_rad"]
+    assert held.q.tolist() == list(c.plant.q0_rad)
     pushed = SR800Plant(c)
     run(pushed, [1.05 * fs[0], 0.0], 0.2)
-    assert pushed.q[0] > c["plant"]["q0_rad"][0] + 1e-4
+    assert pushed.q[0] > list(c.plant.q0_rad)[0] + 1e-4
     assert pushed.dq[0] > 0.0
 
 
 def test_torque_between_coulomb_and_breakaway_keeps_a_moving_joint_moving() -> None:
     """Karnopp: sticking needs breakaway, sliding only Coulomb: v_ss = (τ − Fc) / B."""
     c = config(q0_rad=[0.0, 0.0])
-    fc1 = COULOMB[0] * c["plant"]["scale"]["coulomb"]
-    b1 = VISCOUS[0] * c["plant"]["scale"]["viscous"]
+    fc1 = COULOMB[0] * c.plant.scale.coulomb
+    b1 = VISCOUS[0] * c.plant.scale.viscous
     tau = [1.2 * fc1, 0.0]
     from_rest = SR800Plant(c)
     run(from_rest, tau, 1.0)
@@ -238,7 +238,7 @@ def test_bad_disturbance_is_rejected(bad: dict) -> None:
 
 def test_hard_stop_holds() -> None:
     c = config()
-    stop = c["plant"]["hard_stop_rad"][0]
+    stop = c.plant.hard_stop_rad[0]
     p = SR800Plant(c)
     peak = -math.inf
     for _ in range(3000):
@@ -247,7 +247,7 @@ def test_hard_stop_holds() -> None:
     assert peak == stop
     assert p.q[0] == stop
     assert p.dq[0] == 0.0
-    assert abs(p.q[1]) <= c["plant"]["hard_stop_rad"][1]
+    assert abs(p.q[1]) <= c.plant.hard_stop_rad[1]
 
 
 def test_bit_identical_reruns() -> None:
@@ -281,7 +281,7 @@ def test_energy_balance_with_viscous_friction_only() -> None:
     """Work by τ = ΔKE + ∫ q̇ᵀ B q̇ dt, within the integrator's tolerance."""
     c = config(q0_rad=[0.0, 0.4], payload_kg=1.0, substeps=1, scale={"coulomb": 0.0})
     p = SR800Plant(c)
-    b = np.array(VISCOUS) * c["plant"]["scale"]["viscous"]
+    b = np.array(VISCOUS) * c.plant.scale.viscous
     h = 1e-4
     e0, work, dissipated = p.kinetic_energy(), 0.0, 0.0
     for k in range(20000):

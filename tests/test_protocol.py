@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+import configs
 from drivers import protocol as p
-from drivers.sr800sim import load_config
 
 u8, u16, u32 = (st.integers(0, 2**n - 1) for n in (8, 16, 32))
 i16, i32 = st.integers(-(2**15), 2**15 - 1), st.integers(-(2**31), 2**31 - 1)
@@ -105,7 +105,7 @@ def test_state_names_cover_the_table():
 
 
 def test_ids_of_the_default_profile():
-    ids = p.ProtocolIds.from_config(load_config(None))
+    ids = p.ProtocolIds.from_config(configs.load().protocol)
     assert ids.master_ids() == [0x181, 0x081, 0x701, 0x581, 0x182, 0x082, 0x702, 0x582]
     assert ids.drive_ids() == [0x000, 0x080, 0x201, 0x601, 0x202, 0x602, 0x77F]
     assert ids.master_heartbeat == 0x77F

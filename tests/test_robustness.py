@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from bench import robustness as rb
-from hil.config import load_config
+from configs import load as load_config
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,10 +10,12 @@ import time
 
 import pytest
 
+from configs.schema import RealtimeConfig
 from hil.runtime import rtsetup
 from hil.runtime.rtsetup import RESET_ON_FORK, RtReport, apply_realtime, restore_realtime, sleep_until
 
-OFF = {"sched_fifo": False, "mlockall": False, "cpu": None, "gc_freeze": False}
+OFF = {"sched_fifo": False, "priority": 80, "mlockall": False, "cpu": None, "gc_freeze": False,
+       "require": False}
 NAMES = ["sched_fifo", "mlockall", "cpu_affinity", "gc_freeze"]
 
 
@@ -23,7 +25,7 @@ def applied():
     reports: list[RtReport] = []
 
     def apply(**settings) -> RtReport:
-        reports.append(apply_realtime({**OFF, **settings}))
+        reports.append(apply_realtime(RealtimeConfig(**{**OFF, **settings})))
         return reports[-1]
 
     yield apply

@@ -7,7 +7,7 @@ import math
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil.config import load_config
+from configs import load as load_config
 from hil.runtime.safety import (
     TRIP_ENCODER_TIMEOUT,
     TRIP_HEARTBEAT,
@@ -99,7 +99,7 @@ def first_trip(m: SafetyMonitor, cycles) -> tuple[int, Trip] | None:
 
 def test_tracking_error_trips_on_the_first_cycle_beyond_the_bound_either_sign_and_joint():
     bound = CONFIG["safety"]["tracking_error_trip_rad"]
-    assert bound == [0.02, 0.02]
+    assert bound == (0.02, 0.02)
     at_bound = [(0.02, -0.02, 0.0, 0.0, 0.0, 0.0)] * 5000
     assert first_trip(monitor(), at_bound) is None           # at the bound is not beyond it
     beyond = 0.02 + 1e-9

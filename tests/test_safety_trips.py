@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from configs import load as load_config
 from drivers import protocol as p
 from drivers.frames import DIR_RX, DIR_TX
-from hil.config import load_config
 from hil.log.mcapio import read_log
 from hil.log.record import FLAG_STOPPING
 from hil.runtime.safety import SafetyMonitor

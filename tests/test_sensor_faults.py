@@ -19,6 +19,7 @@ from closed_loop import config, run
 from hypothesis import given
 from hypothesis import strategies as st
 
+from configs import Config, to_dict
 from controller.base import FRESH, LATE, MISSING, REJECTED, Samples
 from controller.factory import make_controller
 from controller.trajectory import JointReference
@@ -48,9 +49,9 @@ def last_lap_um(r, lost: frozenset[tuple[int, int]] = frozenset()) -> float:
     return float(np.sqrt(np.mean(err[lap][keep[lap]] ** 2))) * 1e6
 
 
-def clamp_share(r, cfg: dict) -> float:
+def clamp_share(r, cfg: Config) -> float:
     """The larger joint's share of cycles at the clamp, as `hil inspect` counts it."""
-    return max(torque_at_clamp_share(r.tau, *clamp_of(cfg)))
+    return max(torque_at_clamp_share(r.tau, *clamp_of(to_dict(cfg))))
 
 
 # --- the controllers coast on a stale sample ------------------------------------------------
@@ -86,9 +87,9 @@ def test_without_being_told_dtsmnac_shakes_on_the_same_losses() -> None:
 
 def test_dtsmnac_treats_a_stale_sample_exactly_as_its_own_prediction() -> None:
     cfg = config()
-    ref = JointReference(cfg)
+    ref = JointReference.of(cfg)
     a, b = make_controller(cfg), make_controller(cfg)
-    q0 = np.array(cfg["plant"]["q0_rad"], dtype=float)
+    q0 = np.array(cfg.plant.q0_rad, dtype=float)
     for c in (a, b):
         c.reset(q0)
     ref.start(q0)

@@ -18,7 +18,7 @@ def _filled(ref: JointReference, k: int) -> tuple[np.ndarray, np.ndarray, np.nda
 
 def test_ellipse_is_eq_60_as_printed() -> None:
     cfg = config()
-    ref = JointReference(cfg)
+    ref = JointReference.of(cfg)
     ref.start(np.array([1.0, 1.0]))
     for k in (2000, 2001, 3333, 7500, 12345, 29999):
         q, qn, xy, approaching = _filled(ref, k)
@@ -36,7 +36,7 @@ def test_ellipse_is_eq_60_as_printed() -> None:
 
 
 def test_eight_crosses_itself_at_the_centre() -> None:
-    ref = JointReference(config("trajectory.kind=eight"))
+    ref = JointReference.of(config("trajectory.kind=eight"))
     ts = np.arange(0.0, 10.0, 1e-3)
     pts = np.array([ref.xy(float(t)) for t in ts])
     at_centre = np.nonzero(np.hypot(pts[:, 0], pts[:, 1] - 0.55) < 1e-9)[0]
@@ -53,7 +53,7 @@ def test_eight_crosses_itself_at_the_centre() -> None:
 @pytest.mark.parametrize("kind", ["ellipse", "eight"])
 def test_approach_is_smooth_from_the_measured_pose(kind: str) -> None:
     cfg = config(f"trajectory.kind={kind}")
-    ref = JointReference(cfg)
+    ref = JointReference.of(cfg)
     q0 = np.array([1.0, 1.0])
     ref.start(q0)
     qs = np.array([_filled(ref, k)[0] for k in range(4000)])
@@ -71,4 +71,4 @@ def test_approach_is_smooth_from_the_measured_pose(kind: str) -> None:
 
 def test_unreachable_trajectory_is_rejected() -> None:
     with pytest.raises(ValueError, match="outside the workspace"):
-        JointReference(config("trajectory.amplitude_m=[0.30, 0.40]"))
+        JointReference.of(config("trajectory.amplitude_m=[0.30, 0.40]"))

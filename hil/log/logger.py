@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from configs import Config, to_dict
 from hil.log import channels as ch
 from hil.log import mcapio
 from hil.log.record import CYCLE_DTYPE
@@ -75,7 +76,7 @@ class CycleLogger:
         self.waited_records = 0  # blocking mode: records that had to wait for room
 
     @classmethod
-    def start(cls, path: Path, config: dict, metadata: dict, config_text: str, n_weights: int,
+    def start(cls, path: Path, config: Config, metadata: dict, config_text: str, n_weights: int,
               *, rings: RingSizes | None = None, blocking: bool = False) -> CycleLogger:
         """Create the rings and spawn the writer; returns once the writer has the file open.
 
@@ -89,20 +90,18 @@ class CycleLogger:
         }
         if n_weights > 0:
             made["weights"] = Ring.create(ch.weights_dtype(n_weights), sizes.weights)
-        log_cfg = config.get("log", {})
         job = {
             "path": str(path),
             "rings": {k: [r.name, r.capacity, r.dtype.descr] for k, r in made.items()},
-            "config": config,
+            "config": to_dict(config),
             "metadata": metadata,
             "config_text": config_text,
             "n_weights": n_weights,
-            "compression": log_cfg.get("compression", "zstd"),
-            "chunk_size": min(int(log_cfg.get("chunk_size", 262144)), 262144),
-            "joint_states_every": int(log_cfg.get("joint_states_every", 10)),
-            "joint_names": [j.get("name", f"j{i + 1}") for i, j in enumerate(config.get("joints", []))]
-            or ["j1", "j2"],
-            "avoid_cpu": _loop_cpu(config),
+            "compression": config.log.compression,
+            "chunk_size": min(config.log.chunk_size, 262144),
+            "joint_states_every": config.log.joint_states_every,
+            "joint_names": [j.name for j in config.joints],
+            "avoid_cpu": config.realtime.cpu if config.loop.pacing == "realtime" else None,
             "parent_pid": os.getpid(),
         }
         env = dict(os.environ)
@@ -122,7 +121,7 @@ class CycleLogger:
             for r in made.values():
                 r.close()
             raise OSError(f"log {path}: {reply['error']}")
-        return cls(made, proc, bool(log_cfg.get("raw_frames", True)), blocking)
+        return cls(made, proc, config.log.raw_frames, blocking)
 
     # -- the loop's per-cycle calls --------------------------------------------------------
 
@@ -224,14 +223,6 @@ def _receive(proc: subprocess.Popen, timeout: float) -> dict | None:
     ready, _, _ = select.select([proc.stdout], [], [], timeout)
     line = proc.stdout.readline() if ready else b""
     return json.loads(line) if line else None
-
-
-def _loop_cpu(config: dict) -> int | None:
-    """The CPU the real-time loop pins itself to, which the writer then stays off."""
-    if config.get("loop", {}).get("pacing") != "realtime":
-        return None
-    cpu = config.get("realtime", {}).get("cpu")
-    return cpu if isinstance(cpu, int) else None
 
 
 # ---------------------------------------------------------------------------------------------

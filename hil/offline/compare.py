@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from hil.config import get_dotted
+from configs import get_dotted
 from hil.log.mcapio import read_log
 from hil.offline import plot
 from hil.offline.summary import summarize_log

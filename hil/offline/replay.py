@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+import configs
+from configs import ConfigError
 from controller.base import Samples
 from controller.factory import make_controller
 from controller.trajectory import JointReference
@@ -22,16 +24,20 @@ from hil.log.record import EVENT_CONTROL_START, FLAG_STOPPING
 
 def replay_log(path: Path) -> dict:
     log = read_log(path)
-    config = log.metadata.get("config")
-    if not isinstance(config, dict):
+    stored = log.metadata.get("config")
+    if not isinstance(stored, dict):
         raise LogError(f"{path}: no config in the log's metadata, cannot replay")
+    try:
+        config = configs.from_mapping(stored)
+    except ConfigError as err:
+        raise LogError(f"{path}: the log's config does not load here ({err}), cannot replay") from None
     start = next((e for e in log.events if e["kind"] == EVENT_CONTROL_START), None)
     if start is None:
         raise LogError(f"{path}: no {EVENT_CONTROL_START} event, cannot replay")
     q0 = np.array(json.loads(start["detail"])["q0_rad"], dtype=float)
     rec = log.records[(log.records["flags"] & FLAG_STOPPING) == 0]  # control cycles only
     controller = make_controller(config)
-    reference = JointReference(config)
+    reference = JointReference.of(config)
     controller.reset(q0.copy())
     reference.start(q0.copy())
     q = np.zeros(2)
@@ -43,7 +49,7 @@ def replay_log(path: Path) -> dict:
     n = len(rec)
     tau = np.zeros((n, 2))
     ref_diff = 0.0
-    period = float(config["loop"]["period_s"])
+    period = config.loop.period_s
     for i in range(n):
         q[:] = rec["q"][i]
         samples.age[:] = rec["missed"][i]   # cycles since each q was measured
@@ -58,8 +64,8 @@ def replay_log(path: Path) -> dict:
     return {
         "log": str(path),
         "cycles": n,
-        "controller": config["controller"]["kind"],
-        "pacing": config["loop"]["pacing"],
+        "controller": config.controller.kind,
+        "pacing": config.loop.pacing,
         "max_abs_torque_diff_nm": diff,
         "max_abs_reference_diff_rad": ref_diff,
         "identical": bool(n and np.array_equal(tau, logged)),

@@ -12,8 +12,9 @@ from typing import Any
 
 import numpy as np
 
+import configs
+from configs import ConfigError, get_dotted
 from drivers.protocol import JointScaling
-from hil.config import get_dotted
 from hil.log.mcapio import LogData, read_log
 from hil.log.record import FLAG_STOPPING
 from hil.offline import analysis
@@ -32,12 +33,12 @@ def clamp_of(config: dict) -> tuple[list[float], list[float]] | None:
     """(clamp, drive unit) per joint in N·m as the loop sent torques: safety.torque_limit_nm, or
     the drive's max torque where that is lower (the units saturate there); None without a config."""
     try:
-        scaling = [JointScaling.from_config(j) for j in config["joints"]]
-        limits = config["safety"]["torque_limit_nm"]
-        return ([min(float(lim), s.max_torque_nm) for lim, s in zip(limits, scaling, strict=True)],
-                [s.nm_per_unit for s in scaling])
-    except (KeyError, TypeError, ValueError):
+        typed = configs.from_mapping(config)
+    except ConfigError:
         return None
+    scaling = [JointScaling.from_config(j) for j in typed.joints]
+    return ([min(lim, s.max_torque_nm) for lim, s in zip(typed.safety.torque_limit_nm, scaling, strict=True)],
+            [s.nm_per_unit for s in scaling])
 
 
 def summarize_log(log: LogData) -> dict[str, Any]:

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from configs import Config
+
 ARPHRD_CAN = 280  # /sys/class/net/*/type of can and vcan netdevs
 IFF_UP = 0x1
 EMULATOR = "sr800sim"
@@ -26,8 +28,9 @@ EMULATOR = "sr800sim"
 # answer must come from the kernel (a limit can look fine and still be refused).
 _RT_PROBE = (
     "import json, sys; sys.path.insert(0, sys.argv[2]); from hil.runtime.rtsetup import apply_realtime; "
-    "r = apply_realtime({'sched_fifo': True, 'priority': int(sys.argv[1]), 'mlockall': True, "
-    "'cpu': None, 'gc_freeze': False}); print(json.dumps(r.as_dict()))"
+    "from configs.schema import RealtimeConfig; "
+    "r = apply_realtime(RealtimeConfig(sched_fifo=True, priority=int(sys.argv[1]), mlockall=True, "
+    "cpu=None, gc_freeze=False, require=False)); print(json.dumps(r.as_dict()))"
 )
 
 
@@ -345,25 +348,25 @@ def check_isolation(p: Probes, cpu: int | None) -> Check:
     return Check("isolated_cpus", "ok", f"realtime.cpu {cpu} is isolated")
 
 
-def parse_bus(config: dict, bus_spec: str | None) -> tuple[str, str]:
+def parse_bus(config: Config, bus_spec: str | None) -> tuple[str, str]:
     """INTERFACE:CHANNEL (or the config's bus.*) as (interface, channel)."""
     if not bus_spec:
-        return str(config["bus"]["interface"]), str(config["bus"]["channel"])
+        return config.bus.interface, str(config.bus.channel)
     interface, _, channel = bus_spec.partition(":")
-    return interface, channel or str(config["bus"]["channel"])
+    return interface, channel or str(config.bus.channel)
 
 
-def run_doctor(config: dict, bus_spec: str | None, probes: Probes | None = None) -> list[Check]:
+def run_doctor(config: Config, bus_spec: str | None, probes: Probes | None = None) -> list[Check]:
     """All checks for this config and bus, in the order a user fixes them."""
     p = probes or Probes()
     interface, channel = parse_bus(config, bus_spec)
-    rt = config["realtime"]
+    rt = config.realtime
     checks = [check_kernel(p)]
     if interface == EMULATOR:
         checks.append(Check("bus", "ok", f"{EMULATOR}: embedded emulator, nothing to check"))
     elif interface == "socketcan":
         checks.append(check_can_support(p))
-        checks.extend(check_interface(p, channel, int(config["bus"]["bitrate"])))
+        checks.extend(check_interface(p, channel, config.bus.bitrate))
     else:
         checks.append(
             Check(

@@ -28,8 +28,8 @@ def emulate(config: dict) -> int:
         signal.signal(sig, _handle)
     bus = open_bus(config, role="drives")
     emulator = Emulator(config)
-    bus_name = f"{config['bus']['interface']}:{config['bus']['channel']}"
-    nodes = config["protocol"]["nodes"]
+    bus_name = f"{config.bus.interface}:{config.bus.channel}"
+    nodes = list(config.protocol.nodes)
     print(f"hil emulate: SR-800 drives {nodes} on {bus_name}", file=sys.stderr, flush=True)
     try:
         stats = serve(bus, emulator, stop)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import time
 
+from configs.schema import LoopConfig
+
 
 class LockstepPacer:
     """Next cycle as soon as this one ends; time is the cycle count times the period."""
@@ -63,8 +65,7 @@ class RealtimePacer:
         return int(missed)
 
 
-def make_pacer(config: dict) -> LockstepPacer | RealtimePacer:
-    loop = config["loop"]
-    if loop["pacing"] == "realtime":
-        return RealtimePacer(loop["period_s"], loop["spin_us"])
-    return LockstepPacer(loop["period_s"])
+def make_pacer(loop: LoopConfig) -> LockstepPacer | RealtimePacer:
+    if loop.pacing == "realtime":
+        return RealtimePacer(loop.period_s, loop.spin_us)
+    return LockstepPacer(loop.period_s)

@@ -18,6 +18,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from configs.schema import RealtimeConfig
+
 MCL_CURRENT, MCL_FUTURE = 1, 2  # <sys/mman.h> on x86, arm, riscv (not alpha/ppc/sparc)
 CLOCK_MONOTONIC, TIMER_ABSTIME = 1, 1  # <time.h>; the clock of time.monotonic_ns()
 RESET_ON_FORK = getattr(os, "SCHED_RESET_ON_FORK", 0)
@@ -156,23 +158,22 @@ def _apply_gc(report: RtReport) -> None:
     report.add("gc_freeze", True, f"{gc.get_freeze_count()} objects frozen, collector disabled")
 
 
-def apply_realtime(config_realtime: dict) -> RtReport:
+def apply_realtime(c: RealtimeConfig) -> RtReport:
     """Apply the `realtime.*` settings to the calling thread and report each one."""
-    c = config_realtime
     report = RtReport()
-    if c.get("sched_fifo", True):
-        _apply_fifo(report, int(c.get("priority", 80)))
+    if c.sched_fifo:
+        _apply_fifo(report, c.priority)
     else:
         report.add("sched_fifo", True, "off (realtime.sched_fifo: false)")
-    if c.get("mlockall", True):
+    if c.mlockall:
         _apply_mlockall(report)
     else:
         report.add("mlockall", True, "off (realtime.mlockall: false)")
-    if c.get("cpu") is not None:
-        _apply_affinity(report, int(c["cpu"]))
+    if c.cpu is not None:
+        _apply_affinity(report, c.cpu)
     else:
         report.add("cpu_affinity", True, "off (realtime.cpu: null)")
-    if c.get("gc_freeze", True):
+    if c.gc_freeze:
         _apply_gc(report)
     else:
         report.add("gc_freeze", True, "off (realtime.gc_freeze: false)")

@@ -23,13 +23,13 @@ from typing import Any
 import can
 import numpy as np
 
+from configs import ConfigError, to_dict
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers.bus import open_bus
 from drivers.canopen_master import DriveLink
 from drivers.canopen_startup import StartupError, configure_drives, enable_drives, shut_down, start_operation
 from drivers.sr800sim import SR800SimBus
-from hil.config import ConfigError
 from hil.runtime.loop import ControlLoop, LoopStats
 from hil.runtime.pacing import make_pacer
 from hil.runtime.safety import TRIP_ENCODER_TIMEOUT, Trip
@@ -61,7 +61,7 @@ def run_metadata(config: dict, rt_report: dict | None, argv: list[str]) -> dict:
     import mcap
 
     return {
-        "config": config,
+        "config": to_dict(config),
         "argv": argv,
         "git_commit": git_commit(),
         "host": socket.gethostname(),
@@ -123,7 +123,7 @@ def assemble(config: dict, *, metadata: dict | None = None, config_text: str = "
 
     try:
         controller = make_controller(config)
-        reference = JointReference(config)
+        reference = JointReference.of(config)
     except ValueError as err:
         raise ConfigError(str(err)) from None
     bus = bus if bus is not None else open_bus(config, role="master")
@@ -140,7 +140,7 @@ def assemble(config: dict, *, metadata: dict | None = None, config_text: str = "
         assembly = None
         try:
             link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None)
-            loop = ControlLoop(config, link, controller, reference, make_pacer(config), logger,
+            loop = ControlLoop(config, link, controller, reference, make_pacer(config.loop), logger,
                                torque_off=torque_off, progress=bool(config["loop"]["progress"]),
                                emulated_clock=isinstance(bus, SR800SimBus))
             link.clock = loop.robot_time
@@ -196,14 +196,14 @@ def execute(run: Assembly) -> dict:
 
 
 def run(config: dict, config_text: str = "", argv: Sequence[str] = (), torque_off: bool = False) -> dict:
-    """The Python API of `hil run`: one whole run as configured (hil.config.load_config),
+    """The Python API of `hil run`: one whole run as configured (configs.load),
     real-time setup included. Returns its summary: `exit_code` (the process's), `exit_reason`,
     counters, and `log`, the path of the closed log (None if it refused to start)."""
     rt_report = None
     if config["loop"]["pacing"] == "realtime":
         from hil.runtime.rtsetup import apply_realtime
 
-        report = apply_realtime(config["realtime"])
+        report = apply_realtime(config.realtime)
         for line in report.format_lines():
             print(line, file=sys.stderr)
         if config["realtime"]["require"] and not report.all_ok:

@@ -1,0 +1,304 @@
+"""The run configuration as types: one frozen dataclass per section of configs/default.yaml.
+
+The values live in default.yaml and nowhere else (the fields here have no defaults, but for
+the optional keys of list entries such as a disturbance); this module says what each key
+is and which values it may take. `num(...)` and `choice(...)` put the range on the field,
+where configs/build.py checks it, so every key is checked the same way and a bad one is
+reported as one line naming it. Ranges are what the drive or the machine allows: CAN ids fit
+11 bits, object values fit their CANopen type, times and counts are finite and bounded so
+that no value can make a run hang or allocate without limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+# Controller kinds: kind -> (module, class). The one list: the CLI's `--controller` choices,
+# the check of `controller.kind` and controller.factory read it. Names, not imports, so the
+# config layer stays below controller/ and only the controller a run uses gets imported.
+CONTROLLERS: dict[str, tuple[str, str]] = {
+    "dtsmnac": ("controller.dtsmnac", "DTSMNAC"),
+    "pid": ("controller.pid", "PID"),
+}
+
+U16 = 0xFFFF
+CAN_ID_MAX = 0x7FF
+
+
+@dataclass(frozen=True)
+class Check:
+    """What a key (or each element of a pair or list) may hold."""
+
+    lo: float = -math.inf
+    hi: float = math.inf
+    lo_open: bool = False       # lo itself excluded
+    inf_ok: bool = False        # +inf allowed beside [lo, hi] (a bound switched off)
+    choices: tuple[Any, ...] = ()
+    key: str = ""               # the YAML key where it differs from the field name
+
+    def describe(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(str(c) for c in self.choices)
+        low = "(" if self.lo_open else "["
+        text = f"in {low}{self.lo:g}, {self.hi:g}]"
+        return text + " or .inf" if self.inf_ok else text
+
+
+def num(lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False, inf_ok: bool = False,
+        key: str = "") -> Any:
+    """A number (or pair, or list of them) within [lo, hi]; finite unless inf_ok."""
+    return field(metadata={"check": Check(lo, hi, lo_open, inf_ok, key=key)})
+
+
+def choice(*choices: Any) -> Any:
+    return field(metadata={"check": Check(choices=choices)})
+
+
+def _pos(hi: float = 1e6, *, inf_ok: bool = False) -> Any:
+    return num(0.0, hi, lo_open=True, inf_ok=inf_ok)
+
+
+class _Transitional:
+    """TEMPORARY (remove when the last `config["section"]["key"]` reader is converted)."""
+
+    def __getitem__(self, key: str) -> Any:
+        return getattr(self, "lambda_" if key == "lambda" else key)
+
+
+# --- sections --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LoopConfig(_Transitional):
+    period_s: float = num(1e-5, 0.1)   # 0x1006 in whole µs; below ~0.5 ms the bus cannot carry a cycle (overruns)
+    pacing: str = choice("lockstep", "realtime")
+    duration_s: float = _pos(1e6)
+    recv_timeout_s: float = _pos(1.0)
+    missed_frames_trip: int = num(1, 10_000)
+    overruns_trip: int = num(1, 2**31 - 1)
+    spin_us: float = num(0.0, 100_000.0)
+    startup_timeout_s: float = _pos(600.0)
+    stop_ramp_cycles: int = num(0, 100_000)
+    progress: bool = field()
+
+
+@dataclass(frozen=True)
+class RealtimeConfig(_Transitional):
+    sched_fifo: bool = field()
+    priority: int = num(1, 99)
+    mlockall: bool = field()
+    cpu: int | None = num(0, 4095)
+    gc_freeze: bool = field()
+    require: bool = field()
+
+
+@dataclass(frozen=True)
+class BusConfig(_Transitional):
+    interface: str = field()
+    channel: str | int = field()
+    bitrate: int = num(10_000, 8_000_000)
+
+
+@dataclass(frozen=True)
+class ProtocolConfig(_Transitional):
+    nodes: tuple[int, int] = num(1, 127)
+    master_node_id: int = num(1, 127)
+    sync_id: int = num(1, CAN_ID_MAX)
+    sync_counter: bool = field()
+    tpdo1_base: int = num(0, CAN_ID_MAX)
+    rpdo1_base: int = num(0, CAN_ID_MAX)
+    emcy_base: int = num(0, CAN_ID_MAX)
+    sdo_response_base: int = num(0, CAN_ID_MAX)
+    sdo_request_base: int = num(0, CAN_ID_MAX)
+    heartbeat_base: int = num(0, CAN_ID_MAX)
+    producer_heartbeat_ms: int = num(0, U16)      # 0x1017, UNSIGNED16; 0 = none (the bridge trips heartbeat_lost)
+    consumer_heartbeat_ms: int = num(1, U16)      # 0x1016:1 bits 0-15
+    master_heartbeat_ms: int = num(1, U16)
+    heartbeat_timeout_ms: int = num(1, 2**31 - 1)
+    rpdo_loss_syncs: int = num(1, U16)
+    abort_connection_option: int = choice(1, 2, 3)  # 0 (keep torque) is refused on purpose
+
+
+@dataclass(frozen=True)
+class JointConfig(_Transitional):
+    name: str = field()
+    counts_per_rev: int = num(1, 2**31 - 1)
+    gear_ratio: float = _pos(1e5)
+    direction: int = choice(1, -1)
+    zero_offset_counts: int = num(-(2**31), 2**31 - 1)  # 0x6064 is INTEGER32
+    rated_torque_nm: float = _pos(4.29e6)               # 0x6076 in mN·m, UNSIGNED32
+    max_torque_permille: int = num(1, U16)              # 0x6072, UNSIGNED16
+    position_limit_rad: tuple[float, float] = num(-100.0, 100.0)
+    speed_limit_rad_s: float = _pos(1e3)
+
+
+@dataclass(frozen=True)
+class RobotConfig(_Transitional):
+    l1_m: float = _pos(10.0)
+    l2_m: float = _pos(10.0)
+    elbow: int = choice(1, -1)
+
+
+@dataclass(frozen=True)
+class SafetyConfig(_Transitional):
+    torque_limit_nm: tuple[float, float] = _pos()
+    torque_slew_nm_per_cycle: tuple[float, float] = _pos()
+    position_margin_rad: float = num(0.0, 10.0)
+    absurd_speed_rad_s: float = _pos(1e4)
+    max_accel_rad_s2: tuple[float, float] = _pos(1e7)
+    encoder_gate_counts: float = num(0.0, 1e9)
+    tracking_error_trip_rad: tuple[float, float] = _pos(100.0, inf_ok=True)
+    saturation_trip_s: float = _pos(1e6)
+    oscillation_torque_fraction: float = num(0.0, 1.0, lo_open=True)
+    oscillation_reversals: int = num(2, 1_000_000)
+    oscillation_window_s: float = _pos(1e6)
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig(_Transitional):
+    kind: str = choice("ellipse", "eight")
+    period_s: float = _pos(1e5)
+    centre_m: tuple[float, float] = num(-20.0, 20.0)
+    amplitude_m: tuple[float, float] = num(0.0, 20.0)
+    approach_s: float = num(0.0, 1e5)
+
+
+@dataclass(frozen=True)
+class PidConfig(_Transitional):
+    kp: tuple[float, float] = num(0.0, 1e9)     # 0 = derived from the nominal model
+    ki: tuple[float, float] = num(0.0, 1e12)
+    kd: tuple[float, float] = num(0.0, 1e6)
+    bandwidth_hz: float = num(0.0, 500.0)       # 0 = default of the tuning procedure
+    derivative_filter_hz: float = _pos(1e4)
+
+
+@dataclass(frozen=True)
+class DtsmnacConfig(_Transitional):
+    """DTSMNAC's parameters; what each does: controller/dtsmnac.py and docs/controller.md."""
+
+    lambda_: tuple[float, float] = num(0.0, 1e5, key="lambda")
+    kd: tuple[float, float] = num(0.0, 1e5)
+    reaching_memory: tuple[float, float] = num(0.0, 0.999)
+    eta: tuple[float, float] = num(0.0, 1e3)
+    delta: tuple[float, float] = num(0.0, 1e3)
+    phi: tuple[float, float] = _pos(1e3)
+    neurons: int = num(1, 4096)
+    neurons_delta: int = num(1, 4096)
+    history: int = num(1, 64)
+    sigma_f: float | None = _pos(1e6)
+    sigma_g: float | None = _pos(1e6)
+    sigma_delta: float = _pos(1e6)
+    centres_f: tuple[tuple[float, ...], ...] | None = num(-1e6, 1e6)
+    centres_g: tuple[tuple[float, ...], ...] | None = num(-1e6, 1e6)
+    centres_delta: tuple[tuple[float, ...], ...] | None = num(-1e6, 1e6)
+    seed: int = num(0, 2**32 - 1)
+    gamma_f: float = num(0.0, 1e6)
+    gamma_g: float = num(0.0, 1e6)
+    gamma_delta: float = num(0.0, 1e6)
+    leakage: float = num(0.0, 0.999)
+    bound_f: float = _pos(1e6)
+    bound_g: float = num(0.0, 0.999, lo_open=True)   # < 1: Ĝ stays invertible
+    bound_delta: float = _pos(1e6)
+    s_scale: float = _pos(1e3)
+    velocity_scale: float = _pos(1e3)
+    torque_scale: float = _pos(1e6)
+    accel_scale: float = _pos(1e6)
+    pairing_delay: int = num(0, 64)
+    observer_hz: float = _pos(1e4)
+    composite: float = num(0.0, 1e6)
+    s_weight: float = num(0.0, 1e6)
+    kappa: float = num(0.0, 1e6)
+    integral_clip: float = _pos(1e3)
+    adapt: bool = field()
+
+
+@dataclass(frozen=True)
+class ControllerConfig(_Transitional):
+    kind: str = choice(*CONTROLLERS)
+    pid: PidConfig = field()
+    dtsmnac: DtsmnacConfig = field()
+
+
+@dataclass(frozen=True)
+class PlantScale(_Transitional):
+    inertia: float = _pos(100.0)
+    viscous: float = num(0.0, 100.0)
+    coulomb: float = num(0.0, 100.0)
+
+
+@dataclass(frozen=True)
+class Disturbance(_Transitional):
+    """An external torque on one joint: a pulse (constant over its duration) or a sine."""
+
+    joint: int = choice(1, 2)
+    amplitude_nm: float = num(-1e4, 1e4)
+    kind: str = field(default="pulse", metadata={"check": Check(choices=("pulse", "sine"))})
+    start_s: float = field(default=0.0, metadata={"check": Check(0.0, 1e6)})
+    duration_s: float | None = field(default=None, metadata={"check": Check(0.0, 1e6)})  # null: forever
+    freq_hz: float = field(default=0.0, metadata={"check": Check(0.0, 1e4)})
+
+
+@dataclass(frozen=True)
+class PayloadChange(_Transitional):
+    """A payload picked up (or put down) at robot time at_s."""
+
+    at_s: float = num(0.0, 1e6)
+    payload_kg: float = num(0.0, 1e3)
+
+
+@dataclass(frozen=True)
+class PlantConfig(_Transitional):
+    payload_kg: float = num(0.0, 1e3, inf_ok=True)   # .inf: an immovable arm (blocked-arm tests)
+    scale: PlantScale = field()
+    stiction_ratio: float = num(1.0, 100.0)
+    substeps: int = num(1, 1000)
+    q0_rad: tuple[float, float] = num(-100.0, 100.0)
+    hard_stop_rad: tuple[float, float] = _pos(100.0)
+    encoder_noise_counts: float = num(0.0, 1e4)
+    disturbance: tuple[Disturbance, ...] = field()
+    payload_change: tuple[PayloadChange, ...] = field()
+
+
+@dataclass(frozen=True)
+class FaultsConfig(_Transitional):
+    seed: int = num(0, 2**32 - 1)
+    node: int | None = num(1, 127)
+    drop_rate: float = num(0.0, 1.0)
+    delay_us: float = num(0.0, 1e7)
+    jitter_us: float = num(0.0, 1e7)
+    silence_at_s: float | None = num(0.0, 1e6)
+    drive_fault_at_s: float | None = num(0.0, 1e6)
+    malformed_rate: float = num(0.0, 1.0)
+    encoder_glitch_rate: float = num(0.0, 1.0)
+    error_frame_rate: float = num(0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class LogConfig(_Transitional):
+    dir: str = field()
+    path: str | None = field()
+    chunk_size: int = num(1024, 2**30)
+    compression: str = choice("zstd", "lz4", "none")
+    weights_every: int = num(1, 1_000_000)
+    joint_states_every: int = num(1, 1_000_000)
+    raw_frames: bool = field()
+
+
+@dataclass(frozen=True)
+class Config(_Transitional):
+    """A whole run's configuration, validated (configs.load)."""
+
+    loop: LoopConfig
+    realtime: RealtimeConfig
+    bus: BusConfig
+    protocol: ProtocolConfig
+    joints: tuple[JointConfig, JointConfig]
+    robot: RobotConfig
+    safety: SafetyConfig
+    trajectory: TrajectoryConfig
+    controller: ControllerConfig
+    plant: PlantConfig
+    faults: FaultsConfig
+    log: LogConfig
