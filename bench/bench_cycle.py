@@ -3,23 +3,24 @@
     .venv/bin/python -m bench.bench_cycle [--cycles N]
 
 How the split is measured: the real `hil.runtime.loop.ControlLoop.run()` runs against the embedded
-emulator (sr800sim) with the real DriveLink, SafetyMonitor, TorqueShaper, JointScaling,
-controller, JointReference and CycleLogger. Nothing is re-implemented: the collaborators'
-methods are wrapped, on the instances, by a timer that attributes *exclusive* time to a
-part (a nested call's time goes to the nested part, like a profiler restricted to a few
-functions). A cycle is pacer.wait() to the next pacer.wait(). Parts:
+emulator (sr800sim) with the real JointHardware (and its DriveLink, JointScaling and
+EncoderGate), SafetyMonitor, TorqueShaper, controller, JointReference and CycleLogger.
+Nothing is re-implemented: the collaborators' methods are wrapped, on the instances, by a
+timer that attributes *exclusive* time to a part (a nested call's time goes to the nested
+part, like a profiler restricted to a few functions). A cycle is pacer.wait() to the next pacer.wait(). Parts:
 
   emulator    Emulator.receive(): the emulated drives + plant (in-process; on a real bus
               this work is done by the servo amplifiers, so it is not the bridge's cost)
   bus         python-can send/recv of sr800sim + DriveLink's send_sync/collect/send_*
               bookkeeping (drain, bit counting), excluding the nested parts
-  decode      DriveLink.handle (route + TPDO1/heartbeat decode) + counts -> rad
-  safety      frame/reading checks, joint limits, drive state/heartbeat/EMCY, torque
+  decode      JointHardware.read's own work (sample kinds, CiA 402 state, speeds, heartbeat
+              ages) + DriveLink.handle (route + TPDO1/heartbeat decode) + counts -> rad
+  safety      the glitch gate, joint limits, drive state/heartbeat/EMCY/bus-off trips, torque
               NaN check, control trips (tracking, saturation, oscillation), clamp + slew
               (TorqueShaper), overrun check
   reference   JointReference.fill (trajectory + inverse kinematics)
   controller  Controller.step
-  encode      N·m -> drive units -> N·m of what was sent
+  encode      JointHardware.write: N·m -> drive units -> N·m of what was sent
   log         forward kinematics for the record, record pack, CycleLogger.record,
               .frame x5 (raw frames, called from DriveLink), .weights (every 10th)
   inline      what is left in the loop body itself (loop overhead, inline arithmetic)
@@ -264,7 +265,8 @@ def _calibrate(n: int = 100_000) -> tuple[float, float]:
 def instrument(bridge: ControlLoop, bus, logger, timer: PartTimer) -> None:
     """Wrap the bridge's collaborators (instances and the loop module's globals) with `timer`."""
     w = timer.wrap
-    link = bridge.link
+    hardware = bridge.hardware
+    link = hardware.link
     emulator = getattr(bus, "emulator", None)
     if emulator is not None:
         emulator.receive = w("emulator", emulator.receive)
@@ -276,23 +278,24 @@ def instrument(bridge: ControlLoop, bus, logger, timer: PartTimer) -> None:
     link.handle = w("decode", link.handle)
     if link.on_frame is not None:
         link.on_frame = w("log", link.on_frame)
-    for sc in bridge.scaling:
+    hardware.read = w("decode", hardware.read)
+    hardware.write = w("encode", hardware.write)
+    for sc in hardware.scaling:
         # JointScaling is a frozen dataclass: set the instance attributes under it
         object.__setattr__(sc, "counts_to_rad", w("decode", sc.counts_to_rad))
         object.__setattr__(sc, "nm_to_units", w("encode", sc.nm_to_units))
         object.__setattr__(sc, "units_to_nm", w("encode", sc.units_to_nm))
     safety = bridge.safety
     for name in (
-        "state_known",
         "check_joint",
+        "check_drives",
         "check_torque",
         "check_control",
         "check_heartbeat",
         "check_overruns",
     ):
         setattr(safety, name, w("safety", getattr(safety, name)))
-    bridge._check_drives = w("safety", bridge._check_drives)
-    bridge.gate.plausible = w("safety", bridge.gate.plausible)
+    hardware.gate.plausible = w("safety", hardware.gate.plausible)
     bridge.shaper.shape = w("safety", bridge.shaper.shape)
     bridge.reference.fill = w("reference", bridge.reference.fill)
     bridge.controller.step = w("controller", bridge.controller.step)
@@ -351,7 +354,7 @@ def bring_up_and_run(config: dict, loop: ControlLoop, logger):
     """hil run's own bring-up (NMT, SDO, CiA 402 enable, pose) followed by ControlLoop.run()."""
     from hil.runtime.run import bring_up_and_run as bring_up
 
-    stats = bring_up(config, loop.link, loop, logger, False)
+    stats = bring_up(config, loop, logger)
     if stats.trip is not None and stats.cycles == 0:
         raise RuntimeError(f"bring-up failed: {stats.trip.kind}: {stats.trip.detail}")
     return stats

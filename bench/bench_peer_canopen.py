@@ -265,7 +265,7 @@ def run_bridge(seconds: float, rt: bool, tmp: Path) -> dict:
     report = apply_realtime(cfg["realtime"])
     try:
         with assembled(cfg, tmp / f"peer-bridge-{int(rt)}.mcap") as (bridge, logger, bus):
-            ids = bridge.link.ids
+            ids = bridge.hardware.ids
             rpdo = tuple(ids.rpdo1(n) for n in ids.nodes)
             stamps = SendStamps(bus, ids.sync_id, rpdo, int(seconds * 3000) + 10000)
             wait = bridge.pacer.wait

@@ -68,15 +68,14 @@ class DriveLink:
     def __init__(
         self,
         bus: can.BusABC,
-        config: dict,
+        ids: p.ProtocolIds,
+        sync_counter: bool = True,
         on_frame: Callable[[int, int, bytes, int, int], object] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.bus = bus
-        self.ids = p.ProtocolIds.from_config(config)
-        proto = config["protocol"]
-        self.period = float(config["loop"]["period_s"])
-        self.sync_counter_on = bool(proto["sync_counter"])
+        self.ids = ids
+        self.sync_counter_on = sync_counter
         self.on_frame = on_frame
         self.clock = clock  # time base of heartbeat ages: robot time in lockstep, monotonic otherwise
         self.drives = [DriveState(node) for node in self.ids.nodes]

@@ -9,7 +9,8 @@ Down: zero torque for a few SYNCs, disable, NMT pre-operational.
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 from drivers import protocol as p
 from drivers.canopen_master import DriveLink, SdoError
@@ -22,33 +23,44 @@ class StartupError(RuntimeError):
 IdleCycle = Callable[[int], None]  # one SYNC cycle with zero torque and this controlword
 
 
-def configure_drives(link: DriveLink, config: dict, timeout_s: float) -> list[str]:
+@dataclass(frozen=True)
+class DriveParameters:
+    """What the start-up writes to every drive besides its joint's max torque (config keys
+    loop.period_s and protocol.*)."""
+
+    period_s: float                # 0x1006 communication cycle period
+    producer_heartbeat_ms: int     # 0x1017
+    consumer_heartbeat_ms: int     # 0x1016:1, watching the master's heartbeat
+    abort_connection_option: int   # 0x6007: the reaction to a lost master
+
+
+def configure_drives(link: DriveLink, joints: Sequence[p.JointScaling], params: DriveParameters,
+                     timeout_s: float) -> list[str]:
     """Reset communication, wait for boot-up, write the drive parameters; returns notes."""
-    proto = config["protocol"]
     link.send_nmt(p.NMT_RESET_COMMUNICATION)
     booted = link.wait_for(lambda: all(d.heartbeat_state == p.HB_BOOTUP for d in link.drives), timeout_s)
     if not booted:
         missing = [d.node for d in link.drives if d.heartbeat_state != p.HB_BOOTUP]
         raise StartupError(f"no boot-up frame from node(s) {missing} after NMT reset communication")
-    period_us = round(float(config["loop"]["period_s"]) * 1e6)
-    consumer = (int(proto["master_node_id"]) << 16) | int(proto["consumer_heartbeat_ms"])
+    period_us = round(params.period_s * 1e6)
+    consumer = (link.ids.master_node_id << 16) | params.consumer_heartbeat_ms
     notes = []
     for i, d in enumerate(link.drives):
-        joint = config["joints"][i]
+        joint = joints[i]
         try:
             link.sdo_download(i, 0x6060, 0, struct.pack("<b", p.MODE_CST))
             link.sdo_download(i, 0x1006, 0, struct.pack("<I", period_us))
-            link.sdo_download(i, 0x1017, 0, struct.pack("<H", int(proto["producer_heartbeat_ms"])))
+            link.sdo_download(i, 0x1017, 0, struct.pack("<H", params.producer_heartbeat_ms))
             link.sdo_download(i, 0x1016, 1, struct.pack("<I", consumer))
-            link.sdo_download(i, 0x6007, 0, struct.pack("<h", int(proto["abort_connection_option"])))
-            link.sdo_download(i, 0x6072, 0, struct.pack("<H", int(joint["max_torque_permille"])))
+            link.sdo_download(i, 0x6007, 0, struct.pack("<h", params.abort_connection_option))
+            link.sdo_download(i, 0x6072, 0, struct.pack("<H", joint.max_torque_permille))
             mode = struct.unpack("<b", link.sdo_upload(i, 0x6061, 0)[:1])[0]
             rated_mnm = struct.unpack("<I", link.sdo_upload(i, 0x6076, 0).ljust(4, b"\0"))[0]
         except SdoError as err:
             raise StartupError(str(err)) from None
         if mode != p.MODE_CST:
             raise StartupError(f"node {d.node}: mode of operation display is {mode}, not 10 (CST)")
-        rated_cfg = float(joint["rated_torque_nm"]) * 1000.0
+        rated_cfg = joint.rated_torque_nm * 1000.0
         if rated_mnm and abs(rated_mnm - rated_cfg) > 0.5:
             notes.append(
                 f"node {d.node}: drive reports rated torque {rated_mnm / 1000:.3f} N·m, "

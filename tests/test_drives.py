@@ -7,14 +7,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from drivers.canopen_master import DriveLink
-from hil.config import load_config
-
-CONFIG = load_config(None, [])
+from drivers.protocol import ProtocolIds
 
 
 def make_link() -> DriveLink:
     # handle() never touches the bus: a python-can virtual bus stands for one
-    return DriveLink(can.Bus(interface="virtual", channel="test-drives"), CONFIG)
+    return DriveLink(can.Bus(interface="virtual", channel="test-drives"), ProtocolIds())
 
 
 @st.composite

@@ -58,3 +58,51 @@ def test_the_rule_checker_sees_a_broken_import(tmp_path: Path) -> None:
     bad = tmp_path / "bad.py"
     bad.write_text("def f():\n    from hil.runtime.loop import ControlLoop\n")
     assert any(within(n, "hil.runtime") for n in imports_of(bad))
+
+
+# The loop works in SI units and CiA 402 states (drivers.hardware): statusword and controlword
+# bits are the hardware interface's business, so hil/runtime never names them.
+WIRE_WORDS = ("SW_", "CW_", "sw_is", "state_name")
+
+
+def wire_words_used(path: Path) -> set[str]:
+    """drivers.protocol's statusword/controlword names that `path` imports or reads."""
+    tree = ast.parse(path.read_text(), str(path))
+    aliases: set[str] = set()
+    used: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            aliases.update(a.asname or a.name for a in node.names if a.name == "drivers.protocol")
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            if node.module == "drivers":
+                aliases.update(a.asname or a.name for a in node.names if a.name == "protocol")
+            elif node.module == "drivers.protocol":
+                used.update(a.name for a in node.names if a.name.startswith(WIRE_WORDS))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr.startswith(WIRE_WORDS):
+            base = node.value
+            name = ast.unparse(base)
+            if name in aliases:
+                used.add(node.attr)
+    return used
+
+
+RUNTIME = sorted((ROOT / "hil" / "runtime").rglob("*.py"))
+
+
+@pytest.mark.parametrize("path", RUNTIME, ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_runtime_never_sees_statuswords_or_controlwords(path: Path) -> None:
+    assert not wire_words_used(path), sorted(wire_words_used(path))
+
+
+def test_the_wire_word_checker_sees_each_way_of_naming_them(tmp_path: Path) -> None:
+    for source, found in [
+        ("from drivers.protocol import SW_FAULT, JointScaling\n", {"SW_FAULT"}),
+        ("from drivers import protocol as p\nx = p.CW_ENABLE_OPERATION\n", {"CW_ENABLE_OPERATION"}),
+        ("import drivers.protocol\ny = drivers.protocol.sw_is(1, (2, 3))\n", {"sw_is"}),
+        ("from drivers import protocol\nprotocol.state_name(0)\n", {"state_name"}),
+        ("from drivers.protocol import JointScaling, ProtocolIds\n", set()),
+    ]:
+        bad = tmp_path / "mod.py"
+        bad.write_text(source)
+        assert wire_words_used(bad) == found, source

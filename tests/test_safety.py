@@ -63,22 +63,6 @@ def test_monitor_trips():
     assert m.check_torque(float("nan"), 0.0) is not None
 
 
-def test_glitch_rejected_but_real_motion_accepted():
-    m = SafetyMonitor(CONFIG)
-    assert m.reading_ok(1.0 + 0.003, 1.0)       # 3 rad/s
-    assert not m.reading_ok(1.0 + 0.2, 1.0)     # 200 rad/s: a glitch
-    assert not m.reading_ok(float("nan"), 1.0)
-
-
-def test_plausible_step_grows_with_the_periods_since_the_last_sample():
-    m = SafetyMonitor(CONFIG)
-    step = CONFIG["safety"]["absurd_speed_rad_s"] * CONFIG["loop"]["period_s"]
-    assert not m.reading_ok(1.0 + 1.5 * step, 1.0, periods=1)
-    assert m.reading_ok(1.0 + 1.5 * step, 1.0, periods=2)
-    assert not m.frame_ok(0x1234, 1.0, 1.0)          # no CiA 402 state: garbage
-    assert m.frame_ok(0x0627, 1.0, 1.0)              # operation enabled, vendor bits set
-
-
 # --- check_control: tracking error, torque held at the clamp, oscillation ----------------------
 
 

@@ -2,7 +2,7 @@
 
 Each controller coasts on its own prediction for a joint whose sample is stale; the loop
 tells it which samples are stale (controller.base.Samples), rejects physically impossible
-ones (hil.runtime.encoder_gate) and logs what became of every sample.
+ones (drivers.encoder_gate, in the hardware interface) and logs what became of every sample.
 """
 
 from __future__ import annotations
@@ -23,10 +23,11 @@ from controller.base import FRESH, LATE, MISSING, REJECTED, Samples
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers.canopen_master import DriveLink
+from drivers.encoder_gate import EncoderGate
+from drivers.protocol import ProtocolIds
 from hil.log.mcapio import read_log
 from hil.offline.analysis import torque_at_clamp_share
 from hil.offline.summary import clamp_of, inspect_log
-from hil.runtime.encoder_gate import EncoderGate
 
 LAP_CYCLES = 10_000
 APPROACH = 2_000
@@ -158,7 +159,7 @@ def test_the_papers_deadbeat_reaching_law_limit_cycles_under_one_count_of_noise(
 
 # --- the glitch gate --------------------------------------------------------------------------
 
-GATE = EncoderGate(1e-3, [200.0, 200.0], [3.0, 3.0], [30 * 1.534e-5, 30 * 1.534e-5])
+GATE = EncoderGate(1e-3, [200.0, 200.0], [3.0, 3.0], [30 * 1.534e-5, 30 * 1.534e-5], 50.0)
 
 
 @given(st.floats(-2.5, 2.5), st.floats(-3.0, 3.0), st.floats(-200.0, 200.0), st.integers(1, 5),
@@ -185,8 +186,7 @@ def test_the_gate_rejects_what_no_joint_could_do(q0: float, v: float, n: int, ex
 def test_a_late_frame_flags_its_drive_only() -> None:
     bus = can.Bus(interface="virtual", channel="test-late", receive_own_messages=False)
     peer = can.Bus(interface="virtual", channel="test-late")
-    cfg = config()
-    link = DriveLink(bus, cfg)
+    link = DriveLink(bus, ProtocolIds())
     try:
         tpdo2 = link.ids.tpdo1(link.drives[1].node)
         peer.send(can.Message(arbitration_id=tpdo2, data=bytes(8), is_extended_id=False))

@@ -3,13 +3,15 @@
 SYNC → encoder frames (bounded wait) → decode → safety → controller → clamp/slew →
 torque frames → one fixed-size record to the logger.
 
-Everything the cycle touches is built before the first SYNC: frames, arrays, the record
-buffer and its packer. A trip or a signal ends control; the caller then runs the safe stop.
+The wire is the hardware interface's (drivers.hardware.JointHardware): the loop reads rad,
+N·m and facts about the drives and writes N·m; it never sees counts, controlwords or
+statuswords. Everything the cycle touches is built before the first SYNC: frames, arrays,
+the record buffer and its packer. A trip or a signal ends control; the caller then runs the
+safe stop.
 """
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -19,9 +21,8 @@ import numpy as np
 from controller.base import FRESH, LATE, MISSING, REJECTED, Controller, Samples
 from controller.kinematics import forward
 from controller.trajectory import JointReference
-from drivers import protocol as p
-from drivers.canopen_master import DriveLink
-from drivers.protocol import JointScaling
+from drivers import hardware as hw
+from drivers.hardware import JointHardware
 from hil.log.record import (
     CYCLE_DTYPE,
     EVENT_CONTROL_START,
@@ -32,17 +33,12 @@ from hil.log.record import (
     RECORD_STRUCT,
     control_start_detail,
 )
-from hil.runtime.encoder_gate import EncoderGate
 from hil.runtime.pacing import LockstepPacer, RealtimePacer
-from hil.runtime.safety import (
-    TRIP_BUS_OFF,
-    TRIP_DRIVE_DISABLED,
-    TRIP_DRIVE_FAULT,
-    TRIP_EMCY,
-    SafetyMonitor,
-    TorqueShaper,
-    Trip,
-)
+from hil.runtime.safety import SafetyMonitor, TorqueShaper, Trip
+
+# The hardware's sample kinds are the controller's (neither package may import the other).
+assert (hw.SAMPLE_FRESH, hw.SAMPLE_MISSING, hw.SAMPLE_LATE, hw.SAMPLE_REJECTED) == (FRESH, MISSING, LATE,
+                                                                                  REJECTED)
 
 
 @dataclass
@@ -59,113 +55,55 @@ class LoopStats:
 
 
 class ControlLoop:
-    """One run's control loop over a DriveLink; owns no I/O resources itself."""
+    """One run's control loop over the joints' hardware interface; owns no I/O resources."""
 
     def __init__(
         self,
         config: dict,
-        link: DriveLink,
+        hardware: JointHardware,
         controller: Controller,
         reference: JointReference,
         pacer: LockstepPacer | RealtimePacer,
         logger,
         torque_off: bool = False,
         progress: bool = False,
-        emulated_clock: bool = False,
     ) -> None:
         self.config = config
-        self.link = link
+        self.hardware = hardware
         self.controller = controller
         self.reference = reference
         self.pacer = pacer
         self.logger = logger
         self.torque_off = torque_off
-        # The controlword of every torque frame while in control: torque-off never enables.
-        self.holding = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
         self.progress = progress
         loop = config["loop"]
         self.period = float(loop["period_s"])
         self.cycles_wanted = round(float(loop["duration_s"]) / self.period)
-        self.recv_timeout = float(loop["recv_timeout_s"])
-        self.lockstep = loop["pacing"] == "lockstep"
-        # On an emulated plant time is the SYNC count (one period per SYNC, whatever the wall
-        # clock did); on the robot it is the wall clock.
-        self.sync_clock = self.lockstep or emulated_clock
-        self.heartbeat_every = max(1, round(config["protocol"]["master_heartbeat_ms"] * 1e-3 / self.period))
         self.weights_every = max(1, int(config["log"]["weights_every"]))
         self.bitrate = float(config["bus"]["bitrate"])
         self.l1 = float(config["robot"]["l1_m"])
         self.l2 = float(config["robot"]["l2_m"])
-        self.scaling = [JointScaling.from_config(j) for j in config["joints"]]
         self.safety = SafetyMonitor(config)
-        gate_counts = float(config["safety"]["encoder_gate_counts"])
-        self.gate = EncoderGate(
-            self.period, config["safety"]["max_accel_rad_s2"],
-            [j["speed_limit_rad_s"] for j in config["joints"]],
-            [gate_counts * sc.rad_per_count for sc in self.scaling])
+        state = hardware.state
+        # The controller reads the hardware's own arrays, loaned as they are (nothing is copied).
         self.samples = Samples()
+        self.samples.kind, self.samples.age = state.kind, state.age
         limits = config["safety"]
         self.shaper = TorqueShaper(limits["torque_limit_nm"], limits["torque_slew_nm_per_cycle"])
         self.stats = LoopStats()
         self.stop_signal: int | None = None
-        self.pose = (0.0, 0.0)  # the settled start pose (settle_pose)
-        # preallocated state of the cycle
-        self.q = np.zeros(2)
+        # preallocated state of the cycle (q and the torque in force are the hardware's)
+        self.q = state.q
+        self.tau_sent = state.tau_sent
         self.q_ref = np.zeros(2)
         self.q_ref_next = np.zeros(2)
         self.xy_ref = np.zeros(2)
-        self.tau_sent = np.zeros(2)
-        self.dq = [0.0, 0.0]
-        self.missed = [0, 0]
-        self.since = [0, 0]         # periods since the last accepted encoder frame
-        self.sw = [0, 0]            # last accepted statusword per drive
-        self.torque_act = [0, 0]    # last accepted torque actual, drive units
         self.rec_buf = bytearray(RECORD_SIZE)
         self.rec = np.frombuffer(self.rec_buf, dtype=CYCLE_DTYPE).reshape(())
         self.pack_into = RECORD_STRUCT.pack_into
-        self.inv_period = 1.0 / self.period
         self.load_per_bit = 1.0 / (self.bitrate * self.period)
         self.prev_t0 = 0
         self.next_k = 0  # cycle index of the first stop-ramp record
-
-    # --- time bases ----------------------------------------------------------------------
-
-    def robot_time(self) -> float:
-        """The plant's clock, on which heartbeat ages are measured (see sync_clock)."""
-        if self.sync_clock:
-            return self.link.syncs_sent * self.period
-        return time.monotonic()
-
-    # --- cycles without control (start-up, shut-down) --------------------------------------
-
-    def idle_cycle(self, controlword: int) -> None:
-        """One SYNC with zero torque and `controlword`: drives the CiA 402 state machine."""
-        if not self.lockstep:
-            self.pacer.wait()
-            self.pacer.finish()
-        link = self.link
-        link.send_sync()
-        if link.syncs_sent % self.heartbeat_every == 0:
-            link.send_heartbeat()
-        link.collect(self.recv_timeout)
-        link.send_torques(controlword, 0, 0)
-
-    def settle_pose(self, controlword: int, agree: int, max_cycles: int) -> tuple[float, float] | None:
-        """The start pose, believed only after `agree` consecutive consistent encoder frames
-        per joint (a glitch must not become the controller's initial state); None if the
-        encoders never agree within max_cycles."""
-        streak = [0, 0]
-        last = [math.nan, math.nan]
-        for _ in range(max_cycles):
-            self.idle_cycle(controlword)
-            for j, d in enumerate(self.link.drives):
-                qn = self.scaling[j].counts_to_rad(d.position)
-                ok = d.fresh and self.safety.frame_ok(d.statusword, qn, last[j], 1)
-                streak[j] = streak[j] + 1 if ok else 0
-                last[j] = qn if d.fresh else math.nan
-            if min(streak) >= agree:
-                return last[0], last[1]
-        return None
 
     # --- the control loop ----------------------------------------------------------------
 
@@ -181,27 +119,27 @@ class ControlLoop:
         pacer = self.pacer
         logger = self.logger
         stats = self.stats
+        hardware = self.hardware
+        state = hardware.state
         q, q_ref, q_ref_next = self.q, self.q_ref, self.q_ref_next
         xy_ref, tau_sent = self.xy_ref, self.tau_sent
-        dq, missed = self.dq, self.missed
+        dq, missed = state.dq, state.missed
         samples = self.samples
         period = self.period
         torque_off = self.torque_off
-        want_state = p.SW_SWITCHED_ON if torque_off else p.SW_OPERATION_ENABLED
+        want_state = hardware.holding_state
         flag_base = FLAG_TORQUE_OFF if torque_off else 0
-        heartbeat_every = self.heartbeat_every
+        heartbeat_every = hardware.heartbeat_every
         weights_every = self.weights_every
         has_weights = controller.weights() is not None
         perf_ns = time.perf_counter_ns
         sense, actuate, record = self._sense, self._actuate, self._record
-        q[0], q[1] = self.pose
-        samples.set_fresh()
-        controller.reset(q)
+        controller.reset(q)  # q is the settled start pose (JointHardware.settle_pose)
         safety.reset_control()
         reference.start(q)
         logger.event(0.0, EVENT_CONTROL_START, control_start_detail(q))
         consecutive_overruns = 0
-        sync_clock = self.sync_clock
+        sync_clock = hardware.sync_clock
         gap = 1
         progress_every = max(1, self.cycles_wanted // 50) if self.progress else 0
         trip: Trip | None = None
@@ -215,7 +153,7 @@ class ControlLoop:
             trip = (
                 safety.check_joint(0, q[0], dq[0], missed[0])
                 or safety.check_joint(1, q[1], dq[1], missed[1])
-                or self._check_drives(want_state)
+                or safety.check_drives(state, want_state)
             )
             if trip is None:
                 approaching = reference.fill(k, q_ref, q_ref_next, xy_ref)
@@ -260,70 +198,32 @@ class ControlLoop:
             self.next_k = k
         stats.cycles = k
         stats.trip = trip
+        self._count_samples()
         if progress_every:
             sys.stderr.write("\r" + " " * 60 + "\r")
         return stats
 
     def _sense(self, heartbeat: bool, gap: int) -> tuple[int, int, int, int]:
-        """The first half of every cycle (control or stop ramp): wait for it, SYNC (and the
-        master's heartbeat), the encoder frames (bounded wait), decoded. Returns the wake-up
-        jitter and the clock stamps (monotonic at SYNC, perf at SYNC and after receiving)."""
+        """The first half of every cycle (control or stop ramp): wait for it, then the
+        hardware's read (SYNC, the master's heartbeat if due, the encoder frames, the state).
+        Returns the wake-up jitter and the clock stamps (monotonic at SYNC, perf at SYNC and
+        after receiving)."""
         jitter_ns = self.pacer.wait()
         t_mono = time.monotonic_ns()
         t0 = time.perf_counter_ns()
-        link = self.link
-        link.send_sync()
-        if heartbeat:
-            link.send_heartbeat()
-        link.collect(self.recv_timeout)
-        t_rx = time.perf_counter_ns()
-        self._decode(gap)
-        return jitter_ns, t_mono, t0, t_rx
+        self.hardware.read(gap, heartbeat)
+        return jitter_ns, t_mono, t0, self.hardware.state.received_ns
 
     def _actuate(self, out0: float, out1: float) -> int:
-        """The second half: the torques (N·m) as whole drive units, remembered as sent, out in
-        the torque frames with the holding controlword. Returns the perf stamp after sending."""
-        sc0, sc1 = self.scaling
-        u0 = sc0.nm_to_units(out0)
-        u1 = sc1.nm_to_units(out1)
-        self.tau_sent[0] = sc0.units_to_nm(u0)
-        self.tau_sent[1] = sc1.units_to_nm(u1)
-        self.link.send_torques(self.holding, u0, u1)
+        """The second half: the torques (N·m) to the hardware, which leaves what it sent in
+        tau_sent. Returns the perf stamp after sending."""
+        self.hardware.write(out0, out1)
         return time.perf_counter_ns()
 
-    def _decode(self, gap: int) -> None:
-        """Accept each fresh encoder frame with a CiA 402 state that passes the glitch gate; for the
-        rest, tell the controller why and for how long its joint has had no sample.
-
-        `gap` is the number of periods since the previous cycle (more than one after an
-        overrun on the wall clock); speeds divide by the time since the last accepted frame,
-        so neither a lost frame nor a skipped period inflates them."""
-        stats, safety, gate, q, dq = self.stats, self.safety, self.gate, self.q, self.dq
-        missed, since = self.missed, self.since
-        kind, age = self.samples.kind, self.samples.age
-        for j, d in enumerate(self.link.drives):
-            periods = since[j] + gap
-            if d.fresh:
-                qn = self.scaling[j].counts_to_rad(d.position)
-                if safety.state_known(d.statusword) and gate.plausible(j, qn, q[j], dq[j], periods):
-                    dq[j] = (qn - q[j]) * self.inv_period / periods
-                    q[j] = qn
-                    self.sw[j] = d.statusword
-                    self.torque_act[j] = d.torque
-                    missed[j] = 0
-                    since[j] = 0
-                    kind[j] = FRESH
-                    age[j] = 0
-                    continue
-                d.fresh = False  # garbage or a glitch: the whole frame is ignored, like a lost one
-                stats.glitches += 1
-                kind[j] = REJECTED
-            else:
-                stats.missed_frames += 1
-                kind[j] = LATE if d.late else MISSING
-            missed[j] += 1
-            since[j] = periods
-            age[j] = periods
+    def _count_samples(self) -> None:
+        state = self.hardware.state
+        self.stats.glitches = state.glitches
+        self.stats.missed_frames = state.missed_frames
 
     def _record(self, t: float, k: int, t_mono: int, jitter_ns: int, t_rx: int, t_tx: int, t0: int,
                 tau0: float, tau1: float, overrun: int, flags: int) -> None:
@@ -334,42 +234,23 @@ class ControlLoop:
         x_ref, y_ref = self.xy_ref.tolist()
         s0, s1 = self.controller.s.tolist()
         kind0, kind1 = self.samples.kind.tolist()
-        sw, missed = self.sw, self.missed
-        sc0, sc1 = self.scaling
+        state = self.hardware.state
+        sw, missed, torque = state.statusword, state.missed, state.torque
         x, y = forward(q0, q1, self.l1, self.l2)
         sync_to_sync_ns = t0 - self.prev_t0 if self.prev_t0 else 0
         self.prev_t0 = t0
         self.pack_into(
             self.rec_buf, 0,
             t, q0, q1, r0, r1, q0 - r0, q1 - r1, s0, s1, tau0, tau1, c0, c1,
-            sc0.units_to_nm(self.torque_act[0]), sc1.units_to_nm(self.torque_act[1]),
+            torque[0], torque[1],
             x, y, x_ref, y_ref, *self.controller.internals.tolist(),
             k, t_mono,
             jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, sync_to_sync_ns * 1e-3,
-            self.link.cycle_bits * self.load_per_bit,
+            state.bus_bits * self.load_per_bit,
             missed[0], missed[1], sw[0], sw[1], overrun, flags, kind0 | (kind1 << 2),
         )
         if not self.logger.record(self.rec):
             self.stats.dropped_records += 1
-
-    def _check_drives(self, want_state: tuple[int, int]) -> Trip | None:
-        link = self.link
-        if link.bus_off:
-            return Trip(TRIP_BUS_OFF, "CAN controller reported bus-off")
-        if link.new_emcy:
-            node, code, register = link.new_emcy[0]
-            if code != p.EMCY_NO_ERROR:
-                return Trip(TRIP_EMCY, f"node {node}: EMCY 0x{code:04X}, error register 0x{register:02X}")
-            link.new_emcy.clear()
-        now = self.robot_time()
-        for d, statusword in zip(link.drives, self.sw, strict=True):
-            if d.fresh and not p.sw_is(statusword, want_state):
-                kind = TRIP_DRIVE_FAULT if p.sw_is(statusword, p.SW_FAULT) else TRIP_DRIVE_DISABLED
-                return Trip(kind, f"node {d.node}: drive in '{p.state_name(statusword)}'")
-            trip = self.safety.check_heartbeat(d.node, now - d.heartbeat_t)
-            if trip is not None:
-                return trip
-        return None
 
     # --- safe stop -----------------------------------------------------------------------
 
@@ -387,7 +268,7 @@ class ControlLoop:
             self._record(k * self.period, k, t_mono, jitter_ns, t_rx, t_tx, t0,
                          0.0, 0.0, overrun, flags)
             k += 1
-        self.tau_sent[:] = 0.0
+        self._count_samples()
 
 
 def _progress(k: int, total: int) -> None:

@@ -14,7 +14,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,12 +26,14 @@ import numpy as np
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers.bus import open_bus
-from drivers.canopen_master import DriveLink
-from drivers.canopen_startup import StartupError, configure_drives, enable_drives, shut_down, start_operation
+from drivers.canopen_startup import DriveParameters, StartupError
+from drivers.encoder_gate import EncoderGate
+from drivers.hardware import JointHardware
+from drivers.protocol import JointScaling, ProtocolIds
 from drivers.sr800sim import SR800SimBus
 from hil.config import ConfigError
 from hil.runtime.loop import ControlLoop, LoopStats
-from hil.runtime.pacing import make_pacer
+from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
 from hil.runtime.safety import TRIP_ENCODER_TIMEOUT, Trip
 
 EXIT_OK, EXIT_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
@@ -104,17 +106,46 @@ class Assembly:
     config: dict
     bus: can.BusABC
     logger: Any
-    link: DriveLink
+    hardware: JointHardware
     loop: ControlLoop
     log: Path | None
     summary: dict = field(default_factory=dict)
+
+
+def build_hardware(config: dict, bus: can.BusABC, pacer: LockstepPacer | RealtimePacer,
+                   on_frame: Callable[[int, int, bytes, int, int], object] | None) -> JointHardware:
+    """The joints' hardware interface from the config: ids, scalings, the glitch gate's limits,
+    what the start-up writes to the drives, the master's timing."""
+    loop, proto, safety = config["loop"], config["protocol"], config["safety"]
+    period = float(loop["period_s"])
+    joints = [JointScaling.from_config(j) for j in config["joints"]]
+    gate_counts = float(safety["encoder_gate_counts"])
+    gate = EncoderGate(period, safety["max_accel_rad_s2"], [j["speed_limit_rad_s"] for j in config["joints"]],
+                       [gate_counts * sc.rad_per_count for sc in joints], float(safety["absurd_speed_rad_s"]))
+    drives = DriveParameters(period_s=period, producer_heartbeat_ms=int(proto["producer_heartbeat_ms"]),
+                             consumer_heartbeat_ms=int(proto["consumer_heartbeat_ms"]),
+                             abort_connection_option=int(proto["abort_connection_option"]))
+    lockstep = loop["pacing"] == "lockstep"
+
+    def pace() -> None:  # a period without control, in real time
+        pacer.wait()
+        pacer.finish()
+
+    # On an emulated plant time is the SYNC count (one period per SYNC, whatever the wall
+    # clock did); on the robot it is the wall clock.
+    return JointHardware(bus, ProtocolIds.from_config(config), joints, gate, drives,
+                         sync_counter=bool(proto["sync_counter"]),
+                         master_heartbeat_ms=float(proto["master_heartbeat_ms"]),
+                         recv_timeout_s=float(loop["recv_timeout_s"]),
+                         sync_clock=lockstep or isinstance(bus, SR800SimBus),
+                         pace=None if lockstep else pace, on_frame=on_frame)
 
 
 @contextmanager
 def assemble(config: dict, *, metadata: dict | None = None, config_text: str = "",
              torque_off: bool = False, bus: can.BusABC | None = None,
              logger: Any = None) -> Iterator[Assembly]:
-    """Build a run: controller, reference, bus, logger, CANopen master, control loop. The
+    """Build a run: controller, reference, bus, logger, the joints' hardware, control loop. The
     logger (with `summary`) and the bus are closed on every way out, an exception included.
 
     `hil run`, the benchmarks and the tests build their runs here, so they run one thing.
@@ -139,12 +170,12 @@ def assemble(config: dict, *, metadata: dict | None = None, config_text: str = "
                                        blocking=config["loop"]["pacing"] == "lockstep")
         assembly = None
         try:
-            link = DriveLink(bus, config, on_frame=logger.frame if config["log"]["raw_frames"] else None)
-            loop = ControlLoop(config, link, controller, reference, make_pacer(config), logger,
-                               torque_off=torque_off, progress=bool(config["loop"]["progress"]),
-                               emulated_clock=isinstance(bus, SR800SimBus))
-            link.clock = loop.robot_time
-            assembly = Assembly(config, bus, logger, link, loop, path)
+            pacer = make_pacer(config)
+            hardware = build_hardware(config, bus, pacer,
+                                      logger.frame if config["log"]["raw_frames"] else None)
+            loop = ControlLoop(config, hardware, controller, reference, pacer, logger,
+                               torque_off=torque_off, progress=bool(config["loop"]["progress"]))
+            assembly = Assembly(config, bus, logger, hardware, loop, path)
             yield assembly
         finally:
             logger.close(assembly.summary if assembly is not None else {})
@@ -156,12 +187,12 @@ def execute(run: Assembly) -> dict:
     """Bring the drives up, control, then — whatever ended the loop (duration, trip, signal,
     bug) — ramp the torque to zero, disable the drives and go pre-operational. Returns the
     summary the log closes with (also left in run.summary)."""
-    config, link, loop, logger = run.config, run.link, run.loop, run.logger
+    config, hardware, loop, logger = run.config, run.hardware, run.loop, run.logger
     signals = _Signals([loop])
     stats = loop.stats
     started = time.perf_counter()
     try:
-        stats = bring_up_and_run(config, link, loop, logger, loop.torque_off)
+        stats = bring_up_and_run(config, loop, logger)
     except Exception as err:  # a bug must still end in a safe stop with the log closed
         stats.trip = Trip(TRIP_INTERNAL, f"{type(err).__name__}: {err}")
     wall = time.perf_counter() - started
@@ -175,7 +206,7 @@ def execute(run: Assembly) -> dict:
         logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}: orderly stop")
     try:
         loop.ramp_to_zero(int(config["loop"]["stop_ramp_cycles"]))
-        shut_down(link, loop.idle_cycle, loop.holding)
+        hardware.deactivate()
     except Exception as err:  # the bus itself may be gone; the log still closes
         logger.event(t_end, "shutdown_error", f"{type(err).__name__}: {err}")
     finally:
@@ -189,7 +220,7 @@ def execute(run: Assembly) -> dict:
         "glitches": stats.glitches,
         "dropped_records": logger.dropped_records,
         "dropped_frames": logger.dropped_frames,
-        "frames_ignored": link.counters.as_dict(),
+        "frames_ignored": hardware.counters.as_dict(),
         "wall_s": wall,
     })
     return run.summary
@@ -218,19 +249,19 @@ def run(config: dict, config_text: str = "", argv: Sequence[str] = (), torque_of
     return summary
 
 
-def bring_up_and_run(config: dict, link: DriveLink, bridge: ControlLoop, logger,
-                     torque_off: bool) -> LoopStats:
-    """NMT start, SDO configuration, the CiA 402 enable sequence, a settled start pose inside
-    the limits, then the control loop; a failure is a trip (the caller's safe stop follows)."""
+def bring_up_and_run(config: dict, bridge: ControlLoop, logger) -> LoopStats:
+    """Drives configured (NMT, SDO) and activated (the CiA 402 enable sequence), a settled start
+    pose inside the limits, then the control loop; a failure is a trip (the caller's safe stop
+    follows)."""
     period = float(config["loop"]["period_s"])
     timeout = float(config["loop"]["startup_timeout_s"])
     max_cycles = max(10, round(timeout / period))
+    hardware, torque_off = bridge.hardware, bridge.torque_off
     try:
-        for note in configure_drives(link, config, timeout):
+        for note in hardware.configure(timeout, max_cycles):
             logger.event(0.0, "config_mismatch", note)
-        start_operation(link, bridge.idle_cycle, max_cycles)
         logger.event(0.0, "drives_operational", "NMT operational, heartbeats seen")
-        enable_drives(link, bridge.idle_cycle, max_cycles, operation=not torque_off)
+        hardware.activate(torque_off, max_cycles)
         logger.event(0.0, "drives_enabled", "switched on (torque off)" if torque_off else "operation enabled")
     except StartupError as err:
         bridge.stats.trip = Trip(TRIP_STARTUP, str(err))
@@ -238,7 +269,7 @@ def bring_up_and_run(config: dict, link: DriveLink, bridge: ControlLoop, logger,
     if bridge.stop_signal is not None:
         bridge.stats.signal = bridge.stop_signal
         return bridge.stats
-    pose = bridge.settle_pose(bridge.holding, POSE_AGREEMENT_FRAMES, max_cycles)
+    pose = hardware.settle_pose(POSE_AGREEMENT_FRAMES, max_cycles)
     if pose is None:
         bridge.stats.trip = Trip(TRIP_ENCODER_TIMEOUT, "no consistent encoder reading before control")
         return bridge.stats
@@ -246,7 +277,6 @@ def bring_up_and_run(config: dict, link: DriveLink, bridge: ControlLoop, logger,
     if trip is not None:
         bridge.stats.trip = trip
         return bridge.stats
-    bridge.pose = pose
     bridge.pacer.start()
     return bridge.run()
 

@@ -13,16 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from drivers import protocol as p
-
-KNOWN_STATES = (
-    p.SW_NOT_READY, p.SW_SWITCH_ON_DISABLED, p.SW_READY_TO_SWITCH_ON, p.SW_SWITCHED_ON,
-    p.SW_OPERATION_ENABLED, p.SW_QUICK_STOP_ACTIVE, p.SW_FAULT_REACTION_ACTIVE, p.SW_FAULT,
-)
-# The same states as two set lookups (masks 0x4F and 0x6F): the check runs every cycle.
-_STATES_4F = frozenset(v for m, v in KNOWN_STATES if m == 0x4F)
-_STATES_6F = frozenset(v for m, v in KNOWN_STATES if m == 0x6F)
-assert len(_STATES_4F) + len(_STATES_6F) == len(KNOWN_STATES)
+from drivers.hardware import Cia402State, JointState
 
 # Trip reasons (event kinds in the log).
 TRIP_POSITION = "position_limit"
@@ -137,10 +128,11 @@ class _ControlWatch:
 class SafetyMonitor:
     """Limits on what the encoders report, how the drives behave and what the control does.
 
-    `check_joint` runs per joint and cycle; `frame_ok` judges the frames of the start pose
-    (during control hil.runtime.encoder_gate judges the position); persistent trouble trips
-    through the missed-frame counter. `check_control`
-    runs once per control cycle after the controller step; `reset_control` starts it afresh.
+    `check_joint` runs per joint and cycle (which samples to believe is the hardware
+    interface's call, drivers.encoder_gate: persistent trouble trips through the missed-frame
+    counter); `check_drives` turns what the hardware reports of the drives into trips;
+    `check_control` runs once per control cycle after the controller step; `reset_control`
+    starts it afresh.
     """
 
     def __init__(self, config: dict) -> None:
@@ -150,7 +142,6 @@ class SafetyMonitor:
         self.high = [float(j["position_limit_rad"][1]) - margin for j in config["joints"]]
         self.speed = [float(j["speed_limit_rad_s"]) for j in config["joints"]]
         self.period = float(config["loop"]["period_s"])
-        self.absurd_step = float(safety["absurd_speed_rad_s"]) * self.period
         self.missed_trip = int(config["loop"]["missed_frames_trip"])
         self.overruns_trip = int(config["loop"]["overruns_trip"])
         self.heartbeat_timeout = float(config["protocol"]["heartbeat_timeout_ms"]) * 1e-3
@@ -166,20 +157,6 @@ class SafetyMonitor:
                 zip(safety["tracking_error_trip_rad"], safety["torque_limit_nm"], strict=True))
         )
         self._k = 0
-
-    def reading_ok(self, q_new: float, q_last: float, periods: int = 1) -> bool:
-        """False for a sample no real joint could produce `periods` after the last one."""
-        return math.isfinite(q_new) and abs(q_new - q_last) <= self.absurd_step * periods
-
-    @staticmethod
-    def state_known(statusword: int) -> bool:
-        """A statusword that is some CiA 402 state: anything else is a garbage frame."""
-        return (statusword & 0x4F) in _STATES_4F or (statusword & 0x6F) in _STATES_6F
-
-    def frame_ok(self, statusword: int, q_new: float, q_last: float, periods: int = 1) -> bool:
-        """Before control, with no speed known yet: a CiA 402 state and a position no faster
-        than absurd_speed_rad_s from the last (during control the glitch gate judges it)."""
-        return self.state_known(statusword) and self.reading_ok(q_new, q_last, periods)
 
     def pose_in_limits(self, q: list[float] | tuple[float, ...]) -> Trip | None:
         for j in range(2):
@@ -223,6 +200,25 @@ class SafetyMonitor:
         self._k = k + 1
         w0, w1 = self._watch
         return w0.check(k, e0, want0, sent0) or w1.check(k, e1, want1, sent1)
+
+    def check_drives(self, hw: JointState, wanted: Cia402State) -> Trip | None:
+        """This cycle's facts about the drives: bus-off, an EMCY reporting an error, a drive
+        whose accepted frame shows another CiA 402 state than `wanted` (fault, or disabled),
+        a drive heartbeat older than the timeout."""
+        if hw.bus_off:
+            return Trip(TRIP_BUS_OFF, "CAN controller reported bus-off")
+        if hw.emcy is not None:
+            node, code, register = hw.emcy
+            return Trip(TRIP_EMCY, f"node {node}: EMCY 0x{code:04X}, error register 0x{register:02X}")
+        for i in (0, 1):
+            state = hw.drive_state[i]
+            if hw.fresh[i] and state != wanted:
+                kind = TRIP_DRIVE_FAULT if state == Cia402State.FAULT else TRIP_DRIVE_DISABLED
+                return Trip(kind, f"node {hw.nodes[i]}: drive in '{state.label}'")
+            trip = self.check_heartbeat(hw.nodes[i], hw.heartbeat_age[i])
+            if trip is not None:
+                return trip
+        return None
 
     def check_heartbeat(self, node: int, age_s: float) -> Trip | None:
         if age_s > self.heartbeat_timeout:

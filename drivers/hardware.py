@@ -1,0 +1,314 @@
+"""The two CiA 402 joint drives as a hardware interface in SI units (cf. ros2_control's
+SystemInterface): the loop reads radians and N·m and writes N·m; counts, controlwords and
+statuswords stay in here.
+
+Life cycle: `configure` (NMT reset, boot-up, SDO parameters, NMT start, operational
+heartbeats), `activate` (the CiA 402 enable sequence), `settle_pose` (the start pose the
+control begins from), then per control cycle `read` and `write`, and `deactivate` (zero
+torque, drives disabled, NMT pre-operational). The cycles without control that start-up and
+shut-down need are run here, paced by the caller's `pace` in real time.
+
+`read` fills one preallocated `JointState` in place: per joint the last accepted position
+(rad), its speed, the torque actual (N·m) and what became of this cycle's sample (fresh,
+missing, late or rejected, with its age); per drive its CiA 402 state and heartbeat age; the
+bus-off flag and an EMCY reporting an error. The safety monitor turns those facts into trips.
+Nothing is allocated per cycle: plain floats and ints, and the few numpy arrays the
+controller reads, rewritten in place.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from enum import IntEnum
+
+import can
+import numpy as np
+
+from drivers import protocol as p
+from drivers.canopen_master import DriveLink
+from drivers.canopen_startup import (
+    DriveParameters,
+    configure_drives,
+    enable_drives,
+    shut_down,
+    start_operation,
+)
+from drivers.encoder_gate import EncoderGate
+
+# What became of a joint's encoder sample this cycle (JointState.kind); the same numbers as
+# controller.base's FRESH .. REJECTED, which drivers may not import (the loop checks they agree).
+SAMPLE_FRESH, SAMPLE_MISSING, SAMPLE_LATE, SAMPLE_REJECTED = 0, 1, 2, 3
+
+
+class Cia402State(IntEnum):
+    """A drive's CiA 402 power state, decoded from its statusword (`cia402_state`)."""
+
+    UNKNOWN = 0  # no CiA 402 state: a garbage statusword
+    NOT_READY = 1
+    SWITCH_ON_DISABLED = 2
+    READY_TO_SWITCH_ON = 3
+    SWITCHED_ON = 4
+    OPERATION_ENABLED = 5
+    QUICK_STOP_ACTIVE = 6
+    FAULT_REACTION_ACTIVE = 7
+    FAULT = 8
+
+    @property
+    def label(self) -> str:
+        """The state's name as CiA 402 spells it (drivers.protocol.state_name)."""
+        return _LABELS[self]
+
+
+_PATTERNS = {
+    Cia402State.NOT_READY: p.SW_NOT_READY,
+    Cia402State.SWITCH_ON_DISABLED: p.SW_SWITCH_ON_DISABLED,
+    Cia402State.READY_TO_SWITCH_ON: p.SW_READY_TO_SWITCH_ON,
+    Cia402State.SWITCHED_ON: p.SW_SWITCHED_ON,
+    Cia402State.OPERATION_ENABLED: p.SW_OPERATION_ENABLED,
+    Cia402State.QUICK_STOP_ACTIVE: p.SW_QUICK_STOP_ACTIVE,
+    Cia402State.FAULT_REACTION_ACTIVE: p.SW_FAULT_REACTION_ACTIVE,
+    Cia402State.FAULT: p.SW_FAULT,
+}
+_LABELS = {state: p.state_name(value) for state, (_, value) in _PATTERNS.items()}
+_LABELS[Cia402State.UNKNOWN] = "unknown"
+_STATE_BITS = 0x6F  # every state's mask is within it
+
+
+def _decode_state(bits: int) -> Cia402State:
+    found = [state for state, pattern in _PATTERNS.items() if p.sw_is(bits, pattern)]
+    assert len(found) <= 1  # the profile's states are disjoint
+    return found[0] if found else Cia402State.UNKNOWN
+
+
+# One tuple index per frame: the state of every value of the statusword's state bits.
+_STATE_OF_BITS = tuple(_decode_state(bits) for bits in range(_STATE_BITS + 1))
+
+
+def cia402_state(statusword: int) -> Cia402State:
+    """The CiA 402 state a statusword reports (UNKNOWN for none: vendor bits do not count)."""
+    return _STATE_OF_BITS[statusword & _STATE_BITS]
+
+
+class JointState:
+    """What `read` knows after this cycle; preallocated, rewritten in place each cycle.
+
+    q, kind, age and tau_sent are numpy arrays because the controller reads them as such
+    (the loop hands them over as they are); the rest are plain numbers and lists."""
+
+    def __init__(self, nodes: tuple[int, int]) -> None:
+        self.nodes = nodes
+        self.q = np.zeros(2)                    # rad: the last accepted sample per joint
+        self.dq = [0.0, 0.0]                    # rad/s between the last two accepted samples
+        self.torque = [0.0, 0.0]                # N·m: torque actual of the last accepted frame
+        self.kind = np.zeros(2, dtype=np.int64)  # SAMPLE_FRESH .. SAMPLE_REJECTED, this cycle
+        self.age = np.zeros(2, dtype=np.int64)   # periods since q[j] was measured: 0 when fresh
+        self.fresh = [False, False]             # kind == SAMPLE_FRESH, as plain bools
+        self.missed = [0, 0]                    # consecutive cycles without an accepted sample
+        self.drive_state = [Cia402State.UNKNOWN, Cia402State.UNKNOWN]  # of the last accepted frame
+        self.statusword = [0, 0]                # that frame's statusword, for the log only
+        self.heartbeat_age = [0.0, 0.0]         # s since each drive's last heartbeat
+        self.bus_off = False                    # the CAN controller reported bus-off
+        self.emcy: tuple[int, int, int] | None = None  # (node, code, register) of an error EMCY
+        self.tau_sent = np.zeros(2)             # N·m: the torque last written, as quantised
+        self.bus_bits = 0                       # bits on the wire since this cycle's SYNC
+        self.received_ns = 0                    # perf_counter_ns once the cycle's frames were in
+        self.glitches = 0                       # rejected samples since the start pose
+        self.missed_frames = 0                  # missing and late samples since the start pose
+
+
+class JointHardware:
+    """The CANopen master of the two joint drives, in SI units; owns the DriveLink."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        ids: p.ProtocolIds,
+        joints: Sequence[p.JointScaling],
+        gate: EncoderGate,
+        drives: DriveParameters,
+        *,
+        sync_counter: bool,
+        master_heartbeat_ms: float,
+        recv_timeout_s: float,
+        sync_clock: bool,
+        pace: Callable[[], object] | None = None,
+        on_frame: Callable[[int, int, bytes, int, int], object] | None = None,
+    ) -> None:
+        """`sync_clock`: time is the SYNC count (an emulated plant, or lockstep) rather than
+        the monotonic clock; heartbeat ages are measured on it. `pace` is called before each
+        cycle without control (real time); None runs them back to back (lockstep)."""
+        self.period = drives.period_s
+        self.parameters = drives
+        self.scaling = tuple(joints)
+        self.gate = gate
+        self.recv_timeout = recv_timeout_s
+        self.sync_clock = sync_clock
+        self.pace = pace
+        self.heartbeat_every = max(1, round(master_heartbeat_ms * 1e-3 / self.period))
+        self.link = DriveLink(bus, ids, sync_counter=sync_counter, on_frame=on_frame,
+                              clock=self.robot_time)
+        self.ids = ids
+        self.state = JointState(ids.nodes)
+        self.holding = p.CW_SHUTDOWN   # the controlword of every torque frame; set by activate
+        self.holding_state = Cia402State.OPERATION_ENABLED  # what an active drive reports
+        self.inv_period = 1.0 / self.period
+        self._q = [0.0, 0.0]     # state.q as plain floats: the gate's arithmetic stays cheap
+        self._since = [0, 0]     # periods since the last accepted sample
+
+    @property
+    def counters(self):
+        """Frames the master ignored, by reason (drivers.canopen_master.Counters)."""
+        return self.link.counters
+
+    def robot_time(self) -> float:
+        """The plant's clock: one period per SYNC on an emulated plant, else the wall clock."""
+        if self.sync_clock:
+            return self.link.syncs_sent * self.period
+        return time.monotonic()
+
+    # --- life cycle ------------------------------------------------------------------------
+
+    def configure(self, timeout_s: float, max_cycles: int) -> list[str]:
+        """Communication up: NMT reset, boot-up, SDO parameters, NMT start, operational
+        heartbeats. Returns notes (a drive disagreeing with the config); StartupError if not."""
+        notes = configure_drives(self.link, self.scaling, self.parameters, timeout_s)
+        start_operation(self.link, self._idle, max_cycles)
+        return notes
+
+    def activate(self, torque_off: bool, max_cycles: int) -> None:
+        """The CiA 402 enable sequence: to operation enabled, or only switched on (torque off:
+        the drives never apply torque). Raises StartupError if the drives do not follow."""
+        self.holding = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
+        self.holding_state = Cia402State.SWITCHED_ON if torque_off else Cia402State.OPERATION_ENABLED
+        enable_drives(self.link, self._idle, max_cycles, operation=not torque_off)
+
+    def settle_pose(self, agree: int, max_cycles: int) -> tuple[float, float] | None:
+        """The start pose, believed only after `agree` consecutive consistent encoder frames
+        per joint (a glitch must not become the controller's initial state); None if the
+        encoders never agree within max_cycles. The state then starts from it: at rest, fresh."""
+        streak = [0, 0]
+        last = [float("nan"), float("nan")]
+        gate = self.gate
+        for _ in range(max_cycles):
+            self._idle(self.holding)
+            for j, d in enumerate(self.link.drives):
+                qn = self.scaling[j].counts_to_rad(d.position)
+                ok = (d.fresh and cia402_state(d.statusword) is not Cia402State.UNKNOWN
+                      and gate.plausible_at_start(qn, last[j], 1))
+                streak[j] = streak[j] + 1 if ok else 0
+                last[j] = qn if d.fresh else float("nan")
+            if min(streak) >= agree:
+                self._start_from(last[0], last[1])
+                return last[0], last[1]
+        return None
+
+    def _start_from(self, q0: float, q1: float) -> None:
+        st = self.state
+        st.q[0], st.q[1] = q0, q1
+        self._q[:] = (q0, q1)
+        st.dq[:] = (0.0, 0.0)
+        self._since[:] = (0, 0)
+        st.missed[:] = (0, 0)
+        st.kind[:] = SAMPLE_FRESH
+        st.age[:] = 0
+        st.fresh[:] = (True, True)
+        st.glitches = st.missed_frames = 0
+
+    def deactivate(self) -> None:
+        """Zero torque applied (one SYNC after it was sent, still in the holding state), drives
+        disabled, NMT pre-operational."""
+        self.state.tau_sent[:] = 0.0
+        shut_down(self.link, self._idle, self.holding)
+
+    def _idle(self, controlword: int) -> None:
+        """One SYNC with zero torque and `controlword`: drives the CiA 402 state machine."""
+        if self.pace is not None:
+            self.pace()
+        link = self.link
+        link.send_sync()
+        if link.syncs_sent % self.heartbeat_every == 0:
+            link.send_heartbeat()
+        link.collect(self.recv_timeout)
+        link.send_torques(controlword, 0, 0)
+
+    # --- the control cycle -----------------------------------------------------------------
+
+    def read(self, gap: int, heartbeat: bool) -> None:
+        """SYNC (and the master's heartbeat), the cycle's encoder frames (bounded wait), then
+        the state. A fresh frame with a CiA 402 state whose position passes the glitch gate is
+        accepted; the rest are rejected (garbage or a glitch: ignored like a lost frame),
+        missing or late, and the joint keeps its last accepted sample.
+
+        `gap` is the number of periods since the previous cycle (more than one after an
+        overrun on the wall clock); speeds divide by the time since the last accepted frame,
+        so neither a lost frame nor a skipped period inflates them."""
+        link = self.link
+        link.send_sync()
+        if heartbeat:
+            link.send_heartbeat()
+        link.collect(self.recv_timeout)
+        st = self.state
+        st.received_ns = time.perf_counter_ns()
+        gate, q, q_float, dq = self.gate, st.q, self._q, st.dq
+        missed, since, fresh = st.missed, self._since, st.fresh
+        kind, age = st.kind, st.age
+        for j, d in enumerate(link.drives):
+            periods = since[j] + gap
+            if d.fresh:
+                sc = self.scaling[j]
+                qn = sc.counts_to_rad(d.position)
+                state = _STATE_OF_BITS[d.statusword & _STATE_BITS]  # UNKNOWN (0) is garbage
+                if state and gate.plausible(j, qn, q_float[j], dq[j], periods):
+                    dq[j] = (qn - q_float[j]) * self.inv_period / periods
+                    q_float[j] = qn
+                    q[j] = qn
+                    st.drive_state[j] = state
+                    st.statusword[j] = d.statusword
+                    st.torque[j] = sc.units_to_nm(d.torque)
+                    fresh[j] = True
+                    missed[j] = 0
+                    since[j] = 0
+                    kind[j] = SAMPLE_FRESH
+                    age[j] = 0
+                    continue
+                st.glitches += 1
+                kind[j] = SAMPLE_REJECTED
+            else:
+                st.missed_frames += 1
+                kind[j] = SAMPLE_LATE if d.late else SAMPLE_MISSING
+            fresh[j] = False
+            missed[j] += 1
+            since[j] = periods
+            age[j] = periods
+        st.bus_off = link.bus_off
+        if link.new_emcy:
+            self._take_emcy()
+        now = self.robot_time()
+        d0, d1 = link.drives
+        st.heartbeat_age[0] = now - d0.heartbeat_t
+        st.heartbeat_age[1] = now - d1.heartbeat_t
+        st.bus_bits = link.cycle_bits
+
+    def _take_emcy(self) -> None:
+        """The first EMCY since the last look that reports an error stays in state.emcy (the
+        safety monitor trips on it); "no error" ones (an error reset) are only counted."""
+        new_emcy = self.link.new_emcy
+        for emcy in new_emcy:
+            if emcy[1] != p.EMCY_NO_ERROR:
+                self.state.emcy = emcy
+                return
+        new_emcy.clear()
+
+    def write(self, tau0_nm: float, tau1_nm: float) -> None:
+        """The torques (N·m) as whole drive units, out in the torque frames with the holding
+        controlword; what was sent, back in N·m, is left in state.tau_sent."""
+        sc0, sc1 = self.scaling
+        u0 = sc0.nm_to_units(tau0_nm)
+        u1 = sc1.nm_to_units(tau1_nm)
+        sent = self.state.tau_sent
+        sent[0] = sc0.units_to_nm(u0)
+        sent[1] = sc1.units_to_nm(u1)
+        link = self.link
+        link.send_torques(self.holding, u0, u1)
+        self.state.bus_bits = link.cycle_bits
