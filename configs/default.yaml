@@ -77,7 +77,7 @@ safety:
   torque_slew_nm_per_cycle: [5.0, 2.5]
   position_margin_rad: 0.0          # extra margin inside joints[].position_limit_rad
   absurd_speed_rad_s: 50.0          # start pose only: a jump faster than this is a bad reading
-  # The glitch gate (hil/runtime/encoder_gate.py): a sample further from where the joint can be
+  # The glitch gate (drivers/encoder_gate.py): a sample further from where the joint can be
   # (last accepted q + speed·dt, ± ½ max_accel·dt² + encoder_gate_counts; and within the
   # speed limit) is rejected, counted, logged and treated as missing.
   max_accel_rad_s2: [200.0, 200.0]  # ~2-4x what the torque clamp can give the unloaded arm
