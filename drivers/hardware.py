@@ -26,7 +26,7 @@ import can
 import numpy as np
 
 from drivers import protocol as p
-from drivers.canopen_master import DriveLink
+from drivers.canopen_master import Counters, DriveLink
 from drivers.canopen_startup import (
     DriveParameters,
     configure_drives,
@@ -106,7 +106,7 @@ class JointState:
         self.fresh = [False, False]             # kind == SAMPLE_FRESH, as plain bools
         self.missed = [0, 0]                    # consecutive cycles without an accepted sample
         self.drive_state = [Cia402State.UNKNOWN, Cia402State.UNKNOWN]  # of the last accepted frame
-        self.statusword = [0, 0]                # that frame's statusword, for the log only
+        self.statusword = [0, 0]                # of the last frame accepted in control: the log's
         self.heartbeat_age = [0.0, 0.0]         # s since each drive's last heartbeat
         self.bus_off = False                    # the CAN controller reported bus-off
         self.emcy: tuple[int, int, int] | None = None  # (node, code, register) of an error EMCY
@@ -150,14 +150,14 @@ class JointHardware:
                               clock=self.robot_time)
         self.ids = ids
         self.state = JointState(ids.nodes)
-        self.holding = p.CW_SHUTDOWN   # the controlword of every torque frame; set by activate
+        self._holding = p.CW_SHUTDOWN  # the controlword of every torque frame; set by activate
         self.holding_state = Cia402State.OPERATION_ENABLED  # what an active drive reports
         self.inv_period = 1.0 / self.period
         self._q = [0.0, 0.0]     # state.q as plain floats: the gate's arithmetic stays cheap
         self._since = [0, 0]     # periods since the last accepted sample
 
     @property
-    def counters(self):
+    def counters(self) -> Counters:
         """Frames the master ignored, by reason (drivers.canopen_master.Counters)."""
         return self.link.counters
 
@@ -179,7 +179,7 @@ class JointHardware:
     def activate(self, torque_off: bool, max_cycles: int) -> None:
         """The CiA 402 enable sequence: to operation enabled, or only switched on (torque off:
         the drives never apply torque). Raises StartupError if the drives do not follow."""
-        self.holding = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
+        self._holding = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
         self.holding_state = Cia402State.SWITCHED_ON if torque_off else Cia402State.OPERATION_ENABLED
         enable_drives(self.link, self._idle, max_cycles, operation=not torque_off)
 
@@ -191,7 +191,7 @@ class JointHardware:
         last = [float("nan"), float("nan")]
         gate = self.gate
         for _ in range(max_cycles):
-            self._idle(self.holding)
+            self._idle(self._holding)
             for j, d in enumerate(self.link.drives):
                 qn = self.scaling[j].counts_to_rad(d.position)
                 ok = (d.fresh and cia402_state(d.statusword) is not Cia402State.UNKNOWN
@@ -213,13 +213,15 @@ class JointHardware:
         st.kind[:] = SAMPLE_FRESH
         st.age[:] = 0
         st.fresh[:] = (True, True)
+        for j, d in enumerate(self.link.drives):  # the settling frames' states (known ones)
+            st.drive_state[j] = cia402_state(d.statusword)
         st.glitches = st.missed_frames = 0
 
     def deactivate(self) -> None:
         """Zero torque applied (one SYNC after it was sent, still in the holding state), drives
         disabled, NMT pre-operational."""
         self.state.tau_sent[:] = 0.0
-        shut_down(self.link, self._idle, self.holding)
+        shut_down(self.link, self._idle, self._holding)
 
     def _idle(self, controlword: int) -> None:
         """One SYNC with zero torque and `controlword`: drives the CiA 402 state machine."""
@@ -250,22 +252,23 @@ class JointHardware:
         link.collect(self.recv_timeout)
         st = self.state
         st.received_ns = time.perf_counter_ns()
-        gate, q, q_float, dq = self.gate, st.q, self._q, st.dq
+        gate, scaling, inv_period = self.gate, self.scaling, self.inv_period
+        q, q_float, dq, torque = st.q, self._q, st.dq, st.torque
         missed, since, fresh = st.missed, self._since, st.fresh
-        kind, age = st.kind, st.age
+        kind, age, drive_state, statusword = st.kind, st.age, st.drive_state, st.statusword
         for j, d in enumerate(link.drives):
             periods = since[j] + gap
             if d.fresh:
-                sc = self.scaling[j]
+                sc = scaling[j]
                 qn = sc.counts_to_rad(d.position)
                 state = _STATE_OF_BITS[d.statusword & _STATE_BITS]  # UNKNOWN (0) is garbage
                 if state and gate.plausible(j, qn, q_float[j], dq[j], periods):
-                    dq[j] = (qn - q_float[j]) * self.inv_period / periods
+                    dq[j] = (qn - q_float[j]) * inv_period / periods
                     q_float[j] = qn
                     q[j] = qn
-                    st.drive_state[j] = state
-                    st.statusword[j] = d.statusword
-                    st.torque[j] = sc.units_to_nm(d.torque)
+                    drive_state[j] = state
+                    statusword[j] = d.statusword
+                    torque[j] = sc.units_to_nm(d.torque)
                     fresh[j] = True
                     missed[j] = 0
                     since[j] = 0
@@ -310,5 +313,5 @@ class JointHardware:
         sent[0] = sc0.units_to_nm(u0)
         sent[1] = sc1.units_to_nm(u1)
         link = self.link
-        link.send_torques(self.holding, u0, u1)
+        link.send_torques(self._holding, u0, u1)
         self.state.bus_bits = link.cycle_bits

@@ -54,19 +54,18 @@ OP = 0x0627  # operation enabled, with vendor bits set
 
 
 class ScriptedDrives(can.BusABC):
-    """The drives' side of the bus as a script: `reply` frames go out on the next SYNC."""
+    """The drives' side of the bus as a script: each SYNC releases the next list of `replies`."""
 
     def __init__(self) -> None:
         super().__init__(channel="scripted")
-        self.reply: list[can.Message] = []
+        self.replies: deque[list[can.Message]] = deque()
         self.inbox: deque[can.Message] = deque()
         self.sent: list[tuple[int, bytes]] = []
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.sent.append((msg.arbitration_id, bytes(msg.data)))  # the master rewrites its frames
-        if msg.arbitration_id == IDS.sync_id:
-            self.inbox.extend(self.reply)
-            self.reply = []
+        if msg.arbitration_id == IDS.sync_id and self.replies:
+            self.inbox.extend(self.replies.popleft())
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         return (self.inbox.popleft() if self.inbox else None), False
@@ -88,17 +87,23 @@ def make_hardware(bus: can.BusABC) -> JointHardware:
                          recv_timeout_s=1e-4, sync_clock=True)
 
 
+def settled(bus: ScriptedDrives) -> JointHardware:
+    """Hardware whose start pose is both joints at their zero (four agreeing frames)."""
+    hw = make_hardware(bus)
+    bus.replies.extend([[tpdo(1, OP, 0, 0), tpdo(2, OP, 1000, 0)]] * 4)
+    assert hw.settle_pose(3, 4) == (0.0, 0.0)
+    return hw
+
+
 @pytest.fixture
 def rig():
     bus = ScriptedDrives()
-    hw = make_hardware(bus)
-    hw._start_from(0.0, 0.0)  # the start pose, as settle_pose leaves it
-    yield bus, hw
+    yield bus, settled(bus)
     bus.shutdown()
 
 
 def cycle(bus: ScriptedDrives, hw: JointHardware, *frames: can.Message, gap: int = 1) -> None:
-    bus.reply = list(frames)
+    bus.replies.append(list(frames))
     hw.read(gap, False)
 
 
@@ -176,8 +181,7 @@ def test_after_an_overrun_the_gap_counts_in_the_age_and_the_speed(rig) -> None:
                 max_size=12))
 def test_any_encoder_payload_gives_a_sample_kind_and_never_a_wrong_position(payloads) -> None:
     bus = ScriptedDrives()
-    hw = make_hardware(bus)
-    hw._start_from(0.0, 0.0)
+    hw = settled(bus)
     s = hw.state
     for pair in payloads:
         before = s.q.tolist()
@@ -271,19 +275,12 @@ def test_the_start_pose_needs_consecutive_consistent_frames() -> None:
     hw = make_hardware(bus)
     pose = [(100, 1000 - 200), (100, 1000 - 200), (100 + 5000, 1000 - 200), (100, 1000 - 200),
             (100, 1000 - 200), (101, 1000 - 200), (101, 1000 - 201)]
-    replies = iter(pose)
-
-    def send(msg: can.Message, timeout: float | None = None) -> None:
-        if msg.arbitration_id == IDS.sync_id:
-            c1, c2 = next(replies)
-            bus.reply = [tpdo(1, OP, c1, 0), tpdo(2, OP, c2, 0)]
-        ScriptedDrives.send(bus, msg, timeout)
-
-    bus.send = send  # type: ignore[method-assign]
+    bus.replies.extend([tpdo(1, OP, c1, 0), tpdo(2, OP, c2, 0)] for c1, c2 in pose)
     # no previous frame at the first; the jump (5000 counts in 1 ms) and the jump back break the streak
     assert hw.settle_pose(3, 20) == (101 * COUNT, 201 * COUNT)
     assert hw.link.syncs_sent == len(pose)
     assert hw.state.q.tolist() == [101 * COUNT, 201 * COUNT] and hw.state.kind.tolist() == [SAMPLE_FRESH] * 2
+    assert hw.state.drive_state == [Cia402State.OPERATION_ENABLED] * 2
     assert bus.sent[-1] == (IDS.rpdo1(2), struct.pack("<Hh", p.CW_SHUTDOWN, 0))   # zero torque, not enabled
     bus.shutdown()
 
