@@ -42,6 +42,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+import configs  # noqa: E402
 from bench.bench_cycle import assembled, bench_config, bring_up_and_run, pct  # noqa: E402
 from controller.base import Samples  # noqa: E402
 from controller.factory import make_controller  # noqa: E402
@@ -118,22 +119,21 @@ class SendStamps:
 class CanopenPeer:
     """A 1 kHz torque loop on the `canopen` package (see the module docstring)."""
 
-    def __init__(self, config: dict, bus) -> None:
+    def __init__(self, config: configs.Config, bus) -> None:
         import canopen
 
         self.config = config
         self.network = canopen.Network(bus)
         self.nodes = [
             self.network.add_node(canopen.RemoteNode(n, canopen.ObjectDictionary()))
-            for n in config["protocol"]["nodes"]
+            for n in config.protocol.nodes
         ]
         self.ids = p.ProtocolIds.from_config(config.protocol)
-        self.scaling = [JointScaling.from_config(j) for j in config["joints"]]
-        limits = config["safety"]
-        self.shaper = TorqueShaper(limits["torque_limit_nm"], limits["torque_slew_nm_per_cycle"])
+        self.scaling = [JointScaling.from_config(j) for j in config.joints]
+        self.shaper = TorqueShaper(config.safety.torque_limit_nm, config.safety.torque_slew_nm_per_cycle)
         self.controller = make_controller(config)
         self.reference = JointReference.of(config)
-        self.period = float(config["loop"]["period_s"])
+        self.period = config.loop.period_s
         self.q = np.zeros(2)
         self.samples = Samples()  # this peer has no glitch gate: every sample counts as fresh
         self.q_ref, self.q_ref_next, self.xy = np.zeros(2), np.zeros(2), np.zeros(2)
@@ -153,15 +153,15 @@ class CanopenPeer:
         net.connect()
         for node in self.nodes:
             node.sdo.RESPONSE_TIMEOUT = 1.0
-        for node, joint in zip(self.nodes, self.config["joints"], strict=False):
+        for node, joint in zip(self.nodes, self.config.joints, strict=False):
             node.sdo.download(0x6060, 0, struct.pack("<b", p.MODE_CST))
             node.sdo.download(0x1006, 0, struct.pack("<I", round(self.period * 1e6)))
-            node.sdo.download(0x6072, 0, struct.pack("<H", int(joint["max_torque_permille"])))
+            node.sdo.download(0x6072, 0, struct.pack("<H", joint.max_torque_permille))
         for i, cob in enumerate(self.tpdo_ids):
             net.subscribe(cob, self._make_callback(i))
         master = self.ids.heartbeat(self.ids.master_node_id)
         self._hb = net.send_periodic(
-            master, bytes([p.HB_OPERATIONAL]), self.config["protocol"]["master_heartbeat_ms"] * 1e-3
+            master, bytes([p.HB_OPERATIONAL]), self.config.protocol.master_heartbeat_ms * 1e-3
         )
         net.nmt.send_command(0x01)  # start all
         net.sync.start(self.period)
@@ -265,7 +265,7 @@ def run_bridge(seconds: float, rt: bool, tmp: Path) -> dict:
     report = apply_realtime(cfg.realtime)
     try:
         with assembled(cfg, tmp / f"peer-bridge-{int(rt)}.mcap") as (bridge, logger, bus):
-            ids = bridge.link.ids
+            ids = bridge.hardware.ids
             rpdo = tuple(ids.rpdo1(n) for n in ids.nodes)
             stamps = SendStamps(bus, ids.sync_id, rpdo, int(seconds * 3000) + 10000)
             wait = bridge.pacer.wait

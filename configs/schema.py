@@ -60,19 +60,13 @@ def _pos(hi: float = 1e6, *, inf_ok: bool = False) -> Any:
     return num(0.0, hi, lo_open=True, inf_ok=inf_ok)
 
 
-class _Transitional:
-    """TEMPORARY (remove when the last `config["section"]["key"]` reader is converted)."""
-
-    def __getitem__(self, key: str) -> Any:
-        return getattr(self, "lambda_" if key == "lambda" else key)
-
-
 # --- sections --------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class LoopConfig(_Transitional):
-    period_s: float = num(1e-5, 0.1)   # 0x1006 in whole µs; below ~0.5 ms the bus cannot carry a cycle (overruns)
+class LoopConfig:
+    # 0x1006 in whole µs; below ~0.5 ms a 1 Mbit/s bus cannot carry a cycle's frames (overruns)
+    period_s: float = num(1e-5, 0.1)
     pacing: str = choice("lockstep", "realtime")
     duration_s: float = _pos(1e6)
     recv_timeout_s: float = _pos(1.0)
@@ -85,7 +79,7 @@ class LoopConfig(_Transitional):
 
 
 @dataclass(frozen=True)
-class RealtimeConfig(_Transitional):
+class RealtimeConfig:
     sched_fifo: bool = field()
     priority: int = num(1, 99)
     mlockall: bool = field()
@@ -95,14 +89,14 @@ class RealtimeConfig(_Transitional):
 
 
 @dataclass(frozen=True)
-class BusConfig(_Transitional):
+class BusConfig:
     interface: str = field()
     channel: str | int = field()
     bitrate: int = num(10_000, 8_000_000)
 
 
 @dataclass(frozen=True)
-class ProtocolConfig(_Transitional):
+class ProtocolConfig:
     nodes: tuple[int, int] = num(1, 127)
     master_node_id: int = num(1, 127)
     sync_id: int = num(1, CAN_ID_MAX)
@@ -113,7 +107,7 @@ class ProtocolConfig(_Transitional):
     sdo_response_base: int = num(0, CAN_ID_MAX)
     sdo_request_base: int = num(0, CAN_ID_MAX)
     heartbeat_base: int = num(0, CAN_ID_MAX)
-    producer_heartbeat_ms: int = num(0, U16)      # 0x1017, UNSIGNED16; 0 = none (the bridge trips heartbeat_lost)
+    producer_heartbeat_ms: int = num(0, U16)      # 0x1017, UNSIGNED16; 0 = none (then heartbeat_lost)
     consumer_heartbeat_ms: int = num(1, U16)      # 0x1016:1 bits 0-15
     master_heartbeat_ms: int = num(1, U16)
     heartbeat_timeout_ms: int = num(1, 2**31 - 1)
@@ -122,7 +116,7 @@ class ProtocolConfig(_Transitional):
 
 
 @dataclass(frozen=True)
-class JointConfig(_Transitional):
+class JointConfig:
     name: str = field()
     counts_per_rev: int = num(1, 2**31 - 1)
     gear_ratio: float = _pos(1e5)
@@ -135,14 +129,14 @@ class JointConfig(_Transitional):
 
 
 @dataclass(frozen=True)
-class RobotConfig(_Transitional):
+class RobotConfig:
     l1_m: float = _pos(10.0)
     l2_m: float = _pos(10.0)
     elbow: int = choice(1, -1)
 
 
 @dataclass(frozen=True)
-class SafetyConfig(_Transitional):
+class SafetyConfig:
     torque_limit_nm: tuple[float, float] = _pos()
     torque_slew_nm_per_cycle: tuple[float, float] = _pos()
     position_margin_rad: float = num(0.0, 10.0)
@@ -157,7 +151,7 @@ class SafetyConfig(_Transitional):
 
 
 @dataclass(frozen=True)
-class TrajectoryConfig(_Transitional):
+class TrajectoryConfig:
     kind: str = choice("ellipse", "eight")
     period_s: float = _pos(1e5)
     centre_m: tuple[float, float] = num(-20.0, 20.0)
@@ -166,7 +160,7 @@ class TrajectoryConfig(_Transitional):
 
 
 @dataclass(frozen=True)
-class PidConfig(_Transitional):
+class PidConfig:
     kp: tuple[float, float] = num(0.0, 1e9)     # 0 = derived from the nominal model
     ki: tuple[float, float] = num(0.0, 1e12)
     kd: tuple[float, float] = num(0.0, 1e6)
@@ -175,7 +169,7 @@ class PidConfig(_Transitional):
 
 
 @dataclass(frozen=True)
-class DtsmnacConfig(_Transitional):
+class DtsmnacConfig:
     """DTSMNAC's parameters; what each does: controller/dtsmnac.py and docs/controller.md."""
 
     lambda_: tuple[float, float] = num(0.0, 1e5, key="lambda")
@@ -215,21 +209,21 @@ class DtsmnacConfig(_Transitional):
 
 
 @dataclass(frozen=True)
-class ControllerConfig(_Transitional):
+class ControllerConfig:
     kind: str = choice(*CONTROLLERS)
     pid: PidConfig = field()
     dtsmnac: DtsmnacConfig = field()
 
 
 @dataclass(frozen=True)
-class PlantScale(_Transitional):
+class PlantScale:
     inertia: float = _pos(100.0)
     viscous: float = num(0.0, 100.0)
     coulomb: float = num(0.0, 100.0)
 
 
 @dataclass(frozen=True)
-class Disturbance(_Transitional):
+class Disturbance:
     """An external torque on one joint: a pulse (constant over its duration) or a sine."""
 
     joint: int = choice(1, 2)
@@ -241,7 +235,7 @@ class Disturbance(_Transitional):
 
 
 @dataclass(frozen=True)
-class PayloadChange(_Transitional):
+class PayloadChange:
     """A payload picked up (or put down) at robot time at_s."""
 
     at_s: float = num(0.0, 1e6)
@@ -249,7 +243,7 @@ class PayloadChange(_Transitional):
 
 
 @dataclass(frozen=True)
-class PlantConfig(_Transitional):
+class PlantConfig:
     payload_kg: float = num(0.0, 1e3, inf_ok=True)   # .inf: an immovable arm (blocked-arm tests)
     scale: PlantScale = field()
     stiction_ratio: float = num(1.0, 100.0)
@@ -262,7 +256,7 @@ class PlantConfig(_Transitional):
 
 
 @dataclass(frozen=True)
-class FaultsConfig(_Transitional):
+class FaultsConfig:
     seed: int = num(0, 2**32 - 1)
     node: int | None = num(1, 127)
     drop_rate: float = num(0.0, 1.0)
@@ -276,7 +270,7 @@ class FaultsConfig(_Transitional):
 
 
 @dataclass(frozen=True)
-class LogConfig(_Transitional):
+class LogConfig:
     dir: str = field()
     path: str | None = field()
     chunk_size: int = num(1024, 2**30)
@@ -287,7 +281,7 @@ class LogConfig(_Transitional):
 
 
 @dataclass(frozen=True)
-class Config(_Transitional):
+class Config:
     """A whole run's configuration, validated (configs.load)."""
 
     loop: LoopConfig

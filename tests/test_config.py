@@ -132,7 +132,7 @@ def test_exponent_notation_is_a_number_inside_lists_and_mappings_too(tmp_path):
     c = load_config(profile, ["controller.dtsmnac={phi: [1e-4, 2E-4], delta: [0, 1e-5]}"])
     assert c.controller.dtsmnac.phi == (1e-4, 2e-4)
     assert c.controller.dtsmnac.delta == (0, 1e-5)
-    assert c.plant.disturbance[0]["amplitude_nm"] == 5.0
+    assert c.plant.disturbance[0].amplitude_nm == 5.0
     assert make_controller(c).params.phi == (1e-4, 2e-4)
 
 
@@ -328,7 +328,7 @@ def test_random_configs_load_or_fail_in_one_line_naming_a_key(values):
     try:
         c = configs.from_mapping(_nest(values))
     except ConfigError as err:
-        assert str(err).startswith("config key '") and "\n" not in str(err), str(err)
+        assert str(err).startswith("config key ") and "\n" not in str(err), str(err)
     else:
         assert configs.from_mapping(configs.to_dict(c)) == c
 

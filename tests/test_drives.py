@@ -6,15 +6,13 @@ import can
 from hypothesis import given
 from hypothesis import strategies as st
 
-from configs import load as load_config
 from drivers.canopen_master import DriveLink
-
-CONFIG = load_config(None, [])
+from drivers.protocol import ProtocolIds
 
 
 def make_link() -> DriveLink:
     # handle() never touches the bus: a python-can virtual bus stands for one
-    return DriveLink(can.Bus(interface="virtual", channel="test-drives"), CONFIG)
+    return DriveLink(can.Bus(interface="virtual", channel="test-drives"), ProtocolIds())
 
 
 @st.composite

@@ -80,7 +80,7 @@ def test_records_frames_weights_events_read_back_exactly(tmp_path):
     assert d.config == to_dict(cfg)
     assert d.summary["exit_reason"] == "duration reached" and d.summary["records"] == n
     assert [(a.name, a.data) for a in d.attachments] == [("config.yaml", b"loop:\n  period_s: 0.001\n")]
-    assert d.message_counts["/joint_states"] == n // cfg["log"]["joint_states_every"]
+    assert d.message_counts["/joint_states"] == n // cfg.log.joint_states_every
 
 
 def test_fast_producer_loses_nothing_with_a_ring_big_enough(tmp_path):

@@ -29,10 +29,10 @@ from hil.log.record import FLAG_STOPPING
 from hil.runtime.safety import SafetyMonitor
 
 CONFIG = load_config()
-RAMP = CONFIG["loop"]["stop_ramp_cycles"]
-MISSED_TRIP = CONFIG["loop"]["missed_frames_trip"]
-T0 = CONFIG["loop"]["period_s"]
-CLAMP = np.array(CONFIG["safety"]["torque_limit_nm"])
+RAMP = CONFIG.loop.stop_ramp_cycles
+MISSED_TRIP = CONFIG.loop.missed_frames_trip
+T0 = CONFIG.loop.period_s
+CLAMP = np.array(CONFIG.safety.torque_limit_nm)
 SYNC, NMT = 0x080, 0x000
 TPDO = (0x181, 0x182)
 RPDO = (0x201, 0x202)
@@ -126,12 +126,12 @@ def test_drive_fault_and_emcy_trip_within_one_cycle(tmp_path):
 def test_heartbeat_loss_trips(tmp_path):
     out, log = hil_run(tmp_path, "--duration", "3", "--set", "protocol.producer_heartbeat_ms=0")
     assert out.returncode == 1, out.stderr
-    timeout_cycles = round(CONFIG["protocol"]["heartbeat_timeout_ms"] * 1e-3 / CONFIG["loop"]["period_s"])
+    timeout_cycles = round(CONFIG.protocol.heartbeat_timeout_ms * 1e-3 / CONFIG.loop.period_s)
     assert_safe_stop(log, "heartbeat_lost", last_rx(HEARTBEAT), timeout_cycles + 1 + RAMP + 2)
 
 
 def _beyond(limit: float, joint: int):
-    scale = p.JointScaling.from_config(CONFIG["joints"][joint])
+    scale = p.JointScaling.from_config(CONFIG.joints[joint])
 
     def check(frame) -> bool:
         position = int(np.frombuffer(frame["data"][2:6].tobytes(), dtype="<i4")[0])
@@ -143,7 +143,7 @@ def test_position_limit_trips_when_pushed_beyond_the_torque_limit(tmp_path):
     push = "plant.disturbance=[{joint: 2, kind: pulse, start_s: 0.5, duration_s: 5, amplitude_nm: 80}]"
     out, log = hil_run(tmp_path, "--duration", "4", "--set", push, *LIMITS_ONLY)
     assert out.returncode == 1, out.stderr
-    limit = CONFIG["joints"][1]["position_limit_rad"][1]
+    limit = CONFIG.joints[1].position_limit_rad[1]
     assert_safe_stop(log, "position_limit", first_rx(TPDO[1], _beyond(limit, 1)), 1 + RAMP + 1)
 
 
@@ -154,8 +154,8 @@ def test_speed_limit_trips(tmp_path):
     records = read_log(log).records
     stopping = (records["flags"] & FLAG_STOPPING) != 0
     trip_cycle = int(np.argmax(stopping))
-    dq = np.diff(records["q"][: trip_cycle + 1, 1]) / CONFIG["loop"]["period_s"]
-    limit = CONFIG["joints"][1]["speed_limit_rad_s"]
+    dq = np.diff(records["q"][: trip_cycle + 1, 1]) / CONFIG.loop.period_s
+    limit = CONFIG.joints[1].speed_limit_rad_s
     assert np.abs(dq[:-1]).max() <= limit < abs(dq[-1])  # tripped on the first cycle beyond
     assert stopping[trip_cycle:].all() and len(records) - trip_cycle == 1 + RAMP + 1
     assert_safe_stop(log, "speed_limit", lambda frames: 0, len(records) + RAMP + 50)
@@ -171,7 +171,7 @@ def test_persistent_absurd_readings_trip_and_single_glitches_are_ignored(tmp_pat
     assert np.count_nonzero((records["flags"] & FLAG_STOPPING) == 0) == 2000
     assert records["missed"].max() < MISSED_TRIP
     step = np.abs(np.diff(records["q"], axis=0)).max()
-    assert step < CONFIG["safety"]["absurd_speed_rad_s"] * CONFIG["loop"]["period_s"]
+    assert step < CONFIG.safety.absurd_speed_rad_s * CONFIG.loop.period_s
 
 
 def test_garbage_and_error_frames_are_counted_and_ignored(tmp_path):
@@ -194,7 +194,7 @@ def test_consecutive_overruns_trip(tmp_path):
     assert out.returncode == 1, out.stdout + out.stderr
     data = read_log(log)
     assert "overruns" in [e["kind"] for e in data.events]
-    assert data.records["overruns"].sum() >= CONFIG["loop"]["overruns_trip"]
+    assert data.records["overruns"].sum() >= CONFIG.loop.overruns_trip
     assert_safe_stop(log, "overruns", lambda frames: 0, 10**6)
 
 
@@ -246,7 +246,7 @@ def test_blocked_arm_trips_torque_saturated_within_half_a_second_of_the_clamp(tm
     assert (zero_for_good - first_clamp) * T0 <= 0.5              # robot time from the clamp to zero torque
     # tripped on the 250th cycle at the clamp (the tripping cycle logs no wish: 249 are seen)
     joint = tripped_joint(next(e["detail"] for e in data.events if e["kind"] == "torque_saturated"))
-    held = round(CONFIG["safety"]["saturation_trip_s"] / T0)
+    held = round(CONFIG.safety.saturation_trip_s / T0)
     assert at_clamp[k_trip - held + 1:, joint].all() and not at_clamp[k_trip - held, joint]
     assert_safe_stop(log, "torque_saturated", sync_of_cycle(records, first_clamp), round(0.5 / T0))
 

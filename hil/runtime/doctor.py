@@ -376,9 +376,9 @@ def run_doctor(config: Config, bus_spec: str | None, probes: Probes | None = Non
                 "check the adapter with its vendor's tools",
             )
         )
-    checks.extend(check_permissions(p, int(rt["priority"])))
+    checks.extend(check_permissions(p, rt.priority))
     checks.append(check_governor(p))
-    checks.append(check_isolation(p, rt["cpu"]))
+    checks.append(check_isolation(p, rt.cpu))
     return checks
 
 

@@ -11,12 +11,13 @@ import signal
 import sys
 import threading
 
+from configs import Config
 from drivers.bus import open_bus
 from drivers.emulator import Emulator
 from drivers.emulator_node import serve
 
 
-def emulate(config: dict) -> int:
+def emulate(config: Config) -> int:
     stop = threading.Event()
     received: list[int] = []
 
