@@ -51,7 +51,8 @@ class Row:
     seeded: bool = False
 
 
-# The encoder noise draws from a stream seeded by faults.seed (drivers/emulator.py), so it is seeded too.
+# The encoder noise draws from a stream seeded by faults.seed (drivers/sr800sim/emulator.py), so it is
+# seeded too.
 ROWS: tuple[Row, ...] = (
     Row("default", "default"),
     Row("noise-0.5", "encoder noise 0.5 counts", ("plant.encoder_noise_counts=0.5",), True),

@@ -151,7 +151,7 @@ def floor() -> dict:
     # the emulator's own wire model: bus load it reports in a short run
     import can
 
-    from drivers.emulator import Emulator
+    from drivers.sr800sim.emulator import Emulator
 
     emu = Emulator(cfg)
     loads = []

@@ -27,8 +27,8 @@ from controller.base import FRESH, MISSING, Controller, Samples
 from controller.factory import make_controller
 from controller.kinematics import forward
 from controller.trajectory import JointReference
-from drivers.plant import SR800Plant
 from drivers.protocol import JointScaling
+from drivers.sr800sim.plant import SR800Plant
 from hil.runtime.safety import TorqueShaper
 
 

@@ -9,7 +9,7 @@ import configs
 from drivers import protocol as p
 from drivers.bus import BusOpenError, drop_queued_frames, open_bus, receive_filters
 from drivers.bustiming import BusLoad, bus_load, frame_bits, frame_time_s
-from drivers.sr800sim import SR800SimBus
+from drivers.sr800sim.bus import SR800SimBus
 
 
 def test_frame_bits_worst_case_stuffing():

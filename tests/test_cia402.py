@@ -1,4 +1,4 @@
-"""One emulated drive (drivers/cia402.py): state machine, SDO objects, NMT, heartbeats, comm loss."""
+"""One emulated drive (drivers/sr800sim/cia402.py): state machine, SDO objects, NMT, heartbeats, comm loss."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 
 import configs
 from drivers import protocol as p
-from drivers.cia402 import (
+from drivers.sr800sim.cia402 import (
     FAULT,
     OPERATION_ENABLED,
     QUICK_STOP_ACTIVE,

@@ -1,4 +1,4 @@
-"""The emulator core (drivers/emulator.py), its python-can plugin (sr800sim) and its node loop."""
+"""The emulator core (drivers/sr800sim/emulator.py), its python-can plugin (sr800sim) and its node loop."""
 
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ import yaml
 import configs
 from configs import Config
 from drivers import protocol as p
-from drivers.emulator import Emulator
-from drivers.emulator_node import serve
-from drivers.plant import SR800Plant
-from drivers.sr800sim import SR800SimBus
+from drivers.sr800sim.bus import SR800SimBus
+from drivers.sr800sim.emulator import Emulator
+from drivers.sr800sim.plant import SR800Plant
+from drivers.sr800sim.serve import serve
 
 US = 1e-6
 

@@ -1,4 +1,4 @@
-"""Fault injection (drivers/faults.py through the emulator): seeded, reproducible, counted."""
+"""Fault injection (drivers/sr800sim/faults.py through the emulator): seeded, reproducible, counted."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 import configs
 from configs import Config, ConfigError
 from drivers import protocol as p
-from drivers.emulator import Emulator
+from drivers.sr800sim.emulator import Emulator
 from tests.test_emulator import SYNC, drain, ready, rpdos
 
 US = 1e-6

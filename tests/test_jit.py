@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.plant import _substeps
+from drivers.sr800sim.plant import _substeps
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""Behaviour of the emulator's true SR-800 plant (drivers/plant.py), with numbers."""
+"""Behaviour of the emulator's true SR-800 plant (drivers/sr800sim/plant.py), with numbers."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 
 import configs
 from configs import Config
-from drivers.plant import COULOMB, VISCOUS
-from drivers.plant import SR800Plant as _Plant
+from drivers.sr800sim.plant import COULOMB, VISCOUS
+from drivers.sr800sim.plant import SR800Plant as _Plant
 
 DEFAULTS = configs.load()
 

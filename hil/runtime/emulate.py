@@ -13,8 +13,8 @@ import threading
 
 from configs import Config
 from drivers.bus import open_bus
-from drivers.emulator import Emulator
-from drivers.emulator_node import serve
+from drivers.sr800sim.emulator import Emulator
+from drivers.sr800sim.serve import serve
 
 
 def emulate(config: Config) -> int:

@@ -31,7 +31,7 @@ from drivers.canopen_startup import DriveParameters, StartupError
 from drivers.encoder_gate import EncoderGate
 from drivers.hardware import JointHardware
 from drivers.protocol import JointScaling, ProtocolIds
-from drivers.sr800sim import SR800SimBus
+from drivers.sr800sim.bus import SR800SimBus
 from hil.runtime.loop import ControlLoop, LoopStats
 from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
 from hil.runtime.safety import TRIP_ENCODER_TIMEOUT, Trip

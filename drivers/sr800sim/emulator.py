@@ -1,9 +1,9 @@
 """The SR-800's two servo amplifiers and the arm they move, as a frames-in/frames-out core.
 
-`Emulator(config)` holds two CiA 402 drives (drivers/cia402.py), the true plant
-(drivers/plant.py), the fault injector and a model of the wire. It does no I/O: frames
+`Emulator(config)` holds two CiA 402 drives (drivers/sr800sim/cia402.py), the true plant
+(drivers/sr800sim/plant.py), the fault injector and a model of the wire. It does no I/O: frames
 come in through `receive(msg)`, frames go out through the deque `outbox` in wire order.
-sr800sim.py wraps it as a python-can bus, emulator_node.py runs it on a real one.
+bus.py wraps it as a python-can bus, serve.py runs it on a real one.
 
 Time. Emulated time advances exactly one loop.period_s per SYNC, so a lockstep run is
 bit-for-bit reproducible. On SYNC k (t_k = k T0): the plant integrates [t_{k-1}, t_k]
@@ -36,9 +36,9 @@ import can
 from configs.schema import Config
 from drivers import protocol as p
 from drivers.bustiming import ERROR_FRAME_BITS, BusLoad, frame_time_s
-from drivers.cia402 import Drive, DriveSettings
-from drivers.faults import FaultInjector
-from drivers.plant import SR800Plant
+from drivers.sr800sim.cia402 import Drive, DriveSettings
+from drivers.sr800sim.faults import FaultInjector
+from drivers.sr800sim.plant import SR800Plant
 
 # Error frame as SocketCAN reports one: protocol violation (0x08) | bus error (0x80), stuff error.
 ERROR_FRAME_ID = 0x088

@@ -20,7 +20,7 @@ import can
 
 import configs
 from configs import Config
-from drivers.emulator import Emulator
+from drivers.sr800sim.emulator import Emulator
 
 
 def emulator_config(config: Config | dict | str | Path | None) -> Config:

@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import can
 
-from drivers.emulator import Emulator
+from drivers.sr800sim.emulator import Emulator
 
 
 def serve(bus: can.BusABC, emulator: Emulator, stop: threading.Event | Callable[[], bool],
