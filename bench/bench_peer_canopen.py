@@ -47,7 +47,7 @@ from bench.bench_cycle import assembled, bench_config, bring_up_and_run, pct  # 
 from controller.base import Samples  # noqa: E402
 from controller.factory import make_controller  # noqa: E402
 from controller.trajectory import JointReference  # noqa: E402
-from drivers import protocol as p  # noqa: E402
+from drivers import protocol  # noqa: E402
 from drivers.bus import open_bus  # noqa: E402
 from drivers.protocol import JointScaling  # noqa: E402
 from hil.runtime.safety import TorqueShaper  # noqa: E402
@@ -128,7 +128,7 @@ class CanopenPeer:
             self.network.add_node(canopen.RemoteNode(n, canopen.ObjectDictionary()))
             for n in config.protocol.nodes
         ]
-        self.ids = p.ProtocolIds.from_config(config.protocol)
+        self.ids = protocol.ProtocolIds.from_config(config.protocol)
         self.scaling = [JointScaling.from_config(j) for j in config.joints]
         self.shaper = TorqueShaper(config.safety.torque_limit_nm, config.safety.torque_slew_nm_per_cycle)
         self.controller = make_controller(config)
@@ -154,14 +154,14 @@ class CanopenPeer:
         for node in self.nodes:
             node.sdo.RESPONSE_TIMEOUT = 1.0
         for node, joint in zip(self.nodes, self.config.joints, strict=False):
-            node.sdo.download(0x6060, 0, struct.pack("<b", p.MODE_CST))
+            node.sdo.download(0x6060, 0, struct.pack("<b", protocol.MODE_CST))
             node.sdo.download(0x1006, 0, struct.pack("<I", round(self.period * 1e6)))
             node.sdo.download(0x6072, 0, struct.pack("<H", joint.max_torque_permille))
         for i, cob in enumerate(self.tpdo_ids):
             net.subscribe(cob, self._make_callback(i))
         master = self.ids.heartbeat(self.ids.master_node_id)
         self._hb = net.send_periodic(
-            master, bytes([p.HB_OPERATIONAL]), self.config.protocol.master_heartbeat_ms * 1e-3
+            master, bytes([protocol.HB_OPERATIONAL]), self.config.protocol.master_heartbeat_ms * 1e-3
         )
         net.nmt.send_command(0x01)  # start all
         net.sync.start(self.period)
@@ -184,15 +184,15 @@ class CanopenPeer:
         q[0], q[1] = sc0.counts_to_rad(self.pos[0]), sc1.counts_to_rad(self.pos[1])
         if not self.enabled:  # CiA 402 enable sequence from the statusword, zero torque
             states = [s & 0x6F for s in self.sw]
-            if all(p.sw_is(s, p.SW_OPERATION_ENABLED) for s in self.sw):
+            if all(protocol.sw_is(s, protocol.SW_OPERATION_ENABLED) for s in self.sw):
                 self.enabled = True
                 self.controller.reset(q)
                 self.reference.start(q)
                 self.k = -1
             else:
-                cw = p.CW_SHUTDOWN
+                cw = protocol.CW_SHUTDOWN
                 if all(s == 0x21 for s in states) or all(s == 0x23 for s in states):
-                    cw = p.CW_SWITCH_ON if states[0] == 0x21 else p.CW_ENABLE_OPERATION
+                    cw = protocol.CW_SWITCH_ON if states[0] == 0x21 else protocol.CW_ENABLE_OPERATION
                 self._send(cw, 0, 0)
                 return
         self.k += 1
@@ -202,7 +202,7 @@ class CanopenPeer:
         out1 = self.shaper.shape(float(tau[1]), self.tau_sent[1], 1)
         u0, u1 = sc0.nm_to_units(out0), sc1.nm_to_units(out1)
         self.tau_sent[0], self.tau_sent[1] = sc0.units_to_nm(u0), sc1.units_to_nm(u1)
-        self._send(p.CW_ENABLE_OPERATION, u0, u1)
+        self._send(protocol.CW_ENABLE_OPERATION, u0, u1)
         self.cycles += 1
 
     def _send(self, cw: int, u0: int, u1: int) -> None:
@@ -215,7 +215,7 @@ class CanopenPeer:
             net.sync.stop()
         with self.lock:
             self.enabled = True  # keep the callback from re-enabling
-            self._send(p.CW_DISABLE_VOLTAGE, 0, 0)
+            self._send(protocol.CW_DISABLE_VOLTAGE, 0, 0)
         with contextlib.suppress(Exception):
             self._hb.stop()
         net.disconnect()

@@ -143,9 +143,9 @@ class DTSMNAC(Controller):
 
     name = "dtsmnac"
 
-    def __init__(self, p: DtsmnacConfig, task: ControlTask) -> None:
+    def __init__(self, params: DtsmnacConfig, task: ControlTask) -> None:
         super().__init__()
-        self.params = p
+        self.params = p = params
         self.t0 = t0 = task.period_s
         m, md, n = p.neurons, p.neurons_delta, p.history
         self.m, self.n = m, n

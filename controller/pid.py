@@ -116,17 +116,17 @@ class PID(Controller):
             if self._fresh:
                 self._e_prev[j] = e
             d = a * self._d[j] + self.kd[j] * (1.0 - a) * (e - self._e_prev[j]) / t0
-            p = self.kp[j] * e
+            prop = self.kp[j] * e
             lim = self.limit[j]
             i_new = min(max(self._i[j] + self.ki[j] * t0 * e, -lim), lim)
-            u = p + i_new + d
+            u = prop + i_new + d
             if (u > lim and e > 0.0) or (u < -lim and e < 0.0):
                 i_new = self._i[j]
-                u = p + i_new + d
+                u = prop + i_new + d
             self._i[j], self._d[j], self._e_prev[j] = i_new, d, e
             out[j] = min(max(u, -lim), lim)
             self.s[j] = -e
-            internals[j], internals[2 + j], internals[4 + j] = p, i_new, d
+            internals[j], internals[2 + j], internals[4 + j] = prop, i_new, d
             internals[6 + j] = -e
         self._fresh = False
         return out

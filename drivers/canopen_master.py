@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import can
 
-from drivers import protocol as p
+from drivers import protocol
 from drivers.bustiming import FRAME_BITS
 from drivers.frames import DIR_RX, DIR_TX, FLAG_ERROR_FRAME
 
@@ -68,7 +68,7 @@ class DriveLink:
     def __init__(
         self,
         bus: can.BusABC,
-        ids: p.ProtocolIds,
+        ids: protocol.ProtocolIds,
         sync_counter: bool = True,
         on_frame: Callable[[int, int, bytes, int, int], object] | None = None,
         clock: Callable[[], float] = time.monotonic,
@@ -92,7 +92,7 @@ class DriveLink:
         ]
         self.heartbeat_msg = can.Message(
             arbitration_id=self.ids.heartbeat(self.ids.master_node_id),
-            data=p.encode_heartbeat(p.HB_OPERATIONAL), is_extended_id=False,
+            data=protocol.encode_heartbeat(protocol.HB_OPERATIONAL), is_extended_id=False,
         )
         self.route: dict[int, tuple[int, int]] = {}
         for i, d in enumerate(self.drives):
@@ -129,14 +129,14 @@ class DriveLink:
         for d in self.drives:
             d.fresh = False
         if self.sync_counter_on:
-            self.sync_counter = p.next_sync_counter(self.sync_counter)
+            self.sync_counter = protocol.next_sync_counter(self.sync_counter)
             self.sync_msg.data[0] = self.sync_counter
         self.syncs_sent += 1
         return self._send(self.sync_msg)
 
     def send_torques(self, controlword: int, units0: int, units1: int) -> None:
-        p.pack_rpdo1_into(self.rpdo_msgs[0].data, controlword, units0)
-        p.pack_rpdo1_into(self.rpdo_msgs[1].data, controlword, units1)
+        protocol.pack_rpdo1_into(self.rpdo_msgs[0].data, controlword, units0)
+        protocol.pack_rpdo1_into(self.rpdo_msgs[1].data, controlword, units1)
         self._send(self.rpdo_msgs[0])
         self._send(self.rpdo_msgs[1])
 
@@ -144,7 +144,7 @@ class DriveLink:
         self._send(self.heartbeat_msg)
 
     def send_nmt(self, command: int, node: int = 0) -> None:
-        self._send(can.Message(arbitration_id=self.ids.nmt_id, data=p.encode_nmt(command, node),
+        self._send(can.Message(arbitration_id=self.ids.nmt_id, data=protocol.encode_nmt(command, node),
                                is_extended_id=False))
 
     # --- receiving -----------------------------------------------------------------------
@@ -168,7 +168,7 @@ class DriveLink:
         kind, i = route
         drive = self.drives[i]
         if kind == _KIND_TPDO:
-            tpdo = p.decode_tpdo1(data)
+            tpdo = protocol.decode_tpdo1(data)
             if tpdo is None:
                 self.counters.malformed += 1
                 return 0
@@ -176,14 +176,14 @@ class DriveLink:
             drive.fresh = True
             return 1 << i
         if kind == _KIND_HEARTBEAT:
-            state = p.decode_heartbeat(data)
+            state = protocol.decode_heartbeat(data)
             if state is None:
                 self.counters.malformed += 1
                 return 0
             drive.heartbeat_state = state
             drive.heartbeat_t = self.clock()
         elif kind == _KIND_EMCY:
-            emcy = p.decode_emcy(data)
+            emcy = protocol.decode_emcy(data)
             if emcy is None:
                 self.counters.malformed += 1
                 return 0
@@ -191,7 +191,7 @@ class DriveLink:
             drive.emcy.append((emcy[0], emcy[1]))
             self.new_emcy.append((drive.node, emcy[0], emcy[1]))
         else:
-            sdo = p.decode_sdo(data)
+            sdo = protocol.decode_sdo(data)
             if sdo is None:
                 self.counters.malformed += 1
                 return 0
@@ -248,14 +248,14 @@ class DriveLink:
             raise SdoError(f"node {node}: no SDO response")
         reply = self.sdo_reply[i]
         assert reply is not None
-        if reply[0] == p.SDO_ABORT:
+        if reply[0] == protocol.SDO_ABORT:
             code = struct.unpack("<I", reply[3])[0]
             raise SdoError(f"node {node}: SDO 0x{reply[1]:04X}:{reply[2]} aborted, code 0x{code:08X}")
         return reply
 
     def sdo_download(self, i: int, index: int, sub: int, value: bytes, timeout_s: float = 0.5) -> None:
-        self._sdo(i, p.encode_sdo_download(index, sub, value), timeout_s)
+        self._sdo(i, protocol.encode_sdo_download(index, sub, value), timeout_s)
 
     def sdo_upload(self, i: int, index: int, sub: int, timeout_s: float = 0.5) -> bytes:
-        command, _, _, data = self._sdo(i, p.encode_sdo_upload(index, sub), timeout_s)
-        return p.sdo_expedited_payload(command, data)
+        command, _, _, data = self._sdo(i, protocol.encode_sdo_upload(index, sub), timeout_s)
+        return protocol.sdo_expedited_payload(command, data)

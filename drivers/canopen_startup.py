@@ -12,7 +12,7 @@ import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from drivers import protocol as p
+from drivers import protocol
 from drivers.canopen_master import DriveLink, SdoError
 
 
@@ -34,13 +34,14 @@ class DriveParameters:
     abort_connection_option: int   # 0x6007: the reaction to a lost master
 
 
-def configure_drives(link: DriveLink, joints: Sequence[p.JointScaling], params: DriveParameters,
+def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], params: DriveParameters,
                      timeout_s: float) -> list[str]:
     """Reset communication, wait for boot-up, write the drive parameters; returns notes."""
-    link.send_nmt(p.NMT_RESET_COMMUNICATION)
-    booted = link.wait_for(lambda: all(d.heartbeat_state == p.HB_BOOTUP for d in link.drives), timeout_s)
+    link.send_nmt(protocol.NMT_RESET_COMMUNICATION)
+    booted = link.wait_for(lambda: all(d.heartbeat_state == protocol.HB_BOOTUP for d in link.drives),
+                           timeout_s)
     if not booted:
-        missing = [d.node for d in link.drives if d.heartbeat_state != p.HB_BOOTUP]
+        missing = [d.node for d in link.drives if d.heartbeat_state != protocol.HB_BOOTUP]
         raise StartupError(f"no boot-up frame from node(s) {missing} after NMT reset communication")
     period_us = round(params.period_s * 1e6)
     consumer = (link.ids.master_node_id << 16) | params.consumer_heartbeat_ms
@@ -48,7 +49,7 @@ def configure_drives(link: DriveLink, joints: Sequence[p.JointScaling], params: 
     for i, d in enumerate(link.drives):
         joint = joints[i]
         try:
-            link.sdo_download(i, 0x6060, 0, struct.pack("<b", p.MODE_CST))
+            link.sdo_download(i, 0x6060, 0, struct.pack("<b", protocol.MODE_CST))
             link.sdo_download(i, 0x1006, 0, struct.pack("<I", period_us))
             link.sdo_download(i, 0x1017, 0, struct.pack("<H", params.producer_heartbeat_ms))
             link.sdo_download(i, 0x1016, 1, struct.pack("<I", consumer))
@@ -58,7 +59,7 @@ def configure_drives(link: DriveLink, joints: Sequence[p.JointScaling], params: 
             rated_mnm = struct.unpack("<I", link.sdo_upload(i, 0x6076, 0).ljust(4, b"\0"))[0]
         except SdoError as err:
             raise StartupError(str(err)) from None
-        if mode != p.MODE_CST:
+        if mode != protocol.MODE_CST:
             raise StartupError(f"node {d.node}: mode of operation display is {mode}, not 10 (CST)")
         rated_cfg = joint.rated_torque_nm * 1000.0
         if rated_mnm and abs(rated_mnm - rated_cfg) > 0.5:
@@ -71,12 +72,12 @@ def configure_drives(link: DriveLink, joints: Sequence[p.JointScaling], params: 
 
 def start_operation(link: DriveLink, idle: IdleCycle, max_cycles: int) -> None:
     """NMT start, then wait for operational heartbeats while SYNC runs."""
-    link.send_nmt(p.NMT_START)
+    link.send_nmt(protocol.NMT_START)
     for _ in range(max_cycles):
-        idle(p.CW_SHUTDOWN)
-        if all(d.heartbeat_state == p.HB_OPERATIONAL for d in link.drives):
+        idle(protocol.CW_SHUTDOWN)
+        if all(d.heartbeat_state == protocol.HB_OPERATIONAL for d in link.drives):
             return
-    missing = [d.node for d in link.drives if d.heartbeat_state != p.HB_OPERATIONAL]
+    missing = [d.node for d in link.drives if d.heartbeat_state != protocol.HB_OPERATIONAL]
     raise StartupError(f"node(s) {missing} did not report operational after NMT start")
 
 
@@ -84,27 +85,29 @@ def _step(link: DriveLink, idle: IdleCycle, controlword: int, state: tuple[int, 
           name: str, max_cycles: int) -> None:
     for _ in range(max_cycles):
         idle(controlword)
-        if all(d.fresh and p.sw_is(d.statusword, state) for d in link.drives):
+        if all(d.fresh and protocol.sw_is(d.statusword, state) for d in link.drives):
             return
-    states = ", ".join(f"node {d.node}: {p.state_name(d.statusword)}" for d in link.drives)
+    states = ", ".join(f"node {d.node}: {protocol.state_name(d.statusword)}" for d in link.drives)
     raise StartupError(f"drives did not reach '{name}' ({states})")
 
 
 def enable_drives(link: DriveLink, idle: IdleCycle, max_cycles: int, operation: bool = True) -> None:
     """CiA 402: fault reset if needed, shutdown, switch on, enable operation (unless torque-off)."""
-    idle(p.CW_SHUTDOWN)
-    if any(p.sw_is(d.statusword, p.SW_FAULT) for d in link.drives):
-        idle(p.CW_DISABLE_VOLTAGE)
-        idle(p.CW_FAULT_RESET)
-    _step(link, idle, p.CW_SHUTDOWN, p.SW_READY_TO_SWITCH_ON, "ready to switch on", max_cycles)
-    _step(link, idle, p.CW_SWITCH_ON, p.SW_SWITCHED_ON, "switched on", max_cycles)
+    idle(protocol.CW_SHUTDOWN)
+    if any(protocol.sw_is(d.statusword, protocol.SW_FAULT) for d in link.drives):
+        idle(protocol.CW_DISABLE_VOLTAGE)
+        idle(protocol.CW_FAULT_RESET)
+    _step(link, idle, protocol.CW_SHUTDOWN, protocol.SW_READY_TO_SWITCH_ON, "ready to switch on", max_cycles)
+    _step(link, idle, protocol.CW_SWITCH_ON, protocol.SW_SWITCHED_ON, "switched on", max_cycles)
     if operation:
-        _step(link, idle, p.CW_ENABLE_OPERATION, p.SW_OPERATION_ENABLED, "operation enabled", max_cycles)
+        _step(link, idle, protocol.CW_ENABLE_OPERATION, protocol.SW_OPERATION_ENABLED, "operation enabled",
+              max_cycles)
 
 
-def shut_down(link: DriveLink, idle: IdleCycle, holding: int = p.CW_ENABLE_OPERATION) -> None:
+def shut_down(link: DriveLink, idle: IdleCycle, holding: int = protocol.CW_ENABLE_OPERATION) -> None:
     """Zero torque applied (one SYNC after it was sent, still in the `holding` state), drives
     disabled, NMT pre-operational."""
-    for controlword in (holding, p.CW_SHUTDOWN, p.CW_DISABLE_VOLTAGE, p.CW_DISABLE_VOLTAGE):
+    off = protocol.CW_DISABLE_VOLTAGE
+    for controlword in (holding, protocol.CW_SHUTDOWN, off, off):
         idle(controlword)
-    link.send_nmt(p.NMT_PRE_OPERATIONAL)
+    link.send_nmt(protocol.NMT_PRE_OPERATIONAL)

@@ -25,7 +25,7 @@ from enum import IntEnum
 import can
 import numpy as np
 
-from drivers import protocol as p
+from drivers import protocol
 from drivers.canopen_master import Counters, DriveLink
 from drivers.canopen_startup import (
     DriveParameters,
@@ -61,22 +61,22 @@ class Cia402State(IntEnum):
 
 
 _PATTERNS = {
-    Cia402State.NOT_READY: p.SW_NOT_READY,
-    Cia402State.SWITCH_ON_DISABLED: p.SW_SWITCH_ON_DISABLED,
-    Cia402State.READY_TO_SWITCH_ON: p.SW_READY_TO_SWITCH_ON,
-    Cia402State.SWITCHED_ON: p.SW_SWITCHED_ON,
-    Cia402State.OPERATION_ENABLED: p.SW_OPERATION_ENABLED,
-    Cia402State.QUICK_STOP_ACTIVE: p.SW_QUICK_STOP_ACTIVE,
-    Cia402State.FAULT_REACTION_ACTIVE: p.SW_FAULT_REACTION_ACTIVE,
-    Cia402State.FAULT: p.SW_FAULT,
+    Cia402State.NOT_READY: protocol.SW_NOT_READY,
+    Cia402State.SWITCH_ON_DISABLED: protocol.SW_SWITCH_ON_DISABLED,
+    Cia402State.READY_TO_SWITCH_ON: protocol.SW_READY_TO_SWITCH_ON,
+    Cia402State.SWITCHED_ON: protocol.SW_SWITCHED_ON,
+    Cia402State.OPERATION_ENABLED: protocol.SW_OPERATION_ENABLED,
+    Cia402State.QUICK_STOP_ACTIVE: protocol.SW_QUICK_STOP_ACTIVE,
+    Cia402State.FAULT_REACTION_ACTIVE: protocol.SW_FAULT_REACTION_ACTIVE,
+    Cia402State.FAULT: protocol.SW_FAULT,
 }
-_LABELS = {state: p.state_name(value) for state, (_, value) in _PATTERNS.items()}
+_LABELS = {state: protocol.state_name(value) for state, (_, value) in _PATTERNS.items()}
 _LABELS[Cia402State.UNKNOWN] = "unknown"
 _STATE_BITS = 0x6F  # every state's mask is within it
 
 
 def _decode_state(bits: int) -> Cia402State:
-    found = [state for state, pattern in _PATTERNS.items() if p.sw_is(bits, pattern)]
+    found = [state for state, pattern in _PATTERNS.items() if protocol.sw_is(bits, pattern)]
     assert len(found) <= 1  # the profile's states are disjoint
     return found[0] if found else Cia402State.UNKNOWN
 
@@ -123,8 +123,8 @@ class JointHardware:
     def __init__(
         self,
         bus: can.BusABC,
-        ids: p.ProtocolIds,
-        joints: Sequence[p.JointScaling],
+        ids: protocol.ProtocolIds,
+        joints: Sequence[protocol.JointScaling],
         gate: EncoderGate,
         drives: DriveParameters,
         *,
@@ -150,7 +150,7 @@ class JointHardware:
                               clock=self.robot_time)
         self.ids = ids
         self.state = JointState(ids.nodes)
-        self._holding = p.CW_SHUTDOWN  # the controlword of every torque frame; set by activate
+        self._holding = protocol.CW_SHUTDOWN  # the controlword of every torque frame; set by activate
         self.holding_state = Cia402State.OPERATION_ENABLED  # what an active drive reports
         self.inv_period = 1.0 / self.period
         self._q = [0.0, 0.0]     # state.q as plain floats: the gate's arithmetic stays cheap
@@ -179,7 +179,7 @@ class JointHardware:
     def activate(self, torque_off: bool, max_cycles: int) -> None:
         """The CiA 402 enable sequence: to operation enabled, or only switched on (torque off:
         the drives never apply torque). Raises StartupError if the drives do not follow."""
-        self._holding = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
+        self._holding = protocol.CW_SWITCH_ON if torque_off else protocol.CW_ENABLE_OPERATION
         self.holding_state = Cia402State.SWITCHED_ON if torque_off else Cia402State.OPERATION_ENABLED
         enable_drives(self.link, self._idle, max_cycles, operation=not torque_off)
 
@@ -298,7 +298,7 @@ class JointHardware:
         safety monitor trips on it); "no error" ones (an error reset) are only counted."""
         new_emcy = self.link.new_emcy
         for emcy in new_emcy:
-            if emcy[1] != p.EMCY_NO_ERROR:
+            if emcy[1] != protocol.EMCY_NO_ERROR:
                 self.state.emcy = emcy
                 return
         new_emcy.clear()

@@ -6,7 +6,7 @@ import can
 import pytest
 
 import configs
-from drivers import protocol as p
+from drivers import protocol
 from drivers.bus import BusOpenError, drop_queued_frames, open_bus, receive_filters
 from drivers.bustiming import BusLoad, bus_load, frame_bits, frame_time_s
 from drivers.sr800sim.bus import SR800SimBus
@@ -34,7 +34,7 @@ def test_frame_time_and_cycle_load():
 
 
 def test_filters_per_role():
-    ids = p.ProtocolIds.from_config(configs.load().protocol)
+    ids = protocol.ProtocolIds.from_config(configs.load().protocol)
     master = receive_filters(ids, "master")
     assert [f["can_id"] for f in master] == ids.master_ids()
     assert all(f["can_mask"] == 0x7FF and f["extended"] is False for f in master)

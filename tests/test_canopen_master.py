@@ -14,7 +14,7 @@ import can
 import canopen
 import pytest
 
-from drivers import protocol as p
+from drivers import protocol
 
 
 def eventually(predicate, timeout_s: float = 5.0) -> bool:
@@ -73,7 +73,7 @@ def test_canopen_master_enables_cst_and_moves_both_joints(network):
     booted = {n: threading.Event() for n in nodes}
 
     def on_heartbeat(cob_id: int, data: bytearray, timestamp: float) -> None:
-        if data[0] == p.HB_BOOTUP:
+        if data[0] == protocol.HB_BOOTUP:
             booted[cob_id - 0x700].set()
 
     for n in nodes:  # (the emulator answers at once: listen before asking)
@@ -84,26 +84,27 @@ def test_canopen_master_enables_cst_and_moves_both_joints(network):
         assert struct.unpack("<I", node.sdo.upload(0x1000, 0))[0] & 0xFFFF == 402  # a CiA 402 device
         with pytest.raises(canopen.SdoAbortedError) as err:
             node.sdo.download(0x6060, 0, struct.pack("<b", 1))  # profile position: refused
-        assert err.value.code == p.SDO_ABORT_VALUE_RANGE
+        assert err.value.code == protocol.SDO_ABORT_VALUE_RANGE
         with pytest.raises(canopen.SdoAbortedError) as err:
             node.sdo.upload(0x2100, 0)
-        assert err.value.code == p.SDO_ABORT_NO_OBJECT
-        node.sdo.download(0x6060, 0, struct.pack("<b", p.MODE_CST))
-        assert struct.unpack("<b", node.sdo.upload(0x6061, 0))[0] == p.MODE_CST
+        assert err.value.code == protocol.SDO_ABORT_NO_OBJECT
+        node.sdo.download(0x6060, 0, struct.pack("<b", protocol.MODE_CST))
+        assert struct.unpack("<b", node.sdo.upload(0x6061, 0))[0] == protocol.MODE_CST
         node.sdo.download(0x1017, 0, struct.pack("<H", 50))
-    network.nmt.send_command(p.NMT_START)
+    network.nmt.send_command(protocol.NMT_START)
     for node in nodes.values():  # the state-change heartbeat, seen by canopen's NMT master
         assert eventually(lambda node=node: node.nmt.state == "OPERATIONAL")
 
     encoders = Encoders(network, (1, 2))
-    for controlword in (p.CW_SHUTDOWN, p.CW_SWITCH_ON, p.CW_ENABLE_OPERATION):
+    for controlword in (protocol.CW_SHUTDOWN, protocol.CW_SWITCH_ON, protocol.CW_ENABLE_OPERATION):
         encoders.cycle(network, controlword, {})
-    start = encoders.cycle(network, p.CW_ENABLE_OPERATION, {1: 300, 2: -300})
-    assert all(p.sw_is(start[n][0], p.SW_OPERATION_ENABLED) for n in (1, 2))
+    start = encoders.cycle(network, protocol.CW_ENABLE_OPERATION, {1: 300, 2: -300})
+    assert all(protocol.sw_is(start[n][0], protocol.SW_OPERATION_ENABLED) for n in (1, 2))
     for node in nodes.values():
-        assert p.sw_is(struct.unpack("<H", node.sdo.upload(0x6041, 0))[0], p.SW_OPERATION_ENABLED)
+        statusword = struct.unpack("<H", node.sdo.upload(0x6041, 0))[0]
+        assert protocol.sw_is(statusword, protocol.SW_OPERATION_ENABLED)
     for _ in range(200):
-        last = encoders.cycle(network, p.CW_ENABLE_OPERATION, {1: 300, 2: -300})
+        last = encoders.cycle(network, protocol.CW_ENABLE_OPERATION, {1: 300, 2: -300})
     assert last[1][2] == 300 and last[2][2] == -300  # torque actual
     assert last[1][1] > start[1][1] + 100  # joint 1 turned positive, joint 2 negative (counts)
     assert last[2][1] < start[2][1] - 100
@@ -119,4 +120,4 @@ def test_canopen_master_enables_cst_and_moves_both_joints(network):
     assert struct.unpack("<h", nodes[1].sdo.upload(0x6077, 0))[0] == 300
     network.sync.transmit()
     assert struct.unpack("<h", nodes[1].sdo.upload(0x6077, 0))[0] == 0
-    assert eventually(lambda: emcy == [p.EMCY_RPDO_TIMEOUT])
+    assert eventually(lambda: emcy == [protocol.EMCY_RPDO_TIMEOUT])

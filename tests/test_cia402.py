@@ -7,7 +7,7 @@ import struct
 import pytest
 
 import configs
-from drivers import protocol as p
+from drivers import protocol
 from drivers.sr800sim.cia402 import (
     FAULT,
     OPERATION_ENABLED,
@@ -88,39 +88,41 @@ class Rig:
         assert self.drive.on_sdo(request)
         (cob, data), = self.frames()
         assert cob == 0x581
-        return p.decode_sdo(data)
+        return protocol.decode_sdo(data)
 
     def write(self, index: int, sub: int, fmt: str, value: int) -> int:
         """0 if the drive accepted it, else the abort code."""
-        command, i, s, data4 = self.sdo(p.encode_sdo_download(index, sub, struct.pack(fmt, value)))
+        command, i, s, data4 = self.sdo(protocol.encode_sdo_download(index, sub, struct.pack(fmt, value)))
         assert (i, s) == (index, sub)
-        return struct.unpack("<I", data4)[0] if command == p.SDO_ABORT else (0 if command == 0x60 else -1)
+        if command == protocol.SDO_ABORT:
+            return struct.unpack("<I", data4)[0]
+        return 0 if command == 0x60 else -1
 
     def read(self, index: int, sub: int, fmt: str) -> int:
-        command, i, s, data4 = self.sdo(p.encode_sdo_upload(index, sub))
-        assert command != p.SDO_ABORT, hex(struct.unpack("<I", data4)[0])
+        command, i, s, data4 = self.sdo(protocol.encode_sdo_upload(index, sub))
+        assert command != protocol.SDO_ABORT, hex(struct.unpack("<I", data4)[0])
         assert (i, s) == (index, sub)
-        value = p.sdo_expedited_payload(command, data4)
+        value = protocol.sdo_expedited_payload(command, data4)
         assert len(value) == struct.calcsize(fmt)
         return struct.unpack(fmt, value)[0]
 
     def abort(self, request: bytes) -> int:
         command, _, _, data4 = self.sdo(request)
-        assert command == p.SDO_ABORT
+        assert command == protocol.SDO_ABORT
         return struct.unpack("<I", data4)[0]
 
     def rpdo(self, controlword: int, torque: int = 0) -> None:
-        assert self.drive.on_rpdo(p.encode_rpdo1(controlword, torque))
+        assert self.drive.on_rpdo(protocol.encode_rpdo1(controlword, torque))
 
     def start(self) -> None:
-        self.drive.on_nmt(p.NMT_START, self.now_us)
+        self.drive.on_nmt(protocol.NMT_START, self.now_us)
         self.frames()
 
     def enable(self, torque: int = 0) -> None:
         """CST, NMT start, shutdown -> switch on -> enable, each through RPDO1 + SYNC."""
-        assert self.write(0x6060, 0, "<b", p.MODE_CST) == 0
+        assert self.write(0x6060, 0, "<b", protocol.MODE_CST) == 0
         self.start()
-        for controlword in (p.CW_SHUTDOWN, p.CW_SWITCH_ON, p.CW_ENABLE_OPERATION):
+        for controlword in (protocol.CW_SHUTDOWN, protocol.CW_SWITCH_ON, protocol.CW_ENABLE_OPERATION):
             self.rpdo(controlword, torque)
             self.sync()
         assert self.drive.state == OE
@@ -128,21 +130,22 @@ class Rig:
 
 def tpdo(frames: list[tuple[int, bytes]]) -> tuple[int, int, int]:
     (data,) = [data for cob, data in frames if cob == 0x181]
-    return p.decode_tpdo1(data)
+    return protocol.decode_tpdo1(data)
 
 
 def test_statusword_per_state_matches_the_protocol_masks():
     rig = Rig()
     d = rig.drive
-    expected = {SOD: p.SW_SWITCH_ON_DISABLED, RTSO: p.SW_READY_TO_SWITCH_ON, SO: p.SW_SWITCHED_ON,
-                OE: p.SW_OPERATION_ENABLED, QSA: p.SW_QUICK_STOP_ACTIVE, FAULT: p.SW_FAULT}
+    expected = {SOD: protocol.SW_SWITCH_ON_DISABLED, RTSO: protocol.SW_READY_TO_SWITCH_ON,
+                SO: protocol.SW_SWITCHED_ON, OE: protocol.SW_OPERATION_ENABLED,
+                QSA: protocol.SW_QUICK_STOP_ACTIVE, FAULT: protocol.SW_FAULT}
     for state, mask_value in expected.items():
         d.state = state
-        assert p.sw_is(d.statusword, mask_value), (state, hex(d.statusword))
+        assert protocol.sw_is(d.statusword, mask_value), (state, hex(d.statusword))
         assert d.statusword & 0x0200  # remote
     d.state = OE
     assert not d.statusword & 0x1000  # mode 0: not following a torque target
-    d.mode = p.MODE_CST
+    d.mode = protocol.MODE_CST
     assert d.statusword == 0x1237
 
 
@@ -186,21 +189,21 @@ def test_sdo_writes_are_stored():
 
 def test_sdo_aborts():
     rig = Rig()
-    assert rig.abort(p.encode_sdo_upload(0x2000, 0)) == p.SDO_ABORT_NO_OBJECT
-    assert rig.abort(p.encode_sdo_upload(0x6040, 1)) == p.SDO_ABORT_NO_SUBINDEX
-    assert rig.abort(p.encode_sdo_download(0x2000, 0, b"\x01")) == p.SDO_ABORT_NO_OBJECT
+    assert rig.abort(protocol.encode_sdo_upload(0x2000, 0)) == protocol.SDO_ABORT_NO_OBJECT
+    assert rig.abort(protocol.encode_sdo_upload(0x6040, 1)) == protocol.SDO_ABORT_NO_SUBINDEX
+    assert rig.abort(protocol.encode_sdo_download(0x2000, 0, b"\x01")) == protocol.SDO_ABORT_NO_OBJECT
     for index, fmt, value in ((0x6041, "<H", 0), (0x6061, "<b", 10), (0x6064, "<i", 0), (0x6076, "<I", 1),
                               (0x6077, "<h", 0), (0x1000, "<I", 0)):
-        assert rig.write(index, 0, fmt, value) == p.SDO_ABORT_READ_ONLY, hex(index)
+        assert rig.write(index, 0, fmt, value) == protocol.SDO_ABORT_READ_ONLY, hex(index)
     for index, fmt, value in ((0x6060, "<b", 1), (0x6060, "<b", 0), (0x6060, "<b", -1), (0x6007, "<h", 0),
                               (0x6007, "<h", 4), (0x6072, "<H", 40000), (0x1006, "<I", 0)):
-        assert rig.write(index, 0, fmt, value) == p.SDO_ABORT_VALUE_RANGE, (hex(index), value)
-    assert rig.write(0x6040, 0, "<B", 6) == p.SDO_ABORT_LENGTH
-    assert rig.write(0x6060, 0, "<H", 10) == p.SDO_ABORT_LENGTH
+        assert rig.write(index, 0, fmt, value) == protocol.SDO_ABORT_VALUE_RANGE, (hex(index), value)
+    assert rig.write(0x6040, 0, "<B", 6) == protocol.SDO_ABORT_LENGTH
+    assert rig.write(0x6060, 0, "<H", 10) == protocol.SDO_ABORT_LENGTH
     # block upload (ccs 5), an upload segment without a transfer, and a segmented download
     for command in (0xA0, 0x60):
-        assert rig.abort(bytes((command, 0x41, 0x60, 0, 0, 0, 0, 0))) == p.SDO_ABORT_COMMAND
-    assert rig.abort(bytes((0x21, 0x40, 0x60, 0, 2, 0, 0, 0))) == p.SDO_ABORT_COMMAND
+        assert rig.abort(bytes((command, 0x41, 0x60, 0, 0, 0, 0, 0))) == protocol.SDO_ABORT_COMMAND
+    assert rig.abort(bytes((0x21, 0x40, 0x60, 0, 2, 0, 0, 0))) == protocol.SDO_ABORT_COMMAND
     assert rig.read(0x6061, 0, "<b") == 0  # a refused mode leaves the mode alone
     assert not rig.drive.on_sdo(b"\x40\x41\x60\x00")  # malformed: no answer
     assert rig.frames() == []
@@ -218,18 +221,18 @@ def test_nmt_states_gate_sdo_and_pdo():
     d = rig.drive
     assert rig.frames() == [(0x701, b"\x00")]  # boot-up
     assert rig.sync() == []  # pre-operational: no TPDO
-    assert d.on_rpdo(p.encode_rpdo1(0x06, 0)) and rig.sync() == [] and d.state == SOD  # RPDO ignored
-    d.on_nmt(p.NMT_START, rig.now_us)
+    assert d.on_rpdo(protocol.encode_rpdo1(0x06, 0)) and rig.sync() == [] and d.state == SOD  # RPDO ignored
+    d.on_nmt(protocol.NMT_START, rig.now_us)
     assert rig.frames() == [(0x701, b"\x05")]  # heartbeat on the state change
     assert tpdo(rig.sync())[0] == 0x0240
-    d.on_nmt(p.NMT_STOP, rig.now_us)
+    d.on_nmt(protocol.NMT_STOP, rig.now_us)
     assert rig.frames() == [(0x701, b"\x04")]
     assert rig.sync() == []
-    assert d.on_sdo(p.encode_sdo_upload(0x6041, 0)) and rig.frames() == []  # stopped: no SDO
-    d.on_nmt(p.NMT_PRE_OPERATIONAL, rig.now_us)
+    assert d.on_sdo(protocol.encode_sdo_upload(0x6041, 0)) and rig.frames() == []  # stopped: no SDO
+    d.on_nmt(protocol.NMT_PRE_OPERATIONAL, rig.now_us)
     assert rig.frames() == [(0x701, b"\x7f")]
     assert rig.read(0x6041, 0, "<H") == 0x0240
-    d.on_nmt(p.NMT_PRE_OPERATIONAL, rig.now_us)
+    d.on_nmt(protocol.NMT_PRE_OPERATIONAL, rig.now_us)
     assert rig.frames() == []  # no change, no heartbeat
 
 
@@ -238,12 +241,12 @@ def test_reset_node_and_reset_communication():
     assert rig.frames() == [(0x701, b"\x00")]  # boot-up
     assert rig.write(0x6060, 0, "<b", 10) == 0
     assert rig.write(0x1017, 0, "<H", 20) == 0
-    rig.drive.on_nmt(p.NMT_RESET_COMMUNICATION, rig.now_us)
+    rig.drive.on_nmt(protocol.NMT_RESET_COMMUNICATION, rig.now_us)
     assert rig.frames() == [(0x701, b"\x00")]
-    assert rig.drive.nmt == p.HB_PRE_OPERATIONAL
+    assert rig.drive.nmt == protocol.HB_PRE_OPERATIONAL
     assert rig.read(0x1017, 0, "<H") == 100  # communication area back to power-on values
     assert rig.read(0x6061, 0, "<b") == 10  # application area kept
-    rig.drive.on_nmt(p.NMT_RESET_NODE, rig.now_us)
+    rig.drive.on_nmt(protocol.NMT_RESET_NODE, rig.now_us)
     assert rig.frames() == [(0x701, b"\x00")]
     assert rig.read(0x6061, 0, "<b") == 0
 
@@ -252,12 +255,12 @@ def test_rpdo_applies_from_the_next_sync():
     rig = Rig()
     rig.enable()
     d = rig.drive
-    rig.rpdo(p.CW_ENABLE_OPERATION, 500)
+    rig.rpdo(protocol.CW_ENABLE_OPERATION, 500)
     assert d.torque_actual == 0 and d.torque_nm == 0.0  # stored, not yet applied
     assert tpdo(rig.sync()) == (0x1237, 0, 500)
     assert d.torque_nm == pytest.approx(500 * 40.0 / 1000)
-    rig.rpdo(p.CW_ENABLE_OPERATION, 100)
-    rig.rpdo(p.CW_ENABLE_OPERATION, -200)  # the last one before SYNC wins
+    rig.rpdo(protocol.CW_ENABLE_OPERATION, 100)
+    rig.rpdo(protocol.CW_ENABLE_OPERATION, -200)  # the last one before SYNC wins
     assert tpdo(rig.sync())[2] == -200
     assert tpdo(rig.sync())[2] == -200  # one missed RPDO: the target holds
 
@@ -266,19 +269,21 @@ def test_torque_saturates_at_max_torque_and_halt_and_mode():
     rig = Rig()
     rig.enable()
     assert rig.write(0x6072, 0, "<H", 300) == 0
-    rig.rpdo(p.CW_ENABLE_OPERATION, -800)
+    rig.rpdo(protocol.CW_ENABLE_OPERATION, -800)
     sw, _, torque = tpdo(rig.sync())
     assert torque == -300 and sw & 0x0800  # internal limit active
     assert rig.read(0x6077, 0, "<h") == -300
-    rig.rpdo(p.CW_ENABLE_OPERATION | 0x100, 200)  # halt
+    rig.rpdo(protocol.CW_ENABLE_OPERATION | 0x100, 200)  # halt
     sw, _, torque = tpdo(rig.sync())
-    assert torque == 0 and p.sw_is(sw, p.SW_OPERATION_ENABLED) and not sw & 0x0800
+    assert torque == 0 and protocol.sw_is(sw, protocol.SW_OPERATION_ENABLED) and not sw & 0x0800
     rig2 = Rig()
     rig2.start()
-    for controlword in (p.CW_SHUTDOWN, p.CW_SWITCH_ON, p.CW_ENABLE_OPERATION, p.CW_ENABLE_OPERATION):
+    enable = protocol.CW_ENABLE_OPERATION
+    for controlword in (protocol.CW_SHUTDOWN, protocol.CW_SWITCH_ON, enable, enable):
         rig2.rpdo(controlword, 200)
         sw, _, torque = tpdo(rig2.sync())
-    assert p.sw_is(sw, p.SW_OPERATION_ENABLED) and torque == 0 and not sw & 0x1000  # mode 0: no torque
+    # mode 0: no torque
+    assert protocol.sw_is(sw, protocol.SW_OPERATION_ENABLED) and torque == 0 and not sw & 0x1000
 
 
 def test_heartbeat_producer_period():
@@ -298,22 +303,22 @@ def test_heartbeat_producer_period():
 
 
 def emcy(frames: list[tuple[int, bytes]]) -> list[int]:
-    return [p.decode_emcy(data)[0] for cob, data in frames if cob == 0x081]
+    return [protocol.decode_emcy(data)[0] for cob, data in frames if cob == 0x081]
 
 
 @pytest.mark.parametrize("option, state", [(1, FAULT), (2, SOD), (3, QSA)])
 def test_rpdo_loss_reaction_counted_in_syncs(option, state):
     rig = Rig(abort_connection_option=option, rpdo_loss_syncs=10)
     rig.enable()
-    rig.rpdo(p.CW_ENABLE_OPERATION, 400)  # the last RPDO
+    rig.rpdo(protocol.CW_ENABLE_OPERATION, 400)  # the last RPDO
     assert tpdo(rig.sync())[2] == 400  # applied at this SYNC
     for _ in range(9):  # nine SYNCs without RPDO: still enabled, torque held
         frames = rig.sync()
         assert tpdo(frames) == (0x1237, 0, 400) and emcy(frames) == []
     frames = rig.sync()  # the tenth
-    assert emcy(frames) == [p.EMCY_RPDO_TIMEOUT]
+    assert emcy(frames) == [protocol.EMCY_RPDO_TIMEOUT]
     sw, _, torque = tpdo(frames)
-    assert torque == 0 and not p.sw_is(sw, p.SW_OPERATION_ENABLED)
+    assert torque == 0 and not protocol.sw_is(sw, protocol.SW_OPERATION_ENABLED)
     assert rig.drive.state == state and rig.drive.torque_nm == 0.0
     assert [cob for cob, _ in frames] == [0x081, 0x181]
     assert rig.read(0x1001, 0, "<B") == 0x11  # generic + communication
@@ -329,46 +334,46 @@ def test_fault_reset_on_rising_edge_and_error_reset_emcy():
     rig = Rig(abort_connection_option=1, rpdo_loss_syncs=2)
     rig.enable()
     rig.sync()
-    assert emcy(rig.sync()) == [p.EMCY_RPDO_TIMEOUT]
-    assert rig.drive.state == FAULT and rig.read(0x603F, 0, "<H") == p.EMCY_RPDO_TIMEOUT
-    rig.rpdo(p.CW_ENABLE_OPERATION)
-    assert p.sw_is(tpdo(rig.sync())[0], p.SW_FAULT)  # enable does nothing in fault
-    rig.rpdo(p.CW_FAULT_RESET)
+    assert emcy(rig.sync()) == [protocol.EMCY_RPDO_TIMEOUT]
+    assert rig.drive.state == FAULT and rig.read(0x603F, 0, "<H") == protocol.EMCY_RPDO_TIMEOUT
+    rig.rpdo(protocol.CW_ENABLE_OPERATION)
+    assert protocol.sw_is(tpdo(rig.sync())[0], protocol.SW_FAULT)  # enable does nothing in fault
+    rig.rpdo(protocol.CW_FAULT_RESET)
     frames = rig.sync()
-    assert p.sw_is(tpdo(frames)[0], p.SW_SWITCH_ON_DISABLED)
-    assert emcy(frames) == [p.EMCY_NO_ERROR]
+    assert protocol.sw_is(tpdo(frames)[0], protocol.SW_SWITCH_ON_DISABLED)
+    assert emcy(frames) == [protocol.EMCY_NO_ERROR]
     assert rig.read(0x603F, 0, "<H") == 0 and rig.read(0x1001, 0, "<B") == 0
-    rig.drive.inject_fault(p.EMCY_MOTOR)
-    assert emcy(rig.frames()) == [p.EMCY_MOTOR]
-    rig.rpdo(p.CW_FAULT_RESET)  # bit 7 still set from before: no edge
-    assert p.sw_is(tpdo(rig.sync())[0], p.SW_FAULT)
-    rig.rpdo(p.CW_DISABLE_VOLTAGE)
+    rig.drive.inject_fault(protocol.EMCY_MOTOR)
+    assert emcy(rig.frames()) == [protocol.EMCY_MOTOR]
+    rig.rpdo(protocol.CW_FAULT_RESET)  # bit 7 still set from before: no edge
+    assert protocol.sw_is(tpdo(rig.sync())[0], protocol.SW_FAULT)
+    rig.rpdo(protocol.CW_DISABLE_VOLTAGE)
     rig.sync()
-    rig.rpdo(p.CW_FAULT_RESET)
-    assert p.sw_is(tpdo(rig.sync())[0], p.SW_SWITCH_ON_DISABLED)
+    rig.rpdo(protocol.CW_FAULT_RESET)
+    assert protocol.sw_is(tpdo(rig.sync())[0], protocol.SW_SWITCH_ON_DISABLED)
 
 
 def test_master_heartbeat_loss():
     rig = Rig(consumer_heartbeat_ms=50, abort_connection_option=2)
     rig.enable(torque=100)
     for _ in range(200):  # no master heartbeat yet: not supervised
-        rig.rpdo(p.CW_ENABLE_OPERATION, 100)
+        rig.rpdo(protocol.CW_ENABLE_OPERATION, 100)
         assert emcy(rig.sync()) == []
     for _ in range(5):
         rig.drive.on_heartbeat(127, rig.now_us)
         for _ in range(20):
-            rig.rpdo(p.CW_ENABLE_OPERATION, 100)
+            rig.rpdo(protocol.CW_ENABLE_OPERATION, 100)
             assert emcy(rig.sync()) == []
     last = rig.now_us - 20_000  # the last heartbeat was 20 SYNCs ago
     rig.drive.on_heartbeat(5, rig.now_us)  # another node's heartbeat does not count
     lost_at = None
     for _ in range(60):
-        rig.rpdo(p.CW_ENABLE_OPERATION, 100)
+        rig.rpdo(protocol.CW_ENABLE_OPERATION, 100)
         frames = rig.sync()
         if emcy(frames):
             lost_at = rig.now_us
             break
-    assert emcy(frames) == [p.EMCY_HEARTBEAT]
+    assert emcy(frames) == [protocol.EMCY_HEARTBEAT]
     assert lost_at - last == 51_000  # first SYNC more than 50 ms after the last heartbeat
     assert tpdo(frames)[2] == 0 and rig.drive.state == SOD
     assert all(emcy(rig.sync()) == [] for _ in range(100))  # reported once
@@ -377,7 +382,7 @@ def test_master_heartbeat_loss():
 def test_leaving_operational_takes_torque_off():
     rig = Rig(abort_connection_option=2)
     rig.enable(torque=100)
-    rig.drive.on_nmt(p.NMT_PRE_OPERATIONAL, rig.now_us)
+    rig.drive.on_nmt(protocol.NMT_PRE_OPERATIONAL, rig.now_us)
     frames = rig.frames()
     assert emcy(frames) == [0x8100] and (0x701, b"\x7f") in frames
     assert rig.drive.state == SOD and rig.drive.torque_nm == 0.0
@@ -385,7 +390,7 @@ def test_leaving_operational_takes_torque_off():
 
 def test_no_emcy_in_stopped():
     rig = Rig()
-    rig.drive.on_nmt(p.NMT_STOP, rig.now_us)
+    rig.drive.on_nmt(protocol.NMT_STOP, rig.now_us)
     rig.frames()
-    rig.drive.inject_fault(p.EMCY_MOTOR)
-    assert rig.frames() == [] and rig.drive.state == FAULT and rig.drive.error_code == p.EMCY_MOTOR
+    rig.drive.inject_fault(protocol.EMCY_MOTOR)
+    assert rig.frames() == [] and rig.drive.state == FAULT and rig.drive.error_code == protocol.EMCY_MOTOR

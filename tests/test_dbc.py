@@ -10,13 +10,13 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import configs
-from drivers import protocol as p
+from drivers import protocol
 
 DBC = Path(__file__).resolve().parent.parent / "configs" / "sr800.dbc"
 db = cantools.database.load_file(str(DBC))
 cfg = configs.load()
-ids = p.ProtocolIds.from_config(cfg.protocol)
-scalings = [p.JointScaling.from_config(j) for j in cfg.joints]
+ids = protocol.ProtocolIds.from_config(cfg.protocol)
+scalings = [protocol.JointScaling.from_config(j) for j in cfg.joints]
 
 u8, u16, u32 = (st.integers(0, 2**n - 1) for n in (8, 16, 32))
 i16, i32 = st.integers(-(2**15), 2**15 - 1), st.integers(-(2**31), 2**31 - 1)
@@ -38,7 +38,7 @@ def test_every_profile_frame_is_in_the_dbc_with_the_codec_length():
 @given(joint, u16, i32, i16)
 def test_tpdo1(j, statusword, position, torque):
     cob = ids.tpdo1(ids.nodes[j])
-    data = p.encode_tpdo1(statusword, position, torque)
+    data = protocol.encode_tpdo1(statusword, position, torque)
     name = f"J{j + 1}"
     assert raw(cob, data) == {f"Statusword_{name}": statusword, f"PositionActual_{name}": position,
                               f"TorqueActual_{name}": torque}
@@ -53,7 +53,7 @@ def test_tpdo1(j, statusword, position, torque):
 def test_rpdo1(j, controlword, torque):
     cob = ids.rpdo1(ids.nodes[j])
     name = f"J{j + 1}"
-    data = p.encode_rpdo1(controlword, torque)
+    data = protocol.encode_rpdo1(controlword, torque)
     assert raw(cob, data) == {f"Controlword_{name}": controlword, f"TargetTorque_{name}": torque}
     nm = db.decode_message(cob, data)[f"TargetTorque_{name}"]
     assert nm == pytest.approx(scalings[j].units_to_nm(torque), rel=1e-12, abs=1e-12)
@@ -65,40 +65,42 @@ def test_rpdo1(j, controlword, torque):
 def test_emcy(j, code, register, vendor):
     cob = ids.emcy(ids.nodes[j])
     name = f"J{j + 1}"
-    assert raw(cob, p.encode_emcy(code, register, vendor)) == {
+    assert raw(cob, protocol.encode_emcy(code, register, vendor)) == {
         f"ErrorCode_{name}": code, f"ErrorRegister_{name}": register,
         f"Vendor_{name}": int.from_bytes(vendor, "little")}
 
 
 @given(u8, u8, st.integers(1, 240), st.sampled_from([0x00, 0x04, 0x05, 0x7F]))
 def test_nmt_sync_heartbeat(command, node, counter, state):
-    assert raw(ids.nmt_id, p.encode_nmt(command, node)) == {"NMT_Command": command, "NMT_Node": node}
-    assert raw(ids.sync_id, p.encode_sync(counter)) == {"SYNC_Counter": counter}
-    assert raw(ids.master_heartbeat, p.encode_heartbeat(state)) == {"NMT_State_Master": state}
+    assert raw(ids.nmt_id, protocol.encode_nmt(command, node)) == {"NMT_Command": command, "NMT_Node": node}
+    assert raw(ids.sync_id, protocol.encode_sync(counter)) == {"SYNC_Counter": counter}
+    assert raw(ids.master_heartbeat, protocol.encode_heartbeat(state)) == {"NMT_State_Master": state}
     for j, n in enumerate(ids.nodes):
-        assert raw(ids.heartbeat(n), p.encode_heartbeat(state)) == {f"NMT_State_J{j + 1}": state}
+        assert raw(ids.heartbeat(n), protocol.encode_heartbeat(state)) == {f"NMT_State_J{j + 1}": state}
 
 
 @given(joint, u16, u8, st.binary(min_size=1, max_size=4), u32)
 def test_sdo(j, index, sub, value, code):
     n, name = ids.nodes[j], f"J{j + 1}"
-    data = p.encode_sdo_download(index, sub, value)
+    data = protocol.encode_sdo_download(index, sub, value)
     assert raw(ids.sdo_request(n), data) == {
         f"SDOReq_Command_{name}": data[0], f"SDOReq_Index_{name}": index, f"SDOReq_Subindex_{name}": sub,
         f"SDOReq_Data_{name}": int.from_bytes(value.ljust(4, b"\0"), "little")}
-    decoded = raw(ids.sdo_response(n), p.encode_sdo_abort(index, sub, code))
-    assert decoded[f"SDORsp_Command_{name}"] == p.SDO_ABORT and decoded[f"SDORsp_Data_{name}"] == code
+    decoded = raw(ids.sdo_response(n), protocol.encode_sdo_abort(index, sub, code))
+    assert decoded[f"SDORsp_Command_{name}"] == protocol.SDO_ABORT and decoded[f"SDORsp_Data_{name}"] == code
 
 
 def test_value_tables_name_the_protocol_constants():
     rpdo = db.get_message_by_frame_id(ids.rpdo1(1))
     choices = {str(v): k for k, v in rpdo.get_signal_by_name("Controlword_J1").choices.items()}
-    assert choices == {"DisableVoltage": p.CW_DISABLE_VOLTAGE, "QuickStop": p.CW_QUICK_STOP,
-                       "Shutdown": p.CW_SHUTDOWN, "SwitchOn": p.CW_SWITCH_ON,
-                       "EnableOperation": p.CW_ENABLE_OPERATION, "FaultReset": p.CW_FAULT_RESET}
+    assert choices == {"DisableVoltage": protocol.CW_DISABLE_VOLTAGE, "QuickStop": protocol.CW_QUICK_STOP,
+                       "Shutdown": protocol.CW_SHUTDOWN, "SwitchOn": protocol.CW_SWITCH_ON,
+                       "EnableOperation": protocol.CW_ENABLE_OPERATION, "FaultReset": protocol.CW_FAULT_RESET}
     hb = db.get_message_by_frame_id(ids.heartbeat(1)).get_signal_by_name("NMT_State_J1").choices
-    assert {str(v): k for k, v in hb.items()} == {"BootUp": p.HB_BOOTUP, "Stopped": p.HB_STOPPED,
-                                                   "Operational": p.HB_OPERATIONAL,
-                                                   "PreOperational": p.HB_PRE_OPERATIONAL}
+    assert {str(v): k for k, v in hb.items()} == {
+        "BootUp": protocol.HB_BOOTUP, "Stopped": protocol.HB_STOPPED,
+                                                   "Operational": protocol.HB_OPERATIONAL,
+                                                   "PreOperational": protocol.HB_PRE_OPERATIONAL}
     emcy = db.get_message_by_frame_id(ids.emcy(1)).get_signal_by_name("ErrorCode_J1").choices
-    assert {p.EMCY_RPDO_TIMEOUT, p.EMCY_HEARTBEAT, p.EMCY_MOTOR, p.EMCY_NO_ERROR} <= set(emcy)
+    codes = {protocol.EMCY_RPDO_TIMEOUT, protocol.EMCY_HEARTBEAT, protocol.EMCY_MOTOR, protocol.EMCY_NO_ERROR}
+    assert codes <= set(emcy)

@@ -11,7 +11,7 @@ import yaml
 
 import configs
 from configs import Config
-from drivers import protocol as p
+from drivers import protocol
 from drivers.sr800sim.bus import SR800SimBus
 from drivers.sr800sim.emulator import Emulator
 from drivers.sr800sim.plant import SR800Plant
@@ -36,22 +36,22 @@ def drain(emu: Emulator) -> list[tuple[float, int, bytes]]:
 def ready(emu: Emulator, torque: tuple[int, int] = (0, 0)) -> None:
     """CST over SDO, NMT start, then shutdown / switch on / enable through RPDO1 + SYNC."""
     for node in (1, 2):
-        emu.receive(msg(0x600 + node, p.encode_sdo_download(0x6060, 0, b"\x0a")))
-    emu.receive(msg(0x000, p.encode_nmt(p.NMT_START)))
-    for controlword in (p.CW_SHUTDOWN, p.CW_SWITCH_ON, p.CW_ENABLE_OPERATION):
+        emu.receive(msg(0x600 + node, protocol.encode_sdo_download(0x6060, 0, b"\x0a")))
+    emu.receive(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
+    for controlword in (protocol.CW_SHUTDOWN, protocol.CW_SWITCH_ON, protocol.CW_ENABLE_OPERATION):
         emu.receive(SYNC)
         rpdos(emu, controlword, torque)
     emu.receive(SYNC)
-    assert all(p.sw_is(d.statusword, p.SW_OPERATION_ENABLED) for d in emu.drives)
+    assert all(protocol.sw_is(d.statusword, protocol.SW_OPERATION_ENABLED) for d in emu.drives)
 
 
 def rpdos(emu: Emulator, controlword: int, torque: tuple[int, int]) -> None:
-    emu.receive(msg(0x201, p.encode_rpdo1(controlword, torque[0])))
-    emu.receive(msg(0x202, p.encode_rpdo1(controlword, torque[1])))
+    emu.receive(msg(0x201, protocol.encode_rpdo1(controlword, torque[0])))
+    emu.receive(msg(0x202, protocol.encode_rpdo1(controlword, torque[1])))
 
 
 def counts(cfg: Config, plant: SR800Plant) -> tuple[int, int]:
-    sc = [p.JointScaling.from_config(j) for j in cfg.joints]
+    sc = [protocol.JointScaling.from_config(j) for j in cfg.joints]
     return sc[0].rad_to_counts(float(plant.q[0])), sc[1].rad_to_counts(float(plant.q[1]))
 
 
@@ -59,7 +59,7 @@ def test_power_on_nmt_and_sync_frames_with_wire_timing():
     cfg = configs.load()
     emu = Emulator(cfg)
     assert drain(emu) == [(65 * US, 0x701, b"\x00"), (130 * US, 0x702, b"\x00")]  # boot-up
-    emu.receive(msg(0x000, p.encode_nmt(p.NMT_START)))  # 75 bits on the wire
+    emu.receive(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))  # 75 bits on the wire
     assert drain(emu) == [(270 * US, 0x701, b"\x05"), (335 * US, 0x702, b"\x05")]
     emu.receive(SYNC)
     plant = SR800Plant.of(cfg)
@@ -68,10 +68,10 @@ def test_power_on_nmt_and_sync_frames_with_wire_timing():
     frames = drain(emu)
     assert [cob for _, cob, _ in frames] == [0x181, 0x182]  # arbitration: lower id first
     assert [t for t, _, _ in frames] == pytest.approx([1200 * US, 1335 * US])  # SYNC 65 + 135 each
-    assert frames[0][2] == p.encode_tpdo1(0x0240, c1, 0)
-    assert frames[1][2] == p.encode_tpdo1(0x0240, c2, 0)
+    assert frames[0][2] == protocol.encode_tpdo1(0x0240, c1, 0)
+    assert frames[1][2] == protocol.encode_tpdo1(0x0240, c2, 0)
     assert emu.time_s == pytest.approx(0.001) and emu.k == 1
-    rpdos(emu, p.CW_SHUTDOWN, (0, 0))
+    rpdos(emu, protocol.CW_SHUTDOWN, (0, 0))
     emu.receive(SYNC)
     assert emu.bus_load == pytest.approx(0.525)  # SYNC + 2 TPDO + 2 RPDO
     assert [t for t, _, _ in drain(emu)] == pytest.approx([2200 * US, 2335 * US])
@@ -80,9 +80,9 @@ def test_power_on_nmt_and_sync_frames_with_wire_timing():
 def test_sync_without_counter_and_a_busy_bus_delays_the_sync():
     emu = Emulator(configs.load())
     drain(emu)
-    emu.receive(msg(0x000, p.encode_nmt(p.NMT_START)))
+    emu.receive(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
     for _ in range(4):  # four SDO round trips: 8 x 135 us after the NMT + heartbeats
-        emu.receive(msg(0x601, p.encode_sdo_upload(0x6041, 0)))
+        emu.receive(msg(0x601, protocol.encode_sdo_upload(0x6041, 0)))
     assert drain(emu)[-1][0] == pytest.approx((335 + 8 * 135) * US)
     emu.receive(msg(0x080, b""))  # 55 bits, and it waits for the bus
     assert [t for t, _, _ in drain(emu)] == pytest.approx([(1415 + 55 + 135) * US, (1415 + 55 + 270) * US])
@@ -96,17 +96,17 @@ def test_torque_acts_from_the_sync_after_the_rpdo():
     plant = SR800Plant.of(cfg)
     for _ in range(emu.k):
         plant.step((0.0, 0.0), 0.001)
-    sc = [p.JointScaling.from_config(j) for j in cfg.joints]
+    sc = [protocol.JointScaling.from_config(j) for j in cfg.joints]
     drain(emu)
     active = (0.0, 0.0)
     for k in range(300):
         units = (200 + k, -150)
-        rpdos(emu, p.CW_ENABLE_OPERATION, units)
+        rpdos(emu, protocol.CW_ENABLE_OPERATION, units)
         emu.receive(SYNC)
         plant.step(active, 0.001)
         active = (sc[0].units_to_nm(units[0]), sc[1].units_to_nm(units[1]))
         (_, _, f1), (_, _, f2) = [f for f in drain(emu) if f[1] in (0x181, 0x182)]
-        assert (p.decode_tpdo1(f1)[1:], p.decode_tpdo1(f2)[1:]) == (
+        assert (protocol.decode_tpdo1(f1)[1:], protocol.decode_tpdo1(f2)[1:]) == (
             (counts(cfg, plant)[0], units[0]), (counts(cfg, plant)[1], units[1]))
     assert emu.plant.q.tolist() == plant.q.tolist()
     assert emu.plant.q[0] > 1.0 and emu.plant.q[1] < 1.0  # moved in the commanded directions
@@ -122,7 +122,7 @@ def test_lockstep_runs_are_bit_for_bit_identical():
         emu = Emulator(cfg)
         ready(emu, (100, 50))
         for k in range(500):
-            rpdos(emu, p.CW_ENABLE_OPERATION, (300 - k, 100))
+            rpdos(emu, protocol.CW_ENABLE_OPERATION, (300 - k, 100))
             emu.receive(SYNC)
         return [(m.timestamp, m.arbitration_id, bytes(m.data), m.is_error_frame) for m in emu.outbox]
 
@@ -133,7 +133,7 @@ def test_lockstep_runs_are_bit_for_bit_identical():
 
 def test_heartbeats_every_producer_period_of_emulated_time():
     emu = Emulator(configs.load())
-    emu.receive(msg(0x000, p.encode_nmt(p.NMT_START)))
+    emu.receive(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
     drain(emu)
     beats = []
     for _ in range(1000):
@@ -144,7 +144,7 @@ def test_heartbeats_every_producer_period_of_emulated_time():
 
 def test_ignored_and_malformed_frames_are_counted():
     emu = Emulator(configs.load())
-    emu.receive(msg(0x000, p.encode_nmt(p.NMT_START)))
+    emu.receive(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
     emu.receive(can.Message(arbitration_id=0x201, data=bytes(4), is_extended_id=True))
     emu.receive(can.Message(arbitration_id=0x201, is_remote_frame=True, is_extended_id=False))
     emu.receive(can.Message(arbitration_id=0x88, is_error_frame=True))
@@ -164,10 +164,10 @@ def test_master_heartbeat_supervision_through_the_emulator():
     emu.receive(msg(0x77F, b"\x05"))
     drain(emu)
     for _ in range(51):
-        rpdos(emu, p.CW_ENABLE_OPERATION, (100, 100))
+        rpdos(emu, protocol.CW_ENABLE_OPERATION, (100, 100))
         emu.receive(SYNC)
-    emcy = [(cob, p.decode_emcy(data)[0]) for _, cob, data in drain(emu) if cob in (0x81, 0x82)]
-    assert emcy == [(0x81, p.EMCY_HEARTBEAT), (0x82, p.EMCY_HEARTBEAT)]
+    emcy = [(cob, protocol.decode_emcy(data)[0]) for _, cob, data in drain(emu) if cob in (0x81, 0x82)]
+    assert emcy == [(0x81, protocol.EMCY_HEARTBEAT), (0x82, protocol.EMCY_HEARTBEAT)]
     assert all(d.torque_nm == 0.0 for d in emu.drives)
 
 
@@ -179,7 +179,7 @@ def test_wallclock_supervision_takes_torque_off_when_syncs_stop():
     drain(emu)
     k = emu.k
     for i in range(100):  # SYNCs keep coming (slowly): wall time does not matter
-        rpdos(emu, p.CW_ENABLE_OPERATION, (300, 300))
+        rpdos(emu, protocol.CW_ENABLE_OPERATION, (300, 300))
         emu.receive(SYNC)
         emu.supervise_wallclock(200.0 + 0.01 * i)
     assert emu.k == k + 100 and emu.stats["free_run_ticks"] == 0
@@ -198,7 +198,8 @@ def test_wallclock_supervision_takes_torque_off_when_syncs_stop():
 def test_report_is_json_ready():
     emu = Emulator(configs.load())
     report = emu.report()
-    assert report["drives"][0] == {"node": 1, "nmt": p.HB_PRE_OPERATIONAL, "state": "switch on disabled",
+    assert report["drives"][0] == {"node": 1, "nmt": protocol.HB_PRE_OPERATIONAL,
+                                   "state": "switch on disabled",
                                    "statusword": 0x0240, "position": report["drives"][0]["position"],
                                    "torque_actual": 0, "error_code": 0}
     assert report["tx"] == 2 and "dropped" in report
@@ -223,7 +224,7 @@ def test_sr800sim_filters_timeout_and_lockstep():
     with can.Bus(interface="sr800sim", config=cfg,
                  can_filters=[{"can_id": 0x182, "can_mask": 0x7FF, "extended": False}]) as bus:
         assert bus.recv(0.01) is None  # boot-ups filtered out, then nothing: None after the timeout
-        bus.send(msg(0x000, p.encode_nmt(p.NMT_START)))
+        bus.send(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
         bus.send(SYNC)
         got = bus.recv(0.0)
         assert got.arbitration_id == 0x182 and bus.recv(0.0) is None
@@ -247,7 +248,7 @@ def test_sr800sim_serves_a_receiver_thread():
 
     thread = threading.Thread(target=listen)
     thread.start()
-    bus.send(msg(0x000, p.encode_nmt(p.NMT_START)))
+    bus.send(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
     bus.send(SYNC)
     assert done.wait(5.0)
     thread.join(5.0)
@@ -288,12 +289,12 @@ def test_serve_on_a_virtual_bus():
     thread.start()
     try:
         assert [master.recv(5.0).arbitration_id for _ in range(2)] == [0x701, 0x702]
-        master.send(msg(0x601, p.encode_sdo_upload(0x1000, 0)))
+        master.send(msg(0x601, protocol.encode_sdo_upload(0x1000, 0)))
         reply = master.recv(5.0)
         assert reply.arbitration_id == 0x581
-        command, _, _, data4 = p.decode_sdo(bytes(reply.data))
-        assert struct.unpack("<I", p.sdo_expedited_payload(command, data4))[0] == 0x20192
-        master.send(msg(0x000, p.encode_nmt(p.NMT_START)))
+        command, _, _, data4 = protocol.decode_sdo(bytes(reply.data))
+        assert struct.unpack("<I", protocol.sdo_expedited_payload(command, data4))[0] == 0x20192
+        master.send(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
         master.send(SYNC)
         ids = sorted(master.recv(5.0).arbitration_id for _ in range(4))
         assert ids == [0x181, 0x182, 0x701, 0x702]

@@ -6,7 +6,7 @@ import pytest
 
 import configs
 from configs import Config, ConfigError
-from drivers import protocol as p
+from drivers import protocol
 from drivers.sr800sim.emulator import Emulator
 from tests.test_emulator import SYNC, drain, ready, rpdos
 
@@ -29,7 +29,7 @@ def run(cfg: Config, cycles: int = 1000, torque: tuple[int, int] = (50, 50)) -> 
         emu.stats[key] = 0
     per_cycle = []
     for _ in range(cycles):
-        rpdos(emu, p.CW_ENABLE_OPERATION, torque)
+        rpdos(emu, protocol.CW_ENABLE_OPERATION, torque)
         emu.receive(SYNC)
         per_cycle.append([(m.timestamp, m.arbitration_id, bytes(m.data), m.is_error_frame)
                           for m in emu.outbox])
@@ -95,14 +95,14 @@ def test_silence_is_a_cable_pull():
 
 def test_drive_fault_at_time_sends_emcy_once():
     emu, cycles = run(cfg_with(drive_fault_at_s=0.2), 400)
-    emcy = [(k, f[1], p.decode_emcy(f[2])[:2])
+    emcy = [(k, f[1], protocol.decode_emcy(f[2])[:2])
             for k, c in enumerate(cycles) for f in c if f[1] in (0x81, 0x82)]
-    assert [e[1:] for e in emcy] == [(0x81, (p.EMCY_MOTOR, 0x21)), (0x82, (p.EMCY_MOTOR, 0x21))]
+    assert [e[1:] for e in emcy] == [(0x81, (protocol.EMCY_MOTOR, 0x21)), (0x82, (protocol.EMCY_MOTOR, 0x21))]
     k = emcy[0][0]
     assert emu.time_s - (399 - k) * 1e-3 == pytest.approx(0.2)
     for cob in (0x181, 0x182):
-        sw, _, torque = p.decode_tpdo1(tpdos(cycles[k], cob)[0][2])
-        assert p.sw_is(sw, p.SW_FAULT) and torque == 0
+        sw, _, torque = protocol.decode_tpdo1(tpdos(cycles[k], cob)[0][2])
+        assert protocol.sw_is(sw, protocol.SW_FAULT) and torque == 0
     assert emu.stats["drive_faults"] == 2 and emu.stats["emcy"] == 2
 
 
@@ -120,10 +120,10 @@ def test_malformed_frames_of_each_kind():
 
 def test_encoder_glitches_are_wild_and_counted():
     emu, cycles = run(cfg_with(encoder_glitch_rate=0.05, node=1), 1000)
-    positions = [p.decode_tpdo1(tpdos(c, 0x181)[0][2])[1] for c in cycles]
+    positions = [protocol.decode_tpdo1(tpdos(c, 0x181)[0][2])[1] for c in cycles]
     wild = [k for k, position in enumerate(positions) if abs(position - positions[0]) > 20_000]
     assert len(wild) == emu.stats["encoder_glitches"] and 25 < len(wild) < 80
-    assert all(p.decode_tpdo1(tpdos(c, 0x182)[0][2])[1] < 70_000 for c in cycles)
+    assert all(protocol.decode_tpdo1(tpdos(c, 0x182)[0][2])[1] < 70_000 for c in cycles)
 
 
 def test_error_frames_per_cycle():

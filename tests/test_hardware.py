@@ -19,7 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from configs import load as load_config
-from drivers import protocol as p
+from drivers import protocol
 from drivers.canopen_startup import DriveParameters
 from drivers.encoder_gate import EncoderGate
 from drivers.hardware import (
@@ -76,7 +76,7 @@ def frame(can_id: int, data: bytes) -> can.Message:
 
 
 def tpdo(node: int, statusword: int, counts: int, units: int) -> can.Message:
-    return frame(IDS.tpdo1(node), p.encode_tpdo1(statusword, counts, units))
+    return frame(IDS.tpdo1(node), protocol.encode_tpdo1(statusword, counts, units))
 
 
 def make_hardware(bus: can.BusABC) -> JointHardware:
@@ -126,12 +126,12 @@ def test_write_quantises_to_drive_units_and_reports_the_torque_sent(rig) -> None
     bus, hw = rig
     hw.write(10.03, -0.9)
     assert hw.state.tau_sent.tolist() == [10.0, -0.875]      # 80 and 14 units
-    assert bus.sent[-2:] == [(IDS.rpdo1(1), struct.pack("<Hh", p.CW_SHUTDOWN, 80)),
-                             (IDS.rpdo1(2), struct.pack("<Hh", p.CW_SHUTDOWN, 14))]
+    assert bus.sent[-2:] == [(IDS.rpdo1(1), struct.pack("<Hh", protocol.CW_SHUTDOWN, 80)),
+                             (IDS.rpdo1(2), struct.pack("<Hh", protocol.CW_SHUTDOWN, 14))]
     hw.write(1e6, float("nan"))                              # saturated at 250 %; NaN sends nothing
     assert hw.state.tau_sent.tolist() == [312.5, 0.0]
-    assert bus.sent[-2:] == [(IDS.rpdo1(1), struct.pack("<Hh", p.CW_SHUTDOWN, 2500)),
-                             (IDS.rpdo1(2), struct.pack("<Hh", p.CW_SHUTDOWN, 0))]
+    assert bus.sent[-2:] == [(IDS.rpdo1(1), struct.pack("<Hh", protocol.CW_SHUTDOWN, 2500)),
+                             (IDS.rpdo1(2), struct.pack("<Hh", protocol.CW_SHUTDOWN, 0))]
 
 
 @given(st.floats(-400.0, 400.0), st.floats(-200.0, 200.0))
@@ -187,7 +187,7 @@ def test_any_encoder_payload_gives_a_sample_kind_and_never_a_wrong_position(payl
         before = s.q.tolist()
         cycle(bus, hw, *(frame(IDS.tpdo1(n), data) for n, data in zip((1, 2), pair, strict=True)))
         for j, data in enumerate(pair):
-            tpdo1 = p.decode_tpdo1(data)
+            tpdo1 = protocol.decode_tpdo1(data)
             accepted = s.kind[j] == SAMPLE_FRESH
             assert s.kind[j] in (SAMPLE_FRESH, SAMPLE_MISSING, SAMPLE_REJECTED)
             assert (s.kind[j] == SAMPLE_MISSING) == (tpdo1 is None)
@@ -208,19 +208,19 @@ MONITOR = SafetyMonitor(load_config())
 
 def test_every_statusword_decodes_to_the_one_state_it_matches() -> None:
     patterns = {
-        Cia402State.NOT_READY: p.SW_NOT_READY,
-        Cia402State.SWITCH_ON_DISABLED: p.SW_SWITCH_ON_DISABLED,
-        Cia402State.READY_TO_SWITCH_ON: p.SW_READY_TO_SWITCH_ON,
-        Cia402State.SWITCHED_ON: p.SW_SWITCHED_ON,
-        Cia402State.OPERATION_ENABLED: p.SW_OPERATION_ENABLED,
-        Cia402State.QUICK_STOP_ACTIVE: p.SW_QUICK_STOP_ACTIVE,
-        Cia402State.FAULT_REACTION_ACTIVE: p.SW_FAULT_REACTION_ACTIVE,
-        Cia402State.FAULT: p.SW_FAULT,
+        Cia402State.NOT_READY: protocol.SW_NOT_READY,
+        Cia402State.SWITCH_ON_DISABLED: protocol.SW_SWITCH_ON_DISABLED,
+        Cia402State.READY_TO_SWITCH_ON: protocol.SW_READY_TO_SWITCH_ON,
+        Cia402State.SWITCHED_ON: protocol.SW_SWITCHED_ON,
+        Cia402State.OPERATION_ENABLED: protocol.SW_OPERATION_ENABLED,
+        Cia402State.QUICK_STOP_ACTIVE: protocol.SW_QUICK_STOP_ACTIVE,
+        Cia402State.FAULT_REACTION_ACTIVE: protocol.SW_FAULT_REACTION_ACTIVE,
+        Cia402State.FAULT: protocol.SW_FAULT,
     }
     for sw in range(0x10000):
-        matches = [s for s, pattern in patterns.items() if p.sw_is(sw, pattern)]
+        matches = [s for s, pattern in patterns.items() if protocol.sw_is(sw, pattern)]
         assert [cia402_state(sw)] == (matches or [Cia402State.UNKNOWN]), hex(sw)
-    assert Cia402State.QUICK_STOP_ACTIVE.label == p.state_name(0x07) == "quick stop active"
+    assert Cia402State.QUICK_STOP_ACTIVE.label == protocol.state_name(0x07) == "quick stop active"
 
 
 @pytest.mark.parametrize(("statusword", "kind", "detail"), [
@@ -241,12 +241,12 @@ def test_a_drive_leaving_operation_enabled_is_a_fact_the_monitor_trips_on(rig, s
 
 def test_an_error_emcy_bus_off_and_a_lost_heartbeat_are_facts_too(rig) -> None:
     bus, hw = rig
-    emcy = frame(IDS.emcy(2), p.encode_emcy(p.EMCY_NO_ERROR, 0))
+    emcy = frame(IDS.emcy(2), protocol.encode_emcy(protocol.EMCY_NO_ERROR, 0))
     cycle(bus, hw, emcy, tpdo(1, OP, 0, 0), tpdo(2, OP, 1000, 0))
     assert hw.state.emcy is None                             # an error reset is no error
     assert MONITOR.check_drives(hw.state, Cia402State.OPERATION_ENABLED) is None
-    cycle(bus, hw, emcy, frame(IDS.emcy(1), p.encode_emcy(p.EMCY_MOTOR, 0x81)))
-    assert hw.state.emcy == (1, p.EMCY_MOTOR, 0x81)          # not hidden behind the reset before it
+    cycle(bus, hw, emcy, frame(IDS.emcy(1), protocol.encode_emcy(protocol.EMCY_MOTOR, 0x81)))
+    assert hw.state.emcy == (1, protocol.EMCY_MOTOR, 0x81)          # not hidden behind the reset before it
     trip = MONITOR.check_drives(hw.state, Cia402State.OPERATION_ENABLED)
     assert (trip.kind, trip.detail) == (TRIP_EMCY, "node 1: EMCY 0x7120, error register 0x81")
     cycle(bus, hw, can.Message(arbitration_id=0x40, is_error_frame=True))
@@ -257,15 +257,15 @@ def test_an_error_emcy_bus_off_and_a_lost_heartbeat_are_facts_too(rig) -> None:
 def test_heartbeat_ages_are_counted_in_periods_on_the_sync_clock(rig) -> None:
     bus, hw = rig
     for _ in range(5):
-        cycle(bus, hw, frame(IDS.heartbeat(1), p.encode_heartbeat(p.HB_OPERATIONAL)),
-              frame(IDS.heartbeat(2), p.encode_heartbeat(p.HB_OPERATIONAL)))
+        cycle(bus, hw, frame(IDS.heartbeat(1), protocol.encode_heartbeat(protocol.HB_OPERATIONAL)),
+              frame(IDS.heartbeat(2), protocol.encode_heartbeat(protocol.HB_OPERATIONAL)))
     assert hw.state.heartbeat_age == [0.0, 0.0]
     for _ in range(299):
-        cycle(bus, hw, frame(IDS.heartbeat(1), p.encode_heartbeat(p.HB_OPERATIONAL)))
+        cycle(bus, hw, frame(IDS.heartbeat(1), protocol.encode_heartbeat(protocol.HB_OPERATIONAL)))
     assert hw.state.heartbeat_age == [0.0, pytest.approx(299 * PERIOD, abs=1e-12)]
     assert MONITOR.check_drives(hw.state, Cia402State.OPERATION_ENABLED) is None   # within 300 ms
     for _ in range(2):
-        cycle(bus, hw, frame(IDS.heartbeat(1), p.encode_heartbeat(p.HB_OPERATIONAL)))
+        cycle(bus, hw, frame(IDS.heartbeat(1), protocol.encode_heartbeat(protocol.HB_OPERATIONAL)))
     trip = MONITOR.check_drives(hw.state, Cia402State.OPERATION_ENABLED)
     assert (trip.kind, trip.detail) == (TRIP_HEARTBEAT, "node 2: no heartbeat for 301 ms")
 
@@ -281,7 +281,8 @@ def test_the_start_pose_needs_consecutive_consistent_frames() -> None:
     assert hw.link.syncs_sent == len(pose)
     assert hw.state.q.tolist() == [101 * COUNT, 201 * COUNT] and hw.state.kind.tolist() == [SAMPLE_FRESH] * 2
     assert hw.state.drive_state == [Cia402State.OPERATION_ENABLED] * 2
-    assert bus.sent[-1] == (IDS.rpdo1(2), struct.pack("<Hh", p.CW_SHUTDOWN, 0))   # zero torque, not enabled
+    # zero torque, not enabled
+    assert bus.sent[-1] == (IDS.rpdo1(2), struct.pack("<Hh", protocol.CW_SHUTDOWN, 0))
     bus.shutdown()
 
 
@@ -298,7 +299,7 @@ def test_configure_activate_control_and_deactivate_the_emulated_drives(torque_of
             (i, bytes(d), direction)))
         drives = bus.emulator.drives
         assert hw.configure(2.0, 100) == []
-        assert all(d.nmt == p.HB_OPERATIONAL for d in drives)
+        assert all(d.nmt == protocol.HB_OPERATIONAL for d in drives)
         hw.activate(torque_off, 100)
         wanted = Cia402State.SWITCHED_ON if torque_off else Cia402State.OPERATION_ENABLED
         assert hw.holding_state == wanted
@@ -317,12 +318,13 @@ def test_configure_activate_control_and_deactivate_the_emulated_drives(torque_of
         assert [d.torque_nm for d in drives] == applied == hw.state.torque  # and reports it back
         hw.deactivate()
         assert all(cia402_state(d.statusword) == Cia402State.SWITCH_ON_DISABLED for d in drives)
-        assert all(d.nmt == p.HB_PRE_OPERATIONAL for d in drives)
+        assert all(d.nmt == protocol.HB_PRE_OPERATIONAL for d in drives)
         assert hw.state.tau_sent.tolist() == [0.0, 0.0]
         rpdo1 = [data for i, data, _ in frames if i == IDS.rpdo1(1)]
-        holding = p.CW_SWITCH_ON if torque_off else p.CW_ENABLE_OPERATION
-        assert [p.decode_rpdo1(d) for d in rpdo1[-4:]] == [
-            (holding, 0), (p.CW_SHUTDOWN, 0), (p.CW_DISABLE_VOLTAGE, 0), (p.CW_DISABLE_VOLTAGE, 0)]
-        assert frames[-1][:2] == (IDS.nmt_id, p.encode_nmt(p.NMT_PRE_OPERATIONAL))
+        holding = protocol.CW_SWITCH_ON if torque_off else protocol.CW_ENABLE_OPERATION
+        assert [protocol.decode_rpdo1(d) for d in rpdo1[-4:]] == [
+            (holding, 0), (protocol.CW_SHUTDOWN, 0), (protocol.CW_DISABLE_VOLTAGE, 0),
+            (protocol.CW_DISABLE_VOLTAGE, 0)]
+        assert frames[-1][:2] == (IDS.nmt_id, protocol.encode_nmt(protocol.NMT_PRE_OPERATIONAL))
     finally:
         bus.shutdown()

@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import configs
-from drivers import protocol as p
+from drivers import protocol
 
 u8, u16, u32 = (st.integers(0, 2**n - 1) for n in (8, 16, 32))
 i16, i32 = st.integers(-(2**15), 2**15 - 1), st.integers(-(2**31), 2**31 - 1)
@@ -21,79 +21,80 @@ def wrong_length(good: int) -> st.SearchStrategy[bytes]:
 
 @given(st.none() | st.integers(1, 240))
 def test_sync_round_trip(counter):
-    assert p.decode_sync(p.encode_sync(counter)) == counter
+    assert protocol.decode_sync(protocol.encode_sync(counter)) == counter
 
 
 @given(st.binary(min_size=1, max_size=8))
 def test_sync_malformed(data):
     if len(data) == 1 and 1 <= data[0] <= 240:
         return
-    assert p.decode_sync(data) is False
+    assert protocol.decode_sync(data) is False
 
 
 def test_sync_counter_wraps():
-    assert [p.next_sync_counter(c) for c in (1, 239, 240)] == [2, 240, 1]
+    assert [protocol.next_sync_counter(c) for c in (1, 239, 240)] == [2, 240, 1]
 
 
 @given(u8, u8)
 def test_nmt_round_trip(command, node):
-    assert p.decode_nmt(p.encode_nmt(command, node)) == (command, node)
+    assert protocol.decode_nmt(protocol.encode_nmt(command, node)) == (command, node)
 
 
 @given(u8)
 def test_heartbeat_round_trip(state):
-    assert p.decode_heartbeat(p.encode_heartbeat(state)) == state
+    assert protocol.decode_heartbeat(protocol.encode_heartbeat(state)) == state
 
 
 @given(u16, i32, i16)
 def test_tpdo1_round_trip(statusword, position, torque):
-    data = p.encode_tpdo1(statusword, position, torque)
+    data = protocol.encode_tpdo1(statusword, position, torque)
     assert len(data) == 8
-    assert p.decode_tpdo1(data) == (statusword, position, torque)
+    assert protocol.decode_tpdo1(data) == (statusword, position, torque)
 
 
 @given(u16, i16)
 def test_rpdo1_round_trip(controlword, torque):
-    data = p.encode_rpdo1(controlword, torque)
+    data = protocol.encode_rpdo1(controlword, torque)
     assert len(data) == 4
-    assert p.decode_rpdo1(data) == (controlword, torque)
+    assert protocol.decode_rpdo1(data) == (controlword, torque)
 
 
 @given(u16, u8, st.binary(min_size=5, max_size=5))
 def test_emcy_round_trip(code, register, vendor):
-    assert p.decode_emcy(p.encode_emcy(code, register, vendor)) == (code, register, vendor)
+    assert protocol.decode_emcy(protocol.encode_emcy(code, register, vendor)) == (code, register, vendor)
 
 
 @given(u16, u8, st.binary(min_size=1, max_size=4))
 def test_sdo_expedited_round_trips(index, sub, value):
-    for encode, ccs in ((p.encode_sdo_download, 1), (p.encode_sdo_upload_response, 2)):
-        command, i, s, data4 = p.decode_sdo(encode(index, sub, value))
+    for encode, ccs in ((protocol.encode_sdo_download, 1), (protocol.encode_sdo_upload_response, 2)):
+        command, i, s, data4 = protocol.decode_sdo(encode(index, sub, value))
         assert (command >> 5, i, s) == (ccs, index, sub)
-        assert p.sdo_expedited_payload(command, data4) == value
+        assert protocol.sdo_expedited_payload(command, data4) == value
 
 
 @given(u16, u8, u32)
 def test_sdo_upload_download_response_and_abort(index, sub, code):
-    assert p.decode_sdo(p.encode_sdo_upload(index, sub)) == (0x40, index, sub, b"\0" * 4)
-    assert p.decode_sdo(p.encode_sdo_download_response(index, sub)) == (0x60, index, sub, b"\0" * 4)
-    command, i, s, data4 = p.decode_sdo(p.encode_sdo_abort(index, sub, code))
-    assert (command, i, s, int.from_bytes(data4, "little")) == (p.SDO_ABORT, index, sub, code)
+    assert protocol.decode_sdo(protocol.encode_sdo_upload(index, sub)) == (0x40, index, sub, b"\0" * 4)
+    reply = protocol.encode_sdo_download_response(index, sub)
+    assert protocol.decode_sdo(reply) == (0x60, index, sub, b"\0" * 4)
+    command, i, s, data4 = protocol.decode_sdo(protocol.encode_sdo_abort(index, sub, code))
+    assert (command, i, s, int.from_bytes(data4, "little")) == (protocol.SDO_ABORT, index, sub, code)
 
 
 def test_sdo_download_refuses_non_expedited_sizes():
     for value in (b"", b"12345"):
         with pytest.raises(ValueError):
-            p.encode_sdo_download(0x6040, 0, value)
+            protocol.encode_sdo_download(0x6040, 0, value)
 
 
 @given(wrong_length(8), wrong_length(4), wrong_length(2), wrong_length(1))
 def test_wrong_lengths_decode_to_none(eight, four, two, one):
-    assert p.decode_tpdo1(eight) is None
-    assert p.decode_emcy(eight) is None
-    assert p.decode_sdo(eight) is None
-    assert p.decode_rpdo1(four) is None
-    assert p.decode_nmt(two) is None
-    assert p.decode_heartbeat(one) is None
+    assert protocol.decode_tpdo1(eight) is None
+    assert protocol.decode_emcy(eight) is None
+    assert protocol.decode_sdo(eight) is None
+    assert protocol.decode_rpdo1(four) is None
+    assert protocol.decode_nmt(two) is None
+    assert protocol.decode_heartbeat(one) is None
 
 
 def test_state_names_cover_the_table():
@@ -101,18 +102,19 @@ def test_state_names_cover_the_table():
              0x23: "switched on", 0x27: "operation enabled", 0x07: "quick stop active",
              0x0F: "fault reaction active", 0x08: "fault"}
     for statusword, name in table.items():
-        assert p.state_name(statusword | 0x0200) == name
+        assert protocol.state_name(statusword | 0x0200) == name
 
 
 def test_ids_of_the_default_profile():
-    ids = p.ProtocolIds.from_config(configs.load().protocol)
+    ids = protocol.ProtocolIds.from_config(configs.load().protocol)
     assert ids.master_ids() == [0x181, 0x081, 0x701, 0x581, 0x182, 0x082, 0x702, 0x582]
     assert ids.drive_ids() == [0x000, 0x080, 0x201, 0x601, 0x202, 0x602, 0x77F]
     assert ids.master_heartbeat == 0x77F
 
 
-SCALINGS = [p.JointScaling(8192, 50.0, 1, 0, 40.0, 2500), p.JointScaling(8192, 50.0, -1, 1234, 20.0, 2500),
-            p.JointScaling(4096, 101.0, 1, -77, 7.5, 3000)]
+SCALINGS = [protocol.JointScaling(8192, 50.0, 1, 0, 40.0, 2500),
+            protocol.JointScaling(8192, 50.0, -1, 1234, 20.0, 2500),
+            protocol.JointScaling(4096, 101.0, 1, -77, 7.5, 3000)]
 
 
 @pytest.mark.parametrize("sc", SCALINGS)

@@ -29,7 +29,7 @@ import struct
 from dataclasses import dataclass
 
 from configs.schema import JointConfig, ProtocolConfig
-from drivers import protocol as p
+from drivers import protocol
 from drivers.protocol import JointScaling, ProtocolIds
 
 # Power drive states (CiA 402). "Not ready to switch on" passes on its own at power-on.
@@ -165,7 +165,7 @@ class Drive:
         self.position = 0
         self.velocity = 0
         self.now_us = 0
-        self.nmt = p.HB_BOOTUP
+        self.nmt = protocol.HB_BOOTUP
         self._reset_communication()
         self._reset_application()
 
@@ -200,7 +200,7 @@ class Drive:
         """Send the boot-up frame and enter pre-operational (power-on, after a reset)."""
         self.now_us = now_us
         self._rpdo = None
-        self.nmt = p.HB_PRE_OPERATIONAL
+        self.nmt = protocol.HB_PRE_OPERATIONAL
         self.tx.append((self.node, self._hb_id, b"\x00"))
         self._next_hb_us = now_us + self.producer_heartbeat_ms * 1000
 
@@ -208,30 +208,30 @@ class Drive:
 
     def on_nmt(self, command: int, now_us: int) -> None:
         self.now_us = now_us
-        if command == p.NMT_RESET_NODE:  # the application reset takes the torque off
+        if command == protocol.NMT_RESET_NODE:  # the application reset takes the torque off
             self._reset_communication()
             self._reset_application()
             self.boot(now_us)
             return
-        if command == p.NMT_RESET_COMMUNICATION:
+        if command == protocol.NMT_RESET_COMMUNICATION:
             self._leave_operational()
             self._reset_communication()
             self.boot(now_us)
             return
-        new = {p.NMT_START: p.HB_OPERATIONAL, p.NMT_STOP: p.HB_STOPPED,
-               p.NMT_PRE_OPERATIONAL: p.HB_PRE_OPERATIONAL}.get(command)
+        new = {protocol.NMT_START: protocol.HB_OPERATIONAL, protocol.NMT_STOP: protocol.HB_STOPPED,
+               protocol.NMT_PRE_OPERATIONAL: protocol.HB_PRE_OPERATIONAL}.get(command)
         if new is None or new == self.nmt:
             return
-        if new != p.HB_OPERATIONAL:
+        if new != protocol.HB_OPERATIONAL:
             self._leave_operational()
         self.nmt = new
         self._send_heartbeat(now_us)
 
     def on_rpdo(self, data: bytes) -> bool:
         """Store RPDO1 for the next SYNC; False if it was malformed."""
-        if self.nmt != p.HB_OPERATIONAL:
+        if self.nmt != protocol.HB_OPERATIONAL:
             return True
-        rpdo = p.decode_rpdo1(data)
+        rpdo = protocol.decode_rpdo1(data)
         if rpdo is None:
             return False
         self._rpdo = rpdo
@@ -247,7 +247,7 @@ class Drive:
         self.now_us = now_us
         self.position = position
         self.velocity = velocity
-        operational = self.nmt == p.HB_OPERATIONAL
+        operational = self.nmt == protocol.HB_OPERATIONAL
         if operational:
             rpdo = self._rpdo
             if rpdo is not None and heard:
@@ -258,25 +258,25 @@ class Drive:
             else:
                 self._missed_syncs += 1
                 if self.state == OPERATION_ENABLED and self._missed_syncs >= self.settings.rpdo_loss_syncs:
-                    self._comm_loss(p.EMCY_RPDO_TIMEOUT)
+                    self._comm_loss(protocol.EMCY_RPDO_TIMEOUT)
         self._check_consumer(now_us)
         self._update_torque()
         if operational and heard:
             self.tx.append((self.node, self._tpdo_id,
-                            p.encode_tpdo1(self.statusword, position, self.torque_actual)))
+                            protocol.encode_tpdo1(self.statusword, position, self.torque_actual)))
         ms = self.producer_heartbeat_ms
         if ms and now_us >= self._next_hb_us:
             self._send_heartbeat(now_us)
 
     def on_sdo(self, data: bytes) -> bool:
         """Serve one expedited SDO request; False if it was malformed."""
-        if self.nmt not in (p.HB_PRE_OPERATIONAL, p.HB_OPERATIONAL):
+        if self.nmt not in (protocol.HB_PRE_OPERATIONAL, protocol.HB_OPERATIONAL):
             return True
-        request = p.decode_sdo(data)
+        request = protocol.decode_sdo(data)
         if request is None:
             return False
         command, index, sub, payload = request
-        if command == p.SDO_ABORT:
+        if command == protocol.SDO_ABORT:
             return True
         ccs = command >> 5
         if ccs == 2:
@@ -284,7 +284,7 @@ class Drive:
         elif ccs == 1:
             response = self._download(command, index, sub, payload)
         else:
-            response = p.encode_sdo_abort(index, sub, p.SDO_ABORT_COMMAND)
+            response = protocol.encode_sdo_abort(index, sub, protocol.SDO_ABORT_COMMAND)
         self.tx.append((self.node, self._sdo_id, response))
         return True
 
@@ -298,27 +298,27 @@ class Drive:
     def _upload(self, index: int, sub: int) -> bytes:
         entry = OBJECTS.get((index, sub))
         if entry is None:
-            code = p.SDO_ABORT_NO_SUBINDEX if index in _INDICES else p.SDO_ABORT_NO_OBJECT
-            return p.encode_sdo_abort(index, sub, code)
+            code = protocol.SDO_ABORT_NO_SUBINDEX if index in _INDICES else protocol.SDO_ABORT_NO_OBJECT
+            return protocol.encode_sdo_abort(index, sub, code)
         kind, attr, _ = entry
-        return p.encode_sdo_upload_response(index, sub, kind.pack(getattr(self, attr)))
+        return protocol.encode_sdo_upload_response(index, sub, kind.pack(getattr(self, attr)))
 
     def _download(self, command: int, index: int, sub: int, payload: bytes) -> bytes:
         entry = OBJECTS.get((index, sub))
         if entry is None:
-            code = p.SDO_ABORT_NO_SUBINDEX if index in _INDICES else p.SDO_ABORT_NO_OBJECT
-            return p.encode_sdo_abort(index, sub, code)
+            code = protocol.SDO_ABORT_NO_SUBINDEX if index in _INDICES else protocol.SDO_ABORT_NO_OBJECT
+            return protocol.encode_sdo_abort(index, sub, code)
         kind, attr, writable = entry
         if not command & 0x02:  # segmented transfer: every object here fits in 4 bytes
-            return p.encode_sdo_abort(index, sub, p.SDO_ABORT_COMMAND)
+            return protocol.encode_sdo_abort(index, sub, protocol.SDO_ABORT_COMMAND)
         if not writable:
-            return p.encode_sdo_abort(index, sub, p.SDO_ABORT_READ_ONLY)
+            return protocol.encode_sdo_abort(index, sub, protocol.SDO_ABORT_READ_ONLY)
         if command & 0x01 and 4 - ((command >> 2) & 0x03) != kind.size:
-            return p.encode_sdo_abort(index, sub, p.SDO_ABORT_LENGTH)
+            return protocol.encode_sdo_abort(index, sub, protocol.SDO_ABORT_LENGTH)
         code = self._write(attr, kind.unpack(payload[: kind.size])[0])
         if code:
-            return p.encode_sdo_abort(index, sub, code)
-        return p.encode_sdo_download_response(index, sub)
+            return protocol.encode_sdo_abort(index, sub, code)
+        return protocol.encode_sdo_download_response(index, sub)
 
     def _write(self, attr: str, value: int) -> int:
         """Store one written object; returns an SDO abort code, 0 if accepted."""
@@ -326,28 +326,28 @@ class Drive:
             self._set_controlword(value)
             self._update_torque()
         elif attr == "mode":
-            if value != p.MODE_CST:
-                return p.SDO_ABORT_VALUE_RANGE
+            if value != protocol.MODE_CST:
+                return protocol.SDO_ABORT_VALUE_RANGE
             self.mode = value
         elif attr == "abort_connection_option":
             if not 1 <= value <= 3:
-                return p.SDO_ABORT_VALUE_RANGE
+                return protocol.SDO_ABORT_VALUE_RANGE
             self.abort_connection_option = value
         elif attr == "max_torque":
             if value > 0x7FFF:
-                return p.SDO_ABORT_VALUE_RANGE
+                return protocol.SDO_ABORT_VALUE_RANGE
             self.max_torque = value
         elif attr == "producer_heartbeat_ms":
             self.producer_heartbeat_ms = value
             self._next_hb_us = self.now_us + value * 1000
         elif attr == "consumer_heartbeat":
             if value >> 23:
-                return p.SDO_ABORT_VALUE_RANGE
+                return protocol.SDO_ABORT_VALUE_RANGE
             self.consumer_heartbeat = value
             self._master_hb_us = None
         elif attr == "cycle_period_us":
             if value == 0:
-                return p.SDO_ABORT_VALUE_RANGE
+                return protocol.SDO_ABORT_VALUE_RANGE
             self.cycle_period_us = value
         else:  # target_torque: acts from the next SYNC, like RPDO1
             self.target_torque = value
@@ -358,7 +358,7 @@ class Drive:
     @property
     def statusword(self) -> int:
         sw = STATUSWORD[self.state]
-        if self.state == OPERATION_ENABLED and self.mode == p.MODE_CST:
+        if self.state == OPERATION_ENABLED and self.mode == protocol.MODE_CST:
             sw |= SW_FOLLOWING
         if self.limit_active:
             sw |= SW_INTERNAL_LIMIT
@@ -375,7 +375,8 @@ class Drive:
 
     def _update_torque(self) -> None:
         """Torque applied from now on: the target in operation enabled + CST, else zero."""
-        if self.state == OPERATION_ENABLED and self.mode == p.MODE_CST and not self.controlword & CW_HALT:
+        if (self.state == OPERATION_ENABLED and self.mode == protocol.MODE_CST
+                and not self.controlword & CW_HALT):
             limit = self.max_torque
             target = self.target_torque
             self.limit_active = not -limit <= target <= limit
@@ -390,7 +391,7 @@ class Drive:
         last = self._master_hb_us
         if last is not None and now_us - last > (self.consumer_heartbeat & 0xFFFF) * 1000:
             self._master_hb_us = None  # supervision restarts with the next heartbeat
-            self._comm_loss(p.EMCY_HEARTBEAT)
+            self._comm_loss(protocol.EMCY_HEARTBEAT)
 
     def _comm_loss(self, code: int) -> None:
         """EMCY, then the 0x6007 reaction if the drive was putting out torque."""
@@ -413,7 +414,7 @@ class Drive:
 
     def _leave_operational(self) -> None:
         """PDO traffic ends: a drive never keeps torque without it (EMCY 0x8100)."""
-        if self.nmt == p.HB_OPERATIONAL and self.state == OPERATION_ENABLED:
+        if self.nmt == protocol.HB_OPERATIONAL and self.state == OPERATION_ENABLED:
             self._comm_loss(EMCY_COMM)
 
     def _enter_fault(self, code: int) -> None:
@@ -426,14 +427,14 @@ class Drive:
         if self.error_register or self.error_code:
             self.error_code = 0
             self.error_register = 0
-            self._emcy(p.EMCY_NO_ERROR, 0)
+            self._emcy(protocol.EMCY_NO_ERROR, 0)
 
     def _emcy(self, code: int, register: int) -> None:
         self.error_register |= register
         if code:
             self.error_code = code
-        if self.nmt != p.HB_STOPPED:  # CiA 301: no EMCY in stopped
-            self.tx.append((self.node, self._emcy_id, p.encode_emcy(code, self.error_register)))
+        if self.nmt != protocol.HB_STOPPED:  # CiA 301: no EMCY in stopped
+            self.tx.append((self.node, self._emcy_id, protocol.encode_emcy(code, self.error_register)))
 
     def _send_heartbeat(self, now_us: int) -> None:
         self.tx.append((self.node, self._hb_id, bytes((self.nmt,))))

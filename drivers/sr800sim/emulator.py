@@ -34,7 +34,7 @@ from operator import itemgetter
 import can
 
 from configs.schema import Config
-from drivers import protocol as p
+from drivers import protocol
 from drivers.bustiming import ERROR_FRAME_BITS, BusLoad, frame_time_s
 from drivers.sr800sim.cia402 import Drive, DriveSettings
 from drivers.sr800sim.faults import FaultInjector
@@ -60,7 +60,7 @@ class Emulator:
         self._frame_s = tuple(frame_time_s(n, bitrate) for n in range(9))
         self._error_s = ERROR_FRAME_BITS / bitrate
         proto = config.protocol
-        self.ids = ids = p.ProtocolIds.from_config(proto)
+        self.ids = ids = protocol.ProtocolIds.from_config(proto)
         self.plant = plant if plant is not None else SR800Plant(config.plant, config.robot, self.period_s)
         self.stats: dict[str, int] = dict.fromkeys(STAT_KEYS, 0)
         settings = config.faults
@@ -130,7 +130,7 @@ class Emulator:
         stats["rx_ignored"] += 1
 
     def _on_sync(self, data: bytes) -> None:
-        if p.decode_sync(data) is False:
+        if protocol.decode_sync(data) is False:
             self.stats["rx_malformed"] += 1
             return
         self.stats["syncs"] += 1
@@ -142,7 +142,7 @@ class Emulator:
         self._cycle(True)
 
     def _on_nmt(self, data: bytes) -> None:
-        nmt = p.decode_nmt(data)
+        nmt = protocol.decode_nmt(data)
         if nmt is None:
             self.stats["rx_malformed"] += 1
             return
@@ -183,7 +183,7 @@ class Emulator:
             for d in self.drives:
                 if faults.hits(d.node):
                     self.stats["drive_faults"] += 1
-                    d.inject_fault(p.EMCY_MOTOR)
+                    d.inject_fault(protocol.EMCY_MOTOR)
         q, dq = plant.q.tolist(), plant.dq.tolist()
         for i, d in enumerate(self.drives):
             counts, velocity = self._encoder(i, q[i], dq[i])
@@ -293,7 +293,7 @@ class Emulator:
             **self.stats,
             "time_s": self.time_s,
             "drives": [
-                {"node": d.node, "nmt": d.nmt, "state": p.state_name(d.statusword),
+                {"node": d.node, "nmt": d.nmt, "state": protocol.state_name(d.statusword),
                  "statusword": d.statusword, "position": d.position, "torque_actual": d.torque_actual,
                  "error_code": d.error_code}
                 for d in self.drives

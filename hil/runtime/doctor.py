@@ -130,11 +130,11 @@ def _limit(value: int) -> str:
     return "unlimited" if value == resource.RLIM_INFINITY else str(value)
 
 
-def check_kernel(p: Probes) -> Check:
+def check_kernel(probes: Probes) -> Check:
     """PREEMPT_RT keeps wake-up latency in tens of µs; other kernels manage hundreds."""
-    version = p.uname_version
+    version = probes.uname_version
     fix = "boot a PREEMPT_RT kernel (Debian/Ubuntu: apt install linux-image-rt-amd64)"
-    if _read(p.sys_root / "kernel/realtime") == "1" or "PREEMPT_RT" in version:
+    if _read(probes.sys_root / "kernel/realtime") == "1" or "PREEMPT_RT" in version:
         return Check("kernel", "ok", f"PREEMPT_RT ({version})")
     if "PREEMPT_DYNAMIC" in version:
         return Check(
@@ -148,8 +148,8 @@ def check_kernel(p: Probes) -> Check:
     return Check("kernel", "fail", f"no kernel preemption ({version}): ms-scale latencies at 1 kHz", fix)
 
 
-def check_can_support(p: Probes) -> Check:
-    err = p.can_socket()
+def check_can_support(probes: Probes) -> Check:
+    err = probes.can_socket()
     if err is None:
         return Check("can_support", "ok", "AF_CAN raw socket works")
     return Check(
@@ -166,9 +166,9 @@ def _up_fix(channel: str, kind: str, bitrate: int) -> str:
     return f"sudo ip link set {channel} type can bitrate {bitrate} && sudo ip link set up {channel}"
 
 
-def check_interface(p: Probes, channel: str, bitrate: int) -> list[Check]:
+def check_interface(probes: Probes, channel: str, bitrate: int) -> list[Check]:
     """Presence, kind, state, bit rate, error state and queue length of one netdev."""
-    net = p.sys_root / "class/net" / channel
+    net = probes.sys_root / "class/net" / channel
     if not net.is_dir():
         fix = (
             f"sudo ip link add dev {channel} type vcan && sudo ip link set up {channel}"
@@ -176,7 +176,7 @@ def check_interface(p: Probes, channel: str, bitrate: int) -> list[Check]:
             else f"plug in the adapter and load its driver, then {_up_fix(channel, 'can', bitrate)}"
         )
         return [Check("interface", "fail", f"{channel} not found", fix)]
-    info = p.ip_link(channel) or {}
+    info = probes.ip_link(channel) or {}
     linkinfo = info.get("linkinfo") or {}
     data = linkinfo.get("info_data") or {}
     kind = linkinfo.get("info_kind")
@@ -270,11 +270,12 @@ def _check_txqueue(net: Path, info: dict, channel: str) -> Check:
     return Check("txqueuelen", "ok", f"txqueuelen {qlen}")
 
 
-def check_permissions(p: Probes, priority: int) -> list[Check]:
+def check_permissions(probes: Probes, priority: int) -> list[Check]:
     """Try SCHED_FIFO and mlockall in a child; explain a refusal with the limits seen."""
-    probe = p.rt_probe(priority)
+    probe = probes.rt_probe(priority)
     limits = (
-        f"euid {p.euid}, RLIMIT_RTPRIO {_limit(p.rtprio_limit)}, RLIMIT_MEMLOCK {_limit(p.memlock_limit)}"
+        f"euid {probes.euid}, RLIMIT_RTPRIO {_limit(probes.rtprio_limit)}, "
+        f"RLIMIT_MEMLOCK {_limit(probes.memlock_limit)}"
     )
     checks = []
     for name, fix in (
@@ -292,9 +293,9 @@ def check_permissions(p: Probes, priority: int) -> list[Check]:
     return checks
 
 
-def check_governor(p: Probes) -> Check:
+def check_governor(probes: Probes) -> Check:
     """A scaling governor other than performance adds ms-scale frequency ramps."""
-    files = sorted((p.sys_root / "devices/system/cpu").glob("cpu[0-9]*/cpufreq/scaling_governor"))
+    files = sorted((probes.sys_root / "devices/system/cpu").glob("cpu[0-9]*/cpufreq/scaling_governor"))
     governors = {f.parent.parent.name: _read(f) for f in files}
     if not governors:
         return Check("cpu_governor", "ok", "no cpufreq (fixed clock or VM): nothing to set")
@@ -311,9 +312,9 @@ def check_governor(p: Probes) -> Check:
     )
 
 
-def check_isolation(p: Probes, cpu: int | None) -> Check:
+def check_isolation(probes: Probes, cpu: int | None) -> Check:
     """The loop's CPU should be isolated from the scheduler (isolcpus) and exist."""
-    cpus = p.sys_root / "devices/system/cpu"
+    cpus = probes.sys_root / "devices/system/cpu"
     isolated_text = _read(cpus / "isolated")
     online = _cpu_list(_read(cpus / "online") or "")
     boot = "boot with isolcpus=N nohz_full=N rcu_nocbs=N and set realtime.cpu: N"
@@ -358,15 +359,15 @@ def parse_bus(config: Config, bus_spec: str | None) -> tuple[str, str]:
 
 def run_doctor(config: Config, bus_spec: str | None, probes: Probes | None = None) -> list[Check]:
     """All checks for this config and bus, in the order a user fixes them."""
-    p = probes or Probes()
+    probes = probes or Probes()
     interface, channel = parse_bus(config, bus_spec)
     rt = config.realtime
-    checks = [check_kernel(p)]
+    checks = [check_kernel(probes)]
     if interface == EMULATOR:
         checks.append(Check("bus", "ok", f"{EMULATOR}: embedded emulator, nothing to check"))
     elif interface == "socketcan":
-        checks.append(check_can_support(p))
-        checks.extend(check_interface(p, channel, config.bus.bitrate))
+        checks.append(check_can_support(probes))
+        checks.extend(check_interface(probes, channel, config.bus.bitrate))
     else:
         checks.append(
             Check(
@@ -376,9 +377,9 @@ def run_doctor(config: Config, bus_spec: str | None, probes: Probes | None = Non
                 "check the adapter with its vendor's tools",
             )
         )
-    checks.extend(check_permissions(p, rt.priority))
-    checks.append(check_governor(p))
-    checks.append(check_isolation(p, rt.cpu))
+    checks.extend(check_permissions(probes, rt.priority))
+    checks.append(check_governor(probes))
+    checks.append(check_isolation(probes, rt.cpu))
     return checks
 
 
