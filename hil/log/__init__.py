@@ -1,0 +1,3 @@
+"""What a run writes: the cycle record (record.py), the log's channels with their schemas,
+packers and decoders (channels.py), the shared-memory ring, the writer process (logger.py)
+and MCAP I/O (mcapio.py). Imports neither runtime/ nor offline/."""
