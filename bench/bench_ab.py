@@ -23,10 +23,15 @@ from controller.factory import CONTROLLERS
 ROOT = Path(__file__).resolve().parent.parent
 
 # one default run in the tree it is started in (cwd); prints "x_realtime median_cycle_us"
+# The venv's entry points are this tree's: the run registers its own tree's sr800sim plugin
+# (from its pyproject.toml), so a tree where the plugin lived elsewhere still runs.
 ONE_RUN = """
-import pathlib, sys, tempfile
+import pathlib, re, sys, tempfile
 sys.path.insert(0, ".")
+import can.interfaces
 import numpy as np
+plugin = re.search(r'sr800sim = "([\\w.]+):(\\w+)"', pathlib.Path("pyproject.toml").read_text())
+can.interfaces.BACKENDS["sr800sim"] = plugin.groups()
 from bench.bench_cycle import run_cycles
 w = run_cycles(sys.argv[1], 30000, True, pathlib.Path(tempfile.mkdtemp()), False)
 print(30.0 / w["wall_s"], float(np.median(w["cycle_ns"])) / 1000.0)
