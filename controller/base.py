@@ -13,12 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from configs.schema import Config, RobotConfig, TrajectoryConfig
+from numeric.samples import FRESH
 
 N_INTERNALS = 8
 
-# What became of a joint's encoder sample this cycle (Samples.kind).
-FRESH, MISSING, LATE, REJECTED = 0, 1, 2, 3
-SAMPLE_KINDS = ("fresh", "missing", "late", "rejected")
 
 
 class Samples:

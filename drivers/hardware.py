@@ -35,10 +35,9 @@ from drivers.canopen_startup import (
     start_operation,
 )
 from drivers.encoder_gate import EncoderGate
+from numeric.samples import FRESH, LATE, MISSING, REJECTED
 
 # What became of a joint's encoder sample this cycle (JointState.kind); the same numbers as
-# controller.base's FRESH .. REJECTED, which drivers may not import (the loop checks they agree).
-SAMPLE_FRESH, SAMPLE_MISSING, SAMPLE_LATE, SAMPLE_REJECTED = 0, 1, 2, 3
 
 
 class Cia402State(IntEnum):
@@ -101,9 +100,9 @@ class JointState:
         self.q = np.zeros(2)                    # rad: the last accepted sample per joint
         self.dq = [0.0, 0.0]                    # rad/s between the last two accepted samples
         self.torque = [0.0, 0.0]                # N·m: torque actual of the last accepted frame
-        self.kind = np.zeros(2, dtype=np.int64)  # SAMPLE_FRESH .. SAMPLE_REJECTED, this cycle
+        self.kind = np.zeros(2, dtype=np.int64)  # FRESH .. REJECTED, this cycle
         self.age = np.zeros(2, dtype=np.int64)   # periods since q[j] was measured: 0 when fresh
-        self.fresh = [False, False]             # kind == SAMPLE_FRESH, as plain bools
+        self.fresh = [False, False]             # kind == FRESH, as plain bools
         self.missed = [0, 0]                    # consecutive cycles without an accepted sample
         self.drive_state = [Cia402State.UNKNOWN, Cia402State.UNKNOWN]  # of the last accepted frame
         self.statusword = [0, 0]                # of the last frame accepted in control: the log's
@@ -210,7 +209,7 @@ class JointHardware:
         st.dq[:] = (0.0, 0.0)
         self._since[:] = (0, 0)
         st.missed[:] = (0, 0)
-        st.kind[:] = SAMPLE_FRESH
+        st.kind[:] = FRESH
         st.age[:] = 0
         st.fresh[:] = (True, True)
         for j, d in enumerate(self.link.drives):  # the settling frames' states (known ones)
@@ -272,14 +271,14 @@ class JointHardware:
                     fresh[j] = True
                     missed[j] = 0
                     since[j] = 0
-                    kind[j] = SAMPLE_FRESH
+                    kind[j] = FRESH
                     age[j] = 0
                     continue
                 st.glitches += 1
-                kind[j] = SAMPLE_REJECTED
+                kind[j] = REJECTED
             else:
                 st.missed_frames += 1
-                kind[j] = SAMPLE_LATE if d.late else SAMPLE_MISSING
+                kind[j] = LATE if d.late else MISSING
             fresh[j] = False
             missed[j] += 1
             since[j] = periods

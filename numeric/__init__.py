@@ -1,2 +1,3 @@
-"""Shared numeric plumbing of the pure packages (`controller`, `drivers`' plant): no I/O, no
-project imports, so both may use it without depending on each other."""
+"""Shared plumbing of the pure packages (`controller`, `drivers`), below both: jit.py compiles
+their per-cycle arithmetic, samples.py names what became of an encoder sample (the hardware
+interface reports it, the controllers read it). No I/O, no project imports."""

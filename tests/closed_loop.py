@@ -23,13 +23,14 @@ import numpy as np
 
 import configs
 from configs import Config
-from controller.base import FRESH, MISSING, Controller, Samples
+from controller.base import Controller, Samples
 from controller.factory import make_controller
 from controller.kinematics import forward
 from controller.trajectory import JointReference
 from drivers.protocol import JointScaling
 from drivers.sr800sim.plant import SR800Plant
 from hil.runtime.safety import TorqueShaper
+from numeric.samples import FRESH, MISSING
 
 
 def config(*sets: str) -> Config:

@@ -23,10 +23,6 @@ from drivers import protocol
 from drivers.canopen_startup import DriveParameters
 from drivers.encoder_gate import EncoderGate
 from drivers.hardware import (
-    SAMPLE_FRESH,
-    SAMPLE_LATE,
-    SAMPLE_MISSING,
-    SAMPLE_REJECTED,
     Cia402State,
     JointHardware,
     cia402_state,
@@ -42,6 +38,7 @@ from hil.runtime.safety import (
     TRIP_HEARTBEAT,
     SafetyMonitor,
 )
+from numeric.samples import FRESH, LATE, MISSING, REJECTED
 
 IDS = ProtocolIds()
 PERIOD = 1e-3
@@ -117,7 +114,7 @@ def test_exact_frames_read_as_exact_radians_and_newton_metres(rig) -> None:
     assert s.q.tolist() == [20 * COUNT, 10 * COUNT]          # joint 2 counts the other way
     assert s.torque == [10.0, 1.0]                           # 80 × 1/8, −(−16) × 1/16 N·m
     assert s.dq == [20 * COUNT * 1000.0, 10 * COUNT * 1000.0]  # from the start pose at rest
-    assert s.kind.tolist() == [SAMPLE_FRESH] * 2 and s.age.tolist() == [0, 0]
+    assert s.kind.tolist() == [FRESH] * 2 and s.age.tolist() == [0, 0]
     assert s.drive_state == [Cia402State.OPERATION_ENABLED] * 2
     assert s.statusword == [OP, OP] and s.fresh == [True, True] and s.missed == [0, 0]
 
@@ -156,13 +153,13 @@ def test_missing_late_and_rejected_samples_keep_the_last_accepted_one(rig) -> No
     cycle(bus, hw, tpdo(1, OP, 20, 0), tpdo(2, OP, 1000, 0))
     bus.inbox.append(tpdo(2, OP, 1000, 0))                    # before the next SYNC: late
     cycle(bus, hw, tpdo(1, 0x1234, 21, 0))                   # no CiA 402 state: garbage
-    assert s.kind.tolist() == [SAMPLE_REJECTED, SAMPLE_LATE]
+    assert s.kind.tolist() == [REJECTED, LATE]
     assert s.q.tolist() == [20 * COUNT, 0.0] and s.age.tolist() == [1, 1] and s.missed == [1, 1]
     cycle(bus, hw, tpdo(1, OP, 20 + 5000, 0))                # 5000 counts in 2 ms: a glitch
-    assert s.kind.tolist() == [SAMPLE_REJECTED, SAMPLE_MISSING]
+    assert s.kind.tolist() == [REJECTED, MISSING]
     assert s.q.tolist() == [20 * COUNT, 0.0] and s.age.tolist() == [2, 2] and s.fresh == [False, False]
     cycle(bus, hw, frame(IDS.tpdo1(1), bytes(7)), tpdo(2, OP, 1000 - 3, 0))  # malformed: counted
-    assert s.kind.tolist() == [SAMPLE_MISSING, SAMPLE_FRESH] and s.age.tolist() == [3, 0]
+    assert s.kind.tolist() == [MISSING, FRESH] and s.age.tolist() == [3, 0]
     assert s.dq[1] == 3 * COUNT * 1000.0 / 3                 # over the 3 periods since the last
     assert (s.glitches, s.missed_frames) == (2, 3)
     assert (hw.counters.late, hw.counters.malformed) == (1, 1)
@@ -188,9 +185,9 @@ def test_any_encoder_payload_gives_a_sample_kind_and_never_a_wrong_position(payl
         cycle(bus, hw, *(frame(IDS.tpdo1(n), data) for n, data in zip((1, 2), pair, strict=True)))
         for j, data in enumerate(pair):
             tpdo1 = protocol.decode_tpdo1(data)
-            accepted = s.kind[j] == SAMPLE_FRESH
-            assert s.kind[j] in (SAMPLE_FRESH, SAMPLE_MISSING, SAMPLE_REJECTED)
-            assert (s.kind[j] == SAMPLE_MISSING) == (tpdo1 is None)
+            accepted = s.kind[j] == FRESH
+            assert s.kind[j] in (FRESH, MISSING, REJECTED)
+            assert (s.kind[j] == MISSING) == (tpdo1 is None)
             assert accepted == s.fresh[j] and (s.age[j] == 0) == accepted
             if accepted:
                 assert cia402_state(tpdo1[0]) is not Cia402State.UNKNOWN
@@ -279,7 +276,7 @@ def test_the_start_pose_needs_consecutive_consistent_frames() -> None:
     # no previous frame at the first; the jump (5000 counts in 1 ms) and the jump back break the streak
     assert hw.settle_pose(3, 20) == (101 * COUNT, 201 * COUNT)
     assert hw.link.syncs_sent == len(pose)
-    assert hw.state.q.tolist() == [101 * COUNT, 201 * COUNT] and hw.state.kind.tolist() == [SAMPLE_FRESH] * 2
+    assert hw.state.q.tolist() == [101 * COUNT, 201 * COUNT] and hw.state.kind.tolist() == [FRESH] * 2
     assert hw.state.drive_state == [Cia402State.OPERATION_ENABLED] * 2
     # zero torque, not enabled
     assert bus.sent[-1] == (IDS.rpdo1(2), struct.pack("<Hh", protocol.CW_SHUTDOWN, 0))
@@ -313,7 +310,7 @@ def test_configure_activate_control_and_deactivate_the_emulated_drives(torque_of
             hw.write(2.0, -1.0)
         hw.read(1, False)
         assert hw.state.tau_sent.tolist() == [2.0, -1.0]
-        assert hw.state.drive_state == [wanted, wanted] and hw.state.kind.tolist() == [SAMPLE_FRESH] * 2
+        assert hw.state.drive_state == [wanted, wanted] and hw.state.kind.tolist() == [FRESH] * 2
         applied = [0.0, 0.0] if torque_off else [2.0, -1.0]   # only an enabled drive applies torque
         assert [d.torque_nm for d in drives] == applied == hw.state.torque  # and reports it back
         hw.deactivate()

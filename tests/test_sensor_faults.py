@@ -20,7 +20,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from configs import Config, to_dict
-from controller.base import FRESH, LATE, MISSING, REJECTED, Samples
+from controller.base import Samples
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers.canopen_master import DriveLink
@@ -29,6 +29,7 @@ from drivers.protocol import ProtocolIds
 from hil.log.mcapio import read_log
 from hil.offline.analysis import torque_at_clamp_share
 from hil.offline.summary import clamp_of, inspect_log
+from numeric.samples import FRESH, LATE, MISSING, REJECTED
 
 LAP_CYCLES = 10_000
 APPROACH = 2_000

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from controller.base import FRESH, SAMPLE_KINDS
 from hil.log.record import FLAG_APPROACH, FLAG_STOPPING
+from numeric.samples import FRESH, SAMPLE_KINDS
 
 
 def percentiles(x: np.ndarray) -> dict[str, float]:

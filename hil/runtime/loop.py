@@ -19,10 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from configs import Config
-from controller.base import FRESH, LATE, MISSING, REJECTED, Controller, Samples
+from controller.base import Controller, Samples
 from controller.kinematics import forward
 from controller.trajectory import JointReference
-from drivers import hardware as hw
 from drivers.hardware import JointHardware
 from hil.log.record import (
     CYCLE_DTYPE,
@@ -36,10 +35,6 @@ from hil.log.record import (
 )
 from hil.runtime.pacing import LockstepPacer, RealtimePacer
 from hil.runtime.safety import SafetyMonitor, TorqueShaper, Trip
-
-# The hardware's sample kinds are the controller's (neither package may import the other).
-assert (hw.SAMPLE_FRESH, hw.SAMPLE_MISSING, hw.SAMPLE_LATE, hw.SAMPLE_REJECTED) == (FRESH, MISSING, LATE,
-                                                                                  REJECTED)
 
 
 @dataclass
