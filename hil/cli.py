@@ -98,6 +98,14 @@ def build_parser() -> argparse.ArgumentParser:
     _config_args(doctor)
     doctor.add_argument("--bus", metavar="INTERFACE:CHANNEL")
 
+    sweep = sub.add_parser("sweep", help="run a grid / Monte Carlo of lockstep runs (docs/sweep.md)")
+    sweep.add_argument("spec", metavar="SPEC.yaml")
+    sweep.add_argument("--out", required=True, metavar="DIR", help="results, journal and figures (resumable)")
+    sweep.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: the cores)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask scheduler instead")
+    sweep.add_argument("--keep-logs", action="store_true", help="keep each run's MCAP log in DIR/logs/")
+    sweep.add_argument("--no-progress", action="store_true")
+
     return parser
 
 
@@ -143,6 +151,37 @@ def _print_run_summary(path: Path, summary: dict) -> None:
     print(f"log: {path}")
     if summary["exit_code"]:
         print(f"stopped: {summary['exit_reason']}", file=sys.stderr)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from hil.sweep.engine import run_sweep
+    from hil.sweep.executor import ExecutorError, make_executor
+    from hil.sweep.journal import JournalError
+    from hil.sweep.spec import load_spec
+
+    if args.workers is not None and (args.workers < 1 or args.scheduler):
+        raise BadInput("--workers: expected N >= 1, and not with --scheduler (the cluster has its own)")
+    points = load_spec(args.spec)
+    try:
+        executor = make_executor(args.workers, args.scheduler)
+    except ExecutorError as err:
+        raise BadInput(str(err)) from None
+    try:
+        result = run_sweep(points, Path(args.out), executor, keep_logs=args.keep_logs,
+                           progress=not args.no_progress)
+    except JournalError as err:
+        raise BadInput(str(err)) from None
+    except ExecutorError as err:
+        print(f"hil sweep: {err}; run it again to finish the missing points", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("hil sweep: interrupted; run it again to finish the missing points", file=sys.stderr)
+        return 130
+    print(result.summary, end="")
+    print(f"{result.points} points: {result.done_before} done before, {result.ran} run now", file=sys.stderr)
+    for path in result.files:
+        print(path)
+    return 0
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:
@@ -223,7 +262,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
 COMMANDS = {
     "run": cmd_run, "emulate": cmd_emulate, "inspect": cmd_inspect, "plot": cmd_plot,
     "compare": cmd_compare, "replay": cmd_replay, "export": cmd_export, "recover": cmd_recover,
-    "doctor": cmd_doctor,
+    "doctor": cmd_doctor, "sweep": cmd_sweep,
 }
 
 

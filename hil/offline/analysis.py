@@ -12,6 +12,13 @@ Conventions (documented in docs/logs.md):
 - Laps start at the first tracking cycle and last trajectory.period_s; only full laps count.
   The last-lap metric is the last full lap, or all tracking cycles (flagged) when the run
   is shorter than one lap.
+- A metric over no samples is null, never 0 (0 would read as a perfect run): the RMS and
+  max errors, IAE / ISE, the torque metrics and the clamp share. (Timing percentiles of no
+  samples stay 0: lockstep has no jitter by definition.)
+- Integral metrics are rectangle sums over the cycles they use, each cycle weighing T0:
+  IAE = Σ|e|·T0, ISE = Σe²·T0 over tracking cycles; control energy = Στ²·T0 and torque
+  total variation = Σ|τ(k) − τ(k−1)| / ((n − 1)·T0), N·m/s, over control cycles, τ the
+  torque sent (tau_cmd).
 - Cycle jitter is |cycle_us − T0| (SYNC-to-SYNC interval against the period) under realtime
   pacing; lockstep has no deadline, so there it is zero by definition.
 """
@@ -81,6 +88,29 @@ def torque_at_clamp_share(tau: np.ndarray, clamp_nm: Sequence[float],
     return _list(at.mean(axis=0))
 
 
+def integral_errors(e: np.ndarray, ce: np.ndarray, period_s: float) -> dict[str, Any]:
+    """IAE and ISE of the joint errors `e` (n, 2) and the Cartesian error `ce` (n,), null without rows."""
+    if len(ce) == 0:
+        return {"iae_joint_error_rad_s": None, "ise_joint_error_rad2_s": None,
+                "iae_cartesian_error_m_s": None, "ise_cartesian_error_m2_s": None}
+    return {
+        "iae_joint_error_rad_s": _list(np.abs(e).sum(axis=0) * period_s),
+        "ise_joint_error_rad2_s": _list(np.square(e).sum(axis=0) * period_s),
+        "iae_cartesian_error_m_s": float(ce.sum() * period_s),
+        "ise_cartesian_error_m2_s": float(np.square(ce).sum() * period_s),
+    }
+
+
+def torque_effort(tau: np.ndarray, period_s: float) -> dict[str, Any]:
+    """Per joint, control energy Στ²·T0 (N²·m²·s) and torque total variation (N·m/s) of the
+    torques sent in consecutive control cycles `tau` (n, 2); null where there are too few."""
+    tau = np.asarray(tau, dtype=np.float64)
+    energy = _list(np.square(tau).sum(axis=0) * period_s) if len(tau) else None
+    steps = np.abs(np.diff(tau, axis=0)).sum(axis=0)
+    tv = _list(steps / ((len(tau) - 1) * period_s)) if len(tau) > 1 else None
+    return {"control_energy_nm2_s": energy, "torque_total_variation_nm_per_s": tv}
+
+
 def summarize(records: np.ndarray, period_s: float, lap_s: float, pacing: str,
               clamp: tuple[Sequence[float], Sequence[float]] | None = None) -> dict[str, Any]:
     """The numeric part of `hil inspect`: errors, laps, torques, timing, bus, faults.
@@ -100,7 +130,7 @@ def summarize(records: np.ndarray, period_s: float, lap_s: float, pacing: str,
         a, b = laps[-1]
         last_lap, last_lap_partial = float(rms(ce[a:b])), False
     else:
-        last_lap, last_lap_partial = float(rms(ce)), True
+        last_lap, last_lap_partial = (float(rms(ce)) if ce.size else None), True
     cyc = records["cycle_us"]
     cyc = cyc[cyc > 0]
     jitter = np.abs(cyc - period_s * 1e6) if pacing == "realtime" else np.zeros(0)
@@ -112,16 +142,18 @@ def summarize(records: np.ndarray, period_s: float, lap_s: float, pacing: str,
         "stop_cycles": int(np.count_nonzero(records["flags"] & FLAG_STOPPING)),
         "tracking_cycles": int(track.sum()),
         "missing_records": int(k[-1] - k[0] + 1 - n) if n else 0,
-        "rms_joint_error_rad": _list(rms(e)),
-        "max_joint_error_rad": _list(np.abs(e).max(axis=0) if len(e) else np.zeros(2)),
-        "rms_cartesian_error_m": float(rms(ce)),
-        "max_cartesian_error_m": float(ce.max()) if ce.size else 0.0,
+        "rms_joint_error_rad": _list(rms(e)) if len(e) else None,
+        "max_joint_error_rad": _list(np.abs(e).max(axis=0)) if len(e) else None,
+        "rms_cartesian_error_m": float(rms(ce)) if ce.size else None,
+        "max_cartesian_error_m": float(ce.max()) if ce.size else None,
         "rms_cartesian_error_last_lap_m": last_lap,
         "last_lap_partial": last_lap_partial,
+        **integral_errors(e, ce, period_s),
         "laps": len(laps),
         "per_lap_rms_cartesian_error_m": per_lap,
-        "max_abs_torque_nm": _list(np.abs(records["tau_cmd"]).max(axis=0) if n else np.zeros(2)),
+        "max_abs_torque_nm": _list(np.abs(records["tau_cmd"]).max(axis=0)) if n else None,
         "torque_at_clamp_share": at_clamp,
+        **torque_effort(records["tau_cmd"][control], period_s),
         "compute_us": percentiles(records["compute_us"]),
         "cycle_jitter_us": percentiles(jitter),
         "wake_jitter_us": percentiles(records["wake_jitter_us"] if pacing == "realtime" else np.zeros(0)),

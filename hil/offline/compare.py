@@ -29,7 +29,9 @@ METRICS = [
 
 
 def _ratio(a: Any, b: Any) -> Any:
-    """b / a elementwise; None where a is 0."""
+    """b / a elementwise; None where a is 0 or either is null."""
+    if a is None or b is None:
+        return None
     if isinstance(a, list):
         return [_ratio(x, y) for x, y in zip(a, b, strict=True)]
     return None if not a else float(b) / float(a)

@@ -88,6 +88,13 @@ def _pair(v: list[float], scale: float = 1.0, fmt: str = ".4f") -> str:
     return "  ".join(f"{x * scale:{fmt}}" for x in v)
 
 
+def _opt(v: float | list[float] | None, scale: float, fmt: str, unit: str) -> str:
+    """A metric for the table: "n/a" where it is null (no samples)."""
+    if v is None:
+        return "n/a"
+    return f"{_pair(v if isinstance(v, list) else [v], scale, fmt)} {unit}"
+
+
 def format_inspect(d: dict[str, Any]) -> str:
     """The human table of `hil inspect LOG`."""
     rows = [
@@ -96,17 +103,22 @@ def format_inspect(d: dict[str, Any]) -> str:
         ("cycles", f"{d['cycles']} ({d['tracking_cycles']} tracking)   {d['duration_s']:.3f} s at "
                    f"T0 = {d['period_s'] * 1e3:g} ms"),
         ("exit", d["exit_reason"]),
-        ("RMS joint error", f"{_pair(d['rms_joint_error_rad'], 1e3, '.3f')} mrad"),
-        ("max joint error", f"{_pair(d['max_joint_error_rad'], 1e3, '.3f')} mrad"),
-        ("RMS Cartesian error", f"{d['rms_cartesian_error_m'] * 1e6:.2f} µm   max "
-                                f"{d['max_cartesian_error_m'] * 1e6:.2f} µm"),
-        ("last lap RMS", f"{d['rms_cartesian_error_last_lap_m'] * 1e6:.2f} µm"
+        ("RMS joint error", _opt(d["rms_joint_error_rad"], 1e3, ".3f", "mrad")),
+        ("max joint error", _opt(d["max_joint_error_rad"], 1e3, ".3f", "mrad")),
+        ("RMS Cartesian error", _opt(d["rms_cartesian_error_m"], 1e6, ".2f", "µm") + "   max "
+                                + _opt(d["max_cartesian_error_m"], 1e6, ".2f", "µm")),
+        ("last lap RMS", _opt(d["rms_cartesian_error_last_lap_m"], 1e6, ".2f", "µm")
                          + ("   (run shorter than a lap: whole run)" if d["last_lap_partial"] else "")),
         ("per-lap RMS", "  ".join(f"{x * 1e6:.2f}" for x in d["per_lap_rms_cartesian_error_m"]) + " µm"
                         if d["per_lap_rms_cartesian_error_m"] else "-"),
-        ("max |torque|", f"{_pair(d['max_abs_torque_nm'], 1.0, '.2f')} N·m"),
-        ("torque at clamp", "n/a" if d["torque_at_clamp_share"] is None
-                            else f"{_pair(d['torque_at_clamp_share'], 100.0, '.2f')} % of control cycles"),
+        ("IAE / ISE Cartesian", _opt(d["iae_cartesian_error_m_s"], 1e6, ".3f", "µm·s") + "   "
+                                + _opt(d["ise_cartesian_error_m2_s"], 1e12, ".3f", "µm²·s")),
+        ("IAE joint", _opt(d["iae_joint_error_rad_s"], 1e3, ".4f", "mrad·s")),
+        ("ISE joint", _opt(d["ise_joint_error_rad2_s"], 1e12, ".1f", "µrad²·s")),
+        ("max |torque|", _opt(d["max_abs_torque_nm"], 1.0, ".2f", "N·m")),
+        ("torque total variation", _opt(d["torque_total_variation_nm_per_s"], 1.0, ".2f", "N·m/s")),
+        ("control energy", _opt(d["control_energy_nm2_s"], 1.0, ".1f", "N²·m²·s")),
+        ("torque at clamp", _opt(d["torque_at_clamp_share"], 100.0, ".2f", "% of control cycles")),
         ("compute", _fmt_p(d["compute_us"]) + " µs"),
         ("cycle jitter", _fmt_p(d["cycle_jitter_us"]) + " µs"),
         ("latency", _fmt_p(d["latency_us"]) + " µs"),

@@ -13,6 +13,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -84,6 +85,8 @@ class _Signals:
         self.received: int | None = None
         self.holder = bridge_holder
         self.previous = {}
+        if threading.current_thread() is not threading.main_thread():
+            return  # handlers belong to the main thread (a Dask worker runs tasks in others)
         for sig in (signal.SIGINT, signal.SIGTERM):
             self.previous[sig] = signal.signal(sig, self._handle)
 

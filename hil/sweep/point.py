@@ -1,0 +1,57 @@
+"""One point of a sweep, where it runs (a local worker process or a Dask worker): the code
+path of `hil run` (`hil.runtime.run.run`), then the numbers of `hil inspect --json`."""
+
+from __future__ import annotations
+
+import tempfile
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from hil.config import load_config
+from hil.offline.summary import inspect_log
+from hil.runtime.run import run
+from hil.sweep.spec import set_text
+
+EXIT_INTERNAL = 1
+# One run at a time per process, however many threads its executor gives it: a run owns
+# the process's CPU (lockstep runs as fast as it can) and its signal handlers.
+_ONE_AT_A_TIME = threading.Lock()
+
+
+def flatten(inspect: dict[str, Any], prefix: str = "") -> dict[str, int | float]:
+    """The numeric metrics of an inspect object under their JSON names: `a.b` inside
+    objects, `a[i]` inside lists of numbers. Null metrics are left out (null in the table)."""
+    out: dict[str, int | float] = {}
+    for key, value in inspect.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, bool):
+            continue
+        if isinstance(value, (int, float)):
+            out[name] = value
+        elif isinstance(value, dict):
+            out.update(flatten(value, name + "."))
+        elif isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                             for v in value):
+            out.update((f"{name}[{i}]", v) for i, v in enumerate(value))
+    return out
+
+
+def run_point(sets: Sequence[str], log: str | None = None) -> dict[str, Any]:
+    """Run one point with its `--set` strings; the log is kept at `log`, or written to a
+    temporary file and removed once read. Returns exit_code, exit_reason, controller and
+    every numeric metric; a run that cannot even start is a row too (exit 1, its error)."""
+    with _ONE_AT_A_TIME, tempfile.TemporaryDirectory(prefix="hil-sweep-") as tmp:
+        path = Path(log) if log else Path(tmp) / "run.mcap"
+        try:
+            config = load_config(None, [*sets, "loop.progress=false", set_text("log.path", str(path))])
+            summary = run(config, "".join(f"# hil sweep: --set {s}\n" for s in sets))
+            if summary["log"] is None:
+                return {"exit_code": summary["exit_code"], "exit_reason": summary["exit_reason"]}
+            inspect = inspect_log(path)
+        except Exception as err:  # a bug in one run is that run's row, not the sweep's end
+            return {"exit_code": EXIT_INTERNAL, "exit_reason": f"internal_error: {type(err).__name__}: {err}"}
+    return {"exit_code": summary["exit_code"], "exit_reason": summary["exit_reason"],
+            "controller": inspect["controller"], **flatten(inspect)}
+

@@ -1,0 +1,135 @@
+"""The sweep's summary: a table (DIR/summary.md, also printed) and two figures.
+
+Grouped by scenario (when the spec names scenarios) and controller, on the last-lap RMS
+Cartesian error. Statistics are over the runs that finished (exit code 0); the others are
+counted as failed. The robustness envelope is, per controller, the share of all its runs
+that finished within a given error: a failed run is within none.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+ERROR = "rms_cartesian_error_last_lap_m"
+MAX_ERROR = "max_cartesian_error_m"
+UM = 1e6
+
+
+def _controller(row: dict[str, Any]) -> str:
+    return str(row.get("controller.kind") or row.get("controller") or "unknown")
+
+
+def _groups(rows: list[dict[str, Any]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for row in rows:
+        groups[(str(row.get("scenario") or "all"), _controller(row))].append(row)
+    return dict(groups)
+
+
+def _ok(rows: list[dict[str, Any]], key: str) -> np.ndarray:
+    """`key` of the runs that finished and have it (a metric over no samples is null)."""
+    return np.array([r[key] for r in rows if r.get("exit_code") == 0 and r.get(key) is not None], dtype=float)
+
+
+def _positive(x: np.ndarray) -> np.ndarray:
+    return x[np.isfinite(x) & (x > 0)]  # what a log axis can show
+
+
+def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (scenario, controller): runs, failed, and the error's median / p95 / worst in µm
+    (null where no run finished)."""
+    out = []
+    for (scenario, controller), group in _groups(rows).items():
+        err, mx = _ok(group, ERROR), _ok(group, MAX_ERROR)
+        stats = {"median_um": None, "p95_um": None, "worst_um": None, "worst_max_um": None}
+        if err.size:
+            stats.update(median_um=float(np.median(err) * UM), p95_um=float(np.percentile(err, 95) * UM),
+                         worst_um=float(err.max() * UM))
+        if mx.size:
+            stats["worst_max_um"] = float(mx.max() * UM)
+        out.append({"scenario": scenario, "controller": controller, "runs": len(group),
+                    "failed": sum(r.get("exit_code") != 0 for r in group), **stats})
+    return out
+
+
+def _um(v: float | None) -> str:
+    return "-" if v is None else f"{v:.2f}"
+
+
+def format_summary(summary: list[dict[str, Any]]) -> str:
+    """The summary as a Markdown table."""
+    lines = ["| scenario | controller | runs | failed | last-lap RMS median µm | p95 µm | worst µm "
+             "| worst max error µm |", "|---|---|---:|---:|---:|---:|---:|---:|"]
+    lines += [f"| {s['scenario']} | {s['controller']} | {s['runs']} | {s['failed']} | {_um(s['median_um'])} "
+              f"| {_um(s['p95_um'])} | {_um(s['worst_um'])} | {_um(s['worst_max_um'])} |" for s in summary]
+    return "\n".join(lines) + "\n"
+
+
+def plot_errors(rows: list[dict[str, Any]], path: Path) -> None:
+    """Box plots of the last-lap RMS per scenario, one box per controller."""
+    groups = _groups(rows)
+    scenarios = list(dict.fromkeys(s for s, _ in groups))
+    controllers = list(dict.fromkeys(c for _, c in groups))
+    fig = Figure(figsize=(max(6.0, 1.2 * len(scenarios) * len(controllers)), 4.5))
+    ax = fig.subplots()
+    width = 0.8 / len(controllers)
+    for j, controller in enumerate(controllers):
+        data = [_positive(_ok(groups.get((s, controller), []), ERROR)) * UM for s in scenarios]
+        positions = [i + (j - (len(controllers) - 1) / 2) * width for i in range(len(scenarios))]
+        keep = [(d, p) for d, p in zip(data, positions, strict=True) if d.size]
+        if keep:
+            box = ax.boxplot([d for d, _ in keep], positions=[p for _, p in keep], widths=width * 0.9,
+                             patch_artist=True, manage_ticks=False)
+            for patch in box["boxes"]:
+                patch.set_facecolor(f"C{j}")
+        ax.plot([], [], color=f"C{j}", linewidth=8, label=controller)
+    ax.set_xticks(range(len(scenarios)), scenarios)
+    ax.set_yscale("log")
+    ax.set_ylabel("last-lap RMS Cartesian error, µm")
+    ax.set_title("error per scenario and controller (finished runs)")
+    ax.legend()
+    ax.grid(True, axis="y", which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def plot_envelope(rows: list[dict[str, Any]], path: Path) -> None:
+    """Per controller, the share of its runs within each error (failed runs within none)."""
+    by_controller: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for row in rows:
+        by_controller[_controller(row)].append(row)
+    fig = Figure(figsize=(6.5, 4.5))
+    ax = fig.subplots()
+    for j, (controller, group) in enumerate(by_controller.items()):
+        err = np.sort(_positive(_ok(group, ERROR))) * UM
+        if err.size:
+            share = np.arange(1, err.size + 1) / len(group)
+            ax.step(np.concatenate([[err[0]], err]), np.concatenate([[0.0], share]), where="post",
+                    color=f"C{j}", label=f"{controller} ({len(group)} runs)")
+    ax.set_xscale("log")
+    ax.set_ylim(0.0, 1.02)
+    ax.set_xlabel("last-lap RMS Cartesian error, µm")
+    ax.set_ylabel("share of runs within it")
+    ax.set_title("robustness envelope")
+    ax.legend(loc="lower right")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def write_report(rows: list[dict[str, Any]], out: Path) -> tuple[str, list[Path]]:
+    """summary.md and the figures in `out`; returns the table's text and the files written."""
+    text = format_summary(summarize(rows))
+    (out / "summary.md").write_text(text)
+    paths = [out / "summary.md"]
+    if any(math.isfinite(v) and v > 0 for v in _ok(rows, ERROR)):  # something for log axes
+        for name, plot in (("error_by_scenario.png", plot_errors), ("envelope.png", plot_envelope)):
+            plot(rows, out / name)
+            paths.append(out / name)
+    return text, paths
