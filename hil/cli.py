@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -153,6 +154,10 @@ def _print_run_summary(path: Path, summary: dict) -> None:
         print(f"stopped: {summary['exit_reason']}", file=sys.stderr)
 
 
+def _raise_interrupt(signum: int, _frame) -> None:
+    raise KeyboardInterrupt(signum)
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from hil.sweep.engine import run_sweep
     from hil.sweep.executor import ExecutorError, make_executor
@@ -166,6 +171,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         executor = make_executor(args.workers, args.scheduler)
     except ExecutorError as err:
         raise BadInput(str(err)) from None
+    signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM stops a sweep as Ctrl-C does
     try:
         result = run_sweep(points, Path(args.out), executor, keep_logs=args.keep_logs,
                            progress=not args.no_progress)
@@ -174,9 +180,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except ExecutorError as err:
         print(f"hil sweep: {err}; run it again to finish the missing points", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
         print("hil sweep: interrupted; run it again to finish the missing points", file=sys.stderr)
-        return 130
+        return 128 + (stop.args[0] if stop.args else signal.SIGINT)
     print(result.summary, end="")
     print(f"{result.points} points: {result.done_before} done before, {result.ran} run now", file=sys.stderr)
     for path in result.files:

@@ -19,6 +19,10 @@ FORBIDDEN = [
     ("hil.log", "hil.runtime"), ("hil.log", "hil.offline"),
     ("hil.offline", "hil.runtime"),
     ("hil.runtime", "hil.offline"),
+    # hil.sweep runs points through hil.runtime.run's API and reads them with hil.offline.summary
+    # (SWEEP_MAY_IMPORT); only the CLI imports it.
+    ("hil.log", "hil.sweep"), ("hil.offline", "hil.sweep"), ("hil.runtime", "hil.sweep"),
+    ("hil.config", "hil.sweep"), ("hil.sweep", "hil.log"), ("hil.sweep", "controller"),
 ] + [(pkg, other) for pkg in SHIPPED for other in ("tools", "tests", "bench")]
 
 
@@ -51,6 +55,17 @@ def test_imports_go_one_way(path: Path) -> None:
     me = module_name(path)
     broken = sorted(f"{me} imports {name}" for name in imports_of(path)
                     for src, dst in FORBIDDEN if within(me, src) and within(name, dst))
+    assert not broken, broken
+
+
+SWEEP_MAY_IMPORT = ("hil.sweep", "hil.config", "hil.runtime.run", "hil.offline.summary", "drivers.yamlconf")
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "hil" / "sweep").rglob("*.py")), ids=lambda p: p.name)
+def test_the_sweep_uses_only_the_public_run_api(path: Path) -> None:
+    ours = [n for n in imports_of(path) if any(within(n, pkg) for pkg in SHIPPED)]
+    broken = sorted(n for n in ours
+                    if not any(within(n, ok) or ok.startswith(n + ".") for ok in SWEEP_MAY_IMPORT))
     assert not broken, broken
 
 

@@ -36,7 +36,7 @@ class DaskExecutor:
             future = self._client.submit(run_point, sets, log, pure=False)
             keys[future.key] = key
             self._futures.append(future)
-        for future in as_completed(list(self._futures)):
+        for future in as_completed(list(self._futures), loop=self._client.loop):
             try:
                 row = future.result()
             except Exception as err:  # the task never ran to its end: the cluster's failure
