@@ -59,7 +59,7 @@ def sweep(spec: Path, out: Path, *extra: str) -> float:
 
 def speedup(tmp: Path, points: int, duration_s: float, repeats: int) -> dict:
     spec = tmp / "speed.yaml"
-    spec.write_text(yaml.safe_dump(speed_spec(points, duration_s)))
+    spec.write_text(yaml.safe_dump(speed_spec(points, duration_s), sort_keys=False))
     times: dict[int, list[float]] = {1: [], 2: []}
     for r in range(repeats):
         for workers in (1, 2):
@@ -99,7 +99,7 @@ def same_tables(a: Path, b: Path) -> tuple[bool, int]:
 
 def cluster(tmp: Path, duration_s: float) -> dict:
     spec = tmp / "cluster.yaml"
-    spec.write_text(yaml.safe_dump(cluster_spec(duration_s)))
+    spec.write_text(yaml.safe_dump(cluster_spec(duration_s), sort_keys=False))
     local_s = sweep(spec, tmp / "local")
     with dask_cluster(tmp) as address:
         dask_s = sweep(spec, tmp / "dask", "--scheduler", address)

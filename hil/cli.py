@@ -159,7 +159,7 @@ def _raise_interrupt(signum: int, _frame) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from hil.sweep.engine import run_sweep
+    from hil.sweep.engine import WORKER_STDERR, run_sweep
     from hil.sweep.executor import ExecutorError, make_executor
     from hil.sweep.journal import JournalError
     from hil.sweep.spec import load_spec
@@ -168,7 +168,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise BadInput("--workers: expected N >= 1, and not with --scheduler (the cluster has its own)")
     points = load_spec(args.spec)
     try:
-        executor = make_executor(args.workers, args.scheduler)
+        executor = make_executor(args.workers, args.scheduler, Path(args.out) / WORKER_STDERR)
     except ExecutorError as err:
         raise BadInput(str(err)) from None
     signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM stops a sweep as Ctrl-C does

@@ -33,7 +33,7 @@ def hil(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
 
 
 def write_spec(path: Path, spec: dict) -> Path:
-    path.write_text(yaml.safe_dump(spec))
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
     return path
 
 
@@ -61,7 +61,7 @@ def test_a_sweep_writes_one_row_per_point_and_each_is_hil_run_exactly(tmp_path):
         assert x["rms_cartesian_error_last_lap_m"] > 0 and x["iae_cartesian_error_m_s"] > 0
         assert x["torque_total_variation_nm_per_s[1]"] > 0 and x["control_energy_nm2_s[0]"] > 0
     for x in rows[2:]:  # failed runs are rows, with what their logs hold
-        assert x["exit_code"] == 1 and "fault" in x["exit_reason"] and x["cycles"] < 3000
+        assert x["exit_code"] == 1 and x["exit_reason"].startswith("emcy: ") and x["cycles"] < 3000
 
     points = load_spec(spec)
     for point, row in zip(points[:3], rows, strict=False):  # the same settings through `hil run`

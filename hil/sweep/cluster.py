@@ -15,7 +15,7 @@ from typing import Any
 from hil.sweep.executor import ExecutorError, Task
 from hil.sweep.point import run_point
 
-CONNECT_TIMEOUT_S = 20
+CONNECT_TIMEOUT_S = 10
 
 
 class DaskExecutor:

@@ -21,6 +21,7 @@ from hil.sweep.spec import Point
 from hil.sweep.table import columns_of, to_arrow, write_tables
 
 JOURNAL = "runs.jsonl"
+WORKER_STDERR = "workers.log"
 LOGS = "logs"
 
 
@@ -56,9 +57,13 @@ def run_sweep(points: list[Point], out: Path, executor: Executor, *, keep_logs: 
               progress: bool = True) -> SweepResult:
     """Run the points DIR lacks. Ends with the tables written, also when interrupted (the
     exception then goes on up, and the result is lost but the tables are not)."""
-    out.mkdir(parents=True, exist_ok=True)
     journal = Journal(out / JOURNAL)
-    done = journal.load()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        done = journal.load()
+    except BaseException:
+        executor.close(abort=True)
+        raise
     todo = [p for p in points if p.id not in done]
     by_id = {p.id: p for p in todo}
     before = len(points) - len(todo)
@@ -67,13 +72,12 @@ def run_sweep(points: list[Point], out: Path, executor: Executor, *, keep_logs: 
     try:
         for key, row in executor.run(tasks_of(todo, out, keep_logs)):
             journal.append(key, list(by_id[key].sets), row)
-            done[key] = row
             bar.advance(failed=row.get("exit_code") != 0)
         aborted = False
     finally:
         bar.close()
         executor.close(abort=aborted)
-        table = table_of(points, done)
+        table = table_of(points, journal.load())  # the journal is the truth, also mid-append
         files = write_tables(table, out)
     summary, figures = write_report(table.to_pylist(), out)
     return SweepResult(len(points), before, len(todo), table, summary, files + figures)

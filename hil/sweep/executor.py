@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable, Iterator
+from pathlib import Path
 from typing import Any, Protocol
 
 # (key, --set strings, log path or None): what a worker needs to run one point.
@@ -24,12 +25,14 @@ class Executor(Protocol):
         """Release the workers; `abort` drops the points still running."""
 
 
-def make_executor(workers: int | None = None, scheduler: str | None = None) -> Executor:
-    """Dask on `scheduler` if given, else `workers` local processes (default: the usable cores)."""
+def make_executor(workers: int | None = None, scheduler: str | None = None,
+                  stderr: Path | None = None) -> Executor:
+    """Dask on `scheduler` if given, else `workers` local processes (default: the usable
+    cores) whose stderr goes to the file `stderr` (default: nowhere)."""
     if scheduler is not None:
         from hil.sweep.cluster import DaskExecutor
 
         return DaskExecutor(scheduler)
     from hil.sweep.local import LocalExecutor
 
-    return LocalExecutor(workers or len(os.sched_getaffinity(0)))
+    return LocalExecutor(workers or len(os.sched_getaffinity(0)), stderr)

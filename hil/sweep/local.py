@@ -1,8 +1,9 @@
 """The local executor: N persistent worker processes, each importing and compiling once
 (numba kernels, the logger's modules), fed one point at a time from a queue.
 
-Workers are spawned (no forked state), sit in their own process group so a Ctrl-C at the
-terminal reaches only the sweep, which then stops them; a worker whose sweep died (even
+Workers are spawned (no forked state), write their stderr to a file (DIR/workers.log), and
+sit in their own process group so a Ctrl-C at the terminal reaches only the sweep, which then
+stops them; a worker whose sweep died (even
 by SIGKILL) notices between points and exits. Only the sweep writes results.
 """
 
@@ -12,6 +13,7 @@ import multiprocessing as mp
 import os
 import queue
 from collections.abc import Iterable, Iterator
+from pathlib import Path
 from typing import Any
 
 from hil.sweep.executor import ExecutorError, Task
@@ -19,8 +21,21 @@ from hil.sweep.executor import ExecutorError, Task
 POLL_S = 0.5  # how often a worker checks its sweep is alive, and the sweep its workers
 
 
-def _serve(tasks: Any, results: Any, sweep_pid: int) -> None:
+def _redirect_stderr(path: str | None) -> None:
+    """fd 2 to `path` (appending): what a run or its log writer says (a writer that loses its
+    run to a stopped sweep complains) goes to a file, not over the sweep's progress line."""
+    try:
+        Path(path or os.devnull).parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path or os.devnull, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    except OSError:
+        fd = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(fd, 2)
+    os.close(fd)
+
+
+def _serve(tasks: Any, results: Any, sweep_pid: int, stderr: str | None) -> None:
     os.setpgrp()  # out of the terminal's process group: the sweep stops its workers itself
+    _redirect_stderr(stderr)
     from hil.sweep.point import run_point  # imported (and compiled) once per worker
 
     while os.getppid() == sweep_pid:
@@ -37,11 +52,12 @@ def _serve(tasks: Any, results: Any, sweep_pid: int) -> None:
 class LocalExecutor:
     """`workers` processes on this machine; `run` yields (key, row) as points finish."""
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, stderr: Path | None = None) -> None:
         ctx = mp.get_context("spawn")
         self._tasks = ctx.Queue()
         self._results = ctx.Queue()
-        self._procs = [ctx.Process(target=_serve, args=(self._tasks, self._results, os.getpid()),
+        where = None if stderr is None else str(stderr)
+        self._procs = [ctx.Process(target=_serve, args=(self._tasks, self._results, os.getpid(), where),
                                    name=f"hil-sweep-{i}", daemon=True) for i in range(workers)]
         for proc in self._procs:
             proc.start()
@@ -75,5 +91,7 @@ class LocalExecutor:
             if proc.is_alive():
                 proc.kill()
                 proc.join()
+        if abort:
+            self._tasks.cancel_join_thread()  # tasks nobody will read: do not wait to flush them
         self._tasks.close()
         self._results.close()
