@@ -32,6 +32,7 @@ if str(ROOT) not in sys.path:
 import pyarrow.parquet as pq  # noqa: E402
 import yaml  # noqa: E402
 
+from bench.bench_cycle import loadavg  # noqa: E402
 from hil.sweep.table import outcome_columns  # noqa: E402
 
 BIN = Path(sys.executable).parent
@@ -111,7 +112,8 @@ def cluster(tmp: Path, duration_s: float) -> dict:
 def markdown(res: dict) -> str:
     s = res["speedup"]
     lines = [f"| `hil sweep`, {s['points']} points of {s['duration_s']:g} s, 1 → 2 local workers | "
-             f"{s['median_t1_s']:.1f} s → {s['median_t2_s']:.1f} s | **{s['speedup']:.2f}×** (≥ 1.7×) |"]
+             f"{s['median_t1_s']:.1f} s → {s['median_t2_s']:.1f} s | **{s['speedup']:.2f}×** (≥ 1.7×); "
+             f"load average {res['loadavg_before']} before, {res['loadavg_after_speedup']} after |"]
     if "cluster" in res:
         c = res["cluster"]
         lines.append(f"| `hil sweep`, {c['runs']} runs of {c['duration_s']:g} s, local vs Dask (2 workers) | "
@@ -129,7 +131,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--md", action="store_true", help="print the BENCHMARKS.md rows too")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
-        res = {"speedup": speedup(Path(tmp), args.points, args.duration, args.repeats)}
+        res = {"loadavg_before": loadavg(),
+               "speedup": speedup(Path(tmp), args.points, args.duration, args.repeats)}
+        res["loadavg_after_speedup"] = loadavg()
         if args.cluster:
             res["cluster"] = cluster(Path(tmp), args.cluster_duration)
     print(json.dumps(res, indent=2))

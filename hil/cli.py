@@ -171,7 +171,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         executor = make_executor(args.workers, args.scheduler, Path(args.out) / WORKER_STDERR)
     except ExecutorError as err:
         raise BadInput(str(err)) from None
-    signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM stops a sweep as Ctrl-C does
+    for sig in (signal.SIGINT, signal.SIGTERM):  # as hil run, also where a shell left SIGINT ignored
+        signal.signal(sig, _raise_interrupt)
     try:
         result = run_sweep(points, Path(args.out), executor, keep_logs=args.keep_logs,
                            progress=not args.no_progress)
