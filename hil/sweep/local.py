@@ -13,6 +13,7 @@ import multiprocessing as mp
 import os
 import queue
 from collections.abc import Iterable, Iterator
+from multiprocessing import resource_tracker
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,18 @@ def _redirect_stderr(path: str | None) -> None:
         fd = os.open(os.devnull, os.O_WRONLY)
     os.dup2(fd, 2)
     os.close(fd)
+
+
+def _start_resource_tracker(stderr: str | None) -> None:
+    """Start multiprocessing's resource tracker, which the workers share, with its stderr on
+    the workers' file: it frees the shared memory of a run killed mid-way, and says so."""
+    saved = os.dup(2)
+    try:
+        _redirect_stderr(stderr)
+        resource_tracker.ensure_running()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 def _serve(tasks: Any, results: Any, sweep_pid: int, stderr: str | None) -> None:
@@ -57,6 +70,7 @@ class LocalExecutor:
         self._tasks = ctx.Queue()
         self._results = ctx.Queue()
         where = None if stderr is None else str(stderr)
+        _start_resource_tracker(where)
         self._procs = [ctx.Process(target=_serve, args=(self._tasks, self._results, os.getpid(), where),
                                    name=f"hil-sweep-{i}", daemon=True) for i in range(workers)]
         for proc in self._procs:
