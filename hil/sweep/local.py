@@ -66,11 +66,11 @@ class LocalExecutor:
     """`workers` processes on this machine; `run` yields (key, row) as points finish."""
 
     def __init__(self, workers: int, stderr: Path | None = None) -> None:
+        where = None if stderr is None else str(stderr)
+        _start_resource_tracker(where)  # before anything (the queues' locks) starts it
         ctx = mp.get_context("spawn")
         self._tasks = ctx.Queue()
         self._results = ctx.Queue()
-        where = None if stderr is None else str(stderr)
-        _start_resource_tracker(where)
         self._procs = [ctx.Process(target=_serve, args=(self._tasks, self._results, os.getpid(), where),
                                    name=f"hil-sweep-{i}", daemon=True) for i in range(workers)]
         for proc in self._procs:
