@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import tempfile
 import threading
+import traceback
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,12 @@ def flatten(inspect: dict[str, Any], prefix: str = "") -> dict[str, int | float]
     return out
 
 
+def _where(err: BaseException) -> str:
+    """file:line where `err` was raised, for the row that reports it."""
+    frame = traceback.extract_tb(err.__traceback__)[-1]
+    return f"{Path(frame.filename).name}:{frame.lineno}"
+
+
 def run_point(sets: Sequence[str], log: str | None = None) -> dict[str, Any]:
     """Run one point with its `--set` strings; the log is kept at `log`, or written to a
     temporary file and removed once read. Returns exit_code, exit_reason, controller and
@@ -51,7 +58,8 @@ def run_point(sets: Sequence[str], log: str | None = None) -> dict[str, Any]:
                 return {"exit_code": summary["exit_code"], "exit_reason": summary["exit_reason"]}
             inspect = inspect_log(path)
         except Exception as err:  # a bug in one run is that run's row, not the sweep's end
-            return {"exit_code": EXIT_INTERNAL, "exit_reason": f"internal_error: {type(err).__name__}: {err}"}
+            return {"exit_code": EXIT_INTERNAL,
+                    "exit_reason": f"internal_error: {type(err).__name__}: {err} ({_where(err)})"}
     return {"exit_code": summary["exit_code"], "exit_reason": summary["exit_reason"],
             "controller": inspect["controller"], **flatten(inspect)}
 
