@@ -16,6 +16,9 @@ from hil.runtime.run import run
 from hil.sweep.spec import set_text
 
 EXIT_INTERNAL = 1
+# Quiet, and no CPU kept free for a real-time loop: a lockstep run has none, and the log
+# writer otherwise avoids realtime.cpu, crowding every worker's writer onto the other cores.
+FIXED_SETS = ("loop.progress=false", "realtime.cpu=null")
 # One run at a time per process, however many threads its executor gives it: a run owns
 # the process's CPU (lockstep runs as fast as it can) and its signal handlers.
 _ONE_AT_A_TIME = threading.Lock()
@@ -52,7 +55,7 @@ def run_point(sets: Sequence[str], log: str | None = None) -> dict[str, Any]:
     with _ONE_AT_A_TIME, tempfile.TemporaryDirectory(prefix="hil-sweep-") as tmp:
         path = Path(log) if log else Path(tmp) / "run.mcap"
         try:
-            config = load_config(None, [*sets, "loop.progress=false", set_text("log.path", str(path))])
+            config = load_config(None, [*sets, *FIXED_SETS, set_text("log.path", str(path))])
             summary = run(config, "".join(f"# hil sweep: --set {s}\n" for s in sets))
             if summary["log"] is None:
                 return {"exit_code": summary["exit_code"], "exit_reason": summary["exit_reason"]}
