@@ -48,6 +48,17 @@ def _where(err: BaseException) -> str:
     return f"{Path(frame.filename).name}:{frame.lineno}"
 
 
+def _inspect(path: Path) -> dict[str, Any]:
+    """inspect_log, read a second time if closing the file's mapping failed: mcapio.walk closes
+    its mmap while a view of it may still be referenced (a Dask worker's sampling profiler
+    holds the frames of running tasks for a moment), which raises BufferError; the file is
+    fine and the next read succeeds."""
+    try:
+        return inspect_log(path)
+    except BufferError:
+        return inspect_log(path)
+
+
 def run_point(sets: Sequence[str], log: str | None = None) -> dict[str, Any]:
     """Run one point with its `--set` strings; the log is kept at `log`, or written to a
     temporary file and removed once read. Returns exit_code, exit_reason, controller and
@@ -59,7 +70,7 @@ def run_point(sets: Sequence[str], log: str | None = None) -> dict[str, Any]:
             summary = run(config, "".join(f"# hil sweep: --set {s}\n" for s in sets))
             if summary["log"] is None:
                 return {"exit_code": summary["exit_code"], "exit_reason": summary["exit_reason"]}
-            inspect = inspect_log(path)
+            inspect = _inspect(path)
         except Exception as err:  # a bug in one run is that run's row, not the sweep's end
             return {"exit_code": EXIT_INTERNAL,
                     "exit_reason": f"internal_error: {type(err).__name__}: {err} ({_where(err)})"}
