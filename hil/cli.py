@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import yaml
@@ -12,9 +13,11 @@ import yaml
 from configs import CONTROLLERS, ConfigError, to_dict
 from configs import load as load_config
 from drivers.bus import BusOpenError
-from hil.log.mcapio import LogError
+from hil.log.mcapio import LogError, PartialLogWarning
 
+EXIT_PARTIAL = 1  # an offline command's result is partial: the log was damaged or foreign in part
 EXIT_BAD_INPUT = 2
+OFFLINE = {"inspect", "plot", "compare", "replay", "export", "recover"}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -227,13 +230,30 @@ COMMANDS = {
 }
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def _run(args: argparse.Namespace) -> int:
     try:
         return COMMANDS[args.command](args)
     except (ConfigError, BadInput, BusOpenError, LogError, OSError) as err:
         print(f"hil {args.command}: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one command. What a log reader passed over (PartialLogWarning) becomes one
+    "warning:" line each on stderr, and an offline command that succeeded on such a log
+    exits EXIT_PARTIAL: the result is there, but it is not the whole log (docs/logs.md)."""
+    args = build_parser().parse_args(argv)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PartialLogWarning)
+        code = _run(args)
+    partial = False
+    for w in caught:
+        if issubclass(w.category, PartialLogWarning):
+            print(f"hil {args.command}: warning: {w.message}", file=sys.stderr)
+            partial = True
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return EXIT_PARTIAL if partial and code == 0 and args.command in OFFLINE else code
 
 
 if __name__ == "__main__":

@@ -52,13 +52,26 @@ class Chunk(Protocol):
 
     def data_end(self, off: int) -> int: ...
 
+    def data_sizes(self, offsets: list[int]) -> np.ndarray: ...
+
 
 class Decoder(Protocol):
-    """A channel's reader: fed chunk by chunk, then asked for its LogData fields."""
+    """A channel's reader: fed chunk by chunk, then asked for its LogData fields.
+
+    Messages that are not of the channel's layout (a foreign writer, damage in a file
+    written without CRCs) are passed over and counted in `rejected`."""
+
+    rejected: int
 
     def add(self, chunk: Chunk, offsets: list[int]) -> None: ...
 
     def result(self) -> dict[str, Any]: ...
+
+
+def expect_schema(schema: bytes, text: str) -> None:
+    """A fixed-layout channel decodes only the schema text it was written with."""
+    if schema != text.encode():
+        raise ValueError("its schema text is not this layout's")
 
 
 def _gather(data: bytes, offsets: list[int], size: int) -> bytes:
@@ -86,10 +99,15 @@ class _FixedDecoder:
     """A fixed-layout channel read back as one numpy array (one gather per chunk)."""
 
     def __init__(self, field: str, dtype: np.dtype):
-        self.field, self.dtype, self.parts = field, dtype, []
+        self.field, self.dtype, self.parts, self.rejected = field, dtype, [], 0
 
     def add(self, chunk: Chunk, offsets: list[int]) -> None:
-        self.parts.append(_gather(chunk.data, offsets, self.dtype.itemsize))
+        size = self.dtype.itemsize
+        fits = chunk.data_sizes(offsets) == len(CDR_HEADER) + size
+        if not fits.all():
+            self.rejected += int(np.count_nonzero(~fits))
+            offsets = [o for o, ok in zip(offsets, fits.tolist(), strict=True) if ok]
+        self.parts.append(_gather(chunk.data, offsets, size))
 
     def result(self) -> dict[str, Any]:
         return {self.field: np.frombuffer(b"".join(self.parts), dtype=self.dtype)}
@@ -136,13 +154,18 @@ class _FramesDecoder:
     """Counts the frames; joins them into one FRAME_DTYPE array only if asked (`bulk`)."""
 
     def __init__(self, bulk: bool):
-        self.bulk, self.count, self.parts = bulk, 0, []
+        self.bulk, self.count, self.parts, self.rejected = bulk, 0, [], 0
 
     def add(self, chunk: Chunk, offsets: list[int]) -> None:
-        data, count = chunk.data, _FRAMES_PREFIX.unpack_from
-        self.count += sum(count(data, o)[1] for o in offsets)
-        if self.bulk:
-            self.parts += [data[o + _FRAMES_PREFIX.size:chunk.data_end(o)] for o in offsets]
+        data, prefix, item = chunk.data, _FRAMES_PREFIX.unpack_from, FRAME_DTYPE.itemsize
+        for o, size in zip(offsets, chunk.data_sizes(offsets).tolist(), strict=True):
+            head, n = prefix(data, o) if size >= _FRAMES_PREFIX.size else (b"", -1)
+            if head != CDR_HEADER or size != _FRAMES_PREFIX.size + n * item:
+                self.rejected += 1
+                continue
+            self.count += n
+            if self.bulk:
+                self.parts.append(data[o + _FRAMES_PREFIX.size:o + size])
 
     def result(self) -> dict[str, Any]:
         return {"frames": np.frombuffer(b"".join(self.parts), dtype=FRAME_DTYPE), "frame_count": self.count}
@@ -209,13 +232,22 @@ def pack_events(events: np.ndarray) -> Iterator[Message]:
 class _EventsDecoder:
     def __init__(self) -> None:
         self.events: list[dict[str, Any]] = []
+        self.rejected = 0
 
     def add(self, chunk: Chunk, offsets: list[int]) -> None:
         for o in offsets:
-            m = json.loads(chunk.data[o:chunk.data_end(o)])
-            ts = m["timestamp"]
-            self.events.append({"t": ts["sec"] + ts["nsec"] * 1e-9, "kind": m["name"],
-                                "detail": m["message"], "level": m["level"]})
+            try:
+                m = json.loads(chunk.data[o:chunk.data_end(o)])
+                ts = m["timestamp"]
+                event = {"t": float(ts["sec"]) + float(ts["nsec"]) * 1e-9, "kind": m["name"],
+                         "detail": m["message"], "level": int(m["level"])}
+            except (ValueError, TypeError, KeyError, OverflowError, RecursionError):
+                self.rejected += 1
+                continue
+            if isinstance(event["kind"], str) and isinstance(event["detail"], str):
+                self.events.append(event)
+            else:
+                self.rejected += 1
 
     def result(self) -> dict[str, Any]:
         return {"events": self.events}
@@ -232,11 +264,18 @@ def weights_msgdef(n: int) -> str:
     return f"int64 k\nfloat64 t\nfloat64[{n}] w\n"
 
 
+MAX_WEIGHTS = 1 << 16  # more than any controller has; a bigger N is a foreign or damaged schema
+
+
 def weights_count(msgdef: bytes) -> int:
     """N of a /weights schema: the reader's dtype comes from the file, not from a config."""
     for line in msgdef.decode().splitlines():
         if line.startswith("float64[") and line.endswith(" w"):
-            return int(line[len("float64["):line.index("]")])
+            n = int(line[len("float64["):line.index("]")])
+            if not 0 < n <= MAX_WEIGHTS:
+                raise ValueError(f"{n} weights")
+            expect_schema(msgdef, weights_msgdef(n))
+            return n
     raise ValueError("weights schema without a float64[N] w field")
 
 
@@ -313,12 +352,22 @@ def _always(_shape: LogShape) -> bool:
     return True
 
 
+def _cycle_decoder(schema: bytes) -> Decoder:
+    expect_schema(schema, cycle_msgdef())
+    return _FixedDecoder("records", CYCLE_DTYPE)
+
+
+def _frames_decoder(schema: bytes, bulk: bool) -> Decoder:
+    expect_schema(schema, FRAMES_MSGDEF)
+    return _FramesDecoder(bulk)
+
+
 CYCLE = LogChannel(
     "/cycle", CYCLE_SCHEMA_NAME, "ros2msg", "cdr", lambda _s: cycle_msgdef(), _always, pack_cycles,
-    lambda _schema, _bulk: _FixedDecoder("records", CYCLE_DTYPE), {"records": np.zeros(0, CYCLE_DTYPE)})
+    lambda schema, _bulk: _cycle_decoder(schema), {"records": np.zeros(0, CYCLE_DTYPE)})
 FRAMES = LogChannel(
     "/can/frames", "sr800_hil/msg/CanFrames", "ros2msg", "cdr", lambda _s: FRAMES_MSGDEF, _always,
-    pack_frames, lambda _schema, bulk: _FramesDecoder(bulk),
+    pack_frames, lambda schema, bulk: _frames_decoder(schema, bulk),
     {"frames": np.zeros(0, FRAME_DTYPE), "frame_count": 0})
 EVENTS = LogChannel(
     "/events", "foxglove.Log", "jsonschema", "json", lambda _s: json.dumps(LOG_JSONSCHEMA), _always,
@@ -333,3 +382,35 @@ JOINT_STATES = LogChannel(
 
 CHANNELS: tuple[LogChannel, ...] = (CYCLE, FRAMES, EVENTS, WEIGHTS, JOINT_STATES)
 BY_TOPIC = {c.topic: c for c in CHANNELS}
+
+
+# --- the metadata the offline tools rely on ---------------------------------------------
+
+
+def _positive(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < float("inf")
+
+
+def _text(v: Any) -> bool:
+    return isinstance(v, str)
+
+
+def _count(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _counts(v: Any) -> bool:
+    return isinstance(v, dict) and all(_count(x) for x in v.values())
+
+
+# Dotted keys of the run's config (in the METADATA_NAME record) and of the writer's summary
+# (SUMMARY_NAME) that the offline tools read, and the test each value must pass. A log from
+# another program may have them of another type; the reader drops those (and says so).
+CONFIG_RULES: dict[str, Callable[[Any], bool]] = {
+    "loop.period_s": _positive, "loop.pacing": _text, "trajectory.period_s": _positive,
+    "trajectory.kind": _text, "controller.kind": _text, "log.compression": _text,
+}
+SUMMARY_RULES: dict[str, Callable[[Any], bool]] = {
+    "exit_reason": _text, "dropped_records": _count, "dropped_frames": _count, "dropped_events": _count,
+    "glitches": _count, "frames_ignored": _counts,
+}

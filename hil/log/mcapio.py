@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import json
 import mmap
+import os
+import stat
 import struct
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
@@ -33,13 +36,16 @@ from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, Footer, Metadata, Schema
 from mcap.stream_reader import MAGIC_SIZE, get_chunk_data_stream
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
+from zstandard import ZstdError
 
 from hil.log.channels import (
     BY_TOPIC,
     CHANNELS,
+    CONFIG_RULES,
     CYCLE,
     METADATA_NAME,
     SUMMARY_NAME,
+    SUMMARY_RULES,
     Decoder,
     LogChannel,
     LogShape,
@@ -50,6 +56,10 @@ COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none"
 
 class LogError(Exception):
     """A file that cannot be read as a bridge log; the message is the one line the user sees."""
+
+
+class PartialLogWarning(UserWarning):
+    """A log read in part: damaged or foreign records were passed over (the message says which)."""
 
 
 def _meta_strings(d: dict[str, Any]) -> dict[str, str]:
@@ -126,6 +136,13 @@ class RawChunk:
         body = off - MSG_HEAD.size
         return body + _RECORD_HEAD.unpack_from(self.data, body - _RECORD_HEAD.size)[1]
 
+    def data_sizes(self, offsets: list[int]) -> np.ndarray:
+        """Data length of each message whose data starts at one of `offsets` (vectorised: a
+        chunk holds about a thousand messages, and a fixed-layout channel checks them all)."""
+        starts = np.asarray(offsets, dtype=np.int64) - (MSG_HEAD.size + 8)
+        raw = np.frombuffer(self.data, dtype=np.uint8)[starts[:, None] + np.arange(8)]
+        return raw.view("<u8")[:, 0].astype(np.int64) - MSG_HEAD.size
+
     def header(self, off: int) -> tuple[int, int, int, int]:
         """Channel id, sequence, log_time and publish_time of the message whose data starts at `off`."""
         return MSG_HEAD.unpack_from(self.data, off - MSG_HEAD.size)
@@ -140,6 +157,20 @@ class WalkResult:
     complete: bool = False
     stop_reason: str = ""
     good_bytes: int = 0  # file bytes up to the end of the last intact record
+    chunks: int = 0      # intact chunks (and runs of unchunked messages) read
+    skipped: list[str] = field(default_factory=list)  # damaged records passed over, one line each
+
+    def damaged(self, what: str) -> None:
+        self.skipped.append(what)
+
+
+# What a record's bytes can raise when they are damaged: the decompressors' own errors
+# included (zstd, and lz4's RuntimeError), and MemoryError for a size field gone huge.
+_DAMAGE = (ValueError, struct.error, UnicodeDecodeError, LookupError, McapError, ZstdError, RuntimeError,
+           MemoryError, OverflowError)
+# Opcodes of no record: 0x00 and 0x10-0x7F are reserved (0x80-0xFF are private records, skipped).
+_RESERVED_OPS = frozenset(range(0x10, 0x80)) | {0}
+_FOOTER_RECORD = _RECORD_HEAD.size + 20  # opcode, length, summary_start, summary_offset_start, crc
 
 
 def _stream(body: bytes | memoryview) -> ReadDataStream:
@@ -149,6 +180,8 @@ def _stream(body: bytes | memoryview) -> ReadDataStream:
 def _chunk_records(body: memoryview) -> bytes:
     """A chunk's records, decompressed and checked (size, CRC) by the library."""
     chunk = Chunk.read(_stream(body))
+    if chunk.uncompressed_size > max(64 * len(chunk.data), 1 << 20):
+        raise ValueError(f"uncompressed size {chunk.uncompressed_size} is not believable")
     stream, size = get_chunk_data_stream(chunk, validate_crc=True)
     if size != chunk.uncompressed_size:
         raise ValueError("chunk size mismatch")
@@ -156,7 +189,10 @@ def _chunk_records(body: memoryview) -> bytes:
 
 
 def _index_chunk(data: bytes, res: WalkResult) -> RawChunk:
-    """Message offsets per channel; schemas and channels found inside the chunk go to `res`."""
+    """Message offsets per channel; schemas and channels found inside the chunk go to `res`.
+
+    Raises ValueError for records that do not tile the chunk (a file written without CRCs
+    can carry damage past the decompressor)."""
     messages: dict[int, list[int]] = {}
     pos, n = 0, len(data)
     head, msg_head = _RECORD_HEAD.unpack_from, MSG_HEAD.size
@@ -164,7 +200,11 @@ def _index_chunk(data: bytes, res: WalkResult) -> RawChunk:
     while pos + _RECORD_HEAD.size <= n:
         op, ln = head(data, pos)
         body = pos + _RECORD_HEAD.size
+        if body + ln > n:
+            raise ValueError(f"record at chunk byte {pos} runs past the chunk's end")
         if op == op_message:
+            if ln < msg_head:
+                raise ValueError(f"message at chunk byte {pos} is {ln} bytes, shorter than its header")
             cid = data[body] | data[body + 1] << 8
             lst = messages.get(cid)
             if lst is None:
@@ -177,24 +217,32 @@ def _index_chunk(data: bytes, res: WalkResult) -> RawChunk:
             c = Channel.read(_stream(data[body:body + ln]))
             res.channels[c.id] = c
         pos = body + ln
+    if pos != n:
+        raise ValueError(f"{n - pos} stray bytes at the chunk's end")
     return RawChunk(data, messages)
 
 
 def walk(path: Path, res: WalkResult) -> Iterator[RawChunk]:
     """Yield the chunks of a log in file order, filling `res` with everything else.
 
-    Ends normally at the footer (res.complete) or at the first record that is cut off or
-    corrupt (res.stop_reason says which).
+    Ends normally at the footer (res.complete) or where the file is cut off or unreadable
+    (res.stop_reason says where). A damaged record whose extent is intact (a chunk failing
+    its CRC or decompression, a corrupt metadata record) is passed over and named in
+    res.skipped; a run of messages outside any chunk (an unchunked file) is yielded as a chunk.
     """
     try:
-        f = open(path, "rb")  # noqa: SIM115 - closed below, generator lifetime
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO must not block the open
     except OSError as err:
         raise LogError(f"{path}: cannot read ({err.strerror})") from None
-    with f:
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise LogError(f"{path}: not a regular file (a pipe, FIFO or device cannot be read as a log)")
         try:
             mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
         except ValueError:
             raise LogError(f"{path}: not an MCAP file (empty)") from None
+        except OSError as err:
+            raise LogError(f"{path}: cannot read ({err.strerror})") from None
         buf = memoryview(mm)
         try:
             if bytes(buf[:MAGIC_SIZE]) != MCAP0_MAGIC:
@@ -205,46 +253,114 @@ def walk(path: Path, res: WalkResult) -> Iterator[RawChunk]:
             mm.close()
 
 
+def _finished(buf: memoryview) -> bool:
+    """Does the file end as a finished MCAP does: a footer record, then the magic."""
+    n = len(buf)
+    if n < 2 * MAGIC_SIZE + _FOOTER_RECORD or bytes(buf[n - MAGIC_SIZE:]) != MCAP0_MAGIC:
+        return False
+    return _RECORD_HEAD.unpack_from(buf, n - MAGIC_SIZE - _FOOTER_RECORD) == (Opcode.FOOTER, 20)
+
+
+def _summary_channels(buf: memoryview, res: WalkResult) -> None:
+    """Schemas and channels from a finished file's summary section, read ahead of the data, so
+    that a damaged first chunk (which holds them) does not orphan every later message. The
+    walk in file order meets them again; anything unreadable here is left to it."""
+    footer_at = len(buf) - MAGIC_SIZE - _FOOTER_RECORD
+    pos = struct.unpack_from("<Q", buf, footer_at + _RECORD_HEAD.size)[0]
+    if not MAGIC_SIZE <= pos < footer_at:
+        return
+    while pos + _RECORD_HEAD.size <= footer_at:
+        op, ln = _RECORD_HEAD.unpack_from(buf, pos)
+        body = pos + _RECORD_HEAD.size
+        if body + ln > footer_at:
+            return
+        try:
+            with buf[body:body + ln] as rec:
+                if op == Opcode.SCHEMA:
+                    s = Schema.read(_stream(rec))
+                    res.schemas.setdefault(s.id, s)
+                elif op == Opcode.CHANNEL:
+                    c = Channel.read(_stream(rec))
+                    res.channels.setdefault(c.id, c)
+        except _DAMAGE:
+            return
+        pos = body + ln
+
+
 def _walk_records(buf: memoryview, res: WalkResult) -> Iterator[RawChunk]:
     pos, n = MAGIC_SIZE, len(buf)
+    finished = _finished(buf)
+    if finished:
+        _summary_channels(buf, res)
     res.good_bytes = pos
+    run = -1  # start of the current run of messages outside any chunk, -1: none
     while True:
-        if pos + _RECORD_HEAD.size > n:
-            res.stop_reason = "file ends without a footer"
-            return
-        op, ln = _RECORD_HEAD.unpack_from(buf, pos)
+        op, ln = _RECORD_HEAD.unpack_from(buf, pos) if pos + _RECORD_HEAD.size <= n else (None, 0)
         body, end = pos + _RECORD_HEAD.size, pos + _RECORD_HEAD.size + ln
-        if end > n:
-            res.stop_reason = f"record at byte {pos} is cut off"
+        if run >= 0 and op != Opcode.MESSAGE:
+            try:
+                chunk = _index_chunk(bytes(buf[run:pos]), res)
+            except _DAMAGE as err:
+                res.damaged(f"messages outside chunks at bytes {run}-{pos} are damaged ({err}); skipped")
+            else:
+                res.chunks += 1
+                yield chunk
+            run = -1
+        if op is None or end > n:
+            where = "file ends without a footer" if op is None else f"record at byte {pos} is cut off"
+            _stop(res, where, damage=finished)
             return
-        rec = buf[body:end]
+        if op in _RESERVED_OPS:
+            _stop(res, f"no MCAP record at byte {pos} (opcode 0x{op:02x})", damage=True)
+            return
+        if op == Opcode.MESSAGE:
+            run = pos if run < 0 else run
+            res.good_bytes = pos = end
+            continue
         chunk = None
         try:
-            if op == Opcode.CHUNK:
-                chunk = _index_chunk(_chunk_records(rec), res)
-            elif op == Opcode.SCHEMA:
-                s = Schema.read(_stream(rec))
-                res.schemas[s.id] = s
-            elif op == Opcode.CHANNEL:
-                c = Channel.read(_stream(rec))
-                res.channels[c.id] = c
-            elif op == Opcode.METADATA:
-                res.metadata.append(Metadata.read(_stream(rec)))
-            elif op == Opcode.ATTACHMENT:
-                res.attachments.append(Attachment.read(_stream(rec)))
-            elif op == Opcode.FOOTER:
-                Footer.read(_stream(rec))
-                res.complete = bytes(buf[end:end + MAGIC_SIZE]) == MCAP0_MAGIC
-                res.good_bytes = end + MAGIC_SIZE if res.complete else end
-                res.stop_reason = "" if res.complete else "footer without closing magic"
-                return
-        except (ValueError, struct.error, UnicodeDecodeError, LookupError, McapError) as err:
-            res.stop_reason = f"record at byte {pos} is corrupt ({err})"
-            return
+            with buf[body:end] as rec:
+                if op == Opcode.CHUNK:
+                    chunk = _index_chunk(_chunk_records(rec), res)
+                elif op == Opcode.SCHEMA:
+                    s = Schema.read(_stream(rec))
+                    res.schemas[s.id] = s
+                elif op == Opcode.CHANNEL:
+                    c = Channel.read(_stream(rec))
+                    res.channels[c.id] = c
+                elif op == Opcode.METADATA:
+                    res.metadata.append(Metadata.read(_stream(rec)))
+                elif op == Opcode.ATTACHMENT:
+                    res.attachments.append(Attachment.read(_stream(rec)))
+                elif op == Opcode.FOOTER:
+                    Footer.read(_stream(rec))
+                    res.complete = bytes(buf[end:end + MAGIC_SIZE]) == MCAP0_MAGIC
+                    res.good_bytes = end + MAGIC_SIZE if res.complete else end
+                    if not res.complete:
+                        _stop(res, "footer without closing magic", damage=False)
+                    return
+        except _DAMAGE as err:
+            res.damaged(f"{Opcode(op).name.lower()} record at byte {pos} is damaged ({err}); skipped")
         if chunk is not None:
+            res.chunks += 1
             yield chunk
-        res.good_bytes = end
-        pos = end
+        res.good_bytes = pos = end
+
+
+def _stop(res: WalkResult, where: str, damage: bool) -> None:
+    """End of the walk short of the footer: a torn tail (a crash) or, in a file that was
+    finished, or at bytes no writer produces, damage that hides the rest of the file."""
+    res.stop_reason = where
+    if damage:
+        res.damaged(f"{where}; the rest of the file is not read")
+
+
+def warn_partial(path: Path, skipped: list[str], kept: str) -> None:
+    """One PartialLogWarning per thing skipped, then one saying what was kept."""
+    for what in skipped:
+        warnings.warn(f"{path}: {what}", PartialLogWarning, stacklevel=3)
+    if skipped:
+        warnings.warn(f"{path}: partial result: kept {kept}", PartialLogWarning, stacklevel=3)
 
 
 @dataclass
@@ -264,6 +380,7 @@ class LogData:
     summary: dict[str, Any] | None  # the final summary record; None when the writer never finished
     attachments: list[Attachment]
     message_counts: dict[str, int]
+    skipped: list[str]             # what could not be read, one line each; [] for an intact log
 
 
 def decode_metadata(values: dict[str, str]) -> dict[str, Any]:
@@ -277,16 +394,49 @@ def decode_metadata(values: dict[str, str]) -> dict[str, Any]:
     return out
 
 
+def _decoder(spec: LogChannel, ch: Channel, res: WalkResult, bulk: bool) -> Decoder | None:
+    """The table's decoder for a channel of one of our topics; ValueError says why it does not fit."""
+    sch = res.schemas.get(ch.schema_id)
+    if sch is None:
+        raise ValueError(f"schema id {ch.schema_id} is not in the file")
+    found = (sch.name, sch.encoding, ch.message_encoding)
+    if found != (spec.schema_name, spec.schema_encoding, spec.message_encoding):
+        raise ValueError("schema {!r} ({}, {} messages)".format(*found)
+                         + f", not {spec.schema_name!r}")
+    return spec.decoder(sch.data, bulk) if spec.decoder is not None else None
+
+
+def _checked(tree: dict[str, Any], rules: dict[str, Any], what: str, skipped: list[str]) -> dict[str, Any]:
+    """`tree` without the ruled keys whose value fails its rule (or sits under a non-object)."""
+    tree = json.loads(json.dumps(tree))  # a private copy to prune
+    for dotted, ok in rules.items():
+        node, parts = tree, dotted.split(".")
+        for i, part in enumerate(parts):
+            if part not in node:
+                break
+            last = i == len(parts) - 1
+            if (last and not ok(node[part])) or (not last and not isinstance(node[part], dict)):
+                skipped.append(f"{what} {'.'.join(parts[:i + 1])} = {json.dumps(node[part])[:60]} ignored "
+                               f"(not {'a valid value' if last else 'an object'})")
+                del node[part]
+                break
+            node = node[part]
+    return tree
+
+
 def read_log(path: str | Path, *, frames: bool = True) -> LogData:
     """Read a bridge log, finished or not (see the module docstring for how and why).
 
     frames=False skips joining the raw CAN frames (LogData.frames is then empty; the count is
-    still in message_counts and frame_count): `hil inspect` needs only the count.
+    still in message_counts and frame_count): `hil inspect` needs only the count. What could
+    not be read (damaged chunks, channels or messages of another layout, bad metadata) is
+    passed over, listed in LogData.skipped and reported as PartialLogWarning.
     """
     path = Path(path)
     res = WalkResult()
     topic_of: dict[int, str] = {}
     decoders: dict[int, Decoder | None] = {}  # channel id -> its table decoder (None: counted only)
+    unfit: dict[str, str] = {}  # topic -> why its channel was not decoded
     counts: dict[str, int] = {}
     for chunk in walk(path, res):
         for cid, offs in chunk.messages.items():
@@ -295,29 +445,49 @@ def read_log(path: str | Path, *, frames: bool = True) -> LogData:
                 topic_of[cid] = ch.topic if ch else f"<channel {cid}>"
                 spec = BY_TOPIC.get(topic_of[cid])
                 decoders[cid] = None
-                if spec is not None and spec.decoder is not None:
+                if spec is not None and any(topic_of[c] == spec.topic for c in decoders if c != cid):
+                    unfit[spec.topic] = f"a second {spec.topic} channel (id {cid})"
+                elif spec is not None:
                     try:
-                        decoders[cid] = spec.decoder(res.schemas[ch.schema_id].data, frames)
-                    except (KeyError, ValueError) as err:
-                        raise LogError(f"{path}: {spec.topic} has no usable schema ({err})") from None
+                        decoders[cid] = _decoder(spec, ch, res, frames)
+                    except (ValueError, TypeError, UnicodeDecodeError) as err:
+                        unfit[spec.topic] = str(err)
             topic = topic_of[cid]
             counts[topic] = counts.get(topic, 0) + len(offs)
             if decoders[cid] is not None:
                 decoders[cid].add(chunk, offs)
     meta = next((m for m in res.metadata if m.name == METADATA_NAME), None)
+    if CYCLE.topic in unfit and meta is None:
+        raise LogError(f"{path}: not an sr800_hil log ({CYCLE.topic}: {unfit[CYCLE.topic]})")
     if meta is None and CYCLE.topic not in {c.topic for c in res.channels.values()}:
         raise LogError(f"{path}: not an sr800_hil log (no {CYCLE.topic} channel, no {METADATA_NAME} record)")
+    skipped = list(res.skipped)
+    skipped += [f"{topic}: channel not read ({why})" for topic, why in unfit.items()]
+    orphans = sum(n for t, n in counts.items() if t.startswith("<channel "))
+    if orphans:
+        skipped.append(f"{orphans} messages of channels defined in no readable record skipped")
     fields: dict[str, Any] = {}
     for spec in CHANNELS:
         fields.update(spec.absent)
-    for d in decoders.values():
+    for cid, d in decoders.items():
         if d is not None:
             fields.update(d.result())
+            if d.rejected:
+                skipped.append(f"{topic_of[cid]}: {d.rejected} of {counts[topic_of[cid]]} messages not of "
+                               "its layout, skipped")
     metadata = decode_metadata(meta.metadata) if meta else {}
+    config = metadata.get("config", {})
+    if not isinstance(config, dict):
+        skipped.append(f"metadata: config ignored (not a JSON object: {str(config)[:60]!r})")
+        config = {}
     summary_rec = next((m for m in res.metadata if m.name == SUMMARY_NAME), None)
-    config = metadata.get("config") if isinstance(metadata.get("config"), dict) else {}
-    return LogData(
-        path=path, complete=res.complete, stop_reason=res.stop_reason, metadata=metadata, config=config,
-        summary=decode_metadata(summary_rec.metadata) if summary_rec else None,
-        attachments=res.attachments, message_counts=counts, **fields,
+    summary = _checked(decode_metadata(summary_rec.metadata), SUMMARY_RULES, "summary:", skipped) \
+        if summary_rec else None
+    log = LogData(
+        path=path, complete=res.complete, stop_reason=res.stop_reason, metadata=metadata,
+        config=_checked(config, CONFIG_RULES, "config:", skipped), summary=summary,
+        attachments=res.attachments, message_counts=counts, skipped=skipped, **fields,
     )
+    warn_partial(path, skipped, f"{res.chunks} chunks: {len(log.records)} cycles, {log.frame_count} "
+                                f"frames, {len(log.events)} events")
+    return log

@@ -8,6 +8,7 @@ from typing import Any
 from configs import get_dotted
 from hil.log.mcapio import read_log
 from hil.offline import plot
+from hil.offline.outputs import refuse_overwrite
 from hil.offline.summary import summarize_log
 
 # (key in the inspect object, label, scale for the table, unit)
@@ -26,6 +27,9 @@ METRICS = [
     ("dropped_records", "dropped records", 1.0, ""),
     ("cycles", "cycles", 1.0, ""),
 ]
+
+
+COMPARE_FIGURES = ("compare_xy.png", "compare_error.png")
 
 
 def _ratio(a: Any, b: Any) -> Any:
@@ -77,13 +81,15 @@ def format_compare(d: dict[str, Any]) -> str:
 
 def compare_plots(a: str | Path, b: str | Path, out_dir: str | Path) -> list[Path]:
     """Overlaid XY paths and error curves of both runs."""
-    la, lb = read_log(a, frames=False), read_log(b, frames=False)
     out = Path(out_dir)
+    for name in COMPARE_FIGURES:
+        refuse_overwrite(out / name, a, b)
+    la, lb = read_log(a, frames=False), read_log(b, frames=False)
     out.mkdir(parents=True, exist_ok=True)
     names = [f"A: {la.config.get('controller', {}).get('kind', Path(a).stem)}",
              f"B: {lb.config.get('controller', {}).get('kind', Path(b).stem)}"]
     runs = list(zip(names, (la, lb), strict=True))
     paths: list[Path] = []
-    plot.plot_xy(runs, out, paths, "compare_xy.png")
-    plot.plot_error(runs, out, paths, "compare_error.png")
+    plot.plot_xy(runs, out, paths, COMPARE_FIGURES[0])
+    plot.plot_error(runs, out, paths, COMPARE_FIGURES[1])
     return paths

@@ -19,6 +19,7 @@ import numpy as np
 from drivers.frames import FLAG_ERROR_FRAME, FLAG_EXTENDED_ID, FLAG_REMOTE_FRAME
 from hil.log.mcapio import LogError, read_log
 from hil.log.record import FIELDS
+from hil.offline.outputs import refuse_overwrite
 
 CAN_ERR_FLAG = 0x20000000
 
@@ -90,6 +91,8 @@ def export_log(path: str | Path, fmt: str, out: str | Path, channel: str = "can0
     """Write `fmt` ("candump" or "csv") of the log at `path` to `out` ("-" = stdout); rows written."""
     if fmt not in ("candump", "csv"):
         raise LogError(f"--format {fmt}: must be candump or csv")
+    if str(out) != "-":
+        refuse_overwrite(out, path)
     log = read_log(path)
     with _open_out(out) as f:
         if fmt == "candump":

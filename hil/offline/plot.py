@@ -19,8 +19,10 @@ import numpy as np  # noqa: E402
 from hil.log.mcapio import LogData, read_log  # noqa: E402
 from hil.log.record import FLAG_STOPPING  # noqa: E402
 from hil.offline import analysis  # noqa: E402
+from hil.offline.outputs import refuse_overwrite  # noqa: E402
 
 MAX_POINTS = 20000
+FIGURES = ("torques.png", "joints.png", "xy.png", "error.png", "weights.png", "timing.png")
 
 
 def thin(n: int) -> slice:
@@ -143,8 +145,10 @@ def plot_timing(log: LogData, out_dir: Path, paths: list[Path]) -> None:
 
 def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
     """Write the figures of one log into out_dir (created); returns the PNG paths."""
-    log = read_log(path, frames=False)
     out = Path(out_dir)
+    for name in FIGURES:
+        refuse_overwrite(out / name, path)
+    log = read_log(path, frames=False)
     out.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     plot_torques(log, out, paths)

@@ -1,82 +1,104 @@
-"""`hil recover`: rewrite an unfinished log (writer killed) as a complete, indexed MCAP.
+"""`hil recover`: rewrite an unfinished or damaged log as a complete, indexed MCAP.
 
 Same schemas, channels, messages (file order, original timestamps and sequence numbers),
-metadata and attachments, up to the last intact chunk; the torn tail is dropped. A summary
-record marks the file as recovered, so `hil inspect` can still tell it was not a clean end.
+metadata and attachments, from every intact chunk: the torn tail is dropped and a damaged
+chunk is passed over (and named), so what comes after it is kept too. A summary record
+marks the file as recovered, so `hil inspect` can still tell it was not a clean end.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import Any
 
+from configs import get_dotted
 from hil.log import channels, mcapio
+from hil.offline.outputs import refuse_overwrite
 
 
 def _default_compression(res: mcapio.WalkResult) -> str:
     meta = next((m for m in res.metadata if m.name == channels.METADATA_NAME), None)
     cfg = mcapio.decode_metadata(meta.metadata).get("config", {}) if meta else {}
-    comp = cfg.get("log", {}).get("compression", "zstd") if isinstance(cfg, dict) else "zstd"
-    return comp if comp in mcapio.COMPRESSIONS else "zstd"
+    comp = get_dotted(cfg, "log.compression", "zstd")
+    return comp if isinstance(comp, str) and comp in mcapio.COMPRESSIONS else "zstd"
+
+
+class _Copy:
+    """The output file, opened at the first chunk (when the metadata before it is known)."""
+
+    def __init__(self, out: Path, res: mcapio.WalkResult):
+        self.writer = mcapio.LogWriter(out, _default_compression(res))
+        self.ids: dict[int, int] = {}
+        for m in res.metadata:
+            if m.name != channels.SUMMARY_NAME:
+                self.writer.mcap.add_metadata(m.name, m.metadata)
+        for a in res.attachments:
+            self.writer.attachment(a.name, a.media_type, a.data, a.log_time)
+
+    def channel(self, res: mcapio.WalkResult, cid: int) -> int:
+        if cid not in self.ids:
+            ch = res.channels[cid]
+            sch = res.schemas.get(ch.schema_id)
+            sid = self.writer.mcap.register_schema(sch.name, sch.encoding, sch.data) if sch else 0
+            self.ids[cid] = self.writer.mcap.register_channel(ch.topic, ch.message_encoding, sid, ch.metadata)
+        return self.ids[cid]
 
 
 def recover_log(path: str | Path, out: str | Path) -> dict[str, Any]:
     """Copy every intact record of `path` into a finished file at `out`; return what was copied.
 
-    Raises mcapio.LogError when `path` is not an MCAP file or `out` is the input itself.
+    Raises mcapio.LogError when `path` is not an MCAP file or `out` is the input itself (the
+    same file by any name: a hard or symbolic link too). What was passed over is in the
+    result's "skipped" and reported as mcapio.PartialLogWarning.
     """
     path, out = Path(path), Path(out)
-    if out.exists() and out.resolve() == path.resolve():
-        raise mcapio.LogError(f"--out {out}: must differ from the input log")
+    refuse_overwrite(out, path)
     res = mcapio.WalkResult()
-    writer: mcapio.LogWriter | None = None
-    ids: dict[int, int] = {}
+    copy: _Copy | None = None
     counts: dict[str, int] = {}
+    orphans = 0
     try:
         for chunk in mcapio.walk(path, res):
-            if writer is None:
-                writer = mcapio.LogWriter(out, _default_compression(res))
-                for m in res.metadata:
-                    if m.name != channels.SUMMARY_NAME:
-                        writer.mcap.add_metadata(m.name, m.metadata)
-                for a in res.attachments:
-                    writer.attachment(a.name, a.media_type, a.data, a.log_time)
+            copy = copy or _Copy(out, res)
             msgs = sorted((off, cid) for cid, offs in chunk.messages.items() for off in offs)
             for off, cid in msgs:
-                if cid not in ids:
-                    ids[cid] = _copy_channel(writer, res, cid)
+                if cid not in res.channels:
+                    orphans += 1
+                    continue
                 _, seq, log_time, pub = chunk.header(off)
-                data = chunk.data[off:chunk.data_end(off)]
-                writer.mcap.add_message(ids[cid], log_time, data, pub, seq)
+                copy.writer.mcap.add_message(copy.channel(res, cid), log_time,
+                                             chunk.data[off:chunk.data_end(off)], pub, seq)
                 topic = res.channels[cid].topic
                 counts[topic] = counts.get(topic, 0) + 1
-        if writer is None:  # no chunk at all: still carry metadata and attachments over
-            writer = mcapio.LogWriter(out, _default_compression(res))
-            for m in res.metadata:
-                writer.mcap.add_metadata(m.name, m.metadata)
-            for a in res.attachments:
-                writer.attachment(a.name, a.media_type, a.data, a.log_time)
+        copy = copy or _Copy(out, res)  # no chunk at all: still carry metadata and attachments over
         for cid in sorted(res.channels):
-            if cid not in ids:
-                ids[cid] = _copy_channel(writer, res, cid)
+            copy.channel(res, cid)
     except BaseException:
-        if writer is not None:
-            writer.finish()
+        if copy is not None:
+            copy.writer.finish()
         raise
+    skipped = list(res.skipped)
+    if orphans:
+        skipped.append(f"{orphans} messages of channels defined in no readable record skipped")
     original = next((m for m in res.metadata if m.name == channels.SUMMARY_NAME), None)
     summary = dict(original.metadata) if original else {
         "exit_reason": "unknown (recovered from an unfinished log)",
         "records": str(counts.get(channels.CYCLE.topic, 0)),
     }
     summary["recovered_from"] = str(path)
-    writer.finish(summary)
+    if skipped:
+        summary["recovery_skipped"] = json.dumps(skipped)
+    copy.writer.finish(summary)
     size = os.path.getsize(path)
-    return {
+    result = {
         "input": str(path),
         "output": str(out),
         "was_complete": res.complete,
         "stop_reason": res.stop_reason,
+        "skipped": skipped,
+        "chunks": res.chunks,
         "cycles": counts.get(channels.CYCLE.topic, 0),
         "messages": counts,
         "metadata_records": len([m for m in res.metadata if m.name != channels.SUMMARY_NAME]),
@@ -85,10 +107,5 @@ def recover_log(path: str | Path, out: str | Path) -> dict[str, Any]:
         "bytes_dropped": size - res.good_bytes,
         "bytes_out": os.path.getsize(out),
     }
-
-
-def _copy_channel(writer: mcapio.LogWriter, res: mcapio.WalkResult, cid: int) -> int:
-    ch = res.channels[cid]
-    sch = res.schemas.get(ch.schema_id)
-    sid = writer.mcap.register_schema(sch.name, sch.encoding, sch.data) if sch else 0
-    return writer.mcap.register_channel(ch.topic, ch.message_encoding, sid, ch.metadata)
+    mcapio.warn_partial(path, skipped, f"{res.chunks} chunks: {result['cycles']} cycles in {out}")
+    return result

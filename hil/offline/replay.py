@@ -22,6 +22,14 @@ from hil.log.mcapio import LogError, read_log
 from hil.log.record import EVENT_CONTROL_START, FLAG_STOPPING
 
 
+def _start_pose(path: Path, start: dict) -> np.ndarray:
+    """The logged start pose: the control-start event's q0_rad (one LogError line if it has none)."""
+    try:
+        return np.array(json.loads(start["detail"])["q0_rad"], dtype=float).reshape(2)
+    except (ValueError, TypeError, KeyError) as err:
+        raise LogError(f"{path}: the {EVENT_CONTROL_START} event has no usable q0_rad ({err})") from None
+
+
 def replay_log(path: Path) -> dict:
     log = read_log(path)
     stored = log.metadata.get("config")
@@ -34,7 +42,7 @@ def replay_log(path: Path) -> dict:
     start = next((e for e in log.events if e["kind"] == EVENT_CONTROL_START), None)
     if start is None:
         raise LogError(f"{path}: no {EVENT_CONTROL_START} event, cannot replay")
-    q0 = np.array(json.loads(start["detail"])["q0_rad"], dtype=float)
+    q0 = _start_pose(path, start)
     rec = log.records[(log.records["flags"] & FLAG_STOPPING) == 0]  # control cycles only
     controller = make_controller(config)
     reference = JointReference.of(config)

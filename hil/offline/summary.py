@@ -73,6 +73,7 @@ def summarize_log(log: LogData) -> dict[str, Any]:
     d["events"] = [{"t": e["t"], "kind": e["kind"], "detail": e["detail"]} for e in log.events]
     if not log.complete:
         d["incomplete_reason"] = log.stop_reason
+    d["skipped"] = list(log.skipped)  # what the reader passed over (damage, foreign layout)
     return d
 
 
