@@ -180,10 +180,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from hil.offline.compare import compare_logs, compare_plots, format_compare
 
     result = compare_logs(Path(args.log_a), Path(args.log_b))
+    plots = compare_plots(Path(args.log_a), Path(args.log_b), Path(args.out)) if args.out else []
     _print(result, args.json, format_compare)
-    if args.out:
-        for path in compare_plots(Path(args.log_a), Path(args.log_b), Path(args.out)):
-            print(path, file=sys.stderr)
+    for path in plots:
+        print(path, file=sys.stderr)
     return 0
 
 
@@ -241,7 +241,8 @@ def _run(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Run one command. What a log reader passed over (PartialLogWarning) becomes one
     "warning:" line each on stderr, and an offline command that succeeded on such a log
-    exits EXIT_PARTIAL: the result is there, but it is not the whole log (docs/logs.md)."""
+    exits EXIT_PARTIAL: the result is there, but it is not the whole log (docs/logs.md).
+    A command that ends in bad input says only its one line."""
     args = build_parser().parse_args(argv)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", PartialLogWarning)
@@ -249,6 +250,8 @@ def main(argv: list[str] | None = None) -> int:
     partial = False
     for w in caught:
         if issubclass(w.category, PartialLogWarning):
+            if code == EXIT_BAD_INPUT:
+                continue
             print(f"hil {args.command}: warning: {w.message}", file=sys.stderr)
             partial = True
         else:

@@ -1,0 +1,295 @@
+"""Damaged and foreign logs through every offline tool (issue 14): a real log from `hil run`,
+damaged byte by byte; MCAP files written by the mcap library as another program would;
+a FIFO and a pipe as LOG; outputs that are the input by another name. Each case ends in a
+clear result: exit 2 with one line, or the salvaged part with a warning naming what was
+skipped (exit 1). Never a traceback, a hang or a silent exit 0."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+from hil.log.channels import CYCLE, METADATA_NAME, SUMMARY_NAME
+from hil.log.mcapio import LogError, PartialLogWarning, read_log
+from hil.offline.compare import compare_logs
+from hil.offline.export import export_log
+from hil.offline.recover import recover_log
+from hil.offline.replay import replay_log
+from hil.offline.summary import inspect_log
+
+HIL = [sys.executable, "-m", "hil.cli"]
+
+
+def hil(*args: str, stdin=None) -> subprocess.CompletedProcess:
+    return subprocess.run([*HIL, *args], capture_output=True, text=True, timeout=120, stdin=stdin)
+
+
+@pytest.fixture(scope="module")
+def good(tmp_path_factory) -> Path:
+    """A real 1 s lockstep log in small chunks (so damage can hit one in the middle)."""
+    path = tmp_path_factory.mktemp("good") / "g.mcap"
+    r = hil("run", "--no-progress", "--duration", "1", "--set", "log.chunk_size=32768", "--log", str(path))
+    assert r.returncode == 0, r.stderr
+    return path
+
+
+def chunk_offsets(path: Path) -> list[int]:
+    with open(path, "rb") as f:
+        return [c.chunk_start_offset for c in make_reader(f).get_summary().chunk_indexes]
+
+
+def flipped(src: Path, dst: Path, at: int, n: int = 8) -> Path:
+    b = bytearray(src.read_bytes())
+    b[at:at + n] = bytes(x ^ 0xFF for x in b[at:at + n])
+    dst.write_bytes(bytes(b))
+    return dst
+
+
+def one_line_error(r: subprocess.CompletedProcess) -> str:
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    return r.stderr
+
+
+# --- a damaged chunk ------------------------------------------------------------------------
+
+
+def test_issue_repro_damaged_chunk_is_named_and_everything_around_it_recovered(good, tmp_path):
+    offsets = chunk_offsets(good)
+    assert len(offsets) >= 4
+    bad = flipped(good, tmp_path / "c.mcap", offsets[2] + 400)  # inside the third chunk's zstd data
+    orig = read_log(good).records
+    r = hil("recover", str(bad), "--out", str(tmp_path / "r.mcap"))
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert f"chunk record at byte {offsets[2]} is damaged" in r.stderr and "partial result: kept" in r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["chunks"] == len(offsets) - 1 and len(rep["skipped"]) == 1
+    got = read_log(tmp_path / "r.mcap").records
+    # every cycle before the damaged chunk and after it, bit for bit; only that chunk's are gone
+    k0 = int(np.searchsorted(orig["k"], got["k"][np.flatnonzero(np.diff(got["k"]) != 1)[0] + 1]))
+    gap = np.flatnonzero(np.diff(got["k"]) != 1)
+    assert len(gap) == 1
+    a = gap[0] + 1
+    assert np.array_equal(got[:a], orig[:a]) and np.array_equal(got[a:], orig[k0:])
+    assert 0 < k0 - a < len(orig) // 2
+    for cmd in (["inspect"], ["export", "--format", "csv", "--out", str(tmp_path / "c.csv")],
+                ["export", "--format", "candump", "--out", str(tmp_path / "c.log")],
+                ["plot", "--out", str(tmp_path / "fig")], ["replay"]):
+        r = hil(cmd[0], str(bad), *cmd[1:])
+        assert r.returncode == 1 and "Traceback" not in r.stderr, (cmd, r.stderr)
+        assert f"chunk record at byte {offsets[2]} is damaged" in r.stderr, cmd
+    with open(tmp_path / "c.csv") as f:
+        assert sum(1 for _ in f) == 1 + len(got)
+    with pytest.warns(PartialLogWarning, match=f"byte {offsets[2]}"):
+        d = inspect_log(bad)
+    assert d["missing_records"] == k0 - a and d["skipped"]
+
+
+def test_every_8_byte_flip_gives_a_result_or_a_log_error(good, tmp_path):
+    """The issue's sweep (53 flips spread over the file) through each tool, in process."""
+    size = good.stat().st_size
+    for at in range(8, size - 8, size // 53):
+        bad = flipped(good, tmp_path / "f.mcap", at)
+        for tool in TOOLS:
+            run_tool(tool, bad, tmp_path)
+
+
+# --- random damage (property) -------------------------------------------------------------------
+
+
+def _run(fn):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PartialLogWarning)
+        try:
+            return fn()
+        except LogError as err:
+            assert "\n" not in str(err)
+            return None
+
+
+TOOLS = {
+    "inspect": lambda p, _d: inspect_log(p),
+    "compare": lambda p, _d: compare_logs(p, p),
+    "replay": lambda p, _d: replay_log(p),
+    "csv": lambda p, d: export_log(p, "csv", d / "x.csv"),
+    "candump": lambda p, d: export_log(p, "candump", d / "x.log"),
+    "recover": lambda p, d: recover_log(p, d / "x-r.mcap") and read_log(d / "x-r.mcap"),
+}
+
+
+def run_tool(tool: str, path: Path, out_dir: Path) -> None:
+    _run(lambda: TOOLS[tool](path, out_dir))
+
+
+damage = st.lists(
+    st.tuples(st.sampled_from(["flip", "zero", "random", "cut", "drop"]), st.floats(0, 1),
+              st.integers(1, 64), st.binary(min_size=64, max_size=64)),
+    min_size=1, max_size=3)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(damage=damage)
+def test_random_damage_never_escapes_any_offline_tool(good, tmp_path, damage):
+    b = bytearray(good.read_bytes())
+    for kind, where, n, noise in damage:
+        at = int(where * (len(b) - 1))
+        if kind == "flip":
+            b[at:at + n] = bytes(x ^ 0xFF for x in b[at:at + n])
+        elif kind == "zero":
+            b[at:at + n] = bytes(len(b[at:at + n]))
+        elif kind == "random":
+            b[at:at + n] = noise[:len(b[at:at + n])]
+        elif kind == "cut":
+            del b[at:]
+        else:
+            del b[at:at + n]
+    bad = tmp_path / "d.mcap"
+    bad.write_bytes(bytes(b))
+    for tool in TOOLS:
+        run_tool(tool, bad, tmp_path)
+
+
+# --- files from other programs -----------------------------------------------------------------
+
+
+def rewrite(src: Path, dst: Path, *, chunked: bool = True, schema=None, message=None, metadata=None) -> Path:
+    """`src` rewritten by the mcap library as another program would: schema(topic, name, encoding,
+    data) and message(topic, data) may replace a channel's schema or payloads, metadata(name, values)
+    the metadata records (None: dropped)."""
+    with open(src, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        metas = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
+        with open(dst, "wb") as out:
+            w = Writer(out, use_chunking=chunked, compression=CompressionType.ZSTD)
+            w.start()
+            for name, values in metas:
+                kept = metadata(name, values) if metadata else values
+                if kept is not None:
+                    w.add_metadata(name, kept)
+            ids = {}
+            for cid, ch in summary.channels.items():
+                s = summary.schemas[ch.schema_id]
+                found = (s.name, s.encoding, s.data)
+                name, enc, data = schema(ch.topic, *found) if schema else found
+                sid = w.register_schema(name, enc, data)
+                ids[cid] = w.register_channel(ch.topic, ch.message_encoding, sid)
+            for _, ch, m in reader.iter_messages(log_time_order=False):
+                data = message(ch.topic, m.data) if message else m.data
+                w.add_message(ids[ch.id], m.log_time, data, m.publish_time, m.sequence)
+            w.finish()
+    return dst
+
+
+def test_unchunked_file_reads_the_same_as_the_chunked_one(good, tmp_path):
+    flat = rewrite(good, tmp_path / "flat.mcap", chunked=False)
+    a, b = read_log(good), read_log(flat)
+    assert len(a.records) > 900 and np.array_equal(a.records, b.records)
+    assert np.array_equal(a.frames, b.frames) and a.events == b.events
+    assert np.array_equal(a.weights, b.weights)
+    assert b.complete and b.skipped == []
+
+
+def test_cycle_of_another_shape_is_a_one_line_error(good, tmp_path):
+    foreign = rewrite(good, tmp_path / "s.mcap", metadata=lambda _n, _v: None,
+                      schema=lambda t, n, e, d: ("std_msgs/String", e, b"string data\n") if t == CYCLE.topic
+                      else (n, e, d))
+    err = one_line_error(hil("inspect", str(foreign)))
+    assert "not an sr800_hil log (/cycle: schema 'std_msgs/String'" in err
+
+
+def test_events_and_weights_of_another_shape_are_skipped_and_said(good, tmp_path):
+    def message(topic, data):
+        if topic == "/events":
+            return b'["not", "a", "log"]'
+        return data[:-8] if topic == "/weights" else data
+
+    foreign = rewrite(good, tmp_path / "e.mcap", message=message)
+    r = hil("inspect", "--json", str(foreign))
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    d = json.loads(r.stdout)
+    n_ev, n_w = (read_log(good).message_counts[t] for t in ("/events", "/weights"))
+    assert d["events"] == [] and d["weights_samples"] == 0 and d["cycles"] > 900
+    assert f"/events: {n_ev} of {n_ev} messages not of its layout, skipped" in r.stderr
+    assert f"/weights: {n_w} of {n_w} messages not of its layout, skipped" in r.stderr
+    huge = rewrite(good, tmp_path / "w.mcap", schema=lambda t, n, e, d: (
+        n, e, b"int64 k\nfloat64 t\nfloat64[99999999999] w\n" if t == "/weights" else d))
+    r = hil("inspect", str(huge))
+    assert r.returncode == 1 and "/weights: channel not read (99999999999 weights)" in r.stderr
+
+
+def test_bad_metadata_is_ignored_key_by_key_and_said(good, tmp_path):
+    def metadata(name, values):
+        if name == METADATA_NAME:
+            cfg = json.loads(values["config"])
+            cfg["loop"]["period_s"] = "fast"
+            cfg["trajectory"] = [1, 2]
+            return {**values, "config": json.dumps(cfg)}
+        return {**values, "dropped_records": "lots"} if name == SUMMARY_NAME else values
+
+    bad = rewrite(good, tmp_path / "m.mcap", metadata=metadata)
+    r = hil("inspect", "--json", str(bad))
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    d = json.loads(r.stdout)
+    assert d["period_s"] == pytest.approx(0.001) and d["trajectory"] == "unknown"
+    assert d["dropped_records"] == 0
+    for said in ('config: loop.period_s = "fast" ignored', 'summary: dropped_records = "lots" ignored',
+                 "config: trajectory = [1, 2] ignored (not an object)"):
+        assert said in r.stderr
+    plain = rewrite(good, tmp_path / "p.mcap", metadata=lambda n, v: {**v, "config": "[1, 2]"}
+                    if n == METADATA_NAME else v)
+    assert "no usable config in the log's metadata" in one_line_error(hil("replay", str(plain)))
+
+
+# --- what LOG is ---------------------------------------------------------------------------------
+
+
+def test_fifo_and_pipe_are_refused_without_blocking(good, tmp_path):
+    fifo = tmp_path / "log.fifo"
+    os.mkfifo(fifo)
+    err = one_line_error(hil("inspect", str(fifo)))
+    assert f"{fifo}: not a regular file" in err
+    with open(good, "rb") as f:
+        assert hil("inspect", "/dev/stdin", stdin=f).returncode == 0  # a redirected file is a file
+    pipe = subprocess.Popen(["cat", str(good)], stdout=subprocess.PIPE)
+    try:
+        err = one_line_error(hil("inspect", "/dev/stdin", stdin=pipe.stdout))
+        assert "/dev/stdin: not a regular file" in err
+    finally:
+        pipe.stdout.close()
+        pipe.wait()
+
+
+# --- outputs over the input ----------------------------------------------------------------------
+
+
+def test_no_tool_writes_over_its_input_by_any_name(good, tmp_path):
+    log = tmp_path / "L.mcap"
+    log.write_bytes(good.read_bytes())
+    before = log.read_bytes()
+    os.link(log, tmp_path / "L2.mcap")
+    (tmp_path / "sym.csv").symlink_to(log)
+    figs = tmp_path / "figs"
+    figs.mkdir()
+    os.link(log, figs / "timing.png")
+    os.link(log, figs / "compare_error.png")
+    for cmd in (["export", str(log), "--format", "csv", "--out", str(log)],
+                ["export", str(log), "--format", "candump", "--out", str(tmp_path / "sym.csv")],
+                ["recover", str(log), "--out", str(tmp_path / "L2.mcap")],
+                ["recover", str(tmp_path / "sym.csv"), "--out", str(log)],
+                ["plot", str(log), "--out", str(figs)],
+                ["compare", str(good), str(log), "--out", str(figs)]):
+        err = one_line_error(hil(*cmd))
+        assert "must differ from the input log" in err, cmd
+        assert log.read_bytes() == before, cmd
