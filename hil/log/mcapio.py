@@ -5,8 +5,9 @@ Why our own reader: a 10-minute run holds 600k cycle messages; the mcap library'
 whose writer died. This reader walks the records of the file in order (the same way for a
 finished and an unfinished file), decompresses each chunk once, finds the message offsets
 with a short loop, and hands each channel's messages to that channel's decoder (one gather
-per chunk for the fixed-layout ones). It stops at the first torn or corrupt record and
-reports the file as incomplete.
+per chunk for the fixed-layout ones). It stops where the file is cut off (a crash) and
+reports the file as incomplete; a damaged record whose extent is intact (a chunk failing
+its CRC) is passed over and named, so what follows it is still read.
 
 It is built on the library's own pieces (`Opcode`, the record classes' `read`, its chunk
 decompression and CRC check) but not on `StreamReader`: that one parses every
@@ -139,9 +140,8 @@ class RawChunk:
     def data_sizes(self, offsets: list[int]) -> np.ndarray:
         """Data length of each message whose data starts at one of `offsets` (vectorised: a
         chunk holds about a thousand messages, and a fixed-layout channel checks them all)."""
-        starts = np.asarray(offsets, dtype=np.int64) - (MSG_HEAD.size + 8)
-        raw = np.frombuffer(self.data, dtype=np.uint8)[starts[:, None] + np.arange(8)]
-        return raw.view("<u8")[:, 0].astype(np.int64) - MSG_HEAD.size
+        lengths = np.ndarray((len(self.data) - 7,), "<u8", self.data, strides=(1,))  # the u64 at each byte
+        return lengths[np.asarray(offsets) - (MSG_HEAD.size + 8)].astype(np.int64) - MSG_HEAD.size
 
     def header(self, off: int) -> tuple[int, int, int, int]:
         """Channel id, sequence, log_time and publish_time of the message whose data starts at `off`."""
@@ -170,6 +170,7 @@ _DAMAGE = (ValueError, struct.error, UnicodeDecodeError, LookupError, McapError,
            MemoryError, OverflowError)
 # Opcodes of no record: 0x00 and 0x10-0x7F are reserved (0x80-0xFF are private records, skipped).
 _RESERVED_OPS = frozenset(range(0x10, 0x80)) | {0}
+_MAX_CHUNK = 1 << 32  # bytes; a bigger uncompressed size is a damaged field (ours are ≤ 256 KiB)
 _FOOTER_RECORD = _RECORD_HEAD.size + 20  # opcode, length, summary_start, summary_offset_start, crc
 
 
@@ -180,7 +181,7 @@ def _stream(body: bytes | memoryview) -> ReadDataStream:
 def _chunk_records(body: memoryview) -> bytes:
     """A chunk's records, decompressed and checked (size, CRC) by the library."""
     chunk = Chunk.read(_stream(body))
-    if chunk.uncompressed_size > max(64 * len(chunk.data), 1 << 20):
+    if chunk.uncompressed_size > _MAX_CHUNK:
         raise ValueError(f"uncompressed size {chunk.uncompressed_size} is not believable")
     stream, size = get_chunk_data_stream(chunk, validate_crc=True)
     if size != chunk.uncompressed_size:
@@ -200,8 +201,6 @@ def _index_chunk(data: bytes, res: WalkResult) -> RawChunk:
     while pos + _RECORD_HEAD.size <= n:
         op, ln = head(data, pos)
         body = pos + _RECORD_HEAD.size
-        if body + ln > n:
-            raise ValueError(f"record at chunk byte {pos} runs past the chunk's end")
         if op == op_message:
             if ln < msg_head:
                 raise ValueError(f"message at chunk byte {pos} is {ln} bytes, shorter than its header")
@@ -217,8 +216,8 @@ def _index_chunk(data: bytes, res: WalkResult) -> RawChunk:
             c = Channel.read(_stream(data[body:body + ln]))
             res.channels[c.id] = c
         pos = body + ln
-    if pos != n:
-        raise ValueError(f"{n - pos} stray bytes at the chunk's end")
+    if pos != n:  # a record ran past the end, or bytes too few for one are left
+        raise ValueError(f"records do not tile the chunk ({pos - n:+d} bytes at its end)")
     return RawChunk(data, messages)
 
 
