@@ -96,6 +96,29 @@ def test_issue_repro_damaged_chunk_is_named_and_everything_around_it_recovered(g
     assert d["missing_records"] == k0 - a and d["skipped"]
 
 
+@pytest.mark.parametrize("torn", [False, True])
+@pytest.mark.parametrize("field", ["length", "opcode"])
+def test_damage_hiding_the_next_record_is_skipped_up_to_the_next_intact_chunk(good, tmp_path, field, torn):
+    offsets = chunk_offsets(good)
+    b = bytearray(good.read_bytes())
+    at = offsets[3]
+    if field == "length":
+        b[at + 1:at + 9] = (1 << 40).to_bytes(8, "little")
+    else:
+        b[at] = 0x20  # a reserved opcode
+    bad = tmp_path / "h.mcap"
+    bad.write_bytes(bytes(b[:offsets[-1] + 100]) if torn else bytes(b))
+    with pytest.warns(PartialLogWarning, match=f"byte {at}.*: bytes {at}-{offsets[4]} skipped"):
+        got = read_log(bad)
+    whole = read_log(good).records
+    assert got.complete is not torn and got.records["k"][0] == 0
+    gap = np.flatnonzero(np.diff(got.records["k"]) != 1)
+    assert len(gap) == 1  # only the chunk at offsets[3] is missing
+    after = got.records[gap[0] + 1:]
+    start = int(np.searchsorted(whole["k"], after["k"][0]))
+    assert np.array_equal(after, whole[start:start + len(after)])
+
+
 def test_every_8_byte_flip_gives_a_result_or_a_log_error(good, tmp_path):
     """The issue's sweep (53 flips spread over the file) through each tool, in process."""
     size = good.stat().st_size

@@ -24,7 +24,7 @@ import os
 import stat
 import struct
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -171,6 +171,11 @@ _DAMAGE = (ValueError, struct.error, UnicodeDecodeError, LookupError, McapError,
 # Opcodes of no record: 0x00 and 0x10-0x7F are reserved (0x80-0xFF are private records, skipped).
 _RESERVED_OPS = frozenset(range(0x10, 0x80)) | {0}
 _MAX_CHUNK = 1 << 32  # bytes; a bigger uncompressed size is a damaged field (ours are ≤ 256 KiB)
+# Where a chunk record's compression name sits (opcode, length, start and end time,
+# uncompressed size, CRC), and the names with their length prefix: what the search for the
+# next intact chunk looks for.
+_CHUNK_NAME_AT = _RECORD_HEAD.size + 8 + 8 + 8 + 4
+_CHUNK_NAMES = (b"\x04\x00\x00\x00zstd", b"\x03\x00\x00\x00lz4")
 _FOOTER_RECORD = _RECORD_HEAD.size + 20  # opcode, length, summary_start, summary_offset_start, crc
 
 
@@ -246,7 +251,7 @@ def walk(path: Path, res: WalkResult) -> Iterator[RawChunk]:
         try:
             if bytes(buf[:MAGIC_SIZE]) != MCAP0_MAGIC:
                 raise LogError(f"{path}: not an MCAP file")
-            yield from _walk_records(buf, res)
+            yield from _walk_records(buf, mm.find, res)
         finally:
             buf.release()
             mm.close()
@@ -286,7 +291,28 @@ def _summary_channels(buf: memoryview, res: WalkResult) -> None:
         pos = body + ln
 
 
-def _walk_records(buf: memoryview, res: WalkResult) -> Iterator[RawChunk]:
+def _next_chunk(buf: memoryview, find: Callable[[bytes, int], int], start: int) -> int:
+    """Offset of the first intact compressed chunk after `start`, -1 if none: where to go on
+    when damage hides where the next record starts (a length field, an opcode)."""
+    found = []
+    for name in _CHUNK_NAMES:
+        hit = find(name, start + _CHUNK_NAME_AT)
+        while hit >= 0:
+            at = hit - _CHUNK_NAME_AT
+            op, ln = _RECORD_HEAD.unpack_from(buf, at)
+            if op == Opcode.CHUNK and at + _RECORD_HEAD.size + ln <= len(buf):
+                try:
+                    with buf[at + _RECORD_HEAD.size:at + _RECORD_HEAD.size + ln] as rec:
+                        _chunk_records(rec)
+                    found.append(at)
+                    break
+                except _DAMAGE:
+                    pass
+            hit = find(name, hit + 1)
+    return min(found, default=-1)
+
+
+def _walk_records(buf: memoryview, find: Callable[[bytes, int], int], res: WalkResult) -> Iterator[RawChunk]:
     pos, n = MAGIC_SIZE, len(buf)
     finished = _finished(buf)
     if finished:
@@ -305,13 +331,20 @@ def _walk_records(buf: memoryview, res: WalkResult) -> Iterator[RawChunk]:
                 res.chunks += 1
                 yield chunk
             run = -1
-        if op is None or end > n:
-            where = "file ends without a footer" if op is None else f"record at byte {pos} is cut off"
-            _stop(res, where, damage=finished)
+        if op is None:
+            _stop(res, "file ends without a footer", damage=finished)
             return
-        if op in _RESERVED_OPS:
-            _stop(res, f"no MCAP record at byte {pos} (opcode 0x{op:02x})", damage=True)
-            return
+        if end > n or op in _RESERVED_OPS:
+            where = f"record at byte {pos} is cut off" if end > n else \
+                f"no MCAP record at byte {pos} (opcode 0x{op:02x})"
+            resume = _next_chunk(buf, find, pos)
+            if resume < 0:
+                _stop(res, where, damage=finished or end <= n)
+                return
+            what = f"record at byte {pos} has a length past the file's end" if end > n else where
+            res.damaged(f"{what}: bytes {pos}-{resume} skipped, up to the next intact chunk")
+            pos = resume
+            continue
         if op == Opcode.MESSAGE:
             run = pos if run < 0 else run
             res.good_bytes = pos = end
