@@ -49,6 +49,18 @@ def chunk_offsets(path: Path) -> list[int]:
         return [c.chunk_start_offset for c in make_reader(f).get_summary().chunk_indexes]
 
 
+def cycle_chunk(path: Path) -> tuple[int, int]:
+    """Index (in chunk_offsets) of a chunk in the middle holding /cycle messages, and the
+    offset of its middle: the writer's chunks follow its wall clock, so which chunks hold
+    what differs from run to run."""
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    cid = next(c.id for c in summary.channels.values() if c.topic == CYCLE.topic)
+    chunks = summary.chunk_indexes
+    i = next(i for i in range(2, len(chunks) - 2) if cid in chunks[i].message_index_offsets)
+    return i, chunks[i].chunk_start_offset + chunks[i].chunk_length // 2
+
+
 def flipped(src: Path, dst: Path, at: int, n: int = 8) -> Path:
     b = bytearray(src.read_bytes())
     b[at:at + n] = bytes(x ^ 0xFF for x in b[at:at + n])
@@ -67,20 +79,20 @@ def one_line_error(r: subprocess.CompletedProcess) -> str:
 
 def test_issue_repro_damaged_chunk_is_named_and_everything_around_it_recovered(good, tmp_path):
     offsets = chunk_offsets(good)
-    assert len(offsets) >= 4
-    bad = flipped(good, tmp_path / "c.mcap", offsets[2] + 400)  # inside the third chunk's zstd data
+    i, middle = cycle_chunk(good)
+    bad = flipped(good, tmp_path / "c.mcap", middle)  # inside that chunk's zstd data
     orig = read_log(good).records
     r = hil("recover", str(bad), "--out", str(tmp_path / "r.mcap"))
     assert r.returncode == 1 and "Traceback" not in r.stderr
-    assert f"chunk record at byte {offsets[2]} is damaged" in r.stderr and "partial result: kept" in r.stderr
+    assert f"chunk record at byte {offsets[i]} is damaged" in r.stderr and "partial result: kept" in r.stderr
     rep = json.loads(r.stdout)
     assert rep["chunks"] == len(offsets) - 1 and len(rep["skipped"]) == 1
     got = read_log(tmp_path / "r.mcap").records
     # every cycle before the damaged chunk and after it, bit for bit; only that chunk's are gone
-    k0 = int(np.searchsorted(orig["k"], got["k"][np.flatnonzero(np.diff(got["k"]) != 1)[0] + 1]))
     gap = np.flatnonzero(np.diff(got["k"]) != 1)
     assert len(gap) == 1
     a = gap[0] + 1
+    k0 = int(np.searchsorted(orig["k"], got["k"][a]))
     assert np.array_equal(got[:a], orig[:a]) and np.array_equal(got[a:], orig[k0:])
     assert 0 < k0 - a < len(orig) // 2
     for cmd in (["inspect"], ["export", "--format", "csv", "--out", str(tmp_path / "c.csv")],
@@ -88,10 +100,10 @@ def test_issue_repro_damaged_chunk_is_named_and_everything_around_it_recovered(g
                 ["plot", "--out", str(tmp_path / "fig")], ["replay"]):
         r = hil(cmd[0], str(bad), *cmd[1:])
         assert r.returncode == 1 and "Traceback" not in r.stderr, (cmd, r.stderr)
-        assert f"chunk record at byte {offsets[2]} is damaged" in r.stderr, cmd
+        assert f"chunk record at byte {offsets[i]} is damaged" in r.stderr, cmd
     with open(tmp_path / "c.csv") as f:
         assert sum(1 for _ in f) == 1 + len(got)
-    with pytest.warns(PartialLogWarning, match=f"byte {offsets[2]}"):
+    with pytest.warns(PartialLogWarning, match=f"byte {offsets[i]}"):
         d = inspect_log(bad)
     assert d["missing_records"] == k0 - a and d["skipped"]
 
@@ -101,19 +113,20 @@ def test_issue_repro_damaged_chunk_is_named_and_everything_around_it_recovered(g
 def test_damage_hiding_the_next_record_is_skipped_up_to_the_next_intact_chunk(good, tmp_path, field, torn):
     offsets = chunk_offsets(good)
     b = bytearray(good.read_bytes())
-    at = offsets[3]
+    i, _ = cycle_chunk(good)
+    at = offsets[i]
     if field == "length":
         b[at + 1:at + 9] = (1 << 40).to_bytes(8, "little")
     else:
         b[at] = 0x20  # a reserved opcode
     bad = tmp_path / "h.mcap"
     bad.write_bytes(bytes(b[:offsets[-1] + 100]) if torn else bytes(b))
-    with pytest.warns(PartialLogWarning, match=f"byte {at}.*: bytes {at}-{offsets[4]} skipped"):
+    with pytest.warns(PartialLogWarning, match=f"byte {at}.*: bytes {at}-{offsets[i + 1]} skipped"):
         got = read_log(bad)
     whole = read_log(good).records
     assert got.complete is not torn and got.records["k"][0] == 0
     gap = np.flatnonzero(np.diff(got.records["k"]) != 1)
-    assert len(gap) == 1  # only the chunk at offsets[3] is missing
+    assert len(gap) == 1  # only the chunk at offsets[i] is missing
     after = got.records[gap[0] + 1:]
     start = int(np.searchsorted(whole["k"], after["k"][0]))
     assert np.array_equal(after, whole[start:start + len(after)])
