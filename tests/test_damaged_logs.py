@@ -20,13 +20,15 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from hil.log.channels import CYCLE, METADATA_NAME, SUMMARY_NAME
-from hil.log.mcapio import LogError, PartialLogWarning, read_log
+from hil.log.channels import CYCLE, METADATA_NAME, SUMMARY_NAME, LogShape
+from hil.log.mcapio import LogError, LogWriter, PartialLogWarning, read_log
+from hil.log.record import CYCLE_DTYPE
 from hil.offline.compare import compare_logs
 from hil.offline.export import export_log
+from hil.offline.plot import _title as plot_title
 from hil.offline.recover import recover_log
 from hil.offline.replay import replay_log
-from hil.offline.summary import inspect_log
+from hil.offline.summary import inspect_log, summarize_log
 
 HIL = [sys.executable, "-m", "hil.cli"]
 
@@ -245,8 +247,13 @@ def test_cycle_of_another_shape_is_a_one_line_error(good, tmp_path):
     assert "not an sr800_hil log (/cycle: schema 'std_msgs/String'" in err
 
 
-def test_events_and_weights_of_another_shape_are_skipped_and_said(good, tmp_path):
+def test_messages_of_another_shape_are_skipped_and_said(good, tmp_path):
+    seen = {"/cycle": 0}
+
     def message(topic, data):
+        if topic == "/cycle":
+            seen[topic] += 1
+            return b"\x00\x00\x00\x00" + data[4:] if seen[topic] % 2 else data  # every other one big-endian
         if topic == "/events":
             return b'["not", "a", "log"]'
         return data[:-8] if topic == "/weights" else data
@@ -256,7 +263,10 @@ def test_events_and_weights_of_another_shape_are_skipped_and_said(good, tmp_path
     assert r.returncode == 1 and "Traceback" not in r.stderr
     d = json.loads(r.stdout)
     n_ev, n_w = (read_log(good).message_counts[t] for t in ("/events", "/weights"))
-    assert d["events"] == [] and d["weights_samples"] == 0 and d["cycles"] > 900
+    assert d["events"] == [] and d["weights_samples"] == 0
+    n_cyc = read_log(good).message_counts["/cycle"]
+    assert f"/cycle: {(n_cyc + 1) // 2} of {n_cyc} messages not of its layout, skipped" in r.stderr
+    assert np.array_equal(read_log(foreign).records, read_log(good).records[1::2])
     assert f"/events: {n_ev} of {n_ev} messages not of its layout, skipped" in r.stderr
     assert f"/weights: {n_w} of {n_w} messages not of its layout, skipped" in r.stderr
     huge = rewrite(good, tmp_path / "w.mcap", schema=lambda t, n, e, d: (
@@ -286,6 +296,42 @@ def test_bad_metadata_is_ignored_key_by_key_and_said(good, tmp_path):
     plain = rewrite(good, tmp_path / "p.mcap", metadata=lambda n, v: {**v, "config": "[1, 2]"}
                     if n == METADATA_NAME else v)
     assert "no usable config in the log's metadata" in one_line_error(hil("replay", str(plain)))
+
+
+config_values = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.sampled_from(
+        ["loop", "period_s", "pacing", "trajectory", "kind", "controller", "log", "compression", "x"]),
+        inner, max_size=4),
+    max_leaves=12)
+
+
+CONFIG_KEYS = ["loop", "trajectory", "controller", "log", "joints", "safety"]
+SUMMARY_KEYS = ["exit_reason", "dropped_records", "frames_ignored", "glitches"]
+
+
+@settings(max_examples=150, deadline=None)
+@given(config=st.dictionaries(st.sampled_from(CONFIG_KEYS), config_values, max_size=5),
+       summary=st.dictionaries(st.sampled_from(SUMMARY_KEYS), config_values, max_size=4))
+def test_any_metadata_gives_a_result_or_a_log_error(config, summary, tmp_path_factory):
+    """Metadata has no CRC: whatever JSON it holds, inspect, plot's titles and replay cope."""
+    path = tmp_path_factory.mktemp("meta") / "m.mcap"
+    out = LogWriter(path, "zstd", 65536)
+    out.add_standard_channels(LogShape(0, False))
+    out.metadata(METADATA_NAME, {"config": config})
+    r = np.zeros(20, CYCLE_DTYPE)
+    r["k"] = np.arange(20)
+    r["t"] = r["k"] * 1e-3
+    out.write(CYCLE, r)
+    out.finish(summary)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PartialLogWarning)
+        log = read_log(path)
+        d = summarize_log(log)
+        assert d["cycles"] == 20 and d["period_s"] > 0
+        plot_title(log)
+        with pytest.raises(LogError):
+            replay_log(path)  # no control-start event: never a traceback on the way there
 
 
 # --- what LOG is ---------------------------------------------------------------------------------

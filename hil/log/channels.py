@@ -25,6 +25,7 @@ from drivers.frames import DIR_RX, DIR_TX
 from hil.log.record import CYCLE_DTYPE, CYCLE_SCHEMA_NAME, RECORD_SIZE, cycle_msgdef
 
 CDR_HEADER = b"\x00\x01\x00\x00"  # CDR little-endian encapsulation, no options
+_CDR_HEADER_U32 = int.from_bytes(CDR_HEADER, "little")
 
 # The records beside the channels: run metadata (first), the writer's summary (last, only
 # when it finished) and the config file as an attachment.
@@ -102,12 +103,13 @@ class _FixedDecoder:
         self.field, self.dtype, self.parts, self.rejected = field, dtype, [], 0
 
     def add(self, chunk: Chunk, offsets: list[int]) -> None:
-        size = self.dtype.itemsize
-        fits = chunk.data_sizes(offsets) == len(CDR_HEADER) + size
+        size, data = self.dtype.itemsize, chunk.data
+        heads = np.ndarray((len(data) - 3,), "<u4", data, strides=(1,))[offsets]  # the u32 at each offset
+        fits = (chunk.data_sizes(offsets) == len(CDR_HEADER) + size) & (heads == _CDR_HEADER_U32)
         if not fits.all():
             self.rejected += int(np.count_nonzero(~fits))
             offsets = [o for o, ok in zip(offsets, fits.tolist(), strict=True) if ok]
-        self.parts.append(_gather(chunk.data, offsets, size))
+        self.parts.append(_gather(data, offsets, size))
 
     def result(self) -> dict[str, Any]:
         return {self.field: np.frombuffer(b"".join(self.parts), dtype=self.dtype)}
