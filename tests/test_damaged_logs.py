@@ -105,9 +105,12 @@ def test_issue_repro_damaged_chunk_is_named_and_everything_around_it_recovered(g
         assert f"chunk record at byte {offsets[i]} is damaged" in r.stderr, cmd
     with open(tmp_path / "c.csv") as f:
         assert sum(1 for _ in f) == 1 + len(got)
-    with pytest.warns(PartialLogWarning, match=f"byte {offsets[i]}"):
+    with pytest.warns(PartialLogWarning) as said:
         d = inspect_log(bad)
-    assert d["missing_records"] == k0 - a and d["skipped"]
+    n_events = len(d["events"])
+    kept = f"kept {len(offsets) - 1} chunks: {len(got)} cycles, {d['frames']} frames, {n_events} events"
+    assert [str(w.message).split(": ", 1)[1] for w in said] == [*d["skipped"], f"partial result: {kept}"]
+    assert d["missing_records"] == k0 - a and f"byte {offsets[i]}" in d["skipped"][0]
 
 
 @pytest.mark.parametrize("torn", [False, True])
@@ -123,8 +126,10 @@ def test_damage_hiding_the_next_record_is_skipped_up_to_the_next_intact_chunk(go
         b[at] = 0x20  # a reserved opcode
     bad = tmp_path / "h.mcap"
     bad.write_bytes(bytes(b[:offsets[-1] + 100]) if torn else bytes(b))
-    with pytest.warns(PartialLogWarning, match=f"byte {at}.*: bytes {at}-{offsets[i + 1]} skipped"):
+    with pytest.warns(PartialLogWarning) as said:
         got = read_log(bad)
+    assert len(said) == 2 and got.skipped == [str(said[0].message).split(": ", 1)[1]]
+    assert f"byte {at}" in got.skipped[0] and f": bytes {at}-{offsets[i + 1]} skipped" in got.skipped[0]
     whole = read_log(good).records
     assert got.complete is not torn and got.records["k"][0] == 0
     gap = np.flatnonzero(np.diff(got.records["k"]) != 1)

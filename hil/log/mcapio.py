@@ -160,9 +160,6 @@ class WalkResult:
     chunks: int = 0      # intact chunks (and runs of unchunked messages) read
     skipped: list[str] = field(default_factory=list)  # damaged records passed over, one line each
 
-    def damaged(self, what: str) -> None:
-        self.skipped.append(what)
-
 
 # What a record's bytes can raise when they are damaged: the decompressors' own errors
 # included (zstd, and lz4's RuntimeError), and MemoryError for a size field gone huge.
@@ -326,7 +323,8 @@ def _walk_records(buf: memoryview, find: Callable[[bytes, int], int], res: WalkR
             try:
                 chunk = _index_chunk(bytes(buf[run:pos]), res)
             except _DAMAGE as err:
-                res.damaged(f"messages outside chunks at bytes {run}-{pos} are damaged ({err}); skipped")
+                res.skipped.append(f"messages outside chunks at bytes {run}-{pos} are damaged ({err}); "
+                                   "skipped")
             else:
                 res.chunks += 1
                 yield chunk
@@ -342,7 +340,7 @@ def _walk_records(buf: memoryview, find: Callable[[bytes, int], int], res: WalkR
                 _stop(res, where, damage=finished or end <= n)
                 return
             what = f"record at byte {pos} has a length past the file's end" if end > n else where
-            res.damaged(f"{what}: bytes {pos}-{resume} skipped, up to the next intact chunk")
+            res.skipped.append(f"{what}: bytes {pos}-{resume} skipped, up to the next intact chunk")
             pos = resume
             continue
         if op == Opcode.MESSAGE:
@@ -372,7 +370,7 @@ def _walk_records(buf: memoryview, find: Callable[[bytes, int], int], res: WalkR
                         _stop(res, "footer without closing magic", damage=False)
                     return
         except _DAMAGE as err:
-            res.damaged(f"{Opcode(op).name.lower()} record at byte {pos} is damaged ({err}); skipped")
+            res.skipped.append(f"{Opcode(op).name.lower()} record at byte {pos} is damaged ({err}); skipped")
         if chunk is not None:
             res.chunks += 1
             yield chunk
@@ -384,7 +382,7 @@ def _stop(res: WalkResult, where: str, damage: bool) -> None:
     finished, or at bytes no writer produces, damage that hides the rest of the file."""
     res.stop_reason = where
     if damage:
-        res.damaged(f"{where}; the rest of the file is not read")
+        res.skipped.append(f"{where}; the rest of the file is not read")
 
 
 def warn_partial(path: Path, skipped: list[str], kept: str) -> None:
