@@ -53,7 +53,7 @@ class Chunk(Protocol):
 
     def data_end(self, off: int) -> int: ...
 
-    def data_sizes(self, offsets: list[int]) -> np.ndarray: ...
+    def data_sizes(self, offsets: np.ndarray) -> np.ndarray: ...
 
 
 class Decoder(Protocol):
@@ -103,9 +103,9 @@ class _FixedDecoder:
         self.field, self.dtype, self.parts, self.rejected = field, dtype, [], 0
 
     def add(self, chunk: Chunk, offsets: list[int]) -> None:
-        size, data = self.dtype.itemsize, chunk.data
-        heads = np.ndarray((len(data) - 3,), "<u4", data, strides=(1,))[offsets]  # the u32 at each offset
-        fits = (chunk.data_sizes(offsets) == len(CDR_HEADER) + size) & (heads == _CDR_HEADER_U32)
+        size, data, at = self.dtype.itemsize, chunk.data, np.array(offsets)
+        heads = np.ndarray((len(data) - 3,), "<u4", data, strides=(1,))[at]  # the u32 at each offset
+        fits = (chunk.data_sizes(at) == len(CDR_HEADER) + size) & (heads == _CDR_HEADER_U32)
         if not fits.all():
             self.rejected += int(np.count_nonzero(~fits))
             offsets = [o for o, ok in zip(offsets, fits.tolist(), strict=True) if ok]
@@ -160,7 +160,7 @@ class _FramesDecoder:
 
     def add(self, chunk: Chunk, offsets: list[int]) -> None:
         data, prefix, item = chunk.data, _FRAMES_PREFIX.unpack_from, FRAME_DTYPE.itemsize
-        for o, size in zip(offsets, chunk.data_sizes(offsets).tolist(), strict=True):
+        for o, size in zip(offsets, chunk.data_sizes(np.array(offsets)).tolist(), strict=True):
             head, n = prefix(data, o) if size >= _FRAMES_PREFIX.size else (b"", -1)
             if head != CDR_HEADER or size != _FRAMES_PREFIX.size + n * item:
                 self.rejected += 1

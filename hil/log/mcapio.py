@@ -137,11 +137,11 @@ class RawChunk:
         body = off - MSG_HEAD.size
         return body + _RECORD_HEAD.unpack_from(self.data, body - _RECORD_HEAD.size)[1]
 
-    def data_sizes(self, offsets: list[int]) -> np.ndarray:
-        """Data length of each message whose data starts at one of `offsets` (vectorised: a
-        chunk holds about a thousand messages, and a fixed-layout channel checks them all)."""
-        lengths = np.ndarray((len(self.data) - 7,), "<u8", self.data, strides=(1,))  # the u64 at each byte
-        return lengths[np.asarray(offsets) - (MSG_HEAD.size + 8)].astype(np.int64) - MSG_HEAD.size
+    def data_sizes(self, offsets: np.ndarray) -> np.ndarray:
+        """Data length (int64) of each message whose data starts at one of `offsets` (vectorised:
+        a chunk holds about a thousand messages, and a fixed-layout channel checks them all)."""
+        lengths = np.ndarray((len(self.data) - 7,), "<i8", self.data, strides=(1,))  # the i64 at each byte
+        return lengths[offsets - (MSG_HEAD.size + 8)] - MSG_HEAD.size
 
     def header(self, off: int) -> tuple[int, int, int, int]:
         """Channel id, sequence, log_time and publish_time of the message whose data starts at `off`."""
