@@ -181,10 +181,16 @@ damage = st.lists(
     min_size=1, max_size=3)
 
 
+@pytest.fixture(scope="module")
+def flat(good, tmp_path_factory) -> Path:
+    """The same log without chunks: no CRC guards its messages."""
+    return rewrite(good, tmp_path_factory.mktemp("flat") / "flat.mcap", chunked=False)
+
+
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(damage=damage)
-def test_random_damage_never_escapes_any_offline_tool(good, tmp_path, damage):
-    b = bytearray(good.read_bytes())
+@given(damage=damage, chunked=st.booleans())
+def test_random_damage_never_escapes_any_offline_tool(good, flat, tmp_path, damage, chunked):
+    b = bytearray((good if chunked else flat).read_bytes())
     for kind, where, n, noise in damage:
         at = int(where * (len(b) - 1))
         if kind == "flip":
