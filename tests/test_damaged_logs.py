@@ -306,7 +306,7 @@ def test_bad_metadata_is_ignored_key_by_key_and_said(good, tmp_path):
         assert said in r.stderr
     plain = rewrite(good, tmp_path / "p.mcap", metadata=lambda n, v: {**v, "config": "[1, 2]"}
                     if n == METADATA_NAME else v)
-    assert "no usable config in the log's metadata" in one_line_error(hil("replay", str(plain)))
+    assert "no config in the log's metadata" in one_line_error(hil("replay", str(plain)))
 
 
 config_values = st.recursive(
