@@ -250,6 +250,28 @@ def test_unchunked_file_reads_the_same_as_the_chunked_one(good, tmp_path):
     assert b.complete and b.skipped == []
 
 
+def test_non_finite_values_in_a_file_without_crcs_give_a_result_or_one_line(good, tmp_path):
+    """Nothing guards an unchunked file's messages: inf and NaN in every float field of two records."""
+    count = [0]
+
+    def message(topic, data):
+        if topic != CYCLE.topic:
+            return data
+        count[0] += 1
+        rec = np.frombuffer(data[4:], CYCLE_DTYPE).copy()
+        for name in CYCLE_DTYPE.names:
+            if rec[name].dtype.kind == "f" and count[0] in (5, 7):
+                rec[name] = np.inf if count[0] == 5 else np.nan
+        return data[:4] + rec.tobytes()
+
+    bad = rewrite(good, tmp_path / "nan.mcap", chunked=False, message=message)
+    for cmd in (["inspect", "--json"], ["plot", "--out", str(tmp_path / "fig")],
+                ["export", "--format", "csv", "--out", str(tmp_path / "n.csv")]):
+        r = hil(cmd[0], str(bad), *cmd[1:])
+        assert r.returncode == 0 and "Traceback" not in r.stderr, (cmd, r.stderr)  # numpy may warn of NaN
+    assert "2 records have no finite robot time" in one_line_error(hil("replay", str(bad)))
+
+
 def test_cycle_of_another_shape_is_a_one_line_error(good, tmp_path):
     foreign = rewrite(good, tmp_path / "s.mcap", metadata=lambda _n, _v: None,
                       schema=lambda t, n, e, d: ("std_msgs/String", e, b"string data\n") if t == CYCLE.topic

@@ -134,6 +134,7 @@ def plot_timing(log: LogData, out_dir: Path, paths: list[Path]) -> None:
         (axes[0], r["compute_us"], "compute [µs]"),
         (axes[1], r["cycle_us"][r["cycle_us"] > 0] - period_us, "cycle − T0 [µs]"),
     ):
+        data = data[np.isfinite(data)]  # a file without CRCs can carry damaged values
         if len(data):
             ax.hist(data, bins=200, log=True)
         ax.set_xlabel(label)

@@ -25,7 +25,10 @@ from hil.log.record import EVENT_CONTROL_START, FLAG_STOPPING
 def _start_pose(path: Path, start: dict) -> np.ndarray:
     """The logged start pose: the control-start event's q0_rad (one LogError line if it has none)."""
     try:
-        return np.array(json.loads(start["detail"])["q0_rad"], dtype=float).reshape(2)
+        q0 = np.array(json.loads(start["detail"])["q0_rad"], dtype=float).reshape(2)
+        if not np.isfinite(q0).all():
+            raise ValueError(f"q0_rad = {q0.tolist()}")
+        return q0
     except (ValueError, TypeError, KeyError) as err:
         raise LogError(f"{path}: the {EVENT_CONTROL_START} event has no usable q0_rad ({err})") from None
 
@@ -44,6 +47,9 @@ def replay_log(path: Path) -> dict:
         raise LogError(f"{path}: no {EVENT_CONTROL_START} event, cannot replay")
     q0 = _start_pose(path, start)
     rec = log.records[(log.records["flags"] & FLAG_STOPPING) == 0]  # control cycles only
+    if not np.isfinite(rec["t"]).all():  # a file without CRCs can carry damaged records
+        raise LogError(f"{path}: {np.count_nonzero(~np.isfinite(rec['t']))} records have no finite robot "
+                       "time, cannot replay")
     controller = make_controller(config)
     reference = JointReference.of(config)
     controller.reset(q0.copy())
