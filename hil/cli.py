@@ -6,6 +6,7 @@ import argparse
 import json
 import signal
 import sys
+import warnings
 from pathlib import Path
 
 import yaml
@@ -13,9 +14,11 @@ import yaml
 from configs import CONTROLLERS, ConfigError, to_dict
 from configs import load as load_config
 from drivers.bus import BusOpenError
-from hil.log.mcapio import LogError
+from hil.log.mcapio import LogError, PartialLogWarning
 
+EXIT_PARTIAL = 1  # an offline command's result is partial: the log was damaged or foreign in part
 EXIT_BAD_INPUT = 2
+OFFLINE = {"inspect", "plot", "compare", "replay", "export", "recover"}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -223,10 +226,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from hil.offline.compare import compare_logs, compare_plots, format_compare
 
     result = compare_logs(Path(args.log_a), Path(args.log_b))
+    plots = compare_plots(Path(args.log_a), Path(args.log_b), Path(args.out)) if args.out else []
     _print(result, args.json, format_compare)
-    if args.out:
-        for path in compare_plots(Path(args.log_a), Path(args.log_b), Path(args.out)):
-            print(path, file=sys.stderr)
+    for path in plots:
+        print(path, file=sys.stderr)
     return 0
 
 
@@ -273,13 +276,33 @@ COMMANDS = {
 }
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def _run(args: argparse.Namespace) -> int:
     try:
         return COMMANDS[args.command](args)
     except (ConfigError, BadInput, BusOpenError, LogError, OSError) as err:
         print(f"hil {args.command}: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one command. What a log reader passed over (PartialLogWarning) becomes one
+    "warning:" line each on stderr, and an offline command that succeeded on such a log
+    exits EXIT_PARTIAL: the result is there, but it is not the whole log (docs/logs.md).
+    A command that ends in bad input says only its one line."""
+    args = build_parser().parse_args(argv)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PartialLogWarning)
+        code = _run(args)
+    partial = False
+    for w in caught:
+        if issubclass(w.category, PartialLogWarning):
+            if code == EXIT_BAD_INPUT:
+                continue
+            print(f"hil {args.command}: warning: {w.message}", file=sys.stderr)
+            partial = True
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return EXIT_PARTIAL if partial and code == 0 and args.command in OFFLINE else code
 
 
 if __name__ == "__main__":
