@@ -104,13 +104,25 @@ trajectory:
   approach_s: 2.0            # smooth blend from the measured pose onto the trajectory
 
 controller:
-  kind: dtsmnac              # dtsmnac | pid (--controller sets it)
+  kind: dtsmnac              # dtsmnac | pid | pid_ff | computed_torque (--controller sets it)
   pid:
     kp: [0.0, 0.0]           # 0 = derive from the nominal model (see controller/pid.py)
     ki: [0.0, 0.0]
     kd: [0.0, 0.0]
     bandwidth_hz: 0.0        # 0 = default of the tuning procedure
     derivative_filter_hz: 100.0
+  pid_ff:                    # PID + nominal-model feedforward on the reference (controller/pid_ff.py)
+    kp: [0.0, 0.0]           # N·m/rad; 0 = derive, PID's procedure (see controller/pid.py)
+    ki: [0.0, 0.0]           # N·m/(rad·s)
+    kd: [0.0, 0.0]           # N·m·s/rad
+    bandwidth_hz: 0.0        # 0 = default of the tuning procedure (8.98 Hz)
+    derivative_filter_hz: 100.0
+  computed_torque:           # feedback linearisation on the nominal model (controller/computed_torque.py)
+    kp: [0.0, 0.0]           # 1/s²; 0 = derive: 3ω²
+    ki: [0.0, 0.0]           # 1/s³; 0 = derive: ω³
+    kd: [0.0, 0.0]           # 1/s; 0 = derive: 3ω
+    bandwidth_hz: 0.0        # ω/2π; 0 = PID's default (8.98 Hz)
+    derivative_filter_hz: 100.0   # the filter of ė and of the q̇ in Ĉ(q, q̇) q̇ + f̂(q̇)
   dtsmnac:                   # what each does: controller/dtsmnac.py, docs/controller.md
     lambda: [40.0, 40.0]            # 1/s: e decays like (1 − λT0)^k on the surface
     kd: [130.0, 130.0]              # 1/s: reaching law, S(k+1) − S(k) = −K_d T0 S(k) − …

@@ -21,6 +21,8 @@ from typing import Any
 CONTROLLERS: dict[str, tuple[str, str]] = {
     "dtsmnac": ("controller.dtsmnac", "DTSMNAC"),
     "pid": ("controller.pid", "PID"),
+    "pid_ff": ("controller.pid_ff", "PIDFeedforward"),
+    "computed_torque": ("controller.computed_torque", "ComputedTorque"),
 }
 
 U16 = 0xFFFF
@@ -169,6 +171,17 @@ class PidConfig:
 
 
 @dataclass(frozen=True)
+class ComputedTorqueConfig:
+    """Computed torque's outer PID, in acceleration units (controller/computed_torque.py)."""
+
+    kp: tuple[float, float] = num(0.0, 1e9)     # 1/s²; 0 = derived (3ω²)
+    ki: tuple[float, float] = num(0.0, 1e12)    # 1/s³; 0 = derived (ω³)
+    kd: tuple[float, float] = num(0.0, 1e6)     # 1/s; 0 = derived (3ω)
+    bandwidth_hz: float = num(0.0, 500.0)       # 0 = default of the tuning procedure (PID's)
+    derivative_filter_hz: float = _pos(1e4)
+
+
+@dataclass(frozen=True)
 class DtsmnacConfig:
     """DTSMNAC's parameters; what each does: controller/dtsmnac.py and docs/controller.md."""
 
@@ -212,6 +225,8 @@ class DtsmnacConfig:
 class ControllerConfig:
     kind: str = choice(*CONTROLLERS)
     pid: PidConfig = field()
+    pid_ff: PidConfig = field()                 # PID's keys: the feedback is PID's
+    computed_torque: ComputedTorqueConfig = field()
     dtsmnac: DtsmnacConfig = field()
 
 

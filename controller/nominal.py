@@ -81,3 +81,13 @@ def discrete_fg(
         2.0 * q2 - p2 - (i21 * r1 + i22 * r2) * tt,
         i11 * tt, i12 * tt, i21 * tt, i22 * tt,
     )
+
+
+@kernel("UniTuple(f8, 2)(f8, f8, f8, f8, f8)")
+def inverse_dynamics(q2: float, dq1: float, dq2: float, ddq1: float, ddq2: float) -> tuple[float, float]:
+    """τ = M̂(q) q̈ + Ĉ(q, q̇) q̇ + f̂(q̇) of eq. (1) on the nominal model (the baselines' law)."""
+    m11, m12, m21, m22 = mass_matrix(q2)
+    c11, c12, c21, c22 = coriolis(q2, dq1, dq2)
+    f1, f2 = friction(dq1, dq2)
+    return (m11 * ddq1 + m12 * ddq2 + c11 * dq1 + c12 * dq2 + f1,
+            m21 * ddq1 + m22 * ddq2 + c21 * dq1 + c22 * dq2 + f2)

@@ -25,6 +25,7 @@ safety.torque_limit_nm (the same limit DTSMNAC gets) and the error would push it
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -34,6 +35,7 @@ from controller.base import Controller, ControlTask, Samples
 from controller.kinematics import inverse
 
 PHASE_BUDGET_RAD = math.pi / 6.0
+Gains = tuple[list[float], list[float], list[float], float]   # kp, ki, kd per joint; ω
 
 
 def mid_pose_q2(task: ControlTask) -> float:
@@ -49,84 +51,138 @@ def default_bandwidth_rad_s(t0: float, derivative_filter_hz: float) -> float:
     return PHASE_BUDGET_RAD / (3.0 * lag_s)
 
 
-def derive_gains(pid: PidConfig, task: ControlTask) -> tuple[list[float], list[float], list[float], float]:
-    """(kp, ki, kd, ω) per joint; a configured non-zero gain replaces the derived one."""
-    t0 = task.period_s
-    bw = pid.bandwidth_hz
-    w = 2.0 * math.pi * bw if bw > 0.0 else default_bandwidth_rad_s(t0, pid.derivative_filter_hz)
+def bandwidth_rad_s(bandwidth_hz: float, t0: float, derivative_filter_hz: float) -> float:
+    """ω: the configured bandwidth, or (0) that of step 3."""
+    if bandwidth_hz > 0.0:
+        return 2.0 * math.pi * bandwidth_hz
+    return default_bandwidth_rad_s(t0, derivative_filter_hz)
+
+
+def mid_pose_inertia(task: ControlTask) -> tuple[float, float]:
+    """J_i of step 1: the diagonal of M̂ at the mid pose."""
     m11, _, _, m22 = nominal.mass_matrix(mid_pose_q2(task))
-    inertia, damping = (m11, m22), (nominal.C11_0, nominal.C22_0)
-    derived = {
-        "kp": [3.0 * j * w * w for j in inertia],
-        "ki": [j * w ** 3 for j in inertia],
-        "kd": [max(3.0 * j * w - b, 0.0) for j, b in zip(inertia, damping, strict=True)],
-    }
-    out = []
-    for name in ("kp", "ki", "kd"):
-        given = getattr(pid, name)
-        out.append([g if g > 0.0 else d for g, d in zip(given, derived[name], strict=True)])
-    return out[0], out[1], out[2], w
+    return m11, m22
+
+
+def configured_or_derived(given: tuple[float, float], derived: list[float]) -> list[float]:
+    """A configured non-zero gain replaces the derived one, joint by joint."""
+    return [g if g > 0.0 else d for g, d in zip(given, derived, strict=True)]
+
+
+def derive_gains(pid: PidConfig, task: ControlTask) -> Gains:
+    """(kp, ki, kd, ω) per joint; a configured non-zero gain replaces the derived one."""
+    w = bandwidth_rad_s(pid.bandwidth_hz, task.period_s, pid.derivative_filter_hz)
+    inertia, damping = mid_pose_inertia(task), (nominal.C11_0, nominal.C22_0)
+    kp = [3.0 * j * w * w for j in inertia]
+    ki = [j * w ** 3 for j in inertia]
+    kd = [max(3.0 * j * w - b, 0.0) for j, b in zip(inertia, damping, strict=True)]
+    return (configured_or_derived(pid.kp, kp), configured_or_derived(pid.ki, ki),
+            configured_or_derived(pid.kd, kd), w)
+
+
+class PidCore:
+    """The per-joint PID arithmetic PID, PID with feedforward and computed torque share.
+
+    e = q_ref − q; P = Kp e; I += Ki T0 e, clipped to ±i_limit; D = Kd ė through a
+    first-order filter (pole at ω_f, exact discretisation, no kick on the first step); q̇ the
+    same filter on the difference of q. A stale sample is not differenced: the joint coasts
+    on q extrapolated with its filtered speed. `update` proposes the integrator's next value
+    (`i_try`); the caller `hold`s it where its output saturates (conditional integration),
+    then `commit`s the step.
+    """
+
+    def __init__(self, kp: list[float], ki: list[float], kd: list[float], t0: float,
+                 derivative_filter_hz: float, i_limit: list[float]) -> None:
+        self.kp, self.ki, self.kd, self.t0 = kp, ki, kd, t0
+        self.a = math.exp(-2.0 * math.pi * derivative_filter_hz * t0)
+        self.i_limit = i_limit
+        self.q = [0.0, 0.0]       # the q of this step (measured or coasted)
+        self.v = [0.0, 0.0]       # first-order-filtered joint speed (pole at ω_f), rad/s
+        self.e = [0.0, 0.0]
+        self.p = [0.0, 0.0]
+        self.i = [0.0, 0.0]       # the integrator as committed
+        self.i_try = [0.0, 0.0]   # its value if this step integrates
+        self.d = [0.0, 0.0]
+        self._fresh = True
+
+    def reset(self, q0: np.ndarray) -> None:
+        self.q = [float(q0[0]), float(q0[1])]
+        self.v = [0.0, 0.0]
+        self.e = [0.0, 0.0]
+        self.p = [0.0, 0.0]
+        self.i = [0.0, 0.0]
+        self.i_try = [0.0, 0.0]
+        self.d = [0.0, 0.0]
+        self._fresh = True
+
+    def update(self, q: np.ndarray, q_ref: np.ndarray, age: list[int]) -> None:
+        """This step's q, q̇, e, P, D and proposed I, per joint."""
+        a, t0 = self.a, self.t0
+        for j in (0, 1):
+            q_prev = self.q[j]
+            if age[j] == 0 or self._fresh:
+                qj = float(q[j])
+                self.v[j] = a * self.v[j] + (1.0 - a) * (qj - q_prev) / t0
+            else:
+                qj = q_prev + self.v[j] * t0
+            self.q[j] = qj
+            e = float(q_ref[j]) - qj
+            e_prev = e if self._fresh else self.e[j]
+            self.d[j] = a * self.d[j] + self.kd[j] * (1.0 - a) * (e - e_prev) / t0
+            self.p[j] = self.kp[j] * e
+            lim = self.i_limit[j]
+            self.i_try[j] = min(max(self.i[j] + self.ki[j] * t0 * e, -lim), lim)
+            self.e[j] = e
+
+    def hold(self, j: int) -> float:
+        """Keep joint j's integrator where it was (its output saturates); its value."""
+        self.i_try[j] = self.i[j]
+        return self.i[j]
+
+    def commit(self) -> None:
+        self.i[0], self.i[1] = self.i_try
+        self._fresh = False
 
 
 class PID(Controller):
-    """Per-joint PID with filtered derivative and conditional-integration anti-windup."""
+    """Per-joint PID with filtered derivative and conditional-integration anti-windup;
+    `feedforward` (none here) is added to its output, inside the saturation check."""
 
     name = "pid"
 
     def __init__(self, params: PidConfig, task: ControlTask) -> None:
         super().__init__()
-        self.t0 = task.period_s
-        self.kp, self.ki, self.kd, self.omega = derive_gains(params, task)
-        self._a = math.exp(-2.0 * math.pi * params.derivative_filter_hz * self.t0)
         self.limit = list(task.torque_limit_nm)
-        self._i = [0.0, 0.0]
-        self._d = [0.0, 0.0]
-        self._e_prev = [0.0, 0.0]
-        self._q_prev = [0.0, 0.0]   # the q the last step used (measured or coasted)
-        self._v = [0.0, 0.0]        # first-order-filtered joint speed (pole at ω_f), rad/s
-        self._fresh = True
+        kp, ki, kd, _ = derive_gains(params, task)
+        self.core = PidCore(kp, ki, kd, task.period_s, params.derivative_filter_hz, self.limit)
 
     def reset(self, q0: np.ndarray) -> None:
-        self._i = [0.0, 0.0]
-        self._d = [0.0, 0.0]
-        self._e_prev = [0.0, 0.0]
-        self._q_prev = [float(q0[0]), float(q0[1])]
-        self._v = [0.0, 0.0]
-        self._fresh = True
+        self.core.reset(q0)
         self.tau[:] = 0.0
         self.s[:] = 0.0
         self.internals[:] = 0.0
+
+    def feedforward(self, q_ref: np.ndarray, q_ref_next: np.ndarray) -> Sequence[float] | None:
+        """Torque added to the feedback, per joint; None: nothing is added (plain PID)."""
+        return None
 
     def step(
         self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray,
         samples: Samples,
     ) -> np.ndarray:
-        a, t0 = self._a, self.t0
-        out, internals = self.tau, self.internals
-        age = samples.age.tolist()   # one conversion: indexing numpy per joint costs more
+        core, out, internals = self.core, self.tau, self.internals
+        ff = self.feedforward(q_ref, q_ref_next)
+        core.update(q, q_ref, samples.age.tolist())   # one conversion: per-joint numpy costs more
         for j in (0, 1):
-            q_prev = self._q_prev[j]
-            if age[j] == 0 or self._fresh:
-                qj = float(q[j])
-                self._v[j] = a * self._v[j] + (1.0 - a) * (qj - q_prev) / t0
-            else:
-                qj = q_prev + self._v[j] * t0
-            self._q_prev[j] = qj
-            e = float(q_ref[j]) - qj
-            if self._fresh:
-                self._e_prev[j] = e
-            d = a * self._d[j] + self.kd[j] * (1.0 - a) * (e - self._e_prev[j]) / t0
-            prop = self.kp[j] * e
+            e, prop, i_new, d = core.e[j], core.p[j], core.i_try[j], core.d[j]
             lim = self.limit[j]
-            i_new = min(max(self._i[j] + self.ki[j] * t0 * e, -lim), lim)
-            u = prop + i_new + d
+            u = prop + i_new + d if ff is None else prop + i_new + d + ff[j]
             if (u > lim and e > 0.0) or (u < -lim and e < 0.0):
-                i_new = self._i[j]
-                u = prop + i_new + d
-            self._i[j], self._d[j], self._e_prev[j] = i_new, d, e
+                i_new = core.hold(j)
+                u = prop + i_new + d if ff is None else prop + i_new + d + ff[j]
             out[j] = min(max(u, -lim), lim)
             self.s[j] = -e
             internals[j], internals[2 + j], internals[4 + j] = prop, i_new, d
-            internals[6 + j] = -e
-        self._fresh = False
+            internals[6 + j] = -e if ff is None else ff[j]
+        core.commit()
         return out

@@ -59,7 +59,7 @@ def clamp_share(r, cfg: Config) -> float:
 # --- the controllers coast on a stale sample ------------------------------------------------
 
 
-@pytest.mark.parametrize("kind", ["dtsmnac", "pid"])
+@pytest.mark.parametrize("kind", ["dtsmnac", "pid", "pid_ff", "computed_torque"])
 def test_two_percent_lost_samples_cost_almost_nothing(kind: str) -> None:
     cfg = config(f"controller.kind={kind}")
     lost = lost_samples(0.02, 22_000)
@@ -114,8 +114,9 @@ def test_dtsmnac_treats_a_stale_sample_exactly_as_its_own_prediction() -> None:
         tau[:] = b.step(q, qr, qn, tau, fresh)
 
 
-def test_pid_extrapolates_a_stale_sample_with_its_filtered_speed() -> None:
-    cfg = config("controller.kind=pid")
+@pytest.mark.parametrize("kind", ["pid", "pid_ff", "computed_torque"])
+def test_pid_and_its_kin_extrapolate_a_stale_sample_with_the_filtered_speed(kind: str) -> None:
+    cfg = config(f"controller.kind={kind}")
     told, truth, blind = (make_controller(cfg) for _ in range(3))
     q = np.array([1.0, 1.0])
     for c in (told, truth, blind):
@@ -126,13 +127,13 @@ def test_pid_extrapolates_a_stale_sample_with_its_filtered_speed() -> None:
         q += 0.5e-3
         ref = q + 1e-4
         for c in (told, truth, blind):
-            c.step(q, ref, ref, c.tau, fresh)
+            c.step(q, ref, ref + 0.5e-3, c.tau, fresh)
     lost_q = q.copy()
     q += 0.5e-3
     ref = q + 1e-4
-    told.step(lost_q, ref, ref, told.tau, stale)   # this cycle's frame was lost
-    truth.step(q, ref, ref, truth.tau, fresh)      # what the encoder would have said
-    blind.step(lost_q, ref, ref, blind.tau, fresh)  # differencing the stale sample
+    told.step(lost_q, ref, ref + 0.5e-3, told.tau, stale)   # this cycle's frame was lost
+    truth.step(q, ref, ref + 0.5e-3, truth.tau, fresh)      # what the encoder would have said
+    blind.step(lost_q, ref, ref + 0.5e-3, blind.tau, fresh)  # differencing the stale sample
     coast_err = np.abs(told.tau - truth.tau)
     blind_err = np.abs(blind.tau - truth.tau)
     assert np.all(coast_err < 0.01 * blind_err), (coast_err, blind_err)
