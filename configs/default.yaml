@@ -139,6 +139,8 @@ controller:
     centres_f: null                 # m × 4 lists; null = along the reference path
     centres_g: null
     centres_delta: null             # m × (2n + 6) lists; null = seeded uniform in [−1, 1]^d
+    centres_on_path: true           # null centres_f/g: along the path; false = seeded uniform in [−1, 1]^4 (paper)
+    regressor: reference            # ζ of F̂, Ĝ: reference = q_ref(k+2), q̇_ref; state = q̂(k+1), q̂̇ (paper: the state)
     seed: 1
     gamma_f: 1e-3                   # N·m per unit of the update signal c per cycle
     gamma_g: 1e-3                   # per unit of c·u per cycle (normalised)

@@ -200,6 +200,8 @@ class DtsmnacConfig:
     centres_f: tuple[tuple[float, ...], ...] | None = num(-1e6, 1e6)
     centres_g: tuple[tuple[float, ...], ...] | None = num(-1e6, 1e6)
     centres_delta: tuple[tuple[float, ...], ...] | None = num(-1e6, 1e6)
+    centres_on_path: bool = field()
+    regressor: str = choice("reference", "state")
     seed: int = num(0, 2**32 - 1)
     gamma_f: float = num(0.0, 1e6)
     gamma_g: float = num(0.0, 1e6)

@@ -123,7 +123,8 @@ def _width(given: float | None, centres: np.ndarray) -> float:
  _USE_DELTA, _HISTORY) = range(14, 35)
 _BOUND2_FG, _BOUND2_D = 35, 37   # the squared ball radii of F̂, Ĝ (two) and δ̂ (one)
 _MU = 38                          # reaching-law memory μ, two
-_N_CONST = 40
+_STATE_ZETA = 40                  # 1: ζ is the predicted measured state, 0: the reference
+_N_CONST = 41
 # Layout of the state array (DTSMNAC._st): the α-β filter [q(k−1), q̂(k|k−1)], Σ clip(e) T0,
 # τ(k−2), Ĝ's regressor u, the update's per-row step sizes a (F̂, Ĝ: four; δ̂: two), ζ, then
 # υ and the surface history S(k−1)…S(k−n) (newest first), whose sizes depend on n.
@@ -152,11 +153,15 @@ class DTSMNAC(Controller):
         rb = task.robot
         cx, cy = task.trajectory.centre_m
         self._qc = inverse(cx, cy, rb.l1_m, rb.l2_m, rb.elbow)
-        on_path = path_centres(task, m, self._qc, p.velocity_scale)
-        cf = _centres(p.centres_f, on_path, "centres_f")
-        cg = _centres(p.centres_g, on_path, "centres_g")
-        drawn = np.random.default_rng(p.seed).uniform(-1.0, 1.0, size=(md, _ups_size(n)))
+        rng = np.random.default_rng(p.seed)
+        drawn = rng.uniform(-1.0, 1.0, size=(md, _ups_size(n)))
         cd = _centres(p.centres_delta, drawn, "centres_delta")
+        if p.centres_on_path:
+            default_f = default_g = path_centres(task, m, self._qc, p.velocity_scale)
+        else:   # the paper's: seeded uniform in [−1, 1]^4, drawn after δ̂'s
+            default_f, default_g = rng.uniform(-1.0, 1.0, size=(2, m, 4))
+        cf = _centres(p.centres_f, default_f, "centres_f")
+        cg = _centres(p.centres_g, default_g, "centres_g")
         widths = np.r_[np.full(m, _width(p.sigma_f, cf)), np.full(m, _width(p.sigma_g, cg))]
         self._zeta_net = RBFLayer(np.vstack([cf, cg]), widths)
         self._ups_net = RBFLayer(cd, np.full(md, p.sigma_delta))
@@ -204,6 +209,7 @@ class DTSMNAC(Controller):
         c[_DELAY] = p.pairing_delay
         c[_USE_DELTA] = 1.0 if p.gamma_delta > 0.0 else 0.0   # else δ̂ is exactly 0
         c[_HISTORY] = p.history
+        c[_STATE_ZETA] = 1.0 if p.regressor == "state" else 0.0
         c[_BOUND2_FG : _BOUND2_FG + 2] = self._fg.bound2
         c[_BOUND2_D] = self._d.bound2[0]
         return c
@@ -362,12 +368,16 @@ def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarra
     he1, he2 = x1 - n1, x2 - n2
     hs1 = he1 + c[_LAM] * sm[0]
     hs2 = he2 + c[_LAM + 1] * sm[1]
-    # ζ(k): the reference state τ(k) is for; ξ_F, ξ_G (kept in the ring for the update
-    # S(k + pairing_delay) will make) and this step's net outputs
+    # ζ(k): the reference state τ(k) is for (or the predicted state q̂(k+1), (q̂(k+1) − q(k))/T0
+    # the law evaluates F̂ at); ξ_F, ξ_G (kept in the ring for the update S(k + pairing_delay)
+    # will make) and this step's net outputs
     qc1, qc2 = c[_QC], c[_QC + 1]
     iv = c[_INV_VEL]
     zeta = st[_ZETA : _ZETA + 4]
-    zeta[0], zeta[1], zeta[2], zeta[3] = w1 - qc1, w2 - qc2, (w1 - n1) * iv, (w2 - n2) * iv
+    if c[_STATE_ZETA] != 0.0:
+        zeta[0], zeta[1], zeta[2], zeta[3] = x1 - qc1, x2 - qc2, (x1 - y1) * iv, (x2 - y2) * iv
+    else:
+        zeta[0], zeta[1], zeta[2], zeta[3] = w1 - qc1, w2 - qc2, (w1 - n1) * iv, (w2 - n2) * iv
     rbf.activate(zeta_table, zeta, xi)
     rbf.output(fg_theta, xi, fg_y)
     fn1, fn2, gn1, gn2 = fg_y[0], fg_y[1], fg_y[2], fg_y[3]

@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 from closed_loop import config, run
 
+import configs
 from configs import ConfigError
 from controller import rbf
 from controller.base import Samples
-from controller.dtsmnac import _UPS, fill_upsilon
+from controller.dtsmnac import _UPS, _ZETA, fill_upsilon
 from controller.factory import make_controller
 from controller.rbf import RBFLayer
 from controller.trajectory import JointReference
@@ -228,3 +229,75 @@ def test_upsilon_is_the_surface_history_torque_and_reference_scaled() -> None:
               10.0 / ts, -20.0 / ts, 0.1, -0.2]
     assert d == len(expect)
     assert c._st[_UPS : _UPS + d].tolist() == pytest.approx(expect, rel=1e-15)
+
+
+# --- the paper's configuration (configs/dtsmnac-paper.yaml) ---------------------------------
+
+PAPER = ROOT / "configs" / "dtsmnac-paper.yaml"
+
+
+def paper(*sets: str):
+    return configs.load(PAPER, list(sets))
+
+
+def test_the_state_regressor_is_the_predicted_state_the_law_evaluates_f_at() -> None:
+    """regressor: state — ζ(k) = [q̂(k+1) − q_mid, (q̂(k+1) − q(k))/(T0 v_s)] with q(k) the
+    filtered one; reference (the default) keeps ζ on q_ref(k+2)."""
+    cfg = config("controller.dtsmnac={regressor: state}")
+    c = make_controller(cfg)
+    ref = JointReference.of(cfg)
+    q0 = np.array(cfg.plant.q0_rad, dtype=float)
+    c.reset(q0)
+    ref.start(q0)
+    qr, qn, xy, tau = np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)
+    for k in range(300):
+        ref.fill(k, qr, qn, xy)
+        tau[:] = c.step(qr + 1e-5 * np.sin(0.1 * k), qr, qn, tau, ALL_FRESH)
+    x, y = c._st[2:4], c._st[0:2]          # q̂(k+1) and the filtered q(k) of the last step
+    want = np.r_[x - c._qc, (x - y) / (1e-3 * c.params.velocity_scale)]
+    assert c._st[_ZETA : _ZETA + 4] == pytest.approx(want, rel=1e-12, abs=1e-12)
+    assert not np.allclose(want[:2], 2 * qn - qr - c._qc, rtol=0.0, atol=1e-6)   # not the reference
+
+
+def test_centres_off_the_path_are_seeded_uniform_and_leave_deltas_draw_alone() -> None:
+    on, off = (make_controller(config(f"controller.dtsmnac={{centres_on_path: {b}, neurons: 5}}"))
+               for b in ("true", "false"))
+    cf = off._zeta_net.centres
+    assert cf.shape == (10, 4) and np.all(np.abs(cf) <= 1.0)
+    assert not np.allclose(cf, on._zeta_net.centres)
+    assert np.array_equal(off._ups_net.centres, on._ups_net.centres)
+    again = make_controller(config("controller.dtsmnac={centres_on_path: false, neurons: 5}"))
+    assert np.array_equal(again._zeta_net.centres, cf)
+
+
+def test_the_paper_configuration_tracks_the_default_scenario_without_a_trip() -> None:
+    cfg = paper()
+    p = cfg.controller.dtsmnac
+    assert (p.s_weight, p.composite, p.regressor, p.reaching_memory) == (1.0, 0.0, "state", (0.0, 0.0))
+    assert min(p.eta) > 0.0 and min(p.delta) > 0.0 and p.gamma_delta > 0.0
+    r = run(cfg, duration_s=32.0)
+    per_lap = laps(r)
+    assert max(per_lap) < 4.5e-6, per_lap
+    assert np.abs(r.q - r.q_ref).max() < 1e-3 and np.abs(r.tau).max() < 50.0
+    assert np.abs(r.controller.net_d.theta).max() > 0.0      # δ̂ learnt
+
+
+def test_without_the_encoder_filter_the_papers_law_hits_the_clamp_at_once() -> None:
+    """Why the profile keeps the α-β filter: at 10 kHz it passes q(k) through as measured."""
+    cfg = paper("controller.dtsmnac.observer_hz=10000.0")
+    r = run(cfg, duration_s=1.0)
+    at_clamp = np.abs(r.tau) >= np.array(cfg.safety.torque_limit_nm) - 1e-9
+    assert np.any(at_clamp[:300]) and np.mean(at_clamp) > 0.5
+
+
+def test_hil_run_of_the_paper_profile_is_done_and_replays_identically(tmp_path: Path) -> None:
+    log = tmp_path / "paper.mcap"
+    cmd = [sys.executable, "-m", "hil.cli", "run", "--config", str(PAPER), "--no-progress", "--log", str(log)]
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, timeout=300)
+    inspect = subprocess.run([sys.executable, "-m", "hil.cli", "inspect", str(log), "--json"],
+                             cwd=ROOT, check=True, capture_output=True, text=True, timeout=120)
+    d = json.loads(inspect.stdout)
+    assert d["exit_reason"] == "done" and d["rms_cartesian_error_last_lap_m"] < 4.5e-6
+    replay = subprocess.run([sys.executable, "-m", "hil.cli", "replay", str(log), "--json"],
+                            cwd=ROOT, check=True, capture_output=True, text=True, timeout=300)
+    assert json.loads(replay.stdout)["identical"]
