@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import copy
 import stat
+import typing
 from collections.abc import Sequence
+from dataclasses import fields
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -20,11 +22,11 @@ from typing import Any
 import yaml
 
 from configs import yaml12
-from configs.build import ConfigError, build, check_relations, merge, to_dict
+from configs.build import ConfigError, build, check_relations, convert, merge, to_dict
 from configs.schema import CONTROLLERS, Config
 
 __all__ = ["CONTROLLERS", "DEFAULT_PATH", "Config", "ConfigError", "defaults", "from_mapping", "get_dotted",
-           "load", "override", "parse_set", "to_dict"]
+           "load", "override", "parse_set", "to_dict", "valid"]
 
 DEFAULT_PATH = Path(__file__).resolve().parent / "default.yaml"
 MAX_NODES = 100_000   # values in one YAML document, aliases expanded (an alias bomb stops here)
@@ -116,6 +118,21 @@ def parse_set(item: str) -> dict[str, Any]:
         node = node[part]
     node[parts[-1]] = value
     return root
+
+
+def valid(dotted: str, value: Any) -> bool:
+    """Whether `value` is one the schema allows for the key `dotted` (e.g. "loop.period_s"):
+    a log's stored config may come from elsewhere, and its numbers size what its reader does."""
+    cls: Any = Config
+    *sections, name = dotted.split(".")
+    try:
+        for section in sections:
+            cls = typing.get_type_hints(cls)[section]
+        field = next(f for f in fields(cls) if f.name == name)
+        convert(typing.get_type_hints(cls)[name], value, dotted, field.metadata.get("check"))
+    except (ConfigError, KeyError, StopIteration, TypeError):
+        return False
+    return True
 
 
 def get_dotted(d: Any, dotted: str, default: Any = None) -> Any:

@@ -155,7 +155,7 @@ class SafetyConfig:
 @dataclass(frozen=True)
 class TrajectoryConfig:
     kind: str = choice("ellipse", "eight")
-    period_s: float = _pos(1e5)
+    period_s: float = num(0.1, 1e5)              # one lap; shorter ones no arm follows
     centre_m: tuple[float, float] = num(-20.0, 20.0)
     amplitude_m: tuple[float, float] = num(0.0, 20.0)
     approach_s: float = num(0.0, 1e5)
