@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -51,7 +53,7 @@ def test_full_ring_drops_and_counts_without_overwriting():
 
 def test_attach_sees_what_the_creator_pushed_and_shares_counters():
     ring = Ring.create(FRAME_DTYPE, 16)
-    other = Ring.attach(ring.name, FRAME_DTYPE, 16)
+    other = Ring.attach(os.dup(ring.fd), FRAME_DTYPE, 16)
     try:
         for i in range(20):
             assert ring.pack(FRAME_STRUCT.pack_into, i, 0x180 + i, 2, 0, 0, 0, b"\xab\xcd") == (i < 16)

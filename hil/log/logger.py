@@ -8,10 +8,14 @@ each, and never waits; what does not fit is counted. A writer process, started w
 process), drains the rings in batches and owns the MCAP file.
 
 Crash safety: the writer closes a chunk whenever it reaches log.chunk_size (≤ 256 KiB) or
-FLUSH_S of wall time has passed, so a crash loses at most about FLUSH_S plus one poll.
+FLUSH_S of wall time has passed, so a crash loses at most about FLUSH_S plus one poll; after
+each flush it publishes in shared memory how many records the file holds.
 If the bridge dies (even by SIGKILL) the writer sees its pipe reach EOF or its parent
 change, drains what is left in the rings, and finishes the file with exit reason
-"bridge process died". If both die, the file is unfinished and `hil recover` repairs it.
+"bridge process died". If the writer dies, fails (a full disk) or stalls, the loop side
+notices within CHECK_EVERY records (`record` raises LogLost once, the loop makes it a safe
+stop) and says how many records the file keeps at least (its last flush). If both
+die, the file is unfinished and `hil recover` repairs it.
 """
 
 from __future__ import annotations
@@ -40,7 +44,21 @@ FLUSH_S = 0.5          # wall time between forced chunk flushes in the writer
 POLL_S = 0.005         # writer sleep between drains: batches of ~5 ms of data, and the CPU
                        # (often the loop's SMT sibling) left alone in between
 CATCH_UP_ITEMS = 4096  # a drain this big means the writer is behind: drain again at once
-CLOSE_TIMEOUT_S = 30.0  # close() waits this long for the writer to finish the file
+CLOSE_TIMEOUT_S = 30.0  # close() waits at most this long for the writer to finish the file
+CHECK_EVERY = 100      # records between two looks at the writer (0.1 s at 1 kHz): cheap and bounded
+WRITER_STALL_S = 5.0   # a writer that takes nothing from a non-empty ring for this long is stuck
+                       # (the default rings hold ~16 s, so nothing is dropped before it counts)
+_WRITER_BOOT = ("import sys; sys.path[0] = sys.argv[1]; "  # this tree first, never the cwd
+                "from hil.log.logger import writer_main; sys.exit(writer_main())")
+
+
+class LogLost(Exception):
+    """The writer died, failed or stalled during the run: the log ends early; the message names
+    the cause and says how much of the run the log keeps. `k`: the cycle whose record found it."""
+
+    def __init__(self, message: str, k: int) -> None:
+        super().__init__(message)
+        self.k = k
 
 
 @dataclass(frozen=True)
@@ -74,6 +92,10 @@ class CycleLogger:
         self._blocking = blocking
         self._stats: dict[str, Any] | None = None
         self.waited_records = 0  # blocking mode: records that had to wait for room
+        self.lost: str | None = None  # why the log ended early, and what it keeps (LogLost's message)
+        self._until_check = CHECK_EVERY
+        self._tail_seen = -1
+        self._progress_at = time.monotonic()
 
     @classmethod
     def start(cls, path: Path, config: Config, metadata: dict, config_text: str, n_weights: int,
@@ -92,7 +114,7 @@ class CycleLogger:
             made["weights"] = Ring.create(ch.weights_dtype(n_weights), sizes.weights)
         job = {
             "path": str(path),
-            "rings": {k: [r.name, r.capacity, r.dtype.descr] for k, r in made.items()},
+            "rings": {k: [r.fd, r.capacity, r.dtype.descr] for k, r in made.items()},
             "config": to_dict(config),
             "metadata": metadata,
             "config_text": config_text,
@@ -104,12 +126,7 @@ class CycleLogger:
             "avoid_cpu": config.realtime.cpu if config.loop.pacing == "realtime" else None,
             "parent_pid": os.getpid(),
         }
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(filter(None, [_PKG_ROOT, env.get("PYTHONPATH")]))
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "hil.log.logger"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-            env=env, close_fds=True,
-        )
+        proc = _spawn_writer([r.fd for r in made.values()])
         try:
             _send(proc, job)
             reply = _receive(proc, CLOSE_TIMEOUT_S) or {"error": "writer did not start"}
@@ -126,10 +143,17 @@ class CycleLogger:
     # -- the loop's per-cycle calls --------------------------------------------------------
 
     def record(self, rec: np.ndarray) -> bool:
-        """Hand one 0-d CYCLE_DTYPE record to the writer; False (counted) if the ring is full."""
-        if self._blocking and self._rec.free() == 0 and self._stats is None:
+        """Hand one 0-d CYCLE_DTYPE record to the writer; False (counted) if the ring is full.
+
+        Every CHECK_EVERY records it looks at the writer, and raises LogLost (once) if the writer
+        died, failed or stalled; from then on every call returns False."""
+        self._until_check -= 1
+        if self._until_check <= 0:
+            self._watch(rec)
+        if self._blocking and self._rec.free() == 0:
             self.waited_records += 1
-            while self._rec.free() == 0 and self._proc.poll() is None:
+            while self._rec.free() == 0:  # bounded: a writer that takes nothing is stalled
+                self._watch(rec)
                 time.sleep(0.0002)
         return self._rec.push(rec)
 
@@ -167,28 +191,78 @@ class CycleLogger:
     def writer_pid(self) -> int | None:
         return self._proc.pid
 
+    # -- the writer's health -------------------------------------------------------------------
+
+    def _watch(self, rec: np.ndarray) -> None:
+        """Raise LogLost (at `rec`'s cycle) if the writer is gone or has taken nothing for
+        WRITER_STALL_S."""
+        self._until_check = CHECK_EVERY
+        code = self._proc.poll()
+        if code is None:
+            if not self._stalled():
+                return
+            self._proc.kill()
+            self._proc.wait()
+            cause = f"log writer stalled (took nothing for {WRITER_STALL_S:.0f} s), stopped with SIGKILL"
+        else:
+            cause = self._death_cause(code)
+        self._lose(cause)
+        raise LogLost(self.lost, int(rec["k"]))
+
+    def _stalled(self) -> bool:
+        """Whether the writer has left items in the rings untouched for WRITER_STALL_S."""
+        taken = sum(r.popped for r in self._rings.values())
+        now = time.monotonic()
+        if taken != self._tail_seen or not any(r.pending() for r in self._rings.values()):
+            self._tail_seen, self._progress_at = taken, now
+            return False
+        return now - self._progress_at >= WRITER_STALL_S
+
+    def _death_cause(self, code: int) -> str:
+        """The writer's own last word (a failure it reported), else how it ended."""
+        reply = _receive(self._proc, 0.0) or {}
+        if "failed" in reply:
+            return f"log writer failed: {reply['failed']}"
+        if code < 0:
+            return f"log writer killed by {signal.Signals(-code).name}"
+        return f"log writer exited with status {code}"
+
+    def _lose(self, cause: str) -> None:
+        """The writer is gone: say why and what the file keeps for sure (what its last flush
+        reported; chunks written after it may hold more), and log nothing more."""
+        records, t_ns = self._rec.durable
+        self.lost = (f"{cause}; the log keeps at least the first {records} cycle records "
+                     f"(robot time to {t_ns * 1e-9:.3f} s), unfinished: `hil recover` completes it")
+        self.record = self.frame = self.weights = _refuse  # type: ignore[method-assign]
+        self.event = _refuse  # type: ignore[method-assign]
+
     # -- shutdown ------------------------------------------------------------------------------
 
     def close(self, summary: dict | None = None) -> dict:
-        """Let the writer drain the rings, write `summary` and finish the file; return its stats.
+        """Let the writer drain the rings, write `summary` and finish the file; return its stats
+        (with "error" if the log was lost: then `lost` says why and what it keeps).
 
         Idempotent and safe on a safe-stop path: it never raises, and a second call returns
-        the first call's stats.
+        the first call's stats. It waits while the writer makes progress, at most
+        CLOSE_TIMEOUT_S, and gives up on a writer stalled for WRITER_STALL_S.
         """
         if self._stats is not None:
             return self._stats
         stats: dict[str, Any] = {}
-        try:
-            _send(self._proc, {"summary": dict(summary or {})})
-            stats = _receive(self._proc, CLOSE_TIMEOUT_S) or {
-                "error": f"writer did not finish within {CLOSE_TIMEOUT_S:.0f} s"}
-        except OSError as err:
-            stats = {"error": f"writer gone ({err.strerror or err.__class__.__name__})"}
-        try:
-            self._proc.wait(5.0)
-        except subprocess.TimeoutExpired:
-            self._proc.kill()
-            self._proc.wait()
+        if self.lost is None:
+            try:
+                _send(self._proc, {"summary": dict(summary or {})})
+                stats = self._await_stats()
+            except OSError:
+                self._lose(self._death_cause(self._proc.wait()))
+        if self.lost is not None:
+            stats = {"error": self.lost}
+        if self._proc.poll() is None:
+            try:
+                self._proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
         stats.setdefault("dropped_records", self._rec.dropped)
         stats.setdefault("dropped_frames", self._frm.dropped)
         stats["waited_records"] = self.waited_records
@@ -203,13 +277,46 @@ class CycleLogger:
         self._stats = stats
         return stats
 
+    def _await_stats(self) -> dict:
+        """The writer's answer to close(); on death, failure or a stall the log is lost."""
+        deadline = time.monotonic() + CLOSE_TIMEOUT_S
+        self._tail_seen = -1
+        while True:
+            reply = _receive(self._proc, 0.1)
+            if reply is not None and "failed" not in reply:
+                return reply
+            if reply is not None or self._proc.poll() is not None:
+                code = self._proc.wait()
+                self._lose(f"log writer failed: {reply['failed']}" if reply else self._death_cause(code))
+                return {}
+            if self._stalled() or time.monotonic() > deadline:
+                self._proc.kill()
+                self._proc.wait()
+                self._lose(f"log writer did not finish the file (no progress for {WRITER_STALL_S:.0f} s "
+                           f"or {CLOSE_TIMEOUT_S:.0f} s in all), stopped with SIGKILL")
+                return {}
+
 
 def _refuse(*_args: Any, **_kwargs: Any) -> bool:
     """What the logging calls become after close(): nothing is logged any more."""
     return False
 
 
-_PKG_ROOT = str(Path(__file__).resolve().parent.parent)
+_PKG_ROOT = str(Path(__file__).resolve().parent.parent.parent)
+
+
+def _spawn_writer(fds: list[int]) -> subprocess.Popen:
+    """Start the writer: a fresh interpreter running this tree's code (sys.path[0] is this tree,
+    not the current directory), holding the rings' descriptors, with SIGINT and SIGTERM blocked
+    from the first instruction on (a Ctrl-C to the process group during its start-up must not
+    kill it: the bridge decides when the log ends)."""
+    stop_signals = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, stop_signals)
+    try:
+        return subprocess.Popen([sys.executable, "-c", _WRITER_BOOT, _PKG_ROOT], stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE, close_fds=True, pass_fds=fds)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _send(proc: subprocess.Popen, msg: dict) -> None:
@@ -230,8 +337,9 @@ def _receive(proc: subprocess.Popen, timeout: float) -> dict | None:
 
 
 def _detach_from_loop(avoid_cpu: int | None) -> None:
-    """Never compete with the loop: ignore the terminal's signals (the bridge decides when the
-    log ends), drop any inherited real-time policy, and leave the loop's CPU alone."""
+    """Never compete with the loop: ignore the terminal's signals (blocked since the spawn; the
+    bridge decides when the log ends), drop any inherited real-time policy, and leave the
+    loop's CPU alone."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     try:
@@ -249,8 +357,8 @@ class _Writer:
 
     def __init__(self, job: dict):
         self.job = job
-        self.rings = {k: Ring.attach(name, _dtype(descr), cap)
-                      for k, (name, cap, descr) in job["rings"].items()}
+        self.rings = {k: Ring.attach(fd, _dtype(descr), cap)
+                      for k, (fd, cap, descr) in job["rings"].items()}
         self.out = mcapio.LogWriter(Path(job["path"]), job["compression"], job["chunk_size"])
         self.js_every = max(0, job["joint_states_every"])
         self.out.add_standard_channels(ch.LogShape(job["n_weights"], self.js_every > 0))
@@ -260,7 +368,6 @@ class _Writer:
         meta["n_weights"] = job["n_weights"]
         self.out.metadata(ch.METADATA_NAME, meta)
         self.out.attachment(*ch.CONFIG_ATTACHMENT, job["config_text"].encode())
-        self.out.flush()
         # Robot time of the last record written, and its monotonic time: frame batches are
         # stamped with the robot time their first frame corresponds to (see docs/logs.md).
         self.anchor_t_ns = 0
@@ -268,6 +375,13 @@ class _Writer:
         self.last_flush = time.monotonic()
         self.unflushed = 0
         self.frames_written = 0
+        self.flush()
+
+    def flush(self) -> None:
+        """Everything written so far to the OS, then say so in shared memory: how many records
+        the file holds and the robot time of the last one (what survives this process)."""
+        self.out.flush()
+        self.rings["records"].set_durable(self.out.counts.get(ch.CYCLE.topic, 0), self.anchor_t_ns)
 
     def drain(self) -> int:
         """Write whatever the rings hold; returns how many items were written."""
@@ -302,7 +416,7 @@ class _Writer:
         self.unflushed += n
         now = time.monotonic()
         if self.unflushed and now - self.last_flush >= FLUSH_S:
-            self.out.flush()
+            self.flush()
             self.unflushed = 0
             self.last_flush = now
         return n
@@ -342,19 +456,38 @@ def _parent_gone(parent: int) -> bool:
     return os.getppid() != parent
 
 
+def _say(stdout: Any, msg: dict) -> None:
+    """One JSON line to the bridge (it may be gone: then nobody is listening)."""
+    with contextlib.suppress(OSError):
+        stdout.write(json.dumps(msg, default=str).encode() + b"\n")
+        stdout.flush()
+
+
 def writer_main() -> int:
-    """Entry point of the writer process (`python -m hil.log.logger`): job on stdin, stats on stdout."""
+    """Entry point of the writer process (`_spawn_writer`): job on stdin, stats on stdout.
+
+    A failure while writing (a full disk, an I/O error) goes to the bridge as one line
+    {"failed": ...}, and the process ends at once, without writing anything more."""
     stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
     job = json.loads(stdin.readline())
     _detach_from_loop(job["avoid_cpu"])
     try:
         w = _Writer(job)
     except Exception as err:  # any failure to open the log goes back to start() as one line
-        stdout.write(json.dumps({"error": f"{err.__class__.__name__}: {err}"}).encode() + b"\n")
-        stdout.flush()
+        _say(stdout, {"error": f"{err.__class__.__name__}: {err}"})
         return 1
-    stdout.write(json.dumps({"ok": os.getpid()}).encode() + b"\n")
-    stdout.flush()
+    _say(stdout, {"ok": os.getpid()})
+    try:
+        stats = _write_until_closed(w, stdin, job["parent_pid"])
+    except Exception as err:
+        _say(stdout, {"failed": f"{err.__class__.__name__}: {err}"})
+        os._exit(1)  # no buffered bytes may reach the file after the failure
+    _say(stdout, stats)
+    return 0
+
+
+def _write_until_closed(w: _Writer, stdin: Any, parent_pid: int) -> dict:
+    """Drain until close() or the bridge's death, then finish the file; returns the stats."""
     died = {"exit_reason": "bridge process died"}
     while True:
         busy = w.drain()
@@ -365,14 +498,10 @@ def writer_main() -> int:
             line = stdin.readline()
             summary, finished_by = (json.loads(line)["summary"], "close") if line else (died, "parent_died")
             break
-        if _parent_gone(job["parent_pid"]):
+        if _parent_gone(parent_pid):
             summary, finished_by = died, "parent_died"
             break
-    stats = w.finish(summary, finished_by)
-    with contextlib.suppress(OSError):
-        stdout.write(json.dumps(stats, default=str).encode() + b"\n")
-        stdout.flush()
-    return 0
+    return w.finish(summary, finished_by)
 
 
 if __name__ == "__main__":

@@ -1,44 +1,53 @@
-"""Single-producer / single-consumer ring of fixed-size slots in POSIX shared memory.
+"""Single-producer / single-consumer ring of fixed-size slots in shared memory.
 
 Why a ring in shared memory: the control loop must hand every cycle's record to the MCAP
 writer without blocking and without sharing a GIL with it (docs/design.md §6). A slot is one
 numpy structured element, so a push is one memcpy into the shared segment plus an 8-byte
 index store; the writer process maps the same segment and reads whole runs of slots at once.
 
-Layout of the segment: a 192-byte header of three u64 counters, each on its own 64-byte
-cache line (head = slots ever written, tail = slots ever read, dropped = pushes refused
-because the ring was full), then `capacity` slots. Counters only grow; a slot index is the
-counter modulo `capacity`. The producer writes the slot and then publishes it by storing
-head; the consumer reads head, copies the slots, then stores tail. On x86-64 (total store
-order) that is enough; aligned 8-byte stores are atomic there. The dropped counter lives in
-the segment so the writer can report it even if the producer dies.
+Why memfd: the segment is an anonymous memory file (`os.memfd_create`), never a name in
+/dev/shm. The writer maps it through the file descriptor it inherits, so nothing outlives the
+last process that maps it: `kill -9` of the whole process group leaks no memory, and no
+resource tracker process is needed.
+
+Layout of the segment: a 192-byte header of u64 counters on three 64-byte cache lines: the
+producer's (head = slots ever written, dropped = pushes refused because the ring was full),
+the consumer's (tail = slots ever read, and what it has made durable: `set_durable`), and
+one more. Counters only grow; a slot index is the counter modulo `capacity`. The producer
+writes the slot and then publishes it by storing head; the consumer reads head, copies the
+slots, then stores tail. On x86-64 (total store order) that is enough; aligned 8-byte stores
+are atomic there. The dropped counter lives in the segment so the writer can report it even
+if the producer dies, and the durable marks so the producer can say what the writer kept
+even if the writer dies.
 """
 
 from __future__ import annotations
 
 import contextlib
-import sys
+import mmap
+import os
 from collections.abc import Callable
-from multiprocessing import resource_tracker, shared_memory
 
 import numpy as np
 
 _HEADER = 192
-_HEAD, _TAIL, _DROPPED = 0, 8, 16  # index of each u64 counter in the header
+_HEAD, _DROPPED = 0, 1            # u64 indices: the producer's cache line (bytes 0-63)
+_TAIL, _DURABLE = 8, 9            # the consumer's line (bytes 64-127): tail, then 2 durable marks
 
 
 class Ring:
-    """A fixed-capacity SPSC ring of `dtype` slots; `create` it in one process, `attach` in the other."""
+    """A fixed-capacity SPSC ring of `dtype` slots; `create` it in one process, `attach` its
+    file descriptor (`fd`, inherited) in the other."""
 
-    def __init__(self, shm: shared_memory.SharedMemory, dtype: np.dtype, capacity: int, owner: bool):
-        self.shm = shm
+    def __init__(self, mem: mmap.mmap, fd: int, dtype: np.dtype, capacity: int) -> None:
+        self._mem = mem
+        self.fd = fd
         self.dtype = np.dtype(dtype)
         self.capacity = capacity
-        self._owner = owner
-        self._ctr = shm.buf[:_HEADER].cast("Q")  # memoryview stores cost less than numpy's
-        self._buf = shm.buf
+        self._ctr = memoryview(mem)[:_HEADER].cast("Q")  # memoryview stores cost less than numpy's
+        self._buf = mem
         self._itemsize = self.dtype.itemsize
-        self.slots = np.ndarray((capacity,), dtype=self.dtype, buffer=shm.buf, offset=_HEADER)
+        self.slots = np.ndarray((capacity,), dtype=self.dtype, buffer=mem, offset=_HEADER)
         # Producer-side caches: the producer is the only writer of head, so it never has to
         # read it back, and it re-reads tail only when the cached value says "full".
         self._head = int(self._ctr[_HEAD])
@@ -46,31 +55,24 @@ class Ring:
 
     @classmethod
     def create(cls, dtype: np.dtype, capacity: int) -> Ring:
+        """A new ring in an anonymous memory file; its `fd` is inheritable (pass it to the
+        other process with Popen's pass_fds)."""
         if capacity < 1:
             raise ValueError("ring capacity must be >= 1")
         size = _HEADER + capacity * np.dtype(dtype).itemsize
-        shm = shared_memory.SharedMemory(create=True, size=size)
-        shm.buf[:_HEADER] = bytes(_HEADER)
-        return cls(shm, dtype, capacity, owner=True)
+        fd = os.memfd_create("hil-ring", os.MFD_CLOEXEC)
+        try:
+            os.ftruncate(fd, size)  # a fresh memory file reads as zeros: the counters start at 0
+            mem = mmap.mmap(fd, size)
+        except OSError:
+            os.close(fd)
+            raise
+        return cls(mem, fd, dtype, capacity)
 
     @classmethod
-    def attach(cls, name: str, dtype: np.dtype, capacity: int) -> Ring:
-        """Map a ring created by another, unrelated process (not a multiprocessing child).
-
-        The creating process owns the segment's lifetime (its resource tracker unlinks it if it
-        dies). Before 3.13 attaching registers the name with this process's own tracker, which
-        would unlink the segment, and warn, when this process exits: undo that.
-        """
-        if sys.version_info >= (3, 13):
-            shm = shared_memory.SharedMemory(name=name, track=False)
-        else:
-            shm = shared_memory.SharedMemory(name=name)
-            resource_tracker.unregister(shm._name, "shared_memory")
-        return cls(shm, dtype, capacity, owner=False)
-
-    @property
-    def name(self) -> str:
-        return self.shm.name
+    def attach(cls, fd: int, dtype: np.dtype, capacity: int) -> Ring:
+        """Map a ring another process created, through its file descriptor."""
+        return cls(mmap.mmap(fd, _HEADER + capacity * np.dtype(dtype).itemsize), fd, dtype, capacity)
 
     # -- producer side ------------------------------------------------------------------
 
@@ -118,6 +120,16 @@ class Ring:
         self._ctr[_TAIL] = tail + n
         return out
 
+    def set_durable(self, items: int, t_ns: int) -> None:
+        """The consumer says what it has made durable: how many items, and the time stamp of
+        the last one."""
+        self._ctr[_DURABLE], self._ctr[_DURABLE + 1] = items, t_ns
+
+    @property
+    def durable(self) -> tuple[int, int]:
+        """The consumer's last `set_durable` (zeros before it)."""
+        return int(self._ctr[_DURABLE]), int(self._ctr[_DURABLE + 1])
+
     def pending(self) -> int:
         return int(self._ctr[_HEAD]) - int(self._ctr[_TAIL])
 
@@ -129,22 +141,22 @@ class Ring:
     def pushed(self) -> int:
         return int(self._ctr[_HEAD])
 
+    @property
+    def popped(self) -> int:
+        return int(self._ctr[_TAIL])
+
     # -- lifetime -------------------------------------------------------------------------
 
     def close(self) -> None:
-        """Unmap; the creating process also unlinks the segment. Idempotent."""
-        if self.shm is None:
+        """Unmap and close the descriptor; the memory goes when no process maps it. Idempotent."""
+        if self._mem is None:
             return
-        # The numpy views hold exports of shm.buf; drop them before closing the mapping.
+        # The numpy views hold exports of the mapping; drop them before closing it.
         self._ctr.release()
         self._ctr = None
         self._buf = None
         self.slots = None
-        shm, self.shm = self.shm, None
-        try:
-            shm.close()
-        except BufferError:
-            return  # a caller still holds a view; the mapping goes away with the process
-        if self._owner:
-            with contextlib.suppress(FileNotFoundError):
-                shm.unlink()
+        mem, self._mem = self._mem, None
+        with contextlib.suppress(BufferError):  # a caller still holds a view: the mapping goes
+            mem.close()                          # away with it, or with the process
+        os.close(self.fd)

@@ -12,6 +12,7 @@ safe stop.
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ from controller.base import Controller, Samples
 from controller.kinematics import forward
 from controller.trajectory import JointReference
 from drivers.hardware import JointHardware
+from hil.log.logger import LogLost
 from hil.log.record import (
     CYCLE_DTYPE,
     EVENT_CONTROL_START,
@@ -35,6 +37,8 @@ from hil.log.record import (
 )
 from hil.runtime.pacing import LockstepPacer, RealtimePacer
 from hil.runtime.safety import SafetyMonitor, TorqueShaper, Trip
+
+TRIP_LOG_LOST = "log_lost"  # the log writer died, failed or stalled: a run without its log stops
 
 
 @dataclass
@@ -104,7 +108,19 @@ class ControlLoop:
         """Control cycles until the duration is done, a trip, or a signal.
 
         Every cycle is logged, the one that trips too (flagged as stopping, with the torque
-        that was in force), so the log shows what the safety checks saw."""
+        that was in force), so the log shows what the safety checks saw. A lost log is a
+        trip: the cycle whose record found the writer gone had sent its torques."""
+        try:
+            return self._control()
+        except LogLost as err:
+            self.stats.trip = Trip(TRIP_LOG_LOST, str(err))
+            self.stats.cycles = self.next_k = err.k + 1
+            self._count_samples()
+            if self.progress:
+                sys.stderr.write("\r" + " " * 60 + "\r")
+            return self.stats
+
+    def _control(self) -> LoopStats:
         safety = self.safety
         shaper = self.shaper
         controller = self.controller
@@ -247,21 +263,31 @@ class ControlLoop:
 
     # --- safe stop -----------------------------------------------------------------------
 
-    def ramp_to_zero(self, cycles: int) -> None:
+    def ramp_to_zero(self, cycles: int) -> int | None:
         """Torque ramps linearly to zero over `cycles` SYNCs, then zero is applied; each of
-        these cycles is logged, flagged as stopping."""
+        these cycles is logged, flagged as stopping. A signal during the ramp cuts it short:
+        zero at once (returns that signal, else None). A log lost here is already said by
+        the logger (its `lost`); the ramp goes on."""
         start0, start1 = float(self.tau_sent[0]), float(self.tau_sent[1])
         flags = FLAG_STOPPING | (FLAG_TORQUE_OFF if self.torque_off else 0)
         k = self.next_k
-        for i in range(cycles, -1, -1):
+        self.stop_signal = None  # the signal that ended control (if any) is in stats.signal
+        cut = None
+        i = cycles
+        while i >= 0:
+            if i and self.stop_signal is not None:
+                cut, i = self.stop_signal, 0
             jitter_ns, t_mono, t0, t_rx = self._sense(False, 1)
             frac = i / cycles if cycles else 0.0
             t_tx = self._actuate(start0 * frac, start1 * frac)
             overrun = self.pacer.finish()
-            self._record(k * self.period, k, t_mono, jitter_ns, t_rx, t_tx, t0,
-                         0.0, 0.0, overrun, flags)
+            with contextlib.suppress(LogLost):
+                self._record(k * self.period, k, t_mono, jitter_ns, t_rx, t_tx, t0,
+                             0.0, 0.0, overrun, flags)
             k += 1
+            i -= 1
         self._count_samples()
+        return cut
 
 
 def _progress(k: int, total: int) -> None:

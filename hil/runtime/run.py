@@ -33,7 +33,7 @@ from drivers.encoder_gate import EncoderGate
 from drivers.hardware import JointHardware
 from drivers.protocol import JointScaling, ProtocolIds
 from drivers.sr800sim.bus import SR800SimBus
-from hil.runtime.loop import ControlLoop, LoopStats
+from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopStats
 from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
 from hil.runtime.safety import TRIP_ENCODER_TIMEOUT, Trip
 
@@ -81,11 +81,13 @@ def run_metadata(config: Config, rt_report: dict | None, argv: list[str]) -> dic
 
 
 class _Signals:
-    """SIGINT/SIGTERM become a flag the loop checks once per cycle: the stop stays orderly."""
+    """SIGINT/SIGTERM become a flag, from the first step of a run to its closed log: the loop
+    checks it once per cycle, the start-up between its steps, the stop ramp once per cycle
+    (a second signal cuts the ramp to zero at once): the stop stays orderly and bounded."""
 
-    def __init__(self, bridge_holder: list) -> None:
+    def __init__(self) -> None:
         self.received: int | None = None
-        self.holder = bridge_holder
+        self.loop: ControlLoop | None = None
         self.previous = {}
         if threading.current_thread() is not threading.main_thread():
             return  # handlers belong to the main thread (a Dask worker runs tasks in others)
@@ -94,8 +96,13 @@ class _Signals:
 
     def _handle(self, signum, _frame) -> None:
         self.received = signum
-        for bridge in self.holder:
-            bridge.stop_signal = signum
+        if self.loop is not None:
+            self.loop.stop_signal = signum
+
+    def watch(self, loop: ControlLoop) -> None:
+        """From now on a signal stops `loop` (at once if one came while it was built)."""
+        self.loop = loop
+        loop.stop_signal = self.received
 
     def restore(self) -> None:
         for sig, handler in self.previous.items():
@@ -186,12 +193,12 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
         bus.shutdown()
 
 
-def execute(run: Assembly) -> dict:
+def execute(run: Assembly, signals: _Signals) -> dict:
     """Bring the drives up, control, then — whatever ended the loop (duration, trip, signal,
     bug) — ramp the torque to zero, disable the drives and go pre-operational. Returns the
     summary the log closes with (also left in run.summary)."""
     config, hardware, loop, logger = run.config, run.hardware, run.loop, run.logger
-    signals = _Signals([loop])
+    signals.watch(loop)
     stats = loop.stats
     started = time.perf_counter()
     try:
@@ -208,12 +215,15 @@ def execute(run: Assembly) -> dict:
     elif stats.signal is not None:
         logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}: orderly stop")
     try:
-        loop.ramp_to_zero(config.loop.stop_ramp_cycles)
+        cut = loop.ramp_to_zero(config.loop.stop_ramp_cycles)
+        if cut is not None:
+            logger.event(loop.next_k * loop.period, "signal",
+                         f"{signal.Signals(cut).name} during the stop ramp: torque to zero at once")
+            if stats.trip is None and stats.signal is None:
+                stats.signal = cut
         hardware.deactivate()
     except Exception as err:  # the bus itself may be gone; the log still closes
         logger.event(t_end, "shutdown_error", f"{type(err).__name__}: {err}")
-    finally:
-        signals.restore()
     run.summary.update({
         "cycles": stats.cycles,
         "exit_code": _exit_code(stats),
@@ -232,23 +242,33 @@ def execute(run: Assembly) -> dict:
 def run(config: Config, config_text: str = "", argv: Sequence[str] = (), torque_off: bool = False) -> dict:
     """The Python API of `hil run`: one whole run as configured (configs.load),
     real-time setup included. Returns its summary: `exit_code` (the process's), `exit_reason`,
-    counters, and `log`, the path of the closed log (None if it refused to start)."""
-    rt_report = None
-    if config.loop.pacing == "realtime":
-        from hil.runtime.rtsetup import apply_realtime
+    counters, and `log`, the path of the closed log (None if it refused to start). A log lost
+    during the run (LogLost, or a writer that could not finish it) makes a run that was
+    otherwise done exit 1; `log_lost` then says why and how much the log keeps."""
+    signals = _Signals()
+    try:
+        rt_report = None
+        if config.loop.pacing == "realtime":
+            from hil.runtime.rtsetup import apply_realtime
 
-        report = apply_realtime(config.realtime)
-        for line in report.format_lines():
-            print(line, file=sys.stderr)
-        if config.realtime.require and not report.all_ok:
-            print("hil run: --require-rt: real-time setup incomplete, refusing to start", file=sys.stderr)
-            return {"exit_code": EXIT_BAD_INPUT, "exit_reason": "--require-rt: real-time setup incomplete",
-                    "log": None}
-        rt_report = report.as_dict()
-    with assemble(config, metadata=run_metadata(config, rt_report, list(argv)), config_text=config_text,
-                  torque_off=torque_off) as assembly:
-        summary = execute(assembly)
+            report = apply_realtime(config.realtime)
+            for line in report.format_lines():
+                print(line, file=sys.stderr)
+            if config.realtime.require and not report.all_ok:
+                print("hil run: --require-rt: real-time setup incomplete, refusing to start", file=sys.stderr)
+                return {"exit_code": EXIT_BAD_INPUT, "log": None,
+                        "exit_reason": "--require-rt: real-time setup incomplete"}
+            rt_report = report.as_dict()
+        with assemble(config, metadata=run_metadata(config, rt_report, list(argv)), config_text=config_text,
+                      torque_off=torque_off) as assembly:
+            summary = execute(assembly, signals)
+    finally:
+        signals.restore()
     summary["log"] = str(assembly.log)
+    summary["log_lost"] = assembly.logger.lost
+    if assembly.logger.lost is not None and summary["exit_code"] == EXIT_OK:
+        summary["exit_code"] = EXIT_STOPPED
+        summary["exit_reason"] = f"{TRIP_LOG_LOST}: {assembly.logger.lost}"
     return summary
 
 
@@ -260,17 +280,27 @@ def bring_up_and_run(config: Config, bridge: ControlLoop, logger) -> LoopStats:
     timeout = config.loop.startup_timeout_s
     max_cycles = max(10, round(timeout / period))
     hardware, torque_off = bridge.hardware, bridge.torque_off
+
+    def interrupted() -> bool:  # between the steps of the start-up, each bounded by its timeout
+        bridge.stats.signal = bridge.stop_signal
+        return bridge.stop_signal is not None
+
+    if interrupted():
+        return bridge.stats
     try:
         for note in hardware.configure(timeout, max_cycles):
             logger.event(0.0, "config_mismatch", note)
         logger.event(0.0, "drives_operational", "NMT operational, heartbeats seen")
+        if interrupted():
+            return bridge.stats
         hardware.activate(torque_off, max_cycles)
         logger.event(0.0, "drives_enabled", "switched on (torque off)" if torque_off else "operation enabled")
     except StartupError as err:
+        if interrupted():  # a signal during a step can make it fail: the signal is the cause
+            return bridge.stats
         bridge.stats.trip = Trip(TRIP_STARTUP, str(err))
         return bridge.stats
-    if bridge.stop_signal is not None:
-        bridge.stats.signal = bridge.stop_signal
+    if interrupted():
         return bridge.stats
     pose = hardware.settle_pose(POSE_AGREEMENT_FRAMES, max_cycles)
     if pose is None:
@@ -279,6 +309,8 @@ def bring_up_and_run(config: Config, bridge: ControlLoop, logger) -> LoopStats:
     trip = bridge.safety.pose_in_limits(pose)
     if trip is not None:
         bridge.stats.trip = trip
+        return bridge.stats
+    if interrupted():
         return bridge.stats
     bridge.pacer.start()
     return bridge.run()
