@@ -124,6 +124,8 @@ def test_lockstep_runs_are_bit_for_bit_identical():
         for k in range(500):
             rpdos(emu, protocol.CW_ENABLE_OPERATION, (300 - k, 100))
             emu.receive(SYNC)
+            while emu.release(None):  # jitter holds frames until the master listens
+                pass
         return [(m.timestamp, m.arbitration_id, bytes(m.data), m.is_error_frame) for m in emu.outbox]
 
     first = run()

@@ -25,12 +25,15 @@ def run(cfg: Config, cycles: int = 1000, torque: tuple[int, int] = (50, 50)) -> 
     emu = Emulator(cfg)
     ready(emu, torque)
     drain(emu)
+    emu.held.clear()
     for key in emu.stats:
         emu.stats[key] = 0
     per_cycle = []
     for _ in range(cycles):
         rpdos(emu, protocol.CW_ENABLE_OPERATION, torque)
         emu.receive(SYNC)
+        while emu.release(None):  # the master listens through its receive window
+            pass
         per_cycle.append([(m.timestamp, m.arbitration_id, bytes(m.data), m.is_error_frame)
                           for m in emu.outbox])
         emu.outbox.clear()

@@ -89,6 +89,10 @@ class SR800SimBus(can.BusABC):
                     return msg, True
                 if self._closed:
                     raise can.CanOperationError("sr800sim: bus is shut down")
+                emulator = self.emulator  # a delayed frame (faults.delay_us) heard while waiting
+                if emulator.held and emulator.release(
+                        timeout if deadline is None else deadline - time.monotonic()):
+                    continue
                 if timeout is not None:
                     now = time.monotonic()
                     if deadline is None:

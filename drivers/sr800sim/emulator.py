@@ -17,15 +17,30 @@ the bus is free; among frames ready at once the lowest id wins (arbitration). Ea
 receiver has it. SYNC k starts at t_k (later if the previous cycle's frames still occupy
 the bus); replies are ready when it ends, plus faults.delay_us / jitter_us. The master's
 frames are assumed sent as soon as the bus is free. Drive processing time is not modelled.
+A delayed reply that would still be on the wire at the next SYNC is stamped as if it found
+the bus free (the wire model spans one period).
+
+Delivery. Without delay or jitter every frame goes to `outbox` at once (its stamp falls in
+the master's receive window). With them, frames wait in `held` until robot time reaches
+their stamp, and time passes as the master listens (`release`, called by bus.py when the
+outbox is empty): after SYNC k the master hears up to t_k + loop.recv_timeout_s (its
+receive window); once it has sent its torques (RPDO1) it hears everything before t_{k+1},
+which it then finds as late; between SYNCs with none running yet (start-up's NMT and SDO)
+each wait of the master lets that much robot time pass. So a delay past the window shows up
+as late frames, one past the period as stale or missing ones and, past the timeouts, as a
+trip; a delay past the start-up's timeouts fails the start-up.
 
 Standalone processes call `supervise_wallclock(now_s)`: while SYNCs keep coming nothing
 changes; once the master has sent none for `free_run_after_s` of wall time, the drives'
 clock follows the wall clock (ticks without SYNC), so heartbeat supervision and the RPDO
-watchdog notice a dead master and take the torque off.
+watchdog notice a dead master and take the torque off. It also moves held frames to the
+outbox once the wall clock (counted from the last SYNC) reaches them.
 """
 
 from __future__ import annotations
 
+import heapq
+import math
 import random
 from collections import deque
 from functools import partial
@@ -75,6 +90,14 @@ class Emulator:
         self._noise = config.plant.encoder_noise_counts
         self._noise_rng = random.Random(f"{settings.seed}:encoder")
         self.outbox: deque[can.Message] = deque()
+        # Delayed frames not yet heard: a heap of (stamp, sequence, frame); see "Delivery".
+        self.held: list[tuple[float, int, can.Message]] = []
+        self._timed = self.faults.timing_faults
+        self._held_seq = 0
+        self._window_s = config.loop.recv_timeout_s
+        self._heard_until = 0.0       # robot time up to which the master has listened
+        self._hear_limit = math.inf   # how far it listens in this cycle (no limit before SYNCs)
+        self._held_wall: tuple[int, float] | None = None  # (syncs, wall time) at the last SYNC
         self.k = 0
         self.bus_load = 0.0  # share of the last complete cycle the wire was busy
         self._load = BusLoad(self.period_s, bitrate)
@@ -113,9 +136,13 @@ class Emulator:
         if cob == self.ids.sync_id:
             self._on_sync(data)
             return
+        n = len(data)
+        if n > 8:  # no classic frame carries more: nothing on the wire could be this
+            stats["rx_malformed"] += 1
+            return
         now = self.k * self.period_s
-        self._bus_t = (self._bus_t if self._bus_t > now else now) + self._frame_s[len(data)]
-        self._load.add(len(data))
+        self._bus_t = (self._bus_t if self._bus_t > now else now) + self._frame_s[n]
+        self._load.add(n)
         handler = self._routes.get(cob)
         if handler is not None:
             handler(data)
@@ -139,6 +166,8 @@ class Emulator:
         t = self.k * self.period_s
         self._bus_t = (t if t > self._bus_t else self._bus_t) + self._frame_s[len(data)]
         self._load.add(len(data))
+        if self._timed:  # the master listens from its SYNC for its receive window
+            self._heard_until, self._hear_limit = t, t + self._window_s
         self._cycle(True)
 
     def _on_nmt(self, data: bytes) -> None:
@@ -154,6 +183,10 @@ class Emulator:
         self._emit(self._bus_t)
 
     def _on_rpdo(self, drive: Drive, data: bytes) -> None:
+        if self._timed and self.stats["syncs"]:  # the master's window is over: until the next
+            before_sync = (self.k + 1) * self.period_s - 1e-9     # SYNC it hears what is late
+            if self._heard_until < before_sync:
+                self._heard_until = self._hear_limit = before_sync
         if self._hears(drive, self.k * self._period_us) and not drive.on_rpdo(data):
             self.stats["rx_malformed"] += 1
 
@@ -231,7 +264,8 @@ class Emulator:
         tx.clear()
         if len(items) > 1:
             items.sort()
-        frame_s, outbox, load = self._frame_s, self.outbox, self._load
+        frame_s, load, timed = self._frame_s, self._load, self._timed
+        next_sync = (self.k + 1) * self.period_s
         bus_t = self._bus_t
         while items:
             free = bus_t if bus_t > items[0][0] else items[0][0]
@@ -241,13 +275,44 @@ class Emulator:
                     break
                 if items[idx][1] < items[j][1]:
                     j = idx
-            _, cob, data = items.pop(j)
-            bus_t = free + frame_s[len(data)]
+            ready_at, cob, data = items.pop(j)
+            end = free + frame_s[len(data)]
+            if timed and end > next_sync:  # past the period: as if the bus were free (see Wire)
+                end = ready_at + frame_s[len(data)]
+            else:
+                bus_t = end
             load.add(len(data))
-            outbox.append(can.Message(timestamp=bus_t, arbitration_id=cob, data=data,
+            self._deliver(can.Message(timestamp=end, arbitration_id=cob, data=data,
                                       is_extended_id=False, check=False))
             stats["tx"] += 1
         self._bus_t = bus_t
+
+    def _deliver(self, msg: can.Message) -> None:
+        """To the outbox, or, with delay or jitter, held until the master can have heard it."""
+        if not self._timed:
+            self.outbox.append(msg)
+            return
+        self._held_seq += 1
+        heapq.heappush(self.held, (msg.timestamp, self._held_seq, msg))
+
+    def release(self, timeout_s: float | None) -> bool:
+        """The master listens `timeout_s` more (None: until something comes): the next held
+        frame it hears by then goes to the outbox (True); else that robot time passes (False).
+        bus.py calls it when the outbox is empty; a no-op without delay or jitter."""
+        held = self.held
+        if not held:
+            return False
+        limit = self._hear_limit
+        until = limit if timeout_s is None else min(self._heard_until + timeout_s, limit)
+        stamp = held[0][0]
+        if stamp <= until:
+            self.outbox.append(heapq.heappop(held)[2])
+            if stamp > self._heard_until:
+                self._heard_until = stamp
+            return True
+        if until > self._heard_until:
+            self._heard_until = until
+        return False
 
     def _send_all(self, ready: float) -> None:
         tx = self._tx
@@ -271,9 +336,12 @@ class Emulator:
     def supervise_wallclock(self, now_s: float) -> None:
         """Let the drives' clock follow the wall clock once SYNCs have stopped (dead master).
 
-        Starts with the first SYNC; call it often (every poll of the receive loop).
+        Starts with the first SYNC; call it often (every poll of the receive loop). Held
+        frames go to the outbox once the wall clock since the last SYNC reaches them.
         """
         syncs = self.stats["syncs"]
+        if self.held:
+            self._release_by_wall(syncs, now_s)
         if syncs == 0:
             return
         if syncs != self._wall_syncs:
@@ -286,6 +354,15 @@ class Emulator:
             self.k += 1
             self.stats["free_run_ticks"] += 1
             self._cycle(False)
+
+    def _release_by_wall(self, syncs: int, now_s: float) -> None:
+        """Standalone: robot time is the last SYNC's plus the wall time since it was seen."""
+        if self._held_wall is None or self._held_wall[0] != syncs:
+            self._held_wall = (syncs, now_s)
+        now = self.k * self.period_s + (now_s - self._held_wall[1])
+        held = self.held
+        while held and held[0][0] <= now:
+            self.outbox.append(heapq.heappop(held)[2])
 
     def report(self) -> dict:
         """Counters and each drive's final state, JSON-ready."""
