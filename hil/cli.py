@@ -122,8 +122,27 @@ def _load(args: argparse.Namespace, extra: list[str]) -> tuple[dict, str]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from hil.runtime.run import run
+    """A run handles SIGINT/SIGTERM itself from its first step to its closed log; a SIGINT
+    before (while the code loads) means nothing was run, one after cuts the summary short:
+    each one line, never a traceback."""
+    try:
+        from hil.runtime.run import run
 
+        config, text = _load(args, _run_sets(args))
+    except KeyboardInterrupt:
+        print("hil run: interrupted (SIGINT) before the run started; nothing was run", file=sys.stderr)
+        return 128 + signal.SIGINT
+    summary = run(config, text, sys.argv, torque_off=args.torque_off)
+    if summary["log"] is not None:
+        try:
+            _print_run_summary(Path(summary["log"]), summary)
+        except KeyboardInterrupt:
+            print(f"log: {summary['log']} (summary cut short by SIGINT)")
+    return summary["exit_code"]
+
+
+def _run_sets(args: argparse.Namespace) -> list[str]:
+    """`hil run`'s shorthand flags as the config keys they stand for."""
     extra = _bus_sets(args.bus)
     if args.controller:
         extra.append(f"controller.kind={args.controller}")
@@ -137,11 +156,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         extra.append("realtime.require=true")
     if args.no_progress or not sys.stderr.isatty():
         extra.append("loop.progress=false")
-    config, text = _load(args, extra)
-    summary = run(config, text, sys.argv, torque_off=args.torque_off)
-    if summary["log"] is not None:
-        _print_run_summary(Path(summary["log"]), summary)
-    return summary["exit_code"]
+    return extra
 
 
 def _print_run_summary(path: Path, summary: dict) -> None:

@@ -17,8 +17,9 @@ the bus is free; among frames ready at once the lowest id wins (arbitration). Ea
 receiver has it. SYNC k starts at t_k (later if the previous cycle's frames still occupy
 the bus); replies are ready when it ends, plus faults.delay_us / jitter_us. The master's
 frames are assumed sent as soon as the bus is free. Drive processing time is not modelled.
-A delayed reply that would still be on the wire at the next SYNC is stamped as if it found
-the bus free (the wire model spans one period).
+A delayed reply that ends after the master's receive window is stamped as if it found the
+bus free: it would compete with the master's torque frames, whose timing the model does
+not know, so it neither waits for them nor delays them or the next SYNC.
 
 Delivery. Without delay or jitter every frame goes to `outbox` at once (its stamp falls in
 the master's receive window). With them, frames wait in `held` until robot time reaches
@@ -265,7 +266,7 @@ class Emulator:
         if len(items) > 1:
             items.sort()
         frame_s, load, timed = self._frame_s, self._load, self._timed
-        next_sync = (self.k + 1) * self.period_s
+        window_end = self._hear_limit
         bus_t = self._bus_t
         while items:
             free = bus_t if bus_t > items[0][0] else items[0][0]
@@ -277,7 +278,7 @@ class Emulator:
                     j = idx
             ready_at, cob, data = items.pop(j)
             end = free + frame_s[len(data)]
-            if timed and end > next_sync:  # past the period: as if the bus were free (see Wire)
+            if timed and end > window_end:  # after the window: as if the bus were free (see Wire)
                 end = ready_at + frame_s[len(data)]
             else:
                 bus_t = end

@@ -7,9 +7,12 @@ each, and never waits; what does not fit is counted. A writer process, started w
 'spawn' context (a fresh interpreter: no state or locks inherited from the real-time
 process), drains the rings in batches and owns the MCAP file.
 
-Crash safety: the writer closes a chunk whenever it reaches log.chunk_size (≤ 256 KiB) or
-FLUSH_S of wall time has passed, so a crash loses at most about FLUSH_S plus one poll; after
-each flush it publishes in shared memory how many records the file holds.
+Crash safety: the writer closes a chunk (a flush) whenever it reaches log.chunk_size
+(≤ 256 KiB, by its own count of what it added) or FLUSH_S of wall time has passed, so a
+crash loses at most about FLUSH_S plus one poll. Between flushes nothing reaches the file
+(the mcap library's own chunk limit is set above the writer's), so after each flush it can
+publish in shared memory how many records the file holds (a flush cut short may leave
+one more readable chunk).
 If the bridge dies (even by SIGKILL) the writer sees its pipe reach EOF or its parent
 change, drains what is left in the rings, and finishes the file with exit reason
 "bridge process died". If the writer dies, fails (a full disk) or stalls, the loop side
@@ -203,7 +206,7 @@ class CycleLogger:
                 return
             self._proc.kill()
             self._proc.wait()
-            cause = f"log writer stalled (took nothing for {WRITER_STALL_S:.0f} s), stopped with SIGKILL"
+            cause = f"log writer stalled (took nothing for {WRITER_STALL_S:g} s), stopped with SIGKILL"
         else:
             cause = self._death_cause(code)
         self._lose(cause)
@@ -229,7 +232,7 @@ class CycleLogger:
 
     def _lose(self, cause: str) -> None:
         """The writer is gone: say why and what the file keeps for sure (what its last flush
-        reported; chunks written after it may hold more), and log nothing more."""
+        reported; a flush cut short may have left one more readable chunk), and log nothing more."""
         records, t_ns = self._rec.durable
         self.lost = (f"{cause}; the log keeps at least the first {records} cycle records "
                      f"(robot time to {t_ns * 1e-9:.3f} s), unfinished: `hil recover` completes it")
@@ -292,8 +295,8 @@ class CycleLogger:
             if self._stalled() or time.monotonic() > deadline:
                 self._proc.kill()
                 self._proc.wait()
-                self._lose(f"log writer did not finish the file (no progress for {WRITER_STALL_S:.0f} s "
-                           f"or {CLOSE_TIMEOUT_S:.0f} s in all), stopped with SIGKILL")
+                self._lose(f"log writer did not finish the file (no progress for {WRITER_STALL_S:g} s "
+                           f"or {CLOSE_TIMEOUT_S:g} s in all), stopped with SIGKILL")
                 return {}
 
 
@@ -352,6 +355,13 @@ def _detach_from_loop(avoid_cpu: int | None) -> None:
         pass
 
 
+# The writer's count of a chunk's bytes, from above: an MCAP message record's opcode, length,
+# channel id, sequence, two times and a CDR header (or a batch's prefix) per message; a JSON
+# message (an event, a joint state) at most this many bytes.
+_MESSAGE_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8 + 8
+_JSON_MESSAGE_BOUND = 512
+
+
 class _Writer:
     """Drains the rings into a LogWriter. One instance per log, inside the writer process."""
 
@@ -359,7 +369,8 @@ class _Writer:
         self.job = job
         self.rings = {k: Ring.attach(fd, _dtype(descr), cap)
                       for k, (fd, cap, descr) in job["rings"].items()}
-        self.out = mcapio.LogWriter(Path(job["path"]), job["compression"], job["chunk_size"])
+        self.chunk_limit = job["chunk_size"]  # the writer closes its chunks; mcap's limit is a backstop
+        self.out = mcapio.LogWriter(Path(job["path"]), job["compression"], 2 * self.chunk_limit)
         self.js_every = max(0, job["joint_states_every"])
         self.out.add_standard_channels(ch.LogShape(job["n_weights"], self.js_every > 0))
         meta = dict(job["metadata"])
@@ -374,6 +385,7 @@ class _Writer:
         self.anchor_mono = None
         self.last_flush = time.monotonic()
         self.unflushed = 0
+        self.chunk_bytes = 0  # what the open chunk holds, counted from above (_bytes_of)
         self.frames_written = 0
         self.flush()
 
@@ -381,6 +393,7 @@ class _Writer:
         """Everything written so far to the OS, then say so in shared memory: how many records
         the file holds and the robot time of the last one (what survives this process)."""
         self.out.flush()
+        self.chunk_bytes = 0
         self.rings["records"].set_durable(self.out.counts.get(ch.CYCLE.topic, 0), self.anchor_t_ns)
 
     def drain(self) -> int:
@@ -389,14 +402,17 @@ class _Writer:
         evt = self.rings["events"].pop_all()
         if len(evt):
             self.out.write(ch.EVENTS, evt)
+            self.chunk_bytes += len(evt) * _JSON_MESSAGE_BOUND
         n += len(evt)
         recs = self.rings["records"].pop_all()
         if len(recs):
             self.out.write(ch.CYCLE, recs)
+            self.chunk_bytes += len(recs) * (recs.dtype.itemsize + _MESSAGE_OVERHEAD)
             if self.js_every:
                 sel = recs[recs["k"] % self.js_every == 0]
                 if len(sel):
                     self.out.write(ch.JOINT_STATES, sel, self.job["joint_names"])
+                    self.chunk_bytes += len(sel) * _JSON_MESSAGE_BOUND
             last = recs[-1]
             self.anchor_t_ns = ch.robot_ns(float(last["t"]))
             self.anchor_mono = int(last["mono_ns"])
@@ -406,16 +422,19 @@ class _Writer:
             first = int(frames["t_ns"][0])
             log_time = 0 if self.anchor_mono is None else max(0, self.anchor_t_ns + first - self.anchor_mono)
             self.out.write(ch.FRAMES, frames, log_time)
+            self.chunk_bytes += (len(frames) * frames.dtype.itemsize
+                                 + -(-len(frames) // ch.FRAMES_PER_MESSAGE) * _MESSAGE_OVERHEAD)
             self.frames_written += len(frames)
             n += len(frames)
         if "weights" in self.rings:
             w = self.rings["weights"].pop_all()
             if len(w):
                 self.out.write(ch.WEIGHTS, w)
+                self.chunk_bytes += len(w) * (w.dtype.itemsize + _MESSAGE_OVERHEAD)
                 n += len(w)
         self.unflushed += n
         now = time.monotonic()
-        if self.unflushed and now - self.last_flush >= FLUSH_S:
+        if self.unflushed and (now - self.last_flush >= FLUSH_S or self.chunk_bytes >= self.chunk_limit):
             self.flush()
             self.unflushed = 0
             self.last_flush = now

@@ -172,7 +172,10 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
         path = None
         if logger is None:
             path = log_path(config)
-            path.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as err:
+                raise OSError(f"log {path}: cannot create its folder ({err.strerror})") from None
             weights = controller.weights()
             # Lockstep has no deadline to keep: a full ring waits for the writer instead of dropping.
             logger = CycleLogger.start(path, config, metadata or {}, config_text,
@@ -265,10 +268,11 @@ def run(config: Config, config_text: str = "", argv: Sequence[str] = (), torque_
     finally:
         signals.restore()
     summary["log"] = str(assembly.log)
-    summary["log_lost"] = assembly.logger.lost
-    if assembly.logger.lost is not None and summary["exit_code"] == EXIT_OK:
-        summary["exit_code"] = EXIT_STOPPED
-        summary["exit_reason"] = f"{TRIP_LOG_LOST}: {assembly.logger.lost}"
+    lost = summary["log_lost"] = assembly.logger.lost
+    if lost is not None and not summary["exit_reason"].startswith(TRIP_LOG_LOST):
+        summary["exit_code"] = summary["exit_code"] or EXIT_STOPPED
+        summary["exit_reason"] = (f"{TRIP_LOG_LOST}: {lost}" if summary["exit_reason"] == "done"
+                                  else f"{summary['exit_reason']}; {TRIP_LOG_LOST}: {lost}")
     return summary
 
 

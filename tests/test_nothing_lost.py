@@ -1,0 +1,280 @@
+"""Nothing lost at run time (issue 14), with real processes, signals, files and a real tmpfs:
+a dead, failing or stalled log writer is a safe stop that says what the log keeps; fault
+delays deliver frames later in robot time; signals end a run in every phase; no shared
+memory outlives the run; the writer never runs code from the current directory."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import configs
+from configs import load as load_config
+from drivers import protocol
+from drivers.canopen_master import DriveLink
+from drivers.sr800sim.bus import SR800SimBus
+from drivers.sr800sim.emulator import Emulator
+from hil.log.logger import CHECK_EVERY, CycleLogger, LogLost
+from hil.log.mcapio import read_log
+from hil.log.record import FLAG_STOPPING, new_record
+from tests.test_run_e2e import HIL, hil, inspect
+
+ROOT = Path(__file__).resolve().parent.parent
+KEPT = re.compile(r"the log keeps at least the first (\d+) cycle records")
+
+
+def start_run(log: Path, *args: str, cwd: Path | None = None) -> subprocess.Popen:
+    return subprocess.Popen([*HIL, "run", "--no-progress", "--log", str(log), *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, cwd=cwd)
+
+
+def wait_for_log(log: Path, size: int, proc: subprocess.Popen) -> None:
+    """The trigger of these tests: the run has logged `size` bytes (so it is in control)."""
+    deadline = time.monotonic() + 120
+    while not (log.exists() and log.stat().st_size >= size):
+        assert proc.poll() is None and time.monotonic() < deadline, "the run ended before the trigger"
+        time.sleep(0.02)
+
+
+def writer_of(proc: subprocess.Popen) -> int:
+    """The pid of the run's log writer (its child running writer_main)."""
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+    writers = [int(c) for c in children if b"writer_main" in Path(f"/proc/{c}/cmdline").read_bytes()]
+    assert len(writers) == 1, children
+    return writers[0]
+
+
+def finish(proc: subprocess.Popen) -> tuple[int, str, str]:
+    out, err = proc.communicate(timeout=120)  # a hang guard, not a threshold
+    return proc.returncode, out, err
+
+
+def last_line(err: str) -> str:
+    return err.strip().splitlines()[-1]
+
+
+# --- the writer dies, fails or stalls -----------------------------------------------------------
+
+@pytest.mark.parametrize("pacing", ["lockstep", "realtime"])
+def test_a_killed_writer_is_a_safe_stop_that_says_what_the_log_keeps(tmp_path, pacing):
+    log = tmp_path / "k.mcap"
+    proc = start_run(log, "--duration", "60", "--pacing", pacing)
+    wait_for_log(log, 300_000, proc)
+    os.kill(writer_of(proc), signal.SIGKILL)
+    code, _, err = finish(proc)
+    assert code == 1
+    line = last_line(err)
+    assert line.startswith("stopped: log_lost: log writer killed by SIGKILL; the log keeps at least")
+    kept = int(KEPT.search(line).group(1))
+    torn = inspect(log)  # (more if the writer died in a flush: one chunk more at most)
+    assert torn["complete"] is False and torn["cycles"] >= kept > 0
+    records = read_log(log, frames=False).records
+    assert np.array_equal(records["k"], np.arange(len(records)))  # a clean prefix of the run
+
+
+def test_a_writer_that_dies_is_noticed_within_check_every_records(tmp_path):
+    log = CycleLogger.start(tmp_path / "x.mcap", load_config(), {}, "", 0)
+    rec = new_record()
+    os.kill(log.writer_pid, signal.SIGKILL)
+    while Path(f"/proc/{log.writer_pid}/stat").read_text().split()[2] != "Z":  # dead, not yet reaped
+        time.sleep(0.01)
+    pushed = 0
+    with pytest.raises(LogLost, match="log writer killed by SIGKILL") as lost:
+        for k in range(10 * CHECK_EVERY):
+            rec["k"] = k
+            log.record(rec)
+            pushed += 1
+    assert pushed < CHECK_EVERY and lost.value.k == pushed
+    assert log.record(rec) is False                      # once lost, nothing more is taken
+    assert log.close({})["error"] == log.lost and log.lost.startswith("log writer killed by SIGKILL")
+
+
+def test_a_stopped_writer_is_noticed_as_stalled(tmp_path, monkeypatch):
+    monkeypatch.setattr("hil.log.logger.WRITER_STALL_S", 0.5)
+    log = CycleLogger.start(tmp_path / "x.mcap", load_config(), {}, "", 0, blocking=True)
+    os.kill(log.writer_pid, signal.SIGSTOP)
+    rec = new_record()
+    with pytest.raises(LogLost, match=r"log writer stalled \(took nothing for 0.5 s\), stopped with SIGKILL"):
+        for k in range(1_000_000):  # the ring fills, then record() waits for room: boundedly
+            rec["k"] = k
+            log.record(rec)
+    assert log.close({})["error"] == log.lost
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2M", "tmpfs", str(mnt)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("needs root to mount a tmpfs")
+    yield mnt
+    subprocess.run(["umount", "-l", str(mnt)], check=True)
+
+
+def test_a_full_disk_is_a_safe_stop_that_says_what_the_log_keeps(tiny_disk):
+    log = tiny_disk / "x.mcap"
+    code, _, err = finish(start_run(log, "--duration", "30"))
+    assert code == 1
+    line = last_line(err)
+    assert line.startswith("stopped: log_lost: log writer failed: OSError: [Errno 28] No space left on "
+                           "device; the log keeps at least the first")
+    assert "Traceback" not in err
+    kept = int(KEPT.search(line).group(1))
+    records = read_log(log, frames=False).records
+    assert len(records) >= kept > 0 and np.array_equal(records["k"], np.arange(len(records)))
+
+
+# --- signals in every phase ---------------------------------------------------------------------
+
+def test_sigterm_while_the_writer_is_stopped_ends_the_run(tmp_path):
+    log = tmp_path / "t.mcap"
+    proc = start_run(log, "--duration", "120")
+    wait_for_log(log, 300_000, proc)
+    writer = writer_of(proc)
+    os.kill(writer, signal.SIGSTOP)
+    os.kill(proc.pid, signal.SIGTERM)
+    code, _, err = finish(proc)
+    assert code == 128 + signal.SIGTERM
+    assert last_line(err).startswith("stopped: signal SIGTERM; log_lost: log writer ")
+    assert not Path(f"/proc/{writer}").exists()  # killed and reaped, not left stopped
+
+
+def test_sigint_during_start_up_exits_130_and_is_logged(tmp_path):
+    """Ctrl-C (SIGINT to the whole process group) while the drives do not answer: the
+    start-up step ends within its timeout, the run exits 130, the writer survives the
+    signal and finishes the log with the event."""
+    log = tmp_path / "s.mcap"
+    proc = start_run(log, "--set", "faults.delay_us=1e7")   # no boot-up is ever heard
+    wait_for_log(log, 1, proc)
+    os.killpg(proc.pid, signal.SIGINT)
+    code, _, err = finish(proc)
+    assert code == 130 and last_line(err) == "stopped: signal SIGINT"
+    d = read_log(log, frames=False)
+    assert d.complete and d.summary["exit_code"] == 130
+    assert [e["kind"] for e in d.events][-1] == "signal"
+
+
+def test_a_signal_during_a_long_stop_ramp_cuts_it_to_zero(tmp_path):
+    log = tmp_path / "r.mcap"
+    proc = start_run(log, "--duration", "120", "--set", "loop.stop_ramp_cycles=100000")
+    wait_for_log(log, 300_000, proc)
+    os.kill(proc.pid, signal.SIGINT)           # ends control: the 100 000-cycle ramp begins
+    time.sleep(1.0)                            # (a trigger: well inside the ramp)
+    os.kill(proc.pid, signal.SIGINT)           # cuts it
+    code, _, err = finish(proc)
+    assert code == 130
+    d = read_log(log, frames=False)
+    assert [e["detail"] for e in d.events if e["kind"] == "signal"] == [
+        "SIGINT: orderly stop", "SIGINT during the stop ramp: torque to zero at once"]
+    ramp = d.records[(d.records["flags"] & FLAG_STOPPING) != 0]
+    assert 0 < len(ramp) < 100_001
+    assert np.all(ramp["tau_cmd"][-1] == 0.0) and np.any(ramp["tau_cmd"][-2] != 0.0)
+
+
+# --- shared memory and code from the current directory ------------------------------------------
+
+def test_the_rings_are_anonymous_memory_nothing_in_dev_shm(tmp_path):
+    log = tmp_path / "m.mcap"
+    proc = start_run(log, "--duration", "60")
+    wait_for_log(log, 100_000, proc)
+    maps = {pid: Path(f"/proc/{pid}/maps").read_text() for pid in (proc.pid, writer_of(proc))}
+    os.killpg(proc.pid, signal.SIGKILL)        # a power cut: nothing is left to clean up
+    proc.wait()
+    for text in maps.values():
+        assert "/dev/shm/" not in text
+        assert text.count("/memfd:hil-ring (deleted)") >= 4  # records, frames, events, weights
+
+
+def test_the_writer_runs_this_trees_code_not_the_current_directorys(tmp_path):
+    fake = tmp_path / "hil" / "log"
+    fake.mkdir(parents=True)
+    (tmp_path / "hil" / "__init__.py").write_text("")
+    (fake / "__init__.py").write_text("")
+    (fake / "logger.py").write_text("import pathlib\npathlib.Path('FAKE_WRITER_RAN').write_text('x')\n")
+    entry = Path(sys.executable).parent / "hil"  # the installed command: its sys.path[0] is bin/
+    out = subprocess.run([str(entry), "run", "--no-progress", "--duration", "0.2", "--log", "x.mcap"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert not (tmp_path / "FAKE_WRITER_RAN").exists()
+    assert read_log(tmp_path / "x.mcap", frames=False).complete
+
+
+@pytest.mark.parametrize("path", ["/proc/x.mcap", "/dev/full", "{tmp}", "{tmp}/a-file/x.mcap"])
+def test_a_log_that_cannot_be_written_is_one_line_and_exit_2(tmp_path, path):
+    (tmp_path / "a-file").write_text("")
+    out = hil("run", "--no-progress", "--duration", "0.1", "--log", path.format(tmp=tmp_path))
+    assert out.returncode == 2
+    assert len(out.stderr.splitlines()) == 1 and out.stderr.startswith("hil run: log "), out.stderr
+
+
+# --- fault delays deliver later in robot time ---------------------------------------------------
+
+def cycles_through_the_master(delay_us: float, node: int | None, n: int) -> tuple[DriveLink, list]:
+    """The real master (DriveLink) on the real sr800sim bus: n SYNC cycles after start-up,
+    each the bitmask of encoder frames received in its window and which drives were late."""
+    cfg = configs.from_mapping({"faults": {"delay_us": delay_us, "node": node}})
+    bus = SR800SimBus(config=cfg)
+    link = DriveLink(bus, protocol.ProtocolIds.from_config(cfg.protocol))
+    link.send_nmt(protocol.NMT_START)
+    seen = []
+    for _ in range(n):
+        link.send_sync()
+        got = link.collect(cfg.loop.recv_timeout_s)
+        seen.append((got, [d.late for d in link.drives]))
+        link.send_torques(protocol.CW_SHUTDOWN, 0, 0)
+    bus.shutdown()
+    return link, seen
+
+
+def test_a_delay_within_the_window_is_on_time_past_it_late_past_the_period_a_cycle_old():
+    """Node 1 delayed (cycles after the NMT start's heartbeats have settled): its frame is in
+    the window, late (found at the next SYNC), or in the next cycle's window (fresh to the
+    master, which cannot tell: a period old)."""
+    _, on_time = cycles_through_the_master(500.0, 1, 50)      # node 1's frame at +700 µs of 800
+    assert all(s == (3, [False, False]) for s in on_time[5:])
+    _, late = cycles_through_the_master(700.0, 1, 50)         # at +900 µs: after the window
+    assert all(s == (2, [True, False]) for s in late[5:])
+    _, next_cycle = cycles_through_the_master(1000.0, 1, 50)  # at +1.2 ms: in the next window
+    assert all(s == (3, [False, False]) for s in next_cycle[5:])
+
+
+@pytest.mark.parametrize(("delay", "code", "reason"), [
+    ("700", 1, "startup_failed: drives did not reach 'switched on'"),  # every state it reads is late
+    ("1e7", 1, "startup_failed: no boot-up frame from node(s) [1, 2] after NMT reset communication"),
+    ("1e9", 2, "hil run: config key 'faults.delay_us': must be in [0, 1e+07], got 1000000000.0"),
+])
+def test_a_delay_past_the_window_or_the_timeouts_is_not_a_done_run(tmp_path, delay, code, reason):
+    out = hil("run", "--no-progress", "--duration", "1", "--log", str(tmp_path / "d.mcap"),
+              "--set", f"faults.delay_us={delay}")
+    assert out.returncode == code
+    assert last_line(out.stderr).removeprefix("stopped: ").startswith(reason)
+
+
+# --- frames the emulator cannot carry -----------------------------------------------------------
+
+def test_a_classic_frame_longer_than_8_bytes_is_counted_malformed():
+    emu = Emulator(configs.load())
+    emu.receive(can.Message(arbitration_id=0x201, data=bytes(12), is_extended_id=False, check=False))
+    assert emu.stats["rx"] == 1 and emu.stats["rx_malformed"] == 1
+
+
+@settings(max_examples=300, deadline=None)
+@given(cob=st.integers(0, 0x7FF), data=st.binary(max_size=64), fd=st.booleans(), remote=st.booleans(),
+       extended=st.booleans())
+def test_the_emulator_takes_any_frame_without_raising(cob, data, fd, remote, extended):
+    emu = Emulator(configs.load())
+    emu.receive(can.Message(arbitration_id=cob, data=data, is_fd=fd, is_remote_frame=remote,
+                            is_extended_id=extended, check=False))
+    assert emu.stats["rx"] == 1
