@@ -90,12 +90,14 @@ def test_a_writer_that_dies_is_noticed_within_check_every_records(tmp_path):
     while Path(f"/proc/{log.writer_pid}/stat").read_text().split()[2] != "Z":  # dead, not yet reaped
         time.sleep(0.01)
     pushed = 0
-    with pytest.raises(LogLost, match="log writer killed by SIGKILL") as lost:
+    try:
         for k in range(10 * CHECK_EVERY):
             rec["k"] = k
             log.record(rec)
             pushed += 1
-    assert pushed < CHECK_EVERY and lost.value.k == pushed
+    except LogLost as lost:
+        assert lost.k == pushed and str(lost).startswith("log writer killed by SIGKILL")
+    assert pushed < CHECK_EVERY, (pushed, log._proc.returncode)
     assert log.record(rec) is False                      # once lost, nothing more is taken
     assert log.close({})["error"] == log.lost and log.lost.startswith("log writer killed by SIGKILL")
 

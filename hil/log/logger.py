@@ -3,9 +3,9 @@
 Why a process and rings: an MCAP writer in the control process would share its GIL and
 compress chunks (milliseconds) on a thread the loop waits for (docs/design.md §6-7). Here the
 loop only copies fixed-size items into shared-memory rings (`hil.log.ring`), a few hundred ns
-each, and never waits; what does not fit is counted. A writer process, started with the
-'spawn' context (a fresh interpreter: no state or locks inherited from the real-time
-process), drains the rings in batches and owns the MCAP file.
+each, and never waits; what does not fit is counted. A writer process (a fresh interpreter:
+no state or locks inherited from the real-time process) drains the rings in batches and
+owns the MCAP file.
 
 Crash safety: the writer closes a chunk (a flush) whenever it reaches log.chunk_size
 (≤ 256 KiB, by its own count of what it added) or FLUSH_S of wall time has passed, so a
@@ -385,7 +385,7 @@ class _Writer:
         self.anchor_mono = None
         self.last_flush = time.monotonic()
         self.unflushed = 0
-        self.chunk_bytes = 0  # what the open chunk holds, counted from above (_bytes_of)
+        self.chunk_bytes = 0  # what the open chunk holds, counted from above (_MESSAGE_OVERHEAD)
         self.frames_written = 0
         self.flush()
 
