@@ -10,6 +10,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -25,6 +26,7 @@ from drivers import protocol
 from drivers.canopen_master import DriveLink
 from drivers.sr800sim.bus import SR800SimBus
 from drivers.sr800sim.emulator import Emulator
+from drivers.sr800sim.serve import serve
 from hil.log.logger import CHECK_EVERY, CycleLogger, LogLost
 from hil.log.mcapio import read_log
 from hil.log.record import FLAG_STOPPING, new_record
@@ -280,3 +282,30 @@ def test_the_emulator_takes_any_frame_without_raising(cob, data, fd, remote, ext
     emu.receive(can.Message(arbitration_id=cob, data=data, is_fd=fd, is_remote_frame=remote,
                             is_extended_id=extended, check=False))
     assert emu.stats["rx"] == 1
+
+
+def test_hil_emulate_sends_delayed_frames_when_the_wall_clock_reaches_them():
+    """serve (hil emulate) on a real python-can bus: with a delay every frame still goes out,
+    the drives' replies in the order the wire gives them."""
+    cfg = configs.from_mapping({"faults": {"delay_us": 2000.0}})
+    drives = can.Bus(interface="virtual", channel="t_serve_delay")
+    master = can.Bus(interface="virtual", channel="t_serve_delay")
+    stop = threading.Event()
+    result: dict = {}
+    thread = threading.Thread(target=lambda: result.update(serve(drives, Emulator(cfg), stop)))
+    thread.start()
+    try:
+        assert [master.recv(5.0).arbitration_id for _ in range(2)] == [0x701, 0x702]  # boot-up
+        master.send(can.Message(arbitration_id=0x601, data=protocol.encode_sdo_upload(0x1000, 0),
+                                is_extended_id=False))
+        assert master.recv(5.0).arbitration_id == 0x581
+        master.send(can.Message(arbitration_id=0x000, data=protocol.encode_nmt(protocol.NMT_START),
+                                is_extended_id=False))
+        master.send(can.Message(arbitration_id=0x080, data=b"\x01", is_extended_id=False))
+        assert sorted(master.recv(5.0).arbitration_id for _ in range(4)) == [0x181, 0x182, 0x701, 0x702]
+    finally:
+        stop.set()
+        thread.join(5.0)
+        drives.shutdown()
+        master.shutdown()
+    assert result["delayed"] == 7 and result["sent"] == 7 and result["send_errors"] == 0
