@@ -89,8 +89,9 @@ def test_a_writer_that_dies_is_noticed_within_check_every_records(tmp_path):
     log = CycleLogger.start(tmp_path / "x.mcap", load_config(), {}, "", 0)
     rec = new_record()
     os.kill(log.writer_pid, signal.SIGKILL)
-    while Path(f"/proc/{log.writer_pid}/stat").read_text().split()[2] != "Z":  # dead, not yet reaped
-        time.sleep(0.01)
+    # Dead and waitable, not yet reaped. (Not "state Z in /proc": a killed process with threads
+    # shows Z while its other threads still exit, and waitpid does not report it until they have.)
+    os.waitid(os.P_PID, log.writer_pid, os.WEXITED | os.WNOWAIT)
     pushed = 0
     try:
         for k in range(10 * CHECK_EVERY):
