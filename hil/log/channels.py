@@ -21,6 +21,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+import configs
 from drivers.frames import DIR_RX, DIR_TX
 from hil.log.record import CYCLE_DTYPE, CYCLE_SCHEMA_NAME, RECORD_SIZE, cycle_msgdef
 
@@ -389,8 +390,10 @@ BY_TOPIC = {c.topic: c for c in CHANNELS}
 # --- the metadata the offline tools rely on ---------------------------------------------
 
 
-def _positive(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < float("inf")
+def _allowed(key: str) -> Callable[[Any], bool]:
+    """The schema's own check of `key`: a stored number the readers size arrays by must be one
+    a run could have had (configs.valid)."""
+    return lambda v: configs.valid(key, v)
 
 
 def _text(v: Any) -> bool:
@@ -409,7 +412,8 @@ def _counts(v: Any) -> bool:
 # (SUMMARY_NAME) that the offline tools read, and the test each value must pass. A log from
 # another program may have them of another type; the reader drops those (and says so).
 CONFIG_RULES: dict[str, Callable[[Any], bool]] = {
-    "loop.period_s": _positive, "loop.pacing": _text, "trajectory.period_s": _positive,
+    "loop.period_s": _allowed("loop.period_s"), "loop.pacing": _text,
+    "trajectory.period_s": _allowed("trajectory.period_s"),
     "trajectory.kind": _text, "controller.kind": _text, "log.compression": _text,
 }
 SUMMARY_RULES: dict[str, Callable[[Any], bool]] = {

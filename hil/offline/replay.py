@@ -47,9 +47,12 @@ def replay_log(path: Path) -> dict:
         raise LogError(f"{path}: no {EVENT_CONTROL_START} event, cannot replay")
     q0 = _start_pose(path, start)
     rec = log.records[(log.records["flags"] & FLAG_STOPPING) == 0]  # control cycles only
-    if not np.isfinite(rec["t"]).all():  # a file without CRCs can carry damaged records
-        raise LogError(f"{path}: {np.count_nonzero(~np.isfinite(rec['t']))} records have no finite robot "
-                       "time, cannot replay")
+    # A file without CRCs can carry damaged records: a robot time no run could have had (runs
+    # last at most loop.duration_s <= 1e6 s, configs/schema.py) drives the reference to inf.
+    bad = np.count_nonzero(~((rec["t"] >= 0.0) & (rec["t"] <= 2e6)))
+    if bad:
+        raise LogError(f"{path}: {bad} records have no finite robot time within a run's [0, 2e6] s, "
+                       "cannot replay")
     controller = make_controller(config)
     reference = JointReference.of(config)
     controller.reset(q0.copy())

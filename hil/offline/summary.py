@@ -23,7 +23,7 @@ from hil.offline import analysis
 def period_of(log: LogData) -> float:
     """loop.period_s from the config, else the median step of the records' robot time."""
     period = get_dotted(log.config, "loop.period_s")
-    if configs.valid("loop.period_s", period):
+    if period is not None:   # the reader kept only a value the schema allows
         return float(period)
     t = log.records["t"]
     return float(np.median(np.diff(t))) if len(t) > 1 else 0.001
@@ -45,8 +45,7 @@ def summarize_log(log: LogData) -> dict[str, Any]:
     """The inspect object for a log already read (compare and plot share it)."""
     period = period_of(log)
     pacing = get_dotted(log.config, "loop.pacing", "unknown")
-    lap_s = get_dotted(log.config, "trajectory.period_s", 10.0)
-    lap_s = float(lap_s) if configs.valid("trajectory.period_s", lap_s) else 10.0
+    lap_s = float(get_dotted(log.config, "trajectory.period_s", 10.0))
     rec = log.records
     d: dict[str, Any] = {
         "path": str(log.path),
