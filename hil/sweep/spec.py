@@ -64,8 +64,15 @@ def point_id(sets: tuple[str, ...] | list[str]) -> str:
 def set_text(key: str, value: Any) -> str:
     """`key=value` with the value as YAML text that configs reads back to the same value
     (floats by their shortest round-trip repr, strings quoted where YAML would misread them)."""
-    text = yaml.safe_dump(value, default_flow_style=True, width=math.inf, allow_unicode=True)
-    return f"{key}={text.removesuffix(DOCUMENT_END).strip()}"
+    text = _dump(value, allow_unicode=True)
+    if isinstance(value, str) and (not text or yaml12.load(text) != value):
+        text = _dump(value, allow_unicode=False, default_style='"')  # escapes, e.g. "\xA0"
+    return f"{key}={text}"
+
+
+def _dump(value: Any, **style: Any) -> str:
+    text = yaml.safe_dump(value, default_flow_style=True, width=math.inf, **style)
+    return text.removesuffix(DOCUMENT_END).strip()
 
 
 def _mapping(value: Any, where: str) -> dict[str, Any]:
