@@ -19,6 +19,9 @@ EXIT_INTERNAL = 1
 # Quiet, and no CPU kept free for a real-time loop: a lockstep run has none, and the log
 # writer otherwise avoids realtime.cpu, crowding every worker's writer onto the other cores.
 FIXED_SETS = ("loop.progress=false", "realtime.cpu=null")
+# A log read once and removed is not compressed: compressing and decompressing it cost each
+# run a third of a core beside the loop. Its records, and so the metrics, are the same.
+TEMPORARY_LOG_SETS = ("log.compression=none",)
 # One run at a time per process, however many threads its executor gives it: a run owns
 # the process's CPU (lockstep runs as fast as it can) and its signal handlers.
 _ONE_AT_A_TIME = threading.Lock()
@@ -66,7 +69,8 @@ def run_point(sets: Sequence[str], log: str | None = None) -> dict[str, Any]:
     with _ONE_AT_A_TIME, tempfile.TemporaryDirectory(prefix="hil-sweep-") as tmp:
         path = Path(log) if log else Path(tmp) / "run.mcap"
         try:
-            config = load_config(None, [*sets, *FIXED_SETS, set_text("log.path", str(path))])
+            kept = () if log else TEMPORARY_LOG_SETS
+            config = load_config(None, [*sets, *FIXED_SETS, *kept, set_text("log.path", str(path))])
             summary = run(config, "".join(f"# hil sweep: --set {s}\n" for s in sets))
             if summary["log"] is None:
                 return {"exit_code": summary["exit_code"], "exit_reason": summary["exit_reason"]}
