@@ -109,6 +109,15 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask scheduler instead")
     sweep.add_argument("--keep-logs", action="store_true", help="keep each run's MCAP log in DIR/logs/")
     sweep.add_argument("--no-progress", action="store_true")
+    tune = sub.add_parser("tune", help="tune controllers' parameters with Optuna, same budget each, "
+                          "then run the best on held-out scenarios (docs/sweep.md)")
+    tune.add_argument("spec", metavar="SPEC.yaml", help="controllers, spaces, scenarios (studies/tune.yaml)")
+    tune.add_argument("--out", required=True, metavar="DIR", help="best.yaml, heldout.csv, summary.md, "
+                      "every run's row and the journal (resumable)")
+    tune.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: the cores)")
+    tune.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask scheduler instead")
+    tune.add_argument("--trials", type=int, metavar="N", help="trials per controller (default: the spec's)")
+    tune.add_argument("--no-progress", action="store_true")
 
     return parser
 
@@ -209,6 +218,41 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    from hil.sweep.engine import WORKER_STDERR
+    from hil.sweep.executor import ExecutorError, make_executor
+    from hil.sweep.journal import JournalError
+    from hil.tune.run import run_tune
+    from hil.tune.spec import load_tune_spec, with_trials
+
+    if args.workers is not None and (args.workers < 1 or args.scheduler):
+        raise BadInput("--workers: expected N >= 1, and not with --scheduler (the cluster has its own)")
+    tune = load_tune_spec(args.spec)
+    tune = tune if args.trials is None else with_trials(tune, args.trials)
+    try:
+        executor = make_executor(args.workers, args.scheduler, Path(args.out) / WORKER_STDERR)
+    except ExecutorError as err:
+        raise BadInput(str(err)) from None
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _raise_interrupt)
+    try:
+        result = run_tune(tune, Path(args.out), executor, progress=not args.no_progress)
+    except JournalError as err:
+        raise BadInput(str(err)) from None
+    except ExecutorError as err:
+        print(f"hil tune: {err}; run it again to finish the missing trials", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt as stop:
+        print("hil tune: interrupted; run it again to finish the missing trials", file=sys.stderr)
+        return 128 + (stop.args[0] if stop.args else signal.SIGINT)
+    print(result.summary, end="")
+    print(f"{result.runs} runs: {result.done_before} done before, {result.runs - result.done_before} run now",
+          file=sys.stderr)
+    for path in result.files:
+        print(path)
+    return 0
+
+
 def cmd_emulate(args: argparse.Namespace) -> int:
     from hil.runtime.emulate import emulate
 
@@ -287,7 +331,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
 COMMANDS = {
     "run": cmd_run, "emulate": cmd_emulate, "inspect": cmd_inspect, "plot": cmd_plot,
     "compare": cmd_compare, "replay": cmd_replay, "export": cmd_export, "recover": cmd_recover,
-    "doctor": cmd_doctor, "sweep": cmd_sweep,
+    "doctor": cmd_doctor, "sweep": cmd_sweep, "tune": cmd_tune,
 }
 
 

@@ -53,6 +53,20 @@ def tasks_of(points: list[Point], out: Path, keep_logs: bool) -> list[Task]:
     return [(p.id, list(p.sets), str(out / LOGS / f"{p.id}.mcap") if keep_logs else None) for p in points]
 
 
+def run_missing(points: list[Point], out: Path, executor: Executor, journal: Journal, bar: Progress,
+                keep_logs: bool = False) -> dict[str, dict[str, Any]]:
+    """Run those of `points` the journal lacks on `executor`, which stays open, journalling
+    each row as it arrives; return the journal's rows (id -> row)."""
+    done = journal.load()
+    todo = [p for p in points if p.id not in done]
+    by_id = {p.id: p for p in todo}
+    for key, row in executor.run(tasks_of(todo, out, keep_logs)):
+        journal.append(key, list(by_id[key].sets), row)
+        done[key] = row
+        bar.advance(failed=row.get("exit_code") != 0)
+    return done
+
+
 def run_sweep(points: list[Point], out: Path, executor: Executor, *, keep_logs: bool = False,
               progress: bool = True) -> SweepResult:
     """Run the points DIR lacks. Ends with the tables written, also when interrupted (the
@@ -65,14 +79,11 @@ def run_sweep(points: list[Point], out: Path, executor: Executor, *, keep_logs: 
         executor.close(abort=True)
         raise
     todo = [p for p in points if p.id not in done]
-    by_id = {p.id: p for p in todo}
     before = len(points) - len(todo)
     bar = Progress(len(points), before, enabled=progress)
     aborted = True
     try:
-        for key, row in executor.run(tasks_of(todo, out, keep_logs)):
-            journal.append(key, list(by_id[key].sets), row)
-            bar.advance(failed=row.get("exit_code") != 0)
+        run_missing(points, out, executor, journal, bar, keep_logs)
         aborted = False
     finally:
         bar.close()

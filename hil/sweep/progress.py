@@ -36,6 +36,10 @@ class Progress:
         return (f"[{bar:<{BAR}}] {self.done}/{self.total} points{failed}  "
                 f"elapsed {clock(elapsed)}  ETA {eta}")
 
+    def skip(self, points: int) -> None:
+        """Count points found done (a resumed run) without a redraw or a share of the rate."""
+        self.done += points
+
     def advance(self, failed: bool) -> None:
         self.done += 1
         self.ran += 1

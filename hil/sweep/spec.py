@@ -220,8 +220,8 @@ def _validate(points: list[Point]) -> None:
             raise SpecError(f"spec: point {point.index} ({where}): {err}") from None
 
 
-def load_spec(path: str | Path) -> list[Point]:
-    """The points of a spec file; SpecError for anything wrong with it."""
+def read_spec(path: str | Path) -> Any:
+    """A spec file's parsed YAML (a sweep's or a tune's); SpecError if it cannot be read."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -230,8 +230,12 @@ def load_spec(path: str | Path) -> list[Point]:
     except UnicodeDecodeError:
         raise SpecError(f"{path}: not a text file") from None
     try:
-        spec = yaml12.load(text)  # yaml.safe_load with YAML 1.2 numbers, as for --set
+        return yaml12.load(text)  # yaml.safe_load with YAML 1.2 numbers, as for --set
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         raise SpecError(f"{path}:{f' line {mark.line + 1}' if mark else ''} is not valid YAML") from None
-    return expand(spec)
+
+
+def load_spec(path: str | Path) -> list[Point]:
+    """The points of a spec file; SpecError for anything wrong with it."""
+    return expand(read_spec(path))

@@ -93,17 +93,21 @@ def _replace(path: Path, write) -> None:
     os.replace(tmp, path)
 
 
-def write_tables(table: pa.Table, out: Path) -> list[Path]:
-    """results.csv and results.parquet in `out`; returns their paths."""
-    csv_path, parquet_path = out / "results.csv", out / "results.parquet"
-
-    def write_csv(path: Path) -> None:
-        with path.open("w", newline="") as f:
+def write_csv(table: pa.Table, path: Path) -> None:
+    """`table` as CSV at `path` (replaced whole), floats by their shortest round-trip repr."""
+    def write(tmp: Path) -> None:
+        with tmp.open("w", newline="") as f:
             writer = csv.writer(f)
             writer.writerow(table.column_names)
             for row in zip(*(table.column(c).to_pylist() for c in table.column_names), strict=True):
                 writer.writerow([_cell(v) for v in row])
 
-    _replace(csv_path, write_csv)
+    _replace(path, write)
+
+
+def write_tables(table: pa.Table, out: Path) -> list[Path]:
+    """results.csv and results.parquet in `out`; returns their paths."""
+    csv_path, parquet_path = out / "results.csv", out / "results.parquet"
+    write_csv(table, csv_path)
     _replace(parquet_path, lambda path: pq.write_table(table, path))
     return [csv_path, parquet_path]
