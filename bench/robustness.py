@@ -1,331 +1,303 @@
-"""The robustness table: every scenario row × controller as real `hil run`s, written into README.md.
+"""The README's results, made by `hil sweep` and `hil tune` from the specs in studies/.
 
-    .venv/bin/python -m bench.robustness                        # 14 rows × 3 controllers, 30 s each
-    .venv/bin/python -m bench.robustness --seeds 1 2 3 --check  # fault rows per fault seed, then PASS/FAIL
-    .venv/bin/python -m bench.robustness --rows default drop-1 --readme /tmp/R.md --json /tmp/r.json
+    .venv/bin/python -m bench.robustness              # sweeps + tune (resumed), then README + JSON
+    .venv/bin/python -m bench.robustness --check      # then PASS/FAIL per acceptance criterion
+    .venv/bin/python -m bench.robustness --render     # README blocks again from bench/robustness.json
 
-Each run is `python -m hil.cli run --no-progress --log PATH --set ...`, the command a user
-runs (lockstep, the default 30 s unless --duration), on the local cores in parallel; its log
-is read back with `hil.offline.summary.inspect_log`, the object `hil inspect LOG --json` prints.
-The table goes between the README's robustness markers (nothing else in the file changes),
-every run's numbers into the JSON. `--check` then evaluates the acceptance criteria
-(`CRITERIA`); the table itself shows what happened, pass or fail.
+It runs `hil sweep` on each of SWEEPS and `hil tune studies/tune.yaml`, the commands a user
+types, each into its own folder under --out (both resume: a rerun runs only what is
+missing, so a finished study costs nothing), reads their tables, and writes two blocks of
+README.md: the robustness table (between the robustness markers) and the headline, DTSMNAC
+against the best tuned baseline on the tune's held-out scenarios (between the tune markers).
+Nothing else in the file changes; the numbers go to bench/robustness.json, and the README
+blocks are a function of that file alone (`render`; tests/test_robustness.py checks the
+README against it).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import datetime as dt
 import json
+import math
 import os
 import subprocess
 import sys
-import tempfile
 import time
-from collections.abc import Callable, Iterable
-from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import dataclass
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from bench.bench_cycle import machine  # noqa: E402
-from hil.log.mcapio import LogError  # noqa: E402
-from hil.offline.summary import inspect_log  # noqa: E402
+from hil.tune.spec import load_tune_spec  # noqa: E402
 
-BEGIN, END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
-LAST_LAP = "rms_cartesian_error_last_lap_m"
 COMMAND = ".venv/bin/python -m bench.robustness"
-
-
-@dataclass(frozen=True)
-class Row:
-    """One scenario: the `--set`s of its runs; `seeded` rows depend on faults.seed (--seeds)."""
-
-    name: str
-    label: str
-    sets: tuple[str, ...] = ()
-    seeded: bool = False
-
-
-# The encoder noise draws from a stream seeded by faults.seed (drivers/sr800sim/emulator.py), so it is
-# seeded too.
-ROWS: tuple[Row, ...] = (
-    Row("default", "default"),
-    Row("noise-0.5", "encoder noise 0.5 counts", ("plant.encoder_noise_counts=0.5",), True),
-    Row("noise-1", "encoder noise 1 count", ("plant.encoder_noise_counts=1",), True),
-    Row("noise-2", "encoder noise 2 counts", ("plant.encoder_noise_counts=2",), True),
-    Row("drop-0.1", "0.1 % frames dropped", ("faults.drop_rate=0.001",), True),
-    Row("drop-1", "1 % frames dropped", ("faults.drop_rate=0.01",), True),
-    Row("drop-2", "2 % frames dropped", ("faults.drop_rate=0.02",), True),
-    Row("glitch-0.1", "0.1 % encoder glitches", ("faults.encoder_glitch_rate=0.001",), True),
-    Row("glitch-0.5", "0.5 % encoder glitches", ("faults.encoder_glitch_rate=0.005",), True),
-    Row("coulomb-2.5", "Coulomb friction × 2.5", ("plant.scale.coulomb=2.5",)),
-    Row("sine-0.137", "8 N·m sine on joint 1 at 0.137 Hz (not lap-periodic)",
-        ("plant.disturbance=[{joint: 1, kind: sine, start_s: 0, duration_s: 1000, amplitude_nm: 8, "
-         "freq_hz: 0.137}]",)),
-    Row("step-j2", "5 N·m step on joint 2 at 15 s",
-        ("plant.disturbance=[{joint: 2, kind: pulse, start_s: 15, duration_s: 1000, amplitude_nm: 5}]",)),
-    Row("payload-5", "payload 1 → 5 kg picked up at 12 s",
-        ("plant.payload_change=[{at_s: 12, payload_kg: 5}]",)),
-    Row("period-2.5", "fast laps: 2.5 s period", ("trajectory.period_s=2.5",)),
-    Row("heavy", "heavy: 3 kg payload, viscous × 1.3", ("plant.payload_kg=3", "plant.scale.viscous=1.3")),
-    Row("eight", "figure-eight path", ("trajectory.kind=eight",)),
-    Row("sine-0.1", "8 N·m sine on joint 1 at 0.1 Hz (lap-periodic)",
-        ("plant.disturbance=[{joint: 1, kind: sine, start_s: 0, duration_s: 1000, amplitude_nm: 8, "
-         "freq_hz: 0.1}]",)),
-)
-ROW_BY_NAME = {r.name: r for r in ROWS}
-
-
-@dataclass(frozen=True)
-class Controller:
-    """A column group: the `hil run` flags that choose the controller."""
-
-    key: str
-    label: str
-    args: tuple[str, ...]
-
-
-CONTROLLERS: tuple[Controller, ...] = (
-    Controller("pid", "PID", ("--controller", "pid")),
-    Controller("dtsmnac", "DTSMNAC", ("--controller", "dtsmnac")),
-    Controller("frozen", "DTSMNAC, frozen weights",
-               ("--controller", "dtsmnac", "--set", "controller.dtsmnac={adapt: false}")),
-)
-
-
-@dataclass(frozen=True)
-class Run:
-    """One `hil run` of the table."""
-
-    row: Row
-    controller: Controller
-    seed: int | None  # faults.seed set on the command line; None: the config's (unseeded rows)
-
-    @property
-    def name(self) -> str:
-        return f"{self.row.name}-{self.controller.key}" + ("" if self.seed is None else f"-seed{self.seed}")
-
-
-def plan(rows: Iterable[Row], seeds: list[int]) -> list[Run]:
-    """Every row × controller; the seeded rows once per seed."""
-    return [Run(row, c, seed)
-            for row in rows for seed in (seeds if row.seeded else [None]) for c in CONTROLLERS]
-
-
-def run_sets(run: Run) -> list[str]:
-    """The row's `--set`s, plus faults.seed for a seeded row."""
-    return [*run.row.sets, *([] if run.seed is None else [f"faults.seed={run.seed}"])]
-
-
-def hil_args(run: Run, log: Path, duration: float | None) -> list[str]:
-    """`hil run` as a user types it, through this interpreter."""
-    args = [sys.executable, "-m", "hil.cli", "run", "--no-progress", "--log", str(log), *run.controller.args]
-    for kv in run_sets(run):
-        args += ["--set", kv]
-    if duration is not None:
-        args += ["--duration", repr(duration)]
-    return args
-
-
-def exit_of(code: int, events: list[dict[str, Any]]) -> str:
-    """`done`, or the trip a safe stop names (the run logs the trip's event just before it)."""
-    if code == 0:
-        return "done"
-    kinds = [e["kind"] for e in events]
-    if "safe_stop" in kinds and kinds.index("safe_stop") > 0:
-        return kinds[kinds.index("safe_stop") - 1]
-    return f"exit {code}"
-
-
-def execute(run: Run, logs: Path, duration: float | None) -> dict[str, Any]:
-    """One `hil run` and its log read back: a JSON-able result (log file name, no paths)."""
-    log = logs / f"{run.name}.mcap"
-    args = hil_args(run, log, duration)
-    t0 = time.perf_counter()
-    proc = subprocess.run(args, cwd=ROOT, capture_output=True, text=True)
-    res: dict[str, Any] = {
-        "row": run.row.name, "controller": run.controller.key, "seed": run.seed,
-        "args": ["hil", *args[3:]], "exit_code": proc.returncode, "wall_s": time.perf_counter() - t0,
-    }
-    res["args"][res["args"].index(str(log))] = log.name
-    try:
-        res["inspect"] = inspect_log(log)
-    except LogError as err:
-        res["inspect"] = None
-        res["error"] = f"{err}; stderr: {proc.stderr.strip()[-500:]}"
-    else:
-        del res["inspect"]["path"]
-    res["exit"] = exit_of(proc.returncode, res["inspect"]["events"] if res["inspect"] else [])
-    return res
-
-
-def run_all(runs: list[Run], logs: Path, duration: float | None, workers: int) -> list[dict[str, Any]]:
-    """Every run, `workers` at a time; results in plan order, progress on stderr."""
-    out: dict[int, dict[str, Any]] = {}
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(execute, run, logs, duration): i for i, run in enumerate(runs)}
-        for n, fut in enumerate(as_completed(futures), 1):
-            i = futures[fut]
-            out[i] = r = fut.result()
-            print(f"[robustness] {n}/{len(runs)} {runs[i].name}: {r['exit']}, last lap "
-                  f"{um(metric(r, LAST_LAP))} µm ({r['wall_s']:.1f} s)",
-                  file=sys.stderr, flush=True)
-    return [out[i] for i in range(len(runs))]
+BLOCKS = {"robustness": ("<!-- robustness:begin -->", "<!-- robustness:end -->"),
+          "headline": ("<!-- tune:begin -->", "<!-- tune:end -->")}
+# Each sweep and the column of the table its runs fill (None: the column is controller.kind).
+SWEEPS = (("studies/robustness.yaml", None), ("studies/robustness-seeded.yaml", None),
+          ("studies/robustness-frozen.yaml", "frozen"))
+TUNE = "studies/tune.yaml"
+COLUMNS = {"pid": "PID", "pid_ff": "PID + feedforward", "computed_torque": "computed torque",
+           "dtsmnac": "DTSMNAC", "frozen": "DTSMNAC, frozen weights"}
+LABELS = {
+    "default": "default", "noise-0.5": "encoder noise 0.5 counts", "noise-1": "encoder noise 1 count",
+    "noise-2": "encoder noise 2 counts", "drop-0.1": "0.1 % frames dropped", "drop-1": "1 % frames dropped",
+    "drop-2": "2 % frames dropped", "glitch-0.1": "0.1 % encoder glitches",
+    "glitch-0.5": "0.5 % encoder glitches", "coulomb-2.5": "Coulomb friction × 2.5",
+    "sine-0.137": "8 N·m sine on joint 1 at 0.137 Hz (not lap-periodic)",
+    "step-j2": "5 N·m step on joint 2 at 15 s", "payload-5": "payload 1 → 5 kg picked up at 12 s",
+    "period-2.5": "fast laps: 2.5 s period", "heavy": "heavy: 3 kg payload, viscous × 1.3",
+    "eight": "figure-eight path", "sine-0.1": "8 N·m sine on joint 1 at 0.1 Hz (lap-periodic)",
+}
+LAST_LAP, MAX_ERR, CLAMP = "rms_cartesian_error_last_lap_m", "max_cartesian_error_m", "torque_at_clamp_share"
+KEEP = ("scenario", "seed", "controller.kind", "exit_code", "exit_reason", LAST_LAP, MAX_ERR,
+        "per_lap_rms_cartesian_error_m", "torque_at_clamp_share", "iae_cartesian_error_m_s",
+        "torque_total_variation_nm_per_s", "control_energy_nm2_s")
 
 
 # ---------------------------------------------------------------------------------------------
-# numbers per run, worst over seeds, the Markdown
+# running the studies and reading their tables
 
 
-def metric(res: dict[str, Any], key: str) -> float | None:
-    """A scalar of the run's inspect object; for a per-joint metric the larger joint; None if unknown."""
-    v = (res.get("inspect") or {}).get(key)
-    if isinstance(v, list):
-        return None if not v or None in v else max(v)
-    return v
+def hil(args: list[str]) -> None:
+    """One `hil` command through this interpreter, in the repository; its failure stops us."""
+    proc = subprocess.run([sys.executable, "-m", "hil.cli", *args], cwd=ROOT)
+    if proc.returncode != 0:
+        raise SystemExit(f"robustness: `hil {' '.join(args)}` exited {proc.returncode}")
 
 
-def worst(results: list[dict[str, Any]], key: str) -> float | None:
-    """The largest over runs (seeds); unknown if any run's is."""
-    vals = [metric(r, key) for r in results]
-    return None if not vals or None in vals else max(vals)
+def _value(text: str) -> Any:
+    """A CSV cell as the sweep wrote it (shortest round-trip floats, empty = null)."""
+    if text == "":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        try:
+            return float(text)
+        except ValueError:
+            return text
 
 
-def exits(results: list[dict[str, Any]]) -> str:
-    """`done`, or every other outcome with the seed it happened at."""
-    bad = [r["exit"] + ("" if r["seed"] is None or len(results) == 1 else f" (seed {r['seed']})")
-           for r in results if r["exit"] != "done"]
-    return ", ".join(bad) if bad else "done"
+def read_csv(path: Path) -> list[dict[str, Any]]:
+    with path.open(newline="") as f:
+        return [{k: _value(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def _kept(row: dict[str, Any]) -> dict[str, Any]:
+    """The columns the README and --check use (lists of per-joint/per-lap values re-joined)."""
+    out = {k: row.get(k) for k in KEEP if k in row}
+    for name in KEEP:
+        items = [row[k] for k in sorted((k for k in row if k.startswith(name + "[")),
+                                        key=lambda k: int(k[len(name) + 1:-1])) if row[k] is not None]
+        if items:
+            out[name] = items
+    return out
+
+
+def sweep_runs(out: Path, workers: int) -> list[dict[str, Any]]:
+    """Every sweep run (resuming), as {column, scenario, seed, ...kept metrics}."""
+    runs = []
+    for spec, column in SWEEPS:
+        folder = out / Path(spec).stem
+        hil(["sweep", spec, "--out", str(folder), "--workers", str(workers)])
+        for row in read_csv(folder / "results.csv"):
+            runs.append({"column": column or row["controller.kind"], **_kept(row)})
+    return runs
+
+
+def tune_results(out: Path, workers: int) -> dict[str, Any]:
+    """`hil tune` (resuming), then its best settings and held-out runs."""
+    folder = out / Path(TUNE).stem
+    hil(["tune", TUNE, "--out", str(folder), "--workers", str(workers)])
+    best = yaml.safe_load((folder / "best.yaml").read_text())
+    heldout = [{k: row[k] for k in ("study", "gains", "scenario")} | _kept(row)
+               for row in read_csv(folder / "heldout.csv")]
+    spec = load_tune_spec(ROOT / TUNE)
+    return {"spec": TUNE, "trials": spec.trials, "train": list(spec.train),
+            "penalty_m": spec.penalty, "best": best, "heldout": heldout,
+            "summary": (folder / "summary.md").read_text()}
+
+
+# ---------------------------------------------------------------------------------------------
+# the README blocks, from the JSON alone
 
 
 def um(x: float | None, nd: int = 2) -> str:
     return "n/a" if x is None else f"{x * 1e6:.{nd}f}"
 
 
-def pct(x: float | None) -> str:
-    return "n/a" if x is None else f"{x * 100:.2f} %"
+def _worst(runs: list[dict[str, Any]], key: str) -> float | None:
+    vals = [max(v) if isinstance(v, list) else v for v in (r.get(key) for r in runs)]
+    return None if not vals or None in vals else max(vals)
 
 
-def markdown(results: list[dict[str, Any]], header: str, json_name: str) -> str:
-    """The table block: the line that says who wrote it, the table, its caption."""
-    names = list(dict.fromkeys(r["row"] for r in results))
-    seeds = sorted({r["seed"] for r in results if r["seed"] is not None})
-    cols = "".join(f" {c.label}: last lap / max µm | exit | at clamp |" for c in CONTROLLERS)
-    lines = [header, "", "| scenario (`--set`) |" + cols, "|---|" + "---:|---|---:|" * len(CONTROLLERS)]
-    for name in names:
-        row = ROW_BY_NAME[name]
-        label = (row.label + ": " + ", ".join(f"`{s}`" for s in row.sets)) if row.sets else row.label
-        if row.seeded and len(seeds) > 1:
-            label += " †"
-        cells = []
-        for c in CONTROLLERS:
-            rs = [r for r in results if r["row"] == name and r["controller"] == c.key]
-            cells.append(f" {um(worst(rs, LAST_LAP))} / "
-                         f"{um(worst(rs, 'max_cartesian_error_m'), 1)} | {exits(rs)} | "
-                         f"{pct(worst(rs, 'torque_at_clamp_share'))} |")
-        lines.append(f"| {label} |" + "".join(cells))
-    caption = (
-        "Cartesian tracking error of the last full lap (RMS) and of the whole run after the approach (max); "
-        "exit: `done`, or the trip that ended the run in a safe stop; at clamp: the share of tracking cycles "
-        "with the torque sent at `safety.torque_limit_nm` (the larger of the two joints). Frozen weights: "
-        "`--set 'controller.dtsmnac={adapt: false}'`."
-    )
-    if len(seeds) > 1:
-        caption += (f" † run with `faults.seed` = {', '.join(map(str, seeds))} (the encoder noise draws "
-                    "from it too): the worst over the seeds.")
-    caption += f" Every run's numbers: `{json_name}`."
-    return "\n".join([*lines, "", caption])
+def _cell(runs: list[dict[str, Any]]) -> str:
+    if not runs:
+        return "-"
+    text = f"{um(_worst(runs, LAST_LAP))} / {um(_worst(runs, MAX_ERR), 1)}"
+    trips = sorted({f"{r['exit_reason']}" + (f" (seed {r['seed']})" if r.get("seed") is not None else "")
+                    for r in runs if r["exit_code"] != 0})
+    clamp = _worst(runs, CLAMP)
+    if clamp:
+        text += f", {clamp * 100:.2f} % at clamp"
+    return text + (f", {', '.join(trips)}" if trips else "")
 
 
-def replace_block(text: str, block: str) -> str:
-    """`text` with what is between the robustness markers replaced by `block`; the rest unchanged."""
-    if text.count(BEGIN) != 1 or text.count(END) != 1 or text.index(BEGIN) > text.index(END):
-        raise ValueError(f"expected one {BEGIN} … {END} pair")
-    a, b = text.index(BEGIN) + len(BEGIN), text.index(END)
+def scenario_sets(scenario: str) -> str:
+    """The scenario's settings as `--set`s, read from the spec that holds it."""
+    from hil.sweep.spec import set_text
+
+    for spec, _ in SWEEPS:
+        scenarios = yaml.safe_load((ROOT / spec).read_text())["scenarios"]
+        if scenario in scenarios:
+            return ", ".join(f"`{set_text(k, v)}`" for k, v in scenarios[scenario].items())
+    return ""
+
+
+def robustness_block(data: dict[str, Any]) -> str:
+    runs = data["runs"]
+    scenarios = list(dict.fromkeys(r["scenario"] for r in runs))
+    columns = [c for c in COLUMNS if any(r["column"] == c for r in runs)]
+    lines = [data["header"], "", "| scenario (`--set`) | " + " | ".join(COLUMNS[c] for c in columns) + " |",
+             "|---|" + "---:|" * len(columns)]
+    for scenario in scenarios:
+        seeded = any(r["scenario"] == scenario and r["column"] != "frozen" and r.get("seed") is not None
+                     for r in runs)
+        sets = data["sets"].get(scenario, "")
+        label = LABELS.get(scenario, scenario) + (f": {sets}" if sets else "") + (" †" if seeded else "")
+        cells = [_cell([r for r in runs if r["scenario"] == scenario and r["column"] == c]) for c in columns]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += ["", "Each cell: the Cartesian tracking error of the last full lap [12, 22) s (RMS) / of the "
+              "whole run after the approach (max), µm, of a 22 s lockstep run; then the share of tracking "
+              "cycles with the torque at `safety.torque_limit_nm` if any, and the trip of a run that "
+              "did not finish. Every controller at its defaults; frozen weights: "
+              "`controller.dtsmnac.adapt=false`. † run with `faults.seed` = 1, 2, 3 (the encoder noise "
+              "draws from it too): the worst over the seeds. Every run's numbers: `bench/robustness.json`."]
+    return "\n".join(lines)
+
+
+def _heldout_mean(tune: dict[str, Any], study: str, gains: str) -> float:
+    rows = [r for r in tune["heldout"] if r["study"] == study and r["gains"] == gains]
+    vals = [r[LAST_LAP] if r["exit_code"] == 0 and r.get(LAST_LAP) is not None else tune["penalty_m"]
+            for r in rows]
+    return math.fsum(vals) / len(vals)
+
+
+def headline_block(data: dict[str, Any]) -> str:
+    tune = data["tune"]
+    studies = list(tune["best"])
+    kind = {s: tune["best"][s]["set"].get("controller.kind", s) for s in studies}
+    ours = next(s for s in studies if kind[s] == "dtsmnac")
+    baselines = [s for s in studies if kind[s] != "dtsmnac"]
+    best = min(baselines, key=lambda s: _heldout_mean(tune, s, "tuned"))
+    a, b = _heldout_mean(tune, ours, "tuned"), _heldout_mean(tune, best, "tuned")
+    by = {(r["study"], r["scenario"]): r for r in tune["heldout"] if r["gains"] == "tuned"}
+    scenarios = list(dict.fromkeys(r["scenario"] for r in tune["heldout"]))
+    wins = sum(1 for s in scenarios if by[(ours, s)]["exit_code"] == 0 and (
+        by[(best, s)]["exit_code"] != 0 or by[(ours, s)][LAST_LAP] < by[(best, s)][LAST_LAP]))
+    verdict = (f"tuned DTSMNAC's mean last-lap error is the best tuned baseline's ({best}) / {b / a:.2f}"
+               if a <= b else f"the best tuned baseline ({best}) beats tuned DTSMNAC: its mean last-lap "
+               f"error is DTSMNAC's / {a / b:.2f}")
+    lines = [f"**Headline.** On {len(scenarios)} held-out scenarios no trial ever ran, after "
+             f"{tune['trials']} trials of Optuna each on {', '.join(tune['train'])}, {verdict} "
+             f"({um(a)} against {um(b)} µm); "
+             f"DTSMNAC is better on {wins} of the {len(scenarios)} scenarios.", "",
+             "Made by (`" + COMMAND + "` runs it, resuming):", "",
+             f"    .venv/bin/hil tune {tune['spec']} --out DIR      # DIR/best.yaml, heldout.csv, summary.md",
+             "", tune["summary"].rstrip("\n")]
+    return "\n".join(lines)
+
+
+def replace_block(text: str, name: str, block: str) -> str:
+    """`text` with what is between the markers of block `name` replaced; the rest unchanged."""
+    begin, end = BLOCKS[name]
+    if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
+        raise ValueError(f"expected one {begin} … {end} pair")
+    a, b = text.index(begin) + len(begin), text.index(end)
     return text[:a] + "\n" + block.strip("\n") + "\n" + text[b:]
 
 
+def render(text: str, data: dict[str, Any]) -> str:
+    """README text with both blocks made from the JSON `data`."""
+    text = replace_block(text, "robustness", robustness_block(data))
+    return replace_block(text, "headline", headline_block(data)) if data.get("tune") else text
+
+
 # ---------------------------------------------------------------------------------------------
-# acceptance criteria (--check)
+# acceptance criteria (--check), on the runs of the robustness table
 
 CLAMP_SHARE_MAX = 0.01
-# DTSMNAC's last-lap RMS bound, m, on the rows with little noise / few drops, and on the harder ones.
 NOISE_DROP_LIMITS_M = {"noise-0.5": 50e-6, "noise-1": 50e-6, "drop-0.1": 50e-6, "drop-1": 50e-6,
                        "noise-2": 100e-6, "drop-2": 100e-6}
 DEFAULT_LIMIT_M = 4.0e-6
 ADAPT_OVER_FROZEN_MAX = 1.05
+Cases = list[tuple[str, bool]]
 
-Cases = list[tuple[str, bool]]  # (what was compared, whether it passed)
 
-
-def _pairs(results: list[dict[str, Any]]) -> dict[tuple[str, int | None], dict[str, dict[str, Any]]]:
-    """The runs of each (row, seed) by controller: the same scenario, the same noise."""
-    out: dict[tuple[str, int | None], dict[str, dict[str, Any]]] = {}
-    for r in results:
-        out.setdefault((r["row"], r["seed"]), {})[r["controller"]] = r
+def _by(runs: list[dict[str, Any]]) -> dict[tuple[str, Any], dict[str, dict[str, Any]]]:
+    out: dict[tuple[str, Any], dict[str, dict[str, Any]]] = {}
+    for r in runs:
+        out.setdefault((r["scenario"], r.get("seed")), {})[r["column"]] = r
     return out
 
 
-def _where(row: str, seed: int | None) -> str:
-    return row + ("" if seed is None else f" seed {seed}")
+def _where(r: dict[str, Any]) -> str:
+    return r["scenario"] + ("" if r.get("seed") is None else f" seed {r['seed']}")
 
 
-def _le(a: float | None, b: float) -> bool:
-    return a is not None and a <= b
+def _done_unclamped(runs: list[dict[str, Any]]) -> Cases:
+    return [(f"{_where(r)} {r['column']}: {r['exit_reason']}, at clamp {_worst([r], CLAMP)}",
+             r["exit_code"] == 0 and (_worst([r], CLAMP) or 0.0) < CLAMP_SHARE_MAX)
+            for r in runs if r["column"] in ("pid", "dtsmnac", "frozen")]
 
 
-def _done_unclamped(results: list[dict[str, Any]]) -> Cases:
-    out = []
-    for r in results:
-        share = metric(r, "torque_at_clamp_share")
-        ok = r["exit"] == "done" and share is not None and share < CLAMP_SHARE_MAX
-        out.append((f"{_where(r['row'], r['seed'])} {r['controller']}: {r['exit']}, at clamp {pct(share)}",
-                    ok))
-    return out
+def _ratio(runs: list[dict[str, Any]], a: str, b: str, factor: float) -> Cases:
+    """a's last lap against factor × b's, per scenario and seed (frozen's unseeded rows: seed 1)."""
+    cases = []
+    for (scenario, seed), by in _by(runs).items():
+        # frozen weights run every row at seeds 1-3; a row without a random fault pairs with seed 1
+        other = by.get(b) or (_by(runs).get((scenario, 1), {}).get(b) if seed is None else None)
+        if a in by and other is not None:
+            x, y = by[a].get(LAST_LAP), other.get(LAST_LAP)
+            where = scenario + ("" if seed is None else f" seed {seed}")
+            cases.append((f"{where}: {a} {um(x)} µm, {b} {um(y)} µm",
+                          x is not None and y is not None and x <= factor * y))
+    return cases
 
 
-def _ratio_cases(results: list[dict[str, Any]], a: str, b: str, factor: float) -> Cases:
-    """Controller a's last-lap RMS against factor × b's, per (row, seed) that ran both."""
-    out = []
-    for (row, seed), by in _pairs(results).items():
-        if a in by and b in by:
-            x, y = metric(by[a], LAST_LAP), metric(by[b], LAST_LAP)
-            out.append((f"{_where(row, seed)}: {a} {um(x)} µm, {b} {um(y)} µm",
-                        y is not None and _le(x, factor * y)))
-    return out
-
-
-def _limit_cases(results: list[dict[str, Any]], limits: dict[str, float]) -> Cases:
-    return [(f"{_where(r['row'], r['seed'])}: {um(metric(r, LAST_LAP))} µm "
-             f"(≤ {limits[r['row']] * 1e6:g})",
-             _le(metric(r, LAST_LAP), limits[r["row"]]))
-            for r in results if r["controller"] == "dtsmnac" and r["row"] in limits]
+def _limits(runs: list[dict[str, Any]], limits: dict[str, float]) -> Cases:
+    return [(f"{_where(r)}: {um(r.get(LAST_LAP))} µm (≤ {limits[r['scenario']] * 1e6:g})",
+             r.get(LAST_LAP) is not None and r[LAST_LAP] <= limits[r["scenario"]])
+            for r in runs if r["column"] == "dtsmnac" and r["scenario"] in limits]
 
 
 CRITERIA: tuple[tuple[str, Callable[[list[dict[str, Any]]], Cases]], ...] = (
-    (f"every run exits done, with the torque at the clamp on < {CLAMP_SHARE_MAX * 100:g} % of cycles",
+    (f"PID and DTSMNAC runs exit done, the torque at the clamp on < {CLAMP_SHARE_MAX * 100:g} % of cycles",
      _done_unclamped),
-    ("DTSMNAC's last-lap RMS ≤ PID's on every row", lambda rs: _ratio_cases(rs, "dtsmnac", "pid", 1.0)),
+    ("DTSMNAC's last-lap RMS ≤ PID's on every row", lambda rs: _ratio(rs, "dtsmnac", "pid", 1.0)),
     ("DTSMNAC's last-lap RMS ≤ 50 µm at noise ≤ 1 count and drops ≤ 1 %, ≤ 100 µm at 2 counts and 2 %",
-     lambda rs: _limit_cases(rs, NOISE_DROP_LIMITS_M)),
+     lambda rs: _limits(rs, NOISE_DROP_LIMITS_M)),
     (f"DTSMNAC's last-lap RMS on the clean default ≤ {DEFAULT_LIMIT_M * 1e6:g} µm",
-     lambda rs: _limit_cases(rs, {"default": DEFAULT_LIMIT_M})),
-    (f"DTSMNAC (adaptive) no more than {(ADAPT_OVER_FROZEN_MAX - 1) * 100:g} % worse than frozen weights "
-     "on any row",
-     lambda rs: _ratio_cases(rs, "dtsmnac", "frozen", ADAPT_OVER_FROZEN_MAX)),
+     lambda rs: _limits(rs, {"default": DEFAULT_LIMIT_M})),
+    (f"DTSMNAC (adaptive) no more than {(ADAPT_OVER_FROZEN_MAX - 1) * 100:g} % worse than frozen weights",
+     lambda rs: _ratio(rs, "dtsmnac", "frozen", ADAPT_OVER_FROZEN_MAX)),
 )
 
 
-def check(results: list[dict[str, Any]]) -> list[tuple[str, str, list[str]]]:
-    """(criterion, PASS | FAIL | SKIP, the failing cases) per criterion; SKIP when no run applies."""
+def check(runs: list[dict[str, Any]]) -> list[tuple[str, str, list[str]]]:
+    """(criterion, PASS | FAIL | SKIP, the failing cases) per criterion."""
     out = []
     for name, cases_of in CRITERIA:
-        cases = cases_of(results)
+        cases = cases_of(runs)
         failed = [what for what, ok in cases if not ok]
         out.append((name, "SKIP" if not cases else ("FAIL" if failed else "PASS"), failed))
     return out
@@ -334,28 +306,14 @@ def check(results: list[dict[str, Any]]) -> list[tuple[str, str, list[str]]]:
 # ---------------------------------------------------------------------------------------------
 
 
-def command_line(args: argparse.Namespace) -> str:
-    """The command that reproduces the numbers (not where they were written or how fast)."""
-    parts = [COMMAND]
-    if set(args.rows) != set(ROW_BY_NAME):
-        parts += ["--rows", *(r.name for r in ROWS if r.name in args.rows)]
-    if args.seeds != [1]:
-        parts += ["--seeds", *map(str, args.seeds)]
-    if args.duration is not None:
-        parts += ["--duration", f"{args.duration:g}"]
-    return " ".join(parts)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rows", nargs="+", default=[r.name for r in ROWS], choices=list(ROW_BY_NAME),
-                    metavar="NAME", help=f"a subset of the rows: {' '.join(ROW_BY_NAME)}")
-    ap.add_argument("--seeds", nargs="+", type=int, default=[1], help="faults.seed values for the fault rows")
-    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--duration", type=float, help="seconds of robot time per run (default: the config's)")
-    ap.add_argument("--logs", metavar="DIR", help="keep the logs here (default: a temporary directory)")
+    ap.add_argument("--out", default=str(ROOT / "build" / "studies"), help="the studies' folders (resumable)")
+    ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
     ap.add_argument("--readme", default=str(ROOT / "README.md"))
     ap.add_argument("--json", default=str(ROOT / "bench" / "robustness.json"))
+    ap.add_argument("--no-tune", action="store_true", help="the robustness table only")
+    ap.add_argument("--render", action="store_true", help="only rewrite the README from --json")
     ap.add_argument("--check", action="store_true", help="then print PASS/FAIL per acceptance criterion")
     args = ap.parse_args(argv)
     if args.workers < 1:
@@ -363,31 +321,29 @@ def main(argv: list[str] | None = None) -> int:
     readme, json_path = Path(args.readme), Path(args.json)
     text = readme.read_text()
     try:
-        replace_block(text, "")  # no markers: fail now, not after the runs
+        render(text, {"header": "", "runs": [], "sets": {}})  # no markers: fail now, not after the runs
     except ValueError as err:
         ap.error(f"--readme {readme}: {err}")
-    runs = plan([r for r in ROWS if r.name in args.rows], args.seeds)
-    started = dt.datetime.now().astimezone()
-    t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="hil-robustness-") as tmp:
-        logs = Path(args.logs or tmp).resolve()  # `hil run` runs in the repository root
-        logs.mkdir(parents=True, exist_ok=True)
-        results = run_all(runs, logs, args.duration, args.workers)
-    wall = time.perf_counter() - t0
-    info = machine()
-    header = (f"Written by `{command_line(args)}` on {started:%Y-%m-%d} at commit {info['git']}; "
-              f"{len(runs)} runs in {wall / 60:.1f} min on {args.workers} workers.")
-    json_name = os.path.relpath(json_path.resolve(), readme.resolve().parent)
-    readme.write_text(replace_block(text, markdown(results, header, json_name)))
-    json_path.write_text(json.dumps({
-        "command": command_line(args), "started": started.isoformat(timespec="seconds"), "wall_s": wall,
-        "workers": args.workers, "duration_s": args.duration, "seeds": args.seeds, "machine": info,
-        "runs": results}, indent=1))
-    print(f"wrote {readme} and {json_path}: {len(runs)} runs, wall time {wall:.0f} s "
-          f"on {args.workers} workers")
+    if args.render:
+        data = json.loads(json_path.read_text())
+    else:
+        started = dt.datetime.now().astimezone()
+        t0 = time.perf_counter()
+        runs = sweep_runs(Path(args.out), args.workers)
+        tune = None if args.no_tune else tune_results(Path(args.out), args.workers)
+        wall = time.perf_counter() - t0
+        info = machine()
+        header = (f"Written by `{COMMAND}` (`hil sweep` on {', '.join(f'`{s}`' for s, _ in SWEEPS)}) on "
+                  f"{started:%Y-%m-%d} at commit {info['git']}; {len(runs)} runs.")
+        data = {"command": COMMAND, "started": started.isoformat(timespec="seconds"), "wall_s": wall,
+                "machine": info, "header": header, "runs": runs,
+                "sets": {r["scenario"]: scenario_sets(r["scenario"]) for r in runs}, "tune": tune}
+        json_path.write_text(json.dumps(data, indent=1) + "\n")
+    readme.write_text(render(text, data))
+    print(f"wrote {readme} from {json_path}")
     if not args.check:
         return 0
-    verdicts = check(results)
+    verdicts = check(data["runs"])
     for name, status, failed in verdicts:
         print(f"{status}  {name}")
         for what in failed:
