@@ -197,3 +197,12 @@ log:
   weights_every: 10          # NN weights every N cycles
   joint_states_every: 10     # foxglove JointStates every N cycles
   raw_frames: true
+  transforms_every: 20       # foxglove FrameTransforms base -> link1 -> link2 -> tool every N cycles
+  paths_every: 100           # a segment of the reference and measured tool paths every N cycles
+  time_origin: wall          # log time = wall-clock start of the run + robot time; zero: robot time
+
+live:                        # hil run --live [HOST:]PORT: the run over the Foxglove WebSocket protocol
+  port: null                 # null: no live view; 0: any free port (the line on stderr says which)
+  host: 127.0.0.1            # local only; another address serves the network: the user's explicit choice
+  rate_hz: 100.0             # the most messages per second per channel a client is sent
+  queue_messages: 1024       # per client; a client that does not keep up loses the oldest (counted)

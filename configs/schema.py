@@ -295,6 +295,17 @@ class LogConfig:
     weights_every: int = num(1, 1_000_000)
     joint_states_every: int = num(1, 1_000_000)
     raw_frames: bool = field()
+    transforms_every: int = num(1, 1_000_000)
+    paths_every: int = num(1, 1_000_000)
+    time_origin: str = choice("wall", "zero")
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    port: int | None = num(0, 65535)
+    host: str = field()
+    rate_hz: float = num(1.0, 1000.0)
+    queue_messages: int = num(16, 1_000_000)
 
 
 @dataclass(frozen=True)
@@ -313,3 +324,4 @@ class Config:
     plant: PlantConfig
     faults: FaultsConfig
     log: LogConfig
+    live: LiveConfig

@@ -51,6 +51,16 @@ def _bus_sets(spec: str | None) -> list[str]:
     return sets
 
 
+def _live_sets(spec: str | None) -> list[str]:
+    """--live [HOST:]PORT as live.host / live.port (the host only if given: 127.0.0.1 otherwise)."""
+    if spec is None:
+        return []
+    host, _, port = spec.rpartition(":")
+    if not port.isdigit() or int(port) > 65535 or (":" in spec and not host):
+        raise BadInput(f"--live {spec!r}: expected [HOST:]PORT, e.g. 8765 or 0.0.0.0:8765")
+    return [f"live.port={int(port)}"] + ([f"live.host={json.dumps(host.strip('[]'))}"] if host else [])
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hil", description="SR-800 hardware-in-the-loop CAN bridge")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -66,6 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--torque-off", action="store_true",
                      help="read encoders, command zero torque (wiring, direction and scaling check)")
     run.add_argument("--no-progress", action="store_true")
+    run.add_argument("--live", metavar="[HOST:]PORT",
+                     help="serve the run over the Foxglove WebSocket protocol (host 127.0.0.1 unless given)")
 
     emulate = sub.add_parser("emulate", help="run the emulated SR-800 drives on a CAN bus")
     _config_args(emulate)
@@ -143,7 +155,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _run_sets(args: argparse.Namespace) -> list[str]:
     """`hil run`'s shorthand flags as the config keys they stand for."""
-    extra = _bus_sets(args.bus)
+    extra = _bus_sets(args.bus) + _live_sets(args.live)
     if args.controller:
         extra.append(f"controller.kind={args.controller}")
     if args.duration is not None:

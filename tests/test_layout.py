@@ -24,6 +24,9 @@ FORBIDDEN = [
     # (SWEEP_MAY_IMPORT); only the CLI imports it.
     ("hil.log", "hil.sweep"), ("hil.offline", "hil.sweep"), ("hil.runtime", "hil.sweep"),
     ("configs", "hil.sweep"), ("hil.sweep", "hil.log"), ("hil.sweep", "controller"),
+    # hil.live serves whatever channels it is given (hil.log.livefeed feeds it)
+    ("hil.live", "hil.log"), ("hil.live", "hil.runtime"), ("hil.live", "hil.offline"),
+    ("hil.live", "hil.sweep"), ("hil.live", "drivers"), ("hil.live", "controller"),
 ] + [(pkg, other) for pkg in SHIPPED for other in ("tools", "tests", "bench")]
 
 

@@ -8,7 +8,8 @@ decodes natively (ros2msg + cdr, jsonschema + json); docs/logs.md describes the 
 A packer turns what the writer process drained from a ring into MCAP messages
 (log_time, data, publish_time, sequence). A decoder gets, chunk by chunk, the decompressed
 chunk (`mcapio.RawChunk`) and the offsets of that channel's message data in it, and returns
-the fields of `mcapio.LogData` it fills. Every log_time is robot time (the record's `t`, k·T0) in ns.
+the fields of `mcapio.LogData` it fills. Every packer's log_time is robot time (the record's
+`t`, k·T0) in ns; the writer adds the run's time origin (docs/logs.md, "Time").
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 
 import configs
 from drivers.frames import DIR_RX, DIR_TX
+from hil.log import scene
 from hil.log.record import CYCLE_DTYPE, CYCLE_SCHEMA_NAME, RECORD_SIZE, cycle_msgdef
 
 CDR_HEADER = b"\x00\x01\x00\x00"  # CDR little-endian encapsulation, no options
@@ -383,7 +385,18 @@ JOINT_STATES = LogChannel(
     "/joint_states", "foxglove.JointStates", "jsonschema", "json", lambda _s: json.dumps(JOINTS_JSONSCHEMA),
     lambda s: s.joint_states, pack_joint_states, None, {})
 
-CHANNELS: tuple[LogChannel, ...] = (CYCLE, FRAMES, EVENTS, WEIGHTS, JOINT_STATES)
+# The arm in 3D (hil.log.scene): written by hil.log.arm3d, counted by the reader.
+ROBOT = LogChannel(
+    scene.ROBOT_TOPIC, "foxglove.SceneUpdate", "jsonschema", "json",
+    lambda _s: json.dumps(scene.SCENE_JSONSCHEMA), _always, scene.pack_robot, None, {})
+TRANSFORMS = LogChannel(
+    scene.TRANSFORMS_TOPIC, "foxglove.FrameTransforms", "jsonschema", "json",
+    lambda _s: json.dumps(scene.TRANSFORMS_JSONSCHEMA), _always, scene.pack_transforms, None, {})
+PATHS = LogChannel(
+    scene.PATHS_TOPIC, "foxglove.SceneUpdate", "jsonschema", "json",
+    lambda _s: json.dumps(scene.SCENE_JSONSCHEMA), _always, scene.PathTracer.pack, None, {})
+
+CHANNELS: tuple[LogChannel, ...] = (CYCLE, FRAMES, EVENTS, WEIGHTS, JOINT_STATES, ROBOT, TRANSFORMS, PATHS)
 BY_TOPIC = {c.topic: c for c in CHANNELS}
 
 
@@ -419,4 +432,5 @@ CONFIG_RULES: dict[str, Callable[[Any], bool]] = {
 SUMMARY_RULES: dict[str, Callable[[Any], bool]] = {
     "exit_reason": _text, "dropped_records": _count, "dropped_frames": _count, "dropped_events": _count,
     "glitches": _count, "frames_ignored": _counts,
+    "live_clients": _count, "live_sent": _count, "live_dropped": _count,
 }

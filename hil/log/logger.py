@@ -38,8 +38,8 @@ from typing import Any
 import numpy as np
 
 from configs import Config, to_dict
+from hil.log import arm3d, livefeed, mcapio
 from hil.log import channels as ch
-from hil.log import mcapio
 from hil.log.record import CYCLE_DTYPE
 from hil.log.ring import Ring
 
@@ -127,6 +127,8 @@ class CycleLogger:
             "joint_states_every": config.log.joint_states_every,
             "joint_names": [j.name for j in config.joints],
             "avoid_cpu": config.realtime.cpu if config.loop.pacing == "realtime" else None,
+            "arm": arm3d.job(config),
+            "live": livefeed.job(config),
             "parent_pid": os.getpid(),
         }
         proc = _spawn_writer([r.fd for r in made.values()])
@@ -370,14 +372,18 @@ class _Writer:
         self.rings = {k: Ring.attach(fd, _dtype(descr), cap)
                       for k, (fd, cap, descr) in job["rings"].items()}
         self.chunk_limit = job["chunk_size"]  # the writer closes its chunks; mcap's limit is a backstop
-        self.out = mcapio.LogWriter(Path(job["path"]), job["compression"], 2 * self.chunk_limit)
+        self.live = livefeed.LiveFeed(job["live"], job["arm"]) if job["live"] else None
+        self.out = mcapio.LogWriter(Path(job["path"]), job["compression"], 2 * self.chunk_limit,
+                                    job["arm"]["time_origin_ns"])
         self.js_every = max(0, job["joint_states_every"])
         self.out.add_standard_channels(ch.LogShape(job["n_weights"], self.js_every > 0))
         meta = dict(job["metadata"])
         meta["format"] = ch.LOG_FORMAT
         meta["config"] = job["config"]
         meta["n_weights"] = job["n_weights"]
+        meta["time_origin_ns"] = job["arm"]["time_origin_ns"]
         self.out.metadata(ch.METADATA_NAME, meta)
+        self.arm = arm3d.ArmLog(self.out, job["arm"])
         self.out.attachment(*ch.CONFIG_ATTACHMENT, job["config_text"].encode())
         # Robot time of the last record written, and its monotonic time: frame batches are
         # stamped with the robot time their first frame corresponds to (see docs/logs.md).
@@ -413,6 +419,7 @@ class _Writer:
                 if len(sel):
                     self.out.write(ch.JOINT_STATES, sel, self.job["joint_names"])
                     self.chunk_bytes += len(sel) * _JSON_MESSAGE_BOUND
+            self.chunk_bytes += self.arm.write(recs)
             last = recs[-1]
             self.anchor_t_ns = ch.robot_ns(float(last["t"]))
             self.anchor_mono = int(last["mono_ns"])
@@ -432,6 +439,8 @@ class _Writer:
                 self.out.write(ch.WEIGHTS, w)
                 self.chunk_bytes += len(w) * (w.dtype.itemsize + _MESSAGE_OVERHEAD)
                 n += len(w)
+        if self.live is not None:
+            self.live.feed(recs, evt)
         self.unflushed += n
         now = time.monotonic()
         if self.unflushed and (now - self.last_flush >= FLUSH_S or self.chunk_bytes >= self.chunk_limit):
@@ -443,6 +452,7 @@ class _Writer:
     def finish(self, summary: dict, finished_by: str) -> dict:
         while self.drain():
             pass
+        self.arm.finish()
         stats = {
             "records": self.out.counts.get(ch.CYCLE.topic, 0),
             "frames": self.frames_written,
@@ -454,6 +464,7 @@ class _Writer:
             "dropped_events": self.rings["events"].dropped,
             "dropped_weights": self.rings["weights"].dropped if "weights" in self.rings else 0,
             "finished_by": finished_by,
+            **(self.live.close() if self.live is not None else {}),
         }
         full = dict(summary)
         for key, value in stats.items():

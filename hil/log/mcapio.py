@@ -69,9 +69,14 @@ def _meta_strings(d: dict[str, Any]) -> dict[str, str]:
 
 
 class LogWriter:
-    """Writes one bridge log; used by the writer process and by `hil recover`."""
+    """Writes one bridge log; used by the writer process and by `hil recover`.
 
-    def __init__(self, path: Path, compression: str = "zstd", chunk_size: int = 262144):
+    `time_origin_ns` is added to every packed message's log time (robot time): the wall-clock
+    start of the run, so Foxglove's timeline shows a date (0: log time is robot time)."""
+
+    def __init__(self, path: Path, compression: str = "zstd", chunk_size: int = 262144,
+                 time_origin_ns: int = 0):
+        self.time_origin_ns = time_origin_ns
         self._file = open(path, "wb")  # noqa: SIM115 - closed in finish()
         self.mcap = Writer(
             self._file,
@@ -93,10 +98,10 @@ class LogWriter:
     def write(self, channel: LogChannel, *data: Any) -> None:
         """Pack `data` with the channel's packer and add the messages."""
         cid = self.channels[channel.topic]
-        add = self.mcap.add_message
+        add, origin = self.mcap.add_message, self.time_origin_ns
         n = 0
         for log_time, payload, publish_time, sequence in channel.pack(*data):
-            add(cid, log_time, payload, publish_time, sequence)
+            add(cid, origin + log_time, payload, publish_time, sequence)
             n += 1
         self.counts[channel.topic] += n
 

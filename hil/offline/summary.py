@@ -69,6 +69,8 @@ def summarize_log(log: LogData) -> dict[str, Any]:
     d["frames"] = log.frame_count
     d["frames_ignored"] = dict(s.get("frames_ignored", {}))  # malformed, unknown, late, error frames, ...
     d["glitches"] = int(s.get("glitches", 0))
+    if "live_clients" in s:  # a `hil run --live`: what the WebSocket clients got and lost
+        d["live"] = {k: int(s.get(f"live_{k}", 0)) for k in ("clients", "sent", "dropped")}
     d["weights_samples"] = 0 if log.weights is None else int(len(log.weights))
     d["events"] = [{"t": e["t"], "kind": e["kind"], "detail": e["detail"]} for e in log.events]
     if not log.complete:
@@ -132,6 +134,9 @@ def format_inspect(d: dict[str, Any]) -> str:
                     + (f", {d['missing_records']} records missing" if d["missing_records"] else "")),
         ("events", str(len(d["events"]))),
     ]
+    if "live" in d:
+        rows.insert(-1, ("live view", f"{d['live']['clients']} clients, {d['live']['sent']} messages sent, "
+                                      f"{d['live']['dropped']} dropped (slow clients' oldest)"))
     width = max(len(k) for k, _ in rows)
     lines = [f"{k:<{width}}  {v}" for k, v in rows]
     lines += [f"  {e['t']:10.3f} s  {e['kind']:<12} {e['detail']}" for e in d["events"][:20]]
