@@ -110,6 +110,10 @@ def build_parser() -> argparse.ArgumentParser:
     recover.add_argument("log")
     recover.add_argument("--out", metavar="PATH")
 
+    view = sub.add_parser("view", help="serve a log over the Foxglove WebSocket protocol, with playback")
+    view.add_argument("log")
+    view.add_argument("--port", type=int, default=8765, metavar="PORT", help="on 127.0.0.1 (0: any free port)")
+
     doctor = sub.add_parser("doctor", help="check this machine and bus for real-time CAN")
     _config_args(doctor)
     doctor.add_argument("--bus", metavar="INTERFACE:CHANNEL")
@@ -287,6 +291,22 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    """Serves until SIGINT or SIGTERM, its only way to end: exit 0 then."""
+    from hil.offline.view import view_log
+
+    if not 0 <= args.port <= 65535:
+        raise BadInput(f"--port {args.port}: expected 0..65535")
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _raise_interrupt)
+    try:
+        return view_log(Path(args.log), args.port)
+    except KeyboardInterrupt:
+        return 0
+    except RuntimeError as err:  # the SDK's server could not bind
+        raise BadInput(f"--port {args.port}: cannot serve ({err})") from None
+
+
 def cmd_doctor(args: argparse.Namespace) -> int:
     from hil.runtime.doctor import format_checks, run_doctor
 
@@ -299,7 +319,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
 COMMANDS = {
     "run": cmd_run, "emulate": cmd_emulate, "inspect": cmd_inspect, "plot": cmd_plot,
     "compare": cmd_compare, "replay": cmd_replay, "export": cmd_export, "recover": cmd_recover,
-    "doctor": cmd_doctor, "sweep": cmd_sweep,
+    "doctor": cmd_doctor, "sweep": cmd_sweep, "view": cmd_view,
 }
 
 

@@ -208,3 +208,35 @@ def test_a_busy_port_is_one_line_and_exit_2(tmp_path: Path, capsys) -> None:
         server.close()
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and f"--live 127.0.0.1:{port}: cannot serve" in err
+
+
+def test_hil_view_plays_a_log_back_over_the_protocol(tmp_path: Path) -> None:
+    """`hil view` (foxglove-sdk's server, with playback control) plays the log's own messages:
+    the first FrameTransforms a client gets is the log's first, at its log time."""
+    import signal
+
+    path = tmp_path / "run.mcap"
+    assert main(["run", "--no-progress", "--duration", "0.5", "--log", str(path)]) == 0
+    with open(path, "rb") as f:
+        first_tf = next(m for _, _, m in make_reader(f).iter_messages(topics=["/tf"]))
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "view", str(path), "--port", "0"], cwd=ROOT,
+                            stderr=subprocess.PIPE, text=True)
+    url = re.search(r"view: (ws://127\.0\.0\.1:\d+)", proc.stderr.readline())[1]
+    with connect(url, subprotocols=["foxglove.sdk.v1", SUBPROTOCOL]) as ws:  # what the SDK speaks
+        info = json.loads(ws.recv())
+        assert info["op"] == "serverInfo" and "playbackControl" in info["capabilities"]
+        adverts = []
+        while not any(c["topic"] == "/tf" for c in adverts):  # one advertise message per channel, or all in one
+            msg = json.loads(ws.recv(timeout=10))
+            adverts += msg.get("channels", []) if msg["op"] == "advertise" else []
+        assert "/can/frames" not in {c["topic"] for c in adverts}
+        tf = next(c for c in adverts if c["topic"] == "/tf")
+        assert (tf["schemaName"], tf["encoding"]) == ("foxglove.FrameTransforms", "json")
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": tf["id"]}]}))
+        frame = ws.recv(timeout=10)
+        while not isinstance(frame, bytes) or frame[0] != 1:
+            frame = ws.recv(timeout=10)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(30) == 0
+    op, sub, log_time = struct.unpack_from("<BIQ", frame)
+    assert (sub, log_time, frame[13:]) == (7, first_tf.log_time, first_tf.data)
