@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     view = sub.add_parser("view", help="serve a log over the Foxglove WebSocket protocol, with playback")
     view.add_argument("log")
-    view.add_argument("--port", type=int, default=8765, metavar="PORT", help="on 127.0.0.1 (0: any free port)")
+    view.add_argument("--port", type=int, default=8765, metavar="PORT", help="on 127.0.0.1 (0: any port)")
 
     doctor = sub.add_parser("doctor", help="check this machine and bus for real-time CAN")
     _config_args(doctor)

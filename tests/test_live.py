@@ -50,7 +50,8 @@ def _subscribe(ws, topics: list[str]) -> dict[int, str]:
     by_topic = {c["topic"]: c for c in adverts["channels"]}
     subs = {i: t for i, t in enumerate(topics)}
     ws.send(json.dumps({"op": "subscribe",
-                        "subscriptions": [{"id": i, "channelId": by_topic[t]["id"]} for i, t in subs.items()]}))
+                        "subscriptions": [{"id": i, "channelId": by_topic[t]["id"]}
+                                          for i, t in subs.items()]}))
     return subs
 
 
@@ -124,7 +125,8 @@ def test_every_log_has_the_3d_channels(tmp_path: Path) -> None:
     assert [s for s, _, _ in msgs["/robot"]] == ["foxglove.SceneUpdate"]
     robot = json.loads(msgs["/robot"][0][2])
     assert [e["frame_id"] for e in robot["entities"]] == ["base", "link1", "link2", "tool"]
-    assert robot["entities"][1]["cubes"][0]["size"]["x"] == L1 and robot["entities"][2]["cubes"][0]["size"]["x"] == L2
+    lengths = [e["cubes"][0]["size"]["x"] for e in robot["entities"][1:3]]
+    assert lengths == [L1, L2]
     every = log.config["log"]["transforms_every"]
     assert len(msgs["/tf"]) == np.count_nonzero(log.records["k"] % every == 0)
     for schema, log_time, data in msgs["/tf"]:
@@ -141,11 +143,13 @@ def test_every_log_has_the_3d_channels(tmp_path: Path) -> None:
 
 def test_robot_time_as_log_time_on_request(tmp_path: Path) -> None:
     path = tmp_path / "zero.mcap"
-    assert main(["run", "--no-progress", "--duration", "0.2", "--set", "log.time_origin=zero", "--log", str(path)]) == 0
+    assert main(["run", "--no-progress", "--duration", "0.2", "--set", "log.time_origin=zero",
+                 "--log", str(path)]) == 0
     log = read_log(path)
     with open(path, "rb") as f:
         times = [m.log_time for _, _, m in make_reader(f).iter_messages(topics=["/cycle"])]
-    assert log.metadata["time_origin_ns"] == 0 and times == [round(t * 1e9) for t in log.records["t"].tolist()]
+    assert log.metadata["time_origin_ns"] == 0
+    assert times == [round(t * 1e9) for t in log.records["t"].tolist()]
 
 
 @settings(max_examples=60, deadline=None)
@@ -169,7 +173,8 @@ CHANNELS = [ServedChannel(1, "/a", "json", "x", "jsonschema", "{}"),
 @settings(max_examples=40, deadline=None)
 @given(st.one_of(st.text(max_size=40), st.binary(max_size=40),
                  st.recursive(st.none() | st.booleans() | st.integers() | st.text(max_size=5),
-                              lambda c: st.lists(c, max_size=3) | st.dictionaries(st.text(max_size=8), c, max_size=3),
+                              lambda c: st.lists(c, max_size=3)
+                              | st.dictionaries(st.text(max_size=8), c, max_size=3),
                               max_leaves=10).map(json.dumps)))
 def test_any_client_request_is_taken_or_ignored(text) -> None:
     """What a client sends is outside input: a request the server does not understand changes
@@ -226,7 +231,7 @@ def test_hil_view_plays_a_log_back_over_the_protocol(tmp_path: Path) -> None:
         info = json.loads(ws.recv())
         assert info["op"] == "serverInfo" and "playbackControl" in info["capabilities"]
         adverts = []
-        while not any(c["topic"] == "/tf" for c in adverts):  # one advertise message per channel, or all in one
+        while not any(c["topic"] == "/tf" for c in adverts):  # one advertise per channel, or all in one
             msg = json.loads(ws.recv(timeout=10))
             adverts += msg.get("channels", []) if msg["op"] == "advertise" else []
         assert "/can/frames" not in {c["topic"] for c in adverts}
@@ -240,3 +245,13 @@ def test_hil_view_plays_a_log_back_over_the_protocol(tmp_path: Path) -> None:
     assert proc.wait(30) == 0
     op, sub, log_time = struct.unpack_from("<BIQ", frame)
     assert (sub, log_time, frame[13:]) == (7, first_tf.log_time, first_tf.data)
+
+
+def test_the_shipped_layout_is_the_one_built_and_names_the_logs_topics() -> None:
+    from hil.live.layout import layout_json
+    from hil.log.channels import BY_TOPIC
+
+    text = (ROOT / "layouts" / "sr800-hil.json").read_text()
+    assert json.loads(text) == json.loads(layout_json())
+    topics = set(re.findall(r'"(/[a-z_/]+)[.\[]?', text))
+    assert topics and topics <= set(BY_TOPIC)
