@@ -186,6 +186,9 @@ def check_relations(c: Config) -> None:
     if proto.heartbeat_timeout_ms <= proto.producer_heartbeat_ms:
         fail("protocol.heartbeat_timeout_ms", "must be longer than protocol.producer_heartbeat_ms")
     _check_ids(c)
+    if c.log.writer == "inline" and c.loop.pacing != "lockstep":
+        fail("log.writer", "inline needs loop.pacing lockstep: with a deadline the writer must "
+             "not run on the loop's thread")
     for i, j in enumerate(c.joints):
         low, high = j.position_limit_rad
         if low >= high:

@@ -197,3 +197,4 @@ log:
   weights_every: 10          # NN weights every N cycles
   joint_states_every: 10     # foxglove JointStates every N cycles
   raw_frames: true
+  writer: process            # process | inline (lockstep only: the loop drains the rings itself)

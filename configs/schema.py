@@ -295,6 +295,7 @@ class LogConfig:
     weights_every: int = num(1, 1_000_000)
     joint_states_every: int = num(1, 1_000_000)
     raw_frames: bool = field()
+    writer: str = choice("process", "inline")
 
 
 @dataclass(frozen=True)

@@ -82,7 +82,8 @@ class CycleLogger:
     pacing, where there is no deadline and a complete log matters more than speed.
     """
 
-    def __init__(self, rings: dict[str, Ring], proc: subprocess.Popen, raw_frames: bool, blocking: bool):
+    def __init__(self, rings: dict[str, Ring], proc: subprocess.Popen | None, raw_frames: bool,
+                 blocking: bool):
         self._rings = rings
         self._rec = rings["records"]
         self._frm = rings["frames"]
@@ -103,7 +104,8 @@ class CycleLogger:
     @classmethod
     def start(cls, path: Path, config: Config, metadata: dict, config_text: str, n_weights: int,
               *, rings: RingSizes | None = None, blocking: bool = False) -> CycleLogger:
-        """Create the rings and spawn the writer; returns once the writer has the file open.
+        """Create the rings and start the writer (a process of its own, or inline when
+        `log.writer` says so); returns once the writer has the file open.
 
         Raises OSError (one line) if the writer cannot create the log file.
         """
@@ -129,6 +131,8 @@ class CycleLogger:
             "avoid_cpu": config.realtime.cpu if config.loop.pacing == "realtime" else None,
             "parent_pid": os.getpid(),
         }
+        if config.log.writer == "inline":
+            return InlineCycleLogger.begin(made, job, config.log.raw_frames)
         proc = _spawn_writer([r.fd for r in made.values()])
         try:
             _send(proc, job)
@@ -300,6 +304,71 @@ class CycleLogger:
                 return {}
 
 
+class InlineCycleLogger(CycleLogger):
+    """The writer inside the loop's process, on the loop's own thread: every CHECK_EVERY
+    records (and whenever a ring is full) the loop drains the rings into the file itself.
+
+    For lockstep runs on a machine whose every core runs a run (a sweep's workers): the loop
+    has no deadline, and a writer process beside each run would take a third of a core, spawn
+    an interpreter per run and compete with the other runs. The rings, the records and the
+    writer's code are the same as with the writer process, so is the log's content; only its
+    chunk boundaries differ. The config refuses it with realtime pacing."""
+
+    def __init__(self, rings: dict[str, Ring], writer: _Writer, raw_frames: bool):
+        super().__init__(rings, None, raw_frames, blocking=True)
+        self._writer = writer
+
+    @classmethod
+    def begin(cls, rings: dict[str, Ring], job: dict, raw_frames: bool) -> InlineCycleLogger:
+        try:
+            writer = _Writer(job, rings)
+        except Exception as err:  # the same one line as a writer process that cannot open the log
+            for r in rings.values():
+                r.close()
+            raise OSError(f"log {job['path']}: {err.__class__.__name__}: {err}") from None
+        return cls(rings, writer, raw_frames)
+
+    @property
+    def writer_pid(self) -> int | None:
+        return os.getpid()
+
+    def _watch(self, rec: np.ndarray) -> None:
+        """Drain the rings into the file; a failure (a full disk) loses the log, as a dead
+        writer process does."""
+        self._until_check = CHECK_EVERY
+        try:
+            self._writer.drain()
+        except Exception as err:
+            self._fail(err)
+            raise LogLost(self.lost, int(rec["k"])) from None
+
+    def _fail(self, err: Exception) -> None:
+        self._writer.abandon()
+        self._lose(f"log writer failed: {err.__class__.__name__}: {err}")
+
+    def close(self, summary: dict | None = None) -> dict:
+        """Drain, write `summary` and finish the file; never raises (see CycleLogger.close)."""
+        if self._stats is not None:
+            return self._stats
+        stats: dict[str, Any] = {}
+        if self.lost is None:
+            try:
+                stats = self._writer.finish(dict(summary or {}), "close")
+            except Exception as err:
+                self._fail(err)
+        if self.lost is not None:
+            stats = {"error": self.lost}
+        stats.setdefault("dropped_records", self._rec.dropped)
+        stats.setdefault("dropped_frames", self._frm.dropped)
+        stats["waited_records"] = self.waited_records
+        self.record = self.frame = self.weights = _refuse  # type: ignore[method-assign]
+        self.event = _refuse  # type: ignore[method-assign]
+        for ring in self._rings.values():
+            ring.close()
+        self._stats = stats
+        return stats
+
+
 def _refuse(*_args: Any, **_kwargs: Any) -> bool:
     """What the logging calls become after close(): nothing is logged any more."""
     return False
@@ -365,10 +434,12 @@ _JSON_MESSAGE_BOUND = 512
 class _Writer:
     """Drains the rings into a LogWriter. One instance per log, inside the writer process."""
 
-    def __init__(self, job: dict):
+    def __init__(self, job: dict, rings: dict[str, Ring] | None = None):
+        """`rings`: the loop's own (an inline writer); else attached from the job's descriptors."""
         self.job = job
-        self.rings = {k: Ring.attach(fd, _dtype(descr), cap)
-                      for k, (fd, cap, descr) in job["rings"].items()}
+        self.own_rings = rings is None  # closed by finish() or abandon(), else by their owner
+        self.rings = rings or {k: Ring.attach(fd, _dtype(descr), cap)
+                               for k, (fd, cap, descr) in job["rings"].items()}
         self.chunk_limit = job["chunk_size"]  # the writer closes its chunks; mcap's limit is a backstop
         self.out = mcapio.LogWriter(Path(job["path"]), job["compression"], 2 * self.chunk_limit)
         self.js_every = max(0, job["joint_states_every"])
@@ -440,6 +511,16 @@ class _Writer:
             self.last_flush = now
         return n
 
+    def abandon(self) -> None:
+        """After a failed write: nothing more reaches the file, and the rings are let go."""
+        self.out.abandon()
+        self._release_rings()
+
+    def _release_rings(self) -> None:
+        if self.own_rings:
+            for r in self.rings.values():
+                r.close()
+
     def finish(self, summary: dict, finished_by: str) -> dict:
         while self.drain():
             pass
@@ -461,8 +542,7 @@ class _Writer:
         self.out.finish(full)
         stats["path"] = self.job["path"]
         stats["bytes"] = os.path.getsize(self.job["path"])
-        for r in self.rings.values():
-            r.close()
+        self._release_rings()
         return stats
 
 

@@ -18,6 +18,7 @@ torn record starts.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import mmap
 import os
@@ -110,6 +111,17 @@ class LogWriter:
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS: a crash now loses nothing before it."""
         self.mcap.flush()
+
+    def abandon(self) -> None:
+        """After a write failed (a full disk): the file keeps what reached it, and whatever is
+        still buffered goes to /dev/null instead, now or when the buffer is collected."""
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, self._file.fileno())
+        finally:
+            os.close(null)
+        with contextlib.suppress(OSError, ValueError):
+            self._file.close()
 
     def finish(self, summary: dict[str, Any] | None = None) -> None:
         if summary is not None:

@@ -16,9 +16,10 @@ from hil.runtime.run import run
 from hil.sweep.spec import set_text
 
 EXIT_INTERNAL = 1
-# Quiet, and no CPU kept free for a real-time loop: a lockstep run has none, and the log
-# writer otherwise avoids realtime.cpu, crowding every worker's writer onto the other cores.
-FIXED_SETS = ("loop.progress=false", "realtime.cpu=null")
+# Quiet, no CPU kept free for a real-time loop (a lockstep run has none), and the log written
+# by the run's own thread: a writer process beside each run would take a third of a core from
+# the other workers' runs (docs/sweep.md, "Throughput").
+FIXED_SETS = ("loop.progress=false", "realtime.cpu=null", "log.writer=inline")
 # A log read once and removed is not compressed: compressing and decompressing it cost each
 # run a third of a core beside the loop. Its records, and so the metrics, are the same.
 TEMPORARY_LOG_SETS = ("log.compression=none",)
