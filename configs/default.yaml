@@ -197,6 +197,7 @@ log:
   weights_every: 10          # NN weights every N cycles
   joint_states_every: 10     # foxglove JointStates every N cycles
   raw_frames: true
+  writer: process            # process | inline (lockstep only: the loop drains the rings itself)
   transforms_every: 20       # foxglove FrameTransforms base -> link1 -> link2 -> tool every N cycles
   paths_every: 100           # a segment of the reference and measured tool paths every N cycles
   time_origin: wall          # log time = wall-clock start of the run + robot time; zero: robot time

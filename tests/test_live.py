@@ -255,3 +255,11 @@ def test_the_shipped_layout_is_the_one_built_and_names_the_logs_topics() -> None
     assert json.loads(text) == json.loads(layout_json())
     topics = set(re.findall(r'"(/[a-z_/]+)[.\[]?', text))
     assert topics and topics <= set(BY_TOPIC)
+
+
+def test_live_is_refused_with_an_inline_writer(tmp_path: Path, capsys) -> None:
+    """log.writer inline drains in the loop's process: the server would be on the loop's path."""
+    code = main(["run", "--no-progress", "--duration", "0.1", "--live", "0", "--set", "log.writer=inline",
+                 "--log", str(tmp_path / "x.mcap")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "log.writer inline" in err

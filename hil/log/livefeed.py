@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from configs import Config
+from configs import Config, ConfigError
 from hil.log import channels as ch
 from hil.log.scene import ArmGeometry, PathTracer
 
@@ -27,10 +27,14 @@ LATCHED = {ch.ROBOT.topic: 1, ch.EVENTS.topic: 200}  # last messages a client ge
 
 
 def job(config: Config) -> dict[str, Any] | None:
-    """What the writer needs to serve the run; None without `live.port`."""
+    """What the writer needs to serve the run; None without `live.port`. An inline writer runs
+    in the loop's process, where the server must never be: refused (ConfigError, exit 2)."""
     live = config.live
     if live.port is None:
         return None
+    if config.log.writer == "inline":
+        raise ConfigError("live.port: the live view runs in the log writer's process, and log.writer "
+                          "inline puts the writer in the loop's; use log.writer=process")
     return {"host": live.host, "port": live.port, "queue": live.queue_messages,
             "every": max(1, round(1.0 / (live.rate_hz * config.loop.period_s))),
             "joint_names": [j.name for j in config.joints]}
