@@ -93,6 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("log")
     export.add_argument("--format", required=True, choices=["candump", "csv"])
     export.add_argument("--out", metavar="PATH")
+    export.add_argument("--absolute-time", action="store_true", help="candump: epoch times")
 
     recover = sub.add_parser("recover", help="rewrite an unfinished log as a complete one")
     recover.add_argument("log")
@@ -261,7 +262,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     log = Path(args.log)
     out = Path(args.out) if args.out else log.with_suffix(".log" if args.format == "candump" else ".csv")
-    n = export_log(log, args.format, out)
+    n = export_log(log, args.format, out, args.absolute_time)
     print(f"{out}: {n} {'frames' if args.format == 'candump' else 'rows'}")
     return 0
 

@@ -1,13 +1,11 @@
-"""Offline tools on synthetic logs with known answers: analysis, inspect, plot, compare,
-export (candump read back by python-can, CSV) and recover of a torn file."""
+"""Offline tools on synthetic logs with known answers: analysis, inspect, compare and recover
+of a torn file (plot: test_plot.py; export: test_export.py)."""
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 
-import can
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -19,9 +17,6 @@ from hil.log.channels import FRAME_DTYPE, METADATA_NAME, robot_ns, weights_dtype
 from hil.log.mcapio import LogError, LogWriter, read_log
 from hil.log.record import CYCLE_DTYPE, FLAG_APPROACH, FLAG_STOPPING
 from hil.offline import analysis
-from hil.offline.compare import compare_logs, compare_plots, format_compare
-from hil.offline.export import csv_columns, export_log
-from hil.offline.plot import plot_log
 from hil.offline.recover import recover_log
 from hil.offline.summary import format_inspect, inspect_log
 
@@ -215,59 +210,6 @@ def _frames() -> np.ndarray:
     f["data"][2, :4] = [0x0F, 0, 0x10, 0]
     f["data"][3, :2] = [0xAA, 0x55]
     return f
-
-
-def test_candump_export_reads_back_with_python_can(tmp_path):
-    f = _frames()
-    p = write_log(tmp_path / "a.mcap", records(10), frames=f, summary={})
-    out = tmp_path / "a.log"
-    assert export_log(p, "candump", out) == 5
-    assert out.read_text().splitlines()[1] == "(1.000250) can0 181#0102030405060708 R"
-    back = list(can.LogReader(out))
-    assert len(back) == 5
-    for m, row in zip(back, f, strict=True):
-        assert m.arbitration_id == row["can_id"]
-        assert m.timestamp == pytest.approx(row["t_ns"] / 1e9, abs=1e-6)
-        assert m.is_rx == (row["direction"] == 0)
-        assert m.is_remote_frame == bool(row["flags"] & 2)
-        assert m.dlc == row["dlc"]
-        if not m.is_remote_frame:
-            assert bytes(m.data) == bytes(row["data"][: row["dlc"]])
-    assert back[3].is_extended_id and not back[1].is_extended_id
-
-
-def test_csv_export_has_one_row_per_cycle_with_every_field(tmp_path):
-    r = records(50)
-    r["statusword"] = (0x27, 0x637)
-    p = write_log(tmp_path / "a.mcap", r, summary={})
-    out = tmp_path / "a.csv"
-    assert export_log(p, "csv", out) == 50
-    rows = list(csv.DictReader(out.open()))
-    assert len(rows) == 50 and list(rows[0]) == csv_columns()
-    assert float(rows[7]["t"]) == r["t"][7] and float(rows[7]["xy_1"]) == r["xy"][7, 1]
-    assert int(rows[3]["statusword_1"]) == 0x637 and int(rows[49]["k"]) == 49
-
-
-def test_plot_and_compare(tmp_path):
-    wd = weights_dtype(3)
-    w = np.zeros(20, wd)
-    w["t"] = np.arange(20) * 0.1
-    w["w"] = np.arange(60).reshape(20, 3)
-    a = write_log(tmp_path / "a.mcap", records(21_000), weights=w, summary={"exit_reason": "done"})
-    cfg = load_config(sets=["controller.kind=pid"])
-    b = write_log(tmp_path / "b.mcap", records(21_000, e=(0.02, -0.04), dxy=(0.006, 0.008)), config=cfg,
-                  summary={"exit_reason": "done"})
-    pngs = plot_log(a, tmp_path / "fig")
-    assert {p.name for p in pngs} == {"torques.png", "joints.png", "xy.png", "error.png", "weights.png",
-                                      "timing.png"}
-    assert all(p.stat().st_size > 5000 and p.read_bytes()[:4] == b"\x89PNG" for p in pngs)
-    d = compare_logs(a, b)
-    assert d["metrics"]["rms_cartesian_error_m"]["ratio"] == pytest.approx(2.0)
-    assert d["metrics"]["rms_joint_error_rad"]["ratio"] == pytest.approx([2.0, 2.0])
-    assert [lap["ratio"] for lap in d["per_lap_rms_cartesian_error_m"]] == pytest.approx([2.0, 2.0])
-    text = format_compare(d)
-    assert "pid" in text and "dtsmnac" in text and "lap 2 RMS" in text
-    assert {p.name for p in compare_plots(a, b, tmp_path / "cmp")} == {"compare_xy.png", "compare_error.png"}
 
 
 def test_weights_and_frames_round_trip_through_read_log(tmp_path):

@@ -29,7 +29,7 @@ METRICS = [
 ]
 
 
-COMPARE_FIGURES = ("compare_xy.png", "compare_error.png")
+COMPARE_FIGURES = ("compare_xy.png", "compare_error.png", "compare_torques.png")
 
 
 def _ratio(a: Any, b: Any) -> Any:
@@ -82,7 +82,8 @@ def format_compare(d: dict[str, Any]) -> str:
 
 
 def compare_plots(a: str | Path, b: str | Path, out_dir: str | Path) -> list[Path]:
-    """Overlaid XY paths and error curves of both runs."""
+    """Both runs overlaid: XY paths with their magnified normal errors, the error curves with
+    the per-lap RMS, and the torques sent against the clamp."""
     out = Path(out_dir)
     for name in COMPARE_FIGURES:
         refuse_overwrite(out / name, a, b)
@@ -91,7 +92,8 @@ def compare_plots(a: str | Path, b: str | Path, out_dir: str | Path) -> list[Pat
     names = [f"A: {la.config.get('controller', {}).get('kind', Path(a).stem)}",
              f"B: {lb.config.get('controller', {}).get('kind', Path(b).stem)}"]
     runs = list(zip(names, (la, lb), strict=True))
+    figures = (plot.fig_xy(runs), plot.fig_error(runs), plot.fig_torques(runs))
     paths: list[Path] = []
-    plot.plot_xy(runs, out, paths, COMPARE_FIGURES[0])
-    plot.plot_error(runs, out, paths, COMPARE_FIGURES[1])
+    for name, fig in zip(COMPARE_FIGURES, figures, strict=True):
+        plot.save(fig, out, name, paths)
     return paths

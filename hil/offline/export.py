@@ -1,14 +1,21 @@
 """`hil export`: a log's raw CAN frames as a candump -L file, or its cycle records as CSV.
 
-candump -L lines, `(seconds.micro) can0 181#0102030405060708 R`, replay with can-utils'
-canplayer and read back with python-can's `can.LogReader`. The trailing R/T is the
-direction (python-can reads it; canplayer ignores it). Error frames carry CAN_ERR_FLAG in
-the id (8 hex digits), remote frames `#R<dlc>`, ids above 0x7FF or with flags bit2 set are
-written as 29-bit ids (8 hex digits).
+candump -L lines, `(seconds.micro) vcan0 181#0102030405060708 R`, replay with can-utils'
+canplayer and read back with python-can's `can.LogReader`. The interface is the one the
+run used (`bus.channel` of the stored config). Times are the loop's monotonic clock, as
+candump's own; `absolute=True` gives epoch times instead, through the wall/monotonic pair
+the run stored (metadata `clock`). The trailing R/T is the direction (python-can reads it;
+canplayer ignores it). Error frames carry CAN_ERR_FLAG in the id (8 hex digits), remote
+frames `#R<dlc>`, ids above 0x7FF or with flags bit2 set are written as 29-bit ids.
+
+CSV: one row per cycle, a column per value, each named for what it is, with its unit
+(`q1_rad`, `tau_cmd2_Nm`, joints 1-based as in the plots and the DBC); the `internals` are
+named for the logged controller (docs/logs.md lists every column).
 """
 
 from __future__ import annotations
 
+import re
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -16,12 +23,49 @@ from typing import TextIO
 
 import numpy as np
 
+from configs import get_dotted
 from drivers.frames import FLAG_ERROR_FRAME, FLAG_EXTENDED_ID, FLAG_REMOTE_FRAME
-from hil.log.mcapio import LogError, read_log
+from hil.log.mcapio import LogData, LogError, read_log
 from hil.log.record import FIELDS
 from hil.offline.outputs import refuse_overwrite
 
 CAN_ERR_FLAG = 0x20000000
+DEFAULT_CHANNEL = "can0"   # for a log whose config names no usable interface
+_CHANNEL_NAME = re.compile(r"[A-Za-z0-9_.:@-]{1,64}")
+
+
+def _joints(name: str, unit: str) -> list[str]:
+    return [f"{name}{j}_{unit}" for j in (1, 2)]
+
+
+def _terms(unit: str, *terms: str) -> list[str]:
+    """Per term, joint 1 then joint 2: the order the PID family fills internals in."""
+    return [f"{t}{j}_{unit}" for t in terms for j in (1, 2)]
+
+
+# Controller.internals per kind, as each controller module's docstring defines them.
+INTERNALS_COLUMNS: dict[str, list[str]] = {
+    "dtsmnac": ["F_hat1_rad", "F_hat2_rad", "G_hat11_urad_per_Nm", "G_hat12_urad_per_Nm",
+                "G_hat21_urad_per_Nm", "G_hat22_urad_per_Nm", "delta_hat1_urad", "delta_hat2_urad"],
+    "pid": _terms("Nm", "P", "I", "D") + _joints("pid_e", "rad"),
+    "pid_ff": _terms("Nm", "P", "I", "D", "tau_ff"),
+    "computed_torque": _terms("rad_s2", "P", "I", "D", "v"),
+}
+
+# Record field -> its CSV columns ("internals" is filled per controller kind).
+RECORD_COLUMNS: dict[str, list[str]] = {
+    "t": ["t_s"],
+    "q": _joints("q", "rad"), "q_ref": _joints("q_ref", "rad"), "e": _joints("e", "rad"),
+    "s": _joints("s", "rad"),
+    "tau_ctrl": _joints("tau_ctrl", "Nm"), "tau_cmd": _joints("tau_cmd", "Nm"),
+    "tau_act": _joints("tau_act", "Nm"),
+    "xy": ["x_m", "y_m"], "xy_ref": ["x_ref_m", "y_ref_m"],
+    "k": ["k"], "mono_ns": ["mono_ns"],
+    "wake_jitter_us": ["wake_jitter_us"], "compute_us": ["compute_us"], "latency_us": ["latency_us"],
+    "cycle_us": ["cycle_us"], "bus_load": ["bus_load_share"],
+    "missed": _joints("missed", "cycles"), "statusword": ["statusword1", "statusword2"],
+    "overruns": ["overruns_periods"], "flags": ["flags"], "samples": ["samples"],
+}
 
 
 @contextmanager
@@ -50,10 +94,30 @@ def candump_line(t_ns: int, can_id: int, data: bytes, direction: int, flags: int
     return f"({stamp}) {channel} {ident}#{payload}{suffix}\n"
 
 
-def _write_candump(frames: np.ndarray, f: TextIO, channel: str) -> int:
+def channel_of(log: LogData) -> str:
+    """The interface the run used (`bus.channel`), or DEFAULT_CHANNEL where the stored config
+    has none a candump line can carry (one word: no space, no `#`)."""
+    channel = get_dotted(log.config, "bus.channel")
+    if isinstance(channel, bool) or not isinstance(channel, str | int):
+        return DEFAULT_CHANNEL
+    return str(channel) if _CHANNEL_NAME.fullmatch(str(channel)) else DEFAULT_CHANNEL
+
+
+def epoch_offset_ns(log: LogData) -> int:
+    """Epoch minus monotonic clock, ns, from the pair the run stored when it started."""
+    clock = log.metadata.get("clock")
+    pair = [clock.get(k) if isinstance(clock, dict) else None for k in ("epoch_ns", "monotonic_ns")]
+    if not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**63 for v in pair):
+        raise LogError(f"{log.path}: no wall-clock reference stored (metadata 'clock'; logs before it "
+                       "have none), so absolute times cannot be given: export without --absolute-time")
+    return pair[0] - pair[1]
+
+
+def _write_candump(frames: np.ndarray, f: TextIO, channel: str, offset_ns: int) -> int:
+    t_ns = frames["t_ns"].astype(np.int64) + np.int64(offset_ns)
     lines = [
         candump_line(t, cid, bytes(d[:n]), dr, fl, channel)
-        for t, cid, n, dr, fl, d in zip(frames["t_ns"].tolist(), frames["can_id"].tolist(),
+        for t, cid, n, dr, fl, d in zip(t_ns.tolist(), frames["can_id"].tolist(),
                                         frames["dlc"].tolist(), frames["direction"].tolist(),
                                         frames["flags"].tolist(), frames["data"], strict=True)
     ]
@@ -61,22 +125,21 @@ def _write_candump(frames: np.ndarray, f: TextIO, channel: str) -> int:
     return len(lines)
 
 
-def csv_columns() -> list[str]:
-    """Every record field flattened: arrays become name_0, name_1, ..."""
-    cols = []
-    for name, _typ, n in FIELDS:
-        cols += [f"{name}_{i}" for i in range(n)] if n > 1 else [name]
-    return cols
+def csv_columns(controller: str | None = None) -> list[str]:
+    """The CSV header: every record field, the internals named for `controller` (or numbered)."""
+    internals = INTERNALS_COLUMNS.get(controller or "", [f"internals{i + 1}" for i in range(8)])
+    return [c for name, _typ, _n in FIELDS
+            for c in (internals if name == "internals" else RECORD_COLUMNS[name])]
 
 
-def _write_csv(records: np.ndarray, f: TextIO) -> int:
+def _write_csv(records: np.ndarray, f: TextIO, controller: str | None) -> int:
     fmts, blocks = [], []
     for name, typ, n in FIELDS:
         col = records[name].reshape(len(records), n)
         fmt = {"f8": "%.17g", "f4": "%.9g"}.get(typ, "%d")
         fmts += [fmt] * n
         blocks.append(col.astype(np.float64) if typ[0] == "f" else col.astype(np.int64))
-    f.write(",".join(csv_columns()) + "\n")
+    f.write(",".join(csv_columns(controller)) + "\n")
     if len(records):
         table = np.empty((len(records), len(fmts)), dtype=object)
         i = 0
@@ -87,16 +150,19 @@ def _write_csv(records: np.ndarray, f: TextIO) -> int:
     return len(records)
 
 
-def export_log(path: str | Path, fmt: str, out: str | Path, channel: str = "can0") -> int:
-    """Write `fmt` ("candump" or "csv") of the log at `path` to `out` ("-" = stdout); rows written."""
+def export_log(path: str | Path, fmt: str, out: str | Path, absolute_time: bool = False) -> int:
+    """Write `fmt` ("candump" or "csv") of the log at `path` to `out` ("-" = stdout); rows written.
+
+    `absolute_time`: candump times since the epoch instead of the monotonic clock."""
     if fmt not in ("candump", "csv"):
         raise LogError(f"--format {fmt}: must be candump or csv")
+    if absolute_time and fmt != "candump":
+        raise LogError("--absolute-time: only for --format candump (the CSV has t_s and mono_ns)")
     if str(out) != "-":
         refuse_overwrite(out, path)
     log = read_log(path)
+    offset = epoch_offset_ns(log) if absolute_time else 0
     with _open_out(out) as f:
         if fmt == "candump":
-            return _write_candump(log.frames, f, channel)
-        return _write_csv(log.records, f)
-
-
+            return _write_candump(log.frames, f, channel_of(log), offset)
+        return _write_csv(log.records, f, get_dotted(log.config, "controller.kind"))

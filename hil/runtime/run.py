@@ -70,6 +70,7 @@ def run_metadata(config: Config, rt_report: dict | None, argv: list[str]) -> dic
         "host": socket.gethostname(),
         "platform": platform.platform(),
         "started_utc": dt.datetime.now(dt.timezone.utc).isoformat(),
+        "clock": {"epoch_ns": time.time_ns(), "monotonic_ns": time.monotonic_ns()},  # frames' t_ns -> epoch
         "versions": {
             "python": platform.python_version(),
             "numpy": np.__version__,
