@@ -51,6 +51,16 @@ def _bus_sets(spec: str | None) -> list[str]:
     return sets
 
 
+def _live_sets(spec: str | None) -> list[str]:
+    """--live [HOST:]PORT as live.host / live.port (the host only if given: 127.0.0.1 otherwise)."""
+    if spec is None:
+        return []
+    host, _, port = spec.rpartition(":")
+    if not port.isdigit() or int(port) > 65535 or (":" in spec and not host):
+        raise BadInput(f"--live {spec!r}: expected [HOST:]PORT, e.g. 8765 or 0.0.0.0:8765")
+    return [f"live.port={int(port)}"] + ([f"live.host={json.dumps(host.strip('[]'))}"] if host else [])
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hil", description="SR-800 hardware-in-the-loop CAN bridge")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -66,6 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--torque-off", action="store_true",
                      help="read encoders, command zero torque (wiring, direction and scaling check)")
     run.add_argument("--no-progress", action="store_true")
+    run.add_argument("--live", metavar="[HOST:]PORT",
+                     help="serve the run over the Foxglove WebSocket protocol (host 127.0.0.1 unless given)")
 
     emulate = sub.add_parser("emulate", help="run the emulated SR-800 drives on a CAN bus")
     _config_args(emulate)
@@ -93,10 +105,15 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("log")
     export.add_argument("--format", required=True, choices=["candump", "csv"])
     export.add_argument("--out", metavar="PATH")
+    export.add_argument("--absolute-time", action="store_true", help="candump: epoch times")
 
     recover = sub.add_parser("recover", help="rewrite an unfinished log as a complete one")
     recover.add_argument("log")
     recover.add_argument("--out", metavar="PATH")
+
+    view = sub.add_parser("view", help="serve a log over the Foxglove WebSocket protocol, with playback")
+    view.add_argument("log")
+    view.add_argument("--port", type=int, default=8765, metavar="PORT", help="on 127.0.0.1 (0: any port)")
 
     doctor = sub.add_parser("doctor", help="check this machine and bus for real-time CAN")
     _config_args(doctor)
@@ -152,7 +169,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _run_sets(args: argparse.Namespace) -> list[str]:
     """`hil run`'s shorthand flags as the config keys they stand for."""
-    extra = _bus_sets(args.bus)
+    extra = _bus_sets(args.bus) + _live_sets(args.live)
     if args.controller:
         extra.append(f"controller.kind={args.controller}")
     if args.duration is not None:
@@ -305,7 +322,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     log = Path(args.log)
     out = Path(args.out) if args.out else log.with_suffix(".log" if args.format == "candump" else ".csv")
-    n = export_log(log, args.format, out)
+    n = export_log(log, args.format, out, args.absolute_time)
     print(f"{out}: {n} {'frames' if args.format == 'candump' else 'rows'}")
     return 0
 
@@ -317,6 +334,22 @@ def cmd_recover(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else log.with_name(log.stem + "-recovered.mcap")
     print(json.dumps(recover_log(log, out), indent=2))
     return 0
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """Serves until SIGINT or SIGTERM, its only way to end: exit 0 then."""
+    from hil.offline.view import view_log
+
+    if not 0 <= args.port <= 65535:
+        raise BadInput(f"--port {args.port}: expected 0..65535")
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _raise_interrupt)
+    try:
+        return view_log(Path(args.log), args.port)
+    except KeyboardInterrupt:
+        return 0
+    except RuntimeError as err:  # the SDK's server could not bind
+        raise BadInput(f"--port {args.port}: cannot serve ({err})") from None
 
 
 def cmd_doctor(args: argparse.Namespace) -> int:
@@ -331,7 +364,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
 COMMANDS = {
     "run": cmd_run, "emulate": cmd_emulate, "inspect": cmd_inspect, "plot": cmd_plot,
     "compare": cmd_compare, "replay": cmd_replay, "export": cmd_export, "recover": cmd_recover,
-    "doctor": cmd_doctor, "sweep": cmd_sweep, "tune": cmd_tune,
+    "doctor": cmd_doctor, "sweep": cmd_sweep, "tune": cmd_tune, "view": cmd_view,
 }
 
 

@@ -142,7 +142,8 @@ BAD = [
                                       "space": {"controller.pid.bandwidth_hz": {"low": 3, "high": 9}},
                                       "start": {"controller.pid.bandwidth_hz": 10}}}},
      "start: controller.pid.bandwidth_hz is outside its space"),
-    ({**TINY, "train": {"x": {"plant.payload_kg": "heavy"}}}, "pid on train.x: config key 'plant.payload_kg'"),
+    ({**TINY, "train": {"x": {"plant.payload_kg": "heavy"}}},
+     "pid on train.x: config key 'plant.payload_kg'"),
 ]
 
 

@@ -18,6 +18,7 @@ torn record starts.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import mmap
 import os
@@ -69,9 +70,14 @@ def _meta_strings(d: dict[str, Any]) -> dict[str, str]:
 
 
 class LogWriter:
-    """Writes one bridge log; used by the writer process and by `hil recover`."""
+    """Writes one bridge log; used by the writer process and by `hil recover`.
 
-    def __init__(self, path: Path, compression: str = "zstd", chunk_size: int = 262144):
+    `time_origin_ns` is added to every packed message's log time (robot time): the wall-clock
+    start of the run, so Foxglove's timeline shows a date (0: log time is robot time)."""
+
+    def __init__(self, path: Path, compression: str = "zstd", chunk_size: int = 262144,
+                 time_origin_ns: int = 0):
+        self.time_origin_ns = time_origin_ns
         self._file = open(path, "wb")  # noqa: SIM115 - closed in finish()
         self.mcap = Writer(
             self._file,
@@ -93,10 +99,10 @@ class LogWriter:
     def write(self, channel: LogChannel, *data: Any) -> None:
         """Pack `data` with the channel's packer and add the messages."""
         cid = self.channels[channel.topic]
-        add = self.mcap.add_message
+        add, origin = self.mcap.add_message, self.time_origin_ns
         n = 0
         for log_time, payload, publish_time, sequence in channel.pack(*data):
-            add(cid, log_time, payload, publish_time, sequence)
+            add(cid, origin + log_time, payload, publish_time, sequence)
             n += 1
         self.counts[channel.topic] += n
 
@@ -110,6 +116,17 @@ class LogWriter:
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS: a crash now loses nothing before it."""
         self.mcap.flush()
+
+    def abandon(self) -> None:
+        """After a write failed (a full disk): the file keeps what reached it, and whatever is
+        still buffered goes to /dev/null instead, now or when the buffer is collected."""
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, self._file.fileno())
+        finally:
+            os.close(null)
+        with contextlib.suppress(OSError, ValueError):
+            self._file.close()
 
     def finish(self, summary: dict[str, Any] | None = None) -> None:
         if summary is not None:
