@@ -227,8 +227,9 @@ def replace_block(text: str, name: str, block: str) -> str:
 
 
 def render(text: str, data: dict[str, Any]) -> str:
-    """README text with both blocks made from the JSON `data`."""
-    text = replace_block(text, "robustness", robustness_block(data))
+    """README text with the blocks the JSON `data` has made from it (a block it lacks is kept)."""
+    if data.get("runs"):
+        text = replace_block(text, "robustness", robustness_block(data))
     return replace_block(text, "headline", headline_block(data)) if data.get("tune") else text
 
 
@@ -313,6 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--readme", default=str(ROOT / "README.md"))
     ap.add_argument("--json", default=str(ROOT / "bench" / "robustness.json"))
     ap.add_argument("--no-tune", action="store_true", help="the robustness table only")
+    ap.add_argument("--no-sweep", action="store_true", help="the headline only")
     ap.add_argument("--render", action="store_true", help="only rewrite the README from --json")
     ap.add_argument("--check", action="store_true", help="then print PASS/FAIL per acceptance criterion")
     args = ap.parse_args(argv)
@@ -321,7 +323,8 @@ def main(argv: list[str] | None = None) -> int:
     readme, json_path = Path(args.readme), Path(args.json)
     text = readme.read_text()
     try:
-        render(text, {"header": "", "runs": [], "sets": {}})  # no markers: fail now, not after the runs
+        for name in BLOCKS:  # no markers: fail now, not after the runs
+            replace_block(text, name, "")
     except ValueError as err:
         ap.error(f"--readme {readme}: {err}")
     if args.render:
@@ -329,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         started = dt.datetime.now().astimezone()
         t0 = time.perf_counter()
-        runs = sweep_runs(Path(args.out), args.workers)
+        runs = [] if args.no_sweep else sweep_runs(Path(args.out), args.workers)
         tune = None if args.no_tune else tune_results(Path(args.out), args.workers)
         wall = time.perf_counter() - t0
         info = machine()
