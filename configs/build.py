@@ -16,6 +16,7 @@ from dataclasses import MISSING, fields, is_dataclass
 from functools import cache
 from typing import Any
 
+from configs.pdo import RPDO_ROLES, TPDO_ROLES, layout_problem
 from configs.schema import Check, Config
 
 
@@ -186,6 +187,10 @@ def check_relations(c: Config) -> None:
     if proto.heartbeat_timeout_ms <= proto.producer_heartbeat_ms:
         fail("protocol.heartbeat_timeout_ms", "must be longer than protocol.producer_heartbeat_ms")
     _check_ids(c)
+    for key, roles, rx in (("tpdo1_map", TPDO_ROLES, False), ("rpdo1_map", RPDO_ROLES, True)):
+        problem = layout_problem(getattr(proto, key), roles, rx)
+        if problem is not None:
+            fail(f"protocol.{key}", problem)
     for i, j in enumerate(c.joints):
         low, high = j.position_limit_rad
         if low >= high:

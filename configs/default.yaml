@@ -44,6 +44,13 @@ protocol:                    # CiA 301/402 ids (docs/design.md §3)
   heartbeat_timeout_ms: 300  # a drive heartbeat older than this -> safe stop
   rpdo_loss_syncs: 10        # drive reaction after this many SYNCs without an RPDO
   abort_connection_option: 2 # 0x6007: 1 = fault, 2 = disable voltage, 3 = quick stop (all take the torque off)
+  # PDO mapping (CiA 301 entries: index << 16 | sub << 8 | bits; docs/robot.md §4). At bring-up,
+  # in pre-operational, `write` maps TPDO1/RPDO1 by SDO (COB-ID 0x1800/0x1400 with the PDO
+  # disabled while mapped, transmission type 1 = every SYNC, entries in 0x1A00/0x1600) and reads
+  # every object back; `check` writes nothing and only reads back. Any difference stops bring-up.
+  pdo_mapping: write
+  tpdo1_map: [0x60410010, 0x60640020, 0x60770010]  # statusword, position actual, torque actual (+ others, ignored)
+  rpdo1_map: [0x60400010, 0x60710010]              # controlword, target torque
 
 # Per-joint scaling. ASSUMPTIONS: no SR-800 datasheet was found; 2048-line encoders (x4),
 # 50:1 gears, 40 / 20 N·m rated, 250 % max torque. Change them for your drives.
@@ -188,6 +195,12 @@ faults:
   malformed_rate: 0.0
   encoder_glitch_rate: 0.0
   error_frame_rate: 0.0
+
+# The emulated drives' own PDO mapping at power-on, unlike the bridge's protocol.*_map (as a
+# real drive's factory mapping is): a bridge that did not map them would read the wrong layout.
+emulator:
+  tpdo1_map: [0x60410010, 0x60770010, 0x60640020]  # statusword, torque actual, position actual
+  rpdo1_map: [0x60710010, 0x60400010]              # target torque, controlword
 
 log:
   dir: logs

@@ -26,6 +26,7 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
 }
 
 U16 = 0xFFFF
+U32 = 0xFFFFFFFF
 CAN_ID_MAX = 0x7FF
 
 
@@ -115,6 +116,9 @@ class ProtocolConfig:
     heartbeat_timeout_ms: int = num(1, 2**31 - 1)
     rpdo_loss_syncs: int = num(1, U16)
     abort_connection_option: int = choice(1, 2, 3)  # 0 (keep torque) is refused on purpose
+    pdo_mapping: str = choice("write", "check")      # write 0x1400/0x1600/0x1800/0x1A00, or only read back
+    tpdo1_map: tuple[int, ...] = num(0, U32)         # 0x1A00:1.. entries (configs/pdo.py checks them)
+    rpdo1_map: tuple[int, ...] = num(0, U32)         # 0x1600:1.. entries
 
 
 @dataclass(frozen=True)
@@ -287,6 +291,14 @@ class FaultsConfig:
 
 
 @dataclass(frozen=True)
+class EmulatorConfig:
+    """What the emulated drives power up with that the bridge must change (docs/emulator.md)."""
+
+    tpdo1_map: tuple[int, ...] = num(0, U32)    # 0x1A00 at power-on / reset communication
+    rpdo1_map: tuple[int, ...] = num(0, U32)    # 0x1600 at power-on / reset communication
+
+
+@dataclass(frozen=True)
 class LogConfig:
     dir: str = field()
     path: str | None = field()
@@ -312,4 +324,5 @@ class Config:
     controller: ControllerConfig
     plant: PlantConfig
     faults: FaultsConfig
+    emulator: EmulatorConfig
     log: LogConfig

@@ -72,6 +72,7 @@ class DriveLink:
         sync_counter: bool = True,
         on_frame: Callable[[int, int, bytes, int, int], object] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        codec: protocol.PdoCodec | None = None,
     ) -> None:
         self.bus = bus
         self.ids = ids
@@ -86,10 +87,7 @@ class DriveLink:
             arbitration_id=self.ids.sync_id, data=b"\x01" if self.sync_counter_on else b"",
             is_extended_id=False,
         )
-        self.rpdo_msgs = [
-            can.Message(arbitration_id=self.ids.rpdo1(d.node), data=bytes(4), is_extended_id=False)
-            for d in self.drives
-        ]
+        self.use_codec(codec if codec is not None else protocol.PdoCodec.of())
         self.heartbeat_msg = can.Message(
             arbitration_id=self.ids.heartbeat(self.ids.master_node_id),
             data=protocol.encode_heartbeat(protocol.HB_OPERATIONAL), is_extended_id=False,
@@ -104,6 +102,18 @@ class DriveLink:
         self.bus_off = False
         self.cycle_bits = 0  # bits on the wire since the last SYNC (bus load)
         self.new_emcy: list[tuple[int, int, int]] = []  # (node, code, register) since last look
+
+    def use_codec(self, codec: protocol.PdoCodec) -> None:
+        """Decode TPDO1 and encode RPDO1 with this mapping's codec from now on (chosen once
+        the drives are mapped; per frame it is one struct call)."""
+        self.tpdo_length = codec.tpdo_length
+        self.tpdo_unpack = codec.unpack
+        self.pack_rpdo_into = codec.pack_rpdo_into
+        self.rpdo_msgs = [
+            can.Message(arbitration_id=self.ids.rpdo1(d.node), data=bytes(codec.rpdo_length),
+                        is_extended_id=False)
+            for d in self.drives
+        ]
 
     # --- sending -------------------------------------------------------------------------
 
@@ -135,8 +145,9 @@ class DriveLink:
         return self._send(self.sync_msg)
 
     def send_torques(self, controlword: int, units0: int, units1: int) -> None:
-        protocol.pack_rpdo1_into(self.rpdo_msgs[0].data, controlword, units0)
-        protocol.pack_rpdo1_into(self.rpdo_msgs[1].data, controlword, units1)
+        pack = self.pack_rpdo_into
+        pack(self.rpdo_msgs[0].data, controlword, units0)
+        pack(self.rpdo_msgs[1].data, controlword, units1)
         self._send(self.rpdo_msgs[0])
         self._send(self.rpdo_msgs[1])
 
@@ -168,11 +179,10 @@ class DriveLink:
         kind, i = route
         drive = self.drives[i]
         if kind == _KIND_TPDO:
-            tpdo = protocol.decode_tpdo1(data)
-            if tpdo is None:
+            if len(data) != self.tpdo_length:
                 self.counters.malformed += 1
                 return 0
-            drive.statusword, drive.position, drive.torque = tpdo
+            drive.statusword, drive.position, drive.torque = self.tpdo_unpack(data)
             drive.fresh = True
             return 1 << i
         if kind == _KIND_HEARTBEAT:
@@ -250,7 +260,9 @@ class DriveLink:
         assert reply is not None
         if reply[0] == protocol.SDO_ABORT:
             code = struct.unpack("<I", reply[3])[0]
-            raise SdoError(f"node {node}: SDO 0x{reply[1]:04X}:{reply[2]} aborted, code 0x{code:08X}")
+            meaning = protocol.SDO_ABORT_MEANING.get(code)
+            raise SdoError(f"node {node}: SDO 0x{reply[1]:04X}:{reply[2]} aborted, code 0x{code:08X}"
+                           + (f" ({meaning})" if meaning else ""))
         return reply
 
     def sdo_download(self, i: int, index: int, sub: int, value: bytes, timeout_s: float = 0.5) -> None:

@@ -1,8 +1,9 @@
 """Bringing the drives up and down (docs/design.md §6).
 
 Up: NMT reset communication, boot-up seen, drives configured over SDO (CST mode, cycle
-period, heartbeats, comm-loss reaction), NMT start, heartbeats seen, then the CiA 402
-enable sequence driven by the controlword of the cyclic torque frame with zero torque.
+period, heartbeats, comm-loss reaction, then the PDO mapping: written and read back, or only
+read back), NMT start, heartbeats seen, then the CiA 402 enable sequence driven by the
+controlword of the cyclic torque frame with zero torque.
 Down: zero torque for a few SYNCs, disable, NMT pre-operational.
 """
 
@@ -32,6 +33,9 @@ class DriveParameters:
     producer_heartbeat_ms: int     # 0x1017
     consumer_heartbeat_ms: int     # 0x1016:1, watching the master's heartbeat
     abort_connection_option: int   # 0x6007: the reaction to a lost master
+    pdo_mapping: str = "write"     # "write": map the PDOs and read back; "check": only read back
+    tpdo1_map: tuple[int, ...] = protocol.TPDO1_LAYOUT  # 0x1A00 entries
+    rpdo1_map: tuple[int, ...] = protocol.RPDO1_LAYOUT  # 0x1600 entries
 
 
 def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], params: DriveParameters,
@@ -57,6 +61,7 @@ def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], p
             link.sdo_download(i, 0x6072, 0, struct.pack("<H", joint.max_torque_permille))
             mode = struct.unpack("<b", link.sdo_upload(i, 0x6061, 0)[:1])[0]
             rated_mnm = struct.unpack("<I", link.sdo_upload(i, 0x6076, 0).ljust(4, b"\0"))[0]
+            map_pdos(link, i, params)
         except SdoError as err:
             raise StartupError(str(err)) from None
         if mode != protocol.MODE_CST:
@@ -111,3 +116,39 @@ def shut_down(link: DriveLink, idle: IdleCycle, holding: int = protocol.CW_ENABL
     for controlword in (holding, protocol.CW_SHUTDOWN, off, off):
         idle(controlword)
     link.send_nmt(protocol.NMT_PRE_OPERATIONAL)
+
+
+def _pdos(link: DriveLink, node: int, params: DriveParameters) -> tuple[tuple[int, int, int, tuple[int, ...], str], ...]:
+    """(communication index, mapping index, COB-ID, entries, config key) of RPDO1 and TPDO1."""
+    ids = link.ids
+    return ((0x1400, 0x1600, ids.rpdo1(node), params.rpdo1_map, "protocol.rpdo1_map"),
+            (0x1800, 0x1A00, ids.tpdo1(node), params.tpdo1_map, "protocol.tpdo1_map"))
+
+
+def map_pdos(link: DriveLink, i: int, params: DriveParameters) -> None:
+    """CiA 301's mapping sequence for RPDO1 and TPDO1 (unless only checking), then every
+    object read back: a drive that kept anything else stops the bring-up, naming it."""
+    node = link.drives[i].node
+    u8, u32 = struct.Struct("<B").pack, struct.Struct("<I").pack
+    write = params.pdo_mapping == "write"
+    for comm, mapping, cob, entries, key in _pdos(link, node, params):
+        if write:
+            link.sdo_download(i, comm, 1, u32(cob | protocol.PDO_INVALID))  # the PDO stops existing
+            link.sdo_download(i, comm, 2, u8(protocol.PDO_SYNC_EVERY))
+            link.sdo_download(i, mapping, 0, u8(0))
+            for sub, entry in enumerate(entries, 1):
+                link.sdo_download(i, mapping, sub, u32(entry))
+            link.sdo_download(i, mapping, 0, u8(len(entries)))
+            link.sdo_download(i, comm, 1, u32(cob))
+        wanted = [(comm, 1, cob, "COB-ID, PDO valid"), (comm, 2, protocol.PDO_SYNC_EVERY, "every SYNC"),
+                  (mapping, 0, len(entries), f"{len(entries)} entries, {key}")]
+        wanted += [(mapping, sub, e, f"{key}[{sub - 1}]") for sub, e in enumerate(entries, 1)]
+        for index, sub, want, what in wanted:
+            got = int.from_bytes(link.sdo_upload(i, index, sub), "little")
+            if index == comm and sub == 1:
+                got &= ~protocol.PDO_NO_RTR
+            if got != want:
+                fix = ("the drive did not keep what was written" if write else
+                       "map the drive, or set protocol.pdo_mapping=write")
+                raise StartupError(f"node {node}: PDO object 0x{index:04X}:{sub} reads 0x{got:X}, "
+                                   f"expected 0x{want:X} ({what}): {fix}")

@@ -2,8 +2,8 @@
 SystemInterface): the loop reads radians and N·m and writes N·m; counts, controlwords and
 statuswords stay in here.
 
-Life cycle: `configure` (NMT reset, boot-up, SDO parameters, NMT start, operational
-heartbeats), `activate` (the CiA 402 enable sequence), `settle_pose` (the start pose the
+Life cycle: `configure` (NMT reset, boot-up, SDO parameters and the PDO mapping, NMT start,
+operational heartbeats), `activate` (the CiA 402 enable sequence), `settle_pose` (the start pose the
 control begins from), then per control cycle `read` and `write`, and `deactivate` (zero
 torque, drives disabled, NMT pre-operational). The cycles without control that start-up and
 shut-down need are run here, paced by the caller's `pace` in real time.
@@ -147,6 +147,7 @@ class JointHardware:
         self.heartbeat_every = max(1, round(master_heartbeat_ms * 1e-3 / self.period))
         self.link = DriveLink(bus, ids, sync_counter=sync_counter, on_frame=on_frame,
                               clock=self.robot_time)
+        self.codec = protocol.PdoCodec.of(drives.tpdo1_map, drives.rpdo1_map)
         self.ids = ids
         self.state = JointState(ids.nodes)
         self._holding = protocol.CW_SHUTDOWN  # the controlword of every torque frame; set by activate
@@ -172,6 +173,7 @@ class JointHardware:
         """Communication up: NMT reset, boot-up, SDO parameters, NMT start, operational
         heartbeats. Returns notes (a drive disagreeing with the config); StartupError if not."""
         notes = configure_drives(self.link, self.scaling, self.parameters, timeout_s)
+        self.link.use_codec(self.codec)  # the drives now send and take the configured mapping
         start_operation(self.link, self._idle, max_cycles)
         return notes
 

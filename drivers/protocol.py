@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from operator import itemgetter
 
+from configs.pdo import ENTRY_BITS, RPDO_ROLES, TPDO_ROLES, layout_problem, split_entry
 from configs.schema import JointConfig, ProtocolConfig
 
 # NMT commands (CiA 301)
@@ -191,16 +194,67 @@ def encode_rpdo1(controlword: int, torque: int) -> bytes:
     return _RPDO1.pack(controlword, torque)
 
 
-def pack_rpdo1_into(buffer: bytearray, controlword: int, torque: int) -> None:
-    """encode_rpdo1 in place: the master rewrites its preallocated torque frames each cycle."""
-    _RPDO1.pack_into(buffer, 0, controlword, torque)
-
-
 def decode_rpdo1(data: bytes) -> tuple[int, int] | None:
     """(controlword, target torque in 0.1 % of rated) or None."""
     if len(data) != 4:
         return None
     return _RPDO1.unpack(data)
+
+
+# --- PDO mapping (CiA 301 0x1600 / 0x1A00 entries: index << 16 | sub << 8 | bits) ---------
+
+PDO_INVALID = 0x80000000        # COB-ID bit 31: the PDO does not exist (while it is mapped)
+PDO_NO_RTR = 0x40000000         # COB-ID bit 30: no remote request (a drive may set it on its own)
+PDO_SYNC_EVERY = 1              # transmission type 1: every SYNC
+# The layouts of the table above (docs/design.md §3): the codec a DriveLink starts with.
+TPDO1_LAYOUT = (0x60410010, 0x60640020, 0x60770010)  # statusword, position actual, torque actual
+RPDO1_LAYOUT = (0x60400010, 0x60710010)              # controlword, target torque
+_UNSIGNED = dict(zip(ENTRY_BITS, "BHI", strict=True))
+
+
+def _layout(entries: Sequence[int], roles: Sequence[tuple[int, str]]) -> tuple[struct.Struct, tuple[int, ...]]:
+    """The frame's struct (other objects as unsigned fields) and where each role sits in it."""
+    codes = dict(roles)
+    fmt = "<" + "".join(codes.get(split_entry(e)[0], _UNSIGNED[split_entry(e)[2]]) for e in entries)
+    where = [split_entry(e)[0] for e in entries]
+    return struct.Struct(fmt), tuple(where.index(index) for index, _ in roles)
+
+
+@dataclass(frozen=True)
+class PdoCodec:
+    """TPDO1 decoder and RPDO1 encoder for one mapping, built once (the bridge chooses it
+    when it configures the drives; per frame it is one struct call, as the fixed layout was).
+
+    `unpack(data)` gives (statusword, position, torque actual) of a TPDO1 of `tpdo_length`
+    bytes; `pack_rpdo_into(buffer, controlword, torque)` rewrites an RPDO1 of `rpdo_length`."""
+
+    tpdo_length: int
+    rpdo_length: int
+    unpack: Callable[[bytes], tuple[int, ...]]
+    pack_rpdo_into: Callable[[bytearray, int, int], None]
+
+    @classmethod
+    def of(cls, tpdo: Sequence[int] = TPDO1_LAYOUT, rpdo: Sequence[int] = RPDO1_LAYOUT) -> PdoCodec:
+        for entries, roles, name, rx in ((tpdo, TPDO_ROLES, "TPDO1", False), (rpdo, RPDO_ROLES, "RPDO1", True)):
+            problem = layout_problem(entries, roles, rx)
+            if problem is not None:
+                raise ValueError(f"{name} mapping {problem}")
+        t_struct, t_where = _layout(tpdo, TPDO_ROLES)
+        r_struct, r_where = _layout(rpdo, RPDO_ROLES)
+        unpack = t_struct.unpack
+        if t_where != (0, 1, 2) or len(tpdo) != 3:
+            pick, raw_unpack = itemgetter(*t_where), t_struct.unpack
+
+            def unpack(data: bytes) -> tuple[int, ...]:
+                return pick(raw_unpack(data))
+        pack_into = r_struct.pack_into
+        if r_where == (0, 1):
+            def pack_rpdo_into(buffer: bytearray, controlword: int, torque: int) -> None:
+                pack_into(buffer, 0, controlword, torque)
+        else:
+            def pack_rpdo_into(buffer: bytearray, controlword: int, torque: int) -> None:
+                pack_into(buffer, 0, torque, controlword)
+        return cls(t_struct.size, r_struct.size, unpack, pack_rpdo_into)
 
 
 # --- EMCY -------------------------------------------------------------------------------
@@ -235,6 +289,21 @@ SDO_ABORT_LENGTH = 0x06070010          # data type / length of service parameter
 SDO_ABORT_COMMAND = 0x05040001         # command specifier not valid
 SDO_ABORT_GENERAL = 0x08000000
 SDO_ABORT_STATE = 0x08000022           # cannot transfer because of present device state
+SDO_ABORT_NOT_MAPPABLE = 0x06040041    # object cannot be mapped to the PDO
+SDO_ABORT_PDO_LENGTH = 0x06040042      # number and length of mapped objects exceed the PDO length
+SDO_ABORT_MEANING = {
+    SDO_ABORT_UNSUPPORTED: "unsupported access to an object",
+    SDO_ABORT_READ_ONLY: "attempt to write a read-only object",
+    SDO_ABORT_NO_OBJECT: "object does not exist",
+    SDO_ABORT_VALUE_RANGE: "value range of parameter exceeded",
+    SDO_ABORT_NO_SUBINDEX: "sub-index does not exist",
+    SDO_ABORT_LENGTH: "data type or length does not match",
+    SDO_ABORT_COMMAND: "command specifier not valid",
+    SDO_ABORT_GENERAL: "general error",
+    SDO_ABORT_STATE: "not possible in the present device state",
+    SDO_ABORT_NOT_MAPPABLE: "object cannot be mapped to the PDO",
+    SDO_ABORT_PDO_LENGTH: "mapped objects exceed the PDO length",
+}
 
 
 def encode_sdo_download(index: int, sub: int, value: bytes) -> bytes:

@@ -16,7 +16,9 @@ What it models (docs/design.md §3):
   active" is never reported. Quick stop in torque mode: torque off at once, the drive stays
   in quick stop active (0x605A = 6 behaviour) until disable voltage or enable operation.
 - SYNC cycle: RPDO1 (controlword, target torque) is stored and applied at the next SYNC;
-  then the encoder is latched and TPDO1 sent. Torque acts only in operation enabled and
+  then the encoder is latched and TPDO1 sent. Both PDOs carry what 0x1A00 / 0x1600 map
+  (drivers/sr800sim/pdo.py: CiA 301's mapping rules); at power-on and after reset
+  communication that is `emulator.*_map`, not the bridge's layout, so a master must map them. Torque acts only in operation enabled and
   mode 10, not while the halt bit (8) is set, saturated at 0x6072.
 - Communication loss: `rpdo_loss_syncs` SYNCs in a row without RPDO1 in operation
   enabled, or the master's heartbeat missing for 0x1016's time -> EMCY 0x8250 / 0x8130 and
@@ -28,9 +30,12 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
-from configs.schema import JointConfig, ProtocolConfig
+from configs.build import fail
+from configs.pdo import OBJ_CONTROLWORD, OBJ_TARGET_TORQUE
+from configs.schema import EmulatorConfig, JointConfig, ProtocolConfig
 from drivers import protocol
 from drivers.protocol import JointScaling, ProtocolIds
+from drivers.sr800sim.pdo import Pdo, mapping_problem
 
 # Power drive states (CiA 402). "Not ready to switch on" passes on its own at power-on.
 SWITCH_ON_DISABLED, READY_TO_SWITCH_ON, SWITCHED_ON, OPERATION_ENABLED, QUICK_STOP_ACTIVE, FAULT = range(6)
@@ -87,13 +92,26 @@ class DriveSettings:
     consumer_heartbeat: int
     rpdo_loss_syncs: int
     abort_connection_option: int
+    tpdo1_map: tuple[int, ...]
+    rpdo1_map: tuple[int, ...]
 
     @classmethod
     def commissioned(cls, proto: ProtocolConfig, joint: JointConfig, index: int,
-                     period_s: float) -> DriveSettings:
-        """Drive `index` (joint index + 1's node) as the bridge would commission it."""
+                     period_s: float, emulator: EmulatorConfig | None = None) -> DriveSettings:
+        """Drive `index` (joint index + 1's node) as the bridge would commission it; its PDO
+        mapping the `emulator` section's (a factory mapping), else the bridge's."""
         ids = ProtocolIds.from_config(proto)
+        where = "emulator" if emulator is not None else "protocol"
+        maps = emulator if emulator is not None else proto
+        for key, mappable in (("tpdo1_map", TX_MAPPABLE), ("rpdo1_map", RX_MAPPABLE)):
+            entries = getattr(maps, key)
+            code = len(entries) > 8 or mapping_problem(entries, mappable)
+            if code:
+                fail(f"{where}.{key}", "the emulated drive refuses this mapping "
+                     f"({protocol.SDO_ABORT_MEANING.get(code, 'more than 8 entries')})")
         return cls(
+            tpdo1_map=tuple(maps.tpdo1_map),
+            rpdo1_map=tuple(maps.rpdo1_map),
             node=ids.nodes[index],
             ids=ids,
             scaling=JointScaling.from_config(joint),
@@ -134,8 +152,35 @@ OBJECTS: dict[tuple[int, int], tuple[struct.Struct, str, bool]] = {
     (0x6076, 0): (_U32, "rated_torque_mnm", False),
     (0x6077, 0): (_I16, "torque_actual", False),
     (0x6502, 0): (_U32, "supported_modes", False),
+    (0x1400, 0): (_U8, "pdo_comm_entries", False),
+    (0x1400, 1): (_U32, "rpdo.cob", True),
+    (0x1400, 2): (_U8, "rpdo.type", True),
+    (0x1600, 0): (_U8, "rpdo.count", True),
+    **{(0x1600, i): (_U32, f"rpdo.entries.{i}", True) for i in range(1, 9)},
+    (0x1800, 0): (_U8, "pdo_comm_entries", False),
+    (0x1800, 1): (_U32, "tpdo.cob", True),
+    (0x1800, 2): (_U8, "tpdo.type", True),
+    (0x1A00, 0): (_U8, "tpdo.count", True),
+    **{(0x1A00, i): (_U32, f"tpdo.entries.{i}", True) for i in range(1, 9)},
 }
 _INDICES = frozenset(index for index, _ in OBJECTS)
+# Names as the EDS gives them (drivers/sr800sim/eds.py writes it from this dictionary).
+OBJECT_NAMES = {
+    0x1000: "Device type", 0x1001: "Error register", 0x1006: "Communication cycle period",
+    0x1016: "Consumer heartbeat time", 0x1017: "Producer heartbeat time", 0x1018: "Identity object",
+    0x1400: "RPDO1 communication parameter", 0x1600: "RPDO1 mapping parameter",
+    0x1800: "TPDO1 communication parameter", 0x1A00: "TPDO1 mapping parameter",
+    0x603F: "Error code", 0x6007: "Abort connection option code", 0x6040: "Controlword",
+    0x6041: "Statusword", 0x6060: "Modes of operation", 0x6061: "Modes of operation display",
+    0x6064: "Position actual value", 0x606C: "Velocity actual value", 0x6071: "Target torque",
+    0x6072: "Max torque", 0x6076: "Motor rated torque", 0x6077: "Torque actual value",
+    0x6502: "Supported drive modes",
+}
+# What TPDO1 and RPDO1 may carry (sub 0 of these objects), with the drive attribute behind each.
+TX_MAPPABLE = {i: OBJECTS[(i, 0)][0] for i in (0x603F, 0x6041, 0x6061, 0x6064, 0x606C, 0x6077)}
+RX_MAPPABLE = {i: OBJECTS[(i, 0)][0] for i in (OBJ_CONTROLWORD, OBJ_TARGET_TORQUE)}
+_TX_ATTRS = {i: OBJECTS[(i, 0)][1] for i in TX_MAPPABLE}
+_RX_ATTRS = {i: OBJECTS[(i, 0)][1] for i in RX_MAPPABLE}
 
 
 class Drive:
@@ -145,6 +190,7 @@ class Drive:
     supported_modes = SUPPORTED_MODES
     consumer_entries = 1
     identity_entries = 4
+    pdo_comm_entries = 2
     vendor_id = VENDOR_ID
     product_code = PRODUCT_CODE
     revision = REVISION
@@ -166,6 +212,8 @@ class Drive:
         self.velocity = 0
         self.now_us = 0
         self.nmt = protocol.HB_BOOTUP
+        self.tpdo = Pdo(self._tpdo_id, settings.tpdo1_map, TX_MAPPABLE, _TX_ATTRS, rx=False)
+        self.rpdo = Pdo(ids.rpdo1(self.node), settings.rpdo1_map, RX_MAPPABLE, _RX_ATTRS, rx=True)
         self._reset_communication()
         self._reset_application()
 
@@ -195,6 +243,21 @@ class Drive:
         self.consumer_heartbeat = s.consumer_heartbeat
         self._master_hb_us: int | None = None
         self._next_hb_us = 0
+        self.tpdo.reset()
+        self.rpdo.reset()
+        self._remap()
+
+    def _remap(self) -> None:
+        """The PDO codecs for the mapping now in force (after a reset or a mapping write)."""
+        self._syncs_to_tpdo = self.tpdo.type
+        codec = self.tpdo.codec
+        self._tpdo_pack = None if codec is None else codec[0].pack
+        self._tpdo_attrs = () if codec is None else codec[1]
+        codec = self.rpdo.codec
+        self._rpdo_struct = None if codec is None else codec[0]
+        attrs = () if codec is None else codec[1]
+        self._rpdo_where = (attrs.index("controlword") if "controlword" in attrs else None,
+                            attrs.index("target_torque") if "target_torque" in attrs else None)
 
     def boot(self, now_us: int) -> None:
         """Send the boot-up frame and enter pre-operational (power-on, after a reset)."""
@@ -229,12 +292,15 @@ class Drive:
 
     def on_rpdo(self, data: bytes) -> bool:
         """Store RPDO1 for the next SYNC; False if it was malformed."""
-        if self.nmt != protocol.HB_OPERATIONAL:
+        frame = self._rpdo_struct
+        if self.nmt != protocol.HB_OPERATIONAL or frame is None:
             return True
-        rpdo = protocol.decode_rpdo1(data)
-        if rpdo is None:
+        if len(data) != frame.size:
             return False
-        self._rpdo = rpdo
+        values = frame.unpack(data)
+        cw, torque = self._rpdo_where
+        self._rpdo = (self.controlword if cw is None else values[cw],
+                      self.target_torque if torque is None else values[torque])
         return True
 
     def on_heartbeat(self, node: int, now_us: int) -> None:
@@ -261,9 +327,12 @@ class Drive:
                     self._comm_loss(protocol.EMCY_RPDO_TIMEOUT)
         self._check_consumer(now_us)
         self._update_torque()
-        if operational and heard:
-            self.tx.append((self.node, self._tpdo_id,
-                            protocol.encode_tpdo1(self.statusword, position, self.torque_actual)))
+        if operational and heard and self._tpdo_pack is not None:
+            self._syncs_to_tpdo -= 1
+            if not self._syncs_to_tpdo:
+                self._syncs_to_tpdo = self.tpdo.type
+                self.tx.append((self.node, self._tpdo_id,
+                                self._tpdo_pack(*[getattr(self, a) for a in self._tpdo_attrs])))
         ms = self.producer_heartbeat_ms
         if ms and now_us >= self._next_hb_us:
             self._send_heartbeat(now_us)
@@ -301,7 +370,11 @@ class Drive:
             code = protocol.SDO_ABORT_NO_SUBINDEX if index in _INDICES else protocol.SDO_ABORT_NO_OBJECT
             return protocol.encode_sdo_abort(index, sub, code)
         kind, attr, _ = entry
-        return protocol.encode_sdo_upload_response(index, sub, kind.pack(getattr(self, attr)))
+        return protocol.encode_sdo_upload_response(index, sub, kind.pack(self._get(attr)))
+
+    def _get(self, attr: str) -> int:
+        pdo, _, field = attr.partition(".")
+        return getattr(self, attr) if not field else getattr(self, pdo).get(field)
 
     def _download(self, command: int, index: int, sub: int, payload: bytes) -> bytes:
         entry = OBJECTS.get((index, sub))
@@ -322,6 +395,11 @@ class Drive:
 
     def _write(self, attr: str, value: int) -> int:
         """Store one written object; returns an SDO abort code, 0 if accepted."""
+        pdo, _, field = attr.partition(".")
+        if field:
+            code = getattr(self, pdo).set(field, value)
+            self._remap()
+            return code
         if attr == "controlword":
             self._set_controlword(value)
             self._update_torque()

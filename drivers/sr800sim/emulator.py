@@ -83,7 +83,8 @@ class Emulator:
         self.faults = FaultInjector(settings, self.stats)
         self._tx: list[tuple[int, int, bytes]] = []
         self.drives = tuple(
-            Drive(DriveSettings.commissioned(proto, config.joints[i], i, self.period_s), self._tx)
+            Drive(DriveSettings.commissioned(proto, config.joints[i], i, self.period_s, config.emulator),
+                  self._tx)
             for i in range(2))
         self._velocity_factor = tuple(
             d.settings.scaling.direction / d.settings.scaling.rad_per_count for d in self.drives

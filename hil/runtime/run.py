@@ -134,7 +134,9 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
                        safety.absurd_speed_rad_s)
     drives = DriveParameters(period_s=period, producer_heartbeat_ms=proto.producer_heartbeat_ms,
                              consumer_heartbeat_ms=proto.consumer_heartbeat_ms,
-                             abort_connection_option=proto.abort_connection_option)
+                             abort_connection_option=proto.abort_connection_option,
+                             pdo_mapping=proto.pdo_mapping, tpdo1_map=proto.tpdo1_map,
+                             rpdo1_map=proto.rpdo1_map)
     lockstep = loop.pacing == "lockstep"
 
     def pace() -> None:  # a period without control, in real time
