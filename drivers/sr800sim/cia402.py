@@ -370,9 +370,10 @@ class Drive:
             code = protocol.SDO_ABORT_NO_SUBINDEX if index in _INDICES else protocol.SDO_ABORT_NO_OBJECT
             return protocol.encode_sdo_abort(index, sub, code)
         kind, attr, _ = entry
-        return protocol.encode_sdo_upload_response(index, sub, kind.pack(self._get(attr)))
+        return protocol.encode_sdo_upload_response(index, sub, kind.pack(self.value_of(attr)))
 
-    def _get(self, attr: str) -> int:
+    def value_of(self, attr: str) -> int:
+        """The value behind one OBJECTS entry (a PDO parameter is "tpdo.cob", ...)."""
         pdo, _, field = attr.partition(".")
         return getattr(self, attr) if not field else getattr(self, pdo).get(field)
 
