@@ -118,7 +118,10 @@ def shut_down(link: DriveLink, idle: IdleCycle, holding: int = protocol.CW_ENABL
     link.send_nmt(protocol.NMT_PRE_OPERATIONAL)
 
 
-def _pdos(link: DriveLink, node: int, params: DriveParameters) -> tuple[tuple[int, int, int, tuple[int, ...], str], ...]:
+_Pdo = tuple[int, int, int, tuple[int, ...], str]
+
+
+def _pdos(link: DriveLink, node: int, params: DriveParameters) -> tuple[_Pdo, _Pdo]:
     """(communication index, mapping index, COB-ID, entries, config key) of RPDO1 and TPDO1."""
     ids = link.ids
     return ((0x1400, 0x1600, ids.rpdo1(node), params.rpdo1_map, "protocol.rpdo1_map"),

@@ -212,7 +212,8 @@ RPDO1_LAYOUT = (0x60400010, 0x60710010)              # controlword, target torqu
 _UNSIGNED = dict(zip(ENTRY_BITS, "BHI", strict=True))
 
 
-def _layout(entries: Sequence[int], roles: Sequence[tuple[int, str]]) -> tuple[struct.Struct, tuple[int, ...]]:
+def _layout(entries: Sequence[int],
+            roles: Sequence[tuple[int, str]]) -> tuple[struct.Struct, tuple[int, ...]]:
     """The frame's struct (other objects as unsigned fields) and where each role sits in it."""
     codes = dict(roles)
     fmt = "<" + "".join(codes.get(split_entry(e)[0], _UNSIGNED[split_entry(e)[2]]) for e in entries)
@@ -235,7 +236,8 @@ class PdoCodec:
 
     @classmethod
     def of(cls, tpdo: Sequence[int] = TPDO1_LAYOUT, rpdo: Sequence[int] = RPDO1_LAYOUT) -> PdoCodec:
-        for entries, roles, name, rx in ((tpdo, TPDO_ROLES, "TPDO1", False), (rpdo, RPDO_ROLES, "RPDO1", True)):
+        for entries, roles, name, rx in ((tpdo, TPDO_ROLES, "TPDO1", False),
+                                         (rpdo, RPDO_ROLES, "RPDO1", True)):
             problem = layout_problem(entries, roles, rx)
             if problem is not None:
                 raise ValueError(f"{name} mapping {problem}")

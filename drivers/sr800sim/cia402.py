@@ -18,8 +18,9 @@ What it models (docs/design.md §3):
 - SYNC cycle: RPDO1 (controlword, target torque) is stored and applied at the next SYNC;
   then the encoder is latched and TPDO1 sent. Both PDOs carry what 0x1A00 / 0x1600 map
   (drivers/sr800sim/pdo.py: CiA 301's mapping rules); at power-on and after reset
-  communication that is `emulator.*_map`, not the bridge's layout, so a master must map them. Torque acts only in operation enabled and
-  mode 10, not while the halt bit (8) is set, saturated at 0x6072.
+  communication that is `emulator.*_map`, not the bridge's layout, so a master must map them.
+  Torque acts only in operation enabled and mode 10, not while the halt bit (8) is set,
+  saturated at 0x6072.
 - Communication loss: `rpdo_loss_syncs` SYNCs in a row without RPDO1 in operation
   enabled, or the master's heartbeat missing for 0x1016's time -> EMCY 0x8250 / 0x8130 and
   the 0x6007 reaction (1 fault, 2 disable voltage, 3 quick stop; 0 "no action" is refused).

@@ -51,8 +51,9 @@ def _variable(drive: Drive, index: int, sub: int, name: str) -> list[str]:
 
 def eds_text(config: Config, joint: int = 0) -> str:
     """The EDS of the emulated drive of `joint` (0 or 1) as `config` commissions it."""
-    drive = Drive(DriveSettings.commissioned(config.protocol, config.joints[joint], joint, config.loop.period_s,
-                                             config.emulator), [])
+    settings = DriveSettings.commissioned(config.protocol, config.joints[joint], joint, config.loop.period_s,
+                                          config.emulator)
+    drive = Drive(settings, [])
     subs: dict[int, list[int]] = {}
     for index, sub in OBJECTS:
         subs.setdefault(index, []).append(sub)
@@ -80,8 +81,8 @@ def eds_text(config: Config, joint: int = 0) -> str:
         lines += [f"[{index:04X}]", f"ParameterName={name}", f"ObjectType={kind}",
                   f"SubNumber={len(subs[index])}", ""]
         for sub in subs[index]:
-            lines += [f"[{index:04X}sub{sub}]", *_variable(drive, index, sub, _SUB_NAMES.get(sub, f"{name} {sub}")),
-                      ""]
+            sub_name = _SUB_NAMES.get(sub, f"{name} {sub}")
+            lines += [f"[{index:04X}sub{sub}]", *_variable(drive, index, sub, sub_name), ""]
     return "\n".join(lines)
 
 
