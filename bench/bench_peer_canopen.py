@@ -148,6 +148,19 @@ class CanopenPeer:
         self.rpdo_ids = tuple(self.ids.rpdo1(n) for n in self.ids.nodes)
         self.tpdo_ids = tuple(self.ids.tpdo1(n) for n in self.ids.nodes)
 
+    def _map_pdos(self, node) -> None:
+        """CiA 301's mapping sequence, as the bridge does it: the emulated drives power up
+        with another layout (emulator.*_map)."""
+        proto = self.config.protocol
+        for comm, mapping, cob, entries in ((0x1400, 0x1600, self.ids.rpdo1(node.id), proto.rpdo1_map),
+                                            (0x1800, 0x1A00, self.ids.tpdo1(node.id), proto.tpdo1_map)):
+            node.sdo.download(comm, 1, struct.pack("<I", cob | protocol.PDO_INVALID))
+            node.sdo.download(mapping, 0, b"\0")
+            for sub, entry in enumerate(entries, 1):
+                node.sdo.download(mapping, sub, struct.pack("<I", entry))
+            node.sdo.download(mapping, 0, bytes((len(entries),)))
+            node.sdo.download(comm, 1, struct.pack("<I", cob))
+
     def start(self) -> None:
         net = self.network
         net.connect()
@@ -157,6 +170,7 @@ class CanopenPeer:
             node.sdo.download(0x6060, 0, struct.pack("<b", protocol.MODE_CST))
             node.sdo.download(0x1006, 0, struct.pack("<I", round(self.period * 1e6)))
             node.sdo.download(0x6072, 0, struct.pack("<H", joint.max_torque_permille))
+            self._map_pdos(node)
         for i, cob in enumerate(self.tpdo_ids):
             net.subscribe(cob, self._make_callback(i))
         master = self.ids.heartbeat(self.ids.master_node_id)

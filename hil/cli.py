@@ -101,6 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     doctor = sub.add_parser("doctor", help="check this machine and bus for real-time CAN")
     _config_args(doctor)
     doctor.add_argument("--bus", metavar="INTERFACE:CHANNEL")
+    doctor.add_argument("--eds", metavar="FILE", help="check a drive's EDS/DCF for what the bridge needs")
 
     sweep = sub.add_parser("sweep", help="run a grid / Monte Carlo of lockstep runs (docs/sweep.md)")
     sweep.add_argument("spec", metavar="SPEC.yaml")
@@ -276,10 +277,10 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 
 def cmd_doctor(args: argparse.Namespace) -> int:
-    from hil.runtime.doctor import format_checks, run_doctor
+    from hil.runtime.doctor import format_checks, run_doctor, run_eds_check
 
     config, _ = _load(args, _bus_sets(args.bus))
-    checks = run_doctor(config, args.bus)
+    checks = run_eds_check(config, args.eds) if args.eds else run_doctor(config, args.bus)
     print(format_checks(checks))
     return 1 if any(c.status == "fail" for c in checks) else 0
 

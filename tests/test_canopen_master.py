@@ -13,6 +13,7 @@ import time
 import can
 import canopen
 import pytest
+from design_map import design_mapped
 
 from drivers import protocol
 
@@ -29,7 +30,7 @@ def eventually(predicate, timeout_s: float = 5.0) -> bool:
 
 @pytest.fixture
 def network():
-    bus = can.Bus(interface="sr800sim", channel="sr800")
+    bus = can.Bus(interface="sr800sim", channel="sr800", config=design_mapped())
     net = canopen.Network(bus)
     net.NOTIFIER_CYCLE = 0.05  # a quick disconnect
     net.connect()

@@ -8,6 +8,7 @@ import threading
 import can
 import pytest
 import yaml
+from design_map import design_mapped
 
 import configs
 from configs import Config
@@ -56,7 +57,7 @@ def counts(cfg: Config, plant: SR800Plant) -> tuple[int, int]:
 
 
 def test_power_on_nmt_and_sync_frames_with_wire_timing():
-    cfg = configs.load()
+    cfg = design_mapped()
     emu = Emulator(cfg)
     assert drain(emu) == [(65 * US, 0x701, b"\x00"), (130 * US, 0x702, b"\x00")]  # boot-up
     emu.receive(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))  # 75 bits on the wire
@@ -78,7 +79,7 @@ def test_power_on_nmt_and_sync_frames_with_wire_timing():
 
 
 def test_sync_without_counter_and_a_busy_bus_delays_the_sync():
-    emu = Emulator(configs.load())
+    emu = Emulator(design_mapped())
     drain(emu)
     emu.receive(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
     for _ in range(4):  # four SDO round trips: 8 x 135 us after the NMT + heartbeats
@@ -90,7 +91,7 @@ def test_sync_without_counter_and_a_busy_bus_delays_the_sync():
 
 def test_torque_acts_from_the_sync_after_the_rpdo():
     """Positions equal a plant stepped directly with the same torques, one period late."""
-    cfg = configs.load()
+    cfg = design_mapped()
     emu = Emulator(cfg)
     ready(emu)
     plant = SR800Plant.of(cfg)
@@ -113,7 +114,7 @@ def test_torque_acts_from_the_sync_after_the_rpdo():
 
 
 def test_lockstep_runs_are_bit_for_bit_identical():
-    cfg = configs.from_mapping({
+    cfg = design_mapped({
         "plant": {"encoder_noise_counts": 2.0},
         "faults": dict(drop_rate=0.05, jitter_us=20.0, malformed_rate=0.02, encoder_glitch_rate=0.01,
                        error_frame_rate=0.02)})
@@ -134,7 +135,7 @@ def test_lockstep_runs_are_bit_for_bit_identical():
 
 
 def test_heartbeats_every_producer_period_of_emulated_time():
-    emu = Emulator(configs.load())
+    emu = Emulator(design_mapped())
     emu.receive(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
     drain(emu)
     beats = []
@@ -145,7 +146,7 @@ def test_heartbeats_every_producer_period_of_emulated_time():
 
 
 def test_ignored_and_malformed_frames_are_counted():
-    emu = Emulator(configs.load())
+    emu = Emulator(design_mapped())
     emu.receive(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
     emu.receive(can.Message(arbitration_id=0x201, data=bytes(4), is_extended_id=True))
     emu.receive(can.Message(arbitration_id=0x201, is_remote_frame=True, is_extended_id=False))
@@ -160,7 +161,7 @@ def test_ignored_and_malformed_frames_are_counted():
 
 
 def test_master_heartbeat_supervision_through_the_emulator():
-    cfg = configs.load()
+    cfg = design_mapped()
     emu = Emulator(cfg)
     ready(emu, (100, 100))
     emu.receive(msg(0x77F, b"\x05"))
@@ -174,7 +175,7 @@ def test_master_heartbeat_supervision_through_the_emulator():
 
 
 def test_wallclock_supervision_takes_torque_off_when_syncs_stop():
-    emu = Emulator(configs.load())
+    emu = Emulator(design_mapped())
     emu.supervise_wallclock(100.0)  # before the first SYNC: nothing runs
     assert emu.k == 0
     ready(emu, (300, 300))
@@ -198,7 +199,7 @@ def test_wallclock_supervision_takes_torque_off_when_syncs_stop():
 
 
 def test_report_is_json_ready():
-    emu = Emulator(configs.load())
+    emu = Emulator(design_mapped())
     report = emu.report()
     assert report["drives"][0] == {"node": 1, "nmt": protocol.HB_PRE_OPERATIONAL,
                                    "state": "switch on disabled",
@@ -222,7 +223,7 @@ def test_can_bus_sr800sim_from_dict_path_and_defaults(tmp_path):
 
 
 def test_sr800sim_filters_timeout_and_lockstep():
-    cfg = configs.load()
+    cfg = design_mapped()
     with can.Bus(interface="sr800sim", config=cfg,
                  can_filters=[{"can_id": 0x182, "can_mask": 0x7FF, "extended": False}]) as bus:
         assert bus.recv(0.01) is None  # boot-ups filtered out, then nothing: None after the timeout
@@ -236,7 +237,7 @@ def test_sr800sim_filters_timeout_and_lockstep():
 
 def test_sr800sim_serves_a_receiver_thread():
     """A Notifier-style thread blocks in recv(); frames sent from another thread wake it."""
-    bus = can.Bus(interface="sr800sim")
+    bus = can.Bus(interface="sr800sim", config=design_mapped())
     got: list[int] = []
     done = threading.Event()
 
@@ -261,7 +262,7 @@ def test_sr800sim_serves_a_receiver_thread():
 
 
 def test_shutdown_wakes_a_blocked_recv():
-    bus = can.Bus(interface="sr800sim")
+    bus = can.Bus(interface="sr800sim", config=design_mapped())
     while bus.recv(0.0) is not None:
         pass
     result: list = []
@@ -282,7 +283,7 @@ def test_shutdown_wakes_a_blocked_recv():
 # --- the emulator as its own node on a bus ------------------------------------------------
 
 def test_serve_on_a_virtual_bus():
-    cfg = configs.load()
+    cfg = design_mapped()
     drives = can.Bus(interface="virtual", channel="t_serve")
     master = can.Bus(interface="virtual", channel="t_serve")
     stop = threading.Event()
@@ -324,5 +325,5 @@ class FullQueueBus:
 
 def test_serve_counts_send_errors_and_stops_on_a_callable():
     bus = FullQueueBus()
-    result = serve(bus, Emulator(configs.load()), lambda: bus.calls >= 3, poll_s=0.0)
+    result = serve(bus, Emulator(design_mapped()), lambda: bus.calls >= 3, poll_s=0.0)
     assert result["send_errors"] == 2 and result["sent"] == 0 and result["syncs"] == 1

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from design_map import design_mapped
 
-import configs
 from configs import Config, ConfigError
 from drivers import protocol
 from drivers.sr800sim.emulator import Emulator
@@ -14,7 +14,7 @@ US = 1e-6
 
 
 def cfg_with(**faults) -> Config:
-    return configs.from_mapping({"faults": faults})
+    return design_mapped({"faults": faults})
 
 
 def run(cfg: Config, cycles: int = 1000, torque: tuple[int, int] = (50, 50)) -> tuple[Emulator, list]:
@@ -45,7 +45,7 @@ def tpdos(cycle: list, cob: int) -> list:
 
 
 def test_no_faults_by_default():
-    emu, cycles = run(configs.load(), 200)
+    emu, cycles = run(design_mapped(), 200)
     assert all(len(tpdos(c, 0x181)) == 1 and len(tpdos(c, 0x182)) == 1 for c in cycles)
     for key in ("dropped", "malformed_dlc", "malformed_id", "malformed_garbage", "encoder_glitches",
                 "error_frames", "silenced_tx", "drive_faults"):

@@ -46,7 +46,8 @@ class Pdo:
                  names: Mapping[int, str], rx: bool) -> None:
         self.wired_id = cob_id
         self.power_on = tuple(entries)
-        self.mappable = mappable
+        self.mappable = mappable   # what a mapping write may bring in
+        self.types = dict(mappable)  # and the types of what the power-on mapping holds
         self.names = names
         self.rx = rx
         self.reset()
@@ -66,7 +67,7 @@ class Pdo:
             self.codec = None
             return
         mapped = [split_entry(e)[0] for e in self.entries[1:self.count + 1]]
-        fmt = "<" + "".join(self.mappable[i].format.lstrip("<") for i in mapped)
+        fmt = "<" + "".join(self.types[i].format.lstrip("<") for i in mapped)
         self.codec = struct.Struct(fmt), tuple(self.names[i] for i in mapped)
 
     def get(self, field: str) -> int:
