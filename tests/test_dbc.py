@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import cantools
@@ -104,3 +105,31 @@ def test_value_tables_name_the_protocol_constants():
     emcy = db.get_message_by_frame_id(ids.emcy(1)).get_signal_by_name("ErrorCode_J1").choices
     codes = {protocol.EMCY_RPDO_TIMEOUT, protocol.EMCY_HEARTBEAT, protocol.EMCY_MOTOR, protocol.EMCY_NO_ERROR}
     assert codes <= set(emcy)
+
+
+def test_the_shipped_dbc_is_the_one_generated_from_the_default_config(tmp_path):
+    from drivers.dbcgen import SHIPPED, dbc_text, main
+
+    assert SHIPPED == DBC and DBC.read_text() == dbc_text(cfg)
+    out = tmp_path / "d.dbc"
+    assert main(["--out", str(out)]) == 0 and out.read_text() == DBC.read_text()
+    assert main(["--set", "loop.period_s=0"]) == 2
+
+
+@given(i32, i16, u16)
+def test_a_dbc_generated_for_another_mapping_and_scaling_decodes_that_codec(position, torque, statusword):
+    from drivers.dbcgen import dbc_text
+
+    joints = configs.to_dict(cfg)["joints"]
+    joints[1].update(direction=-1, zero_offset_counts=1000)
+    other = configs.from_mapping({"joints": joints, "protocol": {
+        "tpdo1_map": [0x60770010, 0x60640020, 0x60410010], "rpdo1_map": [0x60710010, 0x60400010]}})
+    other_db = cantools.database.load_string(dbc_text(other), database_format="dbc")
+    codec = protocol.PdoCodec.of(other.protocol.tpdo1_map, other.protocol.rpdo1_map)
+    data = struct.pack("<hiH", torque, position, statusword)
+    assert codec.unpack(data) == (statusword, position, torque)
+    decoded = other_db.decode_message(ids.tpdo1(2), data)
+    sc = protocol.JointScaling.from_config(other.joints[1])
+    assert decoded["PositionActual_J2"] == pytest.approx(sc.counts_to_rad(position), rel=1e-12, abs=1e-12)
+    assert decoded["TorqueActual_J2"] == pytest.approx(sc.units_to_nm(torque), rel=1e-12, abs=1e-12)
+    assert decoded["Statusword_J2"] == statusword

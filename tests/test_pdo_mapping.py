@@ -28,7 +28,9 @@ def emulator_rig() -> Rig:
     """One drive as the emulator powers it up: its own mapping, not the bridge's."""
     rig = Rig()
     s = rig.drive.settings
-    rig.drive = Drive(DriveSettings.commissioned(rig.cfg.protocol, rig.cfg.joints[0], 0, 0.001, CFG.emulator), rig.tx)
+    rig.drive = Drive(
+        DriveSettings.commissioned(rig.cfg.protocol, rig.cfg.joints[0], 0, 0.001, CFG.emulator), rig.tx
+    )
     rig.drive.boot(0)
     assert s.node == rig.drive.node
     return rig
@@ -55,39 +57,57 @@ def test_a_factory_mapped_drive_sends_and_takes_its_own_layout() -> None:
 def test_cia301_mapping_sequence_and_its_refusals() -> None:
     rig = emulator_rig()
     d = rig.drive
-    assert rig.write(0x1A00, 0, "<B", 0) == protocol.SDO_ABORT_UNSUPPORTED      # PDO still exists
-    assert rig.write(0x1800, 1, "<I", 0x185) == protocol.SDO_ABORT_VALUE_RANGE   # id change while valid
+    assert rig.write(0x1A00, 0, "<B", 0) == protocol.SDO_ABORT_UNSUPPORTED  # PDO still exists
+    assert rig.write(0x1800, 1, "<I", 0x185) == protocol.SDO_ABORT_VALUE_RANGE  # id change while valid
     assert rig.write(0x1800, 1, "<I", 0x181 | 0x20000000) == protocol.SDO_ABORT_VALUE_RANGE  # 29-bit
     assert rig.write(0x1800, 1, "<I", 0x181 | protocol.PDO_INVALID) == 0
     assert rig.write(0x1A00, 1, "<I", 0x60640020) == protocol.SDO_ABORT_UNSUPPORTED  # sub 0 not 0 yet
     assert rig.write(0x1A00, 0, "<B", 0) == 0
-    assert rig.write(0x1A00, 1, "<I", 0x60400010) == protocol.SDO_ABORT_NOT_MAPPABLE  # controlword into a TPDO
+    assert (
+        rig.write(0x1A00, 1, "<I", 0x60400010) == protocol.SDO_ABORT_NOT_MAPPABLE
+    )  # controlword into a TPDO
     assert rig.write(0x1A00, 1, "<I", 0x60640010) == protocol.SDO_ABORT_NOT_MAPPABLE  # wrong length
     assert rig.write(0x1A00, 1, "<I", 0x60640020) == 0
     assert rig.write(0x1A00, 2, "<I", 0x60640020) == 0
     assert rig.write(0x1A00, 3, "<I", 0x60640020) == 0
-    assert rig.write(0x1A00, 0, "<B", 3) == protocol.SDO_ABORT_PDO_LENGTH         # 96 bits
+    assert rig.write(0x1A00, 0, "<B", 3) == protocol.SDO_ABORT_PDO_LENGTH  # 96 bits
     assert rig.write(0x1A00, 0, "<B", 9) == protocol.SDO_ABORT_PDO_LENGTH
     for sub, entry in enumerate(SW_POS_TQ, 1):
         assert rig.write(0x1A00, sub, "<I", entry) == 0
     assert rig.write(0x1A00, 0, "<B", 3) == 0
-    assert rig.write(0x1800, 2, "<B", 0) == protocol.SDO_ABORT_VALUE_RANGE       # SYNC-driven types only
-    assert rig.write(0x1800, 2, "<B", 2) == 0                                     # every 2nd SYNC
+    assert rig.write(0x1800, 2, "<B", 0) == protocol.SDO_ABORT_VALUE_RANGE  # SYNC-driven types only
+    assert rig.write(0x1800, 2, "<B", 2) == 0  # every 2nd SYNC
     enable_factory_mapped(rig)
-    assert not [c for c, _ in rig.sync() if c == 0x181]                           # still invalid
+    assert not [c for c, _ in rig.sync() if c == 0x181]  # still invalid
     assert rig.write(0x1800, 1, "<I", 0x181) == 0
     sent = [[data for cob, data in rig.sync(position=-7) if cob == 0x181] for _ in range(4)]
     assert [len(s) for s in sent] == [0, 1, 0, 1]
     assert protocol.decode_tpdo1(sent[1][0]) == (d.statusword, -7, 40)
-    d.on_nmt(protocol.NMT_RESET_COMMUNICATION, rig.now_us)                       # back to the factory mapping
+    d.on_nmt(protocol.NMT_RESET_COMMUNICATION, rig.now_us)  # back to the factory mapping
     assert rig.read(0x1A00, 2, "<I") == 0x60770010 and rig.read(0x1800, 2, "<B") == 1
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.lists(st.tuples(st.sampled_from([(0x1400, 1, "<I"), (0x1400, 2, "<B"), (0x1600, 0, "<B"),
-                                           (0x1600, 1, "<I"), (0x1600, 2, "<I"), (0x1800, 1, "<I"),
-                                           (0x1A00, 0, "<B"), (0x1A00, 1, "<I")]),
-                          st.integers(0, 2**32 - 1)), max_size=12))
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from(
+                [
+                    (0x1400, 1, "<I"),
+                    (0x1400, 2, "<B"),
+                    (0x1600, 0, "<B"),
+                    (0x1600, 1, "<I"),
+                    (0x1600, 2, "<I"),
+                    (0x1800, 1, "<I"),
+                    (0x1A00, 0, "<B"),
+                    (0x1A00, 1, "<I"),
+                ]
+            ),
+            st.integers(0, 2**32 - 1),
+        ),
+        max_size=12,
+    )
+)
 def test_any_sdo_writes_leave_a_mapping_the_drive_can_send(writes) -> None:
     rig = emulator_rig()
     for (index, sub, fmt), value in writes:
@@ -116,7 +136,9 @@ def test_the_bridge_maps_a_factory_mapped_emulator_and_reads_positions_right() -
         pose = hw.settle_pose(3, 100)
         truth = bus.emulator.plant.q.tolist()
         scaling = hw.scaling
-        assert pose == tuple(sc.counts_to_rad(sc.rad_to_counts(q)) for sc, q in zip(scaling, truth, strict=True))
+        assert pose == tuple(
+            sc.counts_to_rad(sc.rad_to_counts(q)) for sc, q in zip(scaling, truth, strict=True)
+        )
     finally:
         bus.shutdown()
 
@@ -124,8 +146,11 @@ def test_the_bridge_maps_a_factory_mapped_emulator_and_reads_positions_right() -
 def test_with_mapping_only_checked_an_unmapped_drive_stops_bring_up_naming_the_object() -> None:
     _, bus, hw = _bus_and_hardware("protocol.pdo_mapping=check")
     try:
-        with pytest.raises(StartupError, match=r"node 1: PDO object 0x1600:1 reads 0x60710010, expected "
-                                               r"0x60400010 \(protocol.rpdo1_map\[0\]\)"):
+        with pytest.raises(
+            StartupError,
+            match=r"node 1: PDO object 0x1600:1 reads 0x60710010, expected "
+            r"0x60400010 \(protocol.rpdo1_map\[0\]\)",
+        ):
             hw.configure(2.0, 100)
         assert bus.emulator.stats["syncs"] == 0  # nothing cyclic ever ran
     finally:
@@ -134,11 +159,14 @@ def test_with_mapping_only_checked_an_unmapped_drive_stops_bring_up_naming_the_o
 
 def test_a_drive_refusing_the_mapping_stops_bring_up_with_its_abort_code() -> None:
     _, bus, hw = _bus_and_hardware()
-    tpdo = bus.emulator.drives[1].tpdo   # node 2 cannot put its torque actual into a PDO
+    tpdo = bus.emulator.drives[1].tpdo  # node 2 cannot put its torque actual into a PDO
     tpdo.mappable = {i: kind for i, kind in tpdo.mappable.items() if i != OBJ_TORQUE_ACTUAL}
     try:
-        with pytest.raises(StartupError, match=r"^node 2: SDO 0x1A00:3 aborted, code 0x06040041 "
-                                               r"\(object cannot be mapped to the PDO\)$"):
+        with pytest.raises(
+            StartupError,
+            match=r"^node 2: SDO 0x1A00:3 aborted, code 0x06040041 "
+            r"\(object cannot be mapped to the PDO\)$",
+        ):
             hw.configure(2.0, 100)
     finally:
         bus.shutdown()
@@ -153,8 +181,10 @@ def test_a_reordered_mapping_with_an_extra_object_is_decoded_by_its_own_codec() 
     buf = bytearray(4)
     codec.pack_rpdo_into(buf, 0x000F, -300)
     assert struct.unpack("<hH", buf) == (-300, 0x000F)
-    sets = ["protocol.tpdo1_map=[0x60770010, 0x60640020, 0x60410010]",
-            "protocol.rpdo1_map=[0x60710010, 0x60400010]"]
+    sets = [
+        "protocol.tpdo1_map=[0x60770010, 0x60640020, 0x60410010]",
+        "protocol.rpdo1_map=[0x60710010, 0x60400010]",
+    ]
     _, bus, hw = _bus_and_hardware(*sets)
     try:
         hw.configure(2.0, 100)

@@ -16,8 +16,14 @@ from configs import Config, ConfigError
 from configs.pdo import split_entry
 
 # CiA 301 data types by code, and what the bridge reads or writes (r, w).
-TYPE_NAMES = {0x0002: "INTEGER8", 0x0003: "INTEGER16", 0x0004: "INTEGER32", 0x0005: "UNSIGNED8",
-              0x0006: "UNSIGNED16", 0x0007: "UNSIGNED32"}
+TYPE_NAMES = {
+    0x0002: "INTEGER8",
+    0x0003: "INTEGER16",
+    0x0004: "INTEGER32",
+    0x0005: "UNSIGNED8",
+    0x0006: "UNSIGNED16",
+    0x0007: "UNSIGNED32",
+}
 _BITS = {0x0002: 8, 0x0003: 16, 0x0004: 32, 0x0005: 8, 0x0006: 16, 0x0007: 32}
 READS = {"ro", "rw", "rwr", "rww", "const"}
 WRITES = {"rw", "wo", "rwr", "rww"}
@@ -38,9 +44,17 @@ class Need:
 _CST = "a CiA 402 drive with cyclic synchronous torque (mode 10) has it; check the firmware / profile"
 NEEDS = (
     Need(0x1006, 0, "UNSIGNED32", True, "communication cycle period", "the drive must take the SYNC period"),
-    Need(0x1016, 1, "UNSIGNED32", True, "consumer heartbeat time",
-         "without it a dead bridge leaves torque on: pick a drive with heartbeat consumer 0x1016"),
-    Need(0x1017, 0, "UNSIGNED16", True, "producer heartbeat time", "the bridge watches the drive's heartbeat"),
+    Need(
+        0x1016,
+        1,
+        "UNSIGNED32",
+        True,
+        "consumer heartbeat time",
+        "without it a dead bridge leaves torque on: pick a drive with heartbeat consumer 0x1016",
+    ),
+    Need(
+        0x1017, 0, "UNSIGNED16", True, "producer heartbeat time", "the bridge watches the drive's heartbeat"
+    ),
     Need(0x6007, 0, "INTEGER16", True, "abort connection option code", _CST),
     Need(0x6040, 0, "UNSIGNED16", True, "controlword", _CST),
     Need(0x6041, 0, "UNSIGNED16", False, "statusword", _CST),
@@ -52,23 +66,37 @@ NEEDS = (
     Need(0x6076, 0, "UNSIGNED32", False, "motor rated torque", _CST),
     Need(0x6077, 0, "INTEGER16", False, "torque actual value", _CST),
 )
-_PDO_FIX = ("the bridge uses {pdo}: a drive without it needs another PDO number, which the bridge "
-            "does not map; pick a drive (or firmware) with {pdo}")
+_PDO_FIX = (
+    "the bridge uses {pdo}: a drive without it needs another PDO number, which the bridge "
+    "does not map; pick a drive (or firmware) with {pdo}"
+)
 
 
 def _pdo_needs(config: Config) -> list[Need]:
     """The PDO parameters the bring-up writes (or, with pdo_mapping=check, only reads)."""
     write = config.protocol.pdo_mapping == "write"
     needs = []
-    for comm, mapping, pdo, entries in ((0x1400, 0x1600, "RPDO1", config.protocol.rpdo1_map),
-                                        (0x1800, 0x1A00, "TPDO1", config.protocol.tpdo1_map)):
+    for comm, mapping, pdo, entries in (
+        (0x1400, 0x1600, "RPDO1", config.protocol.rpdo1_map),
+        (0x1800, 0x1A00, "TPDO1", config.protocol.tpdo1_map),
+    ):
         fix = _PDO_FIX.format(pdo=pdo)
-        needs += [Need(comm, 1, "UNSIGNED32", write, f"{pdo} COB-ID", fix),
-                  Need(comm, 2, "UNSIGNED8", write, f"{pdo} transmission type", fix),
-                  Need(mapping, 0, "UNSIGNED8", write, f"{pdo} number of mapped objects", fix)]
-        needs += [Need(mapping, sub, "UNSIGNED32", write, f"{pdo} mapping entry {sub}",
-                       f"{pdo} must hold {len(entries)} entries (protocol.{pdo.lower()}_map)")
-                  for sub in range(1, len(entries) + 1)]
+        needs += [
+            Need(comm, 1, "UNSIGNED32", write, f"{pdo} COB-ID", fix),
+            Need(comm, 2, "UNSIGNED8", write, f"{pdo} transmission type", fix),
+            Need(mapping, 0, "UNSIGNED8", write, f"{pdo} number of mapped objects", fix),
+        ]
+        needs += [
+            Need(
+                mapping,
+                sub,
+                "UNSIGNED32",
+                write,
+                f"{pdo} mapping entry {sub}",
+                f"{pdo} must hold {len(entries)} entries (protocol.{pdo.lower()}_map)",
+            )
+            for sub in range(1, len(entries) + 1)
+        ]
     return needs
 
 
@@ -83,8 +111,12 @@ class Eds:
             raise ConfigError(f"--eds {where}: not an EDS/DCF ({type(err).__name__})") from None
         if not parser.has_section("DeviceInfo") and not parser.has_section("deviceinfo"):
             raise ConfigError(f"--eds {where}: not an EDS/DCF (no [DeviceInfo] section)")
-        self.device = {k.lower(): v for k, v in (parser["DeviceInfo"] if parser.has_section("DeviceInfo")
-                                                 else parser["deviceinfo"]).items()}
+        self.device = {
+            k.lower(): v
+            for k, v in (
+                parser["DeviceInfo"] if parser.has_section("DeviceInfo") else parser["deviceinfo"]
+            ).items()
+        }
         self.objects: dict[tuple[int, int], dict[str, str]] = {}
         for name in parser.sections():
             head, _, sub = name.lower().partition("sub")
@@ -159,11 +191,18 @@ def check_eds(text: str, where: str, config: Config) -> list[tuple[str, str, str
     for pdo, entries in (("TPDO1", proto.tpdo1_map), ("RPDO1", proto.rpdo1_map)):
         results += [_check_extra(eds, entry, pdo) for entry in entries if split_entry(entry)[0] not in known]
     results += [_check_need(eds, need, None) for need in _pdo_needs(config)]
-    for pdo, key, count in (("RPDO1", "nrofrxpdo", len(proto.rpdo1_map)),
-                            ("TPDO1", "nroftxpdo", len(proto.tpdo1_map))):
+    for pdo, key, count in (
+        ("RPDO1", "nrofrxpdo", len(proto.rpdo1_map)),
+        ("TPDO1", "nroftxpdo", len(proto.tpdo1_map)),
+    ):
         n = _int(eds.device.get(key))
         ok = n is None or n >= 1
-        results.append((pdo, "ok" if ok else "fail",
-                        f"{key}={n if n is not None else 'unstated'}; mapping of {count} entries",
-                        "" if ok else _PDO_FIX.format(pdo=pdo)))
+        results.append(
+            (
+                pdo,
+                "ok" if ok else "fail",
+                f"{key}={n if n is not None else 'unstated'}; mapping of {count} entries",
+                "" if ok else _PDO_FIX.format(pdo=pdo),
+            )
+        )
     return results
