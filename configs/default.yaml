@@ -44,7 +44,7 @@ protocol:                    # CiA 301/402 ids (docs/design.md §3)
   heartbeat_timeout_ms: 300  # a drive heartbeat older than this -> safe stop
   rpdo_loss_syncs: 10        # drive reaction after this many SYNCs without an RPDO
   abort_connection_option: 2 # 0x6007: 1 = fault, 2 = disable voltage, 3 = quick stop (all take the torque off)
-  # PDO mapping (CiA 301 entries: index << 16 | sub << 8 | bits; docs/robot.md §4). At bring-up,
+  # PDO mapping (CiA 301 entries: index << 16 | sub << 8 | bits; docs/robot.md §3). At bring-up,
   # in pre-operational, `write` maps TPDO1/RPDO1 by SDO (COB-ID 0x1800/0x1400 with the PDO
   # disabled while mapped, transmission type 1 = every SYNC, entries in 0x1A00/0x1600) and reads
   # every object back; `check` writes nothing and only reads back. Any difference stops bring-up.
