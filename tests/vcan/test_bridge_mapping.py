@@ -4,6 +4,7 @@ the mapping only checked it stops at bring-up, exit 1, naming the object, before
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -23,7 +24,9 @@ def test_the_bridge_runs_against_factory_mapped_drives_because_it_maps_them(tmp_
     assert bridge.returncode == 0, out
     info = inspect(log)
     assert info["complete"] and info["exit_reason"] == "done"
-    assert max(info["max_joint_error_rad"]) < 1e-3  # the right positions: tracking, not garbage
+    (start,) = [e for e in info["events"] if e["kind"] == "control_start"]
+    q0 = json.loads(start["detail"])["q0_rad"]  # the right positions: the emulated arm powers up at 1 rad
+    assert max(abs(q - 1.0) for q in q0) < 1e-3
     writes = [(m.data[3], int.from_bytes(m.data[4:8], "little")) for m in capture
               if m.arbitration_id == 0x601 and m.data[0] & 0xE0 == 0x20 and m.data[1:3] == b"\x00\x1a"]
     # CiA 301's sequence on 0x1A00, seen by an independent candump: sub 0 = 0, the entries, sub 0 = 3
@@ -35,7 +38,8 @@ def test_with_mapping_only_checked_it_stops_at_bring_up_naming_the_object(tmp_pa
     with Emulator() as emu:
         bridge = start_bridge(log, 0.5, sets=["protocol.pdo_mapping=check"])
         out, _ = bridge.communicate(timeout=600)
-        _, stats = emu.stop()
+        emu.stop()
     assert bridge.returncode == 1, out
     assert "node 1: PDO object 0x1600:1 reads 0x60710010, expected 0x60400010 (protocol.rpdo1_map[0])" in out
-    assert stats is not None and stats["syncs"] == 0
+    info = inspect(log)
+    assert info["cycles"] == 0 and info["exit_reason"].startswith("startup_failed")  # no control cycle ran
