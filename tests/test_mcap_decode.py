@@ -13,7 +13,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from configs import load as load_config
 from configs import to_dict
-from hil.log.channels import CDR_HEADER, FRAMES_MSGDEF, robot_ns
+from hil.log.channels import CDR_HEADER, FRAMES_MSGDEF, METADATA_NAME, robot_ns
 from hil.log.logger import CycleLogger
 from hil.log.record import CYCLE_SCHEMA_NAME, cycle_msgdef, new_record
 
@@ -65,7 +65,12 @@ def _decoded(path):
 
 def test_every_channel_decodes_and_matches(logfile):
     got = _decoded(logfile)
-    assert set(got) == {"/cycle", "/can/frames", "/events", "/weights", "/joint_states"}
+    assert set(got) == {"/cycle", "/can/frames", "/events", "/weights", "/joint_states",
+                        "/robot", "/tf", "/paths"}
+    with open(logfile, "rb") as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}[METADATA_NAME]
+    origin = int(meta["time_origin_ns"])  # the wall-clock start: log time = origin + robot time
+    assert origin > 1.7e18
     cycles = got["/cycle"]
     assert len(cycles) == N and {s for s, _, _ in cycles} == {CYCLE_SCHEMA_NAME}
     for k, (_, msg, c) in enumerate(cycles):
@@ -73,7 +78,7 @@ def test_every_channel_decodes_and_matches(logfile):
                                                                     [k, 2 * k], k % 3)
         assert list(c.internals) == list(np.arange(8.0) + k) and c.compute_us == 12.5
         assert list(c.statusword) == [0x27, 0x1237]
-        assert msg.log_time == robot_ns(k * 1e-3) and msg.publish_time == 5_000 + k
+        assert msg.log_time == origin + robot_ns(k * 1e-3) and msg.publish_time == 5_000 + k
 
     frames = [f for _, _, m in got["/can/frames"] for f in m.frames]
     assert len(frames) == 2 * N
