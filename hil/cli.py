@@ -1,24 +1,38 @@
-"""The `hil` command line (docs/design.md §8). Bad input exits 2 with one line, never a traceback."""
+"""The `hil` command line (docs/design.md §8). Bad input exits 2 with one line, never a traceback.
+
+One function adds each command's arguments (`_args_run`, ...) and one runs it (`cmd_run`, ...);
+`COMMANDS` lists them in the order `hil --help` shows. A new command is two functions and a row.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import yaml
 
-from configs import CONTROLLERS, ConfigError, to_dict
+import configs
+from configs import CONTROLLERS, ConfigError, get_dotted, to_dict
 from configs import load as load_config
 from drivers.bus import BusOpenError
 from hil.log.mcapio import LogError, PartialLogWarning
 
 EXIT_PARTIAL = 1  # an offline command's result is partial: the log was damaged or foreign in part
 EXIT_BAD_INPUT = 2
+EXIT_SIGINT = 128 + signal.SIGINT
+EXIT_SIGPIPE = 128 + signal.SIGPIPE  # what a Unix tool's shell status is when its reader went away
 OFFLINE = {"inspect", "plot", "compare", "replay", "export", "recover"}
+UML_PROFILE = configs.DEFAULT_PATH.parent / "vcan-uml.yaml"  # wall-clock supervision inside UML
+REPO_ROOT = Path(__file__).resolve().parents[1]
+VCAN_LAUNCHER = REPO_ROOT / "tools" / "vcan" / "launch.py"  # in a clone only: tools/ is not shipped
 
 
 class _Parser(argparse.ArgumentParser):
@@ -33,10 +47,162 @@ class BadInput(Exception):
     """Any user mistake that should end in one line and exit 2."""
 
 
-def _config_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", metavar="FILE", help="YAML profile over configs/default.yaml")
-    parser.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one config key (repeatable), e.g. plant.payload_kg=2.0")
+def _default(key: str) -> Any:
+    """A key's value in configs/default.yaml, for the help text (shown, never copied)."""
+    return get_dotted(configs.defaults(), key)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("sr800-hil")
+    except PackageNotFoundError:  # run from a tree that was never installed
+        return "unknown (not installed)"
+
+
+# --- each command's arguments --------------------------------------------------------------
+
+def _config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="YAML profile laid over configs/default.yaml")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one config key (repeatable, later wins), e.g. plant.payload_kg=2.0")
+
+
+def _bus_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--bus", metavar="INTERFACE:CHANNEL",
+                   help="any python-can bus, e.g. socketcan:vcan0 (bus.interface:bus.channel; default "
+                        f"{_default('bus.interface')}:{_default('bus.channel')}, the embedded emulator)")
+
+
+def _json_arg(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--json", action="store_true", help=f"print {what} as JSON (default: a table for humans)")
+
+
+def _args_run(p: argparse.ArgumentParser) -> None:
+    _config_args(p)
+    p.add_argument("--controller", choices=list(CONTROLLERS),
+                   help=f"controller.kind (default {_default('controller.kind')})")
+    p.add_argument("--duration", type=float, metavar="SECONDS",
+                   help=f"control time in robot seconds, the approach included "
+                        f"(loop.duration_s; default {_default('loop.duration_s')})")
+    p.add_argument("--pacing", choices=["lockstep", "realtime"],
+                   help=f"lockstep: as fast as the bus answers, reproducible; realtime: a SYNC every period "
+                        f"(loop.pacing; default {_default('loop.pacing')})")
+    _bus_arg(p)
+    p.add_argument("--log", metavar="PATH",
+                   help=f"the MCAP log to write (log.path; default {_default('log.dir')}/<time>-<controller>"
+                        ".mcap; missing folders are made only under the current directory)")
+    p.add_argument("--require-rt", action="store_true",
+                   help="refuse to start without full real-time setup (realtime.require)")
+    p.add_argument("--torque-off", action="store_true",
+                   help="read encoders, command zero torque (wiring, direction and scaling check)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar on stderr (it is off anyway when stderr is not a terminal)")
+
+
+def _args_emulate(p: argparse.ArgumentParser) -> None:
+    _config_args(p)
+    _bus_arg(p)
+
+
+def _args_inspect(p: argparse.ArgumentParser) -> None:
+    p.add_argument("logs", nargs="+", metavar="LOG", help="one or more MCAP logs")
+    _json_arg(p, "one object for one log, a list of them for several")
+
+
+def _args_plot(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", metavar="LOG")
+    p.add_argument("--out", metavar="DIR", help="folder for the PNGs (default: LOG without .mcap)")
+
+
+def _args_compare(p: argparse.ArgumentParser) -> None:
+    p.add_argument("logs", nargs="+", metavar="LOG",
+                   help="two or more MCAP logs; ratios are to the first (A)")
+    _json_arg(p, "every log's metrics and their ratios to A")
+    p.add_argument("--out", metavar="DIR", help="also write overlaid plots here (default: none)")
+
+
+def _args_replay(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", metavar="LOG")
+    _json_arg(p, "the result")
+
+
+def _args_export(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", metavar="LOG")
+    p.add_argument("--format", required=True, choices=["candump", "csv"],
+                   help="candump: every raw frame (candump -L); csv: one row per cycle record")
+    p.add_argument("--out", metavar="PATH", help="the file to write (default: LOG with .log or .csv)")
+
+
+def _args_recover(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", metavar="LOG")
+    p.add_argument("--out", metavar="PATH", help="the complete copy (default: LOG-recovered.mcap)")
+    _json_arg(p, "what was copied and what was passed over")
+
+
+def _args_doctor(p: argparse.ArgumentParser) -> None:
+    _config_args(p)
+    _bus_arg(p)
+
+
+def _args_sweep(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", metavar="SPEC.yaml")
+    p.add_argument("--out", required=True, metavar="DIR", help="results, journal and figures (resumable)")
+    p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: the cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on this Dask scheduler instead (default: local workers)")
+    p.add_argument("--keep-logs", action="store_true", help="keep each run's MCAP log in DIR/logs/")
+    p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+
+
+def _args_vcan(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--auto", dest="mode", action="store_const", const="auto",
+                   help="natively if this kernel can, else in User-Mode Linux (the default)")
+    g.add_argument("--native", dest="mode", action="store_const", const="native",
+                   help="this kernel only (vcan0 exists or, as root, can be made)")
+    g.add_argument("--uml", dest="mode", action="store_const", const="uml",
+                   help="always inside User-Mode Linux (hil run / emulate there widen their wall-clock "
+                        "supervision by configs/vcan-uml.yaml)")
+    p.add_argument("--timeout", type=float, default=3600.0, metavar="S",
+                   help="seconds CMD may run (default %(default)g)")
+    p.add_argument("--mem", default="1G", help="UML's memory (default %(default)s)")
+    p.add_argument("cmd", nargs=argparse.REMAINDER, metavar="-- CMD ...", help="the command to run")
+    p.set_defaults(mode="auto")
+
+
+# --- the commands --------------------------------------------------------------------------
+
+def _uml_sets() -> list[str]:
+    """configs/vcan-uml.yaml as --set items (laid under the user's own)."""
+    data = configs.read_yaml(UML_PROFILE.read_bytes(), str(UML_PROFILE))
+
+    def flat(d: dict, prefix: str) -> list[str]:
+        out = []
+        for k, v in d.items():
+            out += flat(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k}={json.dumps(v)}"]
+        return out
+
+    return flat(data, "")
+
+
+def _load(args: argparse.Namespace, extra: list[str]) -> tuple[configs.Config, str]:
+    """The effective config and its text (the header says where every value came from). Inside
+    User-Mode Linux (HIL_VCAN=uml, set by `hil vcan`) on a real bus the UML profile's keys come
+    before the user's --set items."""
+    sets = list(args.sets) + extra
+    config = load_config(args.config, sets)
+    if os.environ.get("HIL_VCAN") == "uml" and config.bus.interface != "sr800sim":
+        uml = _uml_sets()
+        print(f"hil {args.command}: inside User-Mode Linux (HIL_VCAN=uml): wall-clock supervision widened by "
+              f"{UML_PROFILE.name}: {' '.join('--set ' + s for s in uml)} (your --set items still win)",
+              file=sys.stderr)
+        sets = uml + sets
+        config = load_config(args.config, sets)
+    header = [f"# effective configuration; profile: {args.config or 'configs/default.yaml'}"]
+    header += [f"# --set {s}" for s in sets]
+    return config, "\n".join(header) + "\n" + yaml.safe_dump(to_dict(config), sort_keys=False)
 
 
 def _bus_sets(spec: str | None) -> list[str]:
@@ -49,96 +215,6 @@ def _bus_sets(spec: str | None) -> list[str]:
     if channel:
         sets.append(f"bus.channel={channel}")
     return sets
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="hil", description="SR-800 hardware-in-the-loop CAN bridge")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    run = sub.add_parser("run", help="run the control loop (default: embedded emulator, DTSMNAC, 30 s)")
-    _config_args(run)
-    run.add_argument("--controller", choices=list(CONTROLLERS))
-    run.add_argument("--duration", type=float, metavar="SECONDS")
-    run.add_argument("--pacing", choices=["lockstep", "realtime"])
-    run.add_argument("--bus", metavar="INTERFACE:CHANNEL")
-    run.add_argument("--log", metavar="PATH")
-    run.add_argument("--require-rt", action="store_true", help="refuse to start without full real-time setup")
-    run.add_argument("--torque-off", action="store_true",
-                     help="read encoders, command zero torque (wiring, direction and scaling check)")
-    run.add_argument("--no-progress", action="store_true")
-
-    emulate = sub.add_parser("emulate", help="run the emulated SR-800 drives on a CAN bus")
-    _config_args(emulate)
-    emulate.add_argument("--bus", metavar="INTERFACE:CHANNEL")
-
-    inspect = sub.add_parser("inspect", help="summarise a log")
-    inspect.add_argument("log")
-    inspect.add_argument("--json", action="store_true")
-
-    plot = sub.add_parser("plot", help="figures of a log (PNG)")
-    plot.add_argument("log")
-    plot.add_argument("--out", metavar="DIR")
-
-    compare = sub.add_parser("compare", help="two logs side by side")
-    compare.add_argument("log_a")
-    compare.add_argument("log_b")
-    compare.add_argument("--json", action="store_true")
-    compare.add_argument("--out", metavar="DIR", help="also write overlaid plots here")
-
-    replay = sub.add_parser("replay", help="re-run the logged controller on the logged inputs")
-    replay.add_argument("log")
-    replay.add_argument("--json", action="store_true")
-
-    export = sub.add_parser("export", help="export frames (candump) or cycle records (csv)")
-    export.add_argument("log")
-    export.add_argument("--format", required=True, choices=["candump", "csv"])
-    export.add_argument("--out", metavar="PATH")
-
-    recover = sub.add_parser("recover", help="rewrite an unfinished log as a complete one")
-    recover.add_argument("log")
-    recover.add_argument("--out", metavar="PATH")
-
-    doctor = sub.add_parser("doctor", help="check this machine and bus for real-time CAN")
-    _config_args(doctor)
-    doctor.add_argument("--bus", metavar="INTERFACE:CHANNEL")
-
-    sweep = sub.add_parser("sweep", help="run a grid / Monte Carlo of lockstep runs (docs/sweep.md)")
-    sweep.add_argument("spec", metavar="SPEC.yaml")
-    sweep.add_argument("--out", required=True, metavar="DIR", help="results, journal and figures (resumable)")
-    sweep.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: the cores)")
-    sweep.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask scheduler instead")
-    sweep.add_argument("--keep-logs", action="store_true", help="keep each run's MCAP log in DIR/logs/")
-    sweep.add_argument("--no-progress", action="store_true")
-
-    return parser
-
-
-def _load(args: argparse.Namespace, extra: list[str]) -> tuple[dict, str]:
-    sets = list(args.sets) + extra
-    config = load_config(args.config, sets)
-    header = [f"# effective configuration; profile: {args.config or 'configs/default.yaml'}"]
-    header += [f"# --set {s}" for s in sets]
-    return config, "\n".join(header) + "\n" + yaml.safe_dump(to_dict(config), sort_keys=False)
-
-
-def cmd_run(args: argparse.Namespace) -> int:
-    """A run handles SIGINT/SIGTERM itself from its first step to its closed log; a SIGINT
-    before (while the code loads) means nothing was run, one after cuts the summary short:
-    each one line, never a traceback."""
-    try:
-        from hil.runtime.run import run
-
-        config, text = _load(args, _run_sets(args))
-    except KeyboardInterrupt:
-        print("hil run: interrupted (SIGINT) before the run started; nothing was run", file=sys.stderr)
-        return 128 + signal.SIGINT
-    summary = run(config, text, sys.argv, torque_off=args.torque_off)
-    if summary["log"] is not None:
-        try:
-            _print_run_summary(Path(summary["log"]), summary)
-        except KeyboardInterrupt:
-            print(f"log: {summary['log']} (summary cut short by SIGINT)")
-    return summary["exit_code"]
 
 
 def _run_sets(args: argparse.Namespace) -> list[str]:
@@ -159,7 +235,54 @@ def _run_sets(args: argparse.Namespace) -> list[str]:
     return extra
 
 
+def check_log_folder(path: Path) -> None:
+    """A log's missing folders are made only under the current directory: a typo such as
+    `--log /nonexistent-dir/x.mcap` is named, not made at the root."""
+    folder = path.parent
+    if folder.is_dir():
+        return
+    missing = folder
+    while not missing.parent.exists() and missing.parent != missing:
+        missing = missing.parent
+    if missing.exists():
+        raise BadInput(f"log {path}: {missing} is not a folder")
+    if path.is_absolute() or ".." in path.parts:
+        try:
+            folder.resolve().relative_to(Path.cwd().resolve())
+        except ValueError:
+            raise BadInput(f"log {path}: folder {missing} does not exist (hil run makes missing folders "
+                           "only under the current directory)") from None
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """A run handles SIGINT/SIGTERM itself from its first step to its closed log; a SIGINT
+    before (while the code loads) means nothing was run, one after cuts the summary short:
+    each one line, never a traceback."""
+    try:
+        config, text = _load(args, _run_sets(args))
+        loading = config.loop.progress and sys.stderr.isatty()
+        if loading:  # the first run on a machine compiles the loop's arithmetic for seconds
+            sys.stderr.write("hil run: loading (the first run on a machine compiles the loop, ~5 s) …")
+            sys.stderr.flush()
+        from hil.runtime.run import log_path, run
+
+        if loading:
+            sys.stderr.write("\r" + " " * 80 + "\r")
+        check_log_folder(log_path(config))
+    except KeyboardInterrupt:
+        print("\nhil run: interrupted (SIGINT) before the run started; nothing was run", file=sys.stderr)
+        return EXIT_SIGINT
+    summary = run(config, text, sys.argv, torque_off=args.torque_off)
+    if summary["log"] is not None:
+        try:
+            _print_run_summary(Path(summary["log"]), summary)
+        except KeyboardInterrupt:
+            print(f"log: {summary['log']} (summary cut short by SIGINT)")
+    return summary["exit_code"]
+
+
 def _print_run_summary(path: Path, summary: dict) -> None:
+    """The log's inspect table (its first row names the log), or the run's own summary."""
     from hil.offline.summary import format_inspect, inspect_log
 
     try:
@@ -167,7 +290,6 @@ def _print_run_summary(path: Path, summary: dict) -> None:
     except Exception as err:  # the run's outcome is already decided; say what failed to read
         print(f"(could not summarise {path}: {err})", file=sys.stderr)
         print(json.dumps(summary, indent=2))
-    print(f"log: {path}")
     if summary["exit_code"]:
         print(f"stopped: {summary['exit_reason']}", file=sys.stderr)
 
@@ -216,15 +338,28 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     return emulate(config)
 
 
-def _print(result: dict, as_json: bool, formatter) -> None:
+def _print(result: Any, as_json: bool, formatter: Callable[[Any], str]) -> None:
     print(json.dumps(result, indent=2) if as_json else formatter(result))
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from hil.offline.summary import format_inspect, inspect_log
+    """One log: its object / table. Several: a list / one row each; a file that is not a log
+    is named on stderr and the others are still shown (exit 2)."""
+    from hil.offline.summary import format_inspect, format_inspect_rows, inspect_log
 
-    _print(inspect_log(Path(args.log)), args.json, format_inspect)
-    return 0
+    if len(args.logs) == 1:
+        _print(inspect_log(Path(args.logs[0])), args.json, format_inspect)
+        return 0
+    results, bad = [], 0
+    for log in args.logs:
+        try:
+            results.append(inspect_log(Path(log)))
+        except (LogError, OSError) as err:
+            print(f"hil inspect: {err}", file=sys.stderr)
+            bad += 1
+    if results:
+        _print(results, args.json, format_inspect_rows)
+    return EXIT_BAD_INPUT if bad else 0
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
@@ -240,8 +375,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     from hil.offline.compare import compare_logs, compare_plots, format_compare
 
-    result = compare_logs(Path(args.log_a), Path(args.log_b))
-    plots = compare_plots(Path(args.log_a), Path(args.log_b), Path(args.out)) if args.out else []
+    if len(args.logs) < 2:
+        raise BadInput("expected two or more logs (ratios are to the first)")
+    logs = [Path(p) for p in args.logs]
+    result = compare_logs(*logs)
+    plots = compare_plots(logs[0], logs[1], Path(args.out), more=logs[2:]) if args.out else []
     _print(result, args.json, format_compare)
     for path in plots:
         print(path, file=sys.stderr)
@@ -267,11 +405,11 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
-    from hil.offline.recover import recover_log
+    from hil.offline.recover import format_recover, recover_log
 
     log = Path(args.log)
     out = Path(args.out) if args.out else log.with_name(log.stem + "-recovered.mcap")
-    print(json.dumps(recover_log(log, out), indent=2))
+    _print(recover_log(log, out), args.json, format_recover)
     return 0
 
 
@@ -284,30 +422,106 @@ def cmd_doctor(args: argparse.Namespace) -> int:
     return 1 if any(c.status == "fail" for c in checks) else 0
 
 
-COMMANDS = {
-    "run": cmd_run, "emulate": cmd_emulate, "inspect": cmd_inspect, "plot": cmd_plot,
-    "compare": cmd_compare, "replay": cmd_replay, "export": cmd_export, "recover": cmd_recover,
-    "doctor": cmd_doctor, "sweep": cmd_sweep,
-}
+def cmd_vcan(args: argparse.Namespace) -> int:
+    """The repository's launcher (tools/vcan) in this process's place: its exit status is
+    CMD's, 2 if it could not give CMD a vcan0. It is dev tooling a wheel does not carry."""
+    cmd = args.cmd[1:] if args.cmd[:1] == ["--"] else args.cmd
+    if not cmd:
+        raise BadInput("no command given: hil vcan [--uml|--native] -- CMD ...")
+    if not VCAN_LAUNCHER.is_file():
+        raise BadInput(f"the vcan launcher (tools/vcan) is not here ({VCAN_LAUNCHER.parent}): it lives in a "
+                       "clone of the repository, not in an installed wheel; run hil vcan from a clone")
+    boot = "import sys; sys.path.insert(0, sys.argv.pop(1)); from tools.vcan.launch import main; " \
+           "sys.exit(main(sys.argv[1:]))"
+    argv = [f"--{args.mode}", "--timeout", repr(args.timeout), "--mem", args.mem, "--", *cmd]
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execv(sys.executable, [sys.executable, "-c", boot, str(REPO_ROOT), *argv])
+    return 0  # not reached: execv replaced this process
+
+
+@dataclass(frozen=True)
+class Command:
+    name: str
+    help: str
+    args: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+COMMANDS = [
+    Command("run", "run the control loop (default: embedded emulator, DTSMNAC, 30 s, lockstep)",
+            _args_run, cmd_run),
+    Command("emulate", "run the emulated SR-800 drives on a CAN bus", _args_emulate, cmd_emulate),
+    Command("inspect", "summarise one or more logs", _args_inspect, cmd_inspect),
+    Command("plot", "figures of a log (PNG)", _args_plot, cmd_plot),
+    Command("compare", "two or more logs side by side", _args_compare, cmd_compare),
+    Command("replay", "re-run the logged controller on the logged inputs", _args_replay, cmd_replay),
+    Command("export", "export frames (candump) or cycle records (csv)", _args_export, cmd_export),
+    Command("recover", "rewrite an unfinished log as a complete one", _args_recover, cmd_recover),
+    Command("doctor", "check this machine and bus for real-time CAN", _args_doctor, cmd_doctor),
+    Command("sweep", "run a grid / Monte Carlo of lockstep runs (docs/sweep.md)", _args_sweep, cmd_sweep),
+    Command("vcan", "run a command with SocketCAN vcan0 up, natively or in User-Mode Linux (from a clone)",
+            _args_vcan, cmd_vcan),
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hil", description="SR-800 hardware-in-the-loop CAN bridge. "
+                     "`hil COMMAND --help` for a command's flags.")
+    parser.add_argument("--version", action="version", version=f"hil {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for c in COMMANDS:
+        c.args(sub.add_parser(c.name, help=c.help, description=c.help))
+    return parser
 
 
 def _run(args: argparse.Namespace) -> int:
     try:
-        return COMMANDS[args.command](args)
-    except (ConfigError, BadInput, BusOpenError, LogError, OSError) as err:
+        return next(c for c in COMMANDS if c.name == args.command).run(args)
+    except BusOpenError as err:
+        hint = ""
+        if getattr(err.__cause__, "errno", None) == 97:  # EAFNOSUPPORT: no CAN in this kernel
+            hint = ("; run it inside User-Mode Linux with `hil vcan --uml -- hil ...`, "
+                    "and see what this machine lacks with `hil doctor`")
+        print(f"hil {args.command}: {err}{hint}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except BrokenPipeError:  # an OSError, but no bad input: main() ends quietly
+        raise
+    except (ConfigError, BadInput, LogError, OSError) as err:
         print(f"hil {args.command}: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+def _quiet_stdout() -> None:
+    """The reader of stdout went away (`hil ... | head`): what is left to print goes nowhere,
+    the interpreter's own flush at exit included."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run one command. What a log reader passed over (PartialLogWarning) becomes one
     "warning:" line each on stderr, and an offline command that succeeded on such a log
     exits EXIT_PARTIAL: the result is there, but it is not the whole log (docs/logs.md).
-    A command that ends in bad input says only its one line."""
-    args = build_parser().parse_args(argv)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", PartialLogWarning)
-        code = _run(args)
+    A command that ends in bad input says only its one line; a closed stdout ends it quietly
+    (128 + SIGPIPE, as a Unix tool), a SIGINT with one line (128 + SIGINT)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", PartialLogWarning)
+            code = _run(args)
+            sys.stdout.flush()
+    except BrokenPipeError:
+        _quiet_stdout()
+        return EXIT_SIGPIPE
+    except KeyboardInterrupt:
+        print(f"\nhil {args.command}: interrupted (SIGINT)", file=sys.stderr)
+        return EXIT_SIGINT
     partial = False
     for w in caught:
         if issubclass(w.category, PartialLogWarning):

@@ -84,7 +84,7 @@ def test_issue_repro_damaged_chunk_is_named_and_everything_around_it_recovered(g
     i, middle = cycle_chunk(good)
     bad = flipped(good, tmp_path / "c.mcap", middle)  # inside that chunk's zstd data
     orig = read_log(good).records
-    r = hil("recover", str(bad), "--out", str(tmp_path / "r.mcap"))
+    r = hil("recover", str(bad), "--out", str(tmp_path / "r.mcap"), "--json")
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert f"chunk record at byte {offsets[i]} is damaged" in r.stderr and "partial result: kept" in r.stderr
     rep = json.loads(r.stdout)

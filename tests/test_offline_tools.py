@@ -162,7 +162,7 @@ def test_inspect_json_has_the_contract_keys_and_values(tmp_path):
     json.dumps(d)  # serialisable as is
     text = format_inspect(d)
     assert "dtsmnac" in text and "5000.00 µm" in text and "safe_stop" in text
-    assert "0.00  0.00 % of control cycles" in text
+    assert "j1 0.00  j2 0.00 % of control cycles" in text
 
 
 def test_torn_log_is_read_as_incomplete_and_recovered_complete(tmp_path):

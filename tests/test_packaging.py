@@ -31,4 +31,4 @@ def test_the_wheel_carries_the_configs_the_dbc_and_the_entry_points(tmp_path: Pa
     # CI's User-Mode Linux tooling (and its C shim) stays in the repository
     assert not [n for n in names if n.endswith(".c") or n.startswith(("tools/", "tests/", "bench/"))]
     assert "sr800sim = drivers.sr800sim.bus:SR800SimBus" in entry_points
-    assert "hil = hil.cli:main" in entry_points
+    assert "hil = hil.entry:main" in entry_points

@@ -1,7 +1,9 @@
-"""`hil compare A B`: the inspect metrics of two runs side by side, their ratio, overlaid plots."""
+"""`hil compare A B [C ...]`: the inspect metrics of runs side by side, their ratios to A,
+overlaid plots. Units are those of `hil inspect`: µm, mrad, N·m, µs."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -13,12 +15,12 @@ from hil.offline.summary import summarize_log
 
 # (key in the inspect object, label, scale for the table, unit)
 METRICS = [
-    ("rms_cartesian_error_m", "RMS Cartesian error", 1e3, "mm"),
-    ("max_cartesian_error_m", "max Cartesian error", 1e3, "mm"),
-    ("rms_cartesian_error_last_lap_m", "last-lap RMS Cartesian", 1e3, "mm"),
-    ("rms_joint_error_rad", "RMS joint error", 1e3, "mrad"),
-    ("max_joint_error_rad", "max joint error", 1e3, "mrad"),
-    ("max_abs_torque_nm", "max |torque|", 1.0, "N·m"),
+    ("rms_cartesian_error_m", "RMS Cartesian error", 1e6, "µm"),
+    ("max_cartesian_error_m", "max Cartesian error", 1e6, "µm"),
+    ("rms_cartesian_error_last_lap_m", "last-lap RMS Cartesian", 1e6, "µm"),
+    ("rms_joint_error_rad", "RMS joint error j1 j2", 1e3, "mrad"),
+    ("max_joint_error_rad", "max joint error j1 j2", 1e3, "mrad"),
+    ("max_abs_torque_nm", "max |torque| j1 j2", 1.0, "N·m"),
     ("compute_us.p50", "compute p50", 1.0, "µs"),
     ("compute_us.p999", "compute p99.9", 1.0, "µs"),
     ("cycle_jitter_us.p999", "cycle jitter p99.9", 1.0, "µs"),
@@ -27,9 +29,16 @@ METRICS = [
     ("dropped_records", "dropped records", 1.0, ""),
     ("cycles", "cycles", 1.0, ""),
 ]
+# wall time: in lockstep no real-time figure
+TIMING = ("compute_us.p50", "compute_us.p999", "cycle_jitter_us.p999")
 
 
 COMPARE_FIGURES = ("compare_xy.png", "compare_error.png")
+
+
+def letters(n: int) -> list[str]:
+    """The logs' names in the result: a, b, c, ..."""
+    return [chr(ord("a") + i) for i in range(n)]
 
 
 def _ratio(a: Any, b: Any) -> Any:
@@ -41,22 +50,34 @@ def _ratio(a: Any, b: Any) -> Any:
     return None if not a else float(b) / float(a)
 
 
-def compare_logs(a: str | Path, b: str | Path) -> dict[str, Any]:
-    """Both inspect objects plus, per metric, {a, b, ratio = b / a}; per-lap errors aligned."""
-    da, db = summarize_log(read_log(a, frames=False)), summarize_log(read_log(b, frames=False))
+def _ratios(values: dict[str, Any]) -> dict[str, Any]:
+    """Each log's value over A's: "ratio" for B (as with two logs), "ratio_c", ... for the others."""
+    a = values["a"]
+    return {("ratio" if k == "b" else f"ratio_{k}"): _ratio(a, v) for k, v in values.items() if k != "a"}
+
+
+def compare_logs(*paths: str | Path) -> dict[str, Any]:
+    """Every log's inspect object under its letter ("a", "b", ...), and per metric and per lap
+    (the laps every run has) each log's value and its ratio to A ("ratio" = B/A, "ratio_c" = C/A, ...)."""
+    if len(paths) < 2:
+        raise ValueError("compare needs two or more logs")
+    names = letters(len(paths))
+    ds = dict(zip(names, (summarize_log(read_log(p, frames=False)) for p in paths), strict=True))
     metrics = {}
     for key, *_ in METRICS:
-        va, vb = get_dotted(da, key), get_dotted(db, key)
-        metrics[key] = {"a": va, "b": vb, "ratio": _ratio(va, vb)}
-    la, lb = da["per_lap_rms_cartesian_error_m"], db["per_lap_rms_cartesian_error_m"]
-    laps = [{"lap": i + 1, "a": x, "b": y, "ratio": _ratio(x, y)}
-            for i, (x, y) in enumerate(zip(la, lb, strict=False))]  # laps both runs have
-    return {"a": da, "b": db, "metrics": metrics, "per_lap_rms_cartesian_error_m": laps}
+        values = {n: get_dotted(d, key) for n, d in ds.items()}
+        metrics[key] = values | _ratios(values)
+    per_lap = [d["per_lap_rms_cartesian_error_m"] for d in ds.values()]
+    laps = []
+    for i in range(min(len(x) for x in per_lap)):
+        values = {n: lap[i] for n, lap in zip(names, per_lap, strict=True)}
+        laps.append({"lap": i + 1} | values | _ratios(values))
+    return {"logs": names, **ds, "metrics": metrics, "per_lap_rms_cartesian_error_m": laps}
 
 
 def _cell(v: Any, scale: float) -> str:
     if v is None:
-        return "-"
+        return "n/a"
     if isinstance(v, list):
         return " ".join(_cell(x, scale) for x in v)
     if isinstance(v, int) and scale == 1.0:
@@ -65,32 +86,43 @@ def _cell(v: Any, scale: float) -> str:
 
 
 def format_compare(d: dict[str, Any]) -> str:
-    a, b = d["a"], d["b"]
-    head = [("", "A", "B", "B/A"),
-            ("log", Path(a["path"]).name, Path(b["path"]).name, ""),
-            ("controller", a["controller"], b["controller"], ""),
-            ("complete", str(a["complete"]), str(b["complete"]), "")]
+    """The table: a column per log, then one per ratio to A; timing rows say when a run was lockstep."""
+    names = d["logs"]
+    runs = [d[n] for n in names]
+    ratio_keys = ["ratio" if n == "b" else f"ratio_{n}" for n in names[1:]]
+    head = [("", *(n.upper() for n in names), *(f"{n.upper()}/A" for n in names[1:])),
+            ("log", *(Path(r["path"]).name for r in runs), *("" for _ in ratio_keys)),
+            ("controller", *(r["controller"] for r in runs), *("" for _ in ratio_keys)),
+            ("pacing", *(r["pacing"] for r in runs), *("" for _ in ratio_keys)),
+            ("complete", *(str(r["complete"]) for r in runs), *("" for _ in ratio_keys))]
+
+    def row(label: str, values: dict[str, Any], scale: float) -> tuple[str, ...]:
+        return (label, *(_cell(values[n], scale) for n in names),
+                *(_cell(values[k], 1.0) for k in ratio_keys))
+
+    lockstep = any(r["pacing"] == "lockstep" for r in runs)
     rows = head + [
-        (f"{label} [{unit}]" if unit else label, _cell(d["metrics"][key]["a"], scale),
-         _cell(d["metrics"][key]["b"], scale), _cell(d["metrics"][key]["ratio"], 1.0))
+        row((f"{label} [{unit}]" if unit else label)
+            + (" (lockstep: not real time)" if lockstep and key in TIMING else ""), d["metrics"][key], scale)
         for key, label, scale, unit in METRICS
-    ] + [(f"lap {lap['lap']} RMS [mm]", _cell(lap["a"], 1e3), _cell(lap["b"], 1e3), _cell(lap["ratio"], 1.0))
-         for lap in d["per_lap_rms_cartesian_error_m"]]
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    ] + [row(f"lap {lap['lap']} RMS [µm]", lap, 1e6) for lap in d["per_lap_rms_cartesian_error_m"]]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     return "\n".join("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in
                                enumerate(zip(r, widths, strict=True))).rstrip() for r in rows)
 
 
-def compare_plots(a: str | Path, b: str | Path, out_dir: str | Path) -> list[Path]:
-    """Overlaid XY paths and error curves of both runs."""
+def compare_plots(a: str | Path, b: str | Path, out_dir: str | Path,
+                  more: Sequence[str | Path] = ()) -> list[Path]:
+    """Overlaid XY paths and error curves of the runs (A, B and any more)."""
+    paths = [a, b, *more]
     out = Path(out_dir)
     for name in COMPARE_FIGURES:
-        refuse_overwrite(out / name, a, b)
-    la, lb = read_log(a, frames=False), read_log(b, frames=False)
+        refuse_overwrite(out / name, *paths)
+    logs = [read_log(p, frames=False) for p in paths]
     out.mkdir(parents=True, exist_ok=True)
-    names = [f"A: {la.config.get('controller', {}).get('kind', Path(a).stem)}",
-             f"B: {lb.config.get('controller', {}).get('kind', Path(b).stem)}"]
-    runs = list(zip(names, (la, lb), strict=True))
+    names = [f"{n.upper()}: {log.config.get('controller', {}).get('kind', Path(p).stem)}"
+             for n, log, p in zip(letters(len(paths)), logs, paths, strict=True)]
+    runs = list(zip(names, logs, strict=True))
     paths: list[Path] = []
     plot.plot_xy(runs, out, paths, COMPARE_FIGURES[0])
     plot.plot_error(runs, out, paths, COMPARE_FIGURES[1])

@@ -109,3 +109,17 @@ def recover_log(path: str | Path, out: str | Path) -> dict[str, Any]:
     }
     mcapio.warn_partial(path, skipped, f"{res.chunks} chunks: {result['cycles']} cycles in {out}")
     return result
+
+
+def format_recover(r: dict[str, Any]) -> str:
+    """`hil recover LOG`: what was copied where, and what was passed over."""
+    state = "complete already" if r["was_complete"] else f"unfinished ({r['stop_reason'] or 'no end'})"
+    lines = [
+        f"recovered {r['input']} -> {r['output']}",
+        f"  input was       {state}",
+        f"  copied          {r['cycles']} cycles, {sum(r['messages'].values())} messages in "
+        f"{r['chunks']} chunks, {r['metadata_records']} metadata records, {r['attachments']} attachments",
+        f"  bytes           {r['bytes_in']} in, {r['bytes_dropped']} not readable, {r['bytes_out']} out",
+    ]
+    lines += [f"  skipped         {s}" for s in r["skipped"]] or ["  skipped         nothing"]
+    return "\n".join(lines)

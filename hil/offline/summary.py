@@ -86,19 +86,22 @@ def _fmt_p(p: dict[str, float]) -> str:
     return f"p50 {p['p50']:.1f}  p99 {p['p99']:.1f}  p99.9 {p['p999']:.1f}  max {p['max']:.1f}"
 
 
-def _pair(v: list[float], scale: float = 1.0, fmt: str = ".4f") -> str:
-    return "  ".join(f"{x * scale:{fmt}}" for x in v)
-
-
 def _opt(v: float | list[float] | None, scale: float, fmt: str, unit: str) -> str:
-    """A metric for the table: "n/a" where it is null (no samples)."""
+    """A metric for the table in its one unit: "n/a" where it is null (no samples), a per-joint
+    pair labelled j1 / j2."""
     if v is None:
         return "n/a"
-    return f"{_pair(v if isinstance(v, list) else [v], scale, fmt)} {unit}"
+    if isinstance(v, list):
+        return "  ".join(f"j{i} {x * scale:{fmt}}" for i, x in enumerate(v, 1)) + f" {unit}"
+    return f"{v * scale:{fmt}} {unit}"
+
+
+NOT_REAL_TIME = "   (lockstep: wall time of an unpaced run, not a real-time figure)"
 
 
 def format_inspect(d: dict[str, Any]) -> str:
-    """The human table of `hil inspect LOG`."""
+    """The human table of `hil inspect LOG` (and of `hil run`'s summary)."""
+    note = NOT_REAL_TIME if d["pacing"] == "lockstep" else ""
     rows = [
         ("log", d["path"] + ("" if d["complete"] else f"   [INCOMPLETE: {d.get('incomplete_reason', '')}]")),
         ("controller / pacing", f"{d['controller']} / {d['pacing']}   trajectory {d['trajectory']}"),
@@ -121,9 +124,9 @@ def format_inspect(d: dict[str, Any]) -> str:
         ("torque total variation", _opt(d["torque_total_variation_nm_per_s"], 1.0, ".2f", "N·m/s")),
         ("control energy", _opt(d["control_energy_nm2_s"], 1.0, ".1f", "N²·m²·s")),
         ("torque at clamp", _opt(d["torque_at_clamp_share"], 100.0, ".2f", "% of control cycles")),
-        ("compute", _fmt_p(d["compute_us"]) + " µs"),
-        ("cycle jitter", _fmt_p(d["cycle_jitter_us"]) + " µs"),
-        ("latency", _fmt_p(d["latency_us"]) + " µs"),
+        ("compute", _fmt_p(d["compute_us"]) + " µs" + note),
+        ("cycle jitter", _fmt_p(d["cycle_jitter_us"]) + " µs" + note),
+        ("latency", _fmt_p(d["latency_us"]) + " µs" + note),
         ("bus load", f"mean {d['bus_load']['mean'] * 100:.1f} %  max {d['bus_load']['max'] * 100:.1f} %"),
         ("overruns / missed", f"{d['overruns']} overruns, {d['missed_frames']} missed encoder frames"),
         ("stale samples", "  ".join(f"{kind} {v[0]} / {v[1]}" for kind, v in d["stale_samples"].items())),
@@ -138,3 +141,35 @@ def format_inspect(d: dict[str, Any]) -> str:
     if len(d["events"]) > 20:
         lines.append(f"  … {len(d['events']) - 20} more (see --json)")
     return "\n".join(lines)
+
+
+# (header, cell of an inspect object) per column of `hil inspect A B ...`, µm and N·m as above
+ROW_COLUMNS: list[tuple[str, Any]] = [
+    ("log", lambda d: d["path"] + ("" if d["complete"] else " [INCOMPLETE]")),
+    ("controller", lambda d: d["controller"]),
+    ("pacing", lambda d: d["pacing"]),
+    ("cycles", lambda d: str(d["cycles"])),
+    ("exit", lambda d: d["exit_reason"]),
+    ("RMS Cart. µm", lambda d: _cell(d["rms_cartesian_error_m"], 1e6)),
+    ("max Cart. µm", lambda d: _cell(d["max_cartesian_error_m"], 1e6)),
+    ("last lap µm", lambda d: _cell(d["rms_cartesian_error_last_lap_m"], 1e6)),
+    ("max |τ| j1 j2 N·m", lambda d: _cell(d["max_abs_torque_nm"], 1.0)),
+    ("overruns", lambda d: str(d["overruns"])),
+    ("missed", lambda d: str(d["missed_frames"])),
+]
+
+
+def _cell(v: float | list[float] | None, scale: float) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, list):
+        return " ".join(_cell(x, scale) for x in v)
+    return f"{v * scale:.2f}"
+
+
+def format_inspect_rows(ds: list[dict[str, Any]]) -> str:
+    """`hil inspect A B ...`: one row per log, the key figures (`--json` has them all)."""
+    rows = [[h for h, _ in ROW_COLUMNS]] + [[cell(d) for _, cell in ROW_COLUMNS] for d in ds]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(ROW_COLUMNS))]
+    return "\n".join("  ".join(c.ljust(w) if i < 5 else c.rjust(w) for i, (c, w) in
+                               enumerate(zip(r, widths, strict=True))).rstrip() for r in rows)

@@ -117,7 +117,7 @@ class ControlLoop:
             self.stats.cycles = self.next_k = err.k + 1
             self._count_samples()
             if self.progress:
-                sys.stderr.write("\r" + " " * 60 + "\r")
+                sys.stderr.write("\r" + " " * 80 + "\r")
             return self.stats
 
     def _control(self) -> LoopStats:
@@ -151,6 +151,7 @@ class ControlLoop:
         sync_clock = hardware.sync_clock
         gap = 1
         progress_every = max(1, self.cycles_wanted // 50) if self.progress else 0
+        started = time.monotonic()
         trip: Trip | None = None
         k = 0
         for k in range(self.cycles_wanted):
@@ -200,7 +201,7 @@ class ControlLoop:
             else:
                 consecutive_overruns = 0
             if progress_every and k % progress_every == 0:
-                _progress(k, self.cycles_wanted)
+                _progress(k, self.cycles_wanted, started)
         else:
             k = self.cycles_wanted
         if trip is None:
@@ -209,7 +210,7 @@ class ControlLoop:
         stats.trip = trip
         self._count_samples()
         if progress_every:
-            sys.stderr.write("\r" + " " * 60 + "\r")
+            sys.stderr.write("\r" + " " * 80 + "\r")
         return stats
 
     def _sense(self, heartbeat: bool, gap: int) -> tuple[int, int, int, int]:
@@ -290,9 +291,11 @@ class ControlLoop:
         return cut
 
 
-def _progress(k: int, total: int) -> None:
+def _progress(k: int, total: int, started: float) -> None:
+    """The bar on stderr, with the wall time left at the pace so far (ETA)."""
     done = (k + 1) / total
     bar = "#" * int(done * 30)
-    sys.stderr.write(f"\r[{bar:<30}] {done * 100:5.1f} %  cycle {k + 1}/{total}")
+    left = (time.monotonic() - started) * (total - k - 1) / (k + 1)
+    sys.stderr.write(f"\r[{bar:<30}] {done * 100:5.1f} %  cycle {k + 1}/{total}  ETA {left:4.0f} s ")
     sys.stderr.flush()
 

@@ -1,0 +1,26 @@
+"""The `hil` command's first instructions (the console script and `python -m hil` start here).
+
+Loading the CLI takes about 0.3 s (python-can, numpy, mcap); a SIGINT in that time would end
+in a traceback from whatever import it hit. Until the CLI is loaded a SIGINT ends the command
+with 128 + SIGINT and one line; from then on the CLI handles it (a run stops in order). A
+SIGINT the caller left ignored (a background job of a script) stays ignored.
+"""
+
+import os
+import signal
+
+
+def _interrupted_while_loading(_signum: int, _frame: object) -> None:
+    os.write(2, b"hil: interrupted (SIGINT) while starting; nothing was done\n")
+    os._exit(128 + signal.SIGINT)
+
+
+def main() -> int:
+    ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    if not ignored:
+        signal.signal(signal.SIGINT, _interrupted_while_loading)
+    from hil.cli import main as cli_main
+
+    if not ignored:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    return cli_main()
