@@ -101,6 +101,12 @@ sys.meta_path.insert(0, Hold())
 '''
 
 
+def _sigint_default() -> None:
+    """A terminal's SIGINT, also where this test runs as a background job (which inherits it
+    ignored, and hil rightly keeps an inherited ignore)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("argv", [[HIL, "inspect", "x.mcap"], [sys.executable, "-m", "hil", "--version"]],
                          ids=["hil", "python -m hil"])
 def test_sigint_while_the_cli_loads_exits_130_in_one_line(tmp_path, argv):
@@ -110,7 +116,7 @@ def test_sigint_while_the_cli_loads_exits_130_in_one_line(tmp_path, argv):
     r_fd, w_fd = os.pipe()
     env = {**os.environ, "PYTHONPATH": str(tmp_path), "CLI18_READY_FD": str(w_fd)}
     proc = subprocess.Popen(argv, env=env, pass_fds=(w_fd,), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=_sigint_default)
     os.close(w_fd)
     assert os.read(r_fd, 5) == b"ready"
     os.close(r_fd)
