@@ -237,15 +237,20 @@ def _run_sets(args: argparse.Namespace) -> list[str]:
 
 def check_log_folder(path: Path) -> None:
     """A log's missing folders are made only under the current directory: a typo such as
-    `--log /nonexistent-dir/x.mcap` is named, not made at the root."""
+    `--log /nonexistent-dir/x.mcap` is named, not made at the root. A folder this user cannot
+    look into is left to the run, which names it in one line when it makes the log (after a
+    `--require-rt` refusal, which touches no file)."""
     folder = path.parent
-    if folder.is_dir():
+    try:
+        if folder.is_dir():
+            return
+        missing = folder
+        while not missing.parent.exists() and missing.parent != missing:
+            missing = missing.parent
+        if missing.exists():
+            raise BadInput(f"log {path}: {missing} is not a folder")
+    except PermissionError:
         return
-    missing = folder
-    while not missing.parent.exists() and missing.parent != missing:
-        missing = missing.parent
-    if missing.exists():
-        raise BadInput(f"log {path}: {missing} is not a folder")
     if path.is_absolute() or ".." in path.parts:
         try:
             folder.resolve().relative_to(Path.cwd().resolve())
