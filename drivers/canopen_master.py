@@ -32,6 +32,13 @@ class SdoError(RuntimeError):
     """An SDO transfer was aborted by the drive or got no answer."""
 
 
+class WaitInterrupted(RuntimeError):
+    """A stop was asked for (a signal) while the master waited: the wait gave up early."""
+
+
+STOP_CHECK_S = 0.05  # the longest a wait goes without asking whether a stop was requested
+
+
 @dataclass
 class Counters:
     """Frames the loop ignored, by reason (reported in the log and by `hil inspect`)."""
@@ -104,6 +111,9 @@ class DriveLink:
         self.bus_off = False
         self.cycle_bits = 0  # bits on the wire since the last SYNC (bus load)
         self.new_emcy: list[tuple[int, int, int]] = []  # (node, code, register) since last look
+        # Set while the drives come up: true once a stop is requested, and every wait then
+        # raises WaitInterrupted within STOP_CHECK_S (None: waits run to their timeout).
+        self.stop_requested: Callable[[], bool] | None = None
 
     # --- sending -------------------------------------------------------------------------
 
@@ -225,14 +235,21 @@ class DriveLink:
             got |= self.handle(msg)
         return got
 
+    def check_stop(self) -> None:
+        """WaitInterrupted if a stop was requested (see stop_requested)."""
+        if self.stop_requested is not None and self.stop_requested():
+            raise WaitInterrupted("stop requested")
+
     def wait_for(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
-        """Handle frames until predicate() holds or the wall-clock timeout passes."""
+        """Handle frames until predicate() holds or the wall-clock timeout passes; asks
+        check_stop at least every STOP_CHECK_S."""
         deadline = time.monotonic() + timeout_s
         while not predicate():
+            self.check_stop()
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return False
-            msg = self.bus.recv(min(remaining, 0.05))
+            msg = self.bus.recv(min(remaining, STOP_CHECK_S))
             if msg is not None:
                 self.handle(msg)
         return True

@@ -223,7 +223,9 @@ class JointHardware:
         shut_down(self.link, self._idle, self._holding)
 
     def _idle(self, controlword: int) -> None:
-        """One SYNC with zero torque and `controlword`: drives the CiA 402 state machine."""
+        """One SYNC with zero torque and `controlword`: drives the CiA 402 state machine.
+        Each is a point where a requested stop ends a start-up step (DriveLink.check_stop)."""
+        self.link.check_stop()
         if self.pace is not None:
             self.pace()
         link = self.link

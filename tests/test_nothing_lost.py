@@ -12,6 +12,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import can
@@ -24,11 +25,12 @@ import configs
 from configs import load as load_config
 from drivers import protocol
 from drivers.canopen_master import DriveLink
+from drivers.frames import DIR_TX
 from drivers.sr800sim.bus import SR800SimBus
 from drivers.sr800sim.emulator import Emulator
 from drivers.sr800sim.serve import serve
 from hil.log.logger import CHECK_EVERY, CycleLogger, LogLost
-from hil.log.mcapio import read_log
+from hil.log.mcapio import LogError, PartialLogWarning, read_log
 from hil.log.record import FLAG_STOPPING, new_record
 from tests.test_run_e2e import HIL, hil, inspect
 
@@ -169,6 +171,58 @@ def test_sigint_during_start_up_exits_130_and_is_logged(tmp_path):
     d = read_log(log, frames=False)
     assert d.complete and d.summary["exit_code"] == 130
     assert [e["kind"] for e in d.events][-1] == "signal"
+
+
+def wait_until_logged(log: Path, proc: subprocess.Popen, seen) -> None:
+    """The trigger of the start-up tests: the unfinished log (small chunks) shows seen(LogData)."""
+    deadline = time.monotonic() + 120
+    while True:
+        assert proc.poll() is None and time.monotonic() < deadline, "the run ended before the trigger"
+        if log.exists():
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", PartialLogWarning)
+                try:
+                    if seen(read_log(log)):
+                        return
+                except LogError:
+                    pass  # not even the header written yet
+        time.sleep(0.05)
+
+
+def nmt_sent(d) -> bool:
+    return bool(np.any((d.frames["can_id"] == 0x000) & (d.frames["direction"] == DIR_TX)))
+
+
+STARTUP_TIMEOUT_S = 600.0
+
+
+@pytest.mark.parametrize(("step", "sets", "seen", "sig"), [
+    # nobody on the bus: NMT reset communication sent, the boot-up wait would last the timeout
+    ("boot-up wait", ["bus.interface=virtual", "bus.channel=t_nobody"], nmt_sent, signal.SIGINT),
+    # every reply late: configured, then the CiA 402 enable would cycle for the timeout
+    ("CiA 402 enable", ["faults.delay_us=700"],
+     lambda d: "drives_operational" in [e["kind"] for e in d.events], signal.SIGTERM),
+])
+def test_a_signal_during_a_slow_start_up_step_ends_it_at_once(tmp_path, step, sets, seen, sig):
+    """A start-up step that would wait its whole timeout (600 s) notices the signal: the run
+    ends long before (the bound is half the timeout), exits 128 + signal and logs it."""
+    log = tmp_path / "s.mcap"
+    args = [a for kv in [*sets, f"loop.startup_timeout_s={STARTUP_TIMEOUT_S}", "log.chunk_size=1024"]
+            for a in ("--set", kv)]
+    proc = start_run(log, *args)
+    wait_until_logged(log, proc, seen)
+    sent = time.monotonic()
+    os.kill(proc.pid, sig)
+    out, err = proc.communicate(timeout=STARTUP_TIMEOUT_S / 2)
+    assert time.monotonic() - sent < STARTUP_TIMEOUT_S / 2
+    assert proc.returncode == 128 + sig, err
+    assert last_line(err) == f"stopped: signal {signal.Signals(sig).name}"
+    d = read_log(log, frames=False)
+    assert d.complete and d.summary["exit_code"] == 128 + sig, step
+    assert np.all(d.records["flags"] & FLAG_STOPPING)  # no control cycle: only the safe stop's
+    assert d.events[-1]["kind"] == "signal"
+    assert d.events[-1]["detail"] == f"{signal.Signals(sig).name} before control: orderly stop"
+    assert "startup_failed" not in [e["kind"] for e in d.events]
 
 
 def test_a_signal_during_a_long_stop_ramp_cuts_it_to_zero(tmp_path):

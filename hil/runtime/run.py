@@ -28,6 +28,7 @@ from configs import Config, ConfigError, to_dict
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers.bus import open_bus
+from drivers.canopen_master import WaitInterrupted
 from drivers.canopen_startup import DriveParameters, StartupError
 from drivers.encoder_gate import EncoderGate
 from drivers.hardware import JointHardware
@@ -216,7 +217,8 @@ def execute(run: Assembly, signals: _Signals) -> dict:
         logger.event(t_end, stats.trip.kind, stats.trip.detail)
         logger.event(t_end, "safe_stop", f"after cycle {stats.cycles}: torque to zero, drives disabled")
     elif stats.signal is not None:
-        logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}: orderly stop")
+        phase = " before control" if stats.cycles == 0 else ""  # start-up, or its last step
+        logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}{phase}: orderly stop")
     try:
         cut = loop.ramp_to_zero(config.loop.stop_ramp_cycles)
         if cut is not None:
@@ -279,32 +281,34 @@ def run(config: Config, config_text: str = "", argv: Sequence[str] = (), torque_
 def bring_up_and_run(config: Config, bridge: ControlLoop, logger) -> LoopStats:
     """Drives configured (NMT, SDO) and activated (the CiA 402 enable sequence), a settled start
     pose inside the limits, then the control loop; a failure is a trip (the caller's safe stop
-    follows)."""
+    follows). A signal during the start-up ends its wait within STOP_CHECK_S, whatever the
+    step's timeout: the run then stops as for a signal in the loop."""
+    link = bridge.hardware.link
+    link.stop_requested = lambda: bridge.stop_signal is not None
+    try:
+        link.check_stop()
+        return _bring_up(config, bridge, logger)
+    except WaitInterrupted:
+        bridge.stats.signal = bridge.stop_signal
+        return bridge.stats
+    finally:
+        link.stop_requested = None  # the safe stop's cycles run to their end
+
+
+def _bring_up(config: Config, bridge: ControlLoop, logger) -> LoopStats:
     period = config.loop.period_s
     timeout = config.loop.startup_timeout_s
     max_cycles = max(10, round(timeout / period))
     hardware, torque_off = bridge.hardware, bridge.torque_off
-
-    def interrupted() -> bool:  # between the steps of the start-up, each bounded by its timeout
-        bridge.stats.signal = bridge.stop_signal
-        return bridge.stop_signal is not None
-
-    if interrupted():
-        return bridge.stats
     try:
         for note in hardware.configure(timeout, max_cycles):
             logger.event(0.0, "config_mismatch", note)
         logger.event(0.0, "drives_operational", "NMT operational, heartbeats seen")
-        if interrupted():
-            return bridge.stats
         hardware.activate(torque_off, max_cycles)
         logger.event(0.0, "drives_enabled", "switched on (torque off)" if torque_off else "operation enabled")
     except StartupError as err:
-        if interrupted():  # a signal during a step can make it fail: the signal is the cause
-            return bridge.stats
+        hardware.link.check_stop()  # a signal during a step can make it fail: the signal is the cause
         bridge.stats.trip = Trip(TRIP_STARTUP, str(err))
-        return bridge.stats
-    if interrupted():
         return bridge.stats
     pose = hardware.settle_pose(POSE_AGREEMENT_FRAMES, max_cycles)
     if pose is None:
@@ -314,8 +318,7 @@ def bring_up_and_run(config: Config, bridge: ControlLoop, logger) -> LoopStats:
     if trip is not None:
         bridge.stats.trip = trip
         return bridge.stats
-    if interrupted():
-        return bridge.stats
+    hardware.link.check_stop()
     bridge.pacer.start()
     return bridge.run()
 
