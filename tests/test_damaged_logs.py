@@ -408,3 +408,31 @@ def test_no_tool_writes_over_its_input_by_any_name(good, tmp_path):
         err = one_line_error(hil(*cmd))
         assert "must differ from the input log" in err, cmd
         assert log.read_bytes() == before, cmd
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "directory"])
+def test_no_tool_writes_into_a_fifo_device_or_directory(good, tmp_path, kind):
+    """A FIFO as output would block the tool forever; a device or directory is no file either:
+    each tool says so by name (exit 2) before it reads the log."""
+    place = tmp_path / "place"
+    place.mkdir()
+    what = {"fifo": "a FIFO", "device": "a device", "directory": "a directory"}[kind]
+    names = ("x.csv", "x.log", "x.mcap", "timing.png", "compare_xy.png")
+    for name in names:
+        target = place / name
+        if kind == "fifo":
+            os.mkfifo(target)
+        elif kind == "device":
+            target.symlink_to("/dev/null")
+        else:
+            target.mkdir()
+    for cmd, out, target in ((["export", "--format", "csv"], "x.csv", "x.csv"),
+                             (["export", "--format", "candump"], "x.log", "x.log"),
+                             (["recover"], "x.mcap", "x.mcap"), (["plot"], "", "timing.png"),
+                             (["compare", str(good)], "", "compare_xy.png")):
+        err = one_line_error(hil(cmd[0], str(good), *cmd[1:], "--out", str(place / out)))
+        assert f"--out {place / target}: is {what}, not a regular file" in err, (cmd, err)
+    figures = tmp_path / "figures"
+    os.mkfifo(figures)  # the figures' folder itself
+    err = one_line_error(hil("plot", str(good), "--out", str(figures)))
+    assert f"--out {figures}: is a FIFO, not a directory" in err

@@ -278,6 +278,19 @@ def test_a_log_that_cannot_be_written_is_one_line_and_exit_2(tmp_path, path):
     assert len(out.stderr.splitlines()) == 1 and out.stderr.startswith("hil run: log "), out.stderr
 
 
+@pytest.mark.parametrize(("make", "what"), [(os.mkfifo, "a FIFO"), (os.mkdir, "a directory"),
+                                            (lambda p: os.symlink("/dev/null", p), "a device")])
+def test_a_log_path_that_is_no_regular_file_is_refused_before_the_bus(tmp_path, make, what):
+    """A FIFO as --log would hold the writer's open forever: refused by name, no bus opened
+    (a bus that would hang if it were: nobody on it, a 600 s start-up)."""
+    log = tmp_path / "x.mcap"
+    make(log)
+    out = hil("run", "--no-progress", "--duration", "0.1", "--log", str(log),
+              "--set", "bus.interface=virtual", "--set", "loop.startup_timeout_s=600")
+    assert out.returncode == 2
+    assert out.stderr == f"hil run: log {log}: is {what}, not a regular file\n"
+
+
 # --- fault delays deliver later in robot time ---------------------------------------------------
 
 def cycles_through_the_master(delay_us: float, node: int | None, n: int) -> tuple[DriveLink, list]:

@@ -68,6 +68,23 @@ def _meta_strings(d: dict[str, Any]) -> dict[str, str]:
     return {str(k): v if isinstance(v, str) else json.dumps(v, default=str) for k, v in d.items()}
 
 
+_SPECIAL = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a device"),
+            (stat.S_ISBLK, "a device"), (stat.S_ISSOCK, "a socket"))
+
+
+def special_file(path: str | Path) -> str | None:
+    """What `path` is when it exists but is not a regular file ("a FIFO", "a directory", ...),
+    else None: where a file is to be written, opening a FIFO blocks until a reader comes, a
+    device takes the bytes somewhere else, a directory fails only once the work is done."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None  # nothing there (or unreachable, which the write reports)
+    if stat.S_ISREG(mode):
+        return None
+    return next((what for test, what in _SPECIAL if test(mode)), "not a regular file")
+
+
 class LogWriter:
     """Writes one bridge log; used by the writer process and by `hil recover`."""
 

@@ -8,7 +8,7 @@ from typing import Any
 from configs import get_dotted
 from hil.log.mcapio import read_log
 from hil.offline import plot
-from hil.offline.outputs import refuse_overwrite
+from hil.offline.outputs import check_output, check_output_dir
 from hil.offline.summary import summarize_log
 
 # (key in the inspect object, label, scale for the table, unit)
@@ -84,8 +84,9 @@ def format_compare(d: dict[str, Any]) -> str:
 def compare_plots(a: str | Path, b: str | Path, out_dir: str | Path) -> list[Path]:
     """Overlaid XY paths and error curves of both runs."""
     out = Path(out_dir)
+    check_output_dir(out)
     for name in COMPARE_FIGURES:
-        refuse_overwrite(out / name, a, b)
+        check_output(out / name, a, b)
     la, lb = read_log(a, frames=False), read_log(b, frames=False)
     out.mkdir(parents=True, exist_ok=True)
     names = [f"A: {la.config.get('controller', {}).get('kind', Path(a).stem)}",

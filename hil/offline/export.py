@@ -19,7 +19,7 @@ import numpy as np
 from drivers.frames import FLAG_ERROR_FRAME, FLAG_EXTENDED_ID, FLAG_REMOTE_FRAME
 from hil.log.mcapio import LogError, read_log
 from hil.log.record import FIELDS
-from hil.offline.outputs import refuse_overwrite
+from hil.offline.outputs import check_output
 
 CAN_ERR_FLAG = 0x20000000
 
@@ -92,7 +92,7 @@ def export_log(path: str | Path, fmt: str, out: str | Path, channel: str = "can0
     if fmt not in ("candump", "csv"):
         raise LogError(f"--format {fmt}: must be candump or csv")
     if str(out) != "-":
-        refuse_overwrite(out, path)
+        check_output(out, path)
     log = read_log(path)
     with _open_out(out) as f:
         if fmt == "candump":

@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 from hil.log.mcapio import LogData, read_log  # noqa: E402
 from hil.log.record import FLAG_STOPPING  # noqa: E402
 from hil.offline import analysis  # noqa: E402
-from hil.offline.outputs import refuse_overwrite  # noqa: E402
+from hil.offline.outputs import check_output, check_output_dir  # noqa: E402
 
 MAX_POINTS = 20000
 FIGURES = ("torques.png", "joints.png", "xy.png", "error.png", "weights.png", "timing.png")
@@ -147,8 +147,9 @@ def plot_timing(log: LogData, out_dir: Path, paths: list[Path]) -> None:
 def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
     """Write the figures of one log into out_dir (created); returns the PNG paths."""
     out = Path(out_dir)
+    check_output_dir(out)
     for name in FIGURES:
-        refuse_overwrite(out / name, path)
+        check_output(out / name, path)
     log = read_log(path, frames=False)
     out.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []

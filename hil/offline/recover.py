@@ -15,7 +15,7 @@ from typing import Any
 
 from configs import get_dotted
 from hil.log import channels, mcapio
-from hil.offline.outputs import refuse_overwrite
+from hil.offline.outputs import check_output
 
 
 def _default_compression(res: mcapio.WalkResult) -> str:
@@ -54,7 +54,7 @@ def recover_log(path: str | Path, out: str | Path) -> dict[str, Any]:
     result's "skipped" and reported as mcapio.PartialLogWarning.
     """
     path, out = Path(path), Path(out)
-    refuse_overwrite(out, path)
+    check_output(out, path)
     res = mcapio.WalkResult()
     copy: _Copy | None = None
     counts: dict[str, int] = {}

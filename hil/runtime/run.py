@@ -34,6 +34,7 @@ from drivers.encoder_gate import EncoderGate
 from drivers.hardware import JointHardware
 from drivers.protocol import JointScaling, ProtocolIds
 from drivers.sr800sim.bus import SR800SimBus
+from hil.log.mcapio import special_file
 from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopStats
 from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
 from hil.runtime.safety import TRIP_ENCODER_TIMEOUT, Trip
@@ -168,11 +169,15 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
         reference = JointReference.of(config)
     except ValueError as err:
         raise ConfigError(str(err)) from None
+    path = None
+    if logger is None:
+        path = log_path(config)
+        what = special_file(path)
+        if what is not None:  # a FIFO would hold the writer's open forever
+            raise OSError(f"log {path}: is {what}, not a regular file")
     bus = bus if bus is not None else open_bus(config, role="master")
     try:
-        path = None
         if logger is None:
-            path = log_path(config)
             try:
                 path.parent.mkdir(parents=True, exist_ok=True)
             except OSError as err:
