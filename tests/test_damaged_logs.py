@@ -26,6 +26,7 @@ from hil.log.record import CYCLE_DTYPE
 from hil.offline.compare import compare_logs
 from hil.offline.export import export_log
 from hil.offline.plot import _title as plot_title
+from hil.offline.plot import plot_log
 from hil.offline.recover import recover_log
 from hil.offline.replay import replay_log
 from hil.offline.summary import inspect_log, summarize_log
@@ -42,6 +43,16 @@ def good(tmp_path_factory) -> Path:
     """A real 1 s lockstep log in small chunks (so damage can hit one in the middle)."""
     path = tmp_path_factory.mktemp("good") / "g.mcap"
     r = hil("run", "--no-progress", "--duration", "1", "--set", "log.chunk_size=32768", "--log", str(path))
+    assert r.returncode == 0, r.stderr
+    return path
+
+
+@pytest.fixture(scope="module")
+def plain(tmp_path_factory) -> Path:
+    """The same kind of log with uncompressed chunks (log.compression=none)."""
+    path = tmp_path_factory.mktemp("plain") / "p.mcap"
+    r = hil("run", "--no-progress", "--duration", "1", "--set", "log.chunk_size=32768",
+            "--set", "log.compression=none", "--log", str(path))
     assert r.returncode == 0, r.stderr
     return path
 
@@ -113,9 +124,48 @@ def test_issue_repro_damaged_chunk_is_named_and_everything_around_it_recovered(g
     assert d["missing_records"] == k0 - a and f"byte {offsets[i]}" in d["skipped"][0]
 
 
+def attachment_at(path: Path) -> tuple[int, int]:
+    """Offset and length of the log's config attachment record."""
+    with open(path, "rb") as f:
+        a = make_reader(f).get_summary().attachment_indexes[0]
+    return a.offset, a.length
+
+
+@pytest.mark.parametrize("where", ["data", "crc"])
+def test_an_attachment_failing_its_crc_is_named_and_skipped(good, tmp_path, where):
+    at, length = attachment_at(good)
+    b = bytearray(good.read_bytes())
+    b[at + length - 4 - 100 if where == "data" else at + length - 1] ^= 0x01
+    bad = tmp_path / "a.mcap"
+    bad.write_bytes(bytes(b))
+    said = f"attachment 'config.yaml' at byte {at} fails its CRC; skipped"
+    with pytest.warns(PartialLogWarning):
+        d = read_log(bad)
+    assert d.skipped == [said] and d.attachments == []
+    assert np.array_equal(d.records, read_log(good).records)
+    r = hil("recover", str(bad), "--out", str(tmp_path / "r.mcap"))
+    assert r.returncode == 1 and f"warning: {bad}: {said}" in r.stderr
+    assert json.loads(r.stdout)["attachments"] == 0 and read_log(tmp_path / "r.mcap").attachments == []
+    assert read_log(good).attachments[0].name == "config.yaml"
+
+
+@pytest.mark.parametrize("compressed", [True, False])
+def test_a_damaged_chunk_is_skipped_compressed_or_not(request, tmp_path, compressed):
+    good = request.getfixturevalue("good" if compressed else "plain")
+    offsets = chunk_offsets(good)
+    i, middle = cycle_chunk(good)
+    with pytest.warns(PartialLogWarning):
+        got = read_log(flipped(good, tmp_path / "c.mcap", middle, 1))
+    assert len(got.skipped) == 1 and f"chunk record at byte {offsets[i]} is damaged" in got.skipped[0]
+    assert got.complete and len(np.flatnonzero(np.diff(got.records["k"]) != 1)) == 1
+
+
+@pytest.mark.parametrize("compressed", [True, False])
 @pytest.mark.parametrize("torn", [False, True])
 @pytest.mark.parametrize("field", ["length", "opcode"])
-def test_damage_hiding_the_next_record_is_skipped_up_to_the_next_intact_chunk(good, tmp_path, field, torn):
+def test_damage_hiding_the_next_record_is_skipped_up_to_the_next_intact_chunk(request, tmp_path, field, torn,
+                                                                               compressed):
+    good = request.getfixturevalue("good" if compressed else "plain")
     offsets = chunk_offsets(good)
     b = bytearray(good.read_bytes())
     i, _ = cycle_chunk(good)
@@ -181,16 +231,9 @@ damage = st.lists(
     min_size=1, max_size=3)
 
 
-@pytest.fixture(scope="module")
-def flat(good, tmp_path_factory) -> Path:
-    """The same log without chunks: no CRC guards its messages."""
-    return rewrite(good, tmp_path_factory.mktemp("flat") / "flat.mcap", chunked=False)
-
-
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(damage=damage, chunked=st.booleans())
-def test_random_damage_never_escapes_any_offline_tool(good, flat, tmp_path, damage, chunked):
-    b = bytearray((good if chunked else flat).read_bytes())
+def damaged(src: Path, damage: list, dst: Path) -> Path:
+    """`src` with each (kind, where, n, noise) of `damage` done to its bytes, written to dst."""
+    b = bytearray(src.read_bytes())
     for kind, where, n, noise in damage:
         at = int(where * (len(b) - 1))
         if kind == "flip":
@@ -203,10 +246,41 @@ def test_random_damage_never_escapes_any_offline_tool(good, flat, tmp_path, dama
             del b[at:]
         else:
             del b[at:at + n]
-    bad = tmp_path / "d.mcap"
-    bad.write_bytes(bytes(b))
+    dst.write_bytes(bytes(b))
+    return dst
+
+
+@pytest.fixture(scope="module")
+def flat(good, tmp_path_factory) -> Path:
+    """The same log without chunks: no CRC guards its messages."""
+    return rewrite(good, tmp_path_factory.mktemp("flat") / "flat.mcap", chunked=False)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(damage=damage, layout=st.sampled_from(["zstd", "uncompressed", "unchunked"]))
+def test_random_damage_never_escapes_any_offline_tool(good, plain, flat, tmp_path, damage, layout):
+    src = {"zstd": good, "uncompressed": plain, "unchunked": flat}[layout]
+    bad = damaged(src, damage, tmp_path / "d.mcap")
     for tool in TOOLS:
         run_tool(tool, bad, tmp_path)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> tuple[Path, Path]:
+    """A 50-cycle log in 4 KiB chunks, and the same without chunks: plot's figures cost the
+    same whatever the log's length, so plot's damage test takes a small log and fewer cases."""
+    where = tmp_path_factory.mktemp("tiny")
+    r = hil("run", "--no-progress", "--duration", "0.05", "--set", "log.chunk_size=4096",
+            "--log", str(where / "t.mcap"))
+    assert r.returncode == 0, r.stderr
+    return where / "t.mcap", rewrite(where / "t.mcap", where / "t-flat.mcap", chunked=False)
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(damage=damage, chunked=st.booleans())
+def test_random_damage_never_escapes_plot(tiny, tmp_path, damage, chunked):
+    bad = damaged(tiny[0] if chunked else tiny[1], damage, tmp_path / "d.mcap")
+    _run(lambda: plot_log(bad, tmp_path / "figures"))
 
 
 # --- files from other programs -----------------------------------------------------------------

@@ -6,8 +6,10 @@ whose writer died. This reader walks the records of the file in order (the same 
 finished and an unfinished file), decompresses each chunk once, finds the message offsets
 with a short loop, and hands each channel's messages to that channel's decoder (one gather
 per chunk for the fixed-layout ones). It stops where the file is cut off (a crash) and
-reports the file as incomplete; a damaged record whose extent is intact (a chunk failing
-its CRC) is passed over and named, so what follows it is still read.
+reports the file as incomplete; a damaged record whose extent is intact (a chunk or an
+attachment failing its CRC) is passed over and named, so what follows it is still read, and
+damage that hides where the next record starts is passed over up to the next intact chunk,
+compressed or not.
 
 It is built on the library's own pieces (`Opcode`, the record classes' `read`, its chunk
 decompression and CRC check) but not on `StreamReader`: that one parses every
@@ -21,10 +23,12 @@ from __future__ import annotations
 import json
 import mmap
 import os
+import re
 import stat
 import struct
 import warnings
-from collections.abc import Callable, Iterator
+import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -185,11 +189,11 @@ _DAMAGE = (ValueError, struct.error, UnicodeDecodeError, LookupError, McapError,
 # Opcodes of no record: 0x00 and 0x10-0x7F are reserved (0x80-0xFF are private records, skipped).
 _RESERVED_OPS = frozenset(range(0x10, 0x80)) | {0}
 _MAX_CHUNK = 1 << 32  # bytes; a bigger uncompressed size is a damaged field (ours are ≤ 256 KiB)
-# Where a chunk record's compression name sits (opcode, length, start and end time,
-# uncompressed size, CRC), and the names with their length prefix: what the search for the
-# next intact chunk looks for.
-_CHUNK_NAME_AT = _RECORD_HEAD.size + 8 + 8 + 8 + 4
-_CHUNK_NAMES = (b"\x04\x00\x00\x00zstd", b"\x03\x00\x00\x00lz4")
+# What the search for the next intact chunk looks for: a chunk opcode, then (past length,
+# start and end time, uncompressed size and CRC: 36 bytes) a compression name with its
+# length prefix, "" for an uncompressed chunk.
+_CHUNK_START = re.compile(rb"\x06.{36}(?:\x04\x00\x00\x00zstd|\x03\x00\x00\x00lz4|\x00\x00\x00\x00)",
+                          re.DOTALL)
 _FOOTER_RECORD = _RECORD_HEAD.size + 20  # opcode, length, summary_start, summary_offset_start, crc
 
 
@@ -265,7 +269,7 @@ def walk(path: Path, res: WalkResult) -> Iterator[RawChunk]:
         try:
             if bytes(buf[:MAGIC_SIZE]) != MCAP0_MAGIC:
                 raise LogError(f"{path}: not an MCAP file")
-            yield from _walk_records(buf, mm.find, res)
+            yield from _walk_records(buf, res)
         finally:
             buf.release()
             mm.close()
@@ -305,28 +309,37 @@ def _summary_channels(buf: memoryview, res: WalkResult) -> None:
         pos = body + ln
 
 
-def _next_chunk(buf: memoryview, find: Callable[[bytes, int], int], start: int) -> int:
-    """Offset of the first intact compressed chunk after `start`, -1 if none: where to go on
-    when damage hides where the next record starts (a length field, an opcode)."""
-    found = []
-    for name in _CHUNK_NAMES:
-        hit = find(name, start + _CHUNK_NAME_AT)
-        while hit >= 0:
-            at = hit - _CHUNK_NAME_AT
-            op, ln = _RECORD_HEAD.unpack_from(buf, at)
-            if op == Opcode.CHUNK and at + _RECORD_HEAD.size + ln <= len(buf):
-                try:
-                    with buf[at + _RECORD_HEAD.size:at + _RECORD_HEAD.size + ln] as rec:
-                        _chunk_records(rec)
-                    found.append(at)
-                    break
-                except _DAMAGE:
-                    pass
-            hit = find(name, hit + 1)
-    return min(found, default=-1)
+def _next_chunk(buf: memoryview, start: int) -> int:
+    """Offset of the first intact chunk (compressed or not) after `start`, -1 if none: where
+    to go on when damage hides where the next record starts (a length field, an opcode).
+    An intact chunk passes its CRC and its records tile it (an uncompressed one may carry no
+    CRC, and zero bytes followed by zeros would pass as one without the tiling)."""
+    for hit in _CHUNK_START.finditer(buf, start + 1):
+        at = hit.start()
+        ln = _RECORD_HEAD.unpack_from(buf, at)[1]
+        if at + _RECORD_HEAD.size + ln > len(buf):
+            continue
+        try:
+            with buf[at + _RECORD_HEAD.size:at + _RECORD_HEAD.size + ln] as rec:
+                _index_chunk(_chunk_records(rec), WalkResult())
+        except _DAMAGE:
+            continue
+        return at
+    return -1
 
 
-def _walk_records(buf: memoryview, find: Callable[[bytes, int], int], res: WalkResult) -> Iterator[RawChunk]:
+def _attachment(rec: memoryview, pos: int, res: WalkResult) -> None:
+    """An attachment record to res.attachments, unless it fails its CRC (0: none was
+    computed), which puts it in res.skipped by name."""
+    a = Attachment.read(_stream(rec))
+    crc = struct.unpack_from("<I", rec, len(rec) - 4)[0]
+    if crc and crc != zlib.crc32(rec[:len(rec) - 4]):
+        res.skipped.append(f"attachment {a.name[:60]!r} at byte {pos} fails its CRC; skipped")
+    else:
+        res.attachments.append(a)
+
+
+def _walk_records(buf: memoryview, res: WalkResult) -> Iterator[RawChunk]:
     pos, n = MAGIC_SIZE, len(buf)
     finished = _finished(buf)
     if finished:
@@ -352,7 +365,7 @@ def _walk_records(buf: memoryview, find: Callable[[bytes, int], int], res: WalkR
         if end > n or op in _RESERVED_OPS:
             where = f"record at byte {pos} is cut off" if end > n else \
                 f"no MCAP record at byte {pos} (opcode 0x{op:02x})"
-            resume = _next_chunk(buf, find, pos)
+            resume = _next_chunk(buf, pos)
             if resume < 0:
                 _stop(res, where, damage=finished or end <= n)
                 return
@@ -378,7 +391,7 @@ def _walk_records(buf: memoryview, find: Callable[[bytes, int], int], res: WalkR
                 elif op == Opcode.METADATA:
                     res.metadata.append(Metadata.read(_stream(rec)))
                 elif op == Opcode.ATTACHMENT:
-                    res.attachments.append(Attachment.read(_stream(rec)))
+                    _attachment(rec, pos, res)
                 elif op == Opcode.FOOTER:
                     Footer.read(_stream(rec))
                     res.complete = bytes(buf[end:end + MAGIC_SIZE]) == MCAP0_MAGIC
