@@ -222,7 +222,7 @@ def execute(run: Assembly, signals: _Signals) -> dict:
         logger.event(t_end, stats.trip.kind, stats.trip.detail)
         logger.event(t_end, "safe_stop", f"after cycle {stats.cycles}: torque to zero, drives disabled")
     elif stats.signal is not None:
-        phase = " before control" if stats.cycles == 0 else ""  # start-up, or its last step
+        phase = " before control" if stats.cycles == 0 else ""  # it came during the start-up
         logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}{phase}: orderly stop")
     try:
         cut = loop.ramp_to_zero(config.loop.stop_ramp_cycles)
