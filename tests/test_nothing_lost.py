@@ -242,6 +242,26 @@ def test_a_signal_during_a_long_stop_ramp_cuts_it_to_zero(tmp_path):
     assert np.all(ramp["tau_cmd"][-1] == 0.0) and np.any(ramp["tau_cmd"][-2] != 0.0)
 
 
+def test_two_signals_before_the_stop_ramp_began_leave_no_ramp(tmp_path):
+    """Ctrl-C twice while the start-up waits (nobody on the bus): the first ends the start-up,
+    the second, whether it comes before the 100 000-cycle ramp began or in it, cuts the ramp."""
+    log = tmp_path / "two.mcap"
+    proc = start_run(log, "--set", "bus.interface=virtual", "--set", "bus.channel=t_two",
+                     "--set", "loop.startup_timeout_s=600", "--set", "loop.stop_ramp_cycles=100000",
+                     "--set", "log.chunk_size=1024")
+    wait_until_logged(log, proc, nmt_sent)
+    os.kill(proc.pid, signal.SIGINT)
+    os.kill(proc.pid, signal.SIGINT)
+    code, _, err = finish(proc)
+    assert code == 130, err
+    d = read_log(log, frames=False)
+    assert [e["kind"] for e in d.events] == ["signal", "signal"]
+    assert d.events[0]["detail"] == "SIGINT before control: orderly stop"
+    assert d.events[1]["detail"] in ("SIGINT before the stop ramp: torque to zero at once",
+                                     "SIGINT during the stop ramp: torque to zero at once")
+    assert 0 < len(d.records) < 100_001 and d.records["tau_cmd"][-1].tolist() == [0.0, 0.0]
+
+
 # --- shared memory and code from the current directory ------------------------------------------
 
 def test_the_rings_are_anonymous_memory_nothing_in_dev_shm(tmp_path):

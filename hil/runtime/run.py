@@ -89,6 +89,7 @@ class _Signals:
 
     def __init__(self) -> None:
         self.received: int | None = None
+        self.count = 0  # signals so far: a second one cuts the stop ramp, even before it began
         self.loop: ControlLoop | None = None
         self.previous = {}
         if threading.current_thread() is not threading.main_thread():
@@ -98,6 +99,7 @@ class _Signals:
 
     def _handle(self, signum, _frame) -> None:
         self.received = signum
+        self.count += 1
         if self.loop is not None:
             self.loop.stop_signal = signum
 
@@ -225,10 +227,15 @@ def execute(run: Assembly, signals: _Signals) -> dict:
         phase = " before control" if stats.cycles == 0 else ""  # it came during the start-up
         logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}{phase}: orderly stop")
     try:
-        cut = loop.ramp_to_zero(config.loop.stop_ramp_cycles)
+        ended_by_signal = stats.trip is None and stats.signal is not None
+        if signals.count > ended_by_signal:  # another signal came before the ramp began: no ramp
+            loop.ramp_to_zero(0)
+            cut, when = signals.received, "before"
+        else:
+            cut, when = loop.ramp_to_zero(config.loop.stop_ramp_cycles), "during"
         if cut is not None:
             logger.event(loop.next_k * loop.period, "signal",
-                         f"{signal.Signals(cut).name} during the stop ramp: torque to zero at once")
+                         f"{signal.Signals(cut).name} {when} the stop ramp: torque to zero at once")
             if stats.trip is None and stats.signal is None:
                 stats.signal = cut
         hardware.deactivate()
