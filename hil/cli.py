@@ -51,6 +51,16 @@ def _bus_sets(spec: str | None) -> list[str]:
     return sets
 
 
+def _live_sets(spec: str | None) -> list[str]:
+    """--live [HOST:]PORT as live.host / live.port (the host only if given: 127.0.0.1 otherwise)."""
+    if spec is None:
+        return []
+    host, _, port = spec.rpartition(":")
+    if not port.isdigit() or int(port) > 65535 or (":" in spec and not host):
+        raise BadInput(f"--live {spec!r}: expected [HOST:]PORT, e.g. 8765 or 0.0.0.0:8765")
+    return [f"live.port={int(port)}"] + ([f"live.host={json.dumps(host.strip('[]'))}"] if host else [])
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hil", description="SR-800 hardware-in-the-loop CAN bridge")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -66,6 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--torque-off", action="store_true",
                      help="read encoders, command zero torque (wiring, direction and scaling check)")
     run.add_argument("--no-progress", action="store_true")
+    run.add_argument("--live", metavar="[HOST:]PORT",
+                     help="serve the run over the Foxglove WebSocket protocol (host 127.0.0.1 unless given)")
 
     emulate = sub.add_parser("emulate", help="run the emulated SR-800 drives on a CAN bus")
     _config_args(emulate)
@@ -93,14 +105,20 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("log")
     export.add_argument("--format", required=True, choices=["candump", "csv"])
     export.add_argument("--out", metavar="PATH")
+    export.add_argument("--absolute-time", action="store_true", help="candump: epoch times")
 
     recover = sub.add_parser("recover", help="rewrite an unfinished log as a complete one")
     recover.add_argument("log")
     recover.add_argument("--out", metavar="PATH")
 
+    view = sub.add_parser("view", help="serve a log over the Foxglove WebSocket protocol, with playback")
+    view.add_argument("log")
+    view.add_argument("--port", type=int, default=8765, metavar="PORT", help="on 127.0.0.1 (0: any port)")
+
     doctor = sub.add_parser("doctor", help="check this machine and bus for real-time CAN")
     _config_args(doctor)
     doctor.add_argument("--bus", metavar="INTERFACE:CHANNEL")
+    doctor.add_argument("--eds", metavar="FILE", help="check a drive's EDS/DCF for what the bridge needs")
 
     sweep = sub.add_parser("sweep", help="run a grid / Monte Carlo of lockstep runs (docs/sweep.md)")
     sweep.add_argument("spec", metavar="SPEC.yaml")
@@ -143,7 +161,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _run_sets(args: argparse.Namespace) -> list[str]:
     """`hil run`'s shorthand flags as the config keys they stand for."""
-    extra = _bus_sets(args.bus)
+    extra = _bus_sets(args.bus) + _live_sets(args.live)
     if args.controller:
         extra.append(f"controller.kind={args.controller}")
     if args.duration is not None:
@@ -261,7 +279,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     log = Path(args.log)
     out = Path(args.out) if args.out else log.with_suffix(".log" if args.format == "candump" else ".csv")
-    n = export_log(log, args.format, out)
+    n = export_log(log, args.format, out, args.absolute_time)
     print(f"{out}: {n} {'frames' if args.format == 'candump' else 'rows'}")
     return 0
 
@@ -275,11 +293,27 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    """Serves until SIGINT or SIGTERM, its only way to end: exit 0 then."""
+    from hil.offline.view import view_log
+
+    if not 0 <= args.port <= 65535:
+        raise BadInput(f"--port {args.port}: expected 0..65535")
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _raise_interrupt)
+    try:
+        return view_log(Path(args.log), args.port)
+    except KeyboardInterrupt:
+        return 0
+    except RuntimeError as err:  # the SDK's server could not bind
+        raise BadInput(f"--port {args.port}: cannot serve ({err})") from None
+
+
 def cmd_doctor(args: argparse.Namespace) -> int:
-    from hil.runtime.doctor import format_checks, run_doctor
+    from hil.runtime.doctor import format_checks, run_doctor, run_eds_check
 
     config, _ = _load(args, _bus_sets(args.bus))
-    checks = run_doctor(config, args.bus)
+    checks = run_eds_check(config, args.eds) if args.eds else run_doctor(config, args.bus)
     print(format_checks(checks))
     return 1 if any(c.status == "fail" for c in checks) else 0
 
@@ -287,7 +321,7 @@ def cmd_doctor(args: argparse.Namespace) -> int:
 COMMANDS = {
     "run": cmd_run, "emulate": cmd_emulate, "inspect": cmd_inspect, "plot": cmd_plot,
     "compare": cmd_compare, "replay": cmd_replay, "export": cmd_export, "recover": cmd_recover,
-    "doctor": cmd_doctor, "sweep": cmd_sweep,
+    "doctor": cmd_doctor, "sweep": cmd_sweep, "view": cmd_view,
 }
 
 
