@@ -10,7 +10,7 @@ from typing import Any
 from configs import get_dotted
 from hil.log.mcapio import read_log
 from hil.offline import plot
-from hil.offline.outputs import refuse_overwrite
+from hil.offline.outputs import check_output, check_output_dir
 from hil.offline.summary import summarize_log
 
 # (key in the inspect object, label, scale for the table, unit)
@@ -117,8 +117,9 @@ def compare_plots(a: str | Path, b: str | Path, out_dir: str | Path,
     error curves with the per-lap RMS, and the torques sent against the clamp."""
     inputs = [a, b, *more]
     out = Path(out_dir)
+    check_output_dir(out)
     for name in COMPARE_FIGURES:
-        refuse_overwrite(out / name, *inputs)
+        check_output(out / name, *inputs)
     logs = [read_log(p, frames=False) for p in inputs]
     out.mkdir(parents=True, exist_ok=True)
     names = [f"{n.upper()}: {log.config.get('controller', {}).get('kind', Path(p).stem)}"

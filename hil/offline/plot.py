@@ -27,7 +27,7 @@ from configs import get_dotted  # noqa: E402
 from hil.log.mcapio import LogData, read_log  # noqa: E402
 from hil.log.record import FLAG_APPROACH, FLAG_STOPPING  # noqa: E402
 from hil.offline import analysis  # noqa: E402
-from hil.offline.outputs import refuse_overwrite  # noqa: E402
+from hil.offline.outputs import check_output, check_output_dir  # noqa: E402
 from hil.offline.summary import clamp_of, period_of  # noqa: E402
 
 MAX_POINTS = 20000
@@ -548,8 +548,9 @@ def fig_timing(log: LogData) -> Figure:
 def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
     """Write the figures of one log into out_dir (created); returns the PNG paths."""
     out = Path(out_dir)
+    check_output_dir(out)
     for name in FIGURES:
-        refuse_overwrite(out / name, path)
+        check_output(out / name, path)
     log = read_log(path, frames=False)
     out.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
