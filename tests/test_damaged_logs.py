@@ -143,7 +143,7 @@ def test_an_attachment_failing_its_crc_is_named_and_skipped(good, tmp_path, wher
         d = read_log(bad)
     assert d.skipped == [said] and d.attachments == []
     assert np.array_equal(d.records, read_log(good).records)
-    r = hil("recover", str(bad), "--out", str(tmp_path / "r.mcap"))
+    r = hil("recover", str(bad), "--out", str(tmp_path / "r.mcap"), "--json")
     assert r.returncode == 1 and f"warning: {bad}: {said}" in r.stderr
     assert json.loads(r.stdout)["attachments"] == 0 and read_log(tmp_path / "r.mcap").attachments == []
     assert read_log(good).attachments[0].name == "config.yaml"
