@@ -12,6 +12,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import can
@@ -24,11 +25,12 @@ import configs
 from configs import load as load_config
 from drivers import protocol
 from drivers.canopen_master import DriveLink
+from drivers.frames import DIR_TX
 from drivers.sr800sim.bus import SR800SimBus
 from drivers.sr800sim.emulator import Emulator
 from drivers.sr800sim.serve import serve
 from hil.log.logger import CHECK_EVERY, CycleLogger, LogLost
-from hil.log.mcapio import read_log
+from hil.log.mcapio import LogError, PartialLogWarning, read_log
 from hil.log.record import FLAG_STOPPING, new_record
 from tests.test_run_e2e import HIL, hil, inspect
 
@@ -171,6 +173,58 @@ def test_sigint_during_start_up_exits_130_and_is_logged(tmp_path):
     assert [e["kind"] for e in d.events][-1] == "signal"
 
 
+def wait_until_logged(log: Path, proc: subprocess.Popen, seen) -> None:
+    """The trigger of the start-up tests: the unfinished log (small chunks) shows seen(LogData)."""
+    deadline = time.monotonic() + 120
+    while True:
+        assert proc.poll() is None and time.monotonic() < deadline, "the run ended before the trigger"
+        if log.exists():
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", PartialLogWarning)
+                try:
+                    if seen(read_log(log)):
+                        return
+                except LogError:
+                    pass  # not even the header written yet
+        time.sleep(0.05)
+
+
+def nmt_sent(d) -> bool:
+    return bool(np.any((d.frames["can_id"] == 0x000) & (d.frames["direction"] == DIR_TX)))
+
+
+STARTUP_TIMEOUT_S = 600.0
+
+
+@pytest.mark.parametrize(("step", "sets", "seen", "sig"), [
+    # nobody on the bus: NMT reset communication sent, the boot-up wait would last the timeout
+    ("boot-up wait", ["bus.interface=virtual", "bus.channel=t_nobody"], nmt_sent, signal.SIGINT),
+    # every reply late: configured, then the CiA 402 enable would cycle for the timeout
+    ("CiA 402 enable", ["faults.delay_us=700"],
+     lambda d: "drives_operational" in [e["kind"] for e in d.events], signal.SIGTERM),
+])
+def test_a_signal_during_a_slow_start_up_step_ends_it_at_once(tmp_path, step, sets, seen, sig):
+    """A start-up step that would wait its whole timeout (600 s) notices the signal: the run
+    ends long before (the bound is half the timeout), exits 128 + signal and logs it."""
+    log = tmp_path / "s.mcap"
+    args = [a for kv in [*sets, f"loop.startup_timeout_s={STARTUP_TIMEOUT_S}", "log.chunk_size=1024"]
+            for a in ("--set", kv)]
+    proc = start_run(log, *args)
+    wait_until_logged(log, proc, seen)
+    sent = time.monotonic()
+    os.kill(proc.pid, sig)
+    out, err = proc.communicate(timeout=STARTUP_TIMEOUT_S / 2)
+    assert time.monotonic() - sent < STARTUP_TIMEOUT_S / 2
+    assert proc.returncode == 128 + sig, err
+    assert last_line(err) == f"stopped: signal {signal.Signals(sig).name}"
+    d = read_log(log, frames=False)
+    assert d.complete and d.summary["exit_code"] == 128 + sig, step
+    assert np.all(d.records["flags"] & FLAG_STOPPING)  # no control cycle: only the safe stop's
+    assert d.events[-1]["kind"] == "signal"
+    assert d.events[-1]["detail"] == f"{signal.Signals(sig).name} before control: orderly stop"
+    assert "startup_failed" not in [e["kind"] for e in d.events]
+
+
 def test_a_signal_during_a_long_stop_ramp_cuts_it_to_zero(tmp_path):
     log = tmp_path / "r.mcap"
     proc = start_run(log, "--duration", "120", "--set", "loop.stop_ramp_cycles=100000")
@@ -186,6 +240,26 @@ def test_a_signal_during_a_long_stop_ramp_cuts_it_to_zero(tmp_path):
     ramp = d.records[(d.records["flags"] & FLAG_STOPPING) != 0]
     assert 0 < len(ramp) < 100_001
     assert np.all(ramp["tau_cmd"][-1] == 0.0) and np.any(ramp["tau_cmd"][-2] != 0.0)
+
+
+def test_two_signals_before_the_stop_ramp_began_leave_no_ramp(tmp_path):
+    """Ctrl-C twice while the start-up waits (nobody on the bus): the first ends the start-up,
+    the second, whether it comes before the 100 000-cycle ramp began or in it, cuts the ramp."""
+    log = tmp_path / "two.mcap"
+    proc = start_run(log, "--set", "bus.interface=virtual", "--set", "bus.channel=t_two",
+                     "--set", "loop.startup_timeout_s=600", "--set", "loop.stop_ramp_cycles=100000",
+                     "--set", "log.chunk_size=1024")
+    wait_until_logged(log, proc, nmt_sent)
+    os.kill(proc.pid, signal.SIGINT)
+    os.kill(proc.pid, signal.SIGINT)
+    code, _, err = finish(proc)
+    assert code == 130, err
+    d = read_log(log, frames=False)
+    assert [e["kind"] for e in d.events] == ["signal", "signal"]
+    assert d.events[0]["detail"] == "SIGINT before control: orderly stop"
+    assert d.events[1]["detail"] in ("SIGINT before the stop ramp: torque to zero at once",
+                                     "SIGINT during the stop ramp: torque to zero at once")
+    assert 0 < len(d.records) < 100_001 and d.records["tau_cmd"][-1].tolist() == [0.0, 0.0]
 
 
 # --- shared memory and code from the current directory ------------------------------------------
@@ -224,6 +298,19 @@ def test_a_log_that_cannot_be_written_is_one_line_and_exit_2(tmp_path, path):
     assert len(out.stderr.splitlines()) == 1 and out.stderr.startswith("hil run: log "), out.stderr
 
 
+@pytest.mark.parametrize(("make", "what"), [(os.mkfifo, "a FIFO"), (os.mkdir, "a directory"),
+                                            (lambda p: os.symlink("/dev/null", p), "a device")])
+def test_a_log_path_that_is_no_regular_file_is_refused_before_the_bus(tmp_path, make, what):
+    """A FIFO as --log would hold the writer's open forever: refused by name, no bus opened
+    (a bus that would hang if it were: nobody on it, a 600 s start-up)."""
+    log = tmp_path / "x.mcap"
+    make(log)
+    out = hil("run", "--no-progress", "--duration", "0.1", "--log", str(log),
+              "--set", "bus.interface=virtual", "--set", "loop.startup_timeout_s=600")
+    assert out.returncode == 2
+    assert out.stderr == f"hil run: log {log}: is {what}, not a regular file\n"
+
+
 # --- fault delays deliver later in robot time ---------------------------------------------------
 
 def cycles_through_the_master(delay_us: float, node: int | None, n: int) -> tuple[DriveLink, list]:
@@ -256,7 +343,9 @@ def test_a_delay_within_the_window_is_on_time_past_it_late_past_the_period_a_cyc
 
 
 @pytest.mark.parametrize(("delay", "code", "reason"), [
-    ("700", 1, "startup_failed: drives did not reach 'switched on'"),  # every state it reads is late
+    # every state it reads is late; which step it stops at depends on how long the start-up's SDO
+    # exchanges (the PDO mapping included) keep the emulated wire busy before the first SYNC
+    ("700", 1, "startup_failed: drives did not reach '"),
     ("1e7", 1, "startup_failed: no boot-up frame from node(s) [1, 2] after NMT reset communication"),
     ("1e9", 2, "hil run: config key 'faults.delay_us': must be in [0, 1e+07], got 1000000000.0"),
 ])

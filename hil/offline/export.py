@@ -27,7 +27,7 @@ from configs import get_dotted
 from drivers.frames import FLAG_ERROR_FRAME, FLAG_EXTENDED_ID, FLAG_REMOTE_FRAME
 from hil.log.mcapio import LogData, LogError, read_log
 from hil.log.record import FIELDS
-from hil.offline.outputs import refuse_overwrite
+from hil.offline.outputs import check_output
 
 CAN_ERR_FLAG = 0x20000000
 DEFAULT_CHANNEL = "can0"   # for a log whose config names no usable interface
@@ -159,7 +159,7 @@ def export_log(path: str | Path, fmt: str, out: str | Path, absolute_time: bool 
     if absolute_time and fmt != "candump":
         raise LogError("--absolute-time: only for --format candump (the CSV has t_s and mono_ns)")
     if str(out) != "-":
-        refuse_overwrite(out, path)
+        check_output(out, path)
     log = read_log(path)
     offset = epoch_offset_ns(log) if absolute_time else 0
     with _open_out(out) as f:
