@@ -40,7 +40,7 @@ SECTIONS = (
     "## 6. Scaling: RBF neurons",
     "## 7. Scaling: offline tools and the log's length",
     "## 8. Logging",
-    "## 9. Real-time pacing: wake-up jitter and overruns",
+    "## 9. Real-time pacing: wake-up jitter and overruns, beside the machine's floor",
     "## How it was measured",
 )
 
@@ -124,7 +124,7 @@ def run(quick: bool) -> dict:
     step("floor", floor)
     step("scaling", lambda: bench_scaling.measure(quick))
     step("logging", lambda: logging_bench(quick))
-    step("realtime", lambda: bench_realtime.measure(2_000 if quick else 100_000))
+    step("realtime", lambda: bench_realtime.measure(2_000 if quick else 100_000, 1_000 if quick else 30_000))
     res["loadavg"]["end"] = loadavg()
     res["finished"] = dt.datetime.now().astimezone().isoformat(timespec="seconds")
     return res
@@ -295,6 +295,13 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
                 add(
                     f"| real time, {label}: overruns in {r['cycles']:,} cycles | 0 | {r['overruns']} | {verdict(r['overruns'] == 0)} |"
                 )
+        r = rt.get("load_fifo")
+        fl9 = r and r.get("floor")
+        if fl9:
+            x = fl9["ratio_p999"]
+            add(
+                f"| real time under load, SCHED_FIFO: loop wake-up jitter p99.9 / cyclictest latency p99.9 (same settings, same run) | ≤ 1.10 | {f(x, 2)} | {verdict(x == x and x <= 1.10)} |"
+            )
     add("")
 
     # 1. split
@@ -618,7 +625,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
         add("")
 
     # 9. realtime
-    add("## 9. Real-time pacing: wake-up jitter and overruns")
+    add("## 9. Real-time pacing: wake-up jitter and overruns, beside the machine's floor")
     add("")
     if rt:
         add(
@@ -659,6 +666,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
                     + "; ".join(f"{k}: {v}" for k, v in r["rt"].items())
                 )
         add("")
+        floor_report(rt, add)
         add(
             "For scale (docs/design.md §11): PREEMPT_RT cyclictest max 30–40 µs at 1 ms; LinuxCNC calls under 20 µs max "
             "jitter very good, 100 µs poor, over 1 ms unusable. This kernel is PREEMPT_DYNAMIC on a shared VM."
@@ -689,6 +697,63 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
     missing = [s for s in SECTIONS if s not in text]
     assert not missing, f"report lacks sections {missing}"
     return text
+
+
+RT_CASES = (
+    ("idle_fifo", "idle, SCHED_FIFO"),
+    ("idle_other", "idle, SCHED_OTHER"),
+    ("load_fifo", "load, SCHED_FIFO"),
+    ("load_other", "load, SCHED_OTHER"),
+)
+
+
+def _floor_row(label: str, r: dict) -> str:
+    fl, j = r["floor"], r["wake_jitter_us"]
+    c = fl["latency_us"]
+    return (
+        f"| {label} | {r['cycles']:,} | {f(j['p50'])} | {f(j['p99'])} | {f(j['p999'])} | {f(j['max'])} | "
+        f"{f(c['p50'])} | {f(c['p99'])} | {f(c['p999'])} | {f(c['max'])} | {f(fl['ratio_p99'], 2)} | "
+        f"{f(fl['ratio_p999'], 2)} | {r['overruns']:,} | {fl['over_period']:,} | {r['loadavg_before']} |"
+    )
+
+
+def floor_report(rt: dict, add) -> None:
+    """Section 9's second half: each case beside cyclictest with its settings, then the knobs."""
+    if not rt.get("cyclictest"):
+        add("**The machine's floor was not measured: `cyclictest` is not installed (`apt-get install rt-tests`).**")
+        add("")
+        return
+    add("**The machine's own floor, side by side.** Right after each case and under the same load, `cyclictest` "
+        "(rt-tests) ran with the loop's period, priority (SCHED_FIFO) or SCHED_OTHER, CPU, mlockall and as many "
+        "cycles (`bench/cyclictest.py`; it does not touch /dev/cpu_dma_latency, as the loop does not). Loop = its "
+        "wake-up jitter (after the 200 µs spin, so never below 0), cyclictest = its wake-up latency (no spin). The "
+        "ratios are the loop's over cyclictest's: below 1, the loop adds nothing to what the machine does to any "
+        "sleeping thread; overruns (periods the loop skipped) beside cyclictest's wake-ups later than a period.")
+    add("")
+    head = ("| case | cycles | loop jitter p50 µs | p99 | p99.9 | max | cyclictest latency p50 µs | p99 | p99.9 | max | "
+            "p99 ratio | p99.9 ratio | loop overruns | cyclictest over the period | load avg before |")
+    add(head)
+    add("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    for key, label in RT_CASES:
+        r = rt.get(key)
+        if r and r.get("floor"):
+            add(_floor_row(label, r))
+    add("")
+    knobs = rt.get("knobs") or {}
+    if knobs:
+        add(f"**The knobs**, each under the same competing load, {rt.get('knob_cycles', 0):,} cycles, beside its own "
+            "cyclictest run with the same change (compare with the *load* rows above):")
+        add("")
+        add(head.replace("| case |", "| knob |"))
+        add("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+        for name, r in knobs.items():
+            if r.get("floor"):
+                add(_floor_row(f"{name}: {r['knob_note']}", r))
+        add("")
+        for name, r in knobs.items():
+            cmd = r["floor"]["command"] if r.get("floor") else "–"
+            add(f"- {name}: exit {r['exit_code']} ({r['exit_reason']}); cyclictest: `{cmd}`")
+        add("")
 
 
 def _clean(o):
