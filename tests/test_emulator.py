@@ -326,3 +326,35 @@ def test_serve_counts_send_errors_and_stops_on_a_callable():
     bus = FullQueueBus()
     result = serve(bus, Emulator(configs.load()), lambda: bus.calls >= 3, poll_s=0.0)
     assert result["send_errors"] == 2 and result["sent"] == 0 and result["syncs"] == 1
+
+
+def test_emulated_frames_are_the_keyword_built_message():
+    """The emulator builds its replies with python-can's positional argument order (cheaper):
+    every attribute must be what the keyword form gives, so a reordered signature fails here."""
+    from drivers.sr800sim.emulator import _frame
+
+    data = bytes(range(8))
+    fast = _frame(0.123, 0x181, data)
+    slow = can.Message(timestamp=0.123, arbitration_id=0x181, data=data, is_extended_id=False)
+    assert type(fast) is can.Message
+    assert {a: getattr(fast, a) for a in can.Message.__slots__ if a != "__weakref__"} == \
+        {a: getattr(slow, a) for a in can.Message.__slots__ if a != "__weakref__"}
+    assert isinstance(fast.data, bytearray) and fast.dlc == 8
+
+
+def test_recv_waits_out_its_timeout_and_filters():
+    """sr800sim's recv (BusABC.recv's retry loop left out): a frame no filter wants is never
+    returned, an empty bus returns None after the timeout, None waits until a frame comes."""
+    cfg = configs.load(None)
+    bus = SR800SimBus(config=cfg, can_filters=[{"can_id": 0x701, "can_mask": 0x7FF, "extended": False}])
+    try:
+        assert bus.recv(0.0) is not None          # node 1's boot-up (0x701) passes
+        assert bus.recv(0.01) is None              # node 2's (0x702) is filtered out, then empty
+        got = []
+        t = threading.Thread(target=lambda: got.append(bus.recv(None)))
+        t.start()
+        bus.send(msg(0x000, b"\x81\x01"))          # NMT reset node 1: it boots again
+        t.join(5.0)
+        assert got and got[0].arbitration_id == 0x701 and got[0].channel == bus.channel
+    finally:
+        bus.shutdown()

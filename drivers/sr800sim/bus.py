@@ -69,6 +69,12 @@ class SR800SimBus(can.BusABC):
             if self._waiting and len(outbox) != before:
                 self._cond.notify_all()
 
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """BusABC.recv without its retry loop: `_recv_internal` already filters and waits
+        out the whole timeout, so the loop would only add its clock reads (~1 µs a frame,
+        three frames a cycle in lockstep)."""
+        return self._recv_internal(timeout)[0]
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         deadline = None
         accepts = self._accepts

@@ -61,6 +61,15 @@ ERROR_FRAME_ID = 0x088
 ERROR_FRAME_DATA = bytes((0, 0, 0x04, 0, 0, 0, 0, 0))
 
 _by_id = itemgetter(1)
+_Message = can.Message
+
+
+def _frame(stamp: float, cob: int, data: bytes) -> can.Message:
+    """A received classic data frame with an 11-bit id, stamped `stamp`. The arguments are
+    python-can's positional order (timestamp, arbitration_id, is_extended_id,
+    is_remote_frame, is_error_frame, channel, dlc, data): keywords cost the emulator's two
+    frames a cycle ~1 µs more. tests/test_emulator.py holds it to the keyword form."""
+    return _Message(stamp, cob, False, False, False, None, None, data)
 
 STAT_KEYS = ("rx", "rx_ignored", "rx_malformed", "syncs", "free_run_ticks", "tx", "emcy")
 
@@ -88,12 +97,17 @@ class Emulator:
         self._velocity_factor = tuple(
             d.settings.scaling.direction / d.settings.scaling.rad_per_count for d in self.drives
         )
+        self._rad_to_counts = tuple(d.settings.scaling.rad_to_counts for d in self.drives)
         self._noise = config.plant.encoder_noise_counts
         self._noise_rng = random.Random(f"{settings.seed}:encoder")
         self.outbox: deque[can.Message] = deque()
         # Delayed frames not yet heard: a heap of (stamp, sequence, frame); see "Delivery".
         self.held: list[tuple[float, int, can.Message]] = []
         self._timed = self.faults.timing_faults
+        # No fault that acts per cycle (a drive fault, a cable pull, error frames): the
+        # cycle skips asking the injector (three calls a SYNC) and draws nothing either way.
+        self._cycle_faults = (settings.drive_fault_at_s is not None or settings.silence_at_s is not None
+                              or settings.error_frame_rate > 0)
         self._held_seq = 0
         self._window_s = config.loop.recv_timeout_s
         self._heard_until = 0.0       # robot time up to which the master has listened
@@ -212,17 +226,23 @@ class Emulator:
         d0, d1 = self.drives
         plant = self.plant
         plant.step((d0.torque_nm, d1.torque_nm), self.period_s)
+        q0, q1 = plant.q.tolist()
+        dq0, dq1 = plant.dq.tolist()
+        heard0 = heard1 = sync
         faults = self.faults
-        if faults.drive_fault_due(now_us):
-            for d in self.drives:
-                if faults.hits(d.node):
-                    self.stats["drive_faults"] += 1
-                    d.inject_fault(protocol.EMCY_MOTOR)
-        q, dq = plant.q.tolist(), plant.dq.tolist()
-        for i, d in enumerate(self.drives):
-            counts, velocity = self._encoder(i, q[i], dq[i])
-            d.on_sync(now_us, counts, velocity, sync and not faults.silenced(d.node, now_us))
-        if sync and faults.error_frame():
+        if self._cycle_faults:
+            if faults.drive_fault_due(now_us):
+                for d in self.drives:
+                    if faults.hits(d.node):
+                        self.stats["drive_faults"] += 1
+                        d.inject_fault(protocol.EMCY_MOTOR)
+            heard0 = sync and not faults.silenced(d0.node, now_us)
+            heard1 = sync and not faults.silenced(d1.node, now_us)
+        counts, velocity = self._encoder(0, q0, dq0)
+        d0.on_sync(now_us, counts, velocity, heard0)
+        counts, velocity = self._encoder(1, q1, dq1)
+        d1.on_sync(now_us, counts, velocity, heard1)
+        if self._cycle_faults and sync and faults.error_frame():
             self._bus_t += self._error_s
             self._load.add_bits(ERROR_FRAME_BITS)
             self.outbox.append(can.Message(timestamp=self._bus_t, arbitration_id=ERROR_FRAME_ID,
@@ -232,7 +252,7 @@ class Emulator:
 
     def _encoder(self, i: int, q: float, dq: float) -> tuple[int, int]:
         """(position counts, velocity counts/s) the drive's encoder reads."""
-        counts = self.drives[i].settings.scaling.rad_to_counts(q)
+        counts = self._rad_to_counts[i](q)
         if self._noise > 0.0:
             counts += round(self._noise_rng.gauss(0.0, self._noise))
         return counts, round(dq * self._velocity_factor[i])
@@ -283,8 +303,7 @@ class Emulator:
             else:
                 bus_t = end
             load.add(len(data))
-            self._deliver(can.Message(timestamp=end, arbitration_id=cob, data=data,
-                                      is_extended_id=False, check=False))
+            self._deliver(_frame(end, cob, data))
             stats["tx"] += 1
         self._bus_t = bus_t
 
@@ -324,8 +343,7 @@ class Emulator:
         for _, cob, data in tx:
             bus_t += frame_s[len(data)]
             load.add(len(data))
-            outbox.append(can.Message(timestamp=bus_t, arbitration_id=cob, data=data,
-                                      is_extended_id=False, check=False))
+            outbox.append(_frame(bus_t, cob, data))
             if cob in emcy_ids:
                 self.stats["emcy"] += 1
         self.stats["tx"] += len(tx)
