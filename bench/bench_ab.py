@@ -1,21 +1,27 @@
 """A/B of the lockstep loop against another commit, interleaved in one run.
 
-    .venv/bin/python -m bench.bench_ab REF [--runs 3] [--kinds dtsmnac pid]
+    .venv/bin/python -m bench.bench_ab REF [--runs 3] [--kinds dtsmnac pid] [--commands 30 2]
 
 These VMs drift by ±20 % within an hour, so a speed-up is only a speed-up when both
 versions run side by side: REF is checked out into a temporary git worktree, and the 30 s
 default run (lockstep, logging on) alternates between it and this tree, each in its own
 process with this venv's interpreter. Prints per version and controller: × real time and
-the median cycle (µs) of every run, and their medians.
+the median cycle (µs) of every run, and their medians. Then the whole `hil run` command
+of the default run (DTSMNAC, lockstep, logging) for each of `--commands` seconds, timed
+from process start to exit, alternating likewise: wall s, × real time, and the CPU s it
+and its writer used (less sensitive than wall time to a machine busy with other work).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from controller.factory import CONTROLLERS
@@ -45,11 +51,26 @@ def one_run(tree: Path, kind: str) -> tuple[float, float]:
     return float(x), float(cycle)
 
 
+def one_command(tree: Path, seconds: float, tmp: Path) -> tuple[float, float]:
+    """(wall s, CPU s of the process and its children) of one default `hil run` in `tree`."""
+    log = tmp / f"cmd-{os.getpid()}.mcap"
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "hil.cli", "run", "--no-progress", "--duration", str(seconds),
+                    "--log", str(log)], cwd=tree, capture_output=True, check=True, timeout=600)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    log.unlink(missing_ok=True)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("ref", help="the commit to compare with (any git revision)")
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--kinds", nargs="+", default=list(CONTROLLERS), choices=list(CONTROLLERS))
+    ap.add_argument("--commands", nargs="*", type=float, default=[30.0, 2.0], metavar="SECONDS",
+                    help="durations of the whole-command runs (none: skip them)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="hil-ab-") as tmp:
         other = Path(tmp) / "ref"
@@ -63,6 +84,12 @@ def main() -> int:
                 for kind in args.kinds:
                     for name, tree in trees.items():
                         results[(name, kind)].append(one_run(tree, kind))
+            commands: dict[tuple[str, float], list[tuple[float, float]]] = {
+                (name, d): [] for d in args.commands for name in trees}
+            for _ in range(args.runs):
+                for d in args.commands:
+                    for name, tree in trees.items():
+                        commands[(name, d)].append(one_command(tree, d, Path(tmp)))
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(other)], check=False)
     for (name, kind), runs in results.items():
@@ -70,6 +97,13 @@ def main() -> int:
         print(f"{name:>12} {kind:8} × real time {' '.join(f'{x:5.2f}' for x in xs)} "
               f"(median {statistics.median(xs):.2f})   cycle µs {' '.join(f'{c:6.1f}' for c in cycles)} "
               f"(median {statistics.median(cycles):.1f})")
+    for (name, d), runs in commands.items():
+        walls, cpus = [w for w, _ in runs], [c for _, c in runs]
+        wall = statistics.median(walls)
+        print(f"{name:>12} hil run {d:g} s: wall s {' '.join(f'{w:5.2f}' for w in walls)} "
+              f"(median {wall:.2f}, "
+              f"{d / wall:.1f}× real time)   CPU s {' '.join(f'{c:5.2f}' for c in cpus)} "
+              f"(median {statistics.median(cpus):.2f})")
     return 0
 
 

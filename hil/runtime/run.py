@@ -1,13 +1,16 @@
 """`hil run`: one run from config to closed log, with the safe stop on every way out.
 
-The order is fixed: real-time setup, bus, logger, drive bring-up, control loop, then —
+The order is fixed: real-time setup, controller, bus and logger (the writer process boots on
+a thread while the bus opens: see `_LoggerStart`), drive bring-up, control loop, then —
 whatever ended the loop (duration, trip, signal, bug) — torque ramped to zero, drives
 disabled, NMT pre-operational, log closed. Exit codes follow docs/design.md §8.
 """
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
+import functools
 import platform
 import signal
 import socket
@@ -32,7 +35,6 @@ from drivers.canopen_startup import DriveParameters, StartupError
 from drivers.encoder_gate import EncoderGate
 from drivers.hardware import JointHardware
 from drivers.protocol import JointScaling, ProtocolIds
-from drivers.sr800sim.bus import SR800SimBus
 from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopStats
 from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
 from hil.runtime.safety import TRIP_ENCODER_TIMEOUT, Trip
@@ -136,6 +138,10 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
                              consumer_heartbeat_ms=proto.consumer_heartbeat_ms,
                              abort_connection_option=proto.abort_connection_option)
     lockstep = loop.pacing == "lockstep"
+    # Only an emulator bus is an SR800SimBus, and one exists only once its module is loaded:
+    # a run on a real bus never loads the emulator (nor its compiled plant).
+    sim = sys.modules.get("drivers.sr800sim.bus")
+    emulated = sim is not None and isinstance(bus, sim.SR800SimBus)
 
     def pace() -> None:  # a period without control, in real time
         pacer.wait()
@@ -147,8 +153,49 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
                          sync_counter=proto.sync_counter,
                          master_heartbeat_ms=float(proto.master_heartbeat_ms),
                          recv_timeout_s=loop.recv_timeout_s,
-                         sync_clock=lockstep or isinstance(bus, SR800SimBus),
+                         sync_clock=lockstep or emulated,
                          pace=None if lockstep else pace, on_frame=on_frame)
+
+
+class _LoggerStart:
+    """CycleLogger.start, on a thread when `early`: the writer process boots (a fresh
+    interpreter and its imports, ~0.2 s) while this one opens the bus, which loads the
+    emulator and its compiled plant. Early only for a log file that does not exist yet, so
+    that a bus that fails to open takes the new file away again and leaves what was there."""
+
+    def __init__(self, start: Callable[[], Any], path: Path, early: bool) -> None:
+        self._start, self.path = start, path
+        self._logger: Any = None
+        self._error: BaseException | None = None
+        self._thread: threading.Thread | None = None
+        if early:
+            self._thread = threading.Thread(target=self._run, name="hil-log-start", daemon=True)
+            self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            self._logger = self._start()
+        except BaseException as err:  # handed to result(), in the caller's thread
+            self._error = err
+
+    def result(self) -> Any:
+        """The started logger; raises what CycleLogger.start raised."""
+        if self._thread is None:
+            return self._start()
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._logger
+
+    def abandon(self) -> None:
+        """The run will not happen: an early start's logger closed and its new file removed."""
+        if self._thread is None:
+            return
+        self._thread.join()
+        if self._logger is not None:
+            self._logger.close({})
+            with contextlib.suppress(OSError):
+                self.path.unlink()
 
 
 @contextmanager
@@ -167,20 +214,29 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
         reference = JointReference.of(config)
     except ValueError as err:
         raise ConfigError(str(err)) from None
-    bus = bus if bus is not None else open_bus(config, role="master")
+    path = starting = None
+    if logger is None:
+        path = log_path(config)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise OSError(f"log {path}: cannot create its folder ({err.strerror})") from None
+        weights = controller.weights()
+        # Lockstep has no deadline to keep: a full ring waits for the writer instead of dropping.
+        starting = _LoggerStart(
+            functools.partial(CycleLogger.start, path, config, metadata or {}, config_text,
+                              n_weights=0 if weights is None else int(weights.size),
+                              blocking=config.loop.pacing == "lockstep"),
+            path, early=bus is None and config.log.writer == "process" and not path.exists())
     try:
-        path = None
-        if logger is None:
-            path = log_path(config)
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-            except OSError as err:
-                raise OSError(f"log {path}: cannot create its folder ({err.strerror})") from None
-            weights = controller.weights()
-            # Lockstep has no deadline to keep: a full ring waits for the writer instead of dropping.
-            logger = CycleLogger.start(path, config, metadata or {}, config_text,
-                                       n_weights=0 if weights is None else int(weights.size),
-                                       blocking=config.loop.pacing == "lockstep")
+        bus = bus if bus is not None else open_bus(config, role="master")
+    except BaseException:
+        if starting is not None:
+            starting.abandon()
+        raise
+    try:
+        if starting is not None:
+            logger = starting.result()
         assembly = None
         try:
             pacer = make_pacer(config.loop)
