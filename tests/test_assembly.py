@@ -40,3 +40,38 @@ def test_run_is_the_python_api_of_hil_run(tmp_path: Path) -> None:
     assert (summary["exit_code"], summary["exit_reason"], summary["log"]) == (0, "done", str(path))
     assert summary["cycles"] == 2500
     assert read_log(path).summary["cycles"] == 2500
+
+
+def test_a_bus_that_fails_to_open_leaves_no_new_log_and_an_old_one_as_it_was(tmp_path: Path) -> None:
+    """The writer starts on a thread while the bus opens (only for a new file): a bus that
+    then fails takes the new file away; an existing file is never opened before the bus is."""
+    from drivers.bus import BusOpenError
+
+    new = tmp_path / "new.mcap"
+    bad_bus = load_config(None, ["bus.interface=nosuch", f"log.path={new}"])
+    with pytest.raises(BusOpenError), assemble(bad_bus):
+        pass
+    assert not new.exists()
+    old = tmp_path / "old.mcap"
+    old.write_bytes(b"a log from before")
+    bad_bus = load_config(None, ["bus.interface=nosuch", f"log.path={old}"])
+    with pytest.raises(BusOpenError), assemble(bad_bus):
+        pass
+    assert old.read_bytes() == b"a log from before"
+
+
+def test_the_early_started_log_is_the_run_s_log(tmp_path: Path) -> None:
+    """A new file (writer started early) and an existing one (started after the bus) give
+    the same records: the start's order changes nothing in the log."""
+    logs = []
+    for name, existing in (("early.mcap", False), ("late.mcap", True)):
+        path = tmp_path / name
+        if existing:
+            path.write_bytes(b"")
+        summary = run(load_config(None, ["loop.duration_s=0.3", f"log.path={path}", "loop.progress=false"]))
+        assert summary["exit_code"] == 0
+        logs.append(read_log(path))
+    early, late = logs
+    assert early.complete and late.complete
+    for field in ("t", "k", "q", "q_ref", "tau_ctrl", "tau_cmd", "internals"):
+        assert early.records[field].tobytes() == late.records[field].tobytes(), field

@@ -198,6 +198,23 @@ class _LoggerStart:
                 self.path.unlink()
 
 
+def _logger_start(config: Config, path: Path, controller: Any, metadata: dict | None,
+                  config_text: str, early: bool) -> _LoggerStart:
+    """The log's folder made, and its logger starting (see _LoggerStart)."""
+    from hil.log.logger import CycleLogger
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OSError(f"log {path}: cannot create its folder ({err.strerror})") from None
+    weights = controller.weights()
+    # Lockstep has no deadline to keep: a full ring waits for the writer instead of dropping.
+    start = functools.partial(CycleLogger.start, path, config, metadata or {}, config_text,
+                              n_weights=0 if weights is None else int(weights.size),
+                              blocking=config.loop.pacing == "lockstep")
+    return _LoggerStart(start, path, early)
+
+
 @contextmanager
 def assemble(config: Config, *, metadata: dict | None = None, config_text: str = "",
              torque_off: bool = False, bus: can.BusABC | None = None,
@@ -207,8 +224,6 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
 
     `hil run`, the benchmarks and the tests build their runs here, so they run one thing.
     `bus` and `logger` may be given (a wrapped bus, the benchmarks' null logger)."""
-    from hil.log.logger import CycleLogger
-
     try:
         controller = make_controller(config)
         reference = JointReference.of(config)
@@ -217,17 +232,8 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
     path = starting = None
     if logger is None:
         path = log_path(config)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise OSError(f"log {path}: cannot create its folder ({err.strerror})") from None
-        weights = controller.weights()
-        # Lockstep has no deadline to keep: a full ring waits for the writer instead of dropping.
-        starting = _LoggerStart(
-            functools.partial(CycleLogger.start, path, config, metadata or {}, config_text,
-                              n_weights=0 if weights is None else int(weights.size),
-                              blocking=config.loop.pacing == "lockstep"),
-            path, early=bus is None and config.log.writer == "process" and not path.exists())
+        if bus is None and config.log.writer == "process" and not path.exists():
+            starting = _logger_start(config, path, controller, metadata, config_text, early=True)
     try:
         bus = bus if bus is not None else open_bus(config, role="master")
     except BaseException:
@@ -235,7 +241,9 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
             starting.abandon()
         raise
     try:
-        if starting is not None:
+        if path is not None:
+            if starting is None:
+                starting = _logger_start(config, path, controller, metadata, config_text, early=False)
             logger = starting.result()
         assembly = None
         try:
