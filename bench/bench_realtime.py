@@ -17,7 +17,8 @@ runs with the loop's period, priority (or SCHED_OTHER), CPU, mlockall and cycle 
 cyclictest's latency p99 / p99.9, and its overruns next to cyclictest's wake-ups later than
 a period. The knobs (`KNOBS`, under load with SCHED_FIFO, each again beside its own
 cyclictest): /dev/cpu_dma_latency held at 0, no pinning, the log writer at SCHED_FIFO below
-the loop, and a 1 ns timer slack (which only SCHED_OTHER threads have; the SCHED_OTHER case).
+the loop, a 1 ns timer slack (which only SCHED_OTHER threads have; the SCHED_OTHER case), and
+SCHED_OTHER without the spin before the deadline.
 """
 
 from __future__ import annotations
@@ -51,12 +52,14 @@ from bench.bench_cycle import loadavg, pct  # noqa: E402
 # every cycle, its torque is not applied: the arm rests), and no overrun / heartbeat trips.
 TIMING_SETS = ("loop.overruns_trip=1000000000", "protocol.heartbeat_timeout_ms=1000000")
 CASES = (("idle", True), ("idle", False), ("load", True), ("load", False))
-# name -> (SCHED_FIFO, what it changes); each runs under load, beside its own cyclictest
+# name -> (SCHED_FIFO, config keys it sets, what it changes); each runs under load, beside
+# its own cyclictest
 KNOBS = {
-    "dma_latency": (True, "/dev/cpu_dma_latency held at 0 (no deep idle states)"),
-    "unpinned": (True, "realtime.cpu: null (no pinning, cyclictest without -a)"),
-    "writer_fifo": (True, "the log writer at SCHED_FIFO 70 (the loop: 80)"),
-    "timer_slack": (False, "SCHED_OTHER with a 1 ns timer slack (prctl PR_SET_TIMERSLACK)"),
+    "dma_latency": (True, (), "/dev/cpu_dma_latency held at 0 (no deep idle states)"),
+    "unpinned": (True, ("realtime.cpu=null",), "realtime.cpu: null (no pinning, cyclictest without -a)"),
+    "writer_fifo": (True, (), "the log writer at SCHED_FIFO 70 (the loop: 80)"),
+    "timer_slack": (False, (), "SCHED_OTHER with a 1 ns timer slack (prctl PR_SET_TIMERSLACK)"),
+    "no_spin": (False, ("loop.spin_us=0",), "SCHED_OTHER, loop.spin_us: 0 (sleep to the deadline, no spin)"),
 }
 WRITER_PRIORITY = 70
 PR_SET_TIMERSLACK = 29
@@ -128,8 +131,8 @@ def run_case(cycles: int, fifo: bool, load: bool, tmp: Path, torque_off: bool = 
     name = f"{'load' if load else 'idle'}-{'fifo' if fifo else 'other'}{'-' + knob if knob else ''}"
     path = tmp / f"rt-{name}.mcap"
     sets = [f"realtime.sched_fifo={'true' if fifo else 'false'}", *TIMING_SETS]
-    if knob == "unpinned":
-        sets.append("realtime.cpu=null")
+    if knob:
+        sets += KNOBS[knob][1]
     cfg = load_config(None, sets)
     args = hil_cmd() + [
         "run", "--no-progress", "--pacing", "realtime", "--duration", str(cycles / 1000),
@@ -169,7 +172,7 @@ def run_case(cycles: int, fifo: bool, load: bool, tmp: Path, torque_off: bool = 
         "fifo": fifo,
         "load": load,
         "knob": knob,
-        "knob_note": knob_note or (KNOBS[knob][1] if knob else ""),
+        "knob_note": knob_note or (KNOBS[knob][2] if knob else ""),
         "torque_off": torque_off,
         "exit_code": proc.returncode,
         "wall_s": wall,
@@ -224,7 +227,7 @@ def measure(cycles: int = 100_000, knob_cycles: int | None = None) -> dict:
                 cycles, fifo, load, Path(d)
             )
         res["knobs"] = {name: run_case(res["knob_cycles"], fifo, True, Path(d), knob=name)
-                        for name, (fifo, _) in KNOBS.items()}
+                        for name, (fifo, _, _) in KNOBS.items()}
     return res
 
 

@@ -166,9 +166,7 @@ class ControlLoop:
             )
             if trip is None:
                 approaching = reference.fill(k, q_ref, q_ref_next, xy_ref)
-                tau = controller.step(q, q_ref, q_ref_next, tau_sent, samples)
-                tau0 = float(tau[0])
-                tau1 = float(tau[1])
+                tau0, tau1 = controller.step(q, q_ref, q_ref_next, tau_sent, samples).tolist()
                 trip = safety.check_torque(tau0, tau1)
                 if trip is None and not torque_off:
                     trip = safety.check_control(q[0] - q_ref[0], q[1] - q_ref[1], tau0, tau1,
