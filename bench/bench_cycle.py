@@ -54,6 +54,7 @@ from hil.runtime import loop as hloop  # noqa: E402
 from hil.runtime.loop import ControlLoop  # noqa: E402
 
 PARTS = ("emulator", "bus", "decode", "safety", "reference", "controller", "encode", "log", "inline")
+SHORT_RUN_S = 2.0  # the short `hil run` whose whole-command time is reported beside the default's
 BRIDGE_PARTS = ("decode", "safety", "reference", "controller", "encode", "log")
 
 # ------------------------------------------------------------------------------------------
@@ -489,6 +490,10 @@ def measure(
                 }
             wall = hil_run_wall(kind, default_s, tmp)
             res[f"command_{kind}"] = {"wall_s": wall, "x_realtime": default_s / wall}
+        # a short run: what start-up and shut-down cost against a run of a few seconds
+        wall = hil_run_wall("dtsmnac", SHORT_RUN_S, tmp)
+        res["command_dtsmnac_short"] = {"duration_s": SHORT_RUN_S, "wall_s": wall,
+                                        "x_realtime": SHORT_RUN_S / wall}
         res["controller_step"] = controller_step(5_000 if quick else 100_000)
     return res
 

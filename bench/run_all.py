@@ -264,12 +264,17 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
         )
         t = cyc["throughput_dtsmnac_log"]["x_realtime"]
         add(
-            f"| default run (30 s DTSMNAC, lockstep, logging): loop throughput | > 10× real time | {f(t)}× | {verdict(t > 10)} |"
+            f"| default run (30 s DTSMNAC, lockstep, logging): loop throughput | ≥ 20× real time | {f(t)}× | {verdict(t >= 20)} |"
         )
         c = cyc["command_dtsmnac"]["x_realtime"]
         add(
-            f"| same, the whole `hil run` command (start-up, writer, summary included) | > 10× real time | {f(c)}× | {verdict(c > 10)} |"
+            f"| same, the whole `hil run` command (start-up, writer, summary included) | ≥ 15× real time | {f(c)}× | {verdict(c >= 15)} |"
         )
+        sh = cyc.get("command_dtsmnac_short")
+        if sh:
+            add(
+                f"| a {f(sh['duration_s'], 0)} s run, the whole `hil run` command | – | {f(sh['x_realtime'])}× ({f(sh['wall_s'], 2)} s) | – |"
+            )
     if fl and cyc:
         b = cyc["dtsmnac"]["split"]["bridge_compute"]["p999"]
         add(
@@ -387,6 +392,19 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
             add(
                 f"| {kind.upper()} `hil run` command, logging | {f(c['wall_s'], 2)} | {f(c['x_realtime'])} | | |"
             )
+        sh = cyc.get("command_dtsmnac_short")
+        if sh:
+            add(
+                f"| DTSMNAC `hil run` command, a {f(sh['duration_s'], 0)} s run | {f(sh['wall_s'], 2)} | {f(sh['x_realtime'])} | | |"
+            )
+        add("")
+        t, c = cyc["throughput_dtsmnac_log"], cyc["command_dtsmnac"]
+        add(
+            f"Start-up and shut-down of the command (its wall time minus the loop's, default run): "
+            f"{f(c['wall_s'] - t['wall_s'], 2)} s"
+            + (f"; a {f(sh['duration_s'], 0)} s run takes {f(sh['wall_s'], 2)} s in all." if sh else ".")
+            + " Side by side with another commit: `.venv/bin/python -m bench.bench_ab REF` (interleaved runs of both trees)."
+        )
         add("")
 
     # 3. controller step
