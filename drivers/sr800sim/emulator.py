@@ -202,7 +202,8 @@ class Emulator:
             before_sync = (self.k + 1) * self.period_s - 1e-9     # SYNC it hears what is late
             if self._heard_until < before_sync:
                 self._heard_until = self._hear_limit = before_sync
-        if self._hears(drive, self.k * self._period_us) and not drive.on_rpdo(data):
+        heard = not self._cycle_faults or self._hears(drive, self.k * self._period_us)  # (no cable pull)
+        if heard and not drive.on_rpdo(data):
             self.stats["rx_malformed"] += 1
 
     def _on_sdo(self, drive: Drive, data: bytes) -> None:
