@@ -105,6 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("log")
     export.add_argument("--format", required=True, choices=["candump", "csv"])
     export.add_argument("--out", metavar="PATH")
+    export.add_argument("--absolute-time", action="store_true", help="candump: epoch times")
 
     recover = sub.add_parser("recover", help="rewrite an unfinished log as a complete one")
     recover.add_argument("log")
@@ -117,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     doctor = sub.add_parser("doctor", help="check this machine and bus for real-time CAN")
     _config_args(doctor)
     doctor.add_argument("--bus", metavar="INTERFACE:CHANNEL")
+    doctor.add_argument("--eds", metavar="FILE", help="check a drive's EDS/DCF for what the bridge needs")
 
     sweep = sub.add_parser("sweep", help="run a grid / Monte Carlo of lockstep runs (docs/sweep.md)")
     sweep.add_argument("spec", metavar="SPEC.yaml")
@@ -277,7 +279,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     log = Path(args.log)
     out = Path(args.out) if args.out else log.with_suffix(".log" if args.format == "candump" else ".csv")
-    n = export_log(log, args.format, out)
+    n = export_log(log, args.format, out, args.absolute_time)
     print(f"{out}: {n} {'frames' if args.format == 'candump' else 'rows'}")
     return 0
 
@@ -308,10 +310,10 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def cmd_doctor(args: argparse.Namespace) -> int:
-    from hil.runtime.doctor import format_checks, run_doctor
+    from hil.runtime.doctor import format_checks, run_doctor, run_eds_check
 
     config, _ = _load(args, _bus_sets(args.bus))
-    checks = run_doctor(config, args.bus)
+    checks = run_eds_check(config, args.eds) if args.eds else run_doctor(config, args.bus)
     print(format_checks(checks))
     return 1 if any(c.status == "fail" for c in checks) else 0
 
