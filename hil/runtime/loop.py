@@ -159,9 +159,12 @@ class ControlLoop:
                 break
             jitter_ns, t_mono, t0, t_rx = sense(k % heartbeat_every == 0, gap)
             t = k * period
+            # The checks take plain floats: one conversion each, cheaper than numpy scalars
+            q0, q1 = q.tolist()
+            sent0, sent1 = tau_sent.tolist()
             trip = (
-                safety.check_joint(0, q[0], dq[0], missed[0])
-                or safety.check_joint(1, q[1], dq[1], missed[1])
+                safety.check_joint(0, q0, dq[0], missed[0])
+                or safety.check_joint(1, q1, dq[1], missed[1])
                 or safety.check_drives(state, want_state)
             )
             if trip is None:
@@ -169,8 +172,8 @@ class ControlLoop:
                 tau0, tau1 = controller.step(q, q_ref, q_ref_next, tau_sent, samples).tolist()
                 trip = safety.check_torque(tau0, tau1)
                 if trip is None and not torque_off:
-                    trip = safety.check_control(q[0] - q_ref[0], q[1] - q_ref[1], tau0, tau1,
-                                                tau_sent[0], tau_sent[1])
+                    r0, r1 = q_ref.tolist()
+                    trip = safety.check_control(q0 - r0, q1 - r1, tau0, tau1, sent0, sent1)
             if trip is not None:  # this cycle sends nothing new: the safe stop takes over
                 record(t, k, t_mono, 0, t_rx, perf_ns(), t0, 0.0, 0.0, 0, FLAG_STOPPING | flag_base)
                 self.next_k = k + 1
@@ -178,8 +181,8 @@ class ControlLoop:
             if torque_off:
                 out0 = out1 = 0.0
             else:
-                out0 = shaper.shape(tau0, tau_sent[0], 0)
-                out1 = shaper.shape(tau1, tau_sent[1], 1)
+                out0 = shaper.shape(tau0, sent0, 0)
+                out1 = shaper.shape(tau1, sent1, 1)
             t_tx = actuate(out0, out1)
             overrun = pacer.finish()
             gap = 1 if sync_clock else 1 + overrun
