@@ -1,7 +1,7 @@
 # ruff: noqa: E501  (the report is one long document of table rows and sentences)
 """Every benchmark, side by side in one run, written to BENCHMARKS.md.
 
-    .venv/bin/python -m bench.run_all            # full (~20-25 min on a 2-core VM)
+    .venv/bin/python -m bench.run_all            # full (~25 min on a 2-core VM)
     .venv/bin/python -m bench.run_all --quick    # smoke version (~2 min), same sections
     .venv/bin/python -m bench.run_all --out PATH --json PATH
 
@@ -9,7 +9,9 @@ Sections: machine; the lockstep cycle split into its parts (DTSMNAC, PID); locks
 throughput with and without logging; controller step; the canopen-package peer and this
 bridge, SYNC-to-torque latency; the physical floor (bus time per cycle); scaling with the
 neuron count and with the log's length; logging; real-time pacing (jitter, overruns; idle
-and loaded; SCHED_FIFO on and off). Each figure is set against its goal where it has one.
+and loaded; SCHED_FIFO on and off), each case beside cyclictest with the same settings in the
+same run (the machine's floor), and the real-time knobs. Each figure is set against its goal
+where it has one.
 """
 
 from __future__ import annotations
