@@ -31,10 +31,12 @@ from configs import Config, ConfigError, to_dict
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers.bus import open_bus
+from drivers.canopen_master import WaitInterrupted
 from drivers.canopen_startup import DriveParameters, StartupError
 from drivers.encoder_gate import EncoderGate
 from drivers.hardware import JointHardware
 from drivers.protocol import JointScaling, ProtocolIds
+from hil.log.mcapio import special_file
 from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopStats
 from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
 from hil.runtime.safety import TRIP_ENCODER_TIMEOUT, Trip
@@ -90,6 +92,7 @@ class _Signals:
 
     def __init__(self) -> None:
         self.received: int | None = None
+        self.count = 0  # signals so far: a second one cuts the stop ramp, even before it began
         self.loop: ControlLoop | None = None
         self.previous = {}
         if threading.current_thread() is not threading.main_thread():
@@ -99,6 +102,7 @@ class _Signals:
 
     def _handle(self, signum, _frame) -> None:
         self.received = signum
+        self.count += 1
         if self.loop is not None:
             self.loop.stop_signal = signum
 
@@ -235,6 +239,9 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
     path = starting = None
     if logger is None:
         path = log_path(config)
+        what = special_file(path)
+        if what is not None:  # a FIFO would hold the writer's open forever
+            raise OSError(f"log {path}: is {what}, not a regular file")
         if bus is None and config.log.writer == "process" and not path.exists():
             starting = _logger_start(config, path, controller, metadata, config_text, early=True)
     try:
@@ -283,12 +290,18 @@ def execute(run: Assembly, signals: _Signals) -> dict:
         logger.event(t_end, stats.trip.kind, stats.trip.detail)
         logger.event(t_end, "safe_stop", f"after cycle {stats.cycles}: torque to zero, drives disabled")
     elif stats.signal is not None:
-        logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}: orderly stop")
+        phase = " before control" if stats.cycles == 0 else ""  # it came during the start-up
+        logger.event(t_end, "signal", f"{signal.Signals(stats.signal).name}{phase}: orderly stop")
     try:
-        cut = loop.ramp_to_zero(config.loop.stop_ramp_cycles)
+        ended_by_signal = stats.trip is None and stats.signal is not None
+        if signals.count > ended_by_signal:  # another signal came before the ramp began: no ramp
+            loop.ramp_to_zero(0)
+            cut, when = signals.received, "before"
+        else:
+            cut, when = loop.ramp_to_zero(config.loop.stop_ramp_cycles), "during"
         if cut is not None:
             logger.event(loop.next_k * loop.period, "signal",
-                         f"{signal.Signals(cut).name} during the stop ramp: torque to zero at once")
+                         f"{signal.Signals(cut).name} {when} the stop ramp: torque to zero at once")
             if stats.trip is None and stats.signal is None:
                 stats.signal = cut
         hardware.deactivate()
@@ -346,32 +359,34 @@ def run(config: Config, config_text: str = "", argv: Sequence[str] = (), torque_
 def bring_up_and_run(config: Config, bridge: ControlLoop, logger) -> LoopStats:
     """Drives configured (NMT, SDO) and activated (the CiA 402 enable sequence), a settled start
     pose inside the limits, then the control loop; a failure is a trip (the caller's safe stop
-    follows)."""
+    follows). A signal during the start-up ends its wait within STOP_CHECK_S, whatever the
+    step's timeout: the run then stops as for a signal in the loop."""
+    link = bridge.hardware.link
+    link.stop_requested = lambda: bridge.stop_signal is not None
+    try:
+        link.check_stop()
+        return _bring_up(config, bridge, logger)
+    except WaitInterrupted:
+        bridge.stats.signal = bridge.stop_signal
+        return bridge.stats
+    finally:
+        link.stop_requested = None  # the safe stop's cycles run to their end
+
+
+def _bring_up(config: Config, bridge: ControlLoop, logger) -> LoopStats:
     period = config.loop.period_s
     timeout = config.loop.startup_timeout_s
     max_cycles = max(10, round(timeout / period))
     hardware, torque_off = bridge.hardware, bridge.torque_off
-
-    def interrupted() -> bool:  # between the steps of the start-up, each bounded by its timeout
-        bridge.stats.signal = bridge.stop_signal
-        return bridge.stop_signal is not None
-
-    if interrupted():
-        return bridge.stats
     try:
         for note in hardware.configure(timeout, max_cycles):
             logger.event(0.0, "config_mismatch", note)
         logger.event(0.0, "drives_operational", "NMT operational, heartbeats seen")
-        if interrupted():
-            return bridge.stats
         hardware.activate(torque_off, max_cycles)
         logger.event(0.0, "drives_enabled", "switched on (torque off)" if torque_off else "operation enabled")
     except StartupError as err:
-        if interrupted():  # a signal during a step can make it fail: the signal is the cause
-            return bridge.stats
+        hardware.link.check_stop()  # a signal during a step can make it fail: the signal is the cause
         bridge.stats.trip = Trip(TRIP_STARTUP, str(err))
-        return bridge.stats
-    if interrupted():
         return bridge.stats
     pose = hardware.settle_pose(POSE_AGREEMENT_FRAMES, max_cycles)
     if pose is None:
@@ -381,8 +396,7 @@ def bring_up_and_run(config: Config, bridge: ControlLoop, logger) -> LoopStats:
     if trip is not None:
         bridge.stats.trip = trip
         return bridge.stats
-    if interrupted():
-        return bridge.stats
+    hardware.link.check_stop()
     bridge.pacer.start()
     return bridge.run()
 
