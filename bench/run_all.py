@@ -1,7 +1,7 @@
 # ruff: noqa: E501  (the report is one long document of table rows and sentences)
 """Every benchmark, side by side in one run, written to BENCHMARKS.md.
 
-    .venv/bin/python -m bench.run_all            # full (~20-25 min on a 2-core VM)
+    .venv/bin/python -m bench.run_all            # full (~25 min on a 2-core VM)
     .venv/bin/python -m bench.run_all --quick    # smoke version (~2 min), same sections
     .venv/bin/python -m bench.run_all --out PATH --json PATH
 
@@ -9,7 +9,9 @@ Sections: machine; the lockstep cycle split into its parts (DTSMNAC, PID); locks
 throughput with and without logging; controller step; the canopen-package peer and this
 bridge, SYNC-to-torque latency; the physical floor (bus time per cycle); scaling with the
 neuron count and with the log's length; logging; real-time pacing (jitter, overruns; idle
-and loaded; SCHED_FIFO on and off). Each figure is set against its goal where it has one.
+and loaded; SCHED_FIFO on and off), each case beside cyclictest with the same settings in the
+same run (the machine's floor), and the real-time knobs. Each figure is set against its goal
+where it has one.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ SECTIONS = (
     "## 6. Scaling: RBF neurons",
     "## 7. Scaling: offline tools and the log's length",
     "## 8. Logging",
-    "## 9. Real-time pacing: wake-up jitter and overruns",
+    "## 9. Real-time pacing: wake-up jitter and overruns, beside the machine's floor",
     "## How it was measured",
 )
 
@@ -124,7 +126,7 @@ def run(quick: bool) -> dict:
     step("floor", floor)
     step("scaling", lambda: bench_scaling.measure(quick))
     step("logging", lambda: logging_bench(quick))
-    step("realtime", lambda: bench_realtime.measure(2_000 if quick else 100_000))
+    step("realtime", lambda: bench_realtime.measure(2_000 if quick else 100_000, 1_000 if quick else 30_000))
     res["loadavg"]["end"] = loadavg()
     res["finished"] = dt.datetime.now().astimezone().isoformat(timespec="seconds")
     return res
@@ -264,12 +266,17 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
         )
         t = cyc["throughput_dtsmnac_log"]["x_realtime"]
         add(
-            f"| default run (30 s DTSMNAC, lockstep, logging): loop throughput | > 10× real time | {f(t)}× | {verdict(t > 10)} |"
+            f"| default run (30 s DTSMNAC, lockstep, logging): loop throughput | ≥ 20× real time | {f(t)}× | {verdict(t >= 20)} |"
         )
         c = cyc["command_dtsmnac"]["x_realtime"]
         add(
-            f"| same, the whole `hil run` command (start-up, writer, summary included) | > 10× real time | {f(c)}× | {verdict(c > 10)} |"
+            f"| same, the whole `hil run` command (start-up, writer, summary included) | ≥ 15× real time | {f(c)}× | {verdict(c >= 15)} |"
         )
+        sh = cyc.get("command_dtsmnac_short")
+        if sh:
+            add(
+                f"| a {f(sh['duration_s'], 0)} s run, the whole `hil run` command | – | {f(sh['x_realtime'])}× ({f(sh['wall_s'], 2)} s) | – |"
+            )
     if fl and cyc:
         b = cyc["dtsmnac"]["split"]["bridge_compute"]["p999"]
         add(
@@ -295,6 +302,13 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
                 add(
                     f"| real time, {label}: overruns in {r['cycles']:,} cycles | 0 | {r['overruns']} | {verdict(r['overruns'] == 0)} |"
                 )
+        r = rt.get("load_fifo")
+        fl9 = r and r.get("floor")
+        if fl9:
+            x = fl9["ratio_p999"]
+            add(
+                f"| real time under load, SCHED_FIFO: loop wake-up jitter p99.9 / cyclictest latency p99.9 (same settings, same run) | ≤ 1.10 | {f(x, 2)} | {verdict(x == x and x <= 1.10)} |"
+            )
     add("")
 
     # 1. split
@@ -380,6 +394,19 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
             add(
                 f"| {kind.upper()} `hil run` command, logging | {f(c['wall_s'], 2)} | {f(c['x_realtime'])} | | |"
             )
+        sh = cyc.get("command_dtsmnac_short")
+        if sh:
+            add(
+                f"| DTSMNAC `hil run` command, a {f(sh['duration_s'], 0)} s run | {f(sh['wall_s'], 2)} | {f(sh['x_realtime'])} | | |"
+            )
+        add("")
+        t, c = cyc["throughput_dtsmnac_log"], cyc["command_dtsmnac"]
+        add(
+            f"Start-up and shut-down of the command (its wall time minus the loop's, default run): "
+            f"{f(c['wall_s'] - t['wall_s'], 2)} s"
+            + (f"; a {f(sh['duration_s'], 0)} s run takes {f(sh['wall_s'], 2)} s in all." if sh else ".")
+            + " Side by side with another commit: `.venv/bin/python -m bench.bench_ab REF` (interleaved runs of both trees)."
+        )
         add("")
 
     # 3. controller step
@@ -618,7 +645,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
         add("")
 
     # 9. realtime
-    add("## 9. Real-time pacing: wake-up jitter and overruns")
+    add("## 9. Real-time pacing: wake-up jitter and overruns, beside the machine's floor")
     add("")
     if rt:
         add(
@@ -659,6 +686,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
                     + "; ".join(f"{k}: {v}" for k, v in r["rt"].items())
                 )
         add("")
+        floor_report(rt, add)
         add(
             "For scale (docs/design.md §11): PREEMPT_RT cyclictest max 30–40 µs at 1 ms; LinuxCNC calls under 20 µs max "
             "jitter very good, 100 µs poor, over 1 ms unusable. This kernel is PREEMPT_DYNAMIC on a shared VM."
@@ -689,6 +717,63 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
     missing = [s for s in SECTIONS if s not in text]
     assert not missing, f"report lacks sections {missing}"
     return text
+
+
+RT_CASES = (
+    ("idle_fifo", "idle, SCHED_FIFO"),
+    ("idle_other", "idle, SCHED_OTHER"),
+    ("load_fifo", "load, SCHED_FIFO"),
+    ("load_other", "load, SCHED_OTHER"),
+)
+
+
+def _floor_row(label: str, r: dict) -> str:
+    fl, j = r["floor"], r["wake_jitter_us"]
+    c = fl["latency_us"]
+    return (
+        f"| {label} | {r['cycles']:,} | {f(j['p50'])} | {f(j['p99'])} | {f(j['p999'])} | {f(j['max'])} | "
+        f"{f(c['p50'])} | {f(c['p99'])} | {f(c['p999'])} | {f(c['max'])} | {f(fl['ratio_p99'], 2)} | "
+        f"{f(fl['ratio_p999'], 2)} | {r['overruns']:,} | {fl['over_period']:,} | {r['loadavg_before']} |"
+    )
+
+
+def floor_report(rt: dict, add) -> None:
+    """Section 9's second half: each case beside cyclictest with its settings, then the knobs."""
+    if not rt.get("cyclictest"):
+        add("**The machine's floor was not measured: `cyclictest` is not installed (`apt-get install rt-tests`).**")
+        add("")
+        return
+    add("**The machine's own floor, side by side.** Right after each case and under the same load, `cyclictest` "
+        "(rt-tests) ran with the loop's period, priority (SCHED_FIFO) or SCHED_OTHER, CPU, mlockall and as many "
+        "cycles (`bench/cyclictest.py`; it does not touch /dev/cpu_dma_latency, as the loop does not). Loop = its "
+        "wake-up jitter (after the 200 µs spin, so never below 0), cyclictest = its wake-up latency (no spin). The "
+        "ratios are the loop's over cyclictest's: below 1, the loop adds nothing to what the machine does to any "
+        "sleeping thread; overruns (periods the loop skipped) beside cyclictest's wake-ups later than a period.")
+    add("")
+    head = ("| case | cycles | loop jitter p50 µs | p99 | p99.9 | max | cyclictest latency p50 µs | p99 | p99.9 | max | "
+            "p99 ratio | p99.9 ratio | loop overruns | cyclictest over the period | load avg before |")
+    add(head)
+    add("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    for key, label in RT_CASES:
+        r = rt.get(key)
+        if r and r.get("floor"):
+            add(_floor_row(label, r))
+    add("")
+    knobs = rt.get("knobs") or {}
+    if knobs:
+        add(f"**The knobs**, each under the same competing load, {rt.get('knob_cycles', 0):,} cycles, beside its own "
+            "cyclictest run with the same change (compare with the *load* rows above):")
+        add("")
+        add(head.replace("| case |", "| knob |"))
+        add("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+        for name, r in knobs.items():
+            if r.get("floor"):
+                add(_floor_row(f"{name}: {r['knob_note']}", r))
+        add("")
+        for name, r in knobs.items():
+            cmd = r["floor"]["command"] if r.get("floor") else "–"
+            add(f"- {name}: exit {r['exit_code']} ({r['exit_reason']}); cyclictest: `{cmd}`")
+        add("")
 
 
 def _clean(o):
