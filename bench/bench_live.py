@@ -65,23 +65,33 @@ def one_run(case: str, duration: float, log: Path) -> dict:
             "live_sent": int(s.get("live_sent", 0)), "live_dropped": int(s.get("live_dropped", 0))}
 
 
+def measure(runs: int = 3, duration: float = 5.0) -> dict[str, list[dict]]:
+    """Every case `runs` times, interleaved (run 1 of each case, then run 2, ...)."""
+    results: dict[str, list[dict]] = {c: [] for c in CASES}
+    with tempfile.TemporaryDirectory(prefix="hil-live-") as tmp:
+        for i in range(runs):
+            for case in CASES:
+                results[case].append(one_run(case, duration, Path(tmp) / f"{i}-{case[:8]}.mcap"))
+    return results
+
+
+def table(results: dict[str, list[dict]]) -> list[str]:
+    """Markdown rows: per case the median over the runs of p50 / p99, the counts run by run."""
+    keys = list(results[CASES[0]][0])
+    lines = ["| case | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
+    for case, runs in results.items():
+        cells = [f"{statistics.median(r[k] for r in runs):.1f}" if k.endswith(("p50", "p99"))
+                 else "/".join(str(r[k]) for r in runs) for k in keys]
+        lines.append(f"| {case} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--duration", type=float, default=5.0)
     args = ap.parse_args()
-    results: dict[str, list[dict]] = {c: [] for c in CASES}
-    with tempfile.TemporaryDirectory(prefix="hil-live-") as tmp:
-        for i in range(args.runs):
-            for case in CASES:
-                results[case].append(one_run(case, args.duration, Path(tmp) / f"{i}-{case[:8]}.mcap"))
-    keys = list(results[CASES[0]][0])
-    print("| case | " + " | ".join(keys) + " |")
-    print("|---" * (len(keys) + 1) + "|")
-    for case, runs in results.items():
-        cells = [f"{statistics.median(r[k] for r in runs):.1f}" if k.endswith(("p50", "p99"))
-                 else "/".join(str(r[k]) for r in runs) for k in keys]
-        print(f"| {case} | " + " | ".join(cells) + " |")
+    print("\n".join(table(measure(args.runs, args.duration))))
     return 0
 
 

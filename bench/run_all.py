@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench import bench_cycle, bench_peer_canopen, bench_realtime, bench_scaling  # noqa: E402
+from bench import bench_cycle, bench_live, bench_peer_canopen, bench_realtime, bench_scaling  # noqa: E402
 from bench.bench_cycle import PARTS, loadavg, machine  # noqa: E402
 
 SECTIONS = (
@@ -43,6 +43,8 @@ SECTIONS = (
     "## 7. Scaling: offline tools and the log's length",
     "## 8. Logging",
     "## 9. Real-time pacing: wake-up jitter and overruns, beside the machine's floor",
+    "## 10. Sweeps: 2 local workers against 1",
+    "## 11. Live view: loop-side cost with and without a client",
     "## How it was measured",
 )
 
@@ -127,9 +129,21 @@ def run(quick: bool) -> dict:
     step("scaling", lambda: bench_scaling.measure(quick))
     step("logging", lambda: logging_bench(quick))
     step("realtime", lambda: bench_realtime.measure(2_000 if quick else 100_000, 1_000 if quick else 30_000))
+    step("sweep", lambda: sweep_speedup(quick))
+    step("live", lambda: bench_live.measure(1 if quick else 3, 2.0 if quick else 5.0))
     res["loadavg"]["end"] = loadavg()
     res["finished"] = dt.datetime.now().astimezone().isoformat(timespec="seconds")
     return res
+
+
+def sweep_speedup(quick: bool) -> dict:
+    """`hil sweep` of the same spec on 1 and on 2 local workers (bench/bench_sweep.py), alternating."""
+    import tempfile
+
+    from bench import bench_sweep
+
+    with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+        return bench_sweep.speedup(Path(tmp), 8 if quick else 48, 4.0 if quick else 12.0, 1 if quick else 2)
 
 
 def floor() -> dict:
@@ -309,6 +323,11 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
             add(
                 f"| real time under load, SCHED_FIFO: loop wake-up jitter p99.9 / cyclictest latency p99.9 (same settings, same run) | ≤ 1.10 | {f(x, 2)} | {verdict(x == x and x <= 1.10)} |"
             )
+    sw = res.get("sweep")
+    if sw:
+        add(
+            f"| `hil sweep` of {sw['points']} points, 2 local workers against 1 | ≥ 1.7× | {f(sw['speedup'], 2)}× | {verdict(sw['speedup'] >= 1.7)} |"
+        )
     add("")
 
     # 1. split
@@ -696,6 +715,46 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
         add("_failed in this run_")
         add("")
 
+    add("## 10. Sweeps: 2 local workers against 1")
+    add("")
+    sw = res.get("sweep")
+    if sw:
+        add(f"The real `hil sweep SPEC --out DIR --workers N` command, timed from start to exit, 1 and 2 workers "
+            f"alternating {sw['repeats']}× on the same spec ({sw['points']} points of {sw['duration_s']:g} s: "
+            "pid and dtsmnac × fault seeds; `bench/bench_sweep.py`). Each point runs with the log written by the "
+            "run's own thread (`log.writer=inline`, docs/sweep.md \"Throughput\"), so a run takes one core.")
+        add("")
+        add("| workers | wall s (each repeat) | median s |")
+        add("|---|---|---:|")
+        add(f"| 1 | {', '.join(f(t, 1) for t in sw['t1_s'])} | {f(sw['median_t1_s'], 1)} |")
+        add(f"| 2 | {', '.join(f(t, 1) for t in sw['t2_s'])} | {f(sw['median_t2_s'], 1)} |")
+        add("")
+        add(f"**Speed-up {f(sw['speedup'], 2)}×** (goal ≥ 1.7×). A sweep also pays a fixed start (the parent's "
+            "imports, each worker's import and kernel compilation, about 4 s), which two workers cannot share: the "
+            "more points, the closer the ratio gets to the per-run one.")
+    else:
+        add("_failed in this run_")
+    add("")
+
+    add("## 11. Live view: loop-side cost with and without a client")
+    add("")
+    lv = res.get("live")
+    if lv:
+        n = len(next(iter(lv.values())))
+        add(f"`bench/bench_live.py`: realtime runs of the default config with `--live 0`, {n} of each case, the "
+            "cases interleaved (run 1 of each, then run 2, …): no client; a client reading every channel; a client "
+            "subscribed to everything that never reads. Per case the median over the runs of each run's p50 / p99 "
+            "of the loop's own work per cycle (`compute_us`: decode + safety + controller + encode; `latency_us`: "
+            "SYNC sent → torque frames sent), and run by run the overruns, records dropped, and what the live "
+            "server sent and dropped. The server is a thread of the writer process: the loop's per-cycle code is "
+            "the same in all three cases.")
+        add("")
+        for line in bench_live.table(lv):
+            add(line)
+    else:
+        add("_failed in this run_")
+    add("")
+
     add("## How it was measured")
     add("")
     add(
@@ -803,10 +862,10 @@ def main(argv: list[str] | None = None) -> int:
         command = ".venv/bin/python -m bench.run_all" + (" --quick" if res.get("quick") else "")
     else:
         res = run(args.quick)
+    if args.json and not args.from_json:  # first: a report that fails to render keeps the figures
+        Path(args.json).write_text(json.dumps(_clean(res), indent=1, default=str))
     text = report(res, command)
     Path(args.out).write_text(text)
-    if args.json and not args.from_json:
-        Path(args.json).write_text(json.dumps(_clean(res), indent=1, default=str))
     print(f"wrote {args.out}" + (f" and {args.json}" if args.json else ""), file=sys.stderr)
     return 0
 

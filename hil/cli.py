@@ -337,50 +337,18 @@ def _raise_interrupt(signum: int, _frame) -> None:
     raise KeyboardInterrupt(signum)
 
 
-def cmd_sweep(args: argparse.Namespace) -> int:
-    from hil.sweep.engine import WORKER_STDERR, run_sweep
-    from hil.sweep.executor import ExecutorError, make_executor
-    from hil.sweep.journal import JournalError
-    from hil.sweep.spec import load_spec
-
-    if args.workers is not None and (args.workers < 1 or args.scheduler):
-        raise BadInput("--workers: expected N >= 1, and not with --scheduler (the cluster has its own)")
-    points = load_spec(args.spec)
-    try:
-        executor = make_executor(args.workers, args.scheduler, Path(args.out) / WORKER_STDERR)
-    except ExecutorError as err:
-        raise BadInput(str(err)) from None
-    for sig in (signal.SIGINT, signal.SIGTERM):  # as hil run, also where a shell left SIGINT ignored
-        signal.signal(sig, _raise_interrupt)
-    try:
-        result = run_sweep(points, Path(args.out), executor, keep_logs=args.keep_logs,
-                           progress=not args.no_progress)
-    except JournalError as err:
-        raise BadInput(str(err)) from None
-    except ExecutorError as err:
-        print(f"hil sweep: {err}; run it again to finish the missing points", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt as stop:
-        print("hil sweep: interrupted; run it again to finish the missing points", file=sys.stderr)
-        return 128 + (stop.args[0] if stop.args else signal.SIGINT)
-    print(result.summary, end="")
-    print(f"{result.points} points: {result.done_before} done before, {result.ran} run now", file=sys.stderr)
-    for path in result.files:
-        print(path)
-    return 0
-
-
-def cmd_tune(args: argparse.Namespace) -> int:
+def _run_study(args: argparse.Namespace, missing: str, work: Callable[[Any], Any],
+               tally: Callable[[Any], str]) -> int:
+    """`hil sweep` and `hil tune`: the executor from --workers / --scheduler, `work(executor)`,
+    then its summary, `tally(result)` and its files. Both resume, so an executor failure or a
+    signal (as in hil run, also where a shell left SIGINT ignored) says to run it again for the
+    `missing` rest."""
     from hil.sweep.engine import WORKER_STDERR
     from hil.sweep.executor import ExecutorError, make_executor
     from hil.sweep.journal import JournalError
-    from hil.tune.run import run_tune
-    from hil.tune.spec import load_tune_spec, with_trials
 
     if args.workers is not None and (args.workers < 1 or args.scheduler):
         raise BadInput("--workers: expected N >= 1, and not with --scheduler (the cluster has its own)")
-    tune = load_tune_spec(args.spec)
-    tune = tune if args.trials is None else with_trials(tune, args.trials)
     try:
         executor = make_executor(args.workers, args.scheduler, Path(args.out) / WORKER_STDERR)
     except ExecutorError as err:
@@ -388,21 +356,42 @@ def cmd_tune(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _raise_interrupt)
     try:
-        result = run_tune(tune, Path(args.out), executor, progress=not args.no_progress)
+        result = work(executor)
     except JournalError as err:
         raise BadInput(str(err)) from None
     except ExecutorError as err:
-        print(f"hil tune: {err}; run it again to finish the missing trials", file=sys.stderr)
+        print(f"hil {args.command}: {err}; run it again to finish the missing {missing}", file=sys.stderr)
         return 1
     except KeyboardInterrupt as stop:
-        print("hil tune: interrupted; run it again to finish the missing trials", file=sys.stderr)
+        print(f"hil {args.command}: interrupted; run it again to finish the missing {missing}",
+              file=sys.stderr)
         return 128 + (stop.args[0] if stop.args else signal.SIGINT)
     print(result.summary, end="")
-    print(f"{result.runs} runs: {result.done_before} done before, {result.runs - result.done_before} run now",
-          file=sys.stderr)
+    print(tally(result), file=sys.stderr)
     for path in result.files:
         print(path)
     return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from hil.sweep.engine import run_sweep
+    from hil.sweep.spec import load_spec
+
+    points = load_spec(args.spec)
+    return _run_study(args, "points", lambda executor: run_sweep(
+        points, Path(args.out), executor, keep_logs=args.keep_logs, progress=not args.no_progress),
+        lambda r: f"{r.points} points: {r.done_before} done before, {r.ran} run now")
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from hil.tune.run import run_tune
+    from hil.tune.spec import load_tune_spec, with_trials
+
+    tune = load_tune_spec(args.spec)
+    tune = tune if args.trials is None else with_trials(tune, args.trials)
+    return _run_study(args, "trials", lambda executor: run_tune(
+        tune, Path(args.out), executor, progress=not args.no_progress),
+        lambda r: f"{r.runs} runs: {r.done_before} done before, {r.runs - r.done_before} run now")
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:

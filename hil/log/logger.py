@@ -272,6 +272,13 @@ class CycleLogger:
             except subprocess.TimeoutExpired:
                 self._proc.kill()
                 self._proc.wait()
+        for stream in (self._proc.stdin, self._proc.stdout):
+            with contextlib.suppress(OSError):
+                stream.close()
+        return self._closed(stats)
+
+    def _closed(self, stats: dict[str, Any]) -> dict[str, Any]:
+        """close()'s end: the loop side's counters added, the rings let go, nothing logged any more."""
         stats.setdefault("dropped_records", self._rec.dropped)
         stats.setdefault("dropped_frames", self._frm.dropped)
         stats["waited_records"] = self.waited_records
@@ -280,9 +287,6 @@ class CycleLogger:
         self.event = _refuse  # type: ignore[method-assign]
         for ring in self._rings.values():
             ring.close()
-        for stream in (self._proc.stdin, self._proc.stdout):
-            with contextlib.suppress(OSError):
-                stream.close()
         self._stats = stats
         return stats
 
@@ -358,17 +362,7 @@ class InlineCycleLogger(CycleLogger):
                 stats = self._writer.finish(dict(summary or {}), "close")
             except Exception as err:
                 self._fail(err)
-        if self.lost is not None:
-            stats = {"error": self.lost}
-        stats.setdefault("dropped_records", self._rec.dropped)
-        stats.setdefault("dropped_frames", self._frm.dropped)
-        stats["waited_records"] = self.waited_records
-        self.record = self.frame = self.weights = _refuse  # type: ignore[method-assign]
-        self.event = _refuse  # type: ignore[method-assign]
-        for ring in self._rings.values():
-            ring.close()
-        self._stats = stats
-        return stats
+        return self._closed({"error": self.lost} if self.lost is not None else stats)
 
 
 def _refuse(*_args: Any, **_kwargs: Any) -> bool:

@@ -95,7 +95,7 @@ def _values(value: Any, where: str) -> list[Any]:
     return value
 
 
-def _number(value: Any, where: str) -> float:
+def number(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise SpecError(f"spec: {where}: expected a finite number, got {value!r}")
     return float(value)
@@ -111,7 +111,7 @@ def _draw(rng: np.random.Generator, dist: Any, n: int, where: str) -> list[Any]:
         return [options[i] for i in rng.integers(len(options), size=n)]
     if not isinstance(params, list) or len(params) != 2:
         raise SpecError(f"spec: {where}.{kind}: expected [a, b]")
-    a, b = (_number(p, f"{where}.{kind}") for p in params)
+    a, b = (number(p, f"{where}.{kind}") for p in params)
     if kind == "normal":
         if b < 0:
             raise SpecError(f"spec: {where}.normal: expected [mean, sigma >= 0]")

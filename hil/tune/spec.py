@@ -21,14 +21,13 @@ its space goes through `configs.load`, so a typo is one line and exit 2.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import configs
 from configs import ConfigError
-from hil.sweep.spec import FIXED, SpecError, read_spec, set_text
+from hil.sweep.spec import FIXED, SpecError, number, read_spec, set_text
 
 TOP_KEYS = ("base", "trials", "batch", "seed", "metric", "penalty", "train", "heldout", "controllers")
 STUDY_KEYS = ("set", "space", "start")
@@ -94,12 +93,6 @@ def _whole(value: Any, where: str, low: int) -> int:
     return value
 
 
-def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SpecError(f"spec: {where}: expected a finite number, got {value!r}")
-    return float(value)
-
-
 def _keys(value: Any, where: str, seed_ok: bool = False) -> dict[str, Any]:
     """A mapping of dotted config keys, none of which a tune fixes itself."""
     if value is None:
@@ -124,7 +117,7 @@ def _scenarios(value: Any, where: str) -> dict[str, dict[str, Any]]:
 def _param(key: str, value: Any, where: str) -> Param:
     if not isinstance(value, dict) or set(value) - set(PARAM_KEYS) or not {"low", "high"} <= set(value):
         raise SpecError(f"spec: {where}: expected {{low: A, high: B, log: true|false}}")
-    low, high = _number(value["low"], f"{where}.low"), _number(value["high"], f"{where}.high")
+    low, high = number(value["low"], f"{where}.low"), number(value["high"], f"{where}.high")
     log = value.get("log", False)
     if not isinstance(log, bool):
         raise SpecError(f"spec: {where}.log: expected true or false")
@@ -151,7 +144,7 @@ def _study(name: str, value: Any) -> Study:
     if start is not None:
         if not isinstance(start, dict) or set(start) != set(space):
             raise SpecError(f"spec: {where}.start: expected a value for each key of its space")
-        start = {p.key: _number(start[p.key], f"{where}.start.{p.key}") for p in params}
+        start = {p.key: number(start[p.key], f"{where}.start.{p.key}") for p in params}
         outside = [p.key for p in params if not p.low <= start[p.key] <= p.high]
         if outside:
             raise SpecError(f"spec: {where}.start: {outside[0]} is outside its space")
@@ -181,7 +174,7 @@ def parse(spec: Any) -> TuneSpec:
     if not isinstance(controllers, dict) or not controllers or not all(isinstance(k, str) and k
                                                                        for k in controllers):
         raise SpecError("spec: controllers: expected a mapping of names to {set, space, start}")
-    penalty = _number(spec.get("penalty", DEFAULT_PENALTY_M), "penalty")
+    penalty = number(spec.get("penalty", DEFAULT_PENALTY_M), "penalty")
     if penalty <= 0:
         raise SpecError("spec: penalty: expected a number > 0")
     tune = TuneSpec(
