@@ -48,6 +48,9 @@ SKIP = {
     "hil run --config configs/robot-can0.yaml --torque-off --duration 30": ROBOT,
     "hil plot LOG": ROBOT + " (LOG: the torque-off run's log)",
     "hil run --config configs/robot-can0.yaml --controller pid --duration 10": ROBOT,
+    ".venv/bin/python -m bench.robustness":
+        "the README's whole study (~730 runs, about an hour on 2 cores); tests/test_robustness.py runs "
+        "the same code end to end on tiny specs and checks the README is the rendering of its JSON",
 }
 NEEDS_UML = {  # run where User-Mode Linux can boot (root, Debian's user-mode-linux), else skipped
     'sudo .venv/bin/hil vcan --uml -- bash -c ".venv/bin/hil emulate --bus socketcan:vcan0 & sleep 8; '
