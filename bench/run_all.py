@@ -130,7 +130,7 @@ def run(quick: bool) -> dict:
     step("logging", lambda: logging_bench(quick))
     step("realtime", lambda: bench_realtime.measure(2_000 if quick else 100_000, 1_000 if quick else 30_000))
     step("sweep", lambda: sweep_speedup(quick))
-    step("live", lambda: bench_live.measure(1 if quick else 3, 2.0 if quick else 5.0))
+    step("live", lambda: bench_live.measure(1 if quick else 3, 3.0 if quick else 5.0))  # > the 2 s approach
     res["loadavg"]["end"] = loadavg()
     res["finished"] = dt.datetime.now().astimezone().isoformat(timespec="seconds")
     return res
