@@ -75,3 +75,16 @@ def test_the_early_started_log_is_the_run_s_log(tmp_path: Path) -> None:
     assert early.complete and late.complete
     for field in ("t", "k", "q", "q_ref", "tau_ctrl", "tau_cmd", "internals"):
         assert early.records[field].tobytes() == late.records[field].tobytes(), field
+
+
+def test_a_stop_ramp_that_outlasts_the_u2_counters_saturates_them(tmp_path: Path) -> None:
+    """A long stop ramp on a dead bus counts missed frames past the record's u2 field (65 535
+    cycles): the record holds the field's maximum, and the ramp ends as a ramp, not a crash."""
+    path = tmp_path / "dead.mcap"
+    config = load_config(None, [f"log.path={path}", "loop.progress=false"])
+    bus = can.Bus(interface="virtual", channel="assembly-dead")   # nobody answers
+    with assemble(config, bus=bus) as assembly:
+        assembly.hardware.state.missed[:] = (65_534, 7)
+        assert assembly.loop.ramp_to_zero(3) is None
+    missed = read_log(path).records["missed"]
+    assert missed.tolist() == [[65_535, 8], [65_535, 9], [65_535, 10], [65_535, 11]]

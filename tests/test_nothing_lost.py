@@ -242,23 +242,24 @@ def test_a_signal_during_a_long_stop_ramp_cuts_it_to_zero(tmp_path):
     assert np.all(ramp["tau_cmd"][-1] == 0.0) and np.any(ramp["tau_cmd"][-2] != 0.0)
 
 
-def test_two_signals_before_the_stop_ramp_began_leave_no_ramp(tmp_path):
-    """Ctrl-C twice while the start-up waits (nobody on the bus): the first ends the start-up,
-    the second, whether it comes before the 100 000-cycle ramp began or in it, cuts the ramp."""
+def test_a_second_signal_cuts_the_ramp_that_follows_a_stop_in_the_start_up(tmp_path):
+    """Ctrl-C while the start-up waits (nobody on the bus) ends the start-up; the 100 000-cycle
+    ramp that follows runs on a dead bus (its missed-frame counts pass the u2 field: they
+    saturate, never a crash) until a second Ctrl-C cuts it; the drives are still disabled."""
     log = tmp_path / "two.mcap"
     proc = start_run(log, "--set", "bus.interface=virtual", "--set", "bus.channel=t_two",
                      "--set", "loop.startup_timeout_s=600", "--set", "loop.stop_ramp_cycles=100000",
                      "--set", "log.chunk_size=1024")
     wait_until_logged(log, proc, nmt_sent)
     os.kill(proc.pid, signal.SIGINT)
+    wait_until_logged(log, proc, lambda d: np.any(d.records["flags"] & FLAG_STOPPING))
     os.kill(proc.pid, signal.SIGINT)
     code, _, err = finish(proc)
     assert code == 130, err
     d = read_log(log, frames=False)
-    assert [e["kind"] for e in d.events] == ["signal", "signal"]
-    assert d.events[0]["detail"] == "SIGINT before control: orderly stop"
-    assert d.events[1]["detail"] in ("SIGINT before the stop ramp: torque to zero at once",
-                                     "SIGINT during the stop ramp: torque to zero at once")
+    assert [(e["kind"], e["detail"]) for e in d.events] == [
+        ("signal", "SIGINT before control: orderly stop"),
+        ("signal", "SIGINT during the stop ramp: torque to zero at once")]
     assert 0 < len(d.records) < 100_001 and d.records["tau_cmd"][-1].tolist() == [0.0, 0.0]
 
 

@@ -36,9 +36,9 @@ FIELDS: list[tuple[str, str, int]] = [
     ("latency_us", "f4", 1),      # SYNC sent -> torque frames sent
     ("cycle_us", "f4", 1),        # previous SYNC to this SYNC (0 in the first cycle)
     ("bus_load", "f4", 1),        # share of the period the cycle's frames occupy on the wire
-    ("missed", "u2", 2),          # consecutive cycles without this node's encoder frame
+    ("missed", "u2", 2),          # consecutive cycles without this node's encoder frame (saturates)
     ("statusword", "u2", 2),      # CiA 402 statusword per drive
-    ("overruns", "u2", 1),        # periods skipped after this cycle (realtime)
+    ("overruns", "u2", 1),        # periods skipped after this cycle (realtime; saturates)
     ("flags", "u1", 1),           # bit0 approach phase, bit1 safe-stop ramp, bit2 torque-off
     ("samples", "u1", 1),         # this cycle's sample per joint (bits 0-1 joint 1, 2-3 joint 2):
                                   # 0 fresh, 1 missing, 2 late, 3 rejected (controller.base)
@@ -56,6 +56,7 @@ def _dtype() -> np.dtype:
 
 CYCLE_DTYPE = _dtype()
 RECORD_SIZE = CYCLE_DTYPE.itemsize
+U16_MAX = 0xFFFF  # a u2 counter saturates here (a ramp on a dead bus outlasts it: never a crash)
 
 _STRUCT_CODES = {"f8": "d", "f4": "f", "i8": "q", "u2": "H", "u1": "B"}
 # The same layout as a struct: the loop fills its preallocated record with one pack_into of

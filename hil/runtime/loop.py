@@ -33,6 +33,7 @@ from hil.log.record import (
     FLAG_TORQUE_OFF,
     RECORD_SIZE,
     RECORD_STRUCT,
+    U16_MAX,
     control_start_detail,
 )
 from hil.runtime.pacing import LockstepPacer, RealtimePacer
@@ -258,7 +259,8 @@ class ControlLoop:
             k, t_mono,
             jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, sync_to_sync_ns * 1e-3,
             state.bus_bits * self.load_per_bit,
-            missed[0], missed[1], sw[0], sw[1], overrun, flags, kind0 | (kind1 << 2),
+            min(missed[0], U16_MAX), min(missed[1], U16_MAX), sw[0], sw[1], min(overrun, U16_MAX), flags,
+            kind0 | (kind1 << 2),
         )
         if not self.logger.record(self.rec):
             self.stats.dropped_records += 1

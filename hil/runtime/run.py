@@ -304,6 +304,9 @@ def execute(run: Assembly, signals: _Signals) -> dict:
                          f"{signal.Signals(cut).name} {when} the stop ramp: torque to zero at once")
             if stats.trip is None and stats.signal is None:
                 stats.signal = cut
+    except Exception as err:  # a bug in the ramp: the drives are still disabled below
+        logger.event(t_end, "shutdown_error", f"stop ramp: {type(err).__name__}: {err}")
+    try:
         hardware.deactivate()
     except Exception as err:  # the bus itself may be gone; the log still closes
         logger.event(t_end, "shutdown_error", f"{type(err).__name__}: {err}")
