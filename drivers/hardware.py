@@ -177,6 +177,17 @@ class JointHardware:
         start_operation(self.link, self._idle, max_cycles)
         return notes
 
+    def forget_emcy(self) -> list[tuple[int, int, int]]:
+        """The error EMCYs (node, code, register) heard so far, forgotten. Before the enable
+        sequence they are history: sent before the NMT reset (a drive that lost the previous
+        run's heartbeat), or reporting a fault that the enable sequence's fault reset clears,
+        or fails on. Whether the bridge's socket was open when they were sent then changes
+        nothing; an EMCY from the enable sequence on still stops the run."""
+        heard = [e for e in self.link.new_emcy if e[1] != protocol.EMCY_NO_ERROR]
+        self.link.new_emcy.clear()
+        self.state.emcy = None
+        return heard
+
     def activate(self, torque_off: bool, max_cycles: int) -> None:
         """The CiA 402 enable sequence: to operation enabled, or only switched on (torque off:
         the drives never apply torque). Raises StartupError if the drives do not follow."""

@@ -88,3 +88,46 @@ def test_a_stop_ramp_that_outlasts_the_u2_counters_saturates_them(tmp_path: Path
         assert assembly.loop.ramp_to_zero(3) is None
     missed = read_log(path).records["missed"]
     assert missed.tolist() == [[65_535, 8], [65_535, 9], [65_535, 10], [65_535, 11]]
+
+
+def test_an_emcy_the_drives_sent_before_the_start_up_is_logged_and_does_not_trip(tmp_path: Path) -> None:
+    """Two runs in a row against one emulator (`hil emulate`): after the first, the drives
+    miss its heartbeat and send EMCY 0x8130 while the second has its bus open but has not yet
+    reset them. That EMCY is history (the reset and the enable sequence's fault reset come
+    after it): the second run logs it as `emcy_before_enable` and runs to its end."""
+    import threading
+    import time
+
+    from drivers import protocol
+    from drivers.sr800sim.emulator import Emulator
+    from drivers.sr800sim.serve import serve
+    from hil.runtime.run import _Signals, execute
+
+    sets = ["bus.interface=virtual", "bus.channel=t_stale_emcy", "protocol.consumer_heartbeat_ms=3000",
+            "loop.recv_timeout_s=0.5",
+            "loop.duration_s=2.5", "loop.progress=false"]
+    drives = can.Bus(interface="virtual", channel="t_stale_emcy")
+    stop = threading.Event()
+    server = threading.Thread(target=serve, args=(drives, Emulator(load_config(None, sets)), stop))
+    server.start()
+    try:
+        first = run(load_config(None, [*sets, f"log.path={tmp_path / 'first.mcap'}"]))
+        assert first["exit_reason"] == "done"
+        second = load_config(None, [*sets, f"log.path={tmp_path / 'second.mcap'}"])
+        monitor = can.Bus(interface="virtual", channel="t_stale_emcy")
+        with assemble(second, bus=can.Bus(interface="virtual", channel="t_stale_emcy")) as assembly:
+            deadline = time.monotonic() + 20.0
+            while (m := monitor.recv(1.0)) is None or m.arbitration_id != 0x81:
+                assert time.monotonic() < deadline, "the drives sent no EMCY"
+            assert protocol.decode_emcy(bytes(m.data))[0] == protocol.EMCY_HEARTBEAT
+            summary = execute(assembly, _Signals())
+        monitor.shutdown()
+    finally:
+        stop.set()
+        server.join(5.0)
+        drives.shutdown()
+    assert (summary["exit_reason"], summary["cycles"]) == ("done", 2500)
+    events = read_log(tmp_path / "second.mcap").events
+    assert [e["kind"] for e in events][:4] == ["drives_operational", "emcy_before_enable",
+                                                "emcy_before_enable", "drives_enabled"]
+    assert [e["detail"][:19] for e in events[1:3]] == ["node 1: EMCY 0x8130", "node 2: EMCY 0x8130"]

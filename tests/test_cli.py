@@ -228,8 +228,6 @@ UML_READY = os.geteuid() == 0 and Path("/usr/bin/linux.uml").exists()
 
 
 @pytest.mark.skipif(not UML_READY, reason="hil vcan --uml needs root and Debian's user-mode-linux")
-@pytest.mark.xfail(strict=False, reason="KNOWN OPEN (issue 18): the realtime run inside UML stops at bring-up"
-                   " with EMCY 0x8130 in 2 of 3 runs since the PDO-mapping merge; lockstep passes")
 def test_hil_vcan_uml_runs_the_emulator_and_the_bridge_by_hand_in_lockstep_and_realtime(tmp_path):
     """What the README says to type, with no --set: both pacings run to their end inside UML."""
     script = (f"{HIL} emulate --bus socketcan:vcan0 & sleep 8; "

@@ -210,7 +210,7 @@ LOG_JSONSCHEMA = {
 # Event kinds whose Foxglove level is above INFO; anything else is INFO.
 _EVENT_LEVELS = {
     "fault": "ERROR", "safe_stop": "ERROR", "emcy": "ERROR", "error": "ERROR",
-    "overrun": "WARNING", "warning": "WARNING", "dropped": "WARNING",
+    "overrun": "WARNING", "warning": "WARNING", "dropped": "WARNING", "emcy_before_enable": "WARNING",
 }
 
 

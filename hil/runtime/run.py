@@ -385,6 +385,10 @@ def _bring_up(config: Config, bridge: ControlLoop, logger) -> LoopStats:
         for note in hardware.configure(timeout, max_cycles):
             logger.event(0.0, "config_mismatch", note)
         logger.event(0.0, "drives_operational", "NMT operational, heartbeats seen")
+        for node, code, register in hardware.forget_emcy():
+            logger.event(0.0, "emcy_before_enable",
+                         f"node {node}: EMCY 0x{code:04X}, error register 0x{register:02X}, "
+                         "before the enable sequence (its fault reset follows): not a trip")
         hardware.activate(torque_off, max_cycles)
         logger.event(0.0, "drives_enabled", "switched on (torque off)" if torque_off else "operation enabled")
     except StartupError as err:
