@@ -3,11 +3,13 @@ every way out, and `run(config)` is the Python API of `hil run`."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import can
 import pytest
 
+from configs import ConfigError
 from configs import load as load_config
 from hil.log.mcapio import read_log
 from hil.runtime.run import assemble, run
@@ -58,23 +60,32 @@ def test_a_bus_that_fails_to_open_leaves_no_new_log_and_an_old_one_as_it_was(tmp
     with pytest.raises(BusOpenError), assemble(bad_bus):
         pass
     assert old.read_bytes() == b"a log from before"
+    assert writers() == []  # the writer booted first is gone with the run that did not start
 
 
-def test_the_early_started_log_is_the_run_s_log(tmp_path: Path) -> None:
-    """A new file (writer started early) and an existing one (started after the bus) give
-    the same records: the start's order changes nothing in the log."""
-    logs = []
-    for name, existing in (("early.mcap", False), ("late.mcap", True)):
-        path = tmp_path / name
-        if existing:
-            path.write_bytes(b"")
-        summary = run(load_config(None, ["loop.duration_s=0.3", f"log.path={path}", "loop.progress=false"]))
-        assert summary["exit_code"] == 0
-        logs.append(read_log(path))
-    early, late = logs
-    assert early.complete and late.complete
-    for field in ("t", "k", "q", "q_ref", "tau_ctrl", "tau_cmd", "internals"):
-        assert early.records[field].tobytes() == late.records[field].tobytes(), field
+def writers() -> list[int]:
+    """Live log writer processes this test process started (the writer's boot is in its argv)."""
+    me = os.getpid()
+    found = []
+    for entry in Path("/proc").iterdir():
+        try:
+            stat = (entry / "stat").read_text()
+            cmdline = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(stat.rsplit(")", 1)[1].split()[1]) == me and b"writer_main" in cmdline:
+            found.append(int(entry.name))
+    return found
+
+
+def test_a_reference_outside_the_workspace_leaves_no_writer_behind(tmp_path: Path) -> None:
+    """The writer boots before the controller and the reference are built; a reference the
+    arm cannot reach ends it again, and no file is made."""
+    path = tmp_path / "never.mcap"
+    config = load_config(None, [f"log.path={path}", "trajectory.amplitude_m=[0.6, 0.6]"])
+    with pytest.raises(ConfigError, match="outside the workspace"), assemble(config):
+        pass
+    assert writers() == [] and not path.exists()
 
 
 def test_a_stop_ramp_that_outlasts_the_u2_counters_saturates_them(tmp_path: Path) -> None:

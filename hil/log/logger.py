@@ -28,6 +28,7 @@ import json
 import os
 import select
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -52,7 +53,8 @@ CHECK_EVERY = 100      # records between two looks at the writer (0.1 s at 1 kHz
 WRITER_STALL_S = 5.0   # a writer that takes nothing from a non-empty ring for this long is stuck
                        # (the default rings hold ~16 s, so nothing is dropped before it counts)
 _WRITER_BOOT = ("import sys; sys.path[0] = sys.argv[1]; "  # this tree first, never the cwd
-                "from hil.log.logger import writer_main; sys.exit(writer_main())")
+                "from hil.log.logger import writer_main; sys.exit(writer_main(int(sys.argv[2])))")
+MAX_RINGS = 8  # descriptors the writer takes over its socket: the four rings, with room
 
 
 class LogLost(Exception):
@@ -103,9 +105,11 @@ class CycleLogger:
 
     @classmethod
     def start(cls, path: Path, config: Config, metadata: dict, config_text: str, n_weights: int,
-              *, rings: RingSizes | None = None, blocking: bool = False) -> CycleLogger:
-        """Create the rings and start the writer (a process of its own, or inline when
-        `log.writer` says so); returns once the writer has the file open.
+              *, rings: RingSizes | None = None, blocking: bool = False,
+              boot: WriterBoot | None = None) -> CycleLogger:
+        """Create the rings and hand them to the writer (a process of its own: `boot`, booted
+        earlier, or one booted now; or inline when `log.writer` says so); returns once the
+        writer has the file open.
 
         Raises OSError (one line) if the writer cannot create the log file.
         """
@@ -134,9 +138,13 @@ class CycleLogger:
             "parent_pid": os.getpid(),
         }
         if config.log.writer == "inline":
+            if boot is not None:
+                boot.cancel()
             return InlineCycleLogger.begin(made, job, config.log.raw_frames)
-        proc = _spawn_writer([r.fd for r in made.values()])
+        boot = boot or WriterBoot()
+        proc = boot.proc
         try:
+            boot.hand_over([r.fd for r in made.values()])
             _send(proc, job)
             reply = _receive(proc, CLOSE_TIMEOUT_S) or {"error": "writer did not start"}
         except OSError as err:
@@ -373,18 +381,43 @@ def _refuse(*_args: Any, **_kwargs: Any) -> bool:
 _PKG_ROOT = str(Path(__file__).resolve().parent.parent.parent)
 
 
-def _spawn_writer(fds: list[int]) -> subprocess.Popen:
-    """Start the writer: a fresh interpreter running this tree's code (sys.path[0] is this tree,
-    not the current directory), holding the rings' descriptors, with SIGINT and SIGTERM blocked
-    from the first instruction on (a Ctrl-C to the process group during its start-up must not
-    kill it: the bridge decides when the log ends)."""
-    stop_signals = {signal.SIGINT, signal.SIGTERM}
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, stop_signals)
-    try:
-        return subprocess.Popen([sys.executable, "-c", _WRITER_BOOT, _PKG_ROOT], stdin=subprocess.PIPE,
-                                stdout=subprocess.PIPE, close_fds=True, pass_fds=fds)
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+class WriterBoot:
+    """The writer process, started before its job is known: a fresh interpreter running this
+    tree's code (sys.path[0] is this tree, not the current directory) boots and imports
+    (~0.3 s) while the bridge loads its controller's compiled kernels and opens the bus. The
+    rings' descriptors follow over a Unix socket (SCM_RIGHTS), the job over stdin. SIGINT and
+    SIGTERM are blocked in it from its first instruction on (a Ctrl-C to the process group
+    during its start-up must not kill it: the bridge decides when the log ends)."""
+
+    def __init__(self) -> None:
+        self._sock, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        stop_signals = {signal.SIGINT, signal.SIGTERM}
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, stop_signals)
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-c", _WRITER_BOOT, _PKG_ROOT, str(theirs.fileno())],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, close_fds=True, pass_fds=[theirs.fileno()])
+        except BaseException:
+            self._sock.close()
+            raise
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+            theirs.close()
+
+    def hand_over(self, fds: list[int]) -> None:
+        """The rings' descriptors to the writer, in the order of the job's `rings`."""
+        try:
+            socket.send_fds(self._sock, [b"r"], fds)
+        finally:
+            self._sock.close()
+
+    def cancel(self) -> None:
+        """Not needed after all (the run did not start, or logs inline): the process ends."""
+        self._sock.close()
+        self.proc.kill()
+        self.proc.wait()
+        for pipe in (self.proc.stdin, self.proc.stdout):
+            pipe.close()
 
 
 def _send(proc: subprocess.Popen, msg: dict) -> None:
@@ -567,13 +600,26 @@ def _say(stdout: Any, msg: dict) -> None:
         stdout.flush()
 
 
-def writer_main() -> int:
-    """Entry point of the writer process (`_spawn_writer`): job on stdin, stats on stdout.
+def writer_main(sock_fd: int) -> int:
+    """Entry point of the writer process (`WriterBoot`): the rings' descriptors on the socket
+    `sock_fd`, the job on stdin, stats on stdout.
 
     A failure while writing (a full disk, an I/O error) goes to the bridge as one line
     {"failed": ...}, and the process ends at once, without writing anything more."""
     stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
-    job = json.loads(stdin.readline())
+    with socket.socket(fileno=sock_fd) as sock:
+        try:
+            _, fds, _, _ = socket.recv_fds(sock, 1, MAX_RINGS)
+        except OSError:
+            fds = []
+    if not fds:
+        return 1  # cancelled before the hand-over (WriterBoot.cancel): there is no job
+    line = stdin.readline()
+    if not line:
+        return 1
+    job = json.loads(line)
+    for slot, fd in zip(job["rings"].values(), fds, strict=True):
+        slot[0] = fd  # the descriptor's number in this process
     _detach_from_loop(job["avoid_cpu"])
     try:
         w = _Writer(job)
@@ -607,6 +653,3 @@ def _write_until_closed(w: _Writer, stdin: Any, parent_pid: int) -> dict:
             break
     return w.finish(summary, finished_by)
 
-
-if __name__ == "__main__":
-    sys.exit(writer_main())

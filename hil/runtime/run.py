@@ -8,9 +8,7 @@ disabled, NMT pre-operational, log closed. Exit codes follow docs/design.md §8.
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
-import functools
 import platform
 import signal
 import socket
@@ -164,50 +162,9 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
                          pace=None if lockstep else pace, on_frame=on_frame)
 
 
-class _LoggerStart:
-    """CycleLogger.start, on a thread when `early`: the writer process boots (a fresh
-    interpreter and its imports, ~0.2 s) while this one opens the bus, which loads the
-    emulator and its compiled plant. Early only for a log file that does not exist yet, so
-    that a bus that fails to open takes the new file away again and leaves what was there."""
-
-    def __init__(self, start: Callable[[], Any], path: Path, early: bool) -> None:
-        self._start, self.path = start, path
-        self._logger: Any = None
-        self._error: BaseException | None = None
-        self._thread: threading.Thread | None = None
-        if early:
-            self._thread = threading.Thread(target=self._run, name="hil-log-start", daemon=True)
-            self._thread.start()
-
-    def _run(self) -> None:
-        try:
-            self._logger = self._start()
-        except BaseException as err:  # handed to result(), in the caller's thread
-            self._error = err
-
-    def result(self) -> Any:
-        """The started logger; raises what CycleLogger.start raised."""
-        if self._thread is None:
-            return self._start()
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-        return self._logger
-
-    def abandon(self) -> None:
-        """The run will not happen: an early start's logger closed and its new file removed."""
-        if self._thread is None:
-            return
-        self._thread.join()
-        if self._logger is not None:
-            self._logger.close({})
-            with contextlib.suppress(OSError):
-                self.path.unlink()
-
-
-def _logger_start(config: Config, path: Path, controller: Any, metadata: dict | None,
-                  config_text: str, early: bool) -> _LoggerStart:
-    """The log's folder made, and its logger starting (see _LoggerStart)."""
+def _start_logger(config: Config, path: Path, controller: Any, metadata: dict | None,
+                  config_text: str, boot: Any) -> Any:
+    """The log's folder made and its logger started, on the writer `boot` booted earlier."""
     from hil.log.logger import CycleLogger
 
     try:
@@ -216,10 +173,9 @@ def _logger_start(config: Config, path: Path, controller: Any, metadata: dict | 
         raise OSError(f"log {path}: cannot create its folder ({err.strerror})") from None
     weights = controller.weights()
     # Lockstep has no deadline to keep: a full ring waits for the writer instead of dropping.
-    start = functools.partial(CycleLogger.start, path, config, metadata or {}, config_text,
-                              n_weights=0 if weights is None else int(weights.size),
-                              blocking=config.loop.pacing == "lockstep")
-    return _LoggerStart(start, path, early)
+    return CycleLogger.start(path, config, metadata or {}, config_text,
+                             n_weights=0 if weights is None else int(weights.size),
+                             blocking=config.loop.pacing == "lockstep", boot=boot)
 
 
 @contextmanager
@@ -230,31 +186,38 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
     logger (with `summary`) and the bus are closed on every way out, an exception included.
 
     `hil run`, the benchmarks and the tests build their runs here, so they run one thing.
-    `bus` and `logger` may be given (a wrapped bus, the benchmarks' null logger)."""
-    try:
-        controller = make_controller(config)
-        reference = JointReference.of(config)
-    except ValueError as err:
-        raise ConfigError(str(err)) from None
-    path = starting = None
+    `bus` and `logger` may be given (a wrapped bus, the benchmarks' null logger). The log's
+    writer process boots first: its interpreter and imports overlap the controller's compiled
+    kernels and the bus; the log file is created only once the bus is open."""
+    path = boot = None
     if logger is None:
         path = log_path(config)
         what = special_file(path)
         if what is not None:  # a FIFO would hold the writer's open forever
             raise OSError(f"log {path}: is {what}, not a regular file")
-        if bus is None and config.log.writer == "process" and not path.exists():
-            starting = _logger_start(config, path, controller, metadata, config_text, early=True)
+        if config.log.writer == "process":
+            from hil.log.logger import WriterBoot
+
+            boot = WriterBoot()
     try:
+        try:
+            controller = make_controller(config)
+            reference = JointReference.of(config)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
         bus = bus if bus is not None else open_bus(config, role="master")
     except BaseException:
-        if starting is not None:
-            starting.abandon()
+        if boot is not None:
+            boot.cancel()
         raise
     try:
         if path is not None:
-            if starting is None:
-                starting = _logger_start(config, path, controller, metadata, config_text, early=False)
-            logger = starting.result()
+            try:
+                logger = _start_logger(config, path, controller, metadata, config_text, boot)
+            except BaseException:
+                if boot is not None:
+                    boot.cancel()  # (a writer that refused the file has ended already)
+                raise
         assembly = None
         try:
             pacer = make_pacer(config.loop)
