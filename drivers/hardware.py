@@ -40,6 +40,9 @@ from numeric.samples import FRESH, LATE, MISSING, REJECTED
 # What became of a joint's encoder sample this cycle (JointState.kind); the same numbers as
 
 
+MISSED_MAX = 0xFFFF  # the consecutive-miss count saturates here (the log's u2 field); trips come far before
+
+
 class Cia402State(IntEnum):
     """A drive's CiA 402 power state, decoded from its statusword (`cia402_state`)."""
 
@@ -295,7 +298,8 @@ class JointHardware:
                 st.missed_frames += 1
                 kind[j] = LATE if d.late else MISSING
             fresh[j] = False
-            missed[j] += 1
+            if missed[j] < MISSED_MAX:
+                missed[j] += 1
             since[j] = periods
             age[j] = periods
         st.bus_off = link.bus_off

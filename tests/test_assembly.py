@@ -8,6 +8,7 @@ from pathlib import Path
 
 import can
 import pytest
+from log_writers import log_writers
 
 from configs import ConfigError
 from configs import load as load_config
@@ -60,22 +61,7 @@ def test_a_bus_that_fails_to_open_leaves_no_new_log_and_an_old_one_as_it_was(tmp
     with pytest.raises(BusOpenError), assemble(bad_bus):
         pass
     assert old.read_bytes() == b"a log from before"
-    assert writers() == []  # the writer booted first is gone with the run that did not start
-
-
-def writers() -> list[int]:
-    """Live log writer processes this test process started (the writer's boot is in its argv)."""
-    me = os.getpid()
-    found = []
-    for entry in Path("/proc").iterdir():
-        try:
-            stat = (entry / "stat").read_text()
-            cmdline = (entry / "cmdline").read_bytes()
-        except OSError:
-            continue
-        if int(stat.rsplit(")", 1)[1].split()[1]) == me and b"writer_main" in cmdline:
-            found.append(int(entry.name))
-    return found
+    assert log_writers(os.getpid()) == []  # the writer booted first is gone with the run that did not start
 
 
 def test_a_reference_outside_the_workspace_leaves_no_writer_behind(tmp_path: Path) -> None:
@@ -85,7 +71,7 @@ def test_a_reference_outside_the_workspace_leaves_no_writer_behind(tmp_path: Pat
     config = load_config(None, [f"log.path={path}", "trajectory.amplitude_m=[0.6, 0.6]"])
     with pytest.raises(ConfigError, match="outside the workspace"), assemble(config):
         pass
-    assert writers() == [] and not path.exists()
+    assert log_writers(os.getpid()) == [] and not path.exists()
 
 
 def test_a_stop_ramp_that_outlasts_the_u2_counters_saturates_them(tmp_path: Path) -> None:

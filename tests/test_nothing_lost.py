@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from log_writers import log_writers
 
 import configs
 from configs import load as load_config
@@ -53,9 +54,8 @@ def wait_for_log(log: Path, size: int, proc: subprocess.Popen) -> None:
 
 def writer_of(proc: subprocess.Popen) -> int:
     """The pid of the run's log writer (its child running writer_main)."""
-    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
-    writers = [int(c) for c in children if b"writer_main" in Path(f"/proc/{c}/cmdline").read_bytes()]
-    assert len(writers) == 1, children
+    writers = log_writers(proc.pid)
+    assert len(writers) == 1, writers
     return writers[0]
 
 

@@ -56,7 +56,7 @@ def _dtype() -> np.dtype:
 
 CYCLE_DTYPE = _dtype()
 RECORD_SIZE = CYCLE_DTYPE.itemsize
-U16_MAX = 0xFFFF  # a u2 counter saturates here (a ramp on a dead bus outlasts it: never a crash)
+U16_MAX = 0xFFFF  # a u2 field's largest value: the overrun count saturates here, never a crash
 
 _STRUCT_CODES = {"f8": "d", "f4": "f", "i8": "q", "u2": "H", "u1": "B"}
 # The same layout as a struct: the loop fills its preallocated record with one pack_into of

@@ -259,7 +259,7 @@ class ControlLoop:
             k, t_mono,
             jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, sync_to_sync_ns * 1e-3,
             state.bus_bits * self.load_per_bit,
-            min(missed[0], U16_MAX), min(missed[1], U16_MAX), sw[0], sw[1], min(overrun, U16_MAX), flags,
+            missed[0], missed[1], sw[0], sw[1], overrun if overrun < U16_MAX else U16_MAX, flags,
             kind0 | (kind1 << 2),
         )
         if not self.logger.record(self.rec):

@@ -34,6 +34,7 @@ from drivers.canopen_startup import DriveParameters, StartupError
 from drivers.encoder_gate import EncoderGate
 from drivers.hardware import JointHardware
 from drivers.protocol import JointScaling, ProtocolIds
+from hil.log.logger import CycleLogger, WriterBoot
 from hil.log.mcapio import special_file
 from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopStats
 from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
@@ -163,10 +164,8 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
 
 
 def _start_logger(config: Config, path: Path, controller: Any, metadata: dict | None,
-                  config_text: str, boot: Any) -> Any:
+                  config_text: str, boot: WriterBoot | None) -> CycleLogger:
     """The log's folder made and its logger started, on the writer `boot` booted earlier."""
-    from hil.log.logger import CycleLogger
-
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -196,8 +195,6 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
         if what is not None:  # a FIFO would hold the writer's open forever
             raise OSError(f"log {path}: is {what}, not a regular file")
         if config.log.writer == "process":
-            from hil.log.logger import WriterBoot
-
             boot = WriterBoot()
     try:
         try:
