@@ -22,7 +22,9 @@ import json
 import sys
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
@@ -715,45 +717,8 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
         add("_failed in this run_")
         add("")
 
-    add("## 10. Sweeps: 2 local workers against 1")
-    add("")
-    sw = res.get("sweep")
-    if sw:
-        add(f"The real `hil sweep SPEC --out DIR --workers N` command, timed from start to exit, 1 and 2 workers "
-            f"alternating {sw['repeats']}× on the same spec ({sw['points']} points of {sw['duration_s']:g} s: "
-            "pid and dtsmnac × fault seeds; `bench/bench_sweep.py`). Each point runs with the log written by the "
-            "run's own thread (`log.writer=inline`, docs/sweep.md \"Throughput\"), so a run takes one core.")
-        add("")
-        add("| workers | wall s (each repeat) | median s |")
-        add("|---|---|---:|")
-        add(f"| 1 | {', '.join(f(t, 1) for t in sw['t1_s'])} | {f(sw['median_t1_s'], 1)} |")
-        add(f"| 2 | {', '.join(f(t, 1) for t in sw['t2_s'])} | {f(sw['median_t2_s'], 1)} |")
-        add("")
-        add(f"**Speed-up {f(sw['speedup'], 2)}×** (goal ≥ 1.7×). A sweep also pays a fixed start (the parent's "
-            "imports, each worker's import and kernel compilation, about 4 s), which two workers cannot share: the "
-            "more points, the closer the ratio gets to the per-run one.")
-    else:
-        add("_failed in this run_")
-    add("")
-
-    add("## 11. Live view: loop-side cost with and without a client")
-    add("")
-    lv = res.get("live")
-    if lv:
-        n = len(next(iter(lv.values())))
-        add(f"`bench/bench_live.py`: realtime runs of the default config with `--live 0`, {n} of each case, the "
-            "cases interleaved (run 1 of each, then run 2, …): no client; a client reading every channel; a client "
-            "subscribed to everything that never reads. Per case the median over the runs of each run's p50 / p99 "
-            "of the loop's own work per cycle (`compute_us`: decode + safety + controller + encode; `latency_us`: "
-            "SYNC sent → torque frames sent), and run by run the overruns, records dropped, and what the live "
-            "server sent and dropped. The server is a thread of the writer process: the loop's per-cycle code is "
-            "the same in all three cases.")
-        add("")
-        for line in bench_live.table(lv):
-            add(line)
-    else:
-        add("_failed in this run_")
-    add("")
+    _section(add, "## 10. Sweeps: 2 local workers against 1", res.get("sweep"), _sweep_section)
+    _section(add, "## 11. Live view: loop-side cost with and without a client", res.get("live"), _live_section)
 
     add("## How it was measured")
     add("")
@@ -847,6 +812,47 @@ def _clean(o):
     if isinstance(o, np.generic):
         return o.item()
     return o
+
+
+def _section(add: Callable[[str], None], title: str, data: Any, body: Callable[[Callable[[str], None], Any], None]) -> None:
+    """A report section: its title, then `body(add, data)`, or a note that its part failed."""
+    add(title)
+    add("")
+    if data:
+        body(add, data)
+    else:
+        add("_failed in this run_")
+    add("")
+
+
+def _sweep_section(add: Callable[[str], None], sw: dict) -> None:
+    add(f"The real `hil sweep SPEC --out DIR --workers N` command, timed from start to exit, 1 and 2 workers "
+        f"alternating {sw['repeats']}× on the same spec ({sw['points']} points of {sw['duration_s']:g} s: "
+        "pid and dtsmnac × fault seeds; `bench/bench_sweep.py`). Each point runs with the log written by the "
+        "run's own thread (`log.writer=inline`, docs/sweep.md \"Throughput\"), so a run takes one core.")
+    add("")
+    add("| workers | wall s (each repeat) | median s |")
+    add("|---|---|---:|")
+    add(f"| 1 | {', '.join(f(t, 1) for t in sw['t1_s'])} | {f(sw['median_t1_s'], 1)} |")
+    add(f"| 2 | {', '.join(f(t, 1) for t in sw['t2_s'])} | {f(sw['median_t2_s'], 1)} |")
+    add("")
+    add(f"**Speed-up {f(sw['speedup'], 2)}×** (goal ≥ 1.7×). A sweep also pays a fixed start (the parent's "
+        "imports, each worker's import and kernel compilation, about 4 s), which two workers cannot share: the "
+        "more points, the closer the ratio gets to the per-run one.")
+
+
+def _live_section(add: Callable[[str], None], lv: dict) -> None:
+    n = len(next(iter(lv.values())))
+    add(f"`bench/bench_live.py`: realtime runs of the default config with `--live 0`, {n} of each case, the "
+        "cases interleaved (run 1 of each, then run 2, …): no client; a client reading every channel; a client "
+        "subscribed to everything that never reads. Per case the median over the runs of each run's p50 / p99 "
+        "of the loop's own work per cycle (`compute_us`: decode + safety + controller + encode; `latency_us`: "
+        "SYNC sent → torque frames sent), and run by run the overruns, records dropped, and what the live "
+        "server sent and dropped. The server is a thread of the writer process: the loop's per-cycle code is "
+        "the same in all three cases.")
+    add("")
+    for line in bench_live.table(lv):
+        add(line)
 
 
 def main(argv: list[str] | None = None) -> int:
