@@ -246,7 +246,7 @@ def _live_sets(spec: str | None) -> list[str]:
     if spec is None:
         return []
     host, _, port = spec.rpartition(":")
-    if not port.isdigit() or int(port) > 65535 or (":" in spec and not host):
+    if not (port.isascii() and port.isdigit()) or int(port) > 65535 or (":" in spec and not host):
         raise BadInput(f"--live {spec!r}: expected [HOST:]PORT, e.g. 8765 or 0.0.0.0:8765")
     return [f"live.port={int(port)}"] + ([f"live.host={json.dumps(host.strip('[]'))}"] if host else [])
 
