@@ -75,6 +75,7 @@ def machine(tmp_path: Path):
         euid=1000,
         memlock_limit=65536,
         rtprio_limit=0,
+        kernels=lambda: "_aot_0123456789abcdef",
     )
     return probes, links, root
 
@@ -103,6 +104,7 @@ def test_healthy_can0_is_all_ok(machine) -> None:
         "mlockall": "ok",
         "cpu_governor": "ok",
         "isolated_cpus": "ok",
+        "kernels": "ok",
     }
     assert format_checks(list(checks.values())).endswith("all checks passed")
 
@@ -280,3 +282,14 @@ def test_empty_sys_root_never_crashes(tmp_path: Path) -> None:
     assert checks["sched_fifo"].status == "fail"
     text = format_checks(list(checks.values()))
     assert "fix:" in text and text.endswith("not ready: fix the FAIL lines")
+
+
+def test_the_kernels_check_names_the_ahead_of_time_module_or_the_command_that_builds_it(machine) -> None:
+    probes, _, _ = machine
+    probes.kernels = lambda: "_aot_0123456789abcdef"
+    ok = Check("kernels", "ok", "ahead-of-time module numeric/_aot_0123456789abcdef")
+    assert doctor(probes, None)["kernels"] == ok
+    probes.kernels = lambda: None
+    check = doctor(probes, None)["kernels"]
+    assert check.status == "warn" and "numba compiles at start-up" in check.detail
+    assert check.fix.startswith(".venv/bin/python -m numeric.aot")

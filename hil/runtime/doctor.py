@@ -100,6 +100,7 @@ class Probes:
     euid: int = field(default_factory=os.geteuid)
     memlock_limit: int = field(default_factory=lambda: resource.getrlimit(resource.RLIMIT_MEMLOCK)[0])
     rtprio_limit: int = field(default_factory=lambda: resource.getrlimit(resource.RLIMIT_RTPRIO)[0])
+    kernels: Callable[[], str | None] = lambda: _aot_module_name()
 
 
 def _read(path: Path) -> str | None:
@@ -146,6 +147,25 @@ def check_kernel(probes: Probes) -> Check:
     if "PREEMPT" in version.split():
         return Check("kernel", "warn", f"PREEMPT, not PREEMPT_RT ({version}): expect 100 µs+ jitter", fix)
     return Check("kernel", "fail", f"no kernel preemption ({version}): ms-scale latencies at 1 kHz", fix)
+
+
+def _aot_module_name() -> str | None:
+    from numeric import jit
+
+    return jit.aot_module_name() if jit.aot_module() is not None else None
+
+
+def check_compiled_kernels(probes: Probes) -> Check:
+    """The ahead-of-time kernels spare every command numba's ~1 s of import and cache loads."""
+    module = probes.kernels()
+    if module is not None:
+        return Check("kernels", "ok", f"ahead-of-time module numeric/{module}")
+    return Check(
+        "kernels",
+        "warn",
+        "no ahead-of-time module for these sources: numba compiles at start-up (~1 s a command)",
+        ".venv/bin/python -m numeric.aot (scripts/setup does this; it needs a C compiler)",
+    )
 
 
 def check_can_support(probes: Probes) -> Check:
@@ -380,6 +400,7 @@ def run_doctor(config: Config, bus_spec: str | None, probes: Probes | None = Non
     checks.extend(check_permissions(probes, rt.priority))
     checks.append(check_governor(probes))
     checks.append(check_isolation(probes, rt.cpu))
+    checks.append(check_compiled_kernels(probes))
     return checks
 
 
