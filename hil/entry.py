@@ -8,6 +8,7 @@ SIGINT the caller left ignored (a background job of a script) stays ignored.
 
 import os
 import signal
+import sys
 
 
 def _interrupted_while_loading(_signum: int, _frame: object) -> None:
@@ -19,6 +20,10 @@ def main() -> int:
     ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     if not ignored:
         signal.signal(signal.SIGINT, _interrupted_while_loading)
+    if sys.argv[1:2] == ["run"] and not {"-h", "--help"} & set(sys.argv):
+        from hil.log.boot import boot_early
+
+        boot_early()  # the log writer's interpreter boots on the other core while the CLI loads
     from hil.cli import main as cli_main
 
     if not ignored:

@@ -41,6 +41,7 @@ import numpy as np
 from configs import Config, to_dict
 from hil.log import arm3d, livefeed, mcapio
 from hil.log import channels as ch
+from hil.log.boot import MAX_RINGS, WriterBoot
 from hil.log.record import CYCLE_DTYPE
 from hil.log.ring import Ring
 
@@ -52,9 +53,6 @@ CLOSE_TIMEOUT_S = 30.0  # close() waits at most this long for the writer to fini
 CHECK_EVERY = 100      # records between two looks at the writer (0.1 s at 1 kHz): cheap and bounded
 WRITER_STALL_S = 5.0   # a writer that takes nothing from a non-empty ring for this long is stuck
                        # (the default rings hold ~16 s, so nothing is dropped before it counts)
-_WRITER_BOOT = ("import sys; sys.path[0] = sys.argv[1]; "  # this tree first, never the cwd
-                "from hil.log.logger import writer_main; sys.exit(writer_main(int(sys.argv[2])))")
-MAX_RINGS = 8  # descriptors the writer takes over its socket: the four rings, with room
 
 
 class LogLost(Exception):
@@ -376,48 +374,6 @@ class InlineCycleLogger(CycleLogger):
 def _refuse(*_args: Any, **_kwargs: Any) -> bool:
     """What the logging calls become after close(): nothing is logged any more."""
     return False
-
-
-_PKG_ROOT = str(Path(__file__).resolve().parent.parent.parent)
-
-
-class WriterBoot:
-    """The writer process, started before its job is known: a fresh interpreter running this
-    tree's code (sys.path[0] is this tree, not the current directory) boots and imports
-    (~0.3 s) while the bridge loads its controller's compiled kernels and opens the bus. The
-    rings' descriptors follow over a Unix socket (SCM_RIGHTS), the job over stdin. SIGINT and
-    SIGTERM are blocked in it from its first instruction on (a Ctrl-C to the process group
-    during its start-up must not kill it: the bridge decides when the log ends)."""
-
-    def __init__(self) -> None:
-        self._sock, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
-        stop_signals = {signal.SIGINT, signal.SIGTERM}
-        previous = signal.pthread_sigmask(signal.SIG_BLOCK, stop_signals)
-        try:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-c", _WRITER_BOOT, _PKG_ROOT, str(theirs.fileno())],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, close_fds=True, pass_fds=[theirs.fileno()])
-        except BaseException:
-            self._sock.close()
-            raise
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
-            theirs.close()
-
-    def hand_over(self, fds: list[int]) -> None:
-        """The rings' descriptors to the writer, in the order of the job's `rings`."""
-        try:
-            socket.send_fds(self._sock, [b"r"], fds)
-        finally:
-            self._sock.close()
-
-    def cancel(self) -> None:
-        """Not needed after all (the run did not start, or logs inline): the process ends."""
-        self._sock.close()
-        self.proc.kill()
-        self.proc.wait()
-        for pipe in (self.proc.stdin, self.proc.stdout):
-            pipe.close()
 
 
 def _send(proc: subprocess.Popen, msg: dict) -> None:

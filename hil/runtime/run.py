@@ -34,7 +34,8 @@ from drivers.canopen_startup import DriveParameters, StartupError
 from drivers.encoder_gate import EncoderGate
 from drivers.hardware import JointHardware
 from drivers.protocol import JointScaling, ProtocolIds
-from hil.log.logger import CycleLogger, WriterBoot
+from hil.log.boot import WriterBoot, take_early
+from hil.log.logger import CycleLogger
 from hil.log.mcapio import special_file
 from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopStats
 from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
@@ -186,16 +187,21 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
 
     `hil run`, the benchmarks and the tests build their runs here, so they run one thing.
     `bus` and `logger` may be given (a wrapped bus, the benchmarks' null logger). The log's
-    writer process boots first: its interpreter and imports overlap the controller's compiled
-    kernels and the bus; the log file is created only once the bus is open."""
+    writer process boots first (`hil run` boots it among its first instructions, before the
+    CLI loads): its interpreter and imports overlap the bridge's; the log file is created only
+    once the bus is open."""
     path = boot = None
     if logger is None:
         path = log_path(config)
         what = special_file(path)
         if what is not None:  # a FIFO would hold the writer's open forever
             raise OSError(f"log {path}: is {what}, not a regular file")
+        boot = take_early()   # `hil run` booted one among its first instructions
         if config.log.writer == "process":
-            boot = WriterBoot()
+            boot = boot or WriterBoot()
+        elif boot is not None:
+            boot.cancel()
+            boot = None
     try:
         try:
             controller = make_controller(config)
