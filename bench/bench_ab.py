@@ -56,7 +56,9 @@ def one_command(tree: Path, seconds: float, tmp: Path) -> tuple[float, float]:
     log = tmp / f"cmd-{os.getpid()}.mcap"
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "hil.cli", "run", "--no-progress", "--duration", str(seconds),
+    # `python -m hil` starts where the `hil` console script does (hil/entry.py)
+    entry = "hil" if (tree / "hil" / "__main__.py").is_file() else "hil.cli"
+    subprocess.run([sys.executable, "-m", entry, "run", "--no-progress", "--duration", str(seconds),
                     "--log", str(log)], cwd=tree, capture_output=True, check=True, timeout=600)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -77,6 +79,10 @@ def main() -> int:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(other), args.ref],
                        check=True)
         try:
+            for tree in (other, ROOT):  # each tree as scripts/setup leaves it: kernels ahead of time
+                if (tree / "numeric" / "aot.py").is_file():
+                    subprocess.run([sys.executable, "-m", "numeric.aot"], cwd=tree, check=True,
+                                   capture_output=True, timeout=900)
             trees = {args.ref: other, "this tree": ROOT}
             results: dict[tuple[str, str], list[tuple[float, float]]] = {
                 (name, kind): [] for name in trees for kind in args.kinds}

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -328,7 +329,7 @@ def _print_run_summary(path: Path, summary: dict) -> None:
         print(format_inspect(inspect_log(path)))
     except Exception as err:  # the run's outcome is already decided; say what failed to read
         print(f"(could not summarise {path}: {err})", file=sys.stderr)
-        print(json.dumps(summary, indent=2))
+        print(to_json(summary))
     if summary["exit_code"]:
         print(f"stopped: {summary['exit_reason']}", file=sys.stderr)
 
@@ -402,7 +403,23 @@ def cmd_emulate(args: argparse.Namespace) -> int:
 
 
 def _print(result: Any, as_json: bool, formatter: Callable[[Any], str]) -> None:
-    print(json.dumps(result, indent=2) if as_json else formatter(result))
+    print(to_json(result) if as_json else formatter(result))
+
+
+def to_json(result: Any) -> str:
+    """Strict JSON, as jq or any other reader takes it: a metric that is not finite (an
+    overflow over a damaged log's values) is null, as one without samples is."""
+    return json.dumps(_finite(result), indent=2, allow_nan=False)
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:

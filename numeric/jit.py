@@ -159,8 +159,12 @@ _DTYPES = {"f8": np.dtype(np.float64), "i8": np.dtype(np.int64)}
 def guarded(compiled: Callable[..., Any], name: str, signature: str) -> Callable[..., Any]:
     """compiled behind one generated check per array argument: an ndarray of the declared
     dtype, rank and (for [::1]) C order, or TypeError. Scalars need none: the compiled
-    wrapper converts them or raises."""
-    params, checks, env = [], [], {"ndarray": np.ndarray, "compiled": compiled, "_refuse": _refuse}
+    wrapper converts them or raises. An array is checked the first time it comes in its
+    position and then known by identity (a loop passes the same preallocated arrays every
+    cycle: 14 checks would cost DTSMNAC's step ~1.3 µs, 14 identity tests ~0.4)."""
+    seen: list[Any] = [None] * len(argument_types(signature))
+    params, checks = [], []
+    env = {"ndarray": np.ndarray, "compiled": compiled, "_refuse": _refuse, "seen": seen}
     for i, t in enumerate(argument_types(signature)):
         p = f"a{i}"
         params.append(p)
@@ -171,7 +175,9 @@ def guarded(compiled: Callable[..., Any], name: str, signature: str) -> Callable
         test = f"type({p}) is ndarray and {p}.dtype is d{i} and {p}.ndim == {dims.count(',') + 1}"
         if dims.endswith("::1]"):
             test += f" and {p}.flags.c_contiguous"
-        checks.append(f"    if not ({test}):\n        _refuse({name!r}, {i}, {t!r}, {p})\n")
+        checks.append(f"    if {p} is not seen[{i}]:\n"
+                      f"        if not ({test}):\n            _refuse({name!r}, {i}, {t!r}, {p})\n"
+                      f"        seen[{i}] = {p}\n")
     args = ", ".join(params)
     exec(f"def {name}({args}):\n{''.join(checks)}    return compiled({args})\n", env)
     return env[name]

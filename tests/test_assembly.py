@@ -128,3 +128,24 @@ def test_an_emcy_the_drives_sent_before_the_start_up_is_logged_and_does_not_trip
     assert [e["kind"] for e in events][:4] == ["drives_operational", "emcy_before_enable",
                                                 "emcy_before_enable", "drives_enabled"]
     assert [e["detail"][:19] for e in events[1:3]] == ["node 1: EMCY 0x8130", "node 2: EMCY 0x8130"]
+
+
+def test_the_writer_booted_early_is_the_one_the_run_takes_and_never_outlives_it(tmp_path: Path) -> None:
+    """hil/entry.py boots a writer before the CLI loads (hil.log.boot): the run's logger uses
+    that very process; a run that logs inline ends it; one nobody takes ends at exit."""
+    from hil.log import boot
+
+    boot.boot_early()
+    [early] = log_writers(os.getpid())
+    quiet = ["loop.duration_s=0.01", "loop.progress=false"]
+    config = load_config(None, [f"log.path={tmp_path / 'a.mcap'}", *quiet])
+    with assemble(config) as taken:
+        assert taken.logger.writer_pid == early and log_writers(os.getpid()) == [early]
+    assert log_writers(os.getpid()) == []
+    boot.boot_early()
+    inline = load_config(None, [f"log.path={tmp_path / 'b.mcap'}", "log.writer=inline", *quiet])
+    with assemble(inline):
+        assert log_writers(os.getpid()) == []
+    boot.boot_early()
+    boot._cancel_early()   # what the exit handler does with a writer no run took
+    assert log_writers(os.getpid()) == [] and boot.take_early() is None

@@ -286,3 +286,16 @@ def test_recover_prints_a_summary_and_json_with_the_flag(logs, tmp_path):
     r = hil("recover", str(logs["pid"]), "--out", str(tmp_path / "r2.mcap"), "--json")
     d = json.loads(r.stdout)
     assert r.returncode == 0 and d["was_complete"] is True and d["cycles"] > 3000 and d["skipped"] == []
+
+
+def test_json_output_is_strict_json_with_null_for_what_is_not_finite() -> None:
+    """json.dumps would print Infinity or NaN (an energy overflowing over a damaged log's
+    values), which jq and every strict reader refuse."""
+    text = cli.to_json({"energy": [float("inf"), 2.5], "rms": float("nan"),
+                        "nested": {"tv": (-float("inf"),)}, "cycles": 3, "exit_reason": "done"})
+
+    def refuse(constant: str) -> None:
+        raise AssertionError(constant)
+
+    assert json.loads(text, parse_constant=refuse) == {
+        "energy": [None, 2.5], "rms": None, "nested": {"tv": [None]}, "cycles": 3, "exit_reason": "done"}

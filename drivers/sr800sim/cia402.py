@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from operator import attrgetter
 
 from configs.build import fail
 from configs.pdo import OBJ_CONTROLWORD, OBJ_TARGET_TORQUE
@@ -253,7 +254,9 @@ class Drive:
         self._syncs_to_tpdo = self.tpdo.type
         codec = self.tpdo.codec
         self._tpdo_pack = None if codec is None else codec[0].pack
-        self._tpdo_attrs = () if codec is None else codec[1]
+        # The mapped objects' values in mapping order by one C call (an attribute may be a
+        # property), then the node: with it attrgetter returns a tuple even for one object.
+        self._tpdo_values = None if codec is None else attrgetter(*codec[1], "node")
         codec = self.rpdo.codec
         self._rpdo_struct = None if codec is None else codec[0]
         attrs = () if codec is None else codec[1]
@@ -332,8 +335,8 @@ class Drive:
             self._syncs_to_tpdo -= 1
             if not self._syncs_to_tpdo:
                 self._syncs_to_tpdo = self.tpdo.type
-                self.tx.append((self.node, self._tpdo_id,
-                                self._tpdo_pack(*[getattr(self, a) for a in self._tpdo_attrs])))
+                *values, node = self._tpdo_values(self)
+                self.tx.append((node, self._tpdo_id, self._tpdo_pack(*values)))
         ms = self.producer_heartbeat_ms
         if ms and now_us >= self._next_hb_us:
             self._send_heartbeat(now_us)

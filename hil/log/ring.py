@@ -77,11 +77,12 @@ class Ring:
     # -- producer side ------------------------------------------------------------------
 
     def push(self, item: np.ndarray) -> bool:
-        """Copy one element into the next slot; False (and count a drop) if the ring is full."""
+        """Copy one element of the ring's dtype (a 0-d array or a scalar of it) into the next
+        slot, as bytes; False (and count a drop) if the ring is full."""
         return self.pack(self._put, item)
 
-    def _put(self, _buf: memoryview, offset: int, item: np.ndarray) -> None:
-        self.slots[(offset - _HEADER) // self._itemsize] = item
+    def _put(self, buf: mmap.mmap, offset: int, item: np.ndarray) -> None:
+        buf[offset : offset + self._itemsize] = item  # a memcpy: a third of numpy's element copy
 
     def pack(self, pack_into: Callable[..., None], *values: object) -> bool:
         """Fill the next slot in place with `pack_into(buffer, offset, *values)` (a struct's:
