@@ -156,6 +156,9 @@ class NullLogger:
     def frame(self, t_ns, can_id, data, direction, flags=0) -> bool:
         return True
 
+    def frame_sink(self, t_ns, can_id, dlc, direction, flags, data) -> bool:
+        return True
+
     def weights(self, k, t, w) -> bool:
         return True
 

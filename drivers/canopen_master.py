@@ -19,7 +19,7 @@ import can
 
 from drivers import protocol
 from drivers.bustiming import FRAME_BITS
-from drivers.frames import DIR_RX, DIR_TX, FLAG_ERROR_FRAME
+from drivers.frames import DIR_RX, DIR_TX, FLAG_ERROR_FRAME, FrameHook
 
 # Wire bits by data length, for the bus-load count: a CAN FD frame (up to 64 bytes) that
 # reaches us counts as a classic 8-byte one (the bridge runs classic CAN; it is only counted).
@@ -77,7 +77,7 @@ class DriveLink:
         bus: can.BusABC,
         ids: protocol.ProtocolIds,
         sync_counter: bool = True,
-        on_frame: Callable[[int, int, bytes, int, int], object] | None = None,
+        on_frame: FrameHook | None = None,
         clock: Callable[[], float] = time.monotonic,
         codec: protocol.PdoCodec | None = None,
     ) -> None:
@@ -134,9 +134,10 @@ class DriveLink:
             self.counters.send_errors += 1
             return False
         data = msg.data
-        self.cycle_bits += _BITS_BY_LENGTH[len(data)]
+        n = len(data)
+        self.cycle_bits += _BITS_BY_LENGTH[n]
         if self.on_frame is not None:
-            self.on_frame(time.monotonic_ns(), msg.arbitration_id, data, DIR_TX, 0)
+            self.on_frame(time.monotonic_ns(), msg.arbitration_id, n if n <= 8 else 8, DIR_TX, 0, data)
         return True
 
     def send_sync(self) -> bool:
@@ -174,8 +175,9 @@ class DriveLink:
         """Book one received frame; returns the drive-index bit if it was a fresh TPDO1."""
         data = msg.data
         if self.on_frame is not None:
-            self.on_frame(time.monotonic_ns(), msg.arbitration_id, data, DIR_RX,
-                          FLAG_ERROR_FRAME if msg.is_error_frame else 0)
+            n = len(data)
+            self.on_frame(time.monotonic_ns(), msg.arbitration_id, n if n <= 8 else 8, DIR_RX,
+                          FLAG_ERROR_FRAME if msg.is_error_frame else 0, data)
         if msg.is_error_frame:
             self.counters.error_frames += 1
             if msg.arbitration_id & CAN_ERR_BUSOFF:

@@ -35,6 +35,7 @@ from drivers.canopen_startup import (
     start_operation,
 )
 from drivers.encoder_gate import EncoderGate
+from drivers.frames import FrameHook
 from numeric.samples import FRESH, LATE, MISSING, REJECTED
 
 # What became of a joint's encoder sample this cycle (JointState.kind); the same numbers as
@@ -135,7 +136,7 @@ class JointHardware:
         recv_timeout_s: float,
         sync_clock: bool,
         pace: Callable[[], object] | None = None,
-        on_frame: Callable[[int, int, bytes, int, int], object] | None = None,
+        on_frame: FrameHook | None = None,
     ) -> None:
         """`sync_clock`: time is the SYNC count (an emulated plant, or lockstep) rather than
         the monotonic clock; heartbeat ages are measured on it. `pace` is called before each

@@ -292,8 +292,8 @@ def test_configure_activate_control_and_deactivate_the_emulated_drives(torque_of
     frames: list[tuple[int, bytes, int]] = []
     bus = can.Bus(interface="sr800sim", channel="hardware", config=config)
     try:
-        hw = build_hardware(config, bus, LockstepPacer(PERIOD), lambda t, i, d, direction, f: frames.append(
-            (i, bytes(d), direction)))
+        hw = build_hardware(config, bus, LockstepPacer(PERIOD),
+                            lambda t, i, n, direction, f, d: frames.append((i, bytes(d[:n]), direction)))
         drives = bus.emulator.drives
         assert hw.configure(2.0, 100) == []
         assert all(d.nmt == protocol.HB_OPERATIONAL for d in drives)

@@ -56,12 +56,12 @@ def test_attach_sees_what_the_creator_pushed_and_shares_counters():
     other = Ring.attach(os.dup(ring.fd), FRAME_DTYPE, 16)
     try:
         for i in range(20):
-            assert ring.pack(FRAME_STRUCT.pack_into, i, 0x180 + i, 2, 0, 0, 0, b"\xab\xcd") == (i < 16)
+            assert ring.pack(FRAME_STRUCT.pack_into, i, 0x180 + i, 2, 0, 0, b"\xab\xcd") == (i < 16)
         out = other.pop_all()
         assert out["t_ns"].tolist() == list(range(16))
         assert bytes(out["data"][3][:2]) == b"\xab\xcd" and out["dlc"][3] == 2
         assert other.dropped == 4
-        assert ring.pack(FRAME_STRUCT.pack_into, 99, 0x180, 0, 0, 0, 0, b"")  # the consumer's tail
+        assert ring.pack(FRAME_STRUCT.pack_into, 99, 0x180, 0, 0, 0, b"")  # the consumer's tail
         # is visible to the producer
     finally:
         other.close()
@@ -90,3 +90,17 @@ def test_any_interleaving_loses_only_counted_items(capacity, ops):
         assert ring.dropped == k - len(accepted)
     finally:
         ring.close()
+
+
+def test_a_packer_refuses_without_counting_once_the_ring_stops_producing_or_closes():
+    """The logger's frame hook is a packer the CANopen master holds: after a lost writer or
+    the logger's close it must take nothing, and touch no unmapped memory."""
+    ring = Ring.create(FRAME_DTYPE, 4)
+    put = ring.packer(FRAME_STRUCT.pack_into)
+    assert put(1, 0x181, 2, 0, 0, b"\x01\x02") and ring.pending() == 1
+    ring.producing = False
+    assert put(2, 0x181, 2, 0, 0, b"\x01\x02") is False and ring.pending() == 1 and ring.dropped == 0
+    ring.producing = True
+    assert [put(3, 0x182, 0, 1, 0, b"") for _ in range(4)] == [True, True, True, False] and ring.dropped == 1
+    ring.close()
+    assert put(4, 0x183, 0, 1, 0, b"") is False

@@ -132,7 +132,9 @@ FRAME_DTYPE = np.dtype(
         ("data", "u1", (8,)),
     ]
 )
-FRAME_STRUCT = struct.Struct("<qIBBBB8s")  # FRAME_DTYPE, for packing one frame without numpy
+# FRAME_DTYPE, for packing one frame without numpy: (t_ns, can_id, dlc, direction, flags, data),
+# the pad byte written as 0 by the struct itself (`x`); the order of DriveLink's frame hook
+FRAME_STRUCT = struct.Struct("<qIBBBx8s")
 assert FRAME_STRUCT.size == FRAME_DTYPE.itemsize
 FRAMES_PER_MESSAGE = 64
 

@@ -90,7 +90,8 @@ class CycleLogger:
         self._wts = rings.get("weights")
         self._evt = rings["events"]
         self._wscratch = np.zeros((), self._wts.dtype) if self._wts is not None else None
-        self._pack_frame = ch.FRAME_STRUCT.pack_into
+        # What the CANopen master calls for each raw frame, in FRAME_STRUCT's order: one call
+        self.frame_sink = self._frm.packer(ch.FRAME_STRUCT.pack_into) if raw_frames else None
         self._proc = proc
         self._raw_frames = raw_frames
         self._blocking = blocking
@@ -165,9 +166,9 @@ class CycleLogger:
         self._until_check -= 1
         if self._until_check <= 0:
             self._watch(rec)
-        if self._blocking and self._rec.free() == 0:
+        if self._blocking and not self._rec.has_room():
             self.waited_records += 1
-            while self._rec.free() == 0:  # bounded: a writer that takes nothing is stalled
+            while not self._rec.has_room():  # bounded: a writer that takes nothing is stalled
                 self._watch(rec)
                 time.sleep(0.0002)
         return self._rec.push(rec)
@@ -178,7 +179,7 @@ class CycleLogger:
         if not self._raw_frames:
             return True
         n = len(data)
-        return self._frm.pack(self._pack_frame, t_ns, can_id, n if n <= 8 else 8, direction, flags, 0, data)
+        return self.frame_sink(t_ns, can_id, n if n <= 8 else 8, direction, flags, data)
 
     def weights(self, k: int, t: float, w: np.ndarray) -> bool:
         """Decimated NN weights (the caller decimates); False (counted) if full or no weights channel."""
@@ -250,6 +251,7 @@ class CycleLogger:
                      f"(robot time to {t_ns * 1e-9:.3f} s), unfinished: `hil recover` completes it")
         self.record = self.frame = self.weights = _refuse  # type: ignore[method-assign]
         self.event = _refuse  # type: ignore[method-assign]
+        self._frm.producing = False  # and the CANopen master's frame_sink refuses too
 
     # -- shutdown ------------------------------------------------------------------------------
 

@@ -52,6 +52,8 @@ class Ring:
         # read it back, and it re-reads tail only when the cached value says "full".
         self._head = int(self._ctr[_HEAD])
         self._tail_seen = int(self._ctr[_TAIL])
+        self.producing = True  # False: every push is refused, uncounted (the consumer is gone)
+        self._push = self.packer(self._put)
 
     @classmethod
     def create(cls, dtype: np.dtype, capacity: int) -> Ring:
@@ -79,25 +81,46 @@ class Ring:
     def push(self, item: np.ndarray) -> bool:
         """Copy one element of the ring's dtype (a 0-d array or a scalar of it) into the next
         slot, as bytes; False (and count a drop) if the ring is full."""
-        return self.pack(self._put, item)
+        return self._push(item)
 
     def _put(self, buf: mmap.mmap, offset: int, item: np.ndarray) -> None:
         buf[offset : offset + self._itemsize] = item  # a memcpy: a third of numpy's element copy
 
     def pack(self, pack_into: Callable[..., None], *values: object) -> bool:
-        """Fill the next slot in place with `pack_into(buffer, offset, *values)` (a struct's:
-        cheaper than building a numpy element for a CAN frame); False (and count a drop) if
-        the ring is full."""
-        head = self._head
-        if head - self._tail_seen >= self.capacity:
-            self._tail_seen = int(self._ctr[_TAIL])
-            if head - self._tail_seen >= self.capacity:
-                self._ctr[_DROPPED] += 1
+        """Fill the next slot in place with `pack_into(buffer, offset, *values)`; False (and
+        count a drop) if the ring is full. For a hot path, make its `packer` once instead."""
+        return self.packer(pack_into)(*values)
+
+    def packer(self, pack_into: Callable[..., None]) -> Callable[..., bool]:
+        """`put(*values)`: fills the next slot with `pack_into(buffer, offset, *values)` (a
+        struct's: cheaper than building a numpy element for a CAN frame) and publishes it; False
+        if the ring is full (a drop, counted), closed or no longer producing. One call a slot:
+        the loop logs five frames a cycle through one."""
+        capacity, itemsize, ring = self.capacity, self._itemsize, self
+
+        def put(*values: object) -> bool:
+            if not ring.producing:
                 return False
-        pack_into(self._buf, _HEADER + (head % self.capacity) * self._itemsize, *values)
-        self._head = head + 1
-        self._ctr[_HEAD] = head + 1
-        return True
+            head = ring._head
+            if head - ring._tail_seen >= capacity:
+                ring._tail_seen = int(ring._ctr[_TAIL])
+                if head - ring._tail_seen >= capacity:
+                    ring._ctr[_DROPPED] += 1
+                    return False
+            pack_into(ring._buf, _HEADER + (head % capacity) * itemsize, *values)
+            ring._head = head + 1
+            ring._ctr[_HEAD] = head + 1
+            return True
+
+        return put
+
+    def has_room(self) -> bool:
+        """Whether a push now finds a free slot (the consumer's tail is read only when the
+        cached one says full)."""
+        if self._head - self._tail_seen < self.capacity:
+            return True
+        self._tail_seen = int(self._ctr[_TAIL])
+        return self._head - self._tail_seen < self.capacity
 
     def free(self) -> int:
         return self.capacity - (self._head - int(self._ctr[_TAIL]))
@@ -152,6 +175,7 @@ class Ring:
         """Unmap and close the descriptor; the memory goes when no process maps it. Idempotent."""
         if self._mem is None:
             return
+        self.producing = False
         # The numpy views hold exports of the mapping; drop them before closing it.
         self._ctr.release()
         self._ctr = None

@@ -16,7 +16,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +32,7 @@ from drivers.bus import open_bus
 from drivers.canopen_master import WaitInterrupted
 from drivers.canopen_startup import DriveParameters, StartupError
 from drivers.encoder_gate import EncoderGate
+from drivers.frames import FrameHook
 from drivers.hardware import JointHardware
 from drivers.protocol import JointScaling, ProtocolIds
 from hil.log.boot import WriterBoot, take_early
@@ -130,7 +131,7 @@ class Assembly:
 
 
 def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | RealtimePacer,
-                   on_frame: Callable[[int, int, bytes, int, int], object] | None) -> JointHardware:
+                   on_frame: FrameHook | None) -> JointHardware:
     """The joints' hardware interface from the config: ids, scalings, the glitch gate's limits,
     what the start-up writes to the drives, the master's timing."""
     loop, proto, safety = config.loop, config.protocol, config.safety
@@ -225,7 +226,7 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
         try:
             pacer = make_pacer(config.loop)
             hardware = build_hardware(config, bus, pacer,
-                                      logger.frame if config.log.raw_frames else None)
+                                      logger.frame_sink if config.log.raw_frames else None)
             loop = ControlLoop(config, hardware, controller, reference, pacer, logger,
                                torque_off=torque_off, progress=config.loop.progress)
             assembly = Assembly(config, bus, logger, hardware, loop, path)
