@@ -837,8 +837,8 @@ def _sweep_section(add: Callable[[str], None], sw: dict) -> None:
     add(f"| 2 | {', '.join(f(t, 1) for t in sw['t2_s'])} | {f(sw['median_t2_s'], 1)} |")
     add("")
     add(f"**Speed-up {f(sw['speedup'], 2)}×** (goal ≥ 1.7×). A sweep also pays a fixed start (the parent's "
-        "imports, each worker's import and kernel compilation, about 4 s), which two workers cannot share: the "
-        "more points, the closer the ratio gets to the per-run one.")
+        "imports and each worker's, and the workers' start), which two workers cannot share: the more points, "
+        "the closer the ratio gets to the per-run one.")
 
 
 def _live_section(add: Callable[[str], None], lv: dict) -> None:
