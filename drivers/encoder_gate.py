@@ -14,7 +14,9 @@ a joint whose estimate went wrong is re-acquired after a few samples (and the en
 timeout trips long before the window could admit nonsense).
 
 Before control no speed is known yet: the start pose's samples need only be finite and no
-faster than safety.absurd_speed_rad_s from the previous one (`plausible_at_start`).
+faster than safety.absurd_speed_rad_s from the previous one (`plausible_at_start`), and the
+pose is taken only once consecutive samples agree within the noise margin (`at_rest`): an
+arm still coasting after the last run's safe stop is waited for, not assumed still.
 """
 
 from __future__ import annotations
@@ -41,6 +43,11 @@ class EncoderGate:
         step = q_new - q_last
         return (abs(step - speed_last * dt) <= self.half_accel[j] * dt * dt + margin
                 and abs(step) <= self.max_speed[j] * dt + margin)
+
+    def at_rest(self, j: int, q_new: float, q_last: float) -> bool:
+        """Whether joint j moved no more than the encoder noise margin since the last frame: a
+        start pose is taken only from an arm at rest (the controller starts from rest)."""
+        return abs(q_new - q_last) <= self.margin[j]
 
     def plausible_at_start(self, q_new: float, q_last: float, periods: int = 1) -> bool:
         """Before control: False for a sample no real joint could produce `periods` after the

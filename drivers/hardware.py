@@ -201,8 +201,9 @@ class JointHardware:
 
     def settle_pose(self, agree: int, max_cycles: int) -> tuple[float, float] | None:
         """The start pose, believed only after `agree` consecutive consistent encoder frames
-        per joint (a glitch must not become the controller's initial state); None if the
-        encoders never agree within max_cycles. The state then starts from it: at rest, fresh."""
+        per joint, each within the noise margin of the one before (a glitch must not become the
+        controller's initial state, nor a coasting arm its state at rest); None if they never
+        agree within max_cycles. The state then starts from it: at rest, fresh."""
         streak = [0, 0]
         last = [float("nan"), float("nan")]
         gate = self.gate
@@ -211,7 +212,7 @@ class JointHardware:
             for j, d in enumerate(self.link.drives):
                 qn = self.scaling[j].counts_to_rad(d.position)
                 ok = (d.fresh and cia402_state(d.statusword) is not Cia402State.UNKNOWN
-                      and gate.plausible_at_start(qn, last[j], 1))
+                      and gate.plausible_at_start(qn, last[j], 1) and gate.at_rest(j, qn, last[j]))
                 streak[j] = streak[j] + 1 if ok else 0
                 last[j] = qn if d.fresh else float("nan")
             if min(streak) >= agree:

@@ -229,10 +229,15 @@ UML_READY = os.geteuid() == 0 and Path("/usr/bin/linux.uml").exists()
 
 @pytest.mark.skipif(not UML_READY, reason="hil vcan --uml needs root and Debian's user-mode-linux")
 def test_hil_vcan_uml_runs_the_emulator_and_the_bridge_by_hand_in_lockstep_and_realtime(tmp_path):
-    """What the README says to type, with no --set: both pacings run to their end inside UML."""
+    """What the README says to type, with no --set: both pacings run to their end inside UML.
+
+    Between the runs the test waits as long as the drives watch for the last master (6 s, over
+    vcan-uml.yaml's 5 s consumer heartbeat): until then the emulated arm stands still in time
+    where the first run's safe stop left it, moving at ~0.4 rad/s, and the next run would take
+    it as at rest (docs/vcan.md, "Two runs on one emulator")."""
     script = (f"{HIL} emulate --bus socketcan:vcan0 & sleep 8; "
               f"for p in lockstep realtime; do {HIL} run --bus socketcan:vcan0 --pacing $p --duration 2.5 "
-              f"--log {tmp_path}/$p.mcap; echo $p=$?; done; kill %1; wait")
+              f"--log {tmp_path}/$p.mcap; echo $p=$?; sleep 6; done; kill %1; wait")
     r = hil("vcan", "--uml", "--timeout", "500", "--", "bash", "-c", script, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "lockstep=0" in r.stdout and "realtime=0" in r.stdout, r.stdout + r.stderr

@@ -325,3 +325,20 @@ def test_configure_activate_control_and_deactivate_the_emulated_drives(torque_of
         assert frames[-1][:2] == (IDS.nmt_id, protocol.encode_nmt(protocol.NMT_PRE_OPERATIONAL))
     finally:
         bus.shutdown()
+
+
+def test_the_start_pose_waits_for_a_coasting_arm_to_come_to_rest() -> None:
+    """An arm still moving after the last run's safe stop (drives enabled at zero torque) is
+    not taken as at rest: the pose is believed once three frames agree within the noise
+    margin (30 counts a period here), and an arm that never stops gives no pose."""
+    bus = ScriptedDrives()
+    hw = make_hardware(bus)
+    coasting = [(1000 + s, 1000 - 200) for s in (0, 200, 350, 450, 500, 520, 530, 535, 537)]
+    bus.replies.extend([tpdo(1, OP, c1, 0), tpdo(2, OP, c2, 0)] for c1, c2 in coasting)
+    # steps 200, 150, 100, 50 are motion; 20, 10, 5, 2 are within the margin: the 3rd of those ends it
+    assert hw.settle_pose(3, 20) == (1535 * COUNT, 200 * COUNT)
+    assert hw.link.syncs_sent == 8
+    moving = ScriptedDrives()
+    hw = make_hardware(moving)
+    moving.replies.extend([tpdo(1, OP, 1000 + 40 * k, 0), tpdo(2, OP, 800, 0)] for k in range(20))
+    assert hw.settle_pose(3, 20) is None

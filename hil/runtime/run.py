@@ -364,7 +364,9 @@ def _bring_up(config: Config, bridge: ControlLoop, logger) -> LoopStats:
         return bridge.stats
     pose = hardware.settle_pose(POSE_AGREEMENT_FRAMES, max_cycles)
     if pose is None:
-        bridge.stats.trip = Trip(TRIP_ENCODER_TIMEOUT, "no consistent encoder reading before control")
+        margin = config.safety.encoder_gate_counts
+        bridge.stats.trip = Trip(TRIP_ENCODER_TIMEOUT, "no consistent encoder reading of an arm at rest "
+                                 f"before control (within {margin:g} counts a period)")
         return bridge.stats
     trip = bridge.safety.pose_in_limits(pose)
     if trip is not None:
