@@ -29,5 +29,22 @@ def main() -> int:
 
     if not ignored:
         signal.signal(signal.SIGINT, signal.default_int_handler)
-    return cli_main()
+    code = cli_main()
+    if run:
+        _exit_now(code)
+    return code
 
+
+def _exit_now(code: int) -> None:
+    """End a finished run without the interpreter's teardown (~60 ms of freeing what the
+    kernel frees at once): by then its log is closed by the writer, the bus is shut down and
+    nothing else was opened for writing; the exit handlers still run and the output is
+    flushed."""
+    import atexit
+    import contextlib
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a reader that went away: nothing to say
+            stream.flush()
+    os._exit(code)
