@@ -85,9 +85,9 @@ def aot_module() -> Any | None:
     return None
 
 
-def kernels_in_use() -> str:
-    """"ahead-of-time" or "numba JIT": what this process runs (for doctor and the bench)."""
-    return "ahead-of-time" if aot_module() is not None else "numba JIT"
+def aot_in_use() -> str | None:
+    """The ahead-of-time module's name if this process runs it, None on numba's JIT."""
+    return aot_module_name() if aot_module() is not None else None
 
 
 def export_name(f: Callable[..., Any]) -> str:
@@ -162,10 +162,11 @@ def guarded(compiled: Callable[..., Any], name: str, signature: str) -> Callable
     wrapper converts them or raises. An array is checked the first time it comes in its
     position and then known by identity (a loop passes the same preallocated arrays every
     cycle: 14 checks would cost DTSMNAC's step ~1.3 µs, 14 identity tests ~0.4)."""
-    seen: list[Any] = [None] * len(argument_types(signature))
+    types = argument_types(signature)
+    seen: list[Any] = [None] * len(types)
     params, checks = [], []
     env = {"ndarray": np.ndarray, "compiled": compiled, "_refuse": _refuse, "seen": seen}
-    for i, t in enumerate(argument_types(signature)):
+    for i, t in enumerate(types):
         p = f"a{i}"
         params.append(p)
         if "[" not in t:

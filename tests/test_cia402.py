@@ -394,3 +394,14 @@ def test_no_emcy_in_stopped():
     rig.frames()
     rig.drive.inject_fault(protocol.EMCY_MOTOR)
     assert rig.frames() == [] and rig.drive.state == FAULT and rig.drive.error_code == protocol.EMCY_MOTOR
+
+
+def test_a_tpdo_mapping_of_one_object_still_packs_a_tuple_of_values() -> None:
+    """attrgetter of a single name returns the bare value; the TPDO packer needs a tuple."""
+    from types import SimpleNamespace
+
+    from drivers.sr800sim.cia402 import _values_of
+
+    drive = SimpleNamespace(statusword=0x1237, position=-5)
+    assert _values_of(("statusword",))(drive) == (0x1237,)
+    assert _values_of(("statusword", "position"))(drive) == (0x1237, -5)

@@ -74,7 +74,8 @@ def in_tree(tree: Path, code: str, **env: str) -> str:
 
 
 KERNELS_USED = ("import sys; sys.path.insert(0, '.'); import numeric.jit as j, controller.dtsmnac, "
-                "drivers.sr800sim.plant; print(j.kernels_in_use(), 'numba' in sys.modules)")
+                "drivers.sr800sim.plant; "
+                "print('ahead-of-time' if j.aot_in_use() else 'numba JIT', 'numba' in sys.modules)")
 
 
 def test_the_ahead_of_time_module_is_used_without_numba_and_an_edit_makes_it_stale(tmp_path: Path) -> None:

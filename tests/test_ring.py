@@ -54,14 +54,15 @@ def test_full_ring_drops_and_counts_without_overwriting():
 def test_attach_sees_what_the_creator_pushed_and_shares_counters():
     ring = Ring.create(FRAME_DTYPE, 16)
     other = Ring.attach(os.dup(ring.fd), FRAME_DTYPE, 16)
+    put = ring.packer(FRAME_STRUCT.pack_into)
     try:
         for i in range(20):
-            assert ring.pack(FRAME_STRUCT.pack_into, i, 0x180 + i, 2, 0, 0, b"\xab\xcd") == (i < 16)
+            assert put(i, 0x180 + i, 2, 0, 0, b"\xab\xcd") == (i < 16)
         out = other.pop_all()
         assert out["t_ns"].tolist() == list(range(16))
         assert bytes(out["data"][3][:2]) == b"\xab\xcd" and out["dlc"][3] == 2
         assert other.dropped == 4
-        assert ring.pack(FRAME_STRUCT.pack_into, 99, 0x180, 0, 0, 0, b"")  # the consumer's tail
+        assert put(99, 0x180, 0, 0, 0, b"")  # the consumer's tail
         # is visible to the producer
     finally:
         other.close()

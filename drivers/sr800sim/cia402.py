@@ -29,6 +29,7 @@ What it models (docs/design.md §3):
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 from operator import attrgetter
 
@@ -185,6 +186,13 @@ _TX_ATTRS = {i: OBJECTS[(i, 0)][1] for i in TX_MAPPABLE}
 _RX_ATTRS = {i: OBJECTS[(i, 0)][1] for i in RX_MAPPABLE}
 
 
+def _values_of(names: tuple[str, ...]) -> Callable[[object], tuple]:
+    """The mapped objects' values in mapping order, as a tuple, by one C call per frame (an
+    attribute may be a property); attrgetter of one name returns the value itself."""
+    get = attrgetter(*names)
+    return get if len(names) > 1 else lambda drive: (get(drive),)
+
+
 class Drive:
     """State and behaviour of one drive node; frames out go to `tx` as (node, cob_id, data)."""
 
@@ -254,9 +262,7 @@ class Drive:
         self._syncs_to_tpdo = self.tpdo.type
         codec = self.tpdo.codec
         self._tpdo_pack = None if codec is None else codec[0].pack
-        # The mapped objects' values in mapping order by one C call (an attribute may be a
-        # property), then the node: with it attrgetter returns a tuple even for one object.
-        self._tpdo_values = None if codec is None else attrgetter(*codec[1], "node")
+        self._tpdo_values = None if codec is None else _values_of(codec[1])
         codec = self.rpdo.codec
         self._rpdo_struct = None if codec is None else codec[0]
         attrs = () if codec is None else codec[1]
@@ -335,8 +341,7 @@ class Drive:
             self._syncs_to_tpdo -= 1
             if not self._syncs_to_tpdo:
                 self._syncs_to_tpdo = self.tpdo.type
-                *values, node = self._tpdo_values(self)
-                self.tx.append((node, self._tpdo_id, self._tpdo_pack(*values)))
+                self.tx.append((self.node, self._tpdo_id, self._tpdo_pack(*self._tpdo_values(self))))
         ms = self.producer_heartbeat_ms
         if ms and now_us >= self._next_hb_us:
             self._send_heartbeat(now_us)

@@ -86,11 +86,6 @@ class Ring:
     def _put(self, buf: mmap.mmap, offset: int, item: np.ndarray) -> None:
         buf[offset : offset + self._itemsize] = item  # a memcpy: a third of numpy's element copy
 
-    def pack(self, pack_into: Callable[..., None], *values: object) -> bool:
-        """Fill the next slot in place with `pack_into(buffer, offset, *values)`; False (and
-        count a drop) if the ring is full. For a hot path, make its `packer` once instead."""
-        return self.packer(pack_into)(*values)
-
     def packer(self, pack_into: Callable[..., None]) -> Callable[..., bool]:
         """`put(*values)`: fills the next slot with `pack_into(buffer, offset, *values)` (a
         struct's: cheaper than building a numpy element for a CAN frame) and publishes it; False
@@ -102,11 +97,9 @@ class Ring:
             if not ring.producing:
                 return False
             head = ring._head
-            if head - ring._tail_seen >= capacity:
-                ring._tail_seen = int(ring._ctr[_TAIL])
-                if head - ring._tail_seen >= capacity:
-                    ring._ctr[_DROPPED] += 1
-                    return False
+            if head - ring._tail_seen >= capacity and not ring.has_room():  # looks only when full
+                ring._ctr[_DROPPED] += 1
+                return False
             pack_into(ring._buf, _HEADER + (head % capacity) * itemsize, *values)
             ring._head = head + 1
             ring._ctr[_HEAD] = head + 1
@@ -121,9 +114,6 @@ class Ring:
             return True
         self._tail_seen = int(self._ctr[_TAIL])
         return self._head - self._tail_seen < self.capacity
-
-    def free(self) -> int:
-        return self.capacity - (self._head - int(self._ctr[_TAIL]))
 
     # -- consumer side ------------------------------------------------------------------
 

@@ -100,7 +100,7 @@ class Probes:
     euid: int = field(default_factory=os.geteuid)
     memlock_limit: int = field(default_factory=lambda: resource.getrlimit(resource.RLIMIT_MEMLOCK)[0])
     rtprio_limit: int = field(default_factory=lambda: resource.getrlimit(resource.RLIMIT_RTPRIO)[0])
-    kernels: Callable[[], str | None] = lambda: _aot_module_name()
+    kernels: Callable[[], str | None] = lambda: _aot_in_use()
 
 
 def _read(path: Path) -> str | None:
@@ -149,10 +149,10 @@ def check_kernel(probes: Probes) -> Check:
     return Check("kernel", "fail", f"no kernel preemption ({version}): ms-scale latencies at 1 kHz", fix)
 
 
-def _aot_module_name() -> str | None:
-    from numeric import jit
+def _aot_in_use() -> str | None:
+    from numeric.jit import aot_in_use
 
-    return jit.aot_module_name() if jit.aot_module() is not None else None
+    return aot_in_use()
 
 
 def check_compiled_kernels(probes: Probes) -> Check:
