@@ -399,7 +399,9 @@ class JointScaling:
         lands a few ulp below its count and floors to the one before.
         """
         counts = math.floor(self.direction * rad / self.rad_per_count + 1e-6) + self.zero_offset_counts
-        return max(-0x80000000, min(0x7FFFFFFF, counts))
+        if -0x80000000 <= counts <= 0x7FFFFFFF:  # (comparisons: a third of min/max's cost)
+            return counts
+        return 0x7FFFFFFF if counts > 0 else -0x80000000
 
     def nm_to_units(self, nm: float) -> int:
         """N·m to target-torque units, rounded and saturated to the drive's max torque."""

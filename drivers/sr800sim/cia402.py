@@ -466,9 +466,10 @@ class Drive:
         if (self.state == OPERATION_ENABLED and self.mode == protocol.MODE_CST
                 and not self.controlword & CW_HALT):
             limit = self.max_torque
-            target = self.target_torque
-            self.limit_active = not -limit <= target <= limit
-            units = max(-limit, min(limit, target))
+            units = self.target_torque
+            self.limit_active = not -limit <= units <= limit
+            if self.limit_active:
+                units = limit if units > 0 else -limit
         else:
             self.limit_active = False
             units = 0

@@ -268,7 +268,8 @@ class Emulator:
             return
         faults, stats = self.faults, self.stats
         now_us = self.k * self._period_us
-        if not (faults.frame_faults or faults.timing_faults or faults.silence_due(now_us)):
+        if not (faults.frame_faults or faults.timing_faults
+                or (self._cycle_faults and faults.silence_due(now_us))):
             self._send_all(ready)  # the common case: all ready at once, lowest id first
             return
         items = []

@@ -51,10 +51,18 @@ class TorqueShaper:
         """The torque to send for joint `joint` given the controller's wish and the last sent."""
         if want != want:  # NaN: hold nothing, send nothing
             return 0.0
+        # min(limit, max(-limit, want)), then min(last + slew, max(last - slew, that)),
+        # written as the comparisons the builtins make (a third of their cost, same floats)
         limit = self.limit[joint]
-        slew = self.slew[joint]
-        want = min(limit, max(-limit, want))
-        return min(last + slew, max(last - slew, want))
+        if not want > -limit:
+            want = -limit
+        if not want < limit:
+            want = limit
+        bound = last - self.slew[joint]
+        if not want > bound:
+            want = bound
+        bound = last + self.slew[joint]
+        return want if want < bound else bound
 
 
 class _ControlWatch:
