@@ -65,7 +65,7 @@ class Ring:
         fd = os.memfd_create("hil-ring", os.MFD_CLOEXEC)
         try:
             os.ftruncate(fd, size)  # a fresh memory file reads as zeros: the counters start at 0
-            mem = mmap.mmap(fd, size)
+            mem = _map(fd, size)
         except OSError:
             os.close(fd)
             raise
@@ -74,7 +74,7 @@ class Ring:
     @classmethod
     def attach(cls, fd: int, dtype: np.dtype, capacity: int) -> Ring:
         """Map a ring another process created, through its file descriptor."""
-        return cls(mmap.mmap(fd, _HEADER + capacity * np.dtype(dtype).itemsize), fd, dtype, capacity)
+        return cls(_map(fd, _HEADER + capacity * np.dtype(dtype).itemsize), fd, dtype, capacity)
 
     # -- producer side ------------------------------------------------------------------
 
@@ -175,3 +175,11 @@ class Ring:
         with contextlib.suppress(BufferError):  # a caller still holds a view: the mapping goes
             mem.close()                          # away with it, or with the process
         os.close(self.fd)
+
+
+def _map(fd: int, size: int) -> mmap.mmap:
+    """The segment mapped with its pages allocated and in the page table from the start
+    (MAP_POPULATE): otherwise the producer takes a page fault on the first write to each
+    of the rings' ~3,000 pages, inside the loop (a lockstep run's first pass through them
+    showed as 2-3x more cycles over 1.5x the median cycle)."""
+    return mmap.mmap(fd, size, flags=mmap.MAP_SHARED | mmap.MAP_POPULATE)
