@@ -174,8 +174,8 @@ class DriveLink:
     def handle(self, msg: can.Message) -> int:
         """Book one received frame; returns the drive-index bit if it was a fresh TPDO1."""
         data = msg.data
+        n = len(data)
         if self.on_frame is not None:
-            n = len(data)
             self.on_frame(time.monotonic_ns(), msg.arbitration_id, n if n <= 8 else 8, DIR_RX,
                           FLAG_ERROR_FRAME if msg.is_error_frame else 0, data)
         if msg.is_error_frame:
@@ -183,7 +183,7 @@ class DriveLink:
             if msg.arbitration_id & CAN_ERR_BUSOFF:
                 self.bus_off = True
             return 0
-        self.cycle_bits += _BITS_BY_LENGTH[len(data)]
+        self.cycle_bits += _BITS_BY_LENGTH[n]
         route = self.route.get(msg.arbitration_id)
         if route is None or msg.is_extended_id or msg.is_remote_frame:
             self.counters.unknown += 1
@@ -191,7 +191,7 @@ class DriveLink:
         kind, i = route
         drive = self.drives[i]
         if kind == _KIND_TPDO:
-            if len(data) != self.tpdo_length:
+            if n != self.tpdo_length:
                 self.counters.malformed += 1
                 return 0
             drive.statusword, drive.position, drive.torque = self.tpdo_unpack(data)

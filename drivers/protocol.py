@@ -150,9 +150,10 @@ def encode_sync(counter: int | None) -> bytes:
 
 def decode_sync(data: bytes) -> int | None | bool:
     """Counter (1..240), None for a SYNC without counter, False if malformed."""
-    if len(data) == 0:
+    n = len(data)
+    if n == 0:
         return None
-    if len(data) == 1 and 1 <= data[0] <= 240:
+    if n == 1 and 1 <= data[0] <= 240:
         return data[0]
     return False
 

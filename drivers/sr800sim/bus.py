@@ -63,19 +63,19 @@ class SR800SimBus(can.BusABC):
         with self._lock:
             if self._closed:
                 raise can.CanOperationError("sr800sim: bus is shut down")
+            if not self._waiting:  # nobody to wake (always so in lockstep)
+                self.emulator.receive(msg)
+                return
             outbox = self.emulator.outbox
             before = len(outbox)
             self.emulator.receive(msg)
-            if self._waiting and len(outbox) != before:
+            if len(outbox) != before:
                 self._cond.notify_all()
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        """BusABC.recv without its retry loop: `_recv_internal` already filters and waits
-        out the whole timeout, so the loop would only add its clock reads (~1 µs a frame,
-        three frames a cycle in lockstep)."""
-        return self._recv_internal(timeout)[0]
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        """BusABC.recv without its retry loop (its clock reads cost ~1 µs a frame, three frames
+        a cycle in lockstep): this filters where the frames arrive and waits out the whole
+        timeout itself."""
         deadline = None
         accepts = self._accepts
         with self._lock:
@@ -92,7 +92,7 @@ class SR800SimBus(can.BusABC):
                         if not ok:
                             continue
                     msg.channel = self.channel
-                    return msg, True
+                    return msg
                 if self._closed:
                     raise can.CanOperationError("sr800sim: bus is shut down")
                 emulator = self.emulator  # a delayed frame (faults.delay_us) heard while waiting
@@ -105,12 +105,16 @@ class SR800SimBus(can.BusABC):
                         deadline = now + timeout
                     remaining = deadline - now
                     if remaining <= 0.0:
-                        return None, True
+                        return None
                 self._waiting += 1
                 try:
                     self._cond.wait(None if timeout is None else remaining)
                 finally:
                     self._waiting -= 1
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        """BusABC's hook, for anything that calls it: recv() already filtered."""
+        return self.recv(timeout), True
 
     def shutdown(self) -> None:
         with self._lock:

@@ -335,7 +335,10 @@ class Drive:
                 self._missed_syncs += 1
                 if self.state == OPERATION_ENABLED and self._missed_syncs >= self.settings.rpdo_loss_syncs:
                     self._comm_loss(protocol.EMCY_RPDO_TIMEOUT)
-        self._check_consumer(now_us)
+        last_hb = self._master_hb_us  # the master's heartbeat, once it has been heard
+        if last_hb is not None and now_us - last_hb > (self.consumer_heartbeat & 0xFFFF) * 1000:
+            self._master_hb_us = None  # supervision restarts with the next heartbeat
+            self._comm_loss(protocol.EMCY_HEARTBEAT)
         self._update_torque()
         if operational and heard and self._tpdo_pack is not None:
             self._syncs_to_tpdo -= 1
@@ -475,12 +478,6 @@ class Drive:
             units = 0
         self.torque_actual = units
         self.torque_nm = units * self._nm_per_unit
-
-    def _check_consumer(self, now_us: int) -> None:
-        last = self._master_hb_us
-        if last is not None and now_us - last > (self.consumer_heartbeat & 0xFFFF) * 1000:
-            self._master_hb_us = None  # supervision restarts with the next heartbeat
-            self._comm_loss(protocol.EMCY_HEARTBEAT)
 
     def _comm_loss(self, code: int) -> None:
         """EMCY, then the 0x6007 reaction if the drive was putting out torque."""

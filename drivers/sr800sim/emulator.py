@@ -228,8 +228,7 @@ class Emulator:
         d0, d1 = self.drives
         plant = self.plant
         plant.step((d0.torque_nm, d1.torque_nm), self.period_s)
-        q0, q1 = plant.q.tolist()
-        dq0, dq1 = plant.dq.tolist()
+        q0, q1, dq0, dq1 = plant.x.tolist()
         heard0 = heard1 = sync
         faults = self.faults
         if self._cycle_faults:
@@ -344,8 +343,9 @@ class Emulator:
         frame_s, outbox, load, emcy_ids = self._frame_s, self.outbox, self._load, self._emcy_ids
         bus_t = self._bus_t if self._bus_t > ready else ready
         for _, cob, data in tx:
-            bus_t += frame_s[len(data)]
-            load.add(len(data))
+            n = len(data)
+            bus_t += frame_s[n]
+            load.add(n)
             outbox.append(_frame(bus_t, cob, data))
             if cob in emcy_ids:
                 self.stats["emcy"] += 1

@@ -78,8 +78,8 @@ class SR800Plant:
         self._changes = sorted((ch.at_s, ch.payload_kg) for ch in plant.payload_change)
         self._set_payload(plant.payload_kg)
         q0 = plant.q0_rad
-        self._x = np.array([q0[0], q0[1], 0.0, 0.0])   # q1, q2, q̇1, q̇2
-        self.q, self.dq = self._x[:2], self._x[2:]
+        self.x = np.array([q0[0], q0[1], 0.0, 0.0])   # the state q1, q2, q̇1, q̇2 (q and dq view it)
+        self.q, self.dq = self.x[:2], self.x[2:]
         self.t = 0.0
 
     @classmethod
@@ -137,10 +137,10 @@ class SR800Plant:
             kc = k
             while t0 + kc * h < changes[0][0]:
                 kc += 1
-            _substeps(self._x, self._c, self._dist, t1, t2, t0, h, k, kc)
+            _substeps(self.x, self._c, self._dist, t1, t2, t0, h, k, kc)
             self._pick_payload()
             k = kc
-        _substeps(self._x, self._c, self._dist, t1, t2, t0, h, k, n)
+        _substeps(self.x, self._c, self._dist, t1, t2, t0, h, k, n)
         self.t = t0 + n * h
 
     def _pick_payload(self) -> None:
@@ -150,7 +150,7 @@ class SR800Plant:
         conserved. Releasing one leaves q̇ unchanged (the payload leaves with its speed).
         """
         _, kg = self._changes.pop(0)
-        q2, v1, v2 = float(self._x[1]), float(self._x[2]), float(self._x[3])
+        q2, v1, v2 = float(self.x[1]), float(self.x[2]), float(self.x[3])
         m11, m12, m22 = self.mass_matrix(q2)
         p1, p2 = m11 * v1 + m12 * v2, m12 * v1 + m22 * v2
         grows = kg > self._payload
@@ -159,7 +159,7 @@ class SR800Plant:
             return
         m11, m12, m22 = self.mass_matrix(q2)
         inv = 1.0 / (m11 * m22 - m12 * m12)
-        self._x[2], self._x[3] = (m22 * p1 - m12 * p2) * inv, (m11 * p2 - m12 * p1) * inv
+        self.x[2], self.x[3] = (m22 * p1 - m12 * p2) * inv, (m11 * p2 - m12 * p1) * inv
 
 
 @kernel()
