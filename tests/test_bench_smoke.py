@@ -43,3 +43,19 @@ def test_run_all_quick_writes_every_section(tmp_path):
     ):
         assert needle in text, needle
     assert raw.stat().st_size > 0
+
+
+def test_emulator_replay_is_deterministic_and_replays_every_sync():
+    """bench_instructions' emulator figure rests on this: the master's recorded frames, fed to a
+    fresh emulator, make it send the same frames again (so its fingerprint shows a change of
+    behaviour), one SYNC per recorded SYNC."""
+    sys.path.insert(0, str(ROOT))
+    from bench.bench_instructions import recorded_frames, replay
+
+    frames = recorded_frames("pid", 200)
+    syncs_sent = sum(1 for cob, _ in frames if cob == 0x80)
+    first, syncs = replay(frames, 1)
+    again, _ = replay(frames, 2)
+    assert syncs == syncs_sent > 200  # the control cycles, and the bring-up's before them
+    assert first == again
+    assert replay(frames[: len(frames) // 2], 1)[0] != first

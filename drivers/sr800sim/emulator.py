@@ -86,6 +86,7 @@ class Emulator:
         self._error_s = ERROR_FRAME_BITS / bitrate
         proto = config.protocol
         self.ids = ids = protocol.ProtocolIds.from_config(proto)
+        self._sync_id = ids.sync_id
         self.plant = plant if plant is not None else SR800Plant(config.plant, config.robot, self.period_s)
         self.stats: dict[str, int] = dict.fromkeys(STAT_KEYS, 0)
         settings = config.faults
@@ -149,7 +150,7 @@ class Emulator:
             stats["rx_ignored"] += 1
             return
         cob, data = msg.arbitration_id, msg.data
-        if cob == self.ids.sync_id:
+        if cob == self._sync_id:
             self._on_sync(data)
             return
         n = len(data)

@@ -29,6 +29,7 @@ import os
 import select
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -89,7 +90,8 @@ class CycleLogger:
         self._frm = rings["frames"]
         self._wts = rings.get("weights")
         self._evt = rings["events"]
-        self._wscratch = np.zeros((), self._wts.dtype) if self._wts is not None else None
+        self._put_weights = (None if self._wts is None
+                             else self._wts.packer(_weights_packer(self._wts.dtype.itemsize)))
         # What the CANopen master calls for each raw frame, in FRAME_STRUCT's order: one call
         self.frame_sink = self._frm.packer(ch.FRAME_STRUCT.pack_into) if raw_frames else None
         self._proc = proc
@@ -183,13 +185,9 @@ class CycleLogger:
 
     def weights(self, k: int, t: float, w: np.ndarray) -> bool:
         """Decimated NN weights (the caller decimates); False (counted) if full or no weights channel."""
-        if self._wts is None:
+        if self._put_weights is None:
             return False
-        scratch = self._wscratch
-        scratch["k"] = k
-        scratch["t"] = t
-        scratch["w"] = w
-        return self._wts.push(scratch)
+        return self._put_weights(k, t, w)
 
     def event(self, t: float, kind: str, detail: str) -> None:
         """A rare event (state change, fault, overrun, safe stop); dropped (counted) if full."""
@@ -371,6 +369,22 @@ class InlineCycleLogger(CycleLogger):
             except Exception as err:
                 self._fail(err)
         return self._closed({"error": self.lost} if self.lost is not None else stats)
+
+
+_WEIGHTS_HEAD = struct.Struct("<qd")  # a weights slot's k and t (channels.weights_dtype)
+
+
+def _weights_packer(itemsize: int) -> Any:
+    """pack_into for a weights slot of `itemsize` bytes: k and t packed, then the weights'
+    bytes copied (the controller's own contiguous float64 buffer; one of another size does
+    not fit the slot and raises): three numpy field stores cost five times as much."""
+    head, w_at = _WEIGHTS_HEAD.pack_into, _WEIGHTS_HEAD.size
+
+    def pack(buf: Any, offset: int, k: int, t: float, w: np.ndarray) -> None:
+        head(buf, offset, k, t)
+        buf[offset + w_at : offset + itemsize] = w
+
+    return pack
 
 
 def _refuse(*_args: Any, **_kwargs: Any) -> bool:

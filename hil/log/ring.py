@@ -53,7 +53,10 @@ class Ring:
         self._head = int(self._ctr[_HEAD])
         self._tail_seen = int(self._ctr[_TAIL])
         self.producing = True  # False: every push is refused, uncounted (the consumer is gone)
-        self._push = self.packer(self._put)
+        # push(item): one element of the ring's dtype (a 0-d array or a scalar of it) copied
+        # into the next slot as bytes; False (and a drop counted) if the ring is full. The
+        # packer itself, not a method around it: one call a record less in the loop.
+        self.push: Callable[[np.ndarray], bool] = self.packer(self._put)
 
     @classmethod
     def create(cls, dtype: np.dtype, capacity: int) -> Ring:
@@ -77,11 +80,6 @@ class Ring:
         return cls(_map(fd, _HEADER + capacity * np.dtype(dtype).itemsize), fd, dtype, capacity)
 
     # -- producer side ------------------------------------------------------------------
-
-    def push(self, item: np.ndarray) -> bool:
-        """Copy one element of the ring's dtype (a 0-d array or a scalar of it) into the next
-        slot, as bytes; False (and count a drop) if the ring is full."""
-        return self._push(item)
 
     def _put(self, buf: mmap.mmap, offset: int, item: np.ndarray) -> None:
         buf[offset : offset + self._itemsize] = item  # a memcpy: a third of numpy's element copy
