@@ -63,13 +63,10 @@ class SR800SimBus(can.BusABC):
         with self._lock:
             if self._closed:
                 raise can.CanOperationError("sr800sim: bus is shut down")
-            if not self._waiting:  # nobody to wake (always so in lockstep)
-                self.emulator.receive(msg)
-                return
             outbox = self.emulator.outbox
-            before = len(outbox)
+            before = len(outbox) if self._waiting else None  # counted only for a waiting reader
             self.emulator.receive(msg)
-            if len(outbox) != before:
+            if before is not None and len(outbox) != before:
                 self._cond.notify_all()
 
     def recv(self, timeout: float | None = None) -> can.Message | None:

@@ -267,6 +267,11 @@ def weights_dtype(n: int) -> np.dtype:
     return np.dtype([("k", "<i8"), ("t", "<f8"), ("w", "<f8", (n,))])
 
 
+# weights_dtype's k and t, for packing a slot without numpy; the weights' bytes follow them
+WEIGHTS_HEAD = struct.Struct("<qd")
+assert weights_dtype(1).fields["w"][1] == WEIGHTS_HEAD.size
+
+
 def weights_msgdef(n: int) -> str:
     return f"int64 k\nfloat64 t\nfloat64[{n}] w\n"
 

@@ -29,10 +29,10 @@ import os
 import select
 import signal
 import socket
-import struct
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -371,14 +371,11 @@ class InlineCycleLogger(CycleLogger):
         return self._closed({"error": self.lost} if self.lost is not None else stats)
 
 
-_WEIGHTS_HEAD = struct.Struct("<qd")  # a weights slot's k and t (channels.weights_dtype)
-
-
-def _weights_packer(itemsize: int) -> Any:
+def _weights_packer(itemsize: int) -> Callable[..., None]:
     """pack_into for a weights slot of `itemsize` bytes: k and t packed, then the weights'
     bytes copied (the controller's own contiguous float64 buffer; one of another size does
     not fit the slot and raises): three numpy field stores cost five times as much."""
-    head, w_at = _WEIGHTS_HEAD.pack_into, _WEIGHTS_HEAD.size
+    head, w_at = ch.WEIGHTS_HEAD.pack_into, ch.WEIGHTS_HEAD.size
 
     def pack(buf: Any, offset: int, k: int, t: float, w: np.ndarray) -> None:
         head(buf, offset, k, t)
