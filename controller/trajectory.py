@@ -23,7 +23,11 @@ import math
 import numpy as np
 
 from configs.schema import Config, RobotConfig, TrajectoryConfig
-from controller.kinematics import forward, inverse
+from controller.kinematics import angles, elbow_cosine, forward, inverse
+from numeric.jit import kernel
+
+# The reference's numbers, in one array for its compiled fill.
+(_T0, _OMEGA, _FX, _CX, _CY, _AX, _AY, _L1, _L2, _ELBOW, _TA, _Q01, _Q02, _N) = range(14)
 
 
 class JointReference:
@@ -34,16 +38,14 @@ class JointReference:
         self.kind = tr.kind
         self.period_s = tr.period_s
         self.approach_s = tr.approach_s
-        self.t0 = period_s
-        self.cx, self.cy = tr.centre_m
-        self.ax, self.ay = tr.amplitude_m
         self.l1, self.l2 = robot.l1_m, robot.l2_m
         self.elbow = robot.elbow
         self.omega = 2.0 * math.pi / self.period_s
-        self._fx = 2.0 if self.kind == "eight" else 1.0
-        self._q0 = (0.0, 0.0)
-        self._next_k = -1
-        self._next = (0.0, 0.0, 0.0, 0.0)   # _q of cycle _next_k
+        self._p = p = np.zeros(_N)
+        p[_T0], p[_OMEGA], p[_FX] = period_s, self.omega, 2.0 if self.kind == "eight" else 1.0
+        p[_CX], p[_CY] = tr.centre_m
+        p[_AX], p[_AY] = tr.amplitude_m
+        p[_L1], p[_L2], p[_ELBOW], p[_TA] = self.l1, self.l2, self.elbow, self.approach_s
         self._check_reachable()
 
     @classmethod
@@ -58,8 +60,7 @@ class JointReference:
 
     def xy(self, t: float) -> tuple[float, float]:
         """Cartesian path at time t (s)."""
-        w = self.omega * t
-        return self.cx + self.ax * math.sin(self._fx * w), self.cy + self.ay * math.cos(w)
+        return _path(self._p, t)
 
     def q_traj(self, t: float) -> tuple[float, float]:
         """Joint trajectory (no approach) at time t: inverse kinematics of the path."""
@@ -68,32 +69,45 @@ class JointReference:
 
     def start(self, q_measured: np.ndarray) -> None:
         """Remember the measured pose at the start of control: the approach starts there."""
-        self._q0 = (float(q_measured[0]), float(q_measured[1]))
-        self._next_k = -1
-
-    def _q(self, t: float) -> tuple[float, float, float, float]:
-        """(q_ref1, q_ref2, x, y) at time t: the approach blend and the path point."""
-        x, y = self.xy(t)
-        a, b = inverse(x, y, self.l1, self.l2, self.elbow)
-        ta = self.approach_s
-        if t >= ta:
-            return a, b, x, y
-        u = t / ta
-        s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
-        p, r = self._q0
-        return p + s * (a - p), r + s * (b - r), x, y
+        self._p[_Q01], self._p[_Q02] = float(q_measured[0]), float(q_measured[1])
 
     def fill(self, k: int, q_ref: np.ndarray, q_ref_next: np.ndarray, xy_ref: np.ndarray) -> bool:
         """q_ref(k), q_ref(k+1) and the Cartesian reference at k; True while approaching.
+        One compiled call: the path, its inverse kinematics and the approach blend."""
+        return _fill(self._p, k, q_ref, q_ref_next, xy_ref)
 
-        Cycles come in order, so q_ref(k) is usually the q_ref(k+1) of the call before:
-        one inverse kinematics per cycle instead of two (same floats either way)."""
-        t = k * self.t0
-        a, b, x, y = self._next if k == self._next_k else self._q(t)
-        q_ref[0], q_ref[1] = a, b
-        nxt = self._next = self._q((k + 1) * self.t0)
-        self._next_k = k + 1
-        q_ref_next[0], q_ref_next[1] = nxt[0], nxt[1]
-        approaching = t < self.approach_s
-        xy_ref[0], xy_ref[1] = forward(a, b, self.l1, self.l2) if approaching else (x, y)
-        return approaching
+
+@kernel()
+def _path(p: np.ndarray, t: float) -> tuple[float, float]:
+    w = p[_OMEGA] * t
+    return p[_CX] + p[_AX] * math.sin(p[_FX] * w), p[_CY] + p[_AY] * math.cos(w)
+
+
+@kernel()
+def _point(p: np.ndarray, t: float) -> tuple[float, float, float, float]:
+    """(q_ref1, q_ref2, x, y) at time t: the approach blend and the path point (a point of
+    the path is reachable: the constructor checked)."""
+    x, y = _path(p, t)
+    a, b = angles(x, y, elbow_cosine(x, y, p[_L1], p[_L2]), p[_L1], p[_L2], p[_ELBOW])
+    ta = p[_TA]
+    if t >= ta:
+        return a, b, x, y
+    u = t / ta
+    s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+    q01, q02 = p[_Q01], p[_Q02]
+    return q01 + s * (a - q01), q02 + s * (b - q02), x, y
+
+
+@kernel("b1(f8[::1], i8, f8[::1], f8[::1], f8[::1])")
+def _fill(p: np.ndarray, k: int, q_ref: np.ndarray, q_ref_next: np.ndarray, xy_ref: np.ndarray) -> bool:
+    """JointReference.fill over the reference's numbers `p`."""
+    t = k * p[_T0]
+    a, b, x, y = _point(p, t)
+    q_ref[0], q_ref[1] = a, b
+    a1, b1, _, _ = _point(p, (k + 1) * p[_T0])
+    q_ref_next[0], q_ref_next[1] = a1, b1
+    approaching = t < p[_TA]
+    if approaching:
+        x, y = forward(a, b, p[_L1], p[_L2])
+    xy_ref[0], xy_ref[1] = x, y
+    return approaching
