@@ -333,26 +333,22 @@ def _loop_globals(timer: PartTimer):
 
 
 class _CycleClock:
-    """Only the cycle boundary: the unwrapped run's cycle time (one clock read per cycle)."""
+    """Only the cycle boundary: the unwrapped run's cycle time (one clock read and one list
+    append per cycle, the least a per-cycle time can cost the loop it times)."""
 
     def __init__(self, pacer, n: int) -> None:
-        self.t = np.zeros(n + 1, np.int64)
-        self.k = 0
-        self.wait = pacer.wait
-        clock = time.perf_counter_ns
-        t = self.t
+        self.n = n
+        self.t: list[int] = []
+        stamp, clock, wait = self.t.append, time.perf_counter_ns, pacer.wait
 
         def boundary():
-            if self.k <= n:
-                t[self.k] = clock()
-            self.k += 1
-            return self.wait()
+            stamp(clock())
+            return wait()
 
         pacer.wait = boundary
 
     def cycles_ns(self) -> np.ndarray:
-        k = min(self.k, len(self.t))
-        return np.diff(self.t[:k])
+        return np.diff(np.asarray(self.t[: self.n + 1], dtype=np.int64))
 
 
 def bring_up_and_run(config: dict, loop: ControlLoop, logger):
