@@ -129,7 +129,7 @@ class SR800Plant:
             dt = self.period_s
         n = self.substeps
         h = dt / n
-        t1, t2 = float(tau[0]), float(tau[1])
+        t1, t2 = tau  # (the kernel takes them as f8: no float() calls needed)
         t0 = self.t
         k = 0
         changes = self._changes
