@@ -50,8 +50,8 @@ def _sources_stamp() -> tuple[tuple[str, str], ...]:
     other. Content, not mtime: User-Mode Linux's hostfs shows whole-second mtimes, and a
     stamp that differed between host and guest would make each recompile what the other
     cached (the vcan lane runs the same tree in both)."""
-    files = sorted(f for pkg in _PURE_PACKAGES for f in (_ROOT / pkg).glob("*.py"))
-    return tuple((f"{f.parent.name}/{f.name}", hashlib.sha1(f.read_bytes()).hexdigest()) for f in files)
+    files = sorted(f for pkg in _PURE_PACKAGES for f in (_ROOT / pkg).rglob("*.py"))  # sr800sim too
+    return tuple((str(f.relative_to(_ROOT)), hashlib.sha1(f.read_bytes()).hexdigest()) for f in files)
 
 
 def numba_version() -> str:

@@ -96,6 +96,17 @@ def test_the_ahead_of_time_module_is_used_without_numba_and_an_edit_makes_it_sta
     assert step_in(tmp_path, kernels="aot") != jit_step
 
 
+def test_the_stamp_covers_every_pure_source_subpackages_included() -> None:
+    """The emulator's plant kernel lives in drivers/sr800sim: an edit there must make the
+    ahead-of-time module stale too (the stamp once read only the packages' top level)."""
+    from numeric import jit
+
+    stamped = {name for name, _ in jit._sources_stamp()}
+    for pure in ("drivers/sr800sim/plant.py", "drivers/sr800sim/cia402.py", "controller/trajectory.py",
+                 "numeric/jit.py"):
+        assert pure in stamped
+
+
 def test_a_loop_kernel_refuses_an_argument_it_was_not_compiled_for() -> None:
     """No compilation inside the loop: a wrong dtype or layout raises instead."""
     x, c, dist = np.zeros(4), np.ones(12), np.zeros((0, 6))
