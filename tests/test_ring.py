@@ -54,7 +54,7 @@ def test_full_ring_drops_and_counts_without_overwriting():
 def test_attach_sees_what_the_creator_pushed_and_shares_counters():
     ring = Ring.create(FRAME_DTYPE, 16)
     other = Ring.attach(os.dup(ring.fd), FRAME_DTYPE, 16)
-    put = ring.packer(FRAME_STRUCT.pack_into)
+    put = ring.packer(FRAME_STRUCT.pack_into, 6)
     try:
         for i in range(20):
             assert put(i, 0x180 + i, 2, 0, 0, b"\xab\xcd") == (i < 16)
@@ -97,7 +97,7 @@ def test_a_packer_refuses_without_counting_once_the_ring_stops_producing_or_clos
     """The logger's frame hook is a packer the CANopen master holds: after a lost writer or
     the logger's close it must take nothing, and touch no unmapped memory."""
     ring = Ring.create(FRAME_DTYPE, 4)
-    put = ring.packer(FRAME_STRUCT.pack_into)
+    put = ring.packer(FRAME_STRUCT.pack_into, 6)
     assert put(1, 0x181, 2, 0, 0, b"\x01\x02") and ring.pending() == 1
     ring.producing = False
     assert put(2, 0x181, 2, 0, 0, b"\x01\x02") is False and ring.pending() == 1 and ring.dropped == 0

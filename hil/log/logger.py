@@ -91,9 +91,9 @@ class CycleLogger:
         self._wts = rings.get("weights")
         self._evt = rings["events"]
         self._put_weights = (None if self._wts is None
-                             else self._wts.packer(_weights_packer(self._wts.dtype.itemsize)))
+                             else self._wts.packer(_weights_packer(self._wts.dtype.itemsize), 3))
         # What the CANopen master calls for each raw frame, in FRAME_STRUCT's order: one call
-        self.frame_sink = self._frm.packer(ch.FRAME_STRUCT.pack_into) if raw_frames else None
+        self.frame_sink = self._frm.packer(ch.FRAME_STRUCT.pack_into, 6) if raw_frames else None
         self._proc = proc
         self._raw_frames = raw_frames
         self._blocking = blocking

@@ -35,6 +35,22 @@ _HEAD, _DROPPED = 0, 1            # u64 indices: the producer's cache line (byte
 _TAIL, _DURABLE = 8, 9            # the consumer's line (bytes 64-127): tail, then 2 durable marks
 
 
+# Ring.packer's put, written out for its arity ({values} = v0, v1, …).
+_PUT = """
+def put({values}):
+    if not ring.producing:
+        return False
+    head = ring._head
+    if head - ring._tail_seen >= capacity and not ring.has_room():  # looks only when full
+        ring._ctr[_DROPPED] += 1
+        return False
+    pack_into(ring._buf, _HEADER + (head % capacity) * itemsize, {values})
+    ring._head = head + 1
+    ring._ctr[_HEAD] = head + 1
+    return True
+"""
+
+
 class Ring:
     """A fixed-capacity SPSC ring of `dtype` slots; `create` it in one process, `attach` its
     file descriptor (`fd`, inherited) in the other."""
@@ -56,7 +72,7 @@ class Ring:
         # push(item): one element of the ring's dtype (a 0-d array or a scalar of it) copied
         # into the next slot as bytes; False (and a drop counted) if the ring is full. The
         # packer itself, not a method around it: one call a record less in the loop.
-        self.push: Callable[[np.ndarray], bool] = self.packer(self._put)
+        self.push: Callable[[np.ndarray], bool] = self.packer(self._put, 1)
 
     @classmethod
     def create(cls, dtype: np.dtype, capacity: int) -> Ring:
@@ -84,26 +100,16 @@ class Ring:
     def _put(self, buf: mmap.mmap, offset: int, item: np.ndarray) -> None:
         buf[offset : offset + self._itemsize] = item  # a memcpy: a third of numpy's element copy
 
-    def packer(self, pack_into: Callable[..., None]) -> Callable[..., bool]:
-        """`put(*values)`: fills the next slot with `pack_into(buffer, offset, *values)` (a
-        struct's: cheaper than building a numpy element for a CAN frame) and publishes it; False
-        if the ring is full (a drop, counted), closed or no longer producing. One call a slot:
-        the loop logs five frames a cycle through one."""
-        capacity, itemsize, ring = self.capacity, self._itemsize, self
-
-        def put(*values: object) -> bool:
-            if not ring.producing:
-                return False
-            head = ring._head
-            if head - ring._tail_seen >= capacity and not ring.has_room():  # looks only when full
-                ring._ctr[_DROPPED] += 1
-                return False
-            pack_into(ring._buf, _HEADER + (head % capacity) * itemsize, *values)
-            ring._head = head + 1
-            ring._ctr[_HEAD] = head + 1
-            return True
-
-        return put
+    def packer(self, pack_into: Callable[..., None], arity: int) -> Callable[..., bool]:
+        """`put(v0, …)` of `arity` values: fills the next slot with `pack_into(buffer, offset,
+        v0, …)` (a struct's: cheaper than building a numpy element for a CAN frame) and
+        publishes it; False if the ring is full (a drop, counted), closed or no longer
+        producing. One call a slot: the loop logs five frames a cycle through one. Made for its
+        arity (`_PUT`): a star-call would build a tuple and miss the vectorcall, ~110 ns a slot."""
+        env = {"ring": self, "capacity": self.capacity, "itemsize": self._itemsize,
+               "pack_into": pack_into, "_HEADER": _HEADER, "_HEAD": _HEAD, "_DROPPED": _DROPPED}
+        exec(_PUT.format(values=", ".join(f"v{i}" for i in range(arity))), env)
+        return env["put"]
 
     def has_room(self) -> bool:
         """Whether a push now finds a free slot (the consumer's tail is read only when the
