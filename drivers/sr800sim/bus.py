@@ -50,7 +50,7 @@ class SR800SimBus(can.BusABC):
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)
         self._waiting = 0
-        self._accepts: dict[tuple[int, bool], bool] = {}
+        self._accepts: dict[int, bool] = {}  # by id, bit 29 set for an extended one
         self._closed = False
         super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
 
@@ -82,7 +82,7 @@ class SR800SimBus(can.BusABC):
                     msg = outbox.popleft()
                     # Error frames pass every filter, as SocketCAN's error mask does.
                     if not msg.is_error_frame:
-                        key = (msg.arbitration_id, msg.is_extended_id)
+                        key = msg.arbitration_id | (0x20000000 if msg.is_extended_id else 0)
                         ok = accepts.get(key)
                         if ok is None:
                             ok = accepts[key] = self._matches_filters(msg)
