@@ -189,6 +189,28 @@ def test_damage_hiding_the_next_record_is_skipped_up_to_the_next_intact_chunk(re
     assert np.array_equal(after, whole[start:start + len(after)])
 
 
+@pytest.mark.parametrize("compressed", [True, False])
+def test_a_chunk_like_pattern_just_before_the_next_chunk_does_not_hide_it(request, tmp_path, compressed):
+    """CI's failure at stop 24: bytes before the next chunk (its predecessor's message index:
+    timestamps, then zeros) looked like a chunk start whose 45 bytes overlap the real one,
+    and the search went on past it. Here that decoy is made on purpose: a chunk opcode 9
+    bytes before the next chunk puts the zero high bytes of that chunk's uncompressed size
+    where a decoy's compression name would be."""
+    good = request.getfixturevalue("good" if compressed else "plain")
+    offsets = chunk_offsets(good)
+    b = bytearray(good.read_bytes())
+    i, _ = cycle_chunk(good)
+    at, resume = offsets[i], offsets[i + 1]
+    b[at + 1:at + 9] = (1 << 40).to_bytes(8, "little")
+    b[resume - 9] = 0x06
+    bad = tmp_path / "d.mcap"
+    bad.write_bytes(bytes(b))
+    with pytest.warns(PartialLogWarning):
+        got = read_log(bad)
+    assert got.skipped[0].endswith(f": bytes {at}-{resume} skipped, up to the next intact chunk")
+    assert len(np.flatnonzero(np.diff(got.records["k"]) != 1)) == 1
+
+
 def test_every_8_byte_flip_gives_a_result_or_a_log_error(good, tmp_path):
     """The issue's sweep (53 flips spread over the file) through each tool, in process."""
     size = good.stat().st_size

@@ -208,8 +208,10 @@ _RESERVED_OPS = frozenset(range(0x10, 0x80)) | {0}
 _MAX_CHUNK = 1 << 32  # bytes; a bigger uncompressed size is a damaged field (ours are ≤ 256 KiB)
 # What the search for the next intact chunk looks for: a chunk opcode, then (past length,
 # start and end time, uncompressed size and CRC: 36 bytes) a compression name with its
-# length prefix, "" for an uncompressed chunk.
-_CHUNK_START = re.compile(rb"\x06.{36}(?:\x04\x00\x00\x00zstd|\x03\x00\x00\x00lz4|\x00\x00\x00\x00)",
+# length prefix, "" for an uncompressed chunk. A lookahead, so that candidates may overlap:
+# a false one that starts in the 45 bytes before a real chunk (a message index's timestamps
+# and zeros make them) must not hide it.
+_CHUNK_START = re.compile(rb"(?=\x06.{36}(?:\x04\x00\x00\x00zstd|\x03\x00\x00\x00lz4|\x00\x00\x00\x00))",
                           re.DOTALL)
 _FOOTER_RECORD = _RECORD_HEAD.size + 20  # opcode, length, summary_start, summary_offset_start, crc
 
