@@ -107,7 +107,6 @@ def _accepted(key: str, value: float) -> bool:
 ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True)
 
 
-@settings(deadline=None)
 @given(st.one_of(ANY_FLOAT, st.floats(-0.01, 0.01), st.floats(0.9, 1.1)))
 def test_trip_windows_and_fraction_are_accepted_exactly_in_their_range(x):
     period, reversals = 0.001, 6
@@ -169,7 +168,6 @@ def test_parse_set_never_crashes_on_any_text(text):
     assert isinstance(parsed, dict)
 
 
-@settings(deadline=None)
 @given(st.text(max_size=30))
 def test_load_config_rejects_or_accepts_any_set_cleanly(text):
     """Any value either loads as a number >= 0 or is refused with one line naming the key."""
@@ -322,7 +320,7 @@ KEYS = sorted(f"{section}.{key}" for section, body in configs.defaults().items()
               for key in body)
 
 
-@settings(deadline=None, max_examples=300)
+@settings(max_examples=300)
 @given(st.dictionaries(st.sampled_from(KEYS + ["joints", "nonsense.key"]), ANY_VALUE, max_size=4))
 def test_random_configs_load_or_fail_in_one_line_naming_a_key(values):
     try:

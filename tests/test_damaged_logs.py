@@ -278,7 +278,7 @@ def flat(good, tmp_path_factory) -> Path:
     return rewrite(good, tmp_path_factory.mktemp("flat") / "flat.mcap", chunked=False)
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=200, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(damage=damage, layout=st.sampled_from(["zstd", "uncompressed", "unchunked"]))
 def test_random_damage_never_escapes_any_offline_tool(good, plain, flat, tmp_path, damage, layout):
     src = {"zstd": good, "uncompressed": plain, "unchunked": flat}[layout]
@@ -298,7 +298,7 @@ def tiny(tmp_path_factory) -> tuple[Path, Path]:
     return where / "t.mcap", rewrite(where / "t.mcap", where / "t-flat.mcap", chunked=False)
 
 
-@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=20, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(damage=damage, chunked=st.booleans())
 def test_random_damage_never_escapes_plot(tiny, tmp_path, damage, chunked):
     bad = damaged(tiny[0] if chunked else tiny[1], damage, tmp_path / "d.mcap")
@@ -439,7 +439,7 @@ CONFIG_KEYS = ["loop", "trajectory", "controller", "log", "joints", "safety"]
 SUMMARY_KEYS = ["exit_reason", "dropped_records", "frames_ignored", "glitches"]
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150)
 @given(config=st.dictionaries(st.sampled_from(CONFIG_KEYS), config_values, max_size=5),
        summary=st.dictionaries(st.sampled_from(SUMMARY_KEYS), config_values, max_size=4))
 def test_any_metadata_gives_a_result_or_a_log_error(config, summary, tmp_path_factory):

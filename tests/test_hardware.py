@@ -173,7 +173,7 @@ def test_after_an_overrun_the_gap_counts_in_the_age_and_the_speed(rig) -> None:
     assert hw.state.dq[0] == 30 * COUNT * 1000.0 / 3
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200)
 @given(st.lists(st.tuples(st.binary(min_size=0, max_size=8), st.binary(min_size=0, max_size=8)),
                 max_size=12))
 def test_any_encoder_payload_gives_a_sample_kind_and_never_a_wrong_position(payloads) -> None:

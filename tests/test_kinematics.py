@@ -11,7 +11,7 @@ from controller.kinematics import forward, inverse, jacobian
 L1, L2 = 0.45, 0.35
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300)
 @given(
     r=st.floats(abs(L1 - L2) + 1e-4, L1 + L2 - 1e-4),
     phi=st.floats(-math.pi, math.pi),
@@ -25,7 +25,7 @@ def test_round_trip_cartesian(r: float, phi: float, elbow: int) -> None:
     assert math.hypot(xb - x, yb - y) < 1e-9
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300)
 @given(q1=st.floats(-2.5, 2.5), q2=st.floats(0.05, 2.5))
 def test_round_trip_joint(q1: float, q2: float) -> None:
     x, y = forward(q1, q2, L1, L2)

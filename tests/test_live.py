@@ -152,7 +152,7 @@ def test_robot_time_as_log_time_on_request(tmp_path: Path) -> None:
     assert times == [round(t * 1e9) for t in log.records["t"].tolist()]
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60)
 @given(st.text(max_size=12))
 def test_live_flag_takes_host_port_or_says_why_in_one_line(spec: str) -> None:
     from hil.cli import BadInput, _live_sets
@@ -170,7 +170,7 @@ CHANNELS = [ServedChannel(1, "/a", "json", "x", "jsonschema", "{}"),
             ServedChannel(2, "/b", "json", "y", "jsonschema", "{}", latched=1)]
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40)
 @given(st.one_of(st.text(max_size=40), st.binary(max_size=40),
                  st.recursive(st.none() | st.booleans() | st.integers() | st.text(max_size=5),
                               lambda c: st.lists(c, max_size=3)

@@ -365,7 +365,7 @@ def test_a_classic_frame_longer_than_8_bytes_is_counted_malformed():
     assert emu.stats["rx"] == 1 and emu.stats["rx_malformed"] == 1
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300)
 @given(cob=st.integers(0, 0x7FF), data=st.binary(max_size=64), fd=st.booleans(), remote=st.booleans(),
        extended=st.booleans())
 def test_the_emulator_takes_any_frame_without_raising(cob, data, fd, remote, extended):

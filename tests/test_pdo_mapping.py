@@ -87,7 +87,7 @@ def test_cia301_mapping_sequence_and_its_refusals() -> None:
     assert rig.read(0x1A00, 2, "<I") == 0x60770010 and rig.read(0x1800, 2, "<B") == 1
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150)
 @given(
     st.lists(
         st.tuples(

@@ -69,7 +69,7 @@ def test_attach_sees_what_the_creator_pushed_and_shares_counters():
         ring.close()
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60)
 @given(capacity=st.integers(1, 9), ops=st.lists(st.integers(0, 12), min_size=1, max_size=40))
 def test_any_interleaving_loses_only_counted_items(capacity, ops):
     """ops: alternately a burst of n pushes and a pop of at most n slots."""

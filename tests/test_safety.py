@@ -194,7 +194,7 @@ def reference_oscillation_trip(sent: list[float], swing: float, reversals: int, 
     return None
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200)
 @given(
     st.lists(st.sampled_from([-1.0, -0.6, -0.5, -0.3, 0.0, 0.3, 0.5, 0.6, 1.0]), max_size=400),
     st.integers(2, 8),

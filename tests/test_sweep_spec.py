@@ -94,7 +94,7 @@ values = st.recursive(
     max_leaves=6)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300)
 @given(values)
 def test_a_value_reads_back_through_set_as_itself(value):
     key, _, text = set_text("a.b", value).partition("=")
@@ -114,7 +114,7 @@ specs = st.dictionaries(
     max_size=4)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300)
 @given(specs)
 def test_any_spec_gives_points_or_one_spec_error(spec):
     try:

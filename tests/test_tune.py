@@ -175,7 +175,7 @@ def test_the_shipped_spec_is_valid_and_gives_every_controller_the_same_budget():
     assert len(tune.train) == 3 and not set(tune.train) & set(tune.heldout)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200)
 @given(st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
                     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=12), inner,
                                                                                 max_size=5), max_leaves=20))
@@ -186,7 +186,7 @@ def test_any_document_is_a_tune_spec_or_one_spec_error(doc):
         assert "\n" not in str(err)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100)
 @given(st.dictionaries(st.sampled_from(["low", "high", "log", "step"]),
                        st.none() | st.booleans() | st.floats() | st.integers(-5, 500), max_size=4))
 def test_any_range_is_a_parameter_or_one_spec_error(rng):
