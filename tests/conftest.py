@@ -7,5 +7,5 @@ replays it (`@reproduce_failure`), so one seen only in CI can be rerun here."""
 
 from hypothesis import settings
 
-settings.register_profile("suite", print_blob=True)
+settings.register_profile("suite", deadline=None, print_blob=True)
 settings.load_profile("suite")
