@@ -3,6 +3,11 @@
 PyYAML implements YAML 1.1, where `1e-5` (no dot) is a string, not a float. Nobody who
 writes `phi: [1e-4, 1e-4]` means a string; YAML 1.2 and JSON read it as a number, and so
 does this loader, everywhere a config is read (lists and mappings included).
+
+Parsed by libyaml where PyYAML has it (its wheels do): the same documents, the same values,
+a tenth of the pure-Python parser's time, which every `hil` command pays for the defaults
+file at start-up. libyaml also refuses nesting past 1,000 levels with a YAMLError, where the
+Python parser runs into a RecursionError.
 """
 
 from __future__ import annotations
@@ -12,9 +17,12 @@ from typing import Any
 
 import yaml
 
+_SafeLoader = yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader
+_SafeDumper = yaml.CSafeDumper if yaml.__with_libyaml__ else yaml.SafeDumper
 
-class ConfigLoader(yaml.SafeLoader):
-    """yaml.SafeLoader whose floats follow YAML 1.2 (exponent without a dot allowed)."""
+
+class ConfigLoader(_SafeLoader):
+    """A safe loader whose floats follow YAML 1.2 (exponent without a dot allowed)."""
 
 
 ConfigLoader.yaml_implicit_resolvers = {
@@ -35,4 +43,9 @@ ConfigLoader.add_implicit_resolver(
 
 def load(text: str) -> Any:
     """The document in `text`, as yaml.safe_load would give it but for YAML 1.2 floats."""
-    return yaml.load(text, Loader=ConfigLoader)   # a SafeLoader: no arbitrary objects
+    return yaml.load(text, Loader=ConfigLoader)   # a safe loader: no arbitrary objects
+
+
+def dump(data: Any) -> str:
+    """`data` as a block-style YAML document in its own key order (yaml.safe_dump's output)."""
+    return yaml.dump(data, Dumper=_SafeDumper, sort_keys=False)

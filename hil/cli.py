@@ -18,10 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 import configs
-from configs import CONTROLLERS, ConfigError, get_dotted, to_dict
+from configs import CONTROLLERS, ConfigError, get_dotted, to_dict, yaml12
 from configs import load as load_config
 from drivers.bus import BusOpenError
 from hil.log.mcapio import LogError, PartialLogWarning
@@ -227,7 +225,7 @@ def _load(args: argparse.Namespace, extra: list[str]) -> tuple[configs.Config, s
         config = load_config(args.config, sets)
     header = [f"# effective configuration; profile: {args.config or 'configs/default.yaml'}"]
     header += [f"# --set {s}" for s in sets]
-    return config, "\n".join(header) + "\n" + yaml.safe_dump(to_dict(config), sort_keys=False)
+    return config, "\n".join(header) + "\n" + yaml12.dump(to_dict(config))
 
 
 def _bus_sets(spec: str | None) -> list[str]:
