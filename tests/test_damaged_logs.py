@@ -395,7 +395,13 @@ def test_messages_of_another_shape_are_skipped_and_said(good, tmp_path):
     assert d["events"] == [] and d["weights_samples"] == 0
     n_cyc = read_log(good).message_counts["/cycle"]
     assert f"/cycle: {(n_cyc + 1) // 2} of {n_cyc} messages not of its layout, skipped" in r.stderr
-    assert np.array_equal(read_log(foreign).records, read_log(good).records[1::2])
+    with pytest.warns(PartialLogWarning) as said:
+        kept = read_log(foreign).records
+    layout = {str(w.message).split(": ", 1)[1] for w in said} - {str(said[-1].message).split(": ", 1)[1]}
+    assert layout == {f"/cycle: {(n_cyc + 1) // 2} of {n_cyc} messages not of its layout, skipped",
+                      f"/events: {n_ev} of {n_ev} messages not of its layout, skipped",
+                      f"/weights: {n_w} of {n_w} messages not of its layout, skipped"}
+    assert np.array_equal(kept, read_log(good).records[1::2])
     assert f"/events: {n_ev} of {n_ev} messages not of its layout, skipped" in r.stderr
     assert f"/weights: {n_w} of {n_w} messages not of its layout, skipped" in r.stderr
     huge = rewrite(good, tmp_path / "w.mcap", schema=lambda t, n, e, d: (
