@@ -99,7 +99,8 @@ def _child(args: argparse.Namespace) -> int:
         return 0
     from bench.bench_cycle import run_cycles
 
-    res = run_cycles(args.kind, args.child_cycles, not args.no_log, Path(tempfile.mkdtemp()), False)
+    with tempfile.TemporaryDirectory() as logs:
+        res = run_cycles(args.kind, args.child_cycles, not args.no_log, Path(logs), False)
     print(json.dumps({"cycles": res["cycles"], "trip": res["trip"]}))
     return 0
 

@@ -35,17 +35,14 @@ class JointReference:
 
     def __init__(self, trajectory: TrajectoryConfig, robot: RobotConfig, period_s: float) -> None:
         tr = trajectory
-        self.kind = tr.kind
-        self.period_s = tr.period_s
-        self.approach_s = tr.approach_s
+        self.period_s = tr.period_s  # one lap (s)
         self.l1, self.l2 = robot.l1_m, robot.l2_m
         self.elbow = robot.elbow
-        self.omega = 2.0 * math.pi / self.period_s
-        self._p = p = np.zeros(_N)
-        p[_T0], p[_OMEGA], p[_FX] = period_s, self.omega, 2.0 if self.kind == "eight" else 1.0
+        self._p = p = np.zeros(_N)  # everything else the path needs lives only here
+        p[_T0], p[_OMEGA], p[_FX] = period_s, 2.0 * math.pi / tr.period_s, 2.0 if tr.kind == "eight" else 1.0
         p[_CX], p[_CY] = tr.centre_m
         p[_AX], p[_AY] = tr.amplitude_m
-        p[_L1], p[_L2], p[_ELBOW], p[_TA] = self.l1, self.l2, self.elbow, self.approach_s
+        p[_L1], p[_L2], p[_ELBOW], p[_TA] = self.l1, self.l2, self.elbow, tr.approach_s
         self._check_reachable()
 
     @classmethod
