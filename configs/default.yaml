@@ -118,18 +118,27 @@ controller:
     kd: [0.0, 0.0]
     bandwidth_hz: 0.0        # 0 = default of the tuning procedure
     derivative_filter_hz: 100.0
+    recovery_band: [.inf, .inf]   # rad; the recovery governor (see dtsmnac below); off: PID rides jolts out
+    recovery_limit: [5e-3, 5e-3]
+    recovery_hz: 16.0
   pid_ff:                    # PID + nominal-model feedforward on the reference (controller/pid_ff.py)
     kp: [0.0, 0.0]           # N·m/rad; 0 = derive, PID's procedure (see controller/pid.py)
     ki: [0.0, 0.0]           # N·m/(rad·s)
     kd: [0.0, 0.0]           # N·m·s/rad
     bandwidth_hz: 0.0        # 0 = default of the tuning procedure (8.98 Hz)
     derivative_filter_hz: 100.0
+    recovery_band: [.inf, .inf]   # rad; the recovery governor (see dtsmnac below); off: rides jolts out
+    recovery_limit: [5e-3, 5e-3]
+    recovery_hz: 16.0
   computed_torque:           # feedback linearisation on the nominal model (controller/computed_torque.py)
     kp: [0.0, 0.0]           # 1/s²; 0 = derive: 3ω²
     ki: [0.0, 0.0]           # 1/s³; 0 = derive: ω³
     kd: [0.0, 0.0]           # 1/s; 0 = derive: 3ω
     bandwidth_hz: 0.0        # ω/2π; 0 = PID's default (8.98 Hz)
     derivative_filter_hz: 100.0   # the filter of ė and of the q̇ in Ĉ(q, q̇) q̇ + f̂(q̇)
+    recovery_band: [.inf, .inf]   # rad; the recovery governor (see dtsmnac below); off at these gains
+    recovery_limit: [5e-3, 5e-3]
+    recovery_hz: 16.0
   dtsmnac:                   # what each does: controller/dtsmnac.py, docs/controller.md
     lambda: [40.0, 40.0]            # 1/s: e decays like (1 − λT0)^k on the surface
     kd: [130.0, 130.0]              # 1/s: reaching law, S(k+1) − S(k) = −K_d T0 S(k) − …
@@ -167,6 +176,12 @@ controller:
     kappa: 0.05                     # robust update signal c/(1 + κ c²), c in s_scale units
     integral_clip: 1e-4             # rad: e is clipped to ±this in the surface's sum
     adapt: true                     # false = frozen weights (the nominal-model law)
+    # The recovery governor (controller/governor.py): after a jolt (a payload picked up on the
+    # move) the law tracks q_ref + d, d kept so that |q − q_ref − d| ≤ recovery_band, decaying
+    # to 0 at recovery_hz (critically damped); .inf switches it off (the law as before).
+    recovery_band: [4e-4, 3e-4]     # rad (~27, ~20 counts); wider ones measured to limit-cycle (docs/controller.md)
+    recovery_limit: [5e-3, 5e-3]    # rad: the most d may hold; a stalled arm's law still reaches the clamp
+    recovery_hz: 24.0               # Hz: how fast the governed reference returns to q_ref
 
 # The emulator's true plant. The default scenario deliberately differs from the paper's
 # nominal model (the uncertainty Δ of eq. (3)): a payload and mismatched friction.

@@ -24,3 +24,4 @@ controller:
     regressor: state                # ζ of (23): the (predicted) measured state, not the reference
     integral_clip: 1000.0           # the sum of (13) unclipped
     leakage: 0.0                    # no σ-modification: only the projection onto Ω_θ bounds θ̂
+    recovery_band: [.inf, .inf]     # no recovery governor: the law meets a jolt as printed

@@ -172,6 +172,9 @@ class PidConfig:
     kd: tuple[float, float] = num(0.0, 1e6)
     bandwidth_hz: float = num(0.0, 500.0)       # 0 = default of the tuning procedure
     derivative_filter_hz: float = _pos(1e4)
+    recovery_band: tuple[float, float] = _pos(1.0, inf_ok=True)   # rad; .inf: no governor
+    recovery_limit: tuple[float, float] = num(0.0, 1.0)           # rad: the most |d| may be
+    recovery_hz: float = _pos(1e3)
 
 
 @dataclass(frozen=True)
@@ -183,6 +186,9 @@ class ComputedTorqueConfig:
     kd: tuple[float, float] = num(0.0, 1e6)     # 1/s; 0 = derived (3ω)
     bandwidth_hz: float = num(0.0, 500.0)       # 0 = default of the tuning procedure (PID's)
     derivative_filter_hz: float = _pos(1e4)
+    recovery_band: tuple[float, float] = _pos(1.0, inf_ok=True)   # rad; .inf: no governor
+    recovery_limit: tuple[float, float] = num(0.0, 1.0)           # rad: the most |d| may be
+    recovery_hz: float = _pos(1e3)
 
 
 @dataclass(frozen=True)
@@ -225,6 +231,9 @@ class DtsmnacConfig:
     kappa: float = num(0.0, 1e6)
     integral_clip: float = _pos(1e3)
     adapt: bool = field()
+    recovery_band: tuple[float, float] = _pos(1.0, inf_ok=True)   # rad; .inf: no governor
+    recovery_limit: tuple[float, float] = num(0.0, 1.0)           # rad: the most |d| may be
+    recovery_hz: float = _pos(1e3)
 
 
 @dataclass(frozen=True)

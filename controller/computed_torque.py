@@ -25,6 +25,7 @@ import numpy as np
 from configs.schema import ComputedTorqueConfig
 from controller import nominal
 from controller.base import Controller, ControlTask, Samples
+from controller.governor import RecoveryGovernor
 from controller.pid import Gains, PidCore, bandwidth_rad_s, configured_or_derived, mid_pose_inertia
 from controller.reference_rates import ReferenceRates
 
@@ -50,9 +51,11 @@ class ComputedTorque(Controller):
         self.core = PidCore(kp, ki, kd, task.period_s, params.derivative_filter_hz, accel_limit)
         self.rates = ReferenceRates(task.period_s)
         self._v = [0.0, 0.0]
+        self.governor = RecoveryGovernor.of(params, task.period_s)
 
     def reset(self, q0: np.ndarray) -> None:
         self.core.reset(q0)
+        self.governor.reset()
         self.rates.reset()
         self.tau[:] = 0.0
         self.s[:] = 0.0
@@ -69,6 +72,7 @@ class ComputedTorque(Controller):
         samples: Samples,
     ) -> np.ndarray:
         core, out, internals, lim = self.core, self.tau, self.internals, self.limit
+        q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
         core.update(q, q_ref, samples.age.tolist())
         rates = self.rates.update(q_ref, q_ref_next)
         acc = (rates[4], rates[5])

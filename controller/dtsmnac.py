@@ -77,6 +77,7 @@ import numpy as np
 from configs.schema import DtsmnacConfig
 from controller import nominal, rbf
 from controller.base import N_INTERNALS, Controller, ControlTask, Samples
+from controller.governor import RecoveryGovernor
 from controller.kinematics import inverse
 from controller.rbf import RBFLayer, RBFWeights
 from controller.trajectory import JointReference
@@ -180,6 +181,7 @@ class DTSMNAC(Controller):
         self._out = np.zeros(4 + N_INTERNALS)
         self.tau, self.s, self.internals = self._out[:2], self._out[2:4], self._out[4:]
         self.update_sign = 1.0   # +1: θ̂ moves opposite to (39)-(41)'s θ̃ (derived from (38))
+        self.governor = RecoveryGovernor.of(p, t0)
         self.reset(np.zeros(2))
 
     def _constants(self, p: DtsmnacConfig, limit: tuple[float, float], t0: float) -> np.ndarray:
@@ -236,6 +238,7 @@ class DTSMNAC(Controller):
         q1, q2 = float(q0[0]), float(q0[1])
         self._est[:] = (q1, q2, q1, q2)   # filtered q(k−1), prediction q̂(k|k−1)
         self._out[:] = 0.0
+        self.governor.reset()
 
     def weights(self) -> np.ndarray:
         """[θ_F, θ_G, θ_δ] flattened row by row (joint 1 then joint 2)."""
@@ -249,6 +252,7 @@ class DTSMNAC(Controller):
         self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray,
         samples: Samples,
     ) -> np.ndarray:
+        q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
         _step(self._c, self._st, self._k, q, q_ref, q_ref_next, tau_last, samples.age, self._out,
               self._zeta_net.table, self._fg.theta, self._fg.y, self._ring_xi,
               self._ups_net.table, self._d.theta, self._d.y, self._ring_chi)

@@ -32,6 +32,7 @@ import numpy as np
 from configs.schema import PidConfig
 from controller import nominal
 from controller.base import Controller, ControlTask, Samples
+from controller.governor import RecoveryGovernor
 from controller.kinematics import inverse
 
 PHASE_BUDGET_RAD = math.pi / 6.0
@@ -155,9 +156,11 @@ class PID(Controller):
         self.limit = list(task.torque_limit_nm)
         kp, ki, kd, _ = derive_gains(params, task)
         self.core = PidCore(kp, ki, kd, task.period_s, params.derivative_filter_hz, self.limit)
+        self.governor = RecoveryGovernor.of(params, task.period_s)
 
     def reset(self, q0: np.ndarray) -> None:
         self.core.reset(q0)
+        self.governor.reset()
         self.tau[:] = 0.0
         self.s[:] = 0.0
         self.internals[:] = 0.0
@@ -171,6 +174,7 @@ class PID(Controller):
         samples: Samples,
     ) -> np.ndarray:
         core, out, internals = self.core, self.tau, self.internals
+        q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
         ff = self.feedforward(q_ref, q_ref_next)
         core.update(q, q_ref, samples.age.tolist())   # one conversion: per-joint numpy costs more
         for j in (0, 1):
