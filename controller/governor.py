@@ -55,7 +55,8 @@ class RecoveryGovernor:
         self.q_ref_next = np.zeros(2)
 
     @classmethod
-    def of(cls, params: PidConfig | ComputedTorqueConfig | DtsmnacConfig, period_s: float) -> RecoveryGovernor:
+    def of(cls, params: PidConfig | ComputedTorqueConfig | DtsmnacConfig, period_s: float,
+           ) -> RecoveryGovernor:
         """The governor a controller's section configures (its recovery_* keys)."""
         return cls(params.recovery_band, params.recovery_limit, params.recovery_hz, period_s)
 

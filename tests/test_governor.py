@@ -76,7 +76,7 @@ def test_the_offset_never_exceeds_its_limit() -> None:
         r = np.full(2, 1e-4 * k)
         out, _ = g.references(arm, r, rn, FRESH)
     assert g.offset.tolist() == [-5e-3, -5e-3]
-    assert (arm - out).tolist() == pytest.approx((arm - r + 5e-3).tolist(), abs=1e-15)   # the rest: -14.9 mrad
+    assert (arm - out).tolist() == pytest.approx((arm - r + 5e-3).tolist(), abs=1e-15)  # the rest
 
 
 def test_a_stale_sample_moves_nothing() -> None:
@@ -98,7 +98,7 @@ def test_a_pick_up_the_law_alone_cannot_take_ends_in_a_limit_cycle_without_the_g
 
 
 @pytest.mark.parametrize("pick", [PICK_13, PICK_17])
-def test_with_the_governor_the_law_rides_it_out_and_is_back_at_its_steady_error_a_lap_later(pick: str) -> None:
+def test_with_the_governor_the_law_rides_it_out_and_is_steady_again_a_lap_later(pick: str) -> None:
     r = run(config(pick), 32.0)
     err = r.cartesian_error()
     assert np.max(np.abs(r.q - r.q_ref)) < 0.005
