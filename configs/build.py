@@ -17,7 +17,7 @@ from functools import cache
 from typing import Any
 
 from configs.pdo import RPDO_ROLES, TPDO_ROLES, layout_problem
-from configs.schema import Check, Config
+from configs.schema import MIN_JERK_PEAK_ACCEL, MIN_JERK_PEAK_SPEED, Check, Config
 
 
 class ConfigError(ValueError):
@@ -210,6 +210,37 @@ def check_relations(c: Config) -> None:
     for i, d in enumerate(c.plant.disturbance):
         if d.kind == "sine" and d.freq_hz <= 0.0:
             fail(f"plant.disturbance[{i}].freq_hz", "must be > 0 for a sine")
+    if c.trajectory.kind == "pick_place":
+        _check_pick_place(c)
+
+
+def _check_pick_place(c: Config) -> None:
+    """Both places and the line between them within reach, the gripper acting inside the dwell,
+    and a lap slow enough that the minimum-jerk moves keep their speed and acceleration limits."""
+    pp, key = c.trajectory.pick_place, "trajectory.pick_place"
+    if pp.grip_s >= pp.dwell_s:
+        fail(f"{key}.grip_s", f"must be shorter than {key}.dwell_s ({pp.dwell_s:g} s): the gripper "
+             "acts while the arm stands still")
+    (ax, ay), (bx, by) = pp.pick_m, pp.place_m
+    dx, dy = bx - ax, by - ay
+    distance = math.hypot(dx, dy)
+    if distance == 0.0:
+        fail(f"{key}.place_m", f"must differ from {key}.pick_m")
+    inner, outer = abs(c.robot.l1_m - c.robot.l2_m), c.robot.l1_m + c.robot.l2_m
+    for name, (x, y) in (("pick_m", pp.pick_m), ("place_m", pp.place_m)):
+        if not inner <= math.hypot(x, y) <= outer:
+            fail(f"{key}.{name}", f"({x:g}, {y:g}) m is out of reach: the arm reaches {inner:g} to {outer:g} m "
+                 "from its base (robot.l1_m, robot.l2_m)")
+    u = min(max(-(ax * dx + ay * dy) / distance**2, 0.0), 1.0)   # the line's point nearest the base
+    if math.hypot(ax + u * dx, ay + u * dy) < inner:
+        fail(f"{key}.place_m", f"the line from pick_m passes within {inner:g} m of the base, out of reach")
+    move_min = max(MIN_JERK_PEAK_SPEED * distance / pp.max_speed_m_s,
+                   math.sqrt(MIN_JERK_PEAK_ACCEL * distance / pp.max_accel_m_s2))
+    lap_min = 2.0 * (move_min + pp.dwell_s)
+    if c.trajectory.period_s < lap_min * (1.0 - 1e-12):
+        fail("trajectory.period_s", f"must be at least {lap_min:.4g} s for pick_place: its {distance:g} m "
+             f"moves would exceed {key}.max_speed_m_s {pp.max_speed_m_s:g} or max_accel_m_s2 "
+             f"{pp.max_accel_m_s2:g} (got {c.trajectory.period_s:g} s)")
 
 
 def _check_ids(c: Config) -> None:

@@ -109,6 +109,15 @@ trajectory:
   centre_m: [0.0, 0.55]
   amplitude_m: [0.30, 0.20]
   approach_s: 2.0            # smooth blend from the measured pose onto the trajectory
+  pick_place:                # kind pick_place: pick -> place -> pick in one lap (period_s), straight
+                             # minimum-jerk moves of (period_s - 2 dwell_s)/2 each; the lap starts at pick
+    pick_m: [0.30, 0.45]     # where the part is picked up (x, y), m
+    place_m: [-0.30, 0.45]   # where it is put down; the line between must be within reach
+    dwell_s: 0.5             # standing still at each end
+    grip_s: 0.15             # the plant grips / lets go this long after the arm arrives; < dwell_s
+    max_speed_m_s: 1.0       # a period whose moves peak above this (1.875 D/T) is refused
+    max_accel_m_s2: 2.0      # ... or above this (5.7735 D/T²)
+    settle_tolerance_m: 5e-5 # settled: within this of the target (hil inspect's settling time)
 
 controller:
   kind: dtsmnac              # dtsmnac | pid | pid_ff | computed_torque (--controller sets it)
@@ -172,6 +181,8 @@ controller:
 # nominal model (the uncertainty Δ of eq. (3)): a payload and mismatched friction.
 plant:
   payload_kg: 1.0
+  part_kg: 4.0               # pick_place: the part's mass, added to payload_kg while it is held;
+                             # the plant grips and releases it by itself, the controller is not told
   scale:
     inertia: 1.0
     viscous: 1.15

@@ -156,13 +156,46 @@ class SafetyConfig:
     oscillation_window_s: float = _pos(1e6)
 
 
+# Peaks of the minimum-jerk profile s(u) = 10u³ − 15u⁴ + 6u⁵ over a move of length D in time
+# T: speed 15/8 · D/T (at u = ½), acceleration 10/√3 · D/T² (at u = ½ ∓ √3/6).
+MIN_JERK_PEAK_SPEED = 15.0 / 8.0
+MIN_JERK_PEAK_ACCEL = 10.0 / math.sqrt(3.0)
+
+
+@dataclass(frozen=True)
+class PickPlaceConfig:
+    """`trajectory.kind: pick_place`: straight minimum-jerk moves between two places (m), a
+    dwell at each; the plant grips the part grip_s after each arrival (numeric/pick_place.py)."""
+
+    pick_m: tuple[float, float] = num(-20.0, 20.0)
+    place_m: tuple[float, float] = num(-20.0, 20.0)
+    dwell_s: float = _pos(1e4)
+    grip_s: float = num(0.0, 1e4)               # < dwell_s (configs/build.py)
+    max_speed_m_s: float = _pos(100.0)
+    max_accel_m_s2: float = _pos(1e4)
+    settle_tolerance_m: float = _pos(1.0)
+
+
 @dataclass(frozen=True)
 class TrajectoryConfig:
-    kind: str = choice("ellipse", "eight")
+    kind: str = choice("ellipse", "eight", "pick_place")
     period_s: float = num(0.1, 1e5)              # one lap; shorter ones no arm follows
     centre_m: tuple[float, float] = num(-20.0, 20.0)
     amplitude_m: tuple[float, float] = num(0.0, 20.0)
     approach_s: float = num(0.0, 1e5)
+    pick_place: PickPlaceConfig = field()
+
+    def mid_point(self) -> tuple[float, float]:
+        """The middle of the path (m), where the controllers take their mid pose: the centre of
+        the ellipse and the eight, halfway between the two places of pick_place."""
+        if self.kind != "pick_place":
+            return self.centre_m
+        (ax, ay), (bx, by) = self.pick_place.pick_m, self.pick_place.place_m
+        return 0.5 * (ax + bx), 0.5 * (ay + by)
+
+    def move_s(self) -> float:
+        """How long each of pick_place's two moves lasts: the lap less its two dwells, halved."""
+        return 0.5 * (self.period_s - 2.0 * self.pick_place.dwell_s)
 
 
 @dataclass(frozen=True)
@@ -266,6 +299,7 @@ class PayloadChange:
 @dataclass(frozen=True)
 class PlantConfig:
     payload_kg: float = num(0.0, 1e3, inf_ok=True)   # .inf: an immovable arm (blocked-arm tests)
+    part_kg: float = num(0.0, 1e3)                   # pick_place: carried from pick to place
     scale: PlantScale = field()
     stiction_ratio: float = num(1.0, 100.0)
     substeps: int = num(1, 1000)

@@ -151,7 +151,7 @@ class DTSMNAC(Controller):
         m, md, n = p.neurons, p.neurons_delta, p.history
         self.m, self.n = m, n
         rb = task.robot
-        cx, cy = task.trajectory.centre_m
+        cx, cy = task.trajectory.mid_point()
         self._qc = inverse(cx, cy, rb.l1_m, rb.l2_m, rb.elbow)
         rng = np.random.default_rng(p.seed)
         drawn = rng.uniform(-1.0, 1.0, size=(md, _ups_size(n)))

@@ -41,7 +41,7 @@ Gains = tuple[list[float], list[float], list[float], float]   # kp, ki, kd per j
 def mid_pose_q2(task: ControlTask) -> float:
     """Elbow angle at the trajectory centre: the linearisation point of the tuning."""
     rb = task.robot
-    cx, cy = task.trajectory.centre_m
+    cx, cy = task.trajectory.mid_point()
     return inverse(cx, cy, rb.l1_m, rb.l2_m, rb.elbow)[1]
 
 

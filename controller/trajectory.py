@@ -7,6 +7,11 @@
     X = cx + ax sin(2ω t),  Y = cy + ay cos(ω t)
 which starts at the same point (cx, cy + ay) and crosses itself at the centre (cx, cy) at
 t = T/4 and 3T/4.
+`pick_place` goes back and forth on the straight line between trajectory.pick_place.pick_m
+and place_m, minimum-jerk moves with a dwell at each end, starting at the pick place at rest:
+    (X, Y) = pick + σ(t) (place − pick)
+with σ the lap's fraction of the way (numeric/pick_place.py, which the plant's gripper and
+the log's analysis time themselves by too).
 
 Approach: the arm starts wherever it is. Over trajectory.approach_s the reference blends
 from the measured pose q0 onto the moving joint trajectory,
@@ -25,9 +30,11 @@ import numpy as np
 from configs.schema import Config, RobotConfig, TrajectoryConfig
 from controller.kinematics import angles, elbow_cosine, forward, inverse
 from numeric.jit import kernel
+from numeric.pick_place import fraction, min_jerk
 
 # The reference's numbers, in one array for its compiled fill.
-(_T0, _OMEGA, _FX, _CX, _CY, _AX, _AY, _L1, _L2, _ELBOW, _TA, _Q01, _Q02, _N) = range(14)
+(_T0, _OMEGA, _FX, _CX, _CY, _AX, _AY, _L1, _L2, _ELBOW, _TA, _Q01, _Q02,
+ _PP, _LAP, _DWELL, _MOVE, _PX, _PY, _DX, _DY, _N) = range(22)
 
 
 class JointReference:
@@ -43,6 +50,10 @@ class JointReference:
         p[_CX], p[_CY] = tr.centre_m
         p[_AX], p[_AY] = tr.amplitude_m
         p[_L1], p[_L2], p[_ELBOW], p[_TA] = self.l1, self.l2, self.elbow, tr.approach_s
+        if tr.kind == "pick_place":
+            (ax, ay), (bx, by) = tr.pick_place.pick_m, tr.pick_place.place_m
+            p[_PP], p[_LAP], p[_DWELL], p[_MOVE] = 1.0, tr.period_s, tr.pick_place.dwell_s, tr.move_s()
+            p[_PX], p[_PY], p[_DX], p[_DY] = ax, ay, bx - ax, by - ay
         self._check_reachable()
 
     @classmethod
@@ -76,6 +87,9 @@ class JointReference:
 
 @kernel()
 def _path(p: np.ndarray, t: float) -> tuple[float, float]:
+    if p[_PP] != 0.0:
+        f = fraction(t, p[_LAP], p[_DWELL], p[_MOVE])
+        return p[_PX] + f * p[_DX], p[_PY] + f * p[_DY]
     w = p[_OMEGA] * t
     return p[_CX] + p[_AX] * math.sin(p[_FX] * w), p[_CY] + p[_AY] * math.cos(w)
 
@@ -89,8 +103,7 @@ def _point(p: np.ndarray, t: float) -> tuple[float, float, float, float]:
     ta = p[_TA]
     if t >= ta:
         return a, b, x, y
-    u = t / ta
-    s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+    s = min_jerk(t / ta)
     q01, q02 = p[_Q01], p[_Q02]
     return q01 + s * (a - q01), q02 + s * (b - q02), x, y
 

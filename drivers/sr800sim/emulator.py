@@ -87,7 +87,7 @@ class Emulator:
         proto = config.protocol
         self.ids = ids = protocol.ProtocolIds.from_config(proto)
         self._sync_id = ids.sync_id
-        self.plant = plant if plant is not None else SR800Plant(config.plant, config.robot, self.period_s)
+        self.plant = plant if plant is not None else SR800Plant.of(config)
         self.stats: dict[str, int] = dict.fromkeys(STAT_KEYS, 0)
         settings = config.faults
         self.faults = FaultInjector(settings, self.stats)

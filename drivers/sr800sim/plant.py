@@ -39,6 +39,7 @@ import numpy as np
 
 from configs.schema import Config, Disturbance, PlantConfig, RobotConfig
 from numeric.jit import kernel
+from numeric.pick_place import Schedule
 
 # Paper eq. (2) inertia constants (kg·m²) and friction (N·m·s/rad, N·m).
 A1, B_COS, A2, A3 = 1.7277, 0.0954, 0.0918, 0.9184
@@ -58,7 +59,8 @@ _A1, _B, _A2, _A3, _VISC1, _VISC2, _FC1, _FC2, _FS1, _FS2, _STOP1, _STOP2 = rang
 class SR800Plant:
     """Two-joint SR-800 arm: state q, dq (rad, rad/s) and robot time t (s)."""
 
-    def __init__(self, plant: PlantConfig, robot: RobotConfig, period_s: float) -> None:
+    def __init__(self, plant: PlantConfig, robot: RobotConfig, period_s: float,
+                 grips: Schedule | None = None) -> None:
         self.period_s = period_s
         self.substeps = plant.substeps
         self.l1, self.l2 = robot.l1_m, robot.l2_m
@@ -76,6 +78,10 @@ class SR800Plant:
         rows = [_disturbance_row(d) for d in plant.disturbance]
         self._dist = np.array(rows, dtype=float).reshape(len(rows), 6)
         self._changes = sorted((ch.at_s, ch.payload_kg) for ch in plant.payload_change)
+        # pick_place: the part the gripper holds on top of the payload, and its next event
+        self._grips, self._part_kg, self._base = grips, plant.part_kg, plant.payload_kg
+        self._grip_e, self._held = 0, False   # the next gripper event; whether the part is held
+        self._grip_at = grips.grip(0)[0] if grips is not None else math.inf
         self._set_payload(plant.payload_kg)
         q0 = plant.q0_rad
         self.x = np.array([q0[0], q0[1], 0.0, 0.0])   # the state q1, q2, q̇1, q̇2 (q and dq view it)
@@ -84,11 +90,14 @@ class SR800Plant:
 
     @classmethod
     def of(cls, config: Config) -> SR800Plant:
-        """The plant a run emulates: its arm, stepped at its period."""
-        return cls(config.plant, config.robot, config.loop.period_s)
+        """The plant a run emulates: its arm, stepped at its period, gripping the part by
+        itself when the trajectory is pick_place."""
+        grips = Schedule.of(config.trajectory) if config.trajectory.kind == "pick_place" else None
+        return cls(config.plant, config.robot, config.loop.period_s, grips)
 
     @property
     def payload_kg(self) -> float:
+        """What the tip carries now: plant.payload_kg (as payload_change left it) + the part if held."""
         return self._payload
 
     def _set_payload(self, kg: float) -> None:
@@ -123,8 +132,8 @@ class SR800Plant:
     def step(self, tau: Sequence[float] | np.ndarray, dt: float | None = None) -> None:
         """Advance dt (default loop.period_s) holding joint torque tau (N·m).
 
-        A payload change due within the step splits it: the substeps before the change,
-        the change (momentum exchange, in Python: it happens once), the substeps after."""
+        A payload change or gripper event due within the step splits it: the substeps before
+        it, the change (momentum exchange, in Python: it happens once), the substeps after."""
         if dt is None:
             dt = self.period_s
         n = self.substeps
@@ -133,23 +142,36 @@ class SR800Plant:
         t0 = self.t
         k = 0
         changes = self._changes
-        while changes and changes[0][0] <= t0 + (n - 1) * h:
+        last = t0 + (n - 1) * h
+        while (changes and changes[0][0] <= last) or self._grip_at <= last:
+            at = changes[0][0] if changes and changes[0][0] <= self._grip_at else self._grip_at
             kc = k
-            while t0 + kc * h < changes[0][0]:
+            while t0 + kc * h < at:
                 kc += 1
             _substeps(self.x, self._c, self._dist, t1, t2, t0, h, k, kc)
-            self._pick_payload()
+            self._apply_next_change()
             k = kc
         _substeps(self.x, self._c, self._dist, t1, t2, t0, h, k, n)
         self.t = t0 + n * h
 
-    def _pick_payload(self) -> None:
-        """Apply the next payload change to the state.
+    def _apply_next_change(self) -> None:
+        """The earlier of the next payload change and the next gripper event (a tie: the
+        payload change first); the tip then carries the payload plus the part if held."""
+        if self._changes and self._changes[0][0] <= self._grip_at:
+            self._base = self._changes.pop(0)[1]
+        else:
+            assert self._grips is not None
+            self._held = self._grips.grip(self._grip_e)[1]
+            self._grip_e += 1
+            self._grip_at = self._grips.grip(self._grip_e)[0]
+        self._pick_payload(self._base + (self._part_kg if self._held else 0.0))
+
+    def _pick_payload(self, kg: float) -> None:
+        """Carry `kg` from now on, exchanging momentum with the arm.
 
         Gripping a payload at rest is an inelastic collision: generalized momentum M q̇ is
         conserved. Releasing one leaves q̇ unchanged (the payload leaves with its speed).
         """
-        _, kg = self._changes.pop(0)
         q2, v1, v2 = float(self.x[1]), float(self.x[2]), float(self.x[3])
         m11, m12, m22 = self.mass_matrix(q2)
         p1, p2 = m11 * v1 + m12 * v2, m12 * v1 + m22 * v2

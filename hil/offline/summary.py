@@ -17,7 +17,8 @@ from configs import ConfigError, get_dotted
 from drivers.protocol import JointScaling
 from hil.log.mcapio import LogData, read_log
 from hil.log.record import FLAG_STOPPING
-from hil.offline import analysis
+from hil.offline import analysis, moves
+from numeric.pick_place import Schedule
 
 
 def period_of(log: LogData) -> float:
@@ -41,6 +42,18 @@ def clamp_of(config: dict) -> tuple[list[float], list[float]] | None:
             [s.nm_per_unit for s in scaling])
 
 
+def move_metrics_of(log: LogData, period: float) -> dict[str, Any]:
+    """pick_place's per-move metrics, timed by the schedule of the config the log stored; all
+    null for another path kind (or a pick_place log whose config does not check)."""
+    if get_dotted(log.config, "trajectory.kind") != "pick_place":
+        return moves.not_applicable()
+    try:
+        tr = configs.from_mapping(log.config).trajectory
+    except ConfigError:
+        return moves.not_applicable()
+    return moves.move_metrics(log.records, Schedule.of(tr), tr.pick_place.settle_tolerance_m, period)
+
+
 def summarize_log(log: LogData) -> dict[str, Any]:
     """The inspect object for a log already read (compare and plot share it)."""
     period = period_of(log)
@@ -60,6 +73,7 @@ def summarize_log(log: LogData) -> dict[str, Any]:
         "t_last_s": float(rec["t"][-1]) if len(rec) else 0.0,
     }
     d.update(analysis.summarize(rec, period, lap_s, pacing, clamp_of(log.config)))
+    d.update(move_metrics_of(log, period))
     s = log.summary or {}
     d["exit_reason"] = s.get("exit_reason", "unknown (log unfinished)" if not log.complete else "unknown")
     d["dropped_records"] = int(s.get("dropped_records", 0))
@@ -98,6 +112,20 @@ def _opt(v: float | list[float] | None, scale: float, fmt: str, unit: str) -> st
     return f"{v * scale:{fmt}} {unit}"
 
 
+def _spread(v: dict[str, float | None] | None, scale: float, fmt: str, unit: str) -> str:
+    """A pick_place aggregate: max, median and the last lap's max; "n/a" for another path kind."""
+    if v is None:
+        return "n/a"
+    return (f"max {_opt(v['max'], scale, fmt, unit)}   median {_opt(v['median'], scale, fmt, unit)}"
+            f"   last lap max {_opt(v['last_lap_max'], scale, fmt, unit)}")
+
+
+def _moves_row(d: dict[str, Any]) -> str:
+    if d["moves"] is None:
+        return "n/a"
+    return f"{len(d['moves'])} complete, {d['moves_unsettled']} not settled within the dwell"
+
+
 NOT_REAL_TIME = "   (lockstep: wall time of an unpaced run, not a real-time figure)"
 
 
@@ -118,6 +146,11 @@ def format_inspect(d: dict[str, Any]) -> str:
                          + ("   (run shorter than a lap: whole run)" if d["last_lap_partial"] else "")),
         ("per-lap RMS", "  ".join(f"{x * 1e6:.2f}" for x in d["per_lap_rms_cartesian_error_m"]) + " µm"
                         if d["per_lap_rms_cartesian_error_m"] else "-"),
+        ("pick_place moves", _moves_row(d)),
+        ("settling time", _spread(d["move_settle_time_s"], 1e3, ".1f", "ms")),
+        ("overshoot", _spread(d["move_overshoot_m"], 1e6, ".2f", "µm")),
+        ("end-of-dwell error", _spread(d["move_end_of_dwell_error_m"], 1e6, ".2f", "µm")),
+        ("peak move error", _spread(d["move_peak_error_m"], 1e6, ".2f", "µm")),
         ("IAE / ISE Cartesian", _opt(d["iae_cartesian_error_m_s"], 1e6, ".3f", "µm·s") + "   "
                                 + _opt(d["ise_cartesian_error_m2_s"], 1e12, ".3f", "µm²·s")),
         ("IAE joint", _opt(d["iae_joint_error_rad_s"], 1e3, ".4f", "mrad·s")),
