@@ -231,13 +231,13 @@ def _check_pick_place(c: Config) -> None:
         if not inner <= math.hypot(x, y) <= outer:
             fail(f"{key}.{name}", f"({x:g}, {y:g}) m is out of reach: the arm reaches {inner:g} to {outer:g} m "
                  "from its base (robot.l1_m, robot.l2_m)")
-    u = min(max(-(ax * dx + ay * dy) / distance**2, 0.0), 1.0)   # the line's point nearest the base
+    u = min(max(-(ax * dx + ay * dy) / distance / distance, 0.0), 1.0)   # the point nearest the base
     if math.hypot(ax + u * dx, ay + u * dy) < inner:
         fail(f"{key}.place_m", f"the line from pick_m passes within {inner:g} m of the base, out of reach")
     move_min = max(MIN_JERK_PEAK_SPEED * distance / pp.max_speed_m_s,
                    math.sqrt(MIN_JERK_PEAK_ACCEL * distance / pp.max_accel_m_s2))
     lap_min = 2.0 * (move_min + pp.dwell_s)
-    if c.trajectory.period_s < lap_min * (1.0 - 1e-12):
+    if c.trajectory.period_s < lap_min * (1.0 - 1e-12) or c.trajectory.move_s() <= 0.0:
         fail("trajectory.period_s", f"must be at least {lap_min:.4g} s for pick_place: its {distance:g} m "
              f"moves would exceed {key}.max_speed_m_s {pp.max_speed_m_s:g} or max_accel_m_s2 "
              f"{pp.max_accel_m_s2:g} (got {c.trajectory.period_s:g} s)")
