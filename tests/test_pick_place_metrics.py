@@ -97,9 +97,13 @@ def test_hil_run_pick_place_then_inspect_has_the_metrics_and_an_ellipse_has_them
     peak = d["move_peak_error_m"]
     assert peak["max"] == move["peak_error_m"] and peak["last_lap_max"] is None
     assert "settling time           max 0.0 ms" in r.stdout
+    assert hil("plot", "pp.mcap", "--out", "figs", cwd=tmp_path).returncode == 0
+    assert (tmp_path / "figs" / "moves.png").stat().st_size > 10_000
     r = hil("run", "--no-progress", "--controller", "pid", "--duration", "3", "--log", "e.mcap", cwd=tmp_path)
     d = json.loads(hil("inspect", "e.mcap", "--json", cwd=tmp_path).stdout)
     assert all(d[k] is None for k in KEYS)
+    assert hil("plot", "e.mcap", "--out", "efigs", cwd=tmp_path).returncode == 0
+    assert not (tmp_path / "efigs" / "moves.png").exists()
     table = format_inspect(d)
     assert "pick_place moves        n/a" in table and "settling time           n/a" in table
 

@@ -28,7 +28,7 @@ from hil.log.mcapio import LogData, read_log  # noqa: E402
 from hil.log.record import FLAG_APPROACH, FLAG_STOPPING  # noqa: E402
 from hil.offline import analysis  # noqa: E402
 from hil.offline.outputs import check_output, check_output_dir  # noqa: E402
-from hil.offline.summary import clamp_of, period_of  # noqa: E402
+from hil.offline.summary import clamp_of, move_metrics_of, period_of  # noqa: E402
 
 MAX_POINTS = 20000
 MAX_LAPS = 1000          # more laps than this (a damaged robot time) are not drawn one by one
@@ -542,6 +542,57 @@ def fig_timing(log: LogData) -> Figure:
     return fig
 
 
+# --- pick_place moves ---------------------------------------------------------------------
+
+MOVES_FIGURE = "moves.png"
+MAX_MOVES_DRAWN = 40
+FLOOR_UM = 0.1           # the log axis's floor: a perfect cycle is drawn here
+
+
+def fig_moves(log: LogData) -> Figure | None:
+    """pick_place: per move, the distance to its target against time from the planned arrival,
+    the move's tracking error before it, the settle tolerance as a band and each settling
+    time marked; None for another path kind or a run without a complete move."""
+    d = move_metrics_of(log, period_of(log))
+    if not d["moves"]:
+        return None
+    tol = float(get_dotted(log.config, "trajectory.pick_place.settle_tolerance_m"))
+    dwell = float(get_dotted(log.config, "trajectory.pick_place.dwell_s"))
+    r = log.records[analysis.tracking_mask(log.records)]
+    fig, axes = _new(1, 1, (11, 5))
+    ax = axes[0, 0]
+    ax.axhspan(FLOOR_UM, tol * 1e6, color="palegreen", alpha=0.5, lw=0,
+               label=f"settle tolerance {tol * 1e6:g} µm")
+    for i, mv in enumerate(d["moves"][-MAX_MOVES_DRAWN:]):
+        colour = f"C{i % 10}"
+        inside = (r["t"] >= mv["start_s"]) & (r["t"] < mv["end_s"] + dwell)
+        part = r[inside]
+        target = np.array(log_target(log, mv))
+        to_target = np.hypot(*(part["xy"] - target).T)
+        tracking = np.hypot(*(part["xy"] - part["xy_ref"]).T)
+        dt = part["t"] - mv["end_s"]
+        moving = dt < 0
+        ax.plot(dt[moving], np.maximum(tracking[moving] * 1e6, FLOOR_UM), lw=0.7, color=colour, alpha=0.6)
+        ax.plot(dt[~moving], np.maximum(to_target[~moving] * 1e6, FLOOR_UM), lw=0.9, color=colour,
+                label=f"move {mv['index']} to {mv['to']}")
+        if mv["settle_time_s"] is not None:
+            ax.axvline(mv["settle_time_s"], color=colour, ls=":", lw=1.0, gid="settle")
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_xlabel("t − planned arrival [s] (before 0: tracking error moving; after: distance to target)")
+    ax.set_ylabel("error [µm]")
+    ax.set_title(f"pick_place moves — {_title(log)}; dotted: settled")
+    ax.grid(alpha=0.3)
+    _outside_legend(ax)
+    return fig
+
+
+def log_target(log: LogData, mv: dict) -> tuple[float, float]:
+    """The place a move of the log goes to, from its stored config."""
+    key = "place_m" if mv["to"] == "place" else "pick_m"
+    return tuple(get_dotted(log.config, f"trajectory.pick_place.{key}"))
+
+
 # --- the commands -------------------------------------------------------------------------
 
 
@@ -549,7 +600,7 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
     """Write the figures of one log into out_dir (created); returns the PNG paths."""
     out = Path(out_dir)
     check_output_dir(out)
-    for name in FIGURES:
+    for name in (*FIGURES, MOVES_FIGURE):
         check_output(out / name, path)
     log = read_log(path, frames=False)
     out.mkdir(parents=True, exist_ok=True)
@@ -557,7 +608,7 @@ def plot_log(path: str | Path, out_dir: str | Path) -> list[Path]:
     run = [("measured", log)]
     figures = [("torques.png", fig_torques(run)), ("joints.png", fig_joints(log)), ("xy.png", fig_xy(run)),
                ("error.png", fig_error(run)), ("weights.png", fig_weights(log)),
-               ("timing.png", fig_timing(log))]
+               ("timing.png", fig_timing(log)), (MOVES_FIGURE, fig_moves(log))]
     for name, fig in figures:
         if fig is not None:
             save(fig, out, name, paths)
