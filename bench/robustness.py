@@ -40,13 +40,18 @@ from hil.tune.spec import load_tune_spec  # noqa: E402
 
 COMMAND = ".venv/bin/python -m bench.robustness"
 BLOCKS = {"robustness": ("<!-- robustness:begin -->", "<!-- robustness:end -->"),
-          "headline": ("<!-- tune:begin -->", "<!-- tune:end -->")}
+          "headline": ("<!-- tune:begin -->", "<!-- tune:end -->"),
+          "pick-place": ("<!-- pick-place:begin -->", "<!-- pick-place:end -->")}
 # Each sweep and the column of the table its runs fill (None: the column is controller.kind).
 SWEEPS = (("studies/robustness.yaml", None), ("studies/robustness-seeded.yaml", None),
           ("studies/robustness-frozen.yaml", "frozen"))
 TUNE = "studies/tune.yaml"
+# Payloads picked up and released at moments over a lap, and the pick_place task: every kind at
+# its defaults, and the tune's best computed torque (the best tuned baseline) beside them.
+PICK_SWEEPS = ("studies/pick-place.yaml", "studies/pick-place-task.yaml")
+TUNED = "computed_torque"
 COLUMNS = {"pid": "PID", "pid_ff": "PID + feedforward", "computed_torque": "computed torque",
-           "dtsmnac": "DTSMNAC", "frozen": "DTSMNAC, frozen weights"}
+           "dtsmnac": "DTSMNAC", "frozen": "DTSMNAC, frozen weights", "tuned": "computed torque, tuned"}
 LABELS = {
     "default": "default", "noise-0.5": "encoder noise 0.5 counts", "noise-1": "encoder noise 1 count",
     "noise-2": "encoder noise 2 counts", "drop-0.1": "0.1 % frames dropped", "drop-1": "1 % frames dropped",
@@ -58,9 +63,11 @@ LABELS = {
     "eight": "figure-eight path", "sine-0.1": "8 N·m sine on joint 1 at 0.1 Hz (lap-periodic)",
 }
 LAST_LAP, MAX_ERR, CLAMP = "rms_cartesian_error_last_lap_m", "max_cartesian_error_m", "torque_at_clamp_share"
-KEEP = ("scenario", "seed", "controller.kind", "exit_code", "exit_reason", LAST_LAP, MAX_ERR,
-        "per_lap_rms_cartesian_error_m", "torque_at_clamp_share", "iae_cartesian_error_m_s",
-        "torque_total_variation_nm_per_s", "control_energy_nm2_s")
+MOVE_METRICS = ("move_end_of_dwell_error_m.max", "move_peak_error_m.max", "move_settle_time_s.max",
+                "move_overshoot_m.max")
+KEEP = ("scenario", "seed", "controller.kind", "trajectory.kind", "exit_code", "exit_reason", LAST_LAP,
+        MAX_ERR, "per_lap_rms_cartesian_error_m", "torque_at_clamp_share", "iae_cartesian_error_m_s",
+        "torque_total_variation_nm_per_s", "control_energy_nm2_s", *MOVE_METRICS)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -111,6 +118,31 @@ def sweep_runs(out: Path, workers: int) -> list[dict[str, Any]]:
         hil(["sweep", spec, "--out", str(folder), "--workers", str(workers)])
         for row in read_csv(folder / "results.csv"):
             runs.append({"column": column or row["controller.kind"], **_kept(row)})
+    return runs
+
+
+def tuned_spec(spec: str, folder: Path, tuned_sets: dict[str, Any]) -> Path:
+    """`spec` for the tuned baseline alone: its grid's controller.kind is TUNED, its base carries
+    the tune's best settings (a spec of the sweep's own folder, so no study is copied by hand)."""
+    data = yaml.safe_load((ROOT / spec).read_text())
+    data["grid"]["controller.kind"] = [TUNED]
+    data["base"] = {**data.get("base", {}), **{k: v for k, v in tuned_sets.items() if k != "controller.kind"}}
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "spec.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def pick_runs(out: Path, workers: int, tuned_sets: dict[str, Any]) -> list[dict[str, Any]]:
+    """Every run of PICK_SWEEPS (resuming) at the defaults, and of the tuned baseline."""
+    runs = []
+    for spec in PICK_SWEEPS:
+        for column, path in ((None, ROOT / spec), ("tuned", None)):
+            folder = out / (Path(spec).stem + ("-tuned" if column else ""))
+            hil(["sweep", str(path or tuned_spec(spec, folder, tuned_sets)), "--out", str(folder),
+                 "--workers", str(workers)])
+            runs += [{"column": column or row["controller.kind"], **_kept(row)}
+                     for row in read_csv(folder / "results.csv")]
     return runs
 
 
@@ -217,6 +249,49 @@ def headline_block(data: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _pick_cell(r: dict[str, Any] | None) -> str:
+    if r is None:
+        return "-"
+    if r["exit_code"] != 0:
+        return str(r["exit_reason"])
+    if r.get(MOVE_METRICS[0]) is not None:   # a pick_place lap: end of dwell / peak, settling
+        settle = r.get(MOVE_METRICS[2])
+        return (f"{um(r[MOVE_METRICS[0]])} / {um(r[MOVE_METRICS[1]], 1)}, "
+                + ("n/a" if settle is None else f"{settle * 1e3:.0f} ms"))
+    return um(r.get(LAST_LAP))
+
+
+def pick_rows(runs: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, dict[str, Any]]]:
+    """(scenario, path) -> column -> run, in the specs' order."""
+    rows: dict[tuple[str, str], dict[str, dict[str, Any]]] = {}
+    for r in runs:
+        rows.setdefault((r["scenario"], r.get("trajectory.kind") or "pick_place"), {})[r["column"]] = r
+    return rows
+
+
+def pick_block(data: dict[str, Any]) -> str:
+    runs = data["pick_runs"]
+    rows = pick_rows(runs)
+    columns = [c for c in COLUMNS if any(r["column"] == c for r in runs)]
+    head = ["| scenario | path | " + " | ".join(COLUMNS[c] for c in columns) + " |",
+            "|---|---|" + "---:|" * len(columns)]
+    events = [("| " + f"{s} | {p} | " + " | ".join(_pick_cell(by.get(c)) for c in columns) + " |")
+              for (s, p), by in rows.items() if p != "pick_place"]
+    task = [("| " + f"{s} | {p} | " + " | ".join(_pick_cell(by.get(c)) for c in columns) + " |")
+            for (s, p), by in rows.items() if p == "pick_place"]
+    verdicts = [f"- {status}: {name}" + (f" ({len(failed)} not: {'; '.join(failed)})" if failed else "")
+                for name, status, failed in check_pick(runs)]
+    tuned = " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                     for k, v in data["tuned_sets"].items())
+    return "\n".join([
+        data["pick_header"], "", *verdicts, "", *head, *events, "",
+        "Each cell: the RMS Cartesian error of the last lap [12, 22) s, which holds the event, µm "
+        "(a 22 s lockstep run), or the trip of a run that did not finish.", "", *head, *task, "",
+        "pick_place (32 s): the largest end-of-dwell error / peak error during a move, µm, and the "
+        "longest settling time to `trajectory.pick_place.settle_tolerance_m`. Every controller at its "
+        f"defaults but the last column: the tune's best computed torque (`{tuned}`)."])
+
+
 def replace_block(text: str, name: str, block: str) -> str:
     """`text` with what is between the markers of block `name` replaced; the rest unchanged."""
     begin, end = BLOCKS[name]
@@ -230,6 +305,8 @@ def render(text: str, data: dict[str, Any]) -> str:
     """README text with the blocks the JSON `data` has made from it (a block it lacks is kept)."""
     if data.get("runs"):
         text = replace_block(text, "robustness", robustness_block(data))
+    if data.get("pick_runs"):
+        text = replace_block(text, "pick-place", pick_block(data))
     return replace_block(text, "headline", headline_block(data)) if data.get("tune") else text
 
 
@@ -294,10 +371,58 @@ CRITERIA: tuple[tuple[str, Callable[[list[dict[str, Any]]], Cases]], ...] = (
 )
 
 
+PICK_LIMITS_M = {"ellipse": 30e-6, "eight": 50e-6}
+TUNED_SHARE = 0.9
+
+
+def _pick_events(runs: list[dict[str, Any]]) -> list[dict[str, dict[str, Any]]]:
+    return [by for (_, path), by in pick_rows(runs).items() if path != "pick_place" and "dtsmnac" in by]
+
+
+def _no_worse(runs: list[dict[str, Any]], other: str) -> Cases:
+    cases = []
+    for by in _pick_events(runs):
+        a, b = by["dtsmnac"], by.get(other)
+        if b is None:
+            continue
+        ok = a["exit_code"] == 0 and (b["exit_code"] != 0 or a[LAST_LAP] <= b[LAST_LAP])
+        cases.append((f"{a['scenario']} {a['trajectory.kind']}: {_pick_cell(a)} against {_pick_cell(b)}", ok))
+    return cases
+
+
+def _share(cases: Cases, share: float) -> Cases:
+    """One case: at least `share` of `cases` hold."""
+    held = sum(ok for _, ok in cases)
+    return [(f"{held} of {len(cases)}", held >= share * len(cases))] if cases else []
+
+
+PICK_CRITERIA: tuple[tuple[str, Callable[[list[dict[str, Any]]], Cases]], ...] = (
+    ("every DTSMNAC run exits done", lambda rs: [(f"{r['scenario']} {r.get('trajectory.kind')}: "
+                                                  f"{r['exit_reason']}", r["exit_code"] == 0)
+                                                 for r in rs if r["column"] == "dtsmnac"]),
+    ("DTSMNAC's last lap ≤ 30 µm on the ellipse, ≤ 50 µm on the eight",
+     lambda rs: [(f"{by['dtsmnac']['scenario']} {path}: {_pick_cell(by['dtsmnac'])}",
+                  by["dtsmnac"]["exit_code"] == 0 and by["dtsmnac"][LAST_LAP] <= PICK_LIMITS_M[path])
+                 for (_, path), by in pick_rows(rs).items() if path in PICK_LIMITS_M and "dtsmnac" in by]),
+    ("DTSMNAC at or below PID + feedforward on every event", lambda rs: _no_worse(rs, "pid_ff")),
+    (f"DTSMNAC at or below the tuned computed torque on ≥ {TUNED_SHARE * 100:g} % of the events",
+     lambda rs: _share(_no_worse(rs, "tuned"), TUNED_SHARE)),
+)
+
+
+def check_pick(runs: list[dict[str, Any]]) -> list[tuple[str, str, list[str]]]:
+    return _verdicts(PICK_CRITERIA, runs)
+
+
 def check(runs: list[dict[str, Any]]) -> list[tuple[str, str, list[str]]]:
     """(criterion, PASS | FAIL | SKIP, the failing cases) per criterion."""
+    return _verdicts(CRITERIA, runs)
+
+
+def _verdicts(criteria: tuple[tuple[str, Callable[[list[dict[str, Any]]], Cases]], ...],
+              runs: list[dict[str, Any]]) -> list[tuple[str, str, list[str]]]:
     out = []
-    for name, cases_of in CRITERIA:
+    for name, cases_of in criteria:
         cases = cases_of(runs)
         failed = [what for what, ok in cases if not ok]
         out.append((name, "SKIP" if not cases else ("FAIL" if failed else "PASS"), failed))
@@ -305,6 +430,16 @@ def check(runs: list[dict[str, Any]]) -> list[tuple[str, str, list[str]]]:
 
 
 # ---------------------------------------------------------------------------------------------
+
+
+def pick_data(out: Path, workers: int, tune: dict[str, Any]) -> dict[str, Any]:
+    """The pick-and-place block's runs and header (the tuned baseline from the tune's best)."""
+    tuned_sets = tune["best"][TUNED]["set"]
+    started = dt.datetime.now().astimezone()
+    runs = pick_runs(out, workers, tuned_sets)
+    header = (f"Written by `{COMMAND}` (`hil sweep` on {', '.join(f'`{s}`' for s in PICK_SWEEPS)}) on "
+              f"{started:%Y-%m-%d} at commit {machine()['git']}; {len(runs)} runs.")
+    return {"pick_runs": runs, "pick_header": header, "tuned_sets": tuned_sets}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -315,6 +450,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=str(ROOT / "bench" / "robustness.json"))
     ap.add_argument("--no-tune", action="store_true", help="the robustness table only")
     ap.add_argument("--no-sweep", action="store_true", help="the headline only")
+    ap.add_argument("--pick-only", action="store_true",
+                    help="the pick-and-place block only (the other blocks as the JSON has them)")
     ap.add_argument("--render", action="store_true", help="only rewrite the README from --json")
     ap.add_argument("--check", action="store_true", help="then print PASS/FAIL per acceptance criterion")
     args = ap.parse_args(argv)
@@ -329,6 +466,10 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--readme {readme}: {err}")
     if args.render:
         data = json.loads(json_path.read_text())
+    elif args.pick_only:
+        data = json.loads(json_path.read_text())
+        data.update(pick_data(Path(args.out), args.workers, data["tune"]))
+        json_path.write_text(json.dumps(data, indent=1) + "\n")
     else:
         started = dt.datetime.now().astimezone()
         t0 = time.perf_counter()
@@ -341,12 +482,14 @@ def main(argv: list[str] | None = None) -> int:
         data = {"command": COMMAND, "started": started.isoformat(timespec="seconds"), "wall_s": wall,
                 "machine": info, "header": header, "runs": runs,
                 "sets": {r["scenario"]: scenario_sets(r["scenario"]) for r in runs}, "tune": tune}
+        if not args.no_sweep and tune is not None:
+            data.update(pick_data(Path(args.out), args.workers, tune))
         json_path.write_text(json.dumps(data, indent=1) + "\n")
     readme.write_text(render(text, data))
     print(f"wrote {readme} from {json_path}")
     if not args.check:
         return 0
-    verdicts = check(data["runs"])
+    verdicts = check(data["runs"]) + (check_pick(data["pick_runs"]) if data.get("pick_runs") else [])
     for name, status, failed in verdicts:
         print(f"{status}  {name}")
         for what in failed:

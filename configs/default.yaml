@@ -190,7 +190,7 @@ controller:
     # to 0 at recovery_hz (critically damped); .inf switches it off (the law as before).
     recovery_band: [4e-4, 3e-4]     # rad (~27, ~20 counts); wider ones measured to limit-cycle (docs/controller.md)
     recovery_limit: [5e-3, 5e-3]    # rad: the most d may hold; a stalled arm's law still reaches the clamp
-    recovery_hz: 24.0               # Hz: how fast the governed reference returns to q_ref
+    recovery_hz: 20.0               # Hz: how fast the governed reference returns to q_ref
 
 # The emulator's true plant. The default scenario deliberately differs from the paper's
 # nominal model (the uncertainty Δ of eq. (3)): a payload and mismatched friction.
