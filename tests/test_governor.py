@@ -106,3 +106,15 @@ def test_with_the_governor_the_law_rides_it_out_and_is_steady_again_a_lap_later(
     assert np.sqrt(np.mean(err[22_000:32_000] ** 2)) < 6e-6     # the next one: steady again
     assert np.all(np.max(np.abs(r.tau), axis=0) < [100.0, 50.0])   # never at the clamp
     assert r.controller.governor.interventions > 0
+
+
+def test_300_s_of_pick_and_place_keep_the_weights_bounded_and_every_lap_at_its_level() -> None:
+    """30 laps of the pick_place task: 30 parts picked up and 30 put down, the controller never
+    told. The weights stay inside their ball and off its wall, no lap drifts from the second."""
+    r = run(config("trajectory.kind=pick_place"), 300.0)
+    bound = config().controller.dtsmnac.bound_f
+    assert np.all(np.isfinite(r.tau)) and np.all(np.isfinite(r.weights))
+    assert r.weights.max() <= bound + 1e-12 and r.weights[-10_000:].max() < 0.5 * bound
+    per_lap = r.lap_rms(10.0)[1:]                 # lap 0 holds the approach
+    assert max(per_lap) < 1.2 * per_lap[0], per_lap
+    assert np.max(np.abs(r.q - r.q_ref)) < 1e-3
