@@ -192,6 +192,7 @@ faults:
   jitter_us: 0.0
   silence_at_s: null
   drive_fault_at_s: null
+  bus_down_at_s: null        # the master's own interface goes down (sr800sim: send/recv raise ENETDOWN)
   malformed_rate: 0.0
   encoder_glitch_rate: 0.0
   error_frame_rate: 0.0

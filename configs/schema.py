@@ -285,6 +285,7 @@ class FaultsConfig:
     jitter_us: float = num(0.0, 1e7)
     silence_at_s: float | None = num(0.0, 1e6)
     drive_fault_at_s: float | None = num(0.0, 1e6)
+    bus_down_at_s: float | None = num(0.0, 1e6)
     malformed_rate: float = num(0.0, 1.0)
     encoder_glitch_rate: float = num(0.0, 1.0)
     error_frame_rate: float = num(0.0, 1.0)

@@ -10,6 +10,7 @@ cycle record's `mono_ns` (python-can's own stamps are user-space too, docs/desig
 
 from __future__ import annotations
 
+import errno
 import struct
 import time
 from collections.abc import Callable
@@ -34,6 +35,25 @@ class SdoError(RuntimeError):
 
 class WaitInterrupted(RuntimeError):
     """A stop was asked for (a signal) while the master waited: the wait gave up early."""
+
+
+class BusDown(RuntimeError):
+    """The bus went away during the start-up (DriveLink.bus_down says how)."""
+
+
+# errnos after which nothing more can be sent or received: the interface is down or gone, or
+# the socket closed. Any other send error (ENOBUFS: a full transmit queue) is the bus's only
+# once it has lasted a whole period (DriveLink.send_grace_s).
+BUS_GONE_ERRNOS = frozenset({errno.ENETDOWN, errno.ENODEV, errno.ENXIO, errno.EBADF})
+
+
+def describe_error(err: can.CanError) -> str:
+    """python-can's message with the errno's name, e.g. 'Failed to transmit: Network is down
+    (ENETDOWN)'."""
+    code = getattr(err, "error_code", None)
+    name = errno.errorcode.get(code) if isinstance(code, int) else None
+    text = str(err).split(" [Error Code", 1)[0]  # python-can appends the code to the message
+    return f"{text} ({name})" if name else text
 
 
 STOP_CHECK_S = 0.05  # the longest a wait goes without asking whether a stop was requested
@@ -80,7 +100,11 @@ class DriveLink:
         on_frame: FrameHook | None = None,
         clock: Callable[[], float] = time.monotonic,
         codec: protocol.PdoCodec | None = None,
+        send_grace_s: float = 0.001,
     ) -> None:
+        """`send_grace_s`: how long (monotonic) send errors other than a gone interface may
+        last before the bus counts as down (a full transmit queue that drains is no loss of
+        the bus; one that does not drain within a period is)."""
         self.bus = bus
         self.ids = ids
         self.sync_counter_on = sync_counter
@@ -107,11 +131,17 @@ class DriveLink:
             self.route[self.ids.sdo_response(d.node)] = (_KIND_SDO, i)
         self.sdo_reply: list[tuple[int, int, int, bytes] | None] = [None, None]
         self.bus_off = False
+        self.bus_down: str | None = None  # why nothing can be sent or received any more
+        self.send_grace_s = send_grace_s
+        self._failing_since: float | None = None  # monotonic time of the first of a run of send errors
         self.cycle_bits = 0  # bits on the wire since the last SYNC (bus load)
         self.new_emcy: list[tuple[int, int, int]] = []  # (node, code, register) since last look
         # Set while the drives come up: true once a stop is requested, and every wait then
         # raises WaitInterrupted within STOP_CHECK_S (None: waits run to their timeout).
         self.stop_requested: Callable[[], bool] | None = None
+        # Set while the drives are configured: every SDO transfer waits until this monotonic
+        # time at most instead of its own timeout (the configuration has one bound in seconds).
+        self.sdo_deadline: float | None = None
 
     def use_codec(self, codec: protocol.PdoCodec) -> None:
         """Decode TPDO1 and encode RPDO1 with this mapping's codec from now on (chosen once
@@ -130,9 +160,12 @@ class DriveLink:
     def _send(self, msg: can.Message) -> bool:
         try:
             self.bus.send(msg)
-        except can.CanError:
+        except can.CanError as err:
             self.counters.send_errors += 1
+            self._send_failed(err)
             return False
+        if self._failing_since is not None:
+            self._failing_since = None
         data = msg.data
         n = len(data)
         self.cycle_bits += _BITS_BY_LENGTH[n]
@@ -168,6 +201,20 @@ class DriveLink:
     def send_nmt(self, command: int, node: int = 0) -> None:
         self._send(can.Message(arbitration_id=self.ids.nmt_id, data=protocol.encode_nmt(command, node),
                                is_extended_id=False))
+
+    def _send_failed(self, err: can.CanError) -> None:
+        """A gone interface is the bus lost at once; another error only once it persists."""
+        now = time.monotonic()
+        if getattr(err, "error_code", None) in BUS_GONE_ERRNOS:
+            self._lose_bus("cannot send", err)
+        elif self._failing_since is None:
+            self._failing_since = now
+        elif now - self._failing_since >= self.send_grace_s:
+            self._lose_bus(f"send failing for {(now - self._failing_since) * 1e3:.1f} ms", err)
+
+    def _lose_bus(self, what: str, err: can.CanError) -> None:
+        if self.bus_down is None:
+            self.bus_down = f"{what}: {describe_error(err)}"
 
     # --- receiving -----------------------------------------------------------------------
 
@@ -224,7 +271,11 @@ class DriveLink:
         """Handle everything already queued; a TPDO1 here belongs to a past cycle: late."""
         recv = self.bus.recv
         while True:
-            msg = recv(0.0)
+            try:
+                msg = recv(0.0)
+            except can.CanError as err:
+                self._lose_bus("cannot receive", err)
+                return
             if msg is None:
                 return
             got = self.handle(msg)
@@ -237,31 +288,46 @@ class DriveLink:
     def collect(self, timeout_s: float) -> int:
         """Wait (bounded) for this cycle's encoder frames; returns the bitmask received."""
         got = 0
+        if self.bus_down is not None:  # nothing can come: the cycle does not wait for it
+            return got
         recv = self.bus.recv
         deadline = time.perf_counter() + timeout_s
         while got != 3:
             remaining = deadline - time.perf_counter()
-            msg = recv(remaining if remaining > 0.0 else 0.0)
+            try:
+                msg = recv(remaining if remaining > 0.0 else 0.0)
+            except can.CanError as err:
+                self._lose_bus("cannot receive", err)
+                break
             if msg is None:
                 break
             got |= self.handle(msg)
         return got
 
     def check_stop(self) -> None:
-        """WaitInterrupted if a stop was requested (see stop_requested)."""
-        if self.stop_requested is not None and self.stop_requested():
+        """While the drives come up (stop_requested set): WaitInterrupted if a stop was
+        requested, BusDown if the bus went away (no start-up step can succeed then)."""
+        if self.stop_requested is None:
+            return
+        if self.stop_requested():
             raise WaitInterrupted("stop requested")
+        if self.bus_down is not None:
+            raise BusDown(self.bus_down)
 
     def wait_for(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
-        """Handle frames until predicate() holds or the wall-clock timeout passes; asks
-        check_stop at least every STOP_CHECK_S."""
+        """Handle frames until predicate() holds or the wall-clock timeout passes (False at
+        once once the bus is down); asks check_stop at least every STOP_CHECK_S."""
         deadline = time.monotonic() + timeout_s
         while not predicate():
             self.check_stop()
             remaining = deadline - time.monotonic()
-            if remaining <= 0:
+            if remaining <= 0 or self.bus_down is not None:
                 return False
-            msg = self.bus.recv(min(remaining, STOP_CHECK_S))
+            try:
+                msg = self.bus.recv(min(remaining, STOP_CHECK_S))
+            except can.CanError as err:
+                self._lose_bus("cannot receive", err)
+                continue
             if msg is not None:
                 self.handle(msg)
         return True
@@ -273,6 +339,8 @@ class DriveLink:
         self.sdo_reply[i] = None
         self._send(can.Message(arbitration_id=self.ids.sdo_request(node), data=request,
                                is_extended_id=False))
+        if self.sdo_deadline is not None:
+            timeout_s = self.sdo_deadline - time.monotonic()
         if not self.wait_for(lambda: self.sdo_reply[i] is not None, timeout_s):
             raise SdoError(f"node {node}: no SDO response")
         reply = self.sdo_reply[i]

@@ -5,11 +5,17 @@ period, heartbeats, comm-loss reaction, then the PDO mapping: written and read b
 read back), NMT start, heartbeats seen, then the CiA 402 enable sequence driven by the
 controlword of the cyclic torque frame with zero torque.
 Down: zero torque for a few SYNCs, disable, NMT pre-operational.
+
+Every bound is seconds on a clock, never a count of cycles (a cycle that waits out a long
+receive window would stretch a count into hours): the waits without SYNC (boot-up, SDO) on
+the monotonic clock, the cyclic steps on the clock they are given, the monotonic one on a
+real bus, the SYNC count on an in-process emulator (whose drives live on it).
 """
 
 from __future__ import annotations
 
 import struct
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -22,6 +28,13 @@ class StartupError(RuntimeError):
 
 
 IdleCycle = Callable[[int], None]  # one SYNC cycle with zero torque and this controlword
+Clock = Callable[[], float]        # seconds: what a cyclic step's deadline is counted on
+
+
+def until(clock: Clock, timeout_s: float) -> Callable[[], bool]:
+    """A deadline `timeout_s` from now on `clock`: the returned call says whether it passed."""
+    end = clock() + timeout_s
+    return lambda: clock() >= end
 
 
 @dataclass(frozen=True)
@@ -40,73 +53,89 @@ class DriveParameters:
 
 def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], params: DriveParameters,
                      timeout_s: float) -> list[str]:
-    """Reset communication, wait for boot-up, write the drive parameters; returns notes."""
+    """Reset communication, wait for boot-up, write the drive parameters; returns notes. The
+    boot-up and then the whole SDO configuration each get `timeout_s` of monotonic time."""
     link.send_nmt(protocol.NMT_RESET_COMMUNICATION)
     booted = link.wait_for(lambda: all(d.heartbeat_state == protocol.HB_BOOTUP for d in link.drives),
                            timeout_s)
     if not booted:
         missing = [d.node for d in link.drives if d.heartbeat_state != protocol.HB_BOOTUP]
-        raise StartupError(f"no boot-up frame from node(s) {missing} after NMT reset communication")
+        raise StartupError(f"no boot-up frame from node(s) {missing} after NMT reset communication "
+                           f"within {timeout_s:g} s")
     period_us = round(params.period_s * 1e6)
     consumer = (link.ids.master_node_id << 16) | params.consumer_heartbeat_ms
     notes = []
-    for i, d in enumerate(link.drives):
-        joint = joints[i]
-        try:
-            link.sdo_download(i, 0x6060, 0, struct.pack("<b", protocol.MODE_CST))
-            link.sdo_download(i, 0x1006, 0, struct.pack("<I", period_us))
-            link.sdo_download(i, 0x1017, 0, struct.pack("<H", params.producer_heartbeat_ms))
-            link.sdo_download(i, 0x1016, 1, struct.pack("<I", consumer))
-            link.sdo_download(i, 0x6007, 0, struct.pack("<h", params.abort_connection_option))
-            link.sdo_download(i, 0x6072, 0, struct.pack("<H", joint.max_torque_permille))
-            mode = struct.unpack("<b", link.sdo_upload(i, 0x6061, 0)[:1])[0]
-            rated_mnm = struct.unpack("<I", link.sdo_upload(i, 0x6076, 0).ljust(4, b"\0"))[0]
-            map_pdos(link, i, params)
-        except SdoError as err:
-            raise StartupError(str(err)) from None
-        if mode != protocol.MODE_CST:
-            raise StartupError(f"node {d.node}: mode of operation display is {mode}, not 10 (CST)")
-        rated_cfg = joint.rated_torque_nm * 1000.0
-        if rated_mnm and abs(rated_mnm - rated_cfg) > 0.5:
-            notes.append(
-                f"node {d.node}: drive reports rated torque {rated_mnm / 1000:.3f} N·m, "
-                f"config says {rated_cfg / 1000:.3f} N·m (config is used for scaling)"
-            )
+    link.sdo_deadline = time.monotonic() + timeout_s
+    try:
+        for i, d in enumerate(link.drives):
+            joint = joints[i]
+            try:
+                link.sdo_download(i, 0x6060, 0, struct.pack("<b", protocol.MODE_CST))
+                link.sdo_download(i, 0x1006, 0, struct.pack("<I", period_us))
+                link.sdo_download(i, 0x1017, 0, struct.pack("<H", params.producer_heartbeat_ms))
+                link.sdo_download(i, 0x1016, 1, struct.pack("<I", consumer))
+                link.sdo_download(i, 0x6007, 0, struct.pack("<h", params.abort_connection_option))
+                link.sdo_download(i, 0x6072, 0, struct.pack("<H", joint.max_torque_permille))
+                mode = struct.unpack("<b", link.sdo_upload(i, 0x6061, 0)[:1])[0]
+                rated_mnm = struct.unpack("<I", link.sdo_upload(i, 0x6076, 0).ljust(4, b"\0"))[0]
+                map_pdos(link, i, params)
+            except SdoError as err:
+                raise StartupError(str(err)) from None
+            if mode != protocol.MODE_CST:
+                raise StartupError(f"node {d.node}: mode of operation display is {mode}, not 10 (CST)")
+            rated_cfg = joint.rated_torque_nm * 1000.0
+            if rated_mnm and abs(rated_mnm - rated_cfg) > 0.5:
+                notes.append(
+                    f"node {d.node}: drive reports rated torque {rated_mnm / 1000:.3f} N·m, "
+                    f"config says {rated_cfg / 1000:.3f} N·m (config is used for scaling)"
+                )
+    finally:
+        link.sdo_deadline = None
     return notes
 
 
-def start_operation(link: DriveLink, idle: IdleCycle, max_cycles: int) -> None:
-    """NMT start, then wait for operational heartbeats while SYNC runs."""
+def start_operation(link: DriveLink, idle: IdleCycle, timeout_s: float, clock: Clock) -> None:
+    """NMT start, then SYNC cycles until the heartbeats say operational, for at most
+    `timeout_s` on `clock`."""
     link.send_nmt(protocol.NMT_START)
-    for _ in range(max_cycles):
+    passed = until(clock, timeout_s)
+    while True:
         idle(protocol.CW_SHUTDOWN)
         if all(d.heartbeat_state == protocol.HB_OPERATIONAL for d in link.drives):
             return
+        if passed():
+            break
     missing = [d.node for d in link.drives if d.heartbeat_state != protocol.HB_OPERATIONAL]
-    raise StartupError(f"node(s) {missing} did not report operational after NMT start")
+    raise StartupError(f"node(s) {missing} did not report operational within {timeout_s:g} s of NMT start")
 
 
 def _step(link: DriveLink, idle: IdleCycle, controlword: int, state: tuple[int, int],
-          name: str, max_cycles: int) -> None:
-    for _ in range(max_cycles):
+          name: str, timeout_s: float, clock: Clock) -> None:
+    passed = until(clock, timeout_s)
+    while True:
         idle(controlword)
         if all(d.fresh and protocol.sw_is(d.statusword, state) for d in link.drives):
             return
+        if passed():
+            break
     states = ", ".join(f"node {d.node}: {protocol.state_name(d.statusword)}" for d in link.drives)
-    raise StartupError(f"drives did not reach '{name}' ({states})")
+    raise StartupError(f"drives did not reach '{name}' within {timeout_s:g} s ({states})")
 
 
-def enable_drives(link: DriveLink, idle: IdleCycle, max_cycles: int, operation: bool = True) -> None:
-    """CiA 402: fault reset if needed, shutdown, switch on, enable operation (unless torque-off)."""
+def enable_drives(link: DriveLink, idle: IdleCycle, timeout_s: float, clock: Clock,
+                  operation: bool = True) -> None:
+    """CiA 402: fault reset if needed, shutdown, switch on, enable operation (unless torque-off);
+    each state reached within `timeout_s` on `clock`."""
     idle(protocol.CW_SHUTDOWN)
     if any(protocol.sw_is(d.statusword, protocol.SW_FAULT) for d in link.drives):
         idle(protocol.CW_DISABLE_VOLTAGE)
         idle(protocol.CW_FAULT_RESET)
-    _step(link, idle, protocol.CW_SHUTDOWN, protocol.SW_READY_TO_SWITCH_ON, "ready to switch on", max_cycles)
-    _step(link, idle, protocol.CW_SWITCH_ON, protocol.SW_SWITCHED_ON, "switched on", max_cycles)
+    _step(link, idle, protocol.CW_SHUTDOWN, protocol.SW_READY_TO_SWITCH_ON, "ready to switch on",
+          timeout_s, clock)
+    _step(link, idle, protocol.CW_SWITCH_ON, protocol.SW_SWITCHED_ON, "switched on", timeout_s, clock)
     if operation:
         _step(link, idle, protocol.CW_ENABLE_OPERATION, protocol.SW_OPERATION_ENABLED, "operation enabled",
-              max_cycles)
+              timeout_s, clock)
 
 
 def shut_down(link: DriveLink, idle: IdleCycle, holding: int = protocol.CW_ENABLE_OPERATION) -> None:

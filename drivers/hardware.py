@@ -33,6 +33,7 @@ from drivers.canopen_startup import (
     enable_drives,
     shut_down,
     start_operation,
+    until,
 )
 from drivers.encoder_gate import EncoderGate
 from drivers.frames import FrameHook
@@ -112,6 +113,7 @@ class JointState:
         self.statusword = [0, 0]                # of the last frame accepted in control: the log's
         self.heartbeat_age = [0.0, 0.0]         # s since each drive's last heartbeat
         self.bus_off = False                    # the CAN controller reported bus-off
+        self.bus_down: str | None = None        # why the bus cannot be used any more (gone, closed)
         self.emcy: tuple[int, int, int] | None = None  # (node, code, register) of an error EMCY
         self.tau_sent = np.zeros(2)             # N·m: the torque last written, as quantised
         self.bus_bits = 0                       # bits on the wire since this cycle's SYNC
@@ -135,12 +137,16 @@ class JointHardware:
         master_heartbeat_ms: float,
         recv_timeout_s: float,
         sync_clock: bool,
+        simulated_bus: bool,
         pace: Callable[[], object] | None = None,
         on_frame: FrameHook | None = None,
     ) -> None:
         """`sync_clock`: time is the SYNC count (an emulated plant, or lockstep) rather than
-        the monotonic clock; heartbeat ages are measured on it. `pace` is called before each
-        cycle without control (real time); None runs them back to back (lockstep)."""
+        the monotonic clock; heartbeat ages are measured on it. `simulated_bus`: the drives
+        live on the SYNC count (an emulator in this process), so the start-up's cyclic steps
+        count their deadlines on it and a lockstep bring-up is reproducible; on any other bus
+        those deadlines are monotonic seconds, however long a cycle waits. `pace` is called
+        before each cycle without control (real time); None runs them back to back (lockstep)."""
         self.period = drives.period_s
         self.parameters = drives
         self.scaling = tuple(joints)
@@ -150,7 +156,8 @@ class JointHardware:
         self.pace = pace
         self.heartbeat_every = max(1, round(master_heartbeat_ms * 1e-3 / self.period))
         self.link = DriveLink(bus, ids, sync_counter=sync_counter, on_frame=on_frame,
-                              clock=self.robot_time)
+                              clock=self.robot_time, send_grace_s=self.period)
+        self.startup_clock: Callable[[], float] = self._sync_time if simulated_bus else time.monotonic
         self.codec = protocol.PdoCodec.of(drives.tpdo1_map, drives.rpdo1_map)
         self.ids = ids
         self.state = JointState(ids.nodes)
@@ -171,14 +178,18 @@ class JointHardware:
             return self.link.syncs_sent * self.period
         return time.monotonic()
 
+    def _sync_time(self) -> float:
+        return self.link.syncs_sent * self.period
+
     # --- life cycle ------------------------------------------------------------------------
 
-    def configure(self, timeout_s: float, max_cycles: int) -> list[str]:
+    def configure(self, timeout_s: float) -> list[str]:
         """Communication up: NMT reset, boot-up, SDO parameters, NMT start, operational
-        heartbeats. Returns notes (a drive disagreeing with the config); StartupError if not."""
+        heartbeats, each step within `timeout_s`. Returns notes (a drive disagreeing with the
+        config); StartupError if not."""
         notes = configure_drives(self.link, self.scaling, self.parameters, timeout_s)
         self.link.use_codec(self.codec)  # the drives now send and take the configured mapping
-        start_operation(self.link, self._idle, max_cycles)
+        start_operation(self.link, self._idle, timeout_s, self.startup_clock)
         return notes
 
     def forget_emcy(self) -> list[tuple[int, int, int]]:
@@ -192,22 +203,24 @@ class JointHardware:
         self.state.emcy = None
         return heard
 
-    def activate(self, torque_off: bool, max_cycles: int) -> None:
+    def activate(self, torque_off: bool, timeout_s: float) -> None:
         """The CiA 402 enable sequence: to operation enabled, or only switched on (torque off:
-        the drives never apply torque). Raises StartupError if the drives do not follow."""
+        the drives never apply torque), each state within `timeout_s`. Raises StartupError if
+        the drives do not follow."""
         self._holding = protocol.CW_SWITCH_ON if torque_off else protocol.CW_ENABLE_OPERATION
         self.holding_state = Cia402State.SWITCHED_ON if torque_off else Cia402State.OPERATION_ENABLED
-        enable_drives(self.link, self._idle, max_cycles, operation=not torque_off)
+        enable_drives(self.link, self._idle, timeout_s, self.startup_clock, operation=not torque_off)
 
-    def settle_pose(self, agree: int, max_cycles: int) -> tuple[float, float] | None:
+    def settle_pose(self, agree: int, timeout_s: float) -> tuple[float, float] | None:
         """The start pose, believed only after `agree` consecutive consistent encoder frames
         per joint, each within the noise margin of the one before (a glitch must not become the
         controller's initial state, nor a coasting arm its state at rest); None if they never
-        agree within max_cycles. The state then starts from it: at rest, fresh."""
+        agree within `timeout_s`. The state then starts from it: at rest, fresh."""
         streak = [0, 0]
         last = [float("nan"), float("nan")]
         gate = self.gate
-        for _ in range(max_cycles):
+        passed = until(self.startup_clock, timeout_s)
+        while not passed():
             self._idle(self._holding)
             for j, d in enumerate(self.link.drives):
                 qn = self.scaling[j].counts_to_rad(d.position)
@@ -305,6 +318,7 @@ class JointHardware:
             since[j] = periods
             age[j] = periods
         st.bus_off = link.bus_off
+        st.bus_down = link.bus_down
         if link.new_emcy:
             self._take_emcy()
         now = self.robot_time()

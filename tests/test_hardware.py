@@ -81,14 +81,14 @@ def make_hardware(bus: can.BusABC) -> JointHardware:
     drives = DriveParameters(period_s=PERIOD, producer_heartbeat_ms=100, consumer_heartbeat_ms=50,
                              abort_connection_option=2)
     return JointHardware(bus, IDS, [J1, J2], gate, drives, sync_counter=True, master_heartbeat_ms=20.0,
-                         recv_timeout_s=1e-4, sync_clock=True)
+                         recv_timeout_s=1e-4, sync_clock=True, simulated_bus=True)
 
 
 def settled(bus: ScriptedDrives) -> JointHardware:
     """Hardware whose start pose is both joints at their zero (four agreeing frames)."""
     hw = make_hardware(bus)
     bus.replies.extend([[tpdo(1, OP, 0, 0), tpdo(2, OP, 1000, 0)]] * 4)
-    assert hw.settle_pose(3, 4) == (0.0, 0.0)
+    assert hw.settle_pose(3, 4 * PERIOD) == (0.0, 0.0)
     return hw
 
 
@@ -274,7 +274,7 @@ def test_the_start_pose_needs_consecutive_consistent_frames() -> None:
             (100, 1000 - 200), (101, 1000 - 200), (101, 1000 - 201)]
     bus.replies.extend([tpdo(1, OP, c1, 0), tpdo(2, OP, c2, 0)] for c1, c2 in pose)
     # no previous frame at the first; the jump (5000 counts in 1 ms) and the jump back break the streak
-    assert hw.settle_pose(3, 20) == (101 * COUNT, 201 * COUNT)
+    assert hw.settle_pose(3, 20 * PERIOD) == (101 * COUNT, 201 * COUNT)
     assert hw.link.syncs_sent == len(pose)
     assert hw.state.q.tolist() == [101 * COUNT, 201 * COUNT] and hw.state.kind.tolist() == [FRESH] * 2
     assert hw.state.drive_state == [Cia402State.OPERATION_ENABLED] * 2
@@ -295,13 +295,13 @@ def test_configure_activate_control_and_deactivate_the_emulated_drives(torque_of
         hw = build_hardware(config, bus, LockstepPacer(PERIOD),
                             lambda t, i, n, direction, f, d: frames.append((i, bytes(d[:n]), direction)))
         drives = bus.emulator.drives
-        assert hw.configure(2.0, 100) == []
+        assert hw.configure(2.0) == []
         assert all(d.nmt == protocol.HB_OPERATIONAL for d in drives)
-        hw.activate(torque_off, 100)
+        hw.activate(torque_off, 2.0)
         wanted = Cia402State.SWITCHED_ON if torque_off else Cia402State.OPERATION_ENABLED
         assert hw.holding_state == wanted
         assert all(cia402_state(d.statusword) == wanted for d in drives)
-        pose = hw.settle_pose(3, 100)
+        pose = hw.settle_pose(3, 0.1)
         scales = hw.scaling
         assert pose == tuple(sc.counts_to_rad(sc.rad_to_counts(q)) for sc, q in
                              zip(scales, config.plant.q0_rad, strict=True))
@@ -336,9 +336,9 @@ def test_the_start_pose_waits_for_a_coasting_arm_to_come_to_rest() -> None:
     coasting = [(1000 + s, 1000 - 200) for s in (0, 200, 350, 450, 500, 520, 530, 535, 537)]
     bus.replies.extend([tpdo(1, OP, c1, 0), tpdo(2, OP, c2, 0)] for c1, c2 in coasting)
     # steps 200, 150, 100, 50 are motion; 20, 10, 5, 2 are within the margin: the 3rd of those ends it
-    assert hw.settle_pose(3, 20) == (1535 * COUNT, 200 * COUNT)
+    assert hw.settle_pose(3, 20 * PERIOD) == (1535 * COUNT, 200 * COUNT)
     assert hw.link.syncs_sent == 8
     moving = ScriptedDrives()
     hw = make_hardware(moving)
     moving.replies.extend([tpdo(1, OP, 1000 + 40 * k, 0), tpdo(2, OP, 800, 0)] for k in range(20))
-    assert hw.settle_pose(3, 20) is None
+    assert hw.settle_pose(3, 20 * PERIOD) is None

@@ -129,11 +129,11 @@ def _bus_and_hardware(*sets: str):
 def test_the_bridge_maps_a_factory_mapped_emulator_and_reads_positions_right() -> None:
     config, bus, hw = _bus_and_hardware()
     try:
-        assert hw.configure(2.0, 100) == []
+        assert hw.configure(2.0) == []
         for d in bus.emulator.drives:
             assert d.tpdo.entries[1:4] == SW_POS_TQ and d.rpdo.entries[1:3] == list(protocol.RPDO1_LAYOUT)
-        hw.activate(False, 100)
-        pose = hw.settle_pose(3, 100)
+        hw.activate(False, 2.0)
+        pose = hw.settle_pose(3, 0.1)
         truth = bus.emulator.plant.q.tolist()
         scaling = hw.scaling
         assert pose == tuple(
@@ -151,7 +151,7 @@ def test_with_mapping_only_checked_an_unmapped_drive_stops_bring_up_naming_the_o
             match=r"node 1: PDO object 0x1600:1 reads 0x60710010, expected "
             r"0x60400010 \(protocol.rpdo1_map\[0\]\)",
         ):
-            hw.configure(2.0, 100)
+            hw.configure(2.0)
         assert bus.emulator.stats["syncs"] == 0  # nothing cyclic ever ran
     finally:
         bus.shutdown()
@@ -167,7 +167,7 @@ def test_a_drive_refusing_the_mapping_stops_bring_up_with_its_abort_code() -> No
             match=r"^node 2: SDO 0x1A00:3 aborted, code 0x06040041 "
             r"\(object cannot be mapped to the PDO\)$",
         ):
-            hw.configure(2.0, 100)
+            hw.configure(2.0)
     finally:
         bus.shutdown()
 
@@ -187,9 +187,9 @@ def test_a_reordered_mapping_with_an_extra_object_is_decoded_by_its_own_codec() 
     ]
     _, bus, hw = _bus_and_hardware(*sets)
     try:
-        hw.configure(2.0, 100)
-        hw.activate(False, 100)
-        assert hw.settle_pose(3, 100) is not None and min(hw.state.q) > 0.99
+        hw.configure(2.0)
+        hw.activate(False, 2.0)
+        assert hw.settle_pose(3, 0.1) is not None and min(hw.state.q) > 0.99
     finally:
         bus.shutdown()
 

@@ -7,10 +7,16 @@ Frames sent on the bus go to an in-process `Emulator`; its replies come back fro
 never on its own, so a lockstep master gets a bit-for-bit reproducible run. `recv()` waits
 on a condition variable, so a master with a Notifier thread (e.g. the `canopen` package)
 works too. Each bus instance has its own emulator (it is not a shared medium).
+
+Like SocketCAN, a closed bus raises can.CanOperationError with errno EBADF, and with
+`faults.bus_down_at_s` the interface goes down at that robot time (`ip link set canX down`):
+from the SYNC that reaches it on, every send and receive raises with errno ENETDOWN.
 """
 
 from __future__ import annotations
 
+import errno
+import math
 import threading
 import time
 from pathlib import Path
@@ -52,6 +58,9 @@ class SR800SimBus(can.BusABC):
         self._waiting = 0
         self._accepts: dict[int, bool] = {}  # by id, bit 29 set for an extended one
         self._closed = False
+        down_at = self.emulator.faults.settings.bus_down_at_s
+        # the emulator's SYNC count from which the interface is down (never: beyond any count)
+        self._down_k = math.inf if down_at is None else math.ceil(down_at / self.emulator.period_s - 1e-9)
         super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
 
     def _apply_filters(self, filters: can.typechecking.CanFilters | None) -> None:
@@ -61,8 +70,8 @@ class SR800SimBus(can.BusABC):
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         with self._lock:
-            if self._closed:
-                raise can.CanOperationError("sr800sim: bus is shut down")
+            if self._closed or self.emulator.k >= self._down_k:
+                self._refuse()
             outbox = self.emulator.outbox
             before = len(outbox) if self._waiting else None  # counted only for a waiting reader
             self.emulator.receive(msg)
@@ -76,6 +85,8 @@ class SR800SimBus(can.BusABC):
         deadline = None
         accepts = self._accepts
         with self._lock:
+            if self.emulator.k >= self._down_k:
+                self._refuse()
             outbox = self.emulator.outbox
             while True:
                 while outbox:
@@ -91,7 +102,7 @@ class SR800SimBus(can.BusABC):
                     msg.channel = self.channel
                     return msg
                 if self._closed:
-                    raise can.CanOperationError("sr800sim: bus is shut down")
+                    self._refuse()
                 emulator = self.emulator  # a delayed frame (faults.delay_us) heard while waiting
                 if emulator.held and emulator.release(
                         timeout if deadline is None else deadline - time.monotonic()):
@@ -108,6 +119,12 @@ class SR800SimBus(can.BusABC):
                     self._cond.wait(None if timeout is None else remaining)
                 finally:
                     self._waiting -= 1
+
+    def _refuse(self) -> None:
+        """The error SocketCAN gives on a closed socket, or on an interface that is down."""
+        if self._closed:
+            raise can.CanOperationError("sr800sim: bus is shut down", errno.EBADF)
+        raise can.CanOperationError("sr800sim: Network is down (faults.bus_down_at_s)", errno.ENETDOWN)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         """BusABC's hook, for anything that calls it: recv() already filtered."""

@@ -101,7 +101,7 @@ class ControlLoop:
         self.pack_into = RECORD_STRUCT.pack_into
         self.load_per_bit = 1.0 / (self.bitrate * self.period)
         self.prev_t0 = 0
-        self.next_k = 0  # cycle index of the first stop-ramp record
+        self.next_k = 0  # the k after the last record written: the stop ramp's first
 
     # --- the control loop ----------------------------------------------------------------
 
@@ -120,6 +120,12 @@ class ControlLoop:
             if self.progress:
                 sys.stderr.write("\r" + " " * 80 + "\r")
             return self.stats
+        except Exception:
+            # A bug: the caller's safe stop follows. The cycles counted and the ramp's first k
+            # are the control records written (the interrupted cycle wrote none).
+            self.stats.cycles = self.next_k
+            self._count_samples()
+            raise
 
     def _control(self) -> LoopStats:
         safety = self.safety
@@ -178,7 +184,6 @@ class ControlLoop:
                     trip = safety.check_control(q0 - r0, q1 - r1, tau0, tau1, sent0, sent1)
             if trip is not None:  # this cycle sends nothing new: the safe stop takes over
                 record(t, k, t_mono, 0, t_rx, perf_ns(), t0, 0.0, 0.0, 0, FLAG_STOPPING | flag_base)
-                self.next_k = k + 1
                 break
             if torque_off:
                 out0 = out1 = 0.0
@@ -198,7 +203,6 @@ class ControlLoop:
                 trip = safety.check_overruns(consecutive_overruns)
                 if trip is not None:
                     k += 1
-                    self.next_k = k
                     break
             else:
                 consecutive_overruns = 0
@@ -206,8 +210,6 @@ class ControlLoop:
                 _progress(k, self.cycles_wanted, started)
         else:
             k = self.cycles_wanted
-        if trip is None:
-            self.next_k = k
         stats.cycles = k
         stats.trip = trip
         self._count_samples()
@@ -262,6 +264,7 @@ class ControlLoop:
             missed[0], missed[1], sw[0], sw[1], overrun if overrun < U16_MAX else U16_MAX, flags,
             kind0 | (kind1 << 2),
         )
+        self.next_k = k + 1
         if not self.logger.record(self.rec):
             self.stats.dropped_records += 1
 

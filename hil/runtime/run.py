@@ -29,7 +29,7 @@ from configs import Config, ConfigError, to_dict
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers.bus import open_bus
-from drivers.canopen_master import WaitInterrupted
+from drivers.canopen_master import BusDown, WaitInterrupted
 from drivers.canopen_startup import DriveParameters, StartupError
 from drivers.encoder_gate import EncoderGate
 from drivers.frames import FrameHook
@@ -40,7 +40,7 @@ from hil.log.logger import CycleLogger
 from hil.log.mcapio import special_file
 from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopStats
 from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
-from hil.runtime.safety import TRIP_ENCODER_TIMEOUT, Trip
+from hil.runtime.safety import TRIP_BUS_DOWN, TRIP_ENCODER_TIMEOUT, Trip
 
 EXIT_OK, EXIT_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
 TRIP_STARTUP = "startup_failed"
@@ -161,7 +161,7 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
                          sync_counter=proto.sync_counter,
                          master_heartbeat_ms=float(proto.master_heartbeat_ms),
                          recv_timeout_s=loop.recv_timeout_s,
-                         sync_clock=lockstep or emulated,
+                         sync_clock=lockstep or emulated, simulated_bus=emulated,
                          pace=None if lockstep else pace, on_frame=on_frame)
 
 
@@ -339,30 +339,31 @@ def bring_up_and_run(config: Config, bridge: ControlLoop, logger) -> LoopStats:
     except WaitInterrupted:
         bridge.stats.signal = bridge.stop_signal
         return bridge.stats
+    except BusDown as err:
+        bridge.stats.trip = Trip(TRIP_BUS_DOWN, str(err))
+        return bridge.stats
     finally:
         link.stop_requested = None  # the safe stop's cycles run to their end
 
 
 def _bring_up(config: Config, bridge: ControlLoop, logger) -> LoopStats:
-    period = config.loop.period_s
     timeout = config.loop.startup_timeout_s
-    max_cycles = max(10, round(timeout / period))
     hardware, torque_off = bridge.hardware, bridge.torque_off
     try:
-        for note in hardware.configure(timeout, max_cycles):
+        for note in hardware.configure(timeout):
             logger.event(0.0, "config_mismatch", note)
         logger.event(0.0, "drives_operational", "NMT operational, heartbeats seen")
         for node, code, register in hardware.forget_emcy():
             logger.event(0.0, "emcy_before_enable",
                          f"node {node}: EMCY 0x{code:04X}, error register 0x{register:02X}, "
                          "before the enable sequence (its fault reset follows): not a trip")
-        hardware.activate(torque_off, max_cycles)
+        hardware.activate(torque_off, timeout)
         logger.event(0.0, "drives_enabled", "switched on (torque off)" if torque_off else "operation enabled")
     except StartupError as err:
-        hardware.link.check_stop()  # a signal during a step can make it fail: the signal is the cause
+        hardware.link.check_stop()  # a signal or a lost bus can make a step fail: that is the cause
         bridge.stats.trip = Trip(TRIP_STARTUP, str(err))
         return bridge.stats
-    pose = hardware.settle_pose(POSE_AGREEMENT_FRAMES, max_cycles)
+    pose = hardware.settle_pose(POSE_AGREEMENT_FRAMES, timeout)
     if pose is None:
         margin = config.safety.encoder_gate_counts
         bridge.stats.trip = Trip(TRIP_ENCODER_TIMEOUT, "no consistent encoder reading of an arm at rest "

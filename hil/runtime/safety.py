@@ -27,6 +27,7 @@ TRIP_EMCY = "emcy"
 TRIP_BAD_VALUE = "bad_value"
 TRIP_OVERRUNS = "overruns"
 TRIP_BUS_OFF = "bus_off"
+TRIP_BUS_DOWN = "bus_down"  # the interface went down or away, the socket closed, sends fail for a period
 TRIP_TRACKING = "tracking_error"
 TRIP_SATURATED = "torque_saturated"
 TRIP_OSCILLATION = "oscillation"
@@ -212,9 +213,11 @@ class SafetyMonitor:
         return w0.check(k, e0, want0, sent0) or w1.check(k, e1, want1, sent1)
 
     def check_drives(self, hw: JointState, wanted: Cia402State) -> Trip | None:
-        """This cycle's facts about the drives: bus-off, an EMCY reporting an error, a drive
+        """This cycle's facts about the drives: the bus gone, bus-off, an EMCY reporting an error, a drive
         whose accepted frame shows another CiA 402 state than `wanted` (fault, or disabled),
         a drive heartbeat older than the timeout."""
+        if hw.bus_down is not None:
+            return Trip(TRIP_BUS_DOWN, hw.bus_down)
         if hw.bus_off:
             return Trip(TRIP_BUS_OFF, "CAN controller reported bus-off")
         if hw.emcy is not None:
