@@ -76,6 +76,7 @@ def machine(tmp_path: Path):
         memlock_limit=65536,
         rtprio_limit=0,
         kernels=lambda: "_aot_0123456789abcdef",
+        bus_listen=lambda *_: {},
     )
     return probes, links, root
 
@@ -100,6 +101,7 @@ def test_healthy_can0_is_all_ok(machine) -> None:
         "bitrate": "ok",
         "error_state": "ok",
         "txqueuelen": "ok",
+        "bus_free": "ok",
         "sched_fifo": "ok",
         "mlockall": "ok",
         "cpu_governor": "ok",

@@ -120,6 +120,13 @@ class SR800SimBus(can.BusABC):
                 finally:
                     self._waiting -= 1
 
+    def on_wire(self) -> tuple[can.Message, ...]:
+        """The frames on this wire that no receive has taken yet, left where they are. The
+        emulated clock stands still until the master's first SYNC, so before the master sends
+        anything this is all that a listener could hear, however long it listened."""
+        with self._lock:
+            return tuple(self.emulator.outbox)
+
     def _refuse(self) -> None:
         """The error SocketCAN gives on a closed socket, or on an interface that is down."""
         if self._closed:

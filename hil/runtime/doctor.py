@@ -88,6 +88,21 @@ def probe_rt_in_child(priority: int) -> dict[str, dict[str, Any]]:
         return {"sched_fifo": why, "mlockall": why}
 
 
+def listen_on(config: Config, interface: str, channel: str) -> dict[str, int]:
+    """What of another master the bus carries (drivers.busowner.listen), heard on a bus of
+    its own, opened and closed here; sends nothing. BusOpenError if it cannot be opened."""
+    from drivers.bus import open_bus
+    from drivers.busowner import listen, listen_window_s
+    from drivers.protocol import ProtocolIds
+
+    bus = open_bus(config, "master", interface, channel)
+    try:
+        return listen(bus, ProtocolIds.from_config(config.protocol),
+                      listen_window_s(config.loop.period_s, config.protocol.producer_heartbeat_ms))
+    finally:
+        bus.shutdown()
+
+
 @dataclass
 class Probes:
     """Where the doctor looks; tests swap in a fake /sys tree and canned answers."""
@@ -101,6 +116,7 @@ class Probes:
     memlock_limit: int = field(default_factory=lambda: resource.getrlimit(resource.RLIMIT_MEMLOCK)[0])
     rtprio_limit: int = field(default_factory=lambda: resource.getrlimit(resource.RLIMIT_RTPRIO)[0])
     kernels: Callable[[], str | None] = lambda: _aot_in_use()
+    bus_listen: Callable[[Config, str, str], dict[str, int]] = listen_on
 
 
 def _read(path: Path) -> str | None:
@@ -369,6 +385,26 @@ def check_isolation(probes: Probes, cpu: int | None) -> Check:
     return Check("isolated_cpus", "ok", f"realtime.cpu {cpu} is isolated")
 
 
+def check_bus_free(probes: Probes, config: Config, interface: str, channel: str) -> Check:
+    """The listen `hil run` does before it sends anything: is another master on the bus?"""
+    from drivers.bus import BusOpenError
+    from drivers.busowner import listen_window_s, verdict
+
+    window = listen_window_s(config.loop.period_s, config.protocol.producer_heartbeat_ms)
+    try:
+        seen = probes.bus_listen(config, interface, channel)
+    except BusOpenError as err:
+        return Check("bus_free", "fail", str(err), "fix the lines above, then run the doctor again")
+    line = verdict(seen, window)
+    if line is None:
+        return Check("bus_free", "ok", f"{interface}:{channel}: no other master heard in {window:.2f} s "
+                                       "(nothing sent)")
+    return Check("bus_free", "fail", line,
+                 "stop the other master first (another hil run, a PLC, a CANopen tool); drives that a "
+                 "master which died left NMT operational: power them off and on, or, sure that no master "
+                 f"runs, cansend {channel} 000#8000 (NMT pre-operational, all nodes)")
+
+
 def parse_bus(config: Config, bus_spec: str | None) -> tuple[str, str]:
     """INTERFACE:CHANNEL (or the config's bus.*) as (interface, channel)."""
     if not bus_spec:
@@ -384,10 +420,13 @@ def run_doctor(config: Config, bus_spec: str | None, probes: Probes | None = Non
     rt = config.realtime
     checks = [check_kernel(probes)]
     if interface == EMULATOR:
-        checks.append(Check("bus", "ok", f"{EMULATOR}: embedded emulator, nothing to check"))
+        checks.append(Check("bus", "ok", f"{EMULATOR}: embedded emulator, nothing to check (its bus is "
+                                         "the run's own: no other master can be on it)"))
     elif interface == "socketcan":
         checks.append(check_can_support(probes))
         checks.extend(check_interface(probes, channel, config.bus.bitrate))
+        if all(c.status != "fail" for c in checks[1:]):
+            checks.append(check_bus_free(probes, config, interface, channel))
     else:
         checks.append(
             Check(
@@ -397,6 +436,7 @@ def run_doctor(config: Config, bus_spec: str | None, probes: Probes | None = Non
                 "check the adapter with its vendor's tools",
             )
         )
+        checks.append(check_bus_free(probes, config, interface, channel))
     checks.extend(check_permissions(probes, rt.priority))
     checks.append(check_governor(probes))
     checks.append(check_isolation(probes, rt.cpu))

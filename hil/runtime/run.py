@@ -29,6 +29,7 @@ from configs import Config, ConfigError, to_dict
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers.bus import open_bus
+from drivers.busowner import BusOwned, listen, listen_window_s, tally, verdict
 from drivers.canopen_master import BusDown, WaitInterrupted
 from drivers.canopen_startup import DriveParameters, StartupError
 from drivers.encoder_gate import EncoderGate
@@ -45,6 +46,7 @@ from hil.runtime.safety import TRIP_BUS_DOWN, TRIP_ENCODER_TIMEOUT, Trip
 EXIT_OK, EXIT_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
 TRIP_STARTUP = "startup_failed"
 TRIP_INTERNAL = "internal_error"
+TRIP_BUS_OWNED = "bus_owned"  # another master was heard before anything was sent: refused
 POSE_AGREEMENT_FRAMES = 3  # consecutive consistent encoder frames before the pose is believed
 REPO = Path(__file__).resolve().parent.parent
 
@@ -146,10 +148,7 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
                              pdo_mapping=proto.pdo_mapping, tpdo1_map=proto.tpdo1_map,
                              rpdo1_map=proto.rpdo1_map)
     lockstep = loop.pacing == "lockstep"
-    # Only an emulator bus is an SR800SimBus, and one exists only once its module is loaded:
-    # a run on a real bus never loads the emulator (nor its compiled plant).
-    sim = sys.modules.get("drivers.sr800sim.bus")
-    emulated = sim is not None and isinstance(bus, sim.SR800SimBus)
+    emulated = _embedded(bus)
 
     def pace() -> None:  # a period without control, in real time
         pacer.wait()
@@ -163,6 +162,31 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
                          recv_timeout_s=loop.recv_timeout_s,
                          sync_clock=lockstep or emulated, simulated_bus=emulated,
                          pace=None if lockstep else pace, on_frame=on_frame)
+
+
+def _embedded(bus: can.BusABC) -> bool:
+    """Whether `bus` is the in-process emulator's. Only an emulator bus is an SR800SimBus, and
+    one exists only once its module is loaded: a run on a real bus never loads the emulator
+    (nor its compiled plant)."""
+    sim = sys.modules.get("drivers.sr800sim.bus")
+    return sim is not None and isinstance(bus, sim.SR800SimBus)
+
+
+def ensure_bus_free(config: Config, bus: can.BusABC) -> None:
+    """BusOwned if another master is on the bus (drivers/busowner.py); sends nothing. A real
+    bus is listened to for the window in wall time. The embedded emulator's bus is this
+    process's own, and its clock stands still until the first SYNC: what is on its wire now
+    is all a listen could hear, so it is looked at, not waited for (no wall time, no frame
+    taken: a lockstep run stays the same run)."""
+    ids = ProtocolIds.from_config(config.protocol)
+    if _embedded(bus):
+        window, seen = 0.0, tally(bus.on_wire(), ids)
+    else:
+        window = listen_window_s(config.loop.period_s, config.protocol.producer_heartbeat_ms)
+        seen = listen(bus, ids, window)
+    line = verdict(seen, window)
+    if line is not None:
+        raise BusOwned(line)
 
 
 def _start_logger(config: Config, path: Path, controller: Any, metadata: dict | None,
@@ -210,6 +234,11 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
         except ValueError as err:
             raise ConfigError(str(err)) from None
         bus = bus if bus is not None else open_bus(config, role="master")
+        try:
+            ensure_bus_free(config, bus)  # before the log exists: a refused run leaves none
+        except BaseException:
+            bus.shutdown()
+            raise
     except BaseException:
         if boot is not None:
             boot.cancel()
@@ -295,7 +324,8 @@ def execute(run: Assembly, signals: _Signals) -> dict:
 def run(config: Config, config_text: str = "", argv: Sequence[str] = (), torque_off: bool = False) -> dict:
     """The Python API of `hil run`: one whole run as configured (configs.load),
     real-time setup included. Returns its summary: `exit_code` (the process's), `exit_reason`,
-    counters, and `log`, the path of the closed log (None if it refused to start). A log lost
+    counters, and `log`, the path of the closed log (None if it refused to start: another
+    master on the bus is `bus_owned`, exit 1, with no log and no frame sent). A log lost
     during the run (LogLost, or a writer that could not finish it) makes a run that was
     otherwise done exit 1; `log_lost` then says why and how much the log keeps."""
     signals = _Signals()
@@ -312,9 +342,14 @@ def run(config: Config, config_text: str = "", argv: Sequence[str] = (), torque_
                 return {"exit_code": EXIT_BAD_INPUT, "log": None,
                         "exit_reason": "--require-rt: real-time setup incomplete"}
             rt_report = report.as_dict()
-        with assemble(config, metadata=run_metadata(config, rt_report, list(argv)), config_text=config_text,
-                      torque_off=torque_off) as assembly:
-            summary = execute(assembly, signals)
+        metadata = run_metadata(config, rt_report, list(argv))
+        try:
+            with assemble(config, metadata=metadata, config_text=config_text,
+                          torque_off=torque_off) as assembly:
+                summary = execute(assembly, signals)
+        except BusOwned as err:
+            print(f"hil run: {err}", file=sys.stderr)
+            return {"exit_code": EXIT_STOPPED, "log": None, "exit_reason": f"{TRIP_BUS_OWNED}: {err}"}
     finally:
         signals.restore()
     summary["log"] = str(assembly.log)
