@@ -10,7 +10,9 @@ loop:
   missed_frames_trip: 5      # consecutive cycles without a node's encoder frame -> safe stop
   overruns_trip: 10          # consecutive overruns -> safe stop (realtime)
   spin_us: 200               # realtime: sleep until this long before the deadline, then spin
-  startup_timeout_s: 2.0     # boot-up / heartbeat / enable sequence must finish within this
+  startup_timeout_s: 2.0     # seconds each start-up step gets: boot-up, the SDO configuration, operational
+                             # heartbeats, each CiA 402 state, the start pose (monotonic on a real bus,
+                             # robot time on the embedded emulator; never a count of cycles)
   stop_ramp_cycles: 20       # safe stop: torque ramps to zero over this many cycles
   progress: true             # progress bar on stderr (--no-progress turns it off)
 

@@ -1,7 +1,9 @@
 """`hil run`: one run from config to closed log, with the safe stop on every way out.
 
-The order is fixed: real-time setup, controller, bus and logger (the writer process boots on
-a thread while the bus opens: see `_LoggerStart`), drive bring-up, control loop, then —
+The order is fixed: real-time setup, controller, bus, a listen for another master (none may
+be on the bus: `ensure_bus_free`, before anything is sent or the log exists), logger (the
+writer process boots on a thread while the bus opens: see `_LoggerStart`), drive bring-up,
+control loop, then —
 whatever ended the loop (duration, trip, signal, bug) — torque ramped to zero, drives
 disabled, NMT pre-operational, log closed. Exit codes follow docs/design.md §8.
 """
