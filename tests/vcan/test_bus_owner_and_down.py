@@ -50,14 +50,18 @@ def _wait_for_torque_frames(bridge: subprocess.Popen[str], frames: int = 5, time
 
 def test_a_second_hil_run_refuses_the_bus_the_first_one_drives(tmp_path: Path) -> None:
     rate = ["loop.period_s=0.02", "loop.recv_timeout_s=0.015", "loop.overruns_trip=1000000"]
+    # UML's one CPU starts the second Python for seconds: the first run's frames may then miss
+    # their window for many cycles in a row (torque off: nothing is controlled meanwhile)
+    patient = ["loop.missed_frames_trip=10000"]
     first_log, second_log = tmp_path / "first.mcap", tmp_path / "second.mcap"
     with Emulator(rate) as emu:
-        first = start_bridge(first_log, 30.0, pacing="realtime", sets=rate, extra=["--torque-off"])
+        first = start_bridge(first_log, 30.0, pacing="realtime", sets=[*rate, *patient],
+                             extra=["--torque-off"])
         _wait_for_torque_frames(first)
         args = hil("run", "--bus", BUS, "--duration", "1", "--log", str(second_log), "--no-progress",
                    *[a for s in SLOW_BUS_SETS for a in ("--set", s)])
         second = subprocess.run(args, capture_output=True, text=True, timeout=300)
-        assert first.poll() is None, "the first run must still be running when the second has listened"
+        assert first.poll() is None, f"the first run ended before the second had listened: {_finish(first)}"
         out = _finish(first)
         emu.stop()
     assert second.returncode == 1, second.stderr
