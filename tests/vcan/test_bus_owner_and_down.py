@@ -66,8 +66,10 @@ def test_a_second_hil_run_refuses_the_bus_the_first_one_drives(tmp_path: Path) -
         emu.stop()
     assert second.returncode == 1, second.stderr
     last = second.stderr.splitlines()[-1]
-    assert re.fullmatch(r"hil run: another master owns the bus: SYNC 0x080 seen \d+ times?, .* in 0\.15 s; "
-                        r"nothing was sent", last), second.stderr
+    assert re.fullmatch(r"hil run: another master owns the bus: .* in 0\.15 s; nothing was sent", last), last
+    # what was seen, in the order first seen: the first run's SYNC, heartbeat and torque frames
+    for seen in ("SYNC 0x080 seen", "heartbeat 0x77F of node 127, not a drive seen", "RPDO1 0x201 to node 1"):
+        assert seen in last, last
     assert second.stdout == "" and not second_log.exists()
     assert first.returncode == 0, out
     info = inspect(first_log)
