@@ -448,7 +448,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
     ap.add_argument("--readme", default=str(ROOT / "README.md"))
     ap.add_argument("--json", default=str(ROOT / "bench" / "robustness.json"))
-    ap.add_argument("--no-tune", action="store_true", help="the robustness table only")
+    ap.add_argument("--no-tune", action="store_true",
+                    help="run no tune: its headline and best settings as --json has them")
     ap.add_argument("--no-sweep", action="store_true", help="the headline only")
     ap.add_argument("--pick-only", action="store_true",
                     help="the pick-and-place block only (the other blocks as the JSON has them)")
@@ -474,7 +475,8 @@ def main(argv: list[str] | None = None) -> int:
         started = dt.datetime.now().astimezone()
         t0 = time.perf_counter()
         runs = [] if args.no_sweep else sweep_runs(Path(args.out), args.workers)
-        tune = None if args.no_tune else tune_results(Path(args.out), args.workers)
+        kept = json.loads(json_path.read_text()).get("tune") if json_path.is_file() else None
+        tune = kept if args.no_tune else tune_results(Path(args.out), args.workers)
         wall = time.perf_counter() - t0
         info = machine()
         header = (f"Written by `{COMMAND}` (`hil sweep` on {', '.join(f'`{s}`' for s, _ in SWEEPS)}) on "
