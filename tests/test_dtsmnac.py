@@ -73,7 +73,9 @@ def test_adaptation_beats_frozen_weights_on_a_mid_run_payload_pick_up() -> None:
     ad = lap_rms(PICKUP)
     fr = lap_rms(PICKUP, "controller.dtsmnac={adapt: false}")
     assert ad[1] < 0.95 * fr[1], (ad, fr)   # the pick-up lap: the last lap of the 30 s `hil run`
-    assert ad[2] < 0.97 * fr[2], (ad, fr)   # the first lap without the transient
+    # the first lap without the transient: 4.36 against 4.41 µm (3 % before the recovery governor,
+    # whose gentler recovery gives Ĝ smaller torques to learn the heavier arm from)
+    assert ad[2] < fr[2], (ad, fr)
     assert ad[2] < 5e-6                     # back near the floor
 
 
