@@ -92,22 +92,17 @@ def test_an_emcy_the_drives_sent_before_the_start_up_is_logged_and_does_not_trip
     miss its heartbeat and send EMCY 0x8130 while the second has its bus open but has not yet
     reset them. That EMCY is history (the reset and the enable sequence's fault reset come
     after it): the second run logs it as `emcy_before_enable` and runs to its end."""
-    import threading
     import time
 
+    from virtual_drives import emulated_drives
+
     from drivers import protocol
-    from drivers.sr800sim.emulator import Emulator
-    from drivers.sr800sim.serve import serve
     from hil.runtime.run import _Signals, execute
 
     sets = ["bus.interface=virtual", "bus.channel=t_stale_emcy", "protocol.consumer_heartbeat_ms=3000",
             "loop.recv_timeout_s=0.5",
             "loop.duration_s=2.5", "loop.progress=false"]
-    drives = can.Bus(interface="virtual", channel="t_stale_emcy")
-    stop = threading.Event()
-    server = threading.Thread(target=serve, args=(drives, Emulator(load_config(None, sets)), stop))
-    server.start()
-    try:
+    with emulated_drives("t_stale_emcy", sets):
         first = run(load_config(None, [*sets, f"log.path={tmp_path / 'first.mcap'}"]))
         assert first["exit_reason"] == "done"
         second = load_config(None, [*sets, f"log.path={tmp_path / 'second.mcap'}"])
@@ -119,10 +114,6 @@ def test_an_emcy_the_drives_sent_before_the_start_up_is_logged_and_does_not_trip
             assert protocol.decode_emcy(bytes(m.data))[0] == protocol.EMCY_HEARTBEAT
             summary = execute(assembly, _Signals())
         monitor.shutdown()
-    finally:
-        stop.set()
-        server.join(5.0)
-        drives.shutdown()
     assert (summary["exit_reason"], summary["cycles"]) == ("done", 2500)
     events = read_log(tmp_path / "second.mcap").events
     assert [e["kind"] for e in events][:4] == ["drives_operational", "emcy_before_enable",

@@ -11,19 +11,17 @@ The vcan lane runs a second `hil run` against a running one.
 from __future__ import annotations
 
 import re
-import threading
 from pathlib import Path
 
 import can
 import canopen
 import pytest
+from virtual_drives import emulated_drives
 
 from configs import load as load_config
 from drivers import protocol
 from drivers.busowner import BusOwned, listen_window_s, tally, verdict
 from drivers.sr800sim.bus import SR800SimBus
-from drivers.sr800sim.emulator import Emulator
-from drivers.sr800sim.serve import serve
 from hil.runtime.doctor import Probes, check_bus_free
 from hil.runtime.run import assemble, ensure_bus_free, run
 
@@ -129,21 +127,15 @@ def test_drives_left_operational_by_a_master_that_died_are_not_taken_over(tmp_pa
     no NMT pre-operational): their clock follows the wall clock once the SYNCs stop, their
     heartbeats (every 100 ms) say operational, and the run refuses."""
     sets = [*QUIET, "bus.interface=virtual", "bus.channel=t_left_operational"]
-    drives = can.Bus(interface="virtual", channel="t_left_operational")
-    stop = threading.Event()
-    server = threading.Thread(target=serve, args=(drives, Emulator(load_config(None, sets)), stop))
-    server.start()
-    dead = can.Bus(interface="virtual", channel="t_left_operational")
-    dead.send(frame(0x000, protocol.encode_nmt(protocol.NMT_START)))   # the master that died
-    for _ in range(5):
-        dead.send(frame(0x080, b""))
-    try:
-        summary = run(load_config(None, [*sets, f"log.path={tmp_path / 'x.mcap'}"]))
-    finally:
-        stop.set()
-        server.join(5.0)
-        dead.shutdown()
-        drives.shutdown()
+    with emulated_drives("t_left_operational", sets):
+        dead = can.Bus(interface="virtual", channel="t_left_operational")
+        dead.send(frame(0x000, protocol.encode_nmt(protocol.NMT_START)))   # the master that died
+        for _ in range(5):
+            dead.send(frame(0x080, b""))
+        try:
+            summary = run(load_config(None, [*sets, f"log.path={tmp_path / 'x.mcap'}"]))
+        finally:
+            dead.shutdown()
     assert summary["exit_code"] == 1
     assert "node 1 operational (heartbeat 0x701) seen" in summary["exit_reason"]
     assert "node 2 operational (heartbeat 0x702) seen" in summary["exit_reason"]

@@ -9,12 +9,12 @@ a bus where nobody answers ends them with the frames counted.
 
 from __future__ import annotations
 
-import threading
 from pathlib import Path
 
 import can
 import numpy as np
 import pytest
+from virtual_drives import emulated_drives
 
 from configs import load as load_config
 from drivers import protocol
@@ -27,8 +27,6 @@ from drivers.canopen_startup import (
     start_operation,
 )
 from drivers.frames import DIR_TX
-from drivers.sr800sim.emulator import Emulator
-from drivers.sr800sim.serve import serve
 from hil.log.mcapio import read_log
 from hil.runtime.run import run
 
@@ -109,16 +107,8 @@ def test_a_run_whose_drives_go_silent_after_nmt_start_fails_its_start_up_in_seco
     sets = ["bus.interface=virtual", "bus.channel=t_deadline", "loop.recv_timeout_s=0.2",
             "loop.startup_timeout_s=0.5", "loop.stop_ramp_cycles=0", "loop.progress=false",
             "log.raw_frames=true", "faults.silence_at_s=0.001"]
-    drives = can.Bus(interface="virtual", channel="t_deadline")
-    stop = threading.Event()
-    server = threading.Thread(target=serve, args=(drives, Emulator(load_config(None, sets)), stop))
-    server.start()
-    try:
+    with emulated_drives("t_deadline", sets):
         summary = run(load_config(None, [*sets, f"log.path={tmp_path / 'silent.mcap'}"]))
-    finally:
-        stop.set()
-        server.join(5.0)
-        drives.shutdown()
     assert summary["exit_code"] == 1
     assert summary["exit_reason"].startswith("startup_failed: drives did not reach 'ready to switch on' "
                                              "within 0.5 s")

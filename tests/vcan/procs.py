@@ -32,6 +32,16 @@ RPDO1 = 0x200
 CW_ENABLE_OPERATION = 0x000F
 
 
+def finish(bridge: subprocess.Popen[str], timeout_s: float = 600) -> str:
+    """The bridge's output once it has ended (killed if it has not within timeout_s)."""
+    try:
+        out, _ = bridge.communicate(timeout=timeout_s)
+    finally:
+        if bridge.poll() is None:
+            bridge.kill()
+    return out
+
+
 def hil(*args: str) -> list[str]:
     return [sys.executable, "-m", "hil.cli", *args]
 

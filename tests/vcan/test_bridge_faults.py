@@ -9,7 +9,7 @@ from pathlib import Path
 
 import can
 import pytest
-from procs import Emulator, inspect, start_bridge, wait_for_control
+from procs import Emulator, finish, inspect, start_bridge, wait_for_control
 
 from drivers.bus import drop_queued_frames
 from hil.log.mcapio import read_log
@@ -28,22 +28,13 @@ def frames_ignored(log: Path) -> dict[str, int]:
     return summary["frames_ignored"]
 
 
-def _finish(bridge: subprocess.Popen[str], timeout_s: float = 600) -> str:
-    try:
-        out, _ = bridge.communicate(timeout=timeout_s)
-    finally:
-        if bridge.poll() is None:
-            bridge.kill()
-    return out
-
-
 def test_emulator_killed_midrun_bridge_safe_stops(tmp_path: Path) -> None:
     log = tmp_path / "run.mcap"
     with Emulator() as emu:
         bridge = start_bridge(log, duration_s=600.0)
         wait_for_control(bridge)
         emu.kill()
-        out = _finish(bridge)
+        out = finish(bridge)
     assert bridge.returncode == 1, out
     info = inspect(log)
     assert info["complete"], "the log must be closed properly after a safe stop"
@@ -64,7 +55,7 @@ def test_bridge_killed_drives_take_their_torque_off(tmp_path: Path) -> None:
         bridge = start_bridge(tmp_path / "run.mcap", duration_s=600.0)
         wait_for_control(bridge)
         bridge.send_signal(signal.SIGKILL)
-        _finish(bridge)
+        finish(bridge)
         emcy: set[int] = set()
         deadline = time.monotonic() + 30
         while emcy != EMCY and time.monotonic() < deadline:
@@ -102,7 +93,7 @@ def test_garbage_and_error_frames_are_ignored_and_counted(tmp_path: Path) -> Non
             subprocess.run(["cansend", "vcan0", "20000004#0004000000000000"], check=True)
         for g in gens:
             assert g.wait(120) == 0
-        out = _finish(bridge)
+        out = finish(bridge)
         emu.stop()
     assert bridge.returncode == 0, out
     info = inspect(log)
@@ -119,7 +110,7 @@ def test_bus_off_error_frame_safe_stops_the_bridge(tmp_path: Path) -> None:
         bridge = start_bridge(log, duration_s=600.0)
         wait_for_control(bridge)
         subprocess.run(["cansend", "vcan0", "20000040#0000000000000000"], check=True)  # CAN_ERR_BUSOFF
-        out = _finish(bridge)
+        out = finish(bridge)
         emu.stop()
     assert bridge.returncode == 1, out
     info = inspect(log)

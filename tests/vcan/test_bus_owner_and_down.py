@@ -17,7 +17,7 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
-from procs import BUS, SLOW_BUS_SETS, Emulator, hil, inspect, start_bridge, wait_for_control
+from procs import BUS, SLOW_BUS_SETS, Emulator, finish, hil, inspect, start_bridge, wait_for_control
 
 from hil.log.mcapio import read_log
 from hil.log.record import FLAG_STOPPING
@@ -27,15 +27,6 @@ pytestmark = pytest.mark.vcan
 RPDO1_NODE1 = 0x201
 
 
-def _finish(bridge: subprocess.Popen[str], timeout_s: float = 600) -> str:
-    try:
-        out, _ = bridge.communicate(timeout=timeout_s)
-    finally:
-        if bridge.poll() is None:
-            bridge.kill()
-    return out
-
-
 def _wait_for_torque_frames(bridge: subprocess.Popen[str], frames: int = 5, timeout_s: float = 120.0) -> None:
     """Block until the bridge sends torque frames (any controlword): its loop is running."""
     with can.Bus(interface="socketcan", channel="vcan0",
@@ -43,7 +34,7 @@ def _wait_for_torque_frames(bridge: subprocess.Popen[str], frames: int = 5, time
         deadline = time.monotonic() + timeout_s
         seen = 0
         while seen < frames:
-            assert time.monotonic() < deadline and bridge.poll() is None, _finish(bridge)
+            assert time.monotonic() < deadline and bridge.poll() is None, finish(bridge)
             if bus.recv(1.0) is not None:
                 seen += 1
 
@@ -61,8 +52,8 @@ def test_a_second_hil_run_refuses_the_bus_the_first_one_drives(tmp_path: Path) -
         args = hil("run", "--bus", BUS, "--duration", "1", "--log", str(second_log), "--no-progress",
                    *[a for s in SLOW_BUS_SETS for a in ("--set", s)])
         second = subprocess.run(args, capture_output=True, text=True, timeout=300)
-        assert first.poll() is None, f"the first run ended before the second had listened: {_finish(first)}"
-        out = _finish(first)
+        assert first.poll() is None, f"the first run ended before the second had listened: {finish(first)}"
+        out = finish(first)
         emu.stop()
     assert second.returncode == 1, second.stderr
     last = second.stderr.splitlines()[-1]
@@ -84,7 +75,7 @@ def test_vcan0_going_down_mid_run_is_a_bus_down_stop_with_the_right_cycle_number
         try:
             wait_for_control(bridge)
             subprocess.run(["ip", "link", "set", "vcan0", "down"], check=True)
-            out = _finish(bridge)
+            out = finish(bridge)
         finally:
             subprocess.run(["ip", "link", "set", "vcan0", "up"], check=True)
         emu.kill()
