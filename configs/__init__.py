@@ -11,7 +11,6 @@ structure — is a `ConfigError` with one line naming the key.
 from __future__ import annotations
 
 import copy
-import stat
 import typing
 from collections.abc import Sequence
 from dataclasses import fields
@@ -22,11 +21,12 @@ from typing import Any
 import yaml
 
 from configs import yaml12
-from configs.build import ConfigError, build, check_relations, convert, merge, to_dict
+from configs.build import ConfigError, build, check_relations, convert, merge, short, to_dict
+from configs.files import read_regular
 from configs.schema import CONTROLLERS, Config
 
 __all__ = ["CONTROLLERS", "DEFAULT_PATH", "Config", "ConfigError", "defaults", "from_mapping", "get_dotted",
-           "load", "override", "parse_set", "to_dict", "valid"]
+           "load", "override", "parse_set", "read_yaml", "read_yaml_file", "to_dict", "valid"]
 
 DEFAULT_PATH = Path(__file__).resolve().parent / "default.yaml"
 MAX_NODES = 100_000   # values in one YAML document, aliases expanded (an alias bomb stops here)
@@ -48,6 +48,8 @@ def read_yaml(text: bytes | str, where: str) -> Any:
         raise ConfigError(f"{where}:{line} is not valid YAML") from None
     except RecursionError:
         raise ConfigError(f"{where}: nested too deeply") from None
+    except ValueError:   # PyYAML's int() of a number past Python's 4300 digits
+        raise ConfigError(f"{where}: a number too long to read") from None
     _bounded(data, where)
     return data
 
@@ -74,15 +76,15 @@ def _bounded(data: Any, where: str) -> None:
     walk(data, 0)
 
 
+def read_yaml_file(path: str | Path, where: str) -> Any:
+    """The YAML document of a file named on the command line (a profile, a sweep or tune
+    spec): a regular file of at most configs.files.MAX_BYTES, UTF-8, bounded once expanded."""
+    return read_yaml(read_regular(path, where), where)
+
+
 def _read_file(path: Path) -> dict[str, Any]:
     where = f"--config {path}"
-    try:
-        if not stat.S_ISREG(path.stat().st_mode):   # a FIFO or a device would block or never end
-            raise ConfigError(f"{where}: not a regular file")
-        raw = path.read_bytes()
-    except OSError as err:
-        raise ConfigError(f"{where}: cannot read ({err.strerror})") from None
-    data = read_yaml(raw, where)
+    data = read_yaml_file(path, where)
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -105,11 +107,11 @@ def parse_set(item: str) -> dict[str, Any]:
     key, sep, raw = item.partition("=")
     key = key.strip()
     if not sep or not key or any(not part for part in key.split(".")):
-        raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
+        raise ConfigError(f"--set {short(item)}: expected KEY=VALUE")
     try:
         value = read_yaml(raw, f"--set {key}") if raw.strip() else ""
     except ConfigError:
-        raise ConfigError(f"--set {key!r}: value {raw!r} is not valid YAML") from None
+        raise ConfigError(f"--set {short(key)}: value {short(raw)} is not valid YAML") from None
     node: dict[str, Any] = {}
     root = node
     parts = key.split(".")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import reprlib
 import types
 import typing
 from dataclasses import MISSING, fields, is_dataclass
@@ -24,8 +25,23 @@ class ConfigError(ValueError):
     """A bad config value or flag: its message is the one line the user sees."""
 
 
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxdict, _SHORT.maxlist, _SHORT.maxstring, _SHORT.maxother = 3, 4, 4, 40, 40
+SHORT_CHARS = 80
+
+
+def short(value: Any) -> str:
+    """A repr of outside input for an error line, at most SHORT_CHARS long and made in time
+    bounded whatever the value: a label is never built from a whole value (an alias bomb
+    expands to gigabytes, a key may be a megabyte long)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        return f"<a {value.bit_length()}-bit integer>"   # repr of a huge int is quadratic
+    text = _SHORT.repr(value)
+    return text if len(text) <= SHORT_CHARS else text[:SHORT_CHARS - 3] + "..."
+
+
 def fail(key: str, problem: str) -> typing.NoReturn:
-    raise ConfigError(f"config key {key!r}: {problem}")
+    raise ConfigError(f"config key {short(key)}: {problem}")
 
 
 def _unknown(key: str, name: str, known: typing.Iterable[str]) -> typing.NoReturn:
@@ -54,7 +70,7 @@ def describe(value: Any) -> str:
     if value is None:
         return "null"
     if isinstance(value, (bool, int, float, str)):
-        return repr(value)
+        return short(value)
     return type(value).__name__.replace("dict", "a mapping").replace("list", "a list")
 
 
@@ -124,7 +140,7 @@ def convert(tp: Any, value: Any, key: str, check: Check | None) -> Any:
         if not isinstance(value, str):
             fail(key, f"expected a string, got {describe(value)}")
         if check is not None and check.choices and value not in check.choices:
-            fail(key, f"must be {check.describe()}, got {value!r}")
+            fail(key, f"must be {check.describe()}, got {short(value)}")
         return value
     raise TypeError(f"{key}: no conversion for {tp!r}")  # a schema bug, not a user error
 
@@ -146,13 +162,13 @@ def _in_range(x: float, key: str, check: Check | None) -> Any:
         return x
     if check.choices:
         if x not in check.choices:
-            fail(key, f"must be {check.describe()}, got {x!r}")
+            fail(key, f"must be {check.describe()}, got {short(x)}")
         return x
     if x == math.inf and check.inf_ok:
         return x
     low_ok = x > check.lo if check.lo_open else x >= check.lo
     if not (math.isfinite(x) and low_ok and x <= check.hi):
-        fail(key, f"must be {check.describe()}, got {x!r}")
+        fail(key, f"must be {check.describe()}, got {short(x)}")
     return x
 
 

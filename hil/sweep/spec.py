@@ -10,7 +10,9 @@
     seeds: [1, 2]                                        # faults.seed; or N for 1..N
 
 The points are the product scenarios × grid × draws × seeds, in that order (seeds vary
-fastest). Every point is validated by `configs.load` before anything runs, so a
+fastest). Their number is computed from the axes' lengths and bounded (MAX_POINTS) before
+any point, draw or seed list is made: a spec of 10⁹ points is one line, not a MemoryError.
+Every point is validated by `configs.load` before anything runs, so a
 typo is one line and exit 2, not 200 failed rows. Draws are made here, once, from
 numpy's PCG64: the same spec gives the same points on every machine and executor.
 """
@@ -27,8 +29,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from configs import ConfigError, yaml12
+from configs import ConfigError, read_yaml_file, yaml12
 from configs import load as load_config
+from configs.build import SHORT_CHARS, short
 
 TOP_KEYS = ("base", "scenarios", "grid", "random", "seeds")
 RANDOM_KEYS = ("draws", "seed", "keys")
@@ -37,6 +40,9 @@ DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice")
 FIXED = ("bus", "realtime", "log.path", "loop.pacing", "loop.progress")
 SEED_KEY = "faults.seed"
 DOCUMENT_END = "...\n"  # what yaml.safe_dump ends a bare scalar with
+# The most points (runs) a study may have: about two core-days of 12 s runs, and still a
+# list of points, a journal and a table that fit in memory many times over.
+MAX_POINTS = 100_000
 
 
 class SpecError(ConfigError):
@@ -97,7 +103,7 @@ def _values(value: Any, where: str) -> list[Any]:
 
 def number(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SpecError(f"spec: {where}: expected a finite number, got {value!r}")
+        raise SpecError(f"spec: {where}: expected a finite number, got {short(value)}")
     return float(value)
 
 
@@ -128,10 +134,10 @@ def _draw(rng: np.random.Generator, dist: Any, n: int, where: str) -> list[Any]:
     return [float(v) for v in rng.uniform(a, b, size=n)]
 
 
-def _draws(spec: Any) -> tuple[list[str], list[dict[str, Any]]]:
-    """The random keys and one {key: value} per draw ([{}] without `random`)."""
+def _random(spec: Any) -> tuple[int, int, dict[str, Any]]:
+    """`random`'s (draws, seed, keys), checked but not drawn; (1, 0, {}) without it."""
     if spec is None:
-        return [], [{}]
+        return 1, 0, {}
     if not isinstance(spec, dict) or set(spec) - set(RANDOM_KEYS) or "draws" not in spec:
         raise SpecError("spec: random: expected {draws: N, seed: S, keys: {KEY: DISTRIBUTION}}")
     n, seed = spec["draws"], spec.get("seed", 0)
@@ -142,22 +148,47 @@ def _draws(spec: Any) -> tuple[list[str], list[dict[str, Any]]]:
     keys = _mapping(spec.get("keys"), "random.keys")
     if not keys:
         raise SpecError("spec: random.keys: expected at least one key")
+    return n, seed, keys
+
+
+def _draws(n: int, seed: int, keys: dict[str, Any]) -> list[dict[str, Any]]:
+    """One {key: value} per draw ([{}] without random keys)."""
+    if not keys:
+        return [{}]
     rng = np.random.default_rng(seed)
     columns = {key: _draw(rng, dist, n, f"random.keys.{key}") for key, dist in keys.items()}
-    return list(keys), [{key: columns[key][i] for key in keys} for i in range(n)]
+    return [{key: columns[key][i] for key in keys} for i in range(n)]
+
+
+def _seed_count(value: Any) -> int:
+    """How many seeds `seeds` gives (1 without it), before any list of them is made."""
+    if value is None:
+        return 1
+    if isinstance(value, int) and not isinstance(value, bool) and value >= 1:
+        return value
+    if (isinstance(value, list) and value
+            and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)):
+        if len(set(value)) != len(value):
+            raise SpecError("spec: seeds: a seed is listed twice")
+        return len(value)
+    raise SpecError("spec: seeds: expected a list of whole numbers >= 0, or a count N (1..N)")
 
 
 def _seeds(value: Any) -> list[int | None]:
     if value is None:
         return [None]
-    if isinstance(value, int) and not isinstance(value, bool) and value >= 1:
-        return list(range(1, value + 1))
-    if (isinstance(value, list) and value
-            and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)):
-        if len(set(value)) != len(value):
-            raise SpecError("spec: seeds: a seed is listed twice")
-        return list(value)
-    raise SpecError("spec: seeds: expected a list of whole numbers >= 0, or a count N (1..N)")
+    return list(range(1, value + 1)) if isinstance(value, int) else list(value)
+
+
+def check_count(factors: dict[str, int], what: str = "a sweep") -> int:
+    """The product of `factors` (key -> its length), or SpecError naming the longest key
+    when it passes MAX_POINTS. Python's integers: 10⁹ × 10⁹ is exact, never a wrap."""
+    total = math.prod(factors.values())
+    if total > MAX_POINTS:
+        key = max(factors, key=lambda k: factors[k])
+        shape = " × ".join(f"{k} {n}" for k, n in factors.items() if n > 1)
+        raise SpecError(f"spec: {key}: {total} points ({shape}), more than the {MAX_POINTS} {what} may have")
+    return total
 
 
 def expand(spec: Any) -> list[Point]:
@@ -166,7 +197,7 @@ def expand(spec: Any) -> list[Point]:
         raise SpecError("spec: top level must be a mapping (base, scenarios, grid, random, seeds)")
     unknown = [str(k) for k in spec if k not in TOP_KEYS]
     if unknown:
-        raise SpecError(f"spec: unknown key {unknown[0]!r} (expected {', '.join(TOP_KEYS)})")
+        raise SpecError(f"spec: unknown key {short(unknown[0])} (expected {', '.join(TOP_KEYS)})")
     base = _mapping(spec.get("base"), "base")
     scenarios = spec.get("scenarios")
     if scenarios is not None and (not isinstance(scenarios, dict) or not scenarios
@@ -175,12 +206,24 @@ def expand(spec: Any) -> list[Point]:
     named = {name: _mapping(keys, f"scenarios.{name}") for name, keys in (scenarios or {}).items()}
     grid = _mapping(spec.get("grid"), "grid")
     axes = [_values(v, f"grid.{k}") for k, v in grid.items()]
-    random_keys, draws = _draws(spec.get("random"))
-    seeds = _seeds(spec.get("seeds"))
+    n_draws, draw_seed, random_keys = _random(spec.get("random"))
+    check_count({"scenarios": max(len(named), 1),
+                 **{f"grid.{k}": len(axis) for k, axis in zip(grid, axes, strict=True)},
+                 "random.draws": n_draws, "seeds": _seed_count(spec.get("seeds"))})
     scenario_keys = {k for keys in named.values() for k in keys}
     twice = sorted((set(grid) & set(random_keys)) | ((set(grid) | set(random_keys)) & scenario_keys))
     if twice:
         raise SpecError(f"spec: {twice[0]} is swept twice (grid, random and scenarios must not share a key)")
+    draws = _draws(n_draws, draw_seed, random_keys)
+    seeds = _seeds(spec.get("seeds"))
+
+    texts: dict[tuple[str, int], str] = {}
+
+    def text(key: str, value: Any) -> str:
+        """set_text, made once per value however many points share it (a value may be large)."""
+        if (key, id(value)) not in texts:
+            texts[key, id(value)] = set_text(key, value)
+        return texts[key, id(value)]
 
     points: list[Point] = []
     combos = itertools.product(named.items() or [(None, {})], itertools.product(*axes),
@@ -195,9 +238,8 @@ def expand(spec: Any) -> list[Point]:
             labels.update(drawn)
         if seed is not None:
             labels["seed"] = seed
-        sets = [set_text(k, v) for k, v in base.items()] + [set_text(k, v) for k, v in keys.items()]
-        sets += [set_text(k, v) for k, v in zip(grid, values, strict=True)]
-        sets += [set_text(k, v) for k, v in drawn.items()]
+        items = [*base.items(), *keys.items(), *zip(grid, values, strict=True), *drawn.items()]
+        sets = [text(k, v) for k, v in items]
         if seed is not None:
             sets.append(set_text(SEED_KEY, seed))
         points.append(Point(len(points), labels, tuple(sets)))
@@ -216,24 +258,24 @@ def _validate(points: list[Point]) -> None:
         try:
             load_config(None, list(sets))
         except ConfigError as err:
-            where = ", ".join(f"{k}={v}" for k, v in point.labels.items()) or "base"
+            where = ", ".join(f"{k}={_label(v)}" for k, v in point.labels.items()) or "base"
             raise SpecError(f"spec: point {point.index} ({where}): {err}") from None
 
 
+def _label(value: Any) -> str:
+    """A label's value in an error line: a name as written, anything else by its short repr."""
+    if isinstance(value, str) and len(value) <= SHORT_CHARS:
+        return value
+    return short(value)
+
+
 def read_spec(path: str | Path) -> Any:
-    """A spec file's parsed YAML (a sweep's or a tune's); SpecError if it cannot be read."""
-    path = Path(path)
+    """A spec file's parsed YAML (a sweep's or a tune's), read as `--config` reads a profile
+    (a regular file, bounded in bytes and once expanded, UTF-8); SpecError if it cannot be."""
     try:
-        text = path.read_text()
-    except OSError as err:
-        raise SpecError(f"{path}: cannot read ({err.strerror})") from None
-    except UnicodeDecodeError:
-        raise SpecError(f"{path}: not a text file") from None
-    try:
-        return yaml12.load(text)  # yaml.safe_load with YAML 1.2 numbers, as for --set
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        raise SpecError(f"{path}:{f' line {mark.line + 1}' if mark else ''} is not valid YAML") from None
+        return read_yaml_file(path, str(path))
+    except ConfigError as err:
+        raise SpecError(str(err)) from None
 
 
 def load_spec(path: str | Path) -> list[Point]:

@@ -23,7 +23,7 @@ from hil.sweep.table import write_tables
 from hil.tune.objective import score
 from hil.tune.report import DEFAULT, TUNED, write_report
 from hil.tune.search import Search
-from hil.tune.spec import TuneSpec
+from hil.tune.spec import TuneSpec, runs_of
 
 
 @dataclass
@@ -90,7 +90,7 @@ def _heldout(tune: TuneSpec, runner: _Runner, best: dict[str, dict[str, Any]]) -
 def run_tune(tune: TuneSpec, out: Path, executor: Executor, *, progress: bool = True) -> TuneResult:
     """Tune every controller, evaluate on the held-out scenarios, write DIR's files. The
     tables of what is done are written also when interrupted (the exception goes on up)."""
-    total = len(tune.studies) * (tune.trials * len(tune.train) + 2 * len(tune.heldout))
+    total = runs_of(tune)
     try:
         out.mkdir(parents=True, exist_ok=True)
         runner = _Runner(out, executor, total, progress)

@@ -27,7 +27,8 @@ from typing import Any
 
 import configs
 from configs import ConfigError
-from hil.sweep.spec import FIXED, SpecError, number, read_spec, set_text
+from configs.build import short
+from hil.sweep.spec import FIXED, MAX_POINTS, SpecError, number, read_spec, set_text
 
 TOP_KEYS = ("base", "trials", "batch", "seed", "metric", "penalty", "train", "heldout", "controllers")
 STUDY_KEYS = ("set", "space", "start")
@@ -166,7 +167,7 @@ def parse(spec: Any) -> TuneSpec:
         raise SpecError(f"spec: top level must be a mapping ({', '.join(TOP_KEYS)})")
     unknown = [str(k) for k in spec if k not in TOP_KEYS]
     if unknown:
-        raise SpecError(f"spec: unknown key {unknown[0]!r} (expected {', '.join(TOP_KEYS)})")
+        raise SpecError(f"spec: unknown key {short(unknown[0])} (expected {', '.join(TOP_KEYS)})")
     missing = [k for k in ("trials", "train", "heldout", "controllers") if k not in spec]
     if missing:
         raise SpecError(f"spec: {missing[0]} is missing")
@@ -186,9 +187,25 @@ def parse(spec: Any) -> TuneSpec:
         studies=tuple(_study(name, value) for name, value in controllers.items()))
     twice = sorted(set(tune.train) & set(tune.heldout))
     if twice:
-        raise SpecError(f"spec: scenario {twice[0]!r} is both a training and a held-out scenario")
+        raise SpecError(f"spec: scenario {short(twice[0])} is both a training and a held-out scenario")
+    _check_runs(tune, "trials")
     _validate(tune)
     return tune
+
+
+def runs_of(tune: TuneSpec) -> int:
+    """Every run of a tune: each controller's trials on every training scenario, and its
+    best and its defaults on every held-out one."""
+    return len(tune.studies) * (tune.trials * len(tune.train) + 2 * len(tune.heldout))
+
+
+def _check_runs(tune: TuneSpec, key: str) -> None:
+    """A tune's runs are a study's points: at most MAX_POINTS, as for a sweep."""
+    runs = runs_of(tune)
+    if runs > MAX_POINTS:
+        raise SpecError(f"spec: {key}: {runs} runs ({len(tune.studies)} controllers × ({tune.trials} "
+                        f"trials × {len(tune.train)} train + 2 × {len(tune.heldout)} heldout)), more than "
+                        f"the {MAX_POINTS} a tune may have")
 
 
 def _validate(tune: TuneSpec) -> None:
@@ -206,7 +223,9 @@ def _validate(tune: TuneSpec) -> None:
 
 def with_trials(tune: TuneSpec, trials: int) -> TuneSpec:
     """The spec with another budget (`--trials`), still the same for every controller."""
-    return TuneSpec(**{**tune.__dict__, "trials": _whole(trials, "--trials", 1)})
+    tune = TuneSpec(**{**tune.__dict__, "trials": _whole(trials, "--trials", 1)})
+    _check_runs(tune, "--trials")
+    return tune
 
 
 def load_tune_spec(path: str | Path) -> TuneSpec:
