@@ -1,16 +1,24 @@
 """`hil doctor --eds FILE`: the shipped EDS passes; one without 0x6071 or 0x1A00 fails, naming
-every missing object with a fix line, exit 1; a file that is no EDS is bad input, exit 2."""
+every missing object with a fix line, exit 1; a file that is no EDS is bad input, exit 2, and
+so is one past the bounds (a FIFO, a device, too large, too many objects or sub-indices),
+in bounded time and memory."""
 
 from __future__ import annotations
 
 import configparser
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+import configs
+from configs import ConfigError
 from drivers.sr800sim.eds import SHIPPED
+from hil.runtime.edscheck import MAX_BYTES, MAX_SECTIONS, MAX_SUBS, Eds, check_eds
 
 
 def doctor(path: Path) -> subprocess.CompletedProcess[str]:
@@ -86,3 +94,62 @@ def test_a_file_that_is_no_eds_is_bad_input(tmp_path: Path, content: bytes) -> N
     r = doctor(path)
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.startswith(f"hil doctor: --eds {path}: not an EDS/DCF") and r.stderr.count("\n") == 1
+
+
+def test_a_fifo_a_device_or_a_huge_file_is_refused_unread(tmp_path: Path) -> None:
+    fifo = tmp_path / "drive.eds"
+    os.mkfifo(fifo)   # nobody writes to it: a blocking open would wait forever
+    huge = tmp_path / "huge.eds"
+    huge.write_bytes(SHIPPED.read_bytes() + b";" * MAX_BYTES)
+    for path, says in ((fifo, "not a regular file"), (Path("/dev/zero"), "not a regular file"),
+                       (huge, f"larger than {MAX_BYTES} bytes")):
+        r = doctor(path)
+        assert (r.returncode, r.stdout) == (2, ""), r.stderr
+        assert r.stderr == f"hil doctor: --eds {path}: {says}\n"
+
+
+def test_a_compact_sub_object_count_past_cia_306_is_one_line(tmp_path: Path) -> None:
+    text = SHIPPED.read_text().replace("[1A00]\n", "[1A00]\nCompactSubObj=1000000000\n", 1)
+    path = tmp_path / "bomb.dcf"
+    path.write_text(text)
+    assert path.stat().st_size < 8000
+    r = doctor(path)
+    assert (r.returncode, r.stdout) == (2, ""), r.stderr
+    assert r.stderr == (f"hil doctor: --eds {path}: [1A00] CompactSubObj=1000000000: expected 0..{MAX_SUBS} "
+                        "sub-indices (CiA 306)\n")
+
+
+def test_too_many_sections_is_one_line(tmp_path: Path) -> None:
+    path = tmp_path / "many.eds"
+    path.write_text(SHIPPED.read_text() + "".join(f"[x{i}]\n" for i in range(MAX_SECTIONS)))
+    r = doctor(path)
+    assert r.returncode == 2
+    assert r.stderr == f"hil doctor: --eds {path}: more than {MAX_SECTIONS} sections (objects)\n"
+
+
+def test_compact_sub_objects_stand_for_their_subs_without_being_spelled_out() -> None:
+    text = SHIPPED.read_text().replace("[1A00]\n", f"[1A00]\nCompactSubObj={MAX_SUBS}\n", 1)
+    eds = Eds(text, "x.dcf")
+    assert eds.variable(0x1A00, MAX_SUBS) is eds.compact[0x1A00][1]
+    assert eds.variable(0x1A00, MAX_SUBS + 1) is None
+    assert eds.variable(0x1A00, 1)["parametername"] != eds.variable(0x1A00, MAX_SUBS)["parametername"]
+    assert len(eds.objects) < 100
+
+
+sections = st.sampled_from(["DeviceInfo", "1A00", "1A00sub1", "6071", "zz", "1600sub", "FFFFFFFFF"])
+names = st.sampled_from(["CompactSubObj", "ObjectType", "DataType", "AccessType", "PDOMapping", "", "x"])
+lines = names.flatmap(lambda k: st.builds(lambda v: f"{k}={v}",
+                                          st.text(max_size=12) | st.integers(-2, 10**12).map(str)))
+
+
+@settings(max_examples=300)
+@given(st.lists(st.tuples(sections, st.lists(lines, max_size=4)), max_size=8) | st.text(max_size=300).map(
+    lambda t: [(t, [])]))
+def test_any_text_is_checked_or_one_config_error(doc: list[tuple[str, list[str]]]) -> None:
+    text = "".join(f"[{name}]\n" + "".join(f"{ln}\n" for ln in body) for name, body in doc)
+    try:
+        results = check_eds(text, "x.eds", configs.load())
+    except ConfigError as err:
+        assert "\n" not in str(err) and str(err).startswith("--eds x.eds: ")
+        return
+    assert results and all(status in ("ok", "fail") for _, status, _, _ in results)

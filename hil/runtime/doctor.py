@@ -406,13 +406,9 @@ def run_doctor(config: Config, bus_spec: str | None, probes: Probes | None = Non
 
 def run_eds_check(config: Config, path: str) -> list[Check]:
     """`--eds FILE`: one check per object the bridge needs of the drive this EDS/DCF describes."""
-    from hil.runtime.edscheck import check_eds
+    from hil.runtime.edscheck import check_eds, read_eds
 
-    try:
-        text = Path(path).read_text(encoding="utf-8", errors="replace")
-    except OSError as err:
-        raise OSError(f"--eds {path}: {err.strerror}") from None
-    return [Check(*result) for result in check_eds(text, path, config)]
+    return [Check(*result) for result in check_eds(read_eds(path), path, config)]
 
 
 def format_checks(checks: list[Check]) -> str:

@@ -4,16 +4,26 @@ there with its data type and access, the PDOs must exist and hold the configured
 (`protocol.tpdo1_map`, `protocol.rpdo1_map`), and every object mapped must be mappable.
 
 Read with configparser, not the `canopen` package (a test-only dependency): section names
-are hex indices ("6071", "1A00sub2"); a DCF's CompactSubObj stands for subs 1..N.
+are hex indices ("6071", "1A00sub2"); a DCF's CompactSubObj stands for subs 1..N, kept as
+that one range, never spelled out. The file is outside input, bounded before it is parsed:
+a regular file of at most MAX_BYTES, at most MAX_SECTIONS sections, and CompactSubObj at
+most MAX_SUBS (CiA 306: sub-indices 1..0xFE); anything past is one line and exit 2.
 """
 
 from __future__ import annotations
 
 import configparser
 from dataclasses import dataclass
+from pathlib import Path
 
 from configs import Config, ConfigError
+from configs.build import short
+from configs.files import read_regular
 from configs.pdo import split_entry
+
+MAX_BYTES = 4 << 20     # vendors' EDS files with every object described run to a few hundred KB
+MAX_SECTIONS = 65_536   # an object dictionary has 65 536 indices; a real file names a few hundred
+MAX_SUBS = 0xFE         # CiA 306: CompactSubObj names sub-indices 1..N, N at most 254
 
 # CiA 301 data types by code, and what the bridge reads or writes (r, w).
 TYPE_NAMES = {
@@ -117,7 +127,10 @@ class Eds:
                 parser["DeviceInfo"] if parser.has_section("DeviceInfo") else parser["deviceinfo"]
             ).items()
         }
+        if len(parser.sections()) > MAX_SECTIONS:
+            raise ConfigError(f"--eds {where}: more than {MAX_SECTIONS} sections (objects)")
         self.objects: dict[tuple[int, int], dict[str, str]] = {}
+        self.compact: dict[int, tuple[int, dict[str, str]]] = {}   # index -> (N, keys of subs 1..N)
         for name in parser.sections():
             head, _, sub = name.lower().partition("sub")
             try:
@@ -128,12 +141,20 @@ class Eds:
             keys = {k.lower(): v.strip() for k, v in parser[name].items()}
             if sub or _int(keys.get("objecttype"), 0x7) == 0x7:  # not the head of a record or array
                 self.objects.setdefault((index, sub_n), keys)
-            for n in range(1, _int(keys.get("compactsubobj"), 0) + 1):
-                self.objects.setdefault((index, n), keys)
+            compact = _int(keys.get("compactsubobj"), 0)
+            if not 0 <= compact <= MAX_SUBS:
+                raise ConfigError(f"--eds {where}: [{name[:40]}] CompactSubObj={short(compact)}: "
+                                  f"expected 0..{MAX_SUBS} sub-indices (CiA 306)")
+            if compact and index not in self.compact:
+                self.compact[index] = (compact, keys)
 
     def variable(self, index: int, sub: int) -> dict[str, str] | None:
-        """The object's keys; a VAR at sub 0 is its index's own section."""
-        return self.objects.get((index, sub))
+        """The object's keys; a VAR at sub 0 is its index's own section; a sub of a compact
+        array or record, its head's."""
+        keys = self.objects.get((index, sub))
+        if keys is None and index in self.compact and 1 <= sub <= self.compact[index][0]:
+            return self.compact[index][1]
+        return keys
 
 
 def _int(text: str | None, default: int | None = None) -> int | None:
@@ -177,6 +198,12 @@ def _check_extra(eds: Eds, entry: int, pdo: str) -> tuple[str, str, str, str]:
     if _BITS.get(code) != bits:
         return name, "fail", f"{what}: {TYPE_NAMES.get(code, 'type unknown')}, not {bits} bits", fix
     return _check_need(eds, Need(index, sub, TYPE_NAMES[code], False, what, fix), pdo)
+
+
+def read_eds(path: str | Path) -> str:
+    """The text of an EDS/DCF file, bounded (MAX_BYTES, a regular file); bytes that are not
+    UTF-8 (a vendor's Latin-1 names) become U+FFFD: only the ASCII keys matter here."""
+    return read_regular(path, f"--eds {path}", MAX_BYTES).decode("utf-8", errors="replace")
 
 
 def check_eds(text: str, where: str, config: Config) -> list[tuple[str, str, str, str]]:
