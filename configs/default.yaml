@@ -220,3 +220,4 @@ live:                        # hil run --live [HOST:]PORT: the run over the Foxg
   host: 127.0.0.1            # local only; another address serves the network: the user's explicit choice
   rate_hz: 100.0             # the most messages per second per channel a client is sent
   queue_messages: 1024       # per client; a client that does not keep up loses the oldest (counted)
+  max_clients: 16            # connected at once; one more is closed with 1013 and the reason

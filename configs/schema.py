@@ -319,6 +319,7 @@ class LiveConfig:
     host: str = field()
     rate_hz: float = num(1.0, 1000.0)
     queue_messages: int = num(16, 1_000_000)
+    max_clients: int = num(1, 1024)
 
 
 @dataclass(frozen=True)

@@ -18,8 +18,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
+import configs
+from configs import ConfigError
 from hil.cli import main
 from hil.live.server import LiveServer, ServedChannel
 from hil.log.mcapio import read_log
@@ -29,15 +32,18 @@ SUBPROTOCOL = "foxglove.websocket.v1"
 L1, L2 = 0.45, 0.35  # configs/default.yaml robot.l1_m, l2_m
 
 
-def _start(tmp_path: Path, *extra: str, duration: float = 3.0) -> tuple[subprocess.Popen, str]:
-    """A realtime `hil run --live 0`; returns the process and the ws:// address it announced."""
+def _start(tmp_path: Path, *extra: str, duration: float = 3.0,
+           rest: list[str] | None = None) -> tuple[subprocess.Popen, str]:
+    """A realtime `hil run --live 0`; returns the process and the ws:// address it announced.
+    The rest of its stderr goes into `rest` if given."""
     cmd = [sys.executable, "-m", "hil.cli", "run", "--no-progress", "--pacing", "realtime", "--duration",
            str(duration), "--live", "0", "--log", str(tmp_path / "live.mcap"), *extra]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     for line in proc.stderr:
         found = re.search(r"live: (ws://127\.0\.0\.1:\d+) .*local only", line)
         if found:
-            threading.Thread(target=proc.stderr.read, daemon=True).start()  # keep the pipe flowing
+            sink = proc.stderr.read if rest is None else lambda: rest.append(proc.stderr.read())
+            threading.Thread(target=sink, daemon=True).start()  # keep the pipe flowing
             return proc, found[1]
     raise AssertionError(f"no live line; exit {proc.wait()}")
 
@@ -172,6 +178,8 @@ CHANNELS = [ServedChannel(1, "/a", "json", "x", "jsonschema", "{}"),
 
 @settings(max_examples=40)
 @given(st.one_of(st.text(max_size=40), st.binary(max_size=40),
+                 st.integers(1, 30_000).map(lambda n: "[" * n + "]" * n),
+                 st.integers(1, 30_000).map(lambda n: '{"op":' * n + "1" + "}" * n),
                  st.recursive(st.none() | st.booleans() | st.integers() | st.text(max_size=5),
                               lambda c: st.lists(c, max_size=3)
                               | st.dictionaries(st.text(max_size=8), c, max_size=3),
@@ -179,7 +187,7 @@ CHANNELS = [ServedChannel(1, "/a", "json", "x", "jsonschema", "{}"),
 def test_any_client_request_is_taken_or_ignored(text) -> None:
     """What a client sends is outside input: a request the server does not understand changes
     nothing and raises nothing."""
-    server = LiveServer("127.0.0.1", 0, CHANNELS, 16)
+    server = LiveServer("127.0.0.1", 0, CHANNELS, 16, 16)
     from hil.live.server import _Client
 
     client = _Client(connection=None, limit=16)  # type: ignore[arg-type]
@@ -188,7 +196,7 @@ def test_any_client_request_is_taken_or_ignored(text) -> None:
 
 
 def test_a_new_subscriber_gets_the_latched_messages_and_slow_ones_count_their_drops() -> None:
-    server = LiveServer("127.0.0.1", 0, CHANNELS, 16)
+    server = LiveServer("127.0.0.1", 0, CHANNELS, 16, 16)
     server.start()
     try:
         host, port = server._server.sockets[0].getsockname()[:2]
@@ -204,7 +212,7 @@ def test_a_new_subscriber_gets_the_latched_messages_and_slow_ones_count_their_dr
 
 
 def test_a_busy_port_is_one_line_and_exit_2(tmp_path: Path, capsys) -> None:
-    server = LiveServer("127.0.0.1", 0, CHANNELS, 16)
+    server = LiveServer("127.0.0.1", 0, CHANNELS, 16, 16)
     _, port = server.start()
     try:
         code = main(["run", "--no-progress", "--duration", "0.1", "--live", str(port),
@@ -263,3 +271,52 @@ def test_live_is_refused_with_an_inline_writer(tmp_path: Path, capsys) -> None:
                  "--log", str(tmp_path / "x.mcap")])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "log.writer inline" in err
+
+
+def test_a_deep_or_huge_message_is_ignored_or_refused_and_the_runs_stderr_stays_clean(tmp_path: Path) -> None:
+    """A 30,000-deep array (60 KB: the JSON parser's recursion limit) is ignored, the client
+    stays and gets its messages; a 200,000-deep one (400 KB, past MAX_MESSAGE) closes its
+    connection with 1009. The run ends 0 and its stderr has no traceback."""
+    proc, url = _start(tmp_path, duration=4.0, rest=(rest := []))
+    with connect(url, subprotocols=[SUBPROTOCOL]) as ws:
+        ws.send("[" * 30_000 + "]" * 30_000)
+        subs = _subscribe(ws, ["/joint_states"])
+        op, sub, _ = struct.unpack_from("<BIQ", ws.recv(timeout=30))
+        assert (op, subs[sub]) == (1, "/joint_states")
+    with connect(url, subprotocols=[SUBPROTOCOL]) as ws:
+        ws.send("[" * 200_000 + "]" * 200_000)
+        with pytest.raises(ConnectionClosed):
+            while True:
+                ws.recv(timeout=30)
+        assert ws.protocol.close_rcvd.code == 1009
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
+    err = "".join(rest)
+    assert "Traceback" not in err and "Error" not in err, err
+    assert "live view               2 clients" in out
+
+
+def test_one_client_past_max_clients_is_told_why_and_closed() -> None:
+    server = LiveServer("127.0.0.1", 0, CHANNELS, 16, 2)
+    host, port = server.start()
+    url = f"ws://{host}:{port}"
+    try:
+        with connect(url, subprotocols=[SUBPROTOCOL]) as a, connect(url, subprotocols=[SUBPROTOCOL]) as b:
+            _subscribe(a, ["/a"])
+            _subscribe(b, ["/b"])
+            with connect(url, subprotocols=[SUBPROTOCOL]) as third:
+                with pytest.raises(ConnectionClosed):
+                    third.recv(timeout=30)
+                close = third.protocol.close_rcvd
+                assert (close.code, close.reason) == (1013, "too many clients: live.max_clients=2")
+        with connect(url, subprotocols=[SUBPROTOCOL]) as later:  # the two left: room again
+            assert json.loads(later.recv(timeout=30))["op"] == "serverInfo"
+    finally:
+        counts = server.close()
+    assert counts["live_clients"] == 3
+
+
+@pytest.mark.parametrize("value", ["0", "1025", "1.5"])
+def test_max_clients_is_checked(value: str) -> None:
+    with pytest.raises(ConfigError, match="live.max_clients"):
+        configs.load(None, [f"live.max_clients={value}"])

@@ -12,6 +12,12 @@ Protocol (github.com/foxglove/ws-protocol, subprotocol `foxglove.websocket.v1`):
 `serverInfo` and `advertise` (JSON text), then `subscribe` / `unsubscribe` from the client,
 and for each message to a subscription a binary frame: opcode 0x01, uint32 subscription id,
 uint64 log time (ns), the payload, little-endian.
+
+What a client sends is outside input. A message longer than MAX_MESSAGE closes its
+connection (1009, message too big: websockets does it before reading it); one that does not
+decode, nests too deeply for the JSON parser or is no well-formed request is ignored. At most
+`max_clients` are connected at once: one more is told why and closed (1013, try again later),
+so a crowd of clients cannot take the writer's process from the run.
 """
 
 from __future__ import annotations
@@ -32,6 +38,9 @@ from websockets.exceptions import WebSocketException
 SUBPROTOCOL = "foxglove.websocket.v1"
 _MESSAGE_DATA = struct.Struct("<BIQ")  # opcode 0x01, subscription id, log time
 _OP_MESSAGE_DATA = 0x01
+# A subscribe to every channel is a few hundred bytes; anything much longer is no request.
+MAX_MESSAGE = 64 << 10
+CLOSE_TRY_AGAIN_LATER = 1013  # RFC 6455 registry: the server is overloaded, come back later
 
 
 @dataclass(frozen=True)
@@ -76,10 +85,11 @@ class LiveServer:
     from any thread, `close()` returns the counts (clients seen, messages sent, dropped)."""
 
     def __init__(self, host: str, port: int, channels: list[ServedChannel], queue_messages: int,
-                 name: str = "sr800_hil"):
+                 max_clients: int, name: str = "sr800_hil"):
         self.host, self.port, self.name = host, port, name
         self.channels = {c.id: c for c in channels}
         self.limit = queue_messages
+        self.max_clients = max_clients
         self.clients: list[_Client] = []
         self.connected = 0  # read by the publisher's thread: publish() does nothing without a client
         self.clients_seen = 0
@@ -103,7 +113,7 @@ class LiveServer:
 
     async def _serve(self) -> Any:
         return await serve(self._session, self.host, self.port, subprotocols=[SUBPROTOCOL], compression=None,
-                           ping_interval=None, max_size=1 << 20)
+                           ping_interval=None, max_size=MAX_MESSAGE)
 
     # -- the publisher's side ------------------------------------------------------------------
 
@@ -144,6 +154,10 @@ class LiveServer:
                     client.put(_MESSAGE_DATA.pack(_OP_MESSAGE_DATA, sub, log_time) + payload)
 
     async def _session(self, connection: ServerConnection) -> None:
+        if len(self.clients) >= self.max_clients:  # counted and added with no await between
+            reason = f"too many clients: live.max_clients={self.max_clients}"
+            await connection.close(CLOSE_TRY_AGAIN_LATER, reason)
+            return
         client = _Client(connection, self.limit)
         self.clients.append(client)
         self.connected += 1
@@ -180,8 +194,8 @@ class LiveServer:
             elif msg.get("op") == "unsubscribe":
                 gone = {int(i) for i in msg["subscriptionIds"]}
                 client.subscriptions = {c: s for c, s in client.subscriptions.items() if s not in gone}
-        except (ValueError, TypeError, KeyError, AttributeError, OverflowError, struct.error):
-            return
+        except (ValueError, TypeError, KeyError, AttributeError, OverflowError, RecursionError, struct.error):
+            return  # ValueError includes a JSON or UTF-8 decode error; RecursionError: [[[[...]]]]
 
     async def _send_loop(self, client: _Client) -> None:
         with contextlib.suppress(WebSocketException, asyncio.CancelledError):

@@ -36,6 +36,7 @@ def job(config: Config) -> dict[str, Any] | None:
         raise ConfigError("live.port: the live view runs in the log writer's process, and log.writer "
                           "inline puts the writer in the loop's; use log.writer=process")
     return {"host": live.host, "port": live.port, "queue": live.queue_messages,
+            "max_clients": live.max_clients,
             "every": max(1, round(1.0 / (live.rate_hz * config.loop.period_s))),
             "joint_names": [j.name for j in config.joints]}
 
@@ -56,7 +57,7 @@ class LiveFeed:
         served = [ServedChannel(self.ids[c.topic], c.topic, c.message_encoding, c.schema_name,
                                 c.schema_encoding, c.schema(_SHAPE), latched=LATCHED.get(c.topic, 0))
                   for c in SERVED]
-        self.server = LiveServer(spec["host"], spec["port"], served, spec["queue"])
+        self.server = LiveServer(spec["host"], spec["port"], served, spec["queue"], spec["max_clients"])
         try:
             host, port = self.server.start()
         except OSError as err:
