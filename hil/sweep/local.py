@@ -1,23 +1,33 @@
 """The local executor: N persistent worker processes, each importing and compiling once
-(numba kernels, the logger's modules), fed one point at a time from a queue.
+(numba kernels, the logger's modules), given one point at a time over its own pipe.
 
 Workers are spawned (no forked state), write their stderr to a file (DIR/workers.log), and
 sit in their own process group so a Ctrl-C at the terminal reaches only the sweep, which then
-stops them; a worker whose sweep died (even
-by SIGKILL) notices between points and exits. Only the sweep writes results.
+stops them; a worker whose sweep died (even by SIGKILL) notices between points and exits.
+Only the sweep writes results.
+
+Why a pipe per worker and not multiprocessing queues: a queue is three named POSIX
+semaphores (/dev/shm/sem.mp-*) that only the resource tracker unlinks, and the tracker dies
+with the sweep's process group; a pipe is two file descriptors, which the kernel closes with
+the processes. The runs' temporary logs go to the sweep's scratch directory
+(hil.sweep.scratch), removed on every way out the sweep sees.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
-import queue
+from collections import deque
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from multiprocessing import resource_tracker
+from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Any
 
 from hil.sweep.executor import ExecutorError, Task
+from hil.sweep.scratch import Scratch, hold
 
 POLL_S = 0.5  # how often a worker checks its sweep is alive, and the sweep its workers
 
@@ -35,8 +45,8 @@ def _redirect_stderr(path: str | None) -> None:
 
 
 def _start_resource_tracker(stderr: str | None) -> None:
-    """Start multiprocessing's resource tracker, which the workers share, with its stderr on
-    the workers' file: it frees the shared memory of a run killed mid-way, and says so."""
+    """Start multiprocessing's resource tracker (spawn starts one anyway) with its stderr on
+    the workers' file, so whatever it says stays off the sweep's terminal."""
     saved = os.dup(2)
     try:
         _redirect_stderr(stderr)
@@ -46,20 +56,29 @@ def _start_resource_tracker(stderr: str | None) -> None:
         os.close(saved)
 
 
-def _serve(tasks: Any, results: Any, sweep_pid: int, stderr: str | None) -> None:
+def _serve(conn: Connection, sweep_pid: int, stderr: str | None, scratch: str) -> None:
     os.setpgrp()  # out of the terminal's process group: the sweep stops its workers itself
     _redirect_stderr(stderr)
+    hold(Path(scratch))  # the scratch directory is not stale while this worker lives
     from hil.sweep.point import run_point  # imported (and compiled) once per worker
 
     while os.getppid() == sweep_pid:
-        try:
-            task = tasks.get(timeout=POLL_S)
-        except queue.Empty:
+        if not conn.poll(POLL_S):
             continue
+        try:
+            task = conn.recv()
+        except EOFError:
+            return
         if task is None:
             return
         key, sets, log = task
-        results.put((key, run_point(sets, log)))
+        conn.send((key, run_point(sets, log, scratch)))
+
+
+@dataclass
+class _Worker:
+    proc: Any
+    conn: Connection
 
 
 class LocalExecutor:
@@ -67,45 +86,62 @@ class LocalExecutor:
 
     def __init__(self, workers: int, stderr: Path | None = None) -> None:
         where = None if stderr is None else str(stderr)
-        _start_resource_tracker(where)  # before anything (the queues' locks) starts it
-        ctx = mp.get_context("spawn")
-        self._tasks = ctx.Queue()
-        self._results = ctx.Queue()
-        self._procs = [ctx.Process(target=_serve, args=(self._tasks, self._results, os.getpid(), where),
-                                   name=f"hil-sweep-{i}", daemon=True) for i in range(workers)]
-        for proc in self._procs:
-            proc.start()
+        self._workers: list[_Worker] = []
+        self._scratch = Scratch()
+        try:
+            _start_resource_tracker(where)
+            ctx = mp.get_context("spawn")
+            for i in range(workers):
+                mine, theirs = ctx.Pipe()
+                proc = ctx.Process(target=_serve, args=(theirs, os.getpid(), where, str(self._scratch.path)),
+                                   name=f"hil-sweep-{i}", daemon=True)
+                proc.start()
+                self._workers.append(_Worker(proc, mine))
+                theirs.close()
+        except BaseException:
+            self.close(abort=True)
+            raise
 
     def run(self, tasks: Iterable[Task]) -> Iterator[tuple[str, dict[str, Any]]]:
-        pending = 0
-        for task in tasks:
-            self._tasks.put(task)
-            pending += 1
-        while pending:
-            try:
-                key, row = self._results.get(timeout=POLL_S)
-            except queue.Empty:
-                dead = next((p for p in self._procs if not p.is_alive()), None)
-                if dead is not None:
-                    raise ExecutorError(f"worker {dead.name} died (exit code {dead.exitcode})") from None
-                continue
-            pending -= 1
-            yield key, row
+        todo = deque(tasks)
+        idle = list(self._workers)
+        busy: list[_Worker] = []
+        while todo or busy:
+            while idle and todo:
+                worker = idle.pop()
+                try:
+                    worker.conn.send(todo.popleft())
+                except OSError:
+                    raise self._died(worker) from None
+                busy.append(worker)
+            ready = wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout=POLL_S)
+            for worker in [w for w in busy if w.conn in ready or w.proc.sentinel in ready]:
+                try:
+                    key, row = worker.conn.recv()
+                except (EOFError, OSError):
+                    raise self._died(worker) from None
+                busy.remove(worker)
+                idle.append(worker)
+                yield key, row
+
+    @staticmethod
+    def _died(worker: _Worker) -> ExecutorError:
+        worker.proc.join(POLL_S)
+        return ExecutorError(f"worker {worker.proc.name} died (exit code {worker.proc.exitcode})")
 
     def close(self, abort: bool = False) -> None:
-        """Stop the workers: after their current point, or at once (`abort`: SIGKILL; a
-        run's log writer then finishes that log on its own)."""
-        for proc in self._procs:
+        """Stop the workers: after their current point, or at once (`abort`: SIGKILL), then
+        remove the scratch directory with what a killed run left in it."""
+        for worker in self._workers:
             if abort:
-                proc.kill()
+                worker.proc.kill()
             else:
-                self._tasks.put(None)
-        for proc in self._procs:
-            proc.join(timeout=None if abort else 60)
-            if proc.is_alive():
-                proc.kill()
-                proc.join()
-        if abort:
-            self._tasks.cancel_join_thread()  # tasks nobody will read: do not wait to flush them
-        self._tasks.close()
-        self._results.close()
+                with contextlib.suppress(OSError):   # a worker already gone
+                    worker.conn.send(None)
+        for worker in self._workers:
+            worker.proc.join(timeout=None if abort else 60)
+            if worker.proc.is_alive():
+                worker.proc.kill()
+                worker.proc.join()
+            worker.conn.close()
+        self._scratch.remove()

@@ -63,11 +63,12 @@ def _inspect(path: Path) -> dict[str, Any]:
         return inspect_log(path)
 
 
-def run_point(sets: Sequence[str], log: str | None = None) -> dict[str, Any]:
+def run_point(sets: Sequence[str], log: str | None = None, scratch: str | None = None) -> dict[str, Any]:
     """Run one point with its `--set` strings; the log is kept at `log`, or written to a
-    temporary file and removed once read. Returns exit_code, exit_reason, controller and
-    every numeric metric; a run that cannot even start is a row too (exit 1, its error)."""
-    with _ONE_AT_A_TIME, tempfile.TemporaryDirectory(prefix="hil-sweep-") as tmp:
+    temporary file (in the directory `scratch`, else the system's) and removed once read.
+    Returns exit_code, exit_reason, controller and every numeric metric; a run that cannot
+    even start is a row too (exit 1, its error)."""
+    with _ONE_AT_A_TIME, tempfile.TemporaryDirectory(prefix="hil-sweep-", dir=scratch) as tmp:
         path = Path(log) if log else Path(tmp) / "run.mcap"
         try:
             kept = () if log else TEMPORARY_LOG_SETS
