@@ -18,7 +18,7 @@ import psutil
 import pyarrow.parquet as pq
 import yaml
 
-from bench.bench_sweep import dask_cluster, same_tables
+from bench.bench_sweep import BIN, dask_cluster, same_tables
 from hil.sweep.engine import JOURNAL
 from hil.sweep.point import flatten
 from hil.sweep.spec import load_spec
@@ -143,3 +143,43 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path):
     r = hil("sweep", str(spec), "--out", str(tmp_path / "o"), "--scheduler", "tcp://127.0.0.1:9")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "cannot reach the Dask scheduler" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_scheduler_killed_mid_sweep_is_one_line_and_exit_1(tmp_path):
+    """distributed's tracebacks of the lost connection go to DIR/workers.log; stderr has the
+    sweep's one line, naming that file; the tables hold the points done."""
+    spec = write_spec(tmp_path / "s.yaml", {"base": {"loop.duration_s": 2.5}, "seeds": 6})
+    out, file = tmp_path / "out", tmp_path / "scheduler.json"
+    scheduler = subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
+                                  "--no-dashboard", "--scheduler-file", str(file)],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = None
+    try:
+        deadline = time.monotonic() + 60
+        while not file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(file.read_text())["address"]
+        worker = subprocess.Popen([str(BIN / "dask"), "worker", address, "--nthreads", "1", "--no-dashboard"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        cmd = [sys.executable, "-m", "hil.cli", "sweep", str(spec), "--out", str(out), "--scheduler", address,
+               "--no-progress"]
+        sweep = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        journal = out / JOURNAL
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and (not journal.exists() or journal.read_text().count("\n") < 1):
+            time.sleep(0.05)
+        scheduler.kill()
+        _, err = sweep.communicate(timeout=180)
+    finally:
+        for proc in (worker, scheduler):
+            if proc is not None:
+                proc.kill()
+                proc.wait(timeout=60)
+    assert sweep.returncode == 1, err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith("hil sweep: Dask task failed: ") and "scheduler-connection-lost" in err
+    assert err.rstrip().endswith(f"(the client's log: {out / 'workers.log'}); run it again to finish the "
+                                 "missing points")
+    assert "Traceback" in (out / "workers.log").read_text()
+    done = journal.read_text().count("\n")
+    assert 1 <= done < 6 and len(rows_of(out)) == done

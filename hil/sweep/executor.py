@@ -27,12 +27,13 @@ class Executor(Protocol):
 
 def make_executor(workers: int | None = None, scheduler: str | None = None,
                   stderr: Path | None = None) -> Executor:
-    """Dask on `scheduler` if given, else `workers` local processes (default: the usable
-    cores) whose stderr goes to the file `stderr` (default: nowhere)."""
+    """Dask on `scheduler` if given, its client's log into the file `stderr`, else `workers`
+    local processes (default: the usable cores) whose stderr goes to that file (default:
+    nowhere)."""
     if scheduler is not None:
         from hil.sweep.cluster import DaskExecutor
 
-        return DaskExecutor(scheduler)
+        return DaskExecutor(scheduler, stderr)
     from hil.sweep.local import LocalExecutor
 
     return LocalExecutor(workers or len(os.sched_getaffinity(0)), stderr)
