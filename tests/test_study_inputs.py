@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 
 from configs.build import SHORT_CHARS, short
 from configs.files import MAX_BYTES
-from hil.sweep.spec import MAX_POINTS, SpecError, expand
+from hil.sweep.spec import MAX_LINE, MAX_POINTS, SpecError, expand
+from hil.tune.spec import parse
 
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = [f"plant.scale.{k}" for k in ("inertia", "viscous", "coulomb")] + [
@@ -129,3 +130,22 @@ outside = st.recursive(
 @given(outside)
 def test_short_is_short_whatever_the_value(value):
     assert len(short(value)) <= SHORT_CHARS
+
+
+names = st.text(max_size=5) | st.text(max_size=3000) | st.sampled_from(["plant.payload_kg", "bus.x",
+                                                                         "faults.seed"])
+keyed = st.dictionaries(names, st.integers(0, 3) | st.text(max_size=3000), max_size=2)
+
+
+@settings(max_examples=200)
+@given(st.dictionaries(names, keyed, max_size=2),
+       st.dictionaries(names, st.lists(st.integers(0, 3) | names, min_size=1, max_size=2), max_size=2))
+def test_any_names_in_a_spec_give_points_or_one_short_line(scenarios, grid):
+    """Names and keys come from the spec: an error line stays one line of bounded length."""
+    tune = {"trials": 1, "train": scenarios, "heldout": {"h": {}},
+            "controllers": {name: {"space": keys} for name, keys in scenarios.items()}}
+    for check, spec in ((expand, {"scenarios": scenarios, "grid": grid}), (parse, tune)):
+        try:
+            check(spec)
+        except SpecError as err:
+            assert "\n" not in str(err) and len(str(err)) <= MAX_LINE + 5

@@ -43,10 +43,19 @@ DOCUMENT_END = "...\n"  # what yaml.safe_dump ends a bare scalar with
 # The most points (runs) a study may have: about two core-days of 12 s runs, and still a
 # list of points, a journal and a table that fit in memory many times over.
 MAX_POINTS = 100_000
+MAX_LINE = 500  # characters of an error line
 
 
 class SpecError(ConfigError):
-    """A bad sweep spec: its message is the one line the user sees (exit 2)."""
+    """A bad sweep spec: its message is the one line the user sees (exit 2). Names in it come
+    from the spec (scenario and controller names, keys): a newline in one is written `\n`,
+    and a line past MAX_LINE keeps its start and end."""
+
+    def __init__(self, message: str) -> None:
+        line = message.replace("\r", "\\r").replace("\n", "\\n")
+        if len(line) > MAX_LINE:
+            line = f"{line[:MAX_LINE // 2]} ... {line[-MAX_LINE // 2:]}"
+        super().__init__(line)
 
 
 @dataclass(frozen=True)
@@ -264,7 +273,7 @@ def _validate(points: list[Point]) -> None:
 
 def _label(value: Any) -> str:
     """A label's value in an error line: a name as written, anything else by its short repr."""
-    if isinstance(value, str) and len(value) <= SHORT_CHARS:
+    if isinstance(value, str) and len(value) <= SHORT_CHARS and value.isprintable():
         return value
     return short(value)
 
