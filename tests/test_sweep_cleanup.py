@@ -45,10 +45,16 @@ def start(tmp_path: Path, workers: int = 2, **popen) -> tuple[subprocess.Popen, 
 
 
 def semaphores(pid: int) -> list[str]:
-    """The named POSIX semaphores the sweep `pid` and its workers have mapped."""
-    procs = [psutil.Process(pid), *psutil.Process(pid).children(recursive=True)]
-    return [line.split()[-1] for p in procs for line in Path(f"/proc/{p.pid}/maps").read_text().splitlines()
-            if "/dev/shm/sem." in line]
+    """The named POSIX semaphores the sweep `pid` and its workers have mapped (a child that
+    ended meanwhile has none)."""
+    found = []
+    for proc in [psutil.Process(pid), *psutil.Process(pid).children(recursive=True)]:
+        try:
+            maps = Path(f"/proc/{proc.pid}/maps").read_text()
+        except FileNotFoundError:
+            continue
+        found += [line.split()[-1] for line in maps.splitlines() if "/dev/shm/sem." in line]
+    return found
 
 
 def left(tmp: Path) -> list[Path]:

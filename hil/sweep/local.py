@@ -72,7 +72,11 @@ def _serve(conn: Connection, sweep_pid: int, stderr: str | None, scratch: str) -
         if task is None:
             return
         key, sets, log = task
-        conn.send((key, run_point(sets, log, scratch)))
+        row = run_point(sets, log, scratch)
+        try:
+            conn.send((key, row))
+        except OSError:   # the sweep died during the point: nobody to tell
+            return
 
 
 @dataclass

@@ -189,15 +189,14 @@ def _seeds(value: Any) -> list[int | None]:
     return list(range(1, value + 1)) if isinstance(value, int) else list(value)
 
 
-def check_count(factors: dict[str, int], what: str = "a sweep") -> int:
-    """The product of `factors` (key -> its length), or SpecError naming the longest key
-    when it passes MAX_POINTS. Python's integers: 10⁹ × 10⁹ is exact, never a wrap."""
+def _check_count(factors: dict[str, int]) -> None:
+    """SpecError naming the longest key when the product of `factors` (key -> its length)
+    passes MAX_POINTS. Python's integers: 10⁹ × 10⁹ is exact, never a wrap."""
     total = math.prod(factors.values())
     if total > MAX_POINTS:
         key = max(factors, key=lambda k: factors[k])
         shape = " × ".join(f"{k} {n}" for k, n in factors.items() if n > 1)
-        raise SpecError(f"spec: {key}: {total} points ({shape}), more than the {MAX_POINTS} {what} may have")
-    return total
+        raise SpecError(f"spec: {key}: {total} points ({shape}), more than the {MAX_POINTS} a sweep may have")
 
 
 def expand(spec: Any) -> list[Point]:
@@ -216,7 +215,7 @@ def expand(spec: Any) -> list[Point]:
     grid = _mapping(spec.get("grid"), "grid")
     axes = [_values(v, f"grid.{k}") for k, v in grid.items()]
     n_draws, draw_seed, random_keys = _random(spec.get("random"))
-    check_count({"scenarios": max(len(named), 1),
+    _check_count({"scenarios": max(len(named), 1),
                  **{f"grid.{k}": len(axis) for k, axis in zip(grid, axes, strict=True)},
                  "random.draws": n_draws, "seeds": _seed_count(spec.get("seeds"))})
     scenario_keys = {k for keys in named.values() for k in keys}
