@@ -204,8 +204,9 @@ emulator:
 
 log:
   dir: logs
-  path: null                 # null = logs/<time>-<controller>.mcap
-  chunk_size: 262144
+  path: null                 # null = logs/<time>-<controller>.mcap (-2, -3, ... if a run of the same second has it)
+  overwrite: false           # an existing log.path is refused; true replaces it (hil run --overwrite)
+  chunk_size: 262144         # bytes; at most 262144
   compression: zstd
   weights_every: 10          # NN weights every N cycles
   joint_states_every: 10     # foxglove JointStates every N cycles

@@ -298,11 +298,17 @@ class EmulatorConfig:
     rpdo1_map: tuple[int, ...] = num(0, U32)    # 0x1600 at power-on / reset communication
 
 
+# The largest chunk the log writer closes, bytes: a crash loses at most one (docs/logs.md), and a
+# reader refuses a chunk that claims more than a log of this bound can hold (hil.log.mcapio).
+MAX_CHUNK_SIZE = 262144
+
+
 @dataclass(frozen=True)
 class LogConfig:
     dir: str = field()
     path: str | None = field()
-    chunk_size: int = num(1024, 2**30)
+    overwrite: bool = field()
+    chunk_size: int = num(1024, MAX_CHUNK_SIZE)
     compression: str = choice("zstd", "lz4", "none")
     weights_every: int = num(1, 1_000_000)
     joint_states_every: int = num(1, 1_000_000)

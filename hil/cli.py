@@ -92,6 +92,8 @@ def _args_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log", metavar="PATH",
                    help=f"the MCAP log to write (log.path; default {_default('log.dir')}/<time>-<controller>"
                         ".mcap; missing folders are made only under the current directory)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the log if it exists (log.overwrite; default: an existing log is refused)")
     p.add_argument("--require-rt", action="store_true",
                    help="refuse to start without full real-time setup (realtime.require)")
     p.add_argument("--torque-off", action="store_true",
@@ -261,6 +263,8 @@ def _run_sets(args: argparse.Namespace) -> list[str]:
         extra.append(f"loop.pacing={args.pacing}")
     if args.log:
         extra.append(f"log.path={json.dumps(args.log)}")
+    if args.overwrite:
+        extra.append("log.overwrite=true")
     if args.require_rt:
         extra.append("realtime.require=true")
     if args.no_progress or not sys.stderr.isatty():

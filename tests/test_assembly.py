@@ -57,7 +57,7 @@ def test_a_bus_that_fails_to_open_leaves_no_new_log_and_an_old_one_as_it_was(tmp
     assert not new.exists()
     old = tmp_path / "old.mcap"
     old.write_bytes(b"a log from before")
-    bad_bus = load_config(None, ["bus.interface=nosuch", f"log.path={old}"])
+    bad_bus = load_config(None, ["bus.interface=nosuch", f"log.path={old}", "log.overwrite=true"])
     with pytest.raises(BusOpenError), assemble(bad_bus):
         pass
     assert old.read_bytes() == b"a log from before"

@@ -99,8 +99,9 @@ def test_issue_repro_damaged_chunk_is_named_and_everything_around_it_recovered(g
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert f"chunk record at byte {offsets[i]} is damaged" in r.stderr and "partial result: kept" in r.stderr
     rep = json.loads(r.stdout)
-    assert rep["chunks"] == len(offsets) - 1 and len(rep["skipped"]) == 1
     got = read_log(tmp_path / "r.mcap").records
+    assert rep["chunks"] == len(offsets) - 1 and len(rep["skipped"]) == 2
+    assert rep["skipped"][1].startswith(f"short of its writer's summary: {len(got)} of {len(orig)} records, ")
     # every cycle before the damaged chunk and after it, bit for bit; only that chunk's are gone
     gap = np.flatnonzero(np.diff(got["k"]) != 1)
     assert len(gap) == 1
@@ -156,8 +157,10 @@ def test_a_damaged_chunk_is_skipped_compressed_or_not(request, tmp_path, compres
     i, middle = cycle_chunk(good)
     with pytest.warns(PartialLogWarning):
         got = read_log(flipped(good, tmp_path / "c.mcap", middle, 1))
-    assert len(got.skipped) == 1 and f"chunk record at byte {offsets[i]} is damaged" in got.skipped[0]
-    assert got.complete and len(np.flatnonzero(np.diff(got.records["k"]) != 1)) == 1
+    n = len(read_log(good).records)
+    assert len(got.skipped) == 2 and f"chunk record at byte {offsets[i]} is damaged" in got.skipped[0]
+    assert got.skipped[1].startswith(f"short of its writer's summary: {len(got.records)} of {n} records")
+    assert not got.complete and len(np.flatnonzero(np.diff(got.records["k"]) != 1)) == 1
 
 
 @pytest.mark.parametrize("compressed", [True, False])
@@ -178,10 +181,12 @@ def test_damage_hiding_the_next_record_is_skipped_up_to_the_next_intact_chunk(re
     bad.write_bytes(bytes(b[:offsets[-1] + 100]) if torn else bytes(b))
     with pytest.warns(PartialLogWarning) as said:
         got = read_log(bad)
-    assert len(said) == 2 and got.skipped == [str(said[0].message).split(": ", 1)[1]]
+    # a torn file ends before the summary; a whole one's summary counts the chunk that was lost
+    assert len(said) == 3 - torn and got.skipped == [str(w.message).split(": ", 1)[1] for w in said[:-1]]
     assert f"byte {at}" in got.skipped[0] and f": bytes {at}-{offsets[i + 1]} skipped" in got.skipped[0]
+    assert torn or got.skipped[1].startswith("short of its writer's summary: ")
     whole = read_log(good).records
-    assert got.complete is not torn and got.records["k"][0] == 0
+    assert not got.complete and got.records["k"][0] == 0
     gap = np.flatnonzero(np.diff(got.records["k"]) != 1)
     assert len(gap) == 1  # only the chunk at offsets[i] is missing
     after = got.records[gap[0] + 1:]

@@ -4,8 +4,8 @@ A fresh interpreter running this tree's code (sys.path[0] is this tree, not the 
 directory) takes ~0.35 s to import the writer. `hil run` starts it among its very first
 instructions (`boot_early`, from hil/entry.py, before the CLI itself loads), so that time
 passes on the other core while the bridge imports, loads its config and opens the bus;
-`assemble` then takes it (`take_early`). The rings' descriptors follow over a Unix socket
-(SCM_RIGHTS), the job over stdin.
+`assemble` then takes it (`take_early`). The log file's and the rings' descriptors follow
+over a Unix socket (SCM_RIGHTS), the job over stdin.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-MAX_RINGS = 8  # descriptors the writer takes over its socket: the four rings, with room
+MAX_FDS = 8  # descriptors the writer takes over its socket: the log file and four rings, with room
 # This tree first, never the cwd. The writer ends with os._exit once its file is closed and its
 # last line said: an interpreter's teardown there costs the bridge 60-120 ms of waiting for nothing.
 _WRITER_BOOT = ("import os, sys; sys.path[0] = sys.argv[1]; "
@@ -48,7 +48,8 @@ class WriterBoot:
             theirs.close()
 
     def hand_over(self, fds: list[int]) -> None:
-        """The rings' descriptors to the writer, in the order of the job's `rings`."""
+        """The log file's descriptor, then the rings' in the order of the job's `rings`, to the
+        writer."""
         try:
             socket.send_fds(self._sock, [b"r"], fds)
         finally:

@@ -439,5 +439,6 @@ CONFIG_RULES: dict[str, Callable[[Any], bool]] = {
 SUMMARY_RULES: dict[str, Callable[[Any], bool]] = {
     "exit_reason": _text, "dropped_records": _count, "dropped_frames": _count, "dropped_events": _count,
     "glitches": _count, "frames_ignored": _counts,
+    "records": _count, "frames": _count, "events": _count, "weights": _count, "joint_states": _count,
     "live_clients": _count, "live_sent": _count, "live_dropped": _count,
 }

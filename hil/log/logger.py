@@ -40,9 +40,10 @@ from typing import Any
 import numpy as np
 
 from configs import Config, to_dict
-from hil.log import arm3d, livefeed, mcapio
+from hil.log import arm3d, livefeed, logfile, mcapio
 from hil.log import channels as ch
-from hil.log.boot import MAX_RINGS, WriterBoot
+from hil.log.boot import MAX_FDS, WriterBoot
+from hil.log.logfile import LogFile
 from hil.log.record import CYCLE_DTYPE
 from hil.log.ring import Ring
 
@@ -107,14 +108,28 @@ class CycleLogger:
     @classmethod
     def start(cls, path: Path, config: Config, metadata: dict, config_text: str, n_weights: int,
               *, rings: RingSizes | None = None, blocking: bool = False,
-              boot: WriterBoot | None = None) -> CycleLogger:
-        """Create the rings and hand them to the writer (a process of its own: `boot`, booted
-        earlier, or one booted now; or inline when `log.writer` says so); returns once the
-        writer has the file open.
+              boot: WriterBoot | None = None, log: LogFile | None = None) -> CycleLogger:
+        """Create the rings and hand them and the log file to the writer (a process of its own:
+        `boot`, booted earlier, or one booted now; or inline when `log.writer` says so);
+        returns once the writer has the file. `log`: the file claimed for `path` earlier (a
+        run claims it before the bus), else claimed now (`log.overwrite`).
 
-        Raises OSError (one line) if the writer cannot create the log file.
+        Raises OSError (one line) if the log file cannot be claimed or the writer cannot write
+        it; a file made for it is then removed.
         """
-        sizes = rings or RingSizes()
+        log = log or logfile.claim(path, config.log.overwrite)
+        try:
+            logger = cls._start(log.writer_fd(), path, config, metadata, config_text, n_weights,
+                                rings or RingSizes(), blocking, boot)
+        except BaseException:
+            log.discard()
+            raise
+        log.close()
+        return logger
+
+    @classmethod
+    def _start(cls, log_fd: int, path: Path, config: Config, metadata: dict, config_text: str,
+               n_weights: int, sizes: RingSizes, blocking: bool, boot: WriterBoot | None) -> CycleLogger:
         made = {
             "records": Ring.create(CYCLE_DTYPE, sizes.records),
             "frames": Ring.create(ch.FRAME_DTYPE, sizes.frames),
@@ -124,13 +139,14 @@ class CycleLogger:
             made["weights"] = Ring.create(ch.weights_dtype(n_weights), sizes.weights)
         job = {
             "path": str(path),
+            "log_fd": log_fd,
             "rings": {k: [r.fd, r.capacity, r.dtype.descr] for k, r in made.items()},
             "config": to_dict(config),
             "metadata": metadata,
             "config_text": config_text,
             "n_weights": n_weights,
             "compression": config.log.compression,
-            "chunk_size": min(config.log.chunk_size, 262144),
+            "chunk_size": config.log.chunk_size,
             "joint_states_every": config.log.joint_states_every,
             "joint_names": [j.name for j in config.joints],
             "avoid_cpu": config.realtime.cpu if config.loop.pacing == "realtime" else None,
@@ -145,7 +161,10 @@ class CycleLogger:
         boot = boot or WriterBoot()
         proc = boot.proc
         try:
-            boot.hand_over([r.fd for r in made.values()])
+            try:
+                boot.hand_over([log_fd, *(r.fd for r in made.values())])
+            finally:
+                os.close(log_fd)  # the writer has its own now
             _send(proc, job)
             reply = _receive(proc, CLOSE_TIMEOUT_S) or {"error": "writer did not start"}
         except OSError as err:
@@ -335,6 +354,7 @@ class InlineCycleLogger(CycleLogger):
         try:
             writer = _Writer(job, rings)
         except Exception as err:  # the same one line as a writer process that cannot open the log
+            os.close(job["log_fd"])
             for r in rings.values():
                 r.close()
             raise OSError(f"log {job['path']}: {err.__class__.__name__}: {err}") from None
@@ -440,7 +460,7 @@ class _Writer:
                                for k, (fd, cap, descr) in job["rings"].items()}
         self.chunk_limit = job["chunk_size"]  # the writer closes its chunks; mcap's limit is a backstop
         self.live = livefeed.LiveFeed(job["live"], job["arm"]) if job["live"] else None
-        self.out = mcapio.LogWriter(Path(job["path"]), job["compression"], 2 * self.chunk_limit,
+        self.out = mcapio.LogWriter(job["log_fd"], job["compression"], 2 * self.chunk_limit,
                                     job["arm"]["time_origin_ns"])
         self.js_every = max(0, job["joint_states_every"])
         self.out.add_standard_channels(ch.LogShape(job["n_weights"], self.js_every > 0))
@@ -546,9 +566,8 @@ class _Writer:
         full = dict(summary)
         for key, value in stats.items():
             full.setdefault(key, value)
-        self.out.finish(full)
         stats["path"] = self.job["path"]
-        stats["bytes"] = os.path.getsize(self.job["path"])
+        stats["bytes"] = self.out.finish(full)
         self._release_rings()
         return stats
 
@@ -578,7 +597,7 @@ def writer_main(sock_fd: int) -> int:
     stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
     with socket.socket(fileno=sock_fd) as sock:
         try:
-            _, fds, _, _ = socket.recv_fds(sock, 1, MAX_RINGS)
+            _, fds, _, _ = socket.recv_fds(sock, 1, MAX_FDS)
         except OSError:
             fds = []
     if not fds:
@@ -587,7 +606,8 @@ def writer_main(sock_fd: int) -> int:
     if not line:
         return 1
     job = json.loads(line)
-    for slot, fd in zip(job["rings"].values(), fds, strict=True):
+    job["log_fd"] = fds[0]  # the descriptors' numbers in this process: the log's, then the rings'
+    for slot, fd in zip(job["rings"].values(), fds[1:], strict=True):
         slot[0] = fd  # the descriptor's number in this process
     _detach_from_loop(job["avoid_cpu"])
     try:

@@ -35,23 +35,29 @@ from io import BytesIO
 from pathlib import Path
 from typing import Any
 
+import lz4.frame
 import numpy as np
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, Footer, Metadata, Schema
-from mcap.stream_reader import MAGIC_SIZE, get_chunk_data_stream
+from mcap.stream_reader import MAGIC_SIZE, CRCValidationError
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 from zstandard import ZstdError
 
+from configs.schema import MAX_CHUNK_SIZE
 from hil.log.channels import (
     BY_TOPIC,
     CHANNELS,
     CONFIG_RULES,
     CYCLE,
+    EVENTS,
+    JOINT_STATES,
     METADATA_NAME,
     SUMMARY_NAME,
     SUMMARY_RULES,
+    WEIGHTS,
     Decoder,
     LogChannel,
     LogShape,
@@ -93,13 +99,15 @@ def special_file(path: str | Path) -> str | None:
 class LogWriter:
     """Writes one bridge log; used by the writer process and by `hil recover`.
 
-    `time_origin_ns` is added to every packed message's log time (robot time): the wall-clock
-    start of the run, so Foxglove's timeline shows a date (0: log time is robot time)."""
+    `target` is a path, or the descriptor of a file claimed for it (`hil.log.logfile`), which
+    the writer then owns. `time_origin_ns` is added to every packed message's log time (robot
+    time): the wall-clock start of the run, so Foxglove's timeline shows a date (0: log time is
+    robot time)."""
 
-    def __init__(self, path: Path, compression: str = "zstd", chunk_size: int = 262144,
+    def __init__(self, target: Path | int, compression: str = "zstd", chunk_size: int = 262144,
                  time_origin_ns: int = 0):
         self.time_origin_ns = time_origin_ns
-        self._file = open(path, "wb")  # noqa: SIM115 - closed in finish()
+        self._file = open(target, "wb")  # noqa: SIM115 - closed in finish()
         self.mcap = Writer(
             self._file,
             chunk_size=chunk_size,
@@ -149,11 +157,17 @@ class LogWriter:
         with contextlib.suppress(OSError, ValueError):
             self._file.close()
 
-    def finish(self, summary: dict[str, Any] | None = None) -> None:
+    def finish(self, summary: dict[str, Any] | None = None) -> int:
+        """The summary record after the last chunk (the library would write it before the open
+        chunk), then the file's index and footer: a file cut anywhere before the summary has
+        none, so a summary always speaks of every chunk before it. Returns the file's size."""
         if summary is not None:
+            self.mcap.flush()
             self.metadata(SUMMARY_NAME, summary)
         self.mcap.finish()
+        size = self._file.tell()
         self._file.close()
+        return size
 
 
 # ---------------------------------------------------------------------------------------
@@ -196,6 +210,7 @@ class WalkResult:
     stop_reason: str = ""
     good_bytes: int = 0  # file bytes up to the end of the last intact record
     chunks: int = 0      # intact chunks (and runs of unchunked messages) read
+    after_footer: int = 0  # bytes after the footer's closing magic (another writer's, or damage)
     skipped: list[str] = field(default_factory=list)  # damaged records passed over, one line each
 
 
@@ -205,7 +220,11 @@ _DAMAGE = (ValueError, struct.error, UnicodeDecodeError, LookupError, McapError,
            MemoryError, OverflowError)
 # Opcodes of no record: 0x00 and 0x10-0x7F are reserved (0x80-0xFF are private records, skipped).
 _RESERVED_OPS = frozenset(range(0x10, 0x80)) | {0}
-_MAX_CHUNK = 1 << 32  # bytes; a bigger uncompressed size is a damaged field (ours are ≤ 256 KiB)
+# The most a chunk of a bridge log holds, bytes: the writer closes its chunks at log.chunk_size
+# (≤ MAX_CHUNK_SIZE), with the library's own limit at twice that as a backstop, which one
+# message and the schema and channel records it brings may overrun (the largest message, the
+# arm's scene, is a few KiB). A chunk claiming more is refused before anything is decompressed.
+MAX_CHUNK_BYTES = 2 * MAX_CHUNK_SIZE + (1 << 20)
 # What the search for the next intact chunk looks for: a chunk opcode, then (past length,
 # start and end time, uncompressed size and CRC: 36 bytes) a compression name with its
 # length prefix, "" for an uncompressed chunk. A lookahead, so that candidates may overlap:
@@ -221,14 +240,37 @@ def _stream(body: bytes | memoryview) -> ReadDataStream:
 
 
 def _chunk_records(body: memoryview) -> bytes:
-    """A chunk's records, decompressed and checked (size, CRC) by the library."""
+    """A chunk's records, decompressed and checked (sizes, CRC). Bounded: a size it claims
+    beyond MAX_CHUNK_BYTES, or a zstd frame's content size that differs from it, is refused
+    before decompressing, and no decompressor may give more than the chunk's size (a few
+    KiB of zstd can claim or expand to gigabytes)."""
     chunk = Chunk.read(_stream(body))
-    if chunk.uncompressed_size > _MAX_CHUNK:
-        raise ValueError(f"uncompressed size {chunk.uncompressed_size} is not believable")
-    stream, size = get_chunk_data_stream(chunk, validate_crc=True)
-    if size != chunk.uncompressed_size:
-        raise ValueError("chunk size mismatch")
-    return stream.read(size)
+    size = chunk.uncompressed_size
+    if size > MAX_CHUNK_BYTES or len(chunk.data) > MAX_CHUNK_BYTES:
+        raise ValueError(f"claims {max(size, len(chunk.data))} bytes, more than a chunk of a bridge log "
+                         f"holds ({MAX_CHUNK_BYTES})")
+    data = _decompressed(chunk)
+    if len(data) != size:
+        raise ValueError(f"decompresses to more or less than the {size} bytes it claims")
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise CRCValidationError(chunk.uncompressed_crc, zlib.crc32(data), chunk)
+    return data
+
+
+def _decompressed(chunk: Chunk) -> bytes:
+    """The chunk's data decompressed to at most uncompressed_size + 1 bytes (1: the overrun
+    that shows the claim is false)."""
+    size, data = chunk.uncompressed_size, chunk.data
+    if chunk.compression == "zstd":
+        declared = zstandard.frame_content_size(data)  # -1: not in the frame's header
+        if declared not in (-1, size):
+            raise ValueError(f"zstd frame claims {declared} bytes, the chunk {size}")
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size + 1)
+    if chunk.compression == "lz4":
+        return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size + 1)
+    if chunk.compression == "":
+        return data
+    raise ValueError(f"unknown compression {chunk.compression[:20]!r}")
 
 
 def _index_chunk(data: bytes, res: WalkResult) -> RawChunk:
@@ -413,10 +455,7 @@ def _walk_records(buf: memoryview, res: WalkResult) -> Iterator[RawChunk]:
                     _attachment(rec, pos, res)
                 elif op == Opcode.FOOTER:
                     Footer.read(_stream(rec))
-                    res.complete = bytes(buf[end:end + MAGIC_SIZE]) == MCAP0_MAGIC
-                    res.good_bytes = end + MAGIC_SIZE if res.complete else end
-                    if not res.complete:
-                        _stop(res, "footer without closing magic", damage=False)
+                    _footer(buf, end, res)
                     return
         except _DAMAGE as err:
             res.skipped.append(f"{Opcode(op).name.lower()} record at byte {pos} is damaged ({err}); skipped")
@@ -424,6 +463,21 @@ def _walk_records(buf: memoryview, res: WalkResult) -> Iterator[RawChunk]:
             res.chunks += 1
             yield chunk
         res.good_bytes = pos = end
+
+
+def _footer(buf: memoryview, end: int, res: WalkResult) -> None:
+    """The walk's end at a footer that ends at `end`: complete only when the closing magic
+    follows and nothing after it (a file two runs wrote at once held one log, then the
+    other's bytes: those are named, not passed over in silence)."""
+    closed = bytes(buf[end:end + MAGIC_SIZE]) == MCAP0_MAGIC
+    res.good_bytes = end + MAGIC_SIZE if closed else end
+    res.after_footer = len(buf) - res.good_bytes if closed else 0
+    res.complete = closed and not res.after_footer
+    if not closed:
+        _stop(res, "footer without closing magic", damage=False)
+    elif res.after_footer:
+        _stop(res, f"{res.after_footer} bytes after the footer (bytes {res.good_bytes}-{len(buf)})",
+              damage=True)
 
 
 def _stop(res: WalkResult, where: str, damage: bool) -> None:
@@ -460,6 +514,7 @@ class LogData:
     attachments: list[Attachment]
     message_counts: dict[str, int]
     skipped: list[str]             # what could not be read, one line each; [] for an intact log
+    bytes_after_footer: int = 0    # what follows the footer's closing magic (never a log's own)
 
 
 def decode_metadata(values: dict[str, str]) -> dict[str, Any]:
@@ -501,6 +556,23 @@ def _checked(tree: dict[str, Any], rules: dict[str, Any], what: str, skipped: li
                 break
             node = node[part]
     return tree
+
+
+# What the writer's summary counts (its key) against what the file holds (a topic's messages;
+# frames are counted one by one, not by batch).
+_SUMMARY_COUNTS = {"records": CYCLE.topic, "events": EVENTS.topic, "weights": WEIGHTS.topic,
+                   "joint_states": JOINT_STATES.topic, "frames": None}
+
+
+def short_of_summary(summary: dict[str, Any], counts: dict[str, int], frame_count: int) -> list[str]:
+    """[] or one line naming each count of the writer's summary that the file does not hold:
+    a log is whole only with every record its writer said it wrote (a file cut after its
+    summary, a chunk lost in between, a recovered copy of a damaged log)."""
+    held = {key: frame_count if topic is None else counts.get(topic, 0)
+            for key, topic in _SUMMARY_COUNTS.items()}
+    off = [f"{held[key]} of {summary[key]} {key}" for key in _SUMMARY_COUNTS
+           if summary.get(key) is not None and summary[key] != held[key]]
+    return [f"short of its writer's summary: {', '.join(off)}"] if off else []
 
 
 def read_log(path: str | Path, *, frames: bool = True) -> LogData:
@@ -562,10 +634,13 @@ def read_log(path: str | Path, *, frames: bool = True) -> LogData:
     summary_rec = next((m for m in res.metadata if m.name == SUMMARY_NAME), None)
     summary = _checked(decode_metadata(summary_rec.metadata), SUMMARY_RULES, "summary:", skipped) \
         if summary_rec else None
+    short = short_of_summary(summary or {}, counts, fields["frame_count"])
+    skipped += short
     log = LogData(
-        path=path, complete=res.complete, stop_reason=res.stop_reason, metadata=metadata,
-        config=_checked(config, CONFIG_RULES, "config:", skipped), summary=summary,
-        attachments=res.attachments, message_counts=counts, skipped=skipped, **fields,
+        path=path, complete=res.complete and not short, stop_reason=res.stop_reason or "; ".join(short),
+        metadata=metadata, config=_checked(config, CONFIG_RULES, "config:", skipped), summary=summary,
+        attachments=res.attachments, message_counts=counts, skipped=skipped,
+        bytes_after_footer=res.after_footer, **fields,
     )
     warn_partial(path, skipped, f"{res.chunks} chunks: {len(log.records)} cycles, {log.frame_count} "
                                 f"frames, {len(log.events)} events")

@@ -8,8 +8,11 @@ marks the file as recovered, so `hil inspect` can still tell it was not a clean 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import tempfile
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -49,12 +52,48 @@ class _Copy:
 def recover_log(path: str | Path, out: str | Path) -> dict[str, Any]:
     """Copy every intact record of `path` into a finished file at `out`; return what was copied.
 
-    Raises mcapio.LogError when `path` is not an MCAP file or `out` is the input itself (the
+    The copy is written beside `out` under a temporary name, read back as `hil inspect` reads
+    it and only then renamed to `out`: whatever recover writes, inspect accepts, and a failure
+    leaves nothing behind. Raises mcapio.LogError when `path` is not an MCAP file, holds
+    nothing a bridge log is read by (an 8-byte prefix), or `out` is the input itself (the
     same file by any name: a hard or symbolic link too). What was passed over is in the
     result's "skipped" and reported as mcapio.PartialLogWarning.
     """
     path, out = Path(path), Path(out)
     check_output(out, path)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".part")
+    os.close(fd)
+    try:
+        result = _copy(path, Path(tmp))
+        log = _read_back(path, Path(tmp))
+        os.replace(tmp, out)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    skipped = result["skipped"] + mcapio.short_of_summary(log.summary or {}, log.message_counts,
+                                                           log.frame_count)
+    result = {"input": result.pop("input"), "output": str(out), "cycles": len(log.records), **result,
+              "skipped": skipped}
+    mcapio.warn_partial(path, skipped, f"{result['chunks']} chunks: {result['cycles']} cycles in {out}")
+    return result
+
+
+def _read_back(path: Path, copy: Path) -> mcapio.LogData:
+    """The copy as inspect reads it; LogError (naming `path`) if it is no bridge log: the
+    input held nothing recoverable."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mcapio.PartialLogWarning)
+        try:
+            return mcapio.read_log(copy, frames=False)
+        except mcapio.LogError as err:
+            why = str(err).removeprefix(f"{copy}: ")
+            raise mcapio.LogError(f"{path}: nothing to recover in its {os.path.getsize(path)} bytes: "
+                                  f"{why}") from None
+
+
+def _copy(path: Path, out: Path) -> dict[str, Any]:
+    """Every intact record of `path` into a finished MCAP at `out`: what was copied, skipped."""
     res = mcapio.WalkResult()
     copy: _Copy | None = None
     counts: dict[str, int] = {}
@@ -90,25 +129,21 @@ def recover_log(path: str | Path, out: str | Path) -> dict[str, Any]:
     summary["recovered_from"] = str(path)
     if skipped:
         summary["recovery_skipped"] = json.dumps(skipped)
-    copy.writer.finish(summary)
+    size_out = copy.writer.finish(summary)
     size = os.path.getsize(path)
-    result = {
+    return {
         "input": str(path),
-        "output": str(out),
         "was_complete": res.complete,
         "stop_reason": res.stop_reason,
         "skipped": skipped,
         "chunks": res.chunks,
-        "cycles": counts.get(channels.CYCLE.topic, 0),
         "messages": counts,
         "metadata_records": len([m for m in res.metadata if m.name != channels.SUMMARY_NAME]),
         "attachments": len(res.attachments),
         "bytes_in": size,
         "bytes_dropped": size - res.good_bytes,
-        "bytes_out": os.path.getsize(out),
+        "bytes_out": size_out,
     }
-    mcapio.warn_partial(path, skipped, f"{res.chunks} chunks: {result['cycles']} cycles in {out}")
-    return result
 
 
 def format_recover(r: dict[str, Any]) -> str:

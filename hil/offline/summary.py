@@ -75,6 +75,7 @@ def summarize_log(log: LogData) -> dict[str, Any]:
     d["events"] = [{"t": e["t"], "kind": e["kind"], "detail": e["detail"]} for e in log.events]
     if not log.complete:
         d["incomplete_reason"] = log.stop_reason
+    d["bytes_after_footer"] = log.bytes_after_footer  # 0, or what no log of ours puts there
     d["skipped"] = list(log.skipped)  # what the reader passed over (damage, foreign layout)
     return d
 

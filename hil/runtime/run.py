@@ -35,7 +35,9 @@ from drivers.encoder_gate import EncoderGate
 from drivers.frames import FrameHook
 from drivers.hardware import JointHardware
 from drivers.protocol import JointScaling, ProtocolIds
+from hil.log import logfile
 from hil.log.boot import WriterBoot, take_early
+from hil.log.logfile import LogFile
 from hil.log.logger import CycleLogger
 from hil.log.mcapio import special_file
 from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopStats
@@ -165,18 +167,28 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
                          pace=None if lockstep else pace, on_frame=on_frame)
 
 
-def _start_logger(config: Config, path: Path, controller: Any, metadata: dict | None,
-                  config_text: str, boot: WriterBoot | None) -> CycleLogger:
-    """The log's folder made and its logger started, on the writer `boot` booted earlier."""
+def _claim_log(config: Config) -> LogFile:
+    """The log's folder made and its file claimed for this run, before the bus is touched: a
+    run refused for its log sends nothing (docs/logs.md, "One run, one file")."""
+    path = log_path(config)
+    what = special_file(path)
+    if what is not None:  # a FIFO would hold the writer's open forever
+        raise OSError(f"log {path}: is {what}, not a regular file")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise OSError(f"log {path}: cannot create its folder ({err.strerror})") from None
+    return logfile.claim(path, config.log.overwrite, numbered=not config.log.path)
+
+
+def _start_logger(config: Config, log: LogFile, controller: Any, metadata: dict | None,
+                  config_text: str, boot: WriterBoot | None) -> CycleLogger:
+    """The logger started on the claimed file `log`, on the writer `boot` booted earlier."""
     weights = controller.weights()
     # Lockstep has no deadline to keep: a full ring waits for the writer instead of dropping.
-    return CycleLogger.start(path, config, metadata or {}, config_text,
+    return CycleLogger.start(log.path, config, metadata or {}, config_text,
                              n_weights=0 if weights is None else int(weights.size),
-                             blocking=config.loop.pacing == "lockstep", boot=boot)
+                             blocking=config.loop.pacing == "lockstep", boot=boot, log=log)
 
 
 @contextmanager
@@ -189,21 +201,21 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
     `hil run`, the benchmarks and the tests build their runs here, so they run one thing.
     `bus` and `logger` may be given (a wrapped bus, the benchmarks' null logger). The log's
     writer process boots first (`hil run` boots it among its first instructions, before the
-    CLI loads): its interpreter and imports overlap the bridge's; the log file is created only
-    once the bus is open."""
-    path = boot = None
-    if logger is None:
-        path = log_path(config)
-        what = special_file(path)
-        if what is not None:  # a FIFO would hold the writer's open forever
-            raise OSError(f"log {path}: is {what}, not a regular file")
-        boot = take_early()   # `hil run` booted one among its first instructions
-        if config.log.writer == "process":
-            boot = boot or WriterBoot()
-        elif boot is not None:
-            boot.cancel()
-            boot = None
+    CLI loads): its interpreter and imports overlap the bridge's. The log file is claimed
+    before anything else (a run refused for its log touches no bus) and written from when the
+    bus is open; a run that does not get that far removes a file it made and leaves one it
+    was to replace as it was."""
+    log = path = boot = None
     try:
+        if logger is None:
+            log = _claim_log(config)
+            path = log.path
+            boot = take_early()   # `hil run` booted one among its first instructions
+            if config.log.writer == "process":
+                boot = boot or WriterBoot()
+            elif boot is not None:
+                boot.cancel()
+                boot = None
         try:
             controller = make_controller(config)
             reference = JointReference.of(config)
@@ -213,11 +225,15 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
     except BaseException:
         if boot is not None:
             boot.cancel()
+        if log is not None:
+            log.discard()
+        if bus is not None:  # the caller's
+            bus.shutdown()
         raise
     try:
-        if path is not None:
+        if log is not None:
             try:
-                logger = _start_logger(config, path, controller, metadata, config_text, boot)
+                logger = _start_logger(config, log, controller, metadata, config_text, boot)
             except BaseException:
                 if boot is not None:
                     boot.cancel()  # (a writer that refused the file has ended already)

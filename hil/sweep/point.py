@@ -19,7 +19,8 @@ EXIT_INTERNAL = 1
 # Quiet, no CPU kept free for a real-time loop (a lockstep run has none), and the log written
 # by the run's own thread: a writer process beside each run would take a third of a core from
 # the other workers' runs (docs/sweep.md, "Throughput").
-FIXED_SETS = ("loop.progress=false", "realtime.cpu=null", "log.writer=inline")
+# log.overwrite: a point run again (a sweep resumed) replaces the log its first attempt left.
+FIXED_SETS = ("loop.progress=false", "realtime.cpu=null", "log.writer=inline", "log.overwrite=true")
 # A log read once and removed is not compressed: compressing and decompressing it cost each
 # run a third of a core beside the loop. Its records, and so the metrics, are the same.
 TEMPORARY_LOG_SETS = ("log.compression=none",)
