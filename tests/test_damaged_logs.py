@@ -99,9 +99,12 @@ def test_issue_repro_damaged_chunk_is_named_and_everything_around_it_recovered(g
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert f"chunk record at byte {offsets[i]} is damaged" in r.stderr and "partial result: kept" in r.stderr
     rep = json.loads(r.stdout)
-    got = read_log(tmp_path / "r.mcap").records
+    with pytest.warns(PartialLogWarning) as said:  # the copy keeps the summary it falls short of
+        got = read_log(tmp_path / "r.mcap").records
+    short = f"short of its writer's summary: {len(got)} of {len(orig)} records, "
+    assert short in str(said[0].message) and not read_log(good).skipped
     assert rep["chunks"] == len(offsets) - 1 and len(rep["skipped"]) == 2
-    assert rep["skipped"][1].startswith(f"short of its writer's summary: {len(got)} of {len(orig)} records, ")
+    assert rep["skipped"][1].startswith(short)
     # every cycle before the damaged chunk and after it, bit for bit; only that chunk's are gone
     gap = np.flatnonzero(np.diff(got["k"]) != 1)
     assert len(gap) == 1

@@ -354,7 +354,6 @@ class InlineCycleLogger(CycleLogger):
         try:
             writer = _Writer(job, rings)
         except Exception as err:  # the same one line as a writer process that cannot open the log
-            os.close(job["log_fd"])
             for r in rings.values():
                 r.close()
             raise OSError(f"log {job['path']}: {err.__class__.__name__}: {err}") from None
@@ -453,15 +452,16 @@ class _Writer:
     """Drains the rings into a LogWriter. One instance per log, inside the writer process."""
 
     def __init__(self, job: dict, rings: dict[str, Ring] | None = None):
-        """`rings`: the loop's own (an inline writer); else attached from the job's descriptors."""
+        """`rings`: the loop's own (an inline writer); else attached from the job's descriptors.
+        The log's descriptor is the LogWriter's first, so a failure after it closes it too."""
         self.job = job
+        self.chunk_limit = job["chunk_size"]  # the writer closes its chunks; mcap's limit is a backstop
+        self.out = mcapio.LogWriter(job["log_fd"], job["compression"], 2 * self.chunk_limit,
+                                    job["arm"]["time_origin_ns"])
         self.own_rings = rings is None  # closed by finish() or abandon(), else by their owner
         self.rings = rings or {k: Ring.attach(fd, _dtype(descr), cap)
                                for k, (fd, cap, descr) in job["rings"].items()}
-        self.chunk_limit = job["chunk_size"]  # the writer closes its chunks; mcap's limit is a backstop
         self.live = livefeed.LiveFeed(job["live"], job["arm"]) if job["live"] else None
-        self.out = mcapio.LogWriter(job["log_fd"], job["compression"], 2 * self.chunk_limit,
-                                    job["arm"]["time_origin_ns"])
         self.js_every = max(0, job["joint_states_every"])
         self.out.add_standard_channels(ch.LogShape(job["n_weights"], self.js_every > 0))
         meta = dict(job["metadata"])
