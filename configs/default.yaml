@@ -10,7 +10,9 @@ loop:
   missed_frames_trip: 5      # consecutive cycles without a node's encoder frame -> safe stop
   overruns_trip: 10          # consecutive overruns -> safe stop (realtime)
   spin_us: 200               # realtime: sleep until this long before the deadline, then spin
-  startup_timeout_s: 2.0     # boot-up / heartbeat / enable sequence must finish within this
+  startup_timeout_s: 2.0     # seconds each start-up step gets: boot-up, the SDO configuration, operational
+                             # heartbeats, each CiA 402 state, the start pose (monotonic on a real bus,
+                             # robot time on the embedded emulator; never a count of cycles)
   stop_ramp_cycles: 20       # safe stop: torque ramps to zero over this many cycles
   progress: true             # progress bar on stderr (--no-progress turns it off)
 
@@ -109,6 +111,15 @@ trajectory:
   centre_m: [0.0, 0.55]
   amplitude_m: [0.30, 0.20]
   approach_s: 2.0            # smooth blend from the measured pose onto the trajectory
+  pick_place:                # kind pick_place: pick -> place -> pick in one lap (period_s), straight
+                             # minimum-jerk moves of (period_s - 2 dwell_s)/2 each; the lap starts at pick
+    pick_m: [0.30, 0.45]     # where the part is picked up (x, y), m
+    place_m: [-0.30, 0.45]   # where it is put down; the line between must be within reach
+    dwell_s: 0.5             # standing still at each end
+    grip_s: 0.15             # the plant grips / lets go this long after the arm arrives; < dwell_s
+    max_speed_m_s: 1.0       # a period whose moves peak above this (1.875 D/T) is refused
+    max_accel_m_s2: 2.0      # ... or above this (5.7735 D/T²)
+    settle_tolerance_m: 5e-5 # settled: within this of the target (hil inspect's settling time)
 
 controller:
   kind: dtsmnac              # dtsmnac | pid | pid_ff | computed_torque (--controller sets it)
@@ -118,18 +129,27 @@ controller:
     kd: [0.0, 0.0]
     bandwidth_hz: 0.0        # 0 = default of the tuning procedure
     derivative_filter_hz: 100.0
+    recovery_band: [.inf, .inf]   # rad; the recovery governor (see dtsmnac below); off: PID rides jolts out
+    recovery_limit: [5e-3, 5e-3]
+    recovery_hz: 16.0
   pid_ff:                    # PID + nominal-model feedforward on the reference (controller/pid_ff.py)
     kp: [0.0, 0.0]           # N·m/rad; 0 = derive, PID's procedure (see controller/pid.py)
     ki: [0.0, 0.0]           # N·m/(rad·s)
     kd: [0.0, 0.0]           # N·m·s/rad
     bandwidth_hz: 0.0        # 0 = default of the tuning procedure (8.98 Hz)
     derivative_filter_hz: 100.0
+    recovery_band: [.inf, .inf]   # rad; the recovery governor (see dtsmnac below); off: rides jolts out
+    recovery_limit: [5e-3, 5e-3]
+    recovery_hz: 16.0
   computed_torque:           # feedback linearisation on the nominal model (controller/computed_torque.py)
     kp: [0.0, 0.0]           # 1/s²; 0 = derive: 3ω²
     ki: [0.0, 0.0]           # 1/s³; 0 = derive: ω³
     kd: [0.0, 0.0]           # 1/s; 0 = derive: 3ω
     bandwidth_hz: 0.0        # ω/2π; 0 = PID's default (8.98 Hz)
     derivative_filter_hz: 100.0   # the filter of ė and of the q̇ in Ĉ(q, q̇) q̇ + f̂(q̇)
+    recovery_band: [.inf, .inf]   # rad; the recovery governor (see dtsmnac below); off at these gains
+    recovery_limit: [5e-3, 5e-3]
+    recovery_hz: 16.0
   dtsmnac:                   # what each does: controller/dtsmnac.py, docs/controller.md
     lambda: [40.0, 40.0]            # 1/s: e decays like (1 − λT0)^k on the surface
     kd: [130.0, 130.0]              # 1/s: reaching law, S(k+1) − S(k) = −K_d T0 S(k) − …
@@ -167,11 +187,19 @@ controller:
     kappa: 0.05                     # robust update signal c/(1 + κ c²), c in s_scale units
     integral_clip: 1e-4             # rad: e is clipped to ±this in the surface's sum
     adapt: true                     # false = frozen weights (the nominal-model law)
+    # The recovery governor (controller/governor.py): after a jolt (a payload picked up on the
+    # move) the law tracks q_ref + d, d kept so that |q − q_ref − d| ≤ recovery_band, decaying
+    # to 0 at recovery_hz (critically damped); .inf switches it off (the law as before).
+    recovery_band: [4e-4, 3e-4]     # rad (~27, ~20 counts); wider ones measured to limit-cycle (docs/controller.md)
+    recovery_limit: [5e-3, 5e-3]    # rad: the most d may hold; a stalled arm's law still reaches the clamp
+    recovery_hz: 20.0               # Hz: how fast the governed reference returns to q_ref
 
 # The emulator's true plant. The default scenario deliberately differs from the paper's
 # nominal model (the uncertainty Δ of eq. (3)): a payload and mismatched friction.
 plant:
   payload_kg: 1.0
+  part_kg: 4.0               # pick_place: the part's mass, added to payload_kg while it is held;
+                             # the plant grips and releases it by itself, the controller is not told
   scale:
     inertia: 1.0
     viscous: 1.15
@@ -192,6 +220,7 @@ faults:
   jitter_us: 0.0
   silence_at_s: null
   drive_fault_at_s: null
+  bus_down_at_s: null        # the master's own interface goes down (sr800sim: send/recv raise ENETDOWN)
   malformed_rate: 0.0
   encoder_glitch_rate: 0.0
   error_frame_rate: 0.0

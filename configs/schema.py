@@ -156,13 +156,46 @@ class SafetyConfig:
     oscillation_window_s: float = _pos(1e6)
 
 
+# Peaks of the minimum-jerk profile s(u) = 10u³ − 15u⁴ + 6u⁵ over a move of length D in time
+# T: speed 15/8 · D/T (at u = ½), acceleration 10/√3 · D/T² (at u = ½ ∓ √3/6).
+MIN_JERK_PEAK_SPEED = 15.0 / 8.0
+MIN_JERK_PEAK_ACCEL = 10.0 / math.sqrt(3.0)
+
+
+@dataclass(frozen=True)
+class PickPlaceConfig:
+    """`trajectory.kind: pick_place`: straight minimum-jerk moves between two places (m), a
+    dwell at each; the plant grips the part grip_s after each arrival (numeric/pick_place.py)."""
+
+    pick_m: tuple[float, float] = num(-20.0, 20.0)
+    place_m: tuple[float, float] = num(-20.0, 20.0)
+    dwell_s: float = _pos(1e4)
+    grip_s: float = num(0.0, 1e4)               # < dwell_s (configs/build.py)
+    max_speed_m_s: float = _pos(100.0)
+    max_accel_m_s2: float = _pos(1e4)
+    settle_tolerance_m: float = _pos(1.0)
+
+
 @dataclass(frozen=True)
 class TrajectoryConfig:
-    kind: str = choice("ellipse", "eight")
+    kind: str = choice("ellipse", "eight", "pick_place")
     period_s: float = num(0.1, 1e5)              # one lap; shorter ones no arm follows
     centre_m: tuple[float, float] = num(-20.0, 20.0)
     amplitude_m: tuple[float, float] = num(0.0, 20.0)
     approach_s: float = num(0.0, 1e5)
+    pick_place: PickPlaceConfig = field()
+
+    def mid_point(self) -> tuple[float, float]:
+        """The middle of the path (m), where the controllers take their mid pose: the centre of
+        the ellipse and the eight, halfway between the two places of pick_place."""
+        if self.kind != "pick_place":
+            return self.centre_m
+        (ax, ay), (bx, by) = self.pick_place.pick_m, self.pick_place.place_m
+        return 0.5 * (ax + bx), 0.5 * (ay + by)
+
+    def move_s(self) -> float:
+        """How long each of pick_place's two moves lasts: the lap less its two dwells, halved."""
+        return 0.5 * (self.period_s - 2.0 * self.pick_place.dwell_s)
 
 
 @dataclass(frozen=True)
@@ -172,6 +205,9 @@ class PidConfig:
     kd: tuple[float, float] = num(0.0, 1e6)
     bandwidth_hz: float = num(0.0, 500.0)       # 0 = default of the tuning procedure
     derivative_filter_hz: float = _pos(1e4)
+    recovery_band: tuple[float, float] = _pos(1.0, inf_ok=True)   # rad; .inf: no governor
+    recovery_limit: tuple[float, float] = num(0.0, 1.0)           # rad: the most |d| may be
+    recovery_hz: float = _pos(1e3)
 
 
 @dataclass(frozen=True)
@@ -183,6 +219,9 @@ class ComputedTorqueConfig:
     kd: tuple[float, float] = num(0.0, 1e6)     # 1/s; 0 = derived (3ω)
     bandwidth_hz: float = num(0.0, 500.0)       # 0 = default of the tuning procedure (PID's)
     derivative_filter_hz: float = _pos(1e4)
+    recovery_band: tuple[float, float] = _pos(1.0, inf_ok=True)   # rad; .inf: no governor
+    recovery_limit: tuple[float, float] = num(0.0, 1.0)           # rad: the most |d| may be
+    recovery_hz: float = _pos(1e3)
 
 
 @dataclass(frozen=True)
@@ -225,6 +264,9 @@ class DtsmnacConfig:
     kappa: float = num(0.0, 1e6)
     integral_clip: float = _pos(1e3)
     adapt: bool = field()
+    recovery_band: tuple[float, float] = _pos(1.0, inf_ok=True)   # rad; .inf: no governor
+    recovery_limit: tuple[float, float] = num(0.0, 1.0)           # rad: the most |d| may be
+    recovery_hz: float = _pos(1e3)
 
 
 @dataclass(frozen=True)
@@ -266,6 +308,7 @@ class PayloadChange:
 @dataclass(frozen=True)
 class PlantConfig:
     payload_kg: float = num(0.0, 1e3, inf_ok=True)   # .inf: an immovable arm (blocked-arm tests)
+    part_kg: float = num(0.0, 1e3)                   # pick_place: carried from pick to place
     scale: PlantScale = field()
     stiction_ratio: float = num(1.0, 100.0)
     substeps: int = num(1, 1000)
@@ -285,6 +328,7 @@ class FaultsConfig:
     jitter_us: float = num(0.0, 1e7)
     silence_at_s: float | None = num(0.0, 1e6)
     drive_fault_at_s: float | None = num(0.0, 1e6)
+    bus_down_at_s: float | None = num(0.0, 1e6)
     malformed_rate: float = num(0.0, 1.0)
     encoder_glitch_rate: float = num(0.0, 1.0)
     error_frame_rate: float = num(0.0, 1.0)

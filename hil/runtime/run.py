@@ -1,8 +1,10 @@
 """`hil run`: one run from config to closed log, with the safe stop on every way out.
 
-The order is fixed: real-time setup, controller, bus and logger (the writer process boots on
-a thread while the bus opens: see `_LoggerStart`), drive bring-up, control loop, then —
-whatever ended the loop (duration, trip, signal, bug) — torque ramped to zero, drives
+The order is fixed: real-time setup, the log file claimed (`hil.log.logfile`: one run per
+file), controller, bus, a listen for another master (none may be on the bus:
+`ensure_bus_free`, before anything is sent or logged; a refused run removes the file it
+claimed), logger (the writer process, booted early, writes the claimed file), drive bring-up,
+control loop, then — whatever ended the loop (duration, trip, signal, bug) — torque ramped to zero, drives
 disabled, NMT pre-operational, log closed. Exit codes follow docs/design.md §8.
 """
 
@@ -29,7 +31,8 @@ from configs import Config, ConfigError, to_dict
 from controller.factory import make_controller
 from controller.trajectory import JointReference
 from drivers.bus import open_bus
-from drivers.canopen_master import WaitInterrupted
+from drivers.busowner import BusOwned, listen, listen_window_s, tally, verdict
+from drivers.canopen_master import BusDown, WaitInterrupted
 from drivers.canopen_startup import DriveParameters, StartupError
 from drivers.encoder_gate import EncoderGate
 from drivers.frames import FrameHook
@@ -42,11 +45,12 @@ from hil.log.logger import CycleLogger
 from hil.log.mcapio import special_file
 from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopStats
 from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
-from hil.runtime.safety import TRIP_ENCODER_TIMEOUT, Trip
+from hil.runtime.safety import TRIP_BUS_DOWN, TRIP_ENCODER_TIMEOUT, Trip
 
 EXIT_OK, EXIT_STOPPED, EXIT_BAD_INPUT = 0, 1, 2
 TRIP_STARTUP = "startup_failed"
 TRIP_INTERNAL = "internal_error"
+TRIP_BUS_OWNED = "bus_owned"  # another master was heard before anything was sent: refused
 POSE_AGREEMENT_FRAMES = 3  # consecutive consistent encoder frames before the pose is believed
 REPO = Path(__file__).resolve().parent.parent
 
@@ -148,10 +152,7 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
                              pdo_mapping=proto.pdo_mapping, tpdo1_map=proto.tpdo1_map,
                              rpdo1_map=proto.rpdo1_map)
     lockstep = loop.pacing == "lockstep"
-    # Only an emulator bus is an SR800SimBus, and one exists only once its module is loaded:
-    # a run on a real bus never loads the emulator (nor its compiled plant).
-    sim = sys.modules.get("drivers.sr800sim.bus")
-    emulated = sim is not None and isinstance(bus, sim.SR800SimBus)
+    emulated = _embedded(bus)
 
     def pace() -> None:  # a period without control, in real time
         pacer.wait()
@@ -163,8 +164,33 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
                          sync_counter=proto.sync_counter,
                          master_heartbeat_ms=float(proto.master_heartbeat_ms),
                          recv_timeout_s=loop.recv_timeout_s,
-                         sync_clock=lockstep or emulated,
+                         sync_clock=lockstep or emulated, simulated_bus=emulated,
                          pace=None if lockstep else pace, on_frame=on_frame)
+
+
+def _embedded(bus: can.BusABC) -> bool:
+    """Whether `bus` is the in-process emulator's. Only an emulator bus is an SR800SimBus, and
+    one exists only once its module is loaded: a run on a real bus never loads the emulator
+    (nor its compiled plant)."""
+    sim = sys.modules.get("drivers.sr800sim.bus")
+    return sim is not None and isinstance(bus, sim.SR800SimBus)
+
+
+def ensure_bus_free(config: Config, bus: can.BusABC) -> None:
+    """BusOwned if another master is on the bus (drivers/busowner.py); sends nothing. A real
+    bus is listened to for the window in wall time. The embedded emulator's bus is this
+    process's own, and its clock stands still until the first SYNC: what is on its wire now
+    is all a listen could hear, so it is looked at, not waited for (no wall time, no frame
+    taken: a lockstep run stays the same run)."""
+    ids = ProtocolIds.from_config(config.protocol)
+    if _embedded(bus):
+        window, seen = 0.0, tally(bus.on_wire(), ids)
+    else:
+        window = listen_window_s(config.loop.period_s, config.protocol.producer_heartbeat_ms)
+        seen = listen(bus, ids, window)
+    line = verdict(seen, window)
+    if line is not None:
+        raise BusOwned(line)
 
 
 def _claim_log(config: Config) -> LogFile:
@@ -222,6 +248,7 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
         except ValueError as err:
             raise ConfigError(str(err)) from None
         bus = bus if bus is not None else open_bus(config, role="master")
+        ensure_bus_free(config, bus)  # before anything is logged: a refused run leaves no log
     except BaseException:
         if boot is not None:
             boot.cancel()
@@ -311,7 +338,8 @@ def execute(run: Assembly, signals: _Signals) -> dict:
 def run(config: Config, config_text: str = "", argv: Sequence[str] = (), torque_off: bool = False) -> dict:
     """The Python API of `hil run`: one whole run as configured (configs.load),
     real-time setup included. Returns its summary: `exit_code` (the process's), `exit_reason`,
-    counters, and `log`, the path of the closed log (None if it refused to start). A log lost
+    counters, and `log`, the path of the closed log (None if it refused to start: another
+    master on the bus is `bus_owned`, exit 1, with no log and no frame sent). A log lost
     during the run (LogLost, or a writer that could not finish it) makes a run that was
     otherwise done exit 1; `log_lost` then says why and how much the log keeps."""
     signals = _Signals()
@@ -328,9 +356,14 @@ def run(config: Config, config_text: str = "", argv: Sequence[str] = (), torque_
                 return {"exit_code": EXIT_BAD_INPUT, "log": None,
                         "exit_reason": "--require-rt: real-time setup incomplete"}
             rt_report = report.as_dict()
-        with assemble(config, metadata=run_metadata(config, rt_report, list(argv)), config_text=config_text,
-                      torque_off=torque_off) as assembly:
-            summary = execute(assembly, signals)
+        metadata = run_metadata(config, rt_report, list(argv))
+        try:
+            with assemble(config, metadata=metadata, config_text=config_text,
+                          torque_off=torque_off) as assembly:
+                summary = execute(assembly, signals)
+        except BusOwned as err:
+            print(f"hil run: {err}", file=sys.stderr)
+            return {"exit_code": EXIT_STOPPED, "log": None, "exit_reason": f"{TRIP_BUS_OWNED}: {err}"}
     finally:
         signals.restore()
     summary["log"] = str(assembly.log)
@@ -355,30 +388,31 @@ def bring_up_and_run(config: Config, bridge: ControlLoop, logger) -> LoopStats:
     except WaitInterrupted:
         bridge.stats.signal = bridge.stop_signal
         return bridge.stats
+    except BusDown as err:
+        bridge.stats.trip = Trip(TRIP_BUS_DOWN, str(err))
+        return bridge.stats
     finally:
         link.stop_requested = None  # the safe stop's cycles run to their end
 
 
 def _bring_up(config: Config, bridge: ControlLoop, logger) -> LoopStats:
-    period = config.loop.period_s
     timeout = config.loop.startup_timeout_s
-    max_cycles = max(10, round(timeout / period))
     hardware, torque_off = bridge.hardware, bridge.torque_off
     try:
-        for note in hardware.configure(timeout, max_cycles):
+        for note in hardware.configure(timeout):
             logger.event(0.0, "config_mismatch", note)
         logger.event(0.0, "drives_operational", "NMT operational, heartbeats seen")
         for node, code, register in hardware.forget_emcy():
             logger.event(0.0, "emcy_before_enable",
                          f"node {node}: EMCY 0x{code:04X}, error register 0x{register:02X}, "
                          "before the enable sequence (its fault reset follows): not a trip")
-        hardware.activate(torque_off, max_cycles)
+        hardware.activate(torque_off, timeout)
         logger.event(0.0, "drives_enabled", "switched on (torque off)" if torque_off else "operation enabled")
     except StartupError as err:
-        hardware.link.check_stop()  # a signal during a step can make it fail: the signal is the cause
+        hardware.link.check_stop()  # a signal or a lost bus can make a step fail: that is the cause
         bridge.stats.trip = Trip(TRIP_STARTUP, str(err))
         return bridge.stats
-    pose = hardware.settle_pose(POSE_AGREEMENT_FRAMES, max_cycles)
+    pose = hardware.settle_pose(POSE_AGREEMENT_FRAMES, timeout)
     if pose is None:
         margin = config.safety.encoder_gate_counts
         bridge.stats.trip = Trip(TRIP_ENCODER_TIMEOUT, "no consistent encoder reading of an arm at rest "
