@@ -51,7 +51,8 @@ TUNE = "studies/tune.yaml"
 PICK_SWEEPS = ("studies/pick-place.yaml", "studies/pick-place-task.yaml")
 TUNED = "computed_torque"
 COLUMNS = {"pid": "PID", "pid_ff": "PID + feedforward", "computed_torque": "computed torque",
-           "dtsmnac": "DTSMNAC", "frozen": "DTSMNAC, frozen weights", "tuned": "computed torque, tuned"}
+           "dtsmnac": "DTSMNAC", "frozen": "DTSMNAC, frozen weights"}
+PICK_COLUMNS = {**{k: v for k, v in COLUMNS.items() if k != "frozen"}, "tuned": "computed torque, tuned"}
 LABELS = {
     "default": "default", "noise-0.5": "encoder noise 0.5 counts", "noise-1": "encoder noise 1 count",
     "noise-2": "encoder noise 2 counts", "drop-0.1": "0.1 % frames dropped", "drop-1": "1 % frames dropped",
@@ -272,8 +273,8 @@ def pick_rows(runs: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, dic
 def pick_block(data: dict[str, Any]) -> str:
     runs = data["pick_runs"]
     rows = pick_rows(runs)
-    columns = [c for c in COLUMNS if any(r["column"] == c for r in runs)]
-    head = ["| scenario | path | " + " | ".join(COLUMNS[c] for c in columns) + " |",
+    columns = [c for c in PICK_COLUMNS if any(r["column"] == c for r in runs)]
+    head = ["| scenario | path | " + " | ".join(PICK_COLUMNS[c] for c in columns) + " |",
             "|---|---|" + "---:|" * len(columns)]
     events = [("| " + f"{s} | {p} | " + " | ".join(_pick_cell(by.get(c)) for c in columns) + " |")
               for (s, p), by in rows.items() if p != "pick_place"]

@@ -120,8 +120,13 @@ def test_end_to_end_on_tiny_specs(tmp_path, monkeypatch):
                                         "space": {"controller.pid.bandwidth_hz": space}},
                                 "dtsmnac": {"set": {"controller.kind": "dtsmnac"},
                                             "space": {"controller.dtsmnac.observer_hz": space}}}})
+    pick = write("p.yaml", {"base": base, "scenarios": {
+        "pick-5kg-1.50s-clean": {"plant.payload_change": [{"at_s": 1.5, "payload_kg": 5}]}},
+        "grid": {**kinds, "trajectory.kind": ["ellipse"]}})
     monkeypatch.setattr(rb, "SWEEPS", sweeps)
     monkeypatch.setattr(rb, "TUNE", tune)
+    monkeypatch.setattr(rb, "PICK_SWEEPS", (pick,))
+    monkeypatch.setattr(rb, "TUNED", "pid")   # the tiny tune's baseline stands in for computed torque
     readme = tmp_path / "README.md"
     markers = [m for pair in rb.BLOCKS.values() for m in pair]
     readme.write_text("top\n" + "\n".join(markers) + "\nbottom\n")
@@ -133,6 +138,10 @@ def test_end_to_end_on_tiny_specs(tmp_path, monkeypatch):
     assert len(saved["runs"]) == 6 and {r["column"] for r in saved["runs"]} == {"pid", "dtsmnac", "frozen"}
     assert "| 1 % frames dropped: `faults.drop_rate=0.01` † |" in text
     assert "**Headline.** On 1 held-out scenarios" in text
+    # the pick-and-place block: the two kinds at their defaults and the tuned baseline, and its verdicts
+    assert {r["column"] for r in saved["pick_runs"]} == {"pid", "dtsmnac", "tuned"}
+    assert "| pick-5kg-1.50s-clean | ellipse |" in text and "computed torque, tuned |" in text
+    assert "- PASS: every DTSMNAC run exits done" in text
     assert text.startswith("top\n") and text.endswith("bottom\n")
     assert rb.render(text, saved) == text
     readme.write_text("top\n" + "\n".join(markers) + "\nbottom\n")

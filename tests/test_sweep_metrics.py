@@ -70,12 +70,14 @@ def test_a_metric_over_no_samples_is_null():
 
 
 def test_the_inspect_table_shows_null_metrics_as_n_a():
+    from hil.offline import moves
     from hil.offline.summary import format_inspect
 
     r = records(1500, approach=1500)
     d = {"path": "x.mcap", "complete": True, "controller": "pid", "pacing": "lockstep",
          "trajectory": "ellipse",
          "period_s": T0, "duration_s": 1.5, "exit_reason": "done", "dropped_records": 0, "dropped_frames": 0,
-         "drop_counts_known": True, "events": [], **analysis.summarize(r, T0, 10.0, "lockstep")}
+         "drop_counts_known": True, "events": [], **analysis.summarize(r, T0, 10.0, "lockstep"),
+         **moves.not_applicable()}
     text = format_inspect(d)
     assert "last lap RMS            n/a" in text and "IAE / ISE Cartesian     n/a   n/a" in text
