@@ -1,6 +1,6 @@
 """Per-step cost of the controllers (µs): median and p99.9 over n steps, one process.
 
-    .venv/bin/python bench/bench_controller.py [n]      (default n = 100000)
+    .venv/bin/python bench/bench_controller.py [n] [KEY=VALUE...]   (default n = 100000; --set items)
 
 Inputs follow the default ellipse (from the trajectory), so the nets see realistic values.
 """
@@ -18,8 +18,8 @@ from controller.factory import CONTROLLERS, make_controller
 from controller.trajectory import JointReference
 
 
-def _measure_one(kind: str, n: int) -> dict[str, float]:
-    cfg = load_config(None, [f"controller.kind={kind}"])
+def _measure_one(kind: str, n: int, sets: list[str]) -> dict[str, float]:
+    cfg = load_config(None, [f"controller.kind={kind}", *sets])
     ctrl = make_controller(cfg)
     ref = JointReference.of(cfg)
     q, qr, qn, xy = (np.zeros(2) for _ in range(4))
@@ -49,14 +49,14 @@ def _measure_one(kind: str, n: int) -> dict[str, float]:
     }
 
 
-def measure(n: int) -> dict:
+def measure(n: int, sets: list[str] | None = None) -> dict:
     """{'dtsmnac': {...}, 'pid': {...}} with median_us, p999_us, max_us of one step."""
-    return {kind: _measure_one(kind, n) for kind in CONTROLLERS}
+    return {kind: _measure_one(kind, n, sets or []) for kind in CONTROLLERS}
 
 
 def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 100_000
-    res = measure(n)
+    res = measure(n, sys.argv[2:])
     print(f"{'controller':<10} {'median µs':>10} {'p99.9 µs':>10} {'max µs':>10}   (n = {n})")
     for kind, r in res.items():
         print(f"{kind:<10} {r['median_us']:>10.2f} {r['p999_us']:>10.2f} {r['max_us']:>10.1f}")
