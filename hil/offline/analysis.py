@@ -105,7 +105,8 @@ def torque_effort(tau: np.ndarray, period_s: float) -> dict[str, Any]:
     """Per joint, control energy Στ²·T0 (N²·m²·s) and torque total variation (N·m/s) of the
     torques sent in consecutive control cycles `tau` (n, 2); null where there are too few."""
     tau = np.asarray(tau, dtype=np.float64)
-    energy = _list(np.square(tau).sum(axis=0) * period_s) if len(tau) else None
+    with np.errstate(over="ignore"):   # a damaged log's absurd torque: inf, not a warning
+        energy = _list(np.square(tau).sum(axis=0) * period_s) if len(tau) else None
     steps = np.abs(np.diff(tau, axis=0)).sum(axis=0)
     tv = _list(steps / ((len(tau) - 1) * period_s)) if len(tau) > 1 else None
     return {"control_energy_nm2_s": energy, "torque_total_variation_nm_per_s": tv}
