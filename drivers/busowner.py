@@ -68,10 +68,12 @@ def tally(frames: Iterable[can.Message], ids: ProtocolIds) -> dict[str, int]:
 
 
 def verdict(seen: dict[str, int], window_s: float) -> str | None:
-    """The one line naming what was seen, or None: the bus is free."""
+    """The one line naming what was seen, most often first (ties by name: the same line for the
+    same bus, whichever frame happened to come first), or None: the bus is free."""
     if not seen:
         return None
-    what = ", ".join(f"{name} seen {n} time{'s' if n != 1 else ''}" for name, n in seen.items())
+    ordered = sorted(seen.items(), key=lambda item: (-item[1], item[0]))
+    what = ", ".join(f"{name} seen {n} time{'s' if n != 1 else ''}" for name, n in ordered)
     return f"another master owns the bus: {what} in {window_s:.2f} s; nothing was sent"
 
 
