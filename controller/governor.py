@@ -2,9 +2,9 @@
 
 A payload picked up on the move, a collision, a jolt: the error jumps by a millimetre-radian
 in a few milliseconds. DTSMNAC's one-step law answers any error by asking for the torque that
-removes it within a few periods; past about 0.7 mrad (at the default slew limit) what it asks
-cannot be delivered, the slew-limited torque lags its wish, overshoots, and the loop grows into
-a limit cycle at the clamp (docs/controller.md, "Large signals"). The governor keeps the law
+removes it within a few periods; past a few tenths of a mrad (joint 2, at the default slew limit)
+what it asks cannot be delivered, the slew-limited torque lags its wish, overshoots, and the loop
+grows into a limit cycle at the clamp (docs/controller.md, "Large signals"). The governor keeps the law
 where its demands are deliverable, a reference governor in the sense of constrained control:
 the law tracks a governed reference r + d, not r.
 
