@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -96,7 +97,11 @@ def test_fast_producer_loses_nothing_with_a_ring_big_enough(tmp_path):
         ok += log.record(rec)
     stats = log.close({"cycles": n})
     assert ok == n and log.dropped_records == 0 and stats["records"] == n
-    d = read_log(tmp_path / "big.mcap")
+    with warnings.catch_warnings():
+        # a writer that fell behind (its ring far from empty) still closes every chunk at its
+        # size: none beyond what the reader accepts of a chunk, nothing read as partial
+        warnings.simplefilter("error")
+        d = read_log(tmp_path / "big.mcap")
     assert np.array_equal(d.records["k"], np.arange(n))
 
 

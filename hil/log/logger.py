@@ -479,8 +479,18 @@ class _Writer:
         self.last_flush = time.monotonic()
         self.unflushed = 0
         self.chunk_bytes = 0  # what the open chunk holds, counted from above (_MESSAGE_OVERHEAD)
+        # records a chunk's worth holds (each with its joint state and scene share at most twice)
+        self.batch = max(1, self.chunk_limit // (2 * (self.rings["records"].slots.dtype.itemsize
+                                                     + _MESSAGE_OVERHEAD)))
+        self.frames_batch = max(1, self.chunk_limit // (2 * self.rings["frames"].slots.dtype.itemsize))
         self.frames_written = 0
         self.flush()
+
+    def _close_full_chunk(self) -> None:
+        """Close the open chunk once it holds chunk_size: a writer far behind (its ring full)
+        writes many chunks, never one that holds the whole ring (a reader bounds a chunk)."""
+        if self.chunk_bytes >= self.chunk_limit:
+            self.flush()
 
     def flush(self) -> None:
         """Everything written so far to the OS, then say so in shared memory: how many records
@@ -497,8 +507,8 @@ class _Writer:
             self.out.write(ch.EVENTS, evt)
             self.chunk_bytes += len(evt) * _JSON_MESSAGE_BOUND
         n += len(evt)
-        recs = self.rings["records"].pop_all()
-        if len(recs):
+        recs = self.rings["records"].pop_all(self.batch)
+        while len(recs):
             self.out.write(ch.CYCLE, recs)
             self.chunk_bytes += len(recs) * (recs.dtype.itemsize + _MESSAGE_OVERHEAD)
             if self.js_every:
@@ -511,8 +521,13 @@ class _Writer:
             self.anchor_t_ns = ch.robot_ns(float(last["t"]))
             self.anchor_mono = int(last["mono_ns"])
             n += len(recs)
-        frames = self.rings["frames"].pop_all()
-        if len(frames):
+            if self.live is not None:
+                self.live.feed(recs, evt)
+                evt = evt[:0]
+            self._close_full_chunk()
+            recs = self.rings["records"].pop_all(self.batch)
+        frames = self.rings["frames"].pop_all(self.frames_batch)
+        while len(frames):
             first = int(frames["t_ns"][0])
             log_time = 0 if self.anchor_mono is None else max(0, self.anchor_t_ns + first - self.anchor_mono)
             self.out.write(ch.FRAMES, frames, log_time)
@@ -520,13 +535,15 @@ class _Writer:
                                  + -(-len(frames) // ch.FRAMES_PER_MESSAGE) * _MESSAGE_OVERHEAD)
             self.frames_written += len(frames)
             n += len(frames)
+            self._close_full_chunk()
+            frames = self.rings["frames"].pop_all(self.frames_batch)
         if "weights" in self.rings:
             w = self.rings["weights"].pop_all()
             if len(w):
                 self.out.write(ch.WEIGHTS, w)
                 self.chunk_bytes += len(w) * (w.dtype.itemsize + _MESSAGE_OVERHEAD)
                 n += len(w)
-        if self.live is not None:
+        if self.live is not None and len(evt):
             self.live.feed(recs, evt)
         self.unflushed += n
         now = time.monotonic()
