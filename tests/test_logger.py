@@ -17,7 +17,7 @@ import pytest
 from configs import load as load_config
 from configs import to_dict
 from hil.log.logger import CycleLogger, RingSizes
-from hil.log.mcapio import read_log
+from hil.log.mcapio import PartialLogWarning, read_log
 from hil.log.record import CYCLE_DTYPE, new_record
 from hil.offline.recover import recover_log
 from hil.offline.summary import inspect_log
@@ -100,7 +100,7 @@ def test_fast_producer_loses_nothing_with_a_ring_big_enough(tmp_path):
     with warnings.catch_warnings():
         # a writer that fell behind (its ring far from empty) still closes every chunk at its
         # size: none beyond what the reader accepts of a chunk, nothing read as partial
-        warnings.simplefilter("error")
+        warnings.simplefilter("error", PartialLogWarning)
         d = read_log(tmp_path / "big.mcap")
     assert np.array_equal(d.records["k"], np.arange(n))
 
