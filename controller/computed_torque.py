@@ -16,6 +16,7 @@ counted on. Anti-windup as PID: a joint's integrator freezes while its torque is
 safety.torque_limit_nm and its error pushes further; the integral is clipped to the
 acceleration the clamp gives at the mid pose (limit / J).
 internals = [P1, P2, I1, I2, D1, D2, v1, v2]: the terms and the commanded acceleration, rad/s².
+The reference passes the recovery governor first (controller/governor.py; off by default).
 """
 
 from __future__ import annotations

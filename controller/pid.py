@@ -20,6 +20,8 @@ late or rejected frame) is not differenced: the joint coasts on q extrapolated w
 same filtered velocity, so D sees no spurious stop and P no jump when the frame returns. Anti-windup by
 conditional integration: the integrator freezes while the output is saturated at
 safety.torque_limit_nm (the same limit DTSMNAC gets) and the error would push it further.
+The reference passes the recovery governor first (controller/governor.py, the recovery_* keys;
+off by default for PID and PID + feedforward: their gains ride a payload's jolt out).
 """
 
 from __future__ import annotations

@@ -38,13 +38,18 @@ def hil(*args: str, stdin=None) -> subprocess.CompletedProcess:
     return subprocess.run([*HIL, *args], capture_output=True, text=True, timeout=120, stdin=stdin)
 
 
+def chunked_log(path: Path, duration_s: float, chunk_size: int) -> Path:
+    """A real lockstep log from `hil run` at `path`, in chunks of chunk_size bytes."""
+    r = hil("run", "--no-progress", "--duration", str(duration_s), "--set", f"log.chunk_size={chunk_size}",
+            "--log", str(path))
+    assert r.returncode == 0, r.stderr
+    return path
+
+
 @pytest.fixture(scope="module")
 def good(tmp_path_factory) -> Path:
     """A real 1 s lockstep log in small chunks (so damage can hit one in the middle)."""
-    path = tmp_path_factory.mktemp("good") / "g.mcap"
-    r = hil("run", "--no-progress", "--duration", "1", "--set", "log.chunk_size=32768", "--log", str(path))
-    assert r.returncode == 0, r.stderr
-    return path
+    return chunked_log(tmp_path_factory.mktemp("good") / "g.mcap", 1, 32768)
 
 
 @pytest.fixture(scope="module")

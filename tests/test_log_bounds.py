@@ -16,7 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
-from test_damaged_logs import damage, damaged, hil, one_line_error
+from test_damaged_logs import chunked_log, damage, damaged, hil, one_line_error
 
 from configs import ConfigError
 from configs import load as load_config
@@ -33,10 +33,7 @@ GIB = 1 << 30
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> Path:
     """A real 50-cycle log from `hil run`, in 4 KiB chunks."""
-    path = tmp_path_factory.mktemp("tiny") / "t.mcap"
-    r = hil("run", "--no-progress", "--duration", "0.05", "--set", "log.chunk_size=4096", "--log", str(path))
-    assert r.returncode == 0, r.stderr
-    return path
+    return chunked_log(tmp_path_factory.mktemp("tiny") / "t.mcap", 0.05, 4096)
 
 
 def chunk_ends(path: Path) -> list[int]:

@@ -82,20 +82,27 @@ def test_a_sweep_writes_one_row_per_point_and_each_is_hil_run_exactly(tmp_path):
     assert rows_of(out) == rows
 
 
+def start_until_points_are_done(cmd: list[str], out: Path,
+                                points: int = 1) -> tuple[subprocess.Popen[str], Path]:
+    """Start the sweep `cmd` writing to `out`; return it and its journal once `points` are in it."""
+    sweep = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    journal = out / JOURNAL
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and (not journal.exists() or journal.read_text().count("\n") < points):
+        time.sleep(0.05)
+    return sweep, journal
+
+
 def test_killing_a_sweep_and_running_it_again_finishes_only_the_missing_points(tmp_path):
     spec = write_spec(tmp_path / "s.yaml", {"base": {"loop.duration_s": 2.5},
                                             "grid": {"plant.payload_kg": [0.5, 1.5, 2.5]}, "seeds": [1, 2]})
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "hil.cli", "sweep", str(spec), "--out", str(out), "--workers", "1",
            "--no-progress"]
-    sweep = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    journal = out / JOURNAL
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline and (not journal.exists() or journal.read_text().count("\n") < 2):
-        time.sleep(0.05)
+    sweep, journal = start_until_points_are_done(cmd, out, 2)
     workers = psutil.Process(sweep.pid).children()
     os.kill(sweep.pid, signal.SIGKILL)
-    sweep.wait()
+    sweep.communicate()
     done = journal.read_text().count("\n")
     assert 2 <= done < 6
     psutil.wait_procs(workers, timeout=60)  # an orphaned worker ends its point, writes nothing, exits
@@ -114,11 +121,7 @@ def test_interrupting_a_sweep_stops_it_and_keeps_what_is_done(tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "hil.cli", "sweep", str(spec), "--out", str(out), "--workers", "1",
            "--no-progress"]
-    sweep = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    journal = out / JOURNAL
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline and (not journal.exists() or journal.read_text().count("\n") < 1):
-        time.sleep(0.05)
+    sweep, journal = start_until_points_are_done(cmd, out)
     sweep.send_signal(signal.SIGINT)
     _, err = sweep.communicate(timeout=120)
     assert sweep.returncode == 130 and err.strip().splitlines()[-1].startswith("hil sweep: interrupted"), err
@@ -163,11 +166,7 @@ def test_a_scheduler_killed_mid_sweep_is_one_line_and_exit_1(tmp_path):
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         cmd = [sys.executable, "-m", "hil.cli", "sweep", str(spec), "--out", str(out), "--scheduler", address,
                "--no-progress"]
-        sweep = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        journal = out / JOURNAL
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline and (not journal.exists() or journal.read_text().count("\n") < 1):
-            time.sleep(0.05)
+        sweep, journal = start_until_points_are_done(cmd, out)
         scheduler.kill()
         _, err = sweep.communicate(timeout=180)
     finally:
