@@ -48,7 +48,8 @@ SWEEPS = (("studies/robustness.yaml", None), ("studies/robustness-seeded.yaml", 
 TUNE = "studies/tune.yaml"
 # Payloads picked up and released at moments over a lap, and the pick_place task: every kind at
 # its defaults, and the tune's best computed torque (the best tuned baseline) beside them.
-PICK_SWEEPS = ("studies/pick-place.yaml", "studies/pick-place-task.yaml")
+PICK_SWEEPS = ("studies/pick-place.yaml", "studies/pick-place-heldout.yaml", "studies/pick-place-task.yaml")
+EVENT_LAP = 1   # per_lap index of the lap [12, 22) s that holds a pick-place study's event
 TUNED = "computed_torque"
 COLUMNS = {"pid": "PID", "pid_ff": "PID + feedforward", "computed_torque": "computed torque",
            "dtsmnac": "DTSMNAC", "frozen": "DTSMNAC, frozen weights"}
@@ -250,6 +251,12 @@ def headline_block(data: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def event_lap(r: dict[str, Any]) -> float | None:
+    """The RMS of the lap that holds the event (null when the run ended before it)."""
+    laps = r.get("per_lap_rms_cartesian_error_m") or []
+    return laps[EVENT_LAP] if len(laps) > EVENT_LAP else None
+
+
 def _pick_cell(r: dict[str, Any] | None) -> str:
     if r is None:
         return "-"
@@ -259,7 +266,7 @@ def _pick_cell(r: dict[str, Any] | None) -> str:
         settle = r.get(MOVE_METRICS[2])
         return (f"{um(r[MOVE_METRICS[0]])} / {um(r[MOVE_METRICS[1]], 1)}, "
                 + ("n/a" if settle is None else f"{settle * 1e3:.0f} ms"))
-    return um(r.get(LAST_LAP))
+    return f"{um(event_lap(r))} / {um(r.get(LAST_LAP))}"
 
 
 def pick_rows(runs: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, dict[str, Any]]]:
@@ -286,8 +293,10 @@ def pick_block(data: dict[str, Any]) -> str:
                      for k, v in data["tuned_sets"].items())
     return "\n".join([
         data["pick_header"], "", *verdicts, "", *head, *events, "",
-        "Each cell: the RMS Cartesian error of the last lap [12, 22) s, which holds the event, µm "
-        "(a 22 s lockstep run), or the trip of a run that did not finish.", "", *head, *task, "",
+        "Each cell: the RMS Cartesian error of the lap that holds the event [12, 22) s / of the lap "
+        "after it [22, 32) s, µm (a 32 s lockstep run), or the trip of a run that did not finish. "
+        "The criteria above judge the lap after the event; the event lap, beside them:", "",
+        *[f"- {line}" for line in event_lap_lines(runs)], "", *head, *task, "",
         "pick_place (32 s): the largest end-of-dwell error / peak error during a move, µm, and the "
         "longest settling time to `trajectory.pick_place.settle_tolerance_m`. Every controller at its "
         f"defaults but the last column: the tune's best computed torque (`{tuned}`)."])
@@ -391,6 +400,19 @@ def _no_worse(runs: list[dict[str, Any]], other: str) -> Cases:
     return cases
 
 
+def event_lap_lines(runs: list[dict[str, Any]]) -> list[str]:
+    """How often DTSMNAC's event lap is at or below each other kind's (informative, no criterion)."""
+    lines = []
+    for other in ("pid_ff", "computed_torque", "tuned"):
+        pairs = [(by["dtsmnac"], by[other]) for by in _pick_events(runs)
+                 if other in by and event_lap(by["dtsmnac"]) is not None]
+        held = sum(a["exit_code"] == 0 and (b["exit_code"] != 0 or event_lap(b) is None
+                                            or event_lap(a) <= event_lap(b)) for a, b in pairs)
+        if pairs:
+            lines.append(f"DTSMNAC's event lap at or below {PICK_COLUMNS[other]}'s: {held} of {len(pairs)}")
+    return lines
+
+
 def _share(cases: Cases, share: float) -> Cases:
     """One case: at least `share` of `cases` hold."""
     held = sum(ok for _, ok in cases)
@@ -401,7 +423,7 @@ PICK_CRITERIA: tuple[tuple[str, Callable[[list[dict[str, Any]]], Cases]], ...] =
     ("every DTSMNAC run exits done", lambda rs: [(f"{r['scenario']} {r.get('trajectory.kind')}: "
                                                   f"{r['exit_reason']}", r["exit_code"] == 0)
                                                  for r in rs if r["column"] == "dtsmnac"]),
-    ("DTSMNAC's last lap ≤ 30 µm on the ellipse, ≤ 50 µm on the eight",
+    ("DTSMNAC's lap after the event ≤ 30 µm on the ellipse, ≤ 50 µm on the eight",
      lambda rs: [(f"{by['dtsmnac']['scenario']} {path}: {_pick_cell(by['dtsmnac'])}",
                   by["dtsmnac"]["exit_code"] == 0 and by["dtsmnac"][LAST_LAP] <= PICK_LIMITS_M[path])
                  for (_, path), by in pick_rows(rs).items() if path in PICK_LIMITS_M and "dtsmnac" in by]),

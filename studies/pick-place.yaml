@@ -1,10 +1,12 @@
 # Pick and place (issue 26): a payload picked up or released at ten moments spread over the
-# last lap [12, 22) s, on the ellipse and on the eight: 1 -> 3, 5 or 8 kg (cycled over the
+# lap [12, 22) s, on the ellipse and on the eight: 1 -> 3, 5 or 8 kg (cycled over the
 # moments) and, at the same moments, 3, 5 or 8 -> 1 kg, each in one of the four sensor
 # conditions (clean; 0.7 count of encoder noise; 1 % frames dropped; 1 count and 0.5 %
 # dropped, also cycled). Every controller kind at its defaults. `python -m bench.robustness`
 # runs it with `hil sweep` and writes the README's table; docs/controller.md, "Large signals".
-base: {loop.duration_s: 22}   # the metric is the last lap [12, 22) s, which holds the event
+# A 32 s run: the README's table gives the lap that holds the event [12, 22) s (the transient)
+# and the lap after it [22, 32) s, the metric (has the error returned to its steady level?).
+base: {loop.duration_s: 32}
 scenarios:
   pick-3kg-12.37s-clean: {plant.payload_change: [{at_s: 12.37, payload_kg: 3}]}
   pick-5kg-13.34s-noise-0.7: {plant.payload_change: [{at_s: 13.34, payload_kg: 5}], plant.encoder_noise_counts: 0.7}
