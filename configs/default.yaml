@@ -170,7 +170,7 @@ controller:
     regressor: reference            # ζ of F̂, Ĝ: reference = q_ref(k+2), q̇_ref; state = q̂(k+1), q̂̇ (paper: the state)
     seed: 1
     gamma_f: 1e-3                   # N·m per unit of the update signal c per cycle
-    gamma_g: 1e-3                   # per unit of c·u per cycle (normalised)
+    gamma_g: 5e-4                   # per unit of c·u per cycle (normalised); docs/controller.md §14
     gamma_delta: 0.0                # N·m per unit of S/s_scale per cycle
     leakage: 1e-5                   # σ-modification per cycle (time constant 100 s)
     bound_f: 20.0                   # ‖θ_F,i‖₂ ≤ bound_f (N·m)
