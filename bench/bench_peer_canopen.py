@@ -47,7 +47,7 @@ from bench.bench_cycle import assembled, bench_config, bring_up_and_run, pct  # 
 from controller.base import Samples  # noqa: E402
 from controller.factory import make_controller  # noqa: E402
 from controller.trajectory import JointReference  # noqa: E402
-from drivers import protocol  # noqa: E402
+from drivers import cia402, protocol  # noqa: E402
 from drivers.bus import open_bus  # noqa: E402
 from drivers.protocol import JointScaling  # noqa: E402
 from hil.runtime.safety import TorqueShaper  # noqa: E402
@@ -167,7 +167,7 @@ class CanopenPeer:
         for node in self.nodes:
             node.sdo.RESPONSE_TIMEOUT = 1.0
         for node, joint in zip(self.nodes, self.config.joints, strict=False):
-            node.sdo.download(0x6060, 0, struct.pack("<b", protocol.MODE_CST))
+            node.sdo.download(0x6060, 0, struct.pack("<b", cia402.MODE_CST))
             node.sdo.download(0x1006, 0, struct.pack("<I", round(self.period * 1e6)))
             node.sdo.download(0x6072, 0, struct.pack("<H", joint.max_torque_permille))
             self._map_pdos(node)
@@ -197,16 +197,16 @@ class CanopenPeer:
         q = self.q
         q[0], q[1] = sc0.counts_to_rad(self.pos[0]), sc1.counts_to_rad(self.pos[1])
         if not self.enabled:  # CiA 402 enable sequence from the statusword, zero torque
-            states = [s & 0x6F for s in self.sw]
-            if all(protocol.sw_is(s, protocol.SW_OPERATION_ENABLED) for s in self.sw):
+            states = [cia402.state_of(s) for s in self.sw]
+            if all(s is cia402.OPERATION_ENABLED for s in states):
                 self.enabled = True
                 self.controller.reset(q)
                 self.reference.start(q)
                 self.k = -1
             else:
-                cw = protocol.CW_SHUTDOWN
-                if all(s == 0x21 for s in states) or all(s == 0x23 for s in states):
-                    cw = protocol.CW_SWITCH_ON if states[0] == 0x21 else protocol.CW_ENABLE_OPERATION
+                ready, on = cia402.READY_TO_SWITCH_ON, cia402.SWITCHED_ON  # both drives alike
+                cw = {(ready, ready): cia402.CW_SWITCH_ON,
+                      (on, on): cia402.CW_ENABLE_OPERATION}.get(tuple(states), cia402.CW_SHUTDOWN)
                 self._send(cw, 0, 0)
                 return
         self.k += 1
@@ -216,7 +216,7 @@ class CanopenPeer:
         out1 = self.shaper.shape(float(tau[1]), self.tau_sent[1], 1)
         u0, u1 = sc0.nm_to_units(out0), sc1.nm_to_units(out1)
         self.tau_sent[0], self.tau_sent[1] = sc0.units_to_nm(u0), sc1.units_to_nm(u1)
-        self._send(protocol.CW_ENABLE_OPERATION, u0, u1)
+        self._send(cia402.CW_ENABLE_OPERATION, u0, u1)
         self.cycles += 1
 
     def _send(self, cw: int, u0: int, u1: int) -> None:
@@ -229,7 +229,7 @@ class CanopenPeer:
             net.sync.stop()
         with self.lock:
             self.enabled = True  # keep the callback from re-enabling
-            self._send(protocol.CW_DISABLE_VOLTAGE, 0, 0)
+            self._send(cia402.CW_DISABLE_VOLTAGE, 0, 0)
         with contextlib.suppress(Exception):
             self._hb.stop()
         net.disconnect()

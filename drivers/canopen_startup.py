@@ -21,6 +21,18 @@ from dataclasses import dataclass
 
 from drivers import protocol
 from drivers.canopen_master import DriveLink, SdoError
+from drivers.cia402 import (
+    CW_ENABLE_OPERATION,
+    CW_SHUTDOWN,
+    ENABLE,
+    FAULT,
+    FAULT_RESET,
+    MODE_CST,
+    SHUT_DOWN,
+    Cia402State,
+    state_name,
+    state_of,
+)
 
 
 class StartupError(RuntimeError):
@@ -70,7 +82,7 @@ def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], p
         for i, d in enumerate(link.drives):
             joint = joints[i]
             try:
-                link.sdo_download(i, 0x6060, 0, struct.pack("<b", protocol.MODE_CST))
+                link.sdo_download(i, 0x6060, 0, struct.pack("<b", MODE_CST))
                 link.sdo_download(i, 0x1006, 0, struct.pack("<I", period_us))
                 link.sdo_download(i, 0x1017, 0, struct.pack("<H", params.producer_heartbeat_ms))
                 link.sdo_download(i, 0x1016, 1, struct.pack("<I", consumer))
@@ -81,7 +93,7 @@ def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], p
                 map_pdos(link, i, params)
             except SdoError as err:
                 raise StartupError(str(err)) from None
-            if mode != protocol.MODE_CST:
+            if mode != MODE_CST:
                 raise StartupError(f"node {d.node}: mode of operation display is {mode}, not 10 (CST)")
             rated_cfg = joint.rated_torque_nm * 1000.0
             if rated_mnm and abs(rated_mnm - rated_cfg) > 0.5:
@@ -100,7 +112,7 @@ def start_operation(link: DriveLink, idle: IdleCycle, timeout_s: float, clock: C
     link.send_nmt(protocol.NMT_START)
     passed = until(clock, timeout_s)
     while True:
-        idle(protocol.CW_SHUTDOWN)
+        idle(CW_SHUTDOWN)
         if all(d.heartbeat_state == protocol.HB_OPERATIONAL for d in link.drives):
             return
         if passed():
@@ -109,40 +121,35 @@ def start_operation(link: DriveLink, idle: IdleCycle, timeout_s: float, clock: C
     raise StartupError(f"node(s) {missing} did not report operational within {timeout_s:g} s of NMT start")
 
 
-def _step(link: DriveLink, idle: IdleCycle, controlword: int, state: tuple[int, int],
-          name: str, timeout_s: float, clock: Clock) -> None:
+def _step(link: DriveLink, idle: IdleCycle, controlword: int, state: Cia402State, timeout_s: float,
+          clock: Clock) -> None:
     passed = until(clock, timeout_s)
     while True:
         idle(controlword)
-        if all(d.fresh and protocol.sw_is(d.statusword, state) for d in link.drives):
+        if all(d.fresh and state_of(d.statusword) is state for d in link.drives):
             return
         if passed():
             break
-    states = ", ".join(f"node {d.node}: {protocol.state_name(d.statusword)}" for d in link.drives)
-    raise StartupError(f"drives did not reach '{name}' within {timeout_s:g} s ({states})")
+    states = ", ".join(f"node {d.node}: {state_name(d.statusword)}" for d in link.drives)
+    raise StartupError(f"drives did not reach '{state.label}' within {timeout_s:g} s ({states})")
 
 
 def enable_drives(link: DriveLink, idle: IdleCycle, timeout_s: float, clock: Clock,
                   operation: bool = True) -> None:
-    """CiA 402: fault reset if needed, shutdown, switch on, enable operation (unless torque-off);
-    each state reached within `timeout_s` on `clock`."""
-    idle(protocol.CW_SHUTDOWN)
-    if any(protocol.sw_is(d.statusword, protocol.SW_FAULT) for d in link.drives):
-        idle(protocol.CW_DISABLE_VOLTAGE)
-        idle(protocol.CW_FAULT_RESET)
-    _step(link, idle, protocol.CW_SHUTDOWN, protocol.SW_READY_TO_SWITCH_ON, "ready to switch on",
-          timeout_s, clock)
-    _step(link, idle, protocol.CW_SWITCH_ON, protocol.SW_SWITCHED_ON, "switched on", timeout_s, clock)
-    if operation:
-        _step(link, idle, protocol.CW_ENABLE_OPERATION, protocol.SW_OPERATION_ENABLED, "operation enabled",
-              timeout_s, clock)
+    """CiA 402: fault reset if needed, then drivers.cia402.ENABLE (shutdown, switch on, enable
+    operation; the last not with torque off), each state reached within `timeout_s` on `clock`."""
+    idle(CW_SHUTDOWN)
+    if any(state_of(d.statusword) is FAULT for d in link.drives):
+        for controlword in FAULT_RESET:
+            idle(controlword)
+    for controlword, state in ENABLE if operation else ENABLE[:-1]:
+        _step(link, idle, controlword, state, timeout_s, clock)
 
 
-def shut_down(link: DriveLink, idle: IdleCycle, holding: int = protocol.CW_ENABLE_OPERATION) -> None:
-    """Zero torque applied (one SYNC after it was sent, still in the `holding` state), drives
-    disabled, NMT pre-operational."""
-    off = protocol.CW_DISABLE_VOLTAGE
-    for controlword in (holding, protocol.CW_SHUTDOWN, off, off):
+def shut_down(link: DriveLink, idle: IdleCycle, holding: int = CW_ENABLE_OPERATION) -> None:
+    """Zero torque applied (one SYNC after it was sent, still in the `holding` state), then
+    drivers.cia402.SHUT_DOWN (drives disabled), NMT pre-operational."""
+    for controlword in (holding, *SHUT_DOWN):
         idle(controlword)
     link.send_nmt(protocol.NMT_PRE_OPERATIONAL)
 

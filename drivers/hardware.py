@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from enum import IntEnum
 
 import can
 import numpy as np
@@ -35,63 +34,20 @@ from drivers.canopen_startup import (
     start_operation,
     until,
 )
+from drivers.cia402 import (
+    CW_ENABLE_OPERATION,
+    CW_SHUTDOWN,
+    CW_SWITCH_ON,
+    STATE_BITS,
+    STATE_OF_BITS,
+    Cia402State,
+    state_of,
+)
 from drivers.encoder_gate import EncoderGate
 from drivers.frames import FrameHook
 from numeric.samples import FRESH, LATE, MISSING, REJECTED
 
-# What became of a joint's encoder sample this cycle (JointState.kind); the same numbers as
-
-
 MISSED_MAX = 0xFFFF  # the consecutive-miss count saturates here (the log's u2 field); trips come far before
-
-
-class Cia402State(IntEnum):
-    """A drive's CiA 402 power state, decoded from its statusword (`cia402_state`)."""
-
-    UNKNOWN = 0  # no CiA 402 state: a garbage statusword
-    NOT_READY = 1
-    SWITCH_ON_DISABLED = 2
-    READY_TO_SWITCH_ON = 3
-    SWITCHED_ON = 4
-    OPERATION_ENABLED = 5
-    QUICK_STOP_ACTIVE = 6
-    FAULT_REACTION_ACTIVE = 7
-    FAULT = 8
-
-    @property
-    def label(self) -> str:
-        """The state's name as CiA 402 spells it (drivers.protocol.state_name)."""
-        return _LABELS[self]
-
-
-_PATTERNS = {
-    Cia402State.NOT_READY: protocol.SW_NOT_READY,
-    Cia402State.SWITCH_ON_DISABLED: protocol.SW_SWITCH_ON_DISABLED,
-    Cia402State.READY_TO_SWITCH_ON: protocol.SW_READY_TO_SWITCH_ON,
-    Cia402State.SWITCHED_ON: protocol.SW_SWITCHED_ON,
-    Cia402State.OPERATION_ENABLED: protocol.SW_OPERATION_ENABLED,
-    Cia402State.QUICK_STOP_ACTIVE: protocol.SW_QUICK_STOP_ACTIVE,
-    Cia402State.FAULT_REACTION_ACTIVE: protocol.SW_FAULT_REACTION_ACTIVE,
-    Cia402State.FAULT: protocol.SW_FAULT,
-}
-_LABELS = {state: protocol.state_name(value) for state, (_, value) in _PATTERNS.items()}
-_LABELS[Cia402State.UNKNOWN] = "unknown"
-_STATE_BITS = 0x6F  # every state's mask is within it
-
-
-def _decode_state(bits: int) -> Cia402State:
-    found = [state for state, pattern in _PATTERNS.items() if protocol.sw_is(bits, pattern)]
-    assert len(found) <= 1  # the profile's states are disjoint
-    return found[0] if found else Cia402State.UNKNOWN
-
-
-# One tuple index per frame: the state of every value of the statusword's state bits.
-_STATE_OF_BITS = tuple(_decode_state(bits) for bits in range(_STATE_BITS + 1))
-
-
-def cia402_state(statusword: int) -> Cia402State:
-    """The CiA 402 state a statusword reports (UNKNOWN for none: vendor bits do not count)."""
-    return _STATE_OF_BITS[statusword & _STATE_BITS]
 
 
 class JointState:
@@ -161,7 +117,7 @@ class JointHardware:
         self.codec = protocol.PdoCodec.of(drives.tpdo1_map, drives.rpdo1_map)
         self.ids = ids
         self.state = JointState(ids.nodes)
-        self._holding = protocol.CW_SHUTDOWN  # the controlword of every torque frame; set by activate
+        self._holding = CW_SHUTDOWN  # the controlword of every torque frame; set by activate
         self.holding_state = Cia402State.OPERATION_ENABLED  # what an active drive reports
         self.inv_period = 1.0 / self.period
         self._q = [0.0, 0.0]     # state.q as plain floats: the gate's arithmetic stays cheap
@@ -207,7 +163,7 @@ class JointHardware:
         """The CiA 402 enable sequence: to operation enabled, or only switched on (torque off:
         the drives never apply torque), each state within `timeout_s`. Raises StartupError if
         the drives do not follow."""
-        self._holding = protocol.CW_SWITCH_ON if torque_off else protocol.CW_ENABLE_OPERATION
+        self._holding = CW_SWITCH_ON if torque_off else CW_ENABLE_OPERATION
         self.holding_state = Cia402State.SWITCHED_ON if torque_off else Cia402State.OPERATION_ENABLED
         enable_drives(self.link, self._idle, timeout_s, self.startup_clock, operation=not torque_off)
 
@@ -224,7 +180,7 @@ class JointHardware:
             self._idle(self._holding)
             for j, d in enumerate(self.link.drives):
                 qn = self.scaling[j].counts_to_rad(d.position)
-                ok = (d.fresh and cia402_state(d.statusword) is not Cia402State.UNKNOWN
+                ok = (d.fresh and state_of(d.statusword) is not Cia402State.UNKNOWN
                       and gate.plausible_at_start(qn, last[j], 1) and gate.at_rest(j, qn, last[j]))
                 streak[j] = streak[j] + 1 if ok else 0
                 last[j] = qn if d.fresh else float("nan")
@@ -244,7 +200,7 @@ class JointHardware:
         st.age[:] = 0
         st.fresh[:] = (True, True)
         for j, d in enumerate(self.link.drives):  # the settling frames' states (known ones)
-            st.drive_state[j] = cia402_state(d.statusword)
+            st.drive_state[j] = state_of(d.statusword)
         st.glitches = st.missed_frames = 0
 
     def deactivate(self) -> None:
@@ -293,7 +249,7 @@ class JointHardware:
             if d.fresh:
                 sc = scaling[j]
                 qn = sc.counts_to_rad(d.position)
-                state = _STATE_OF_BITS[d.statusword & _STATE_BITS]  # UNKNOWN (0) is garbage
+                state = STATE_OF_BITS[d.statusword & STATE_BITS]  # UNKNOWN (0) is garbage
                 if state and gate.plausible(j, qn, q_float[j], dq[j], periods):
                     dq[j] = (qn - q_float[j]) * inv_period / periods
                     q_float[j] = qn

@@ -1,4 +1,5 @@
-"""CiA 301/402 cyclic-synchronous-torque frames of docs/design.md §3: ids, codecs and scaling.
+"""The CiA 301 side of docs/design.md §3: COB-IDs, the NMT, SYNC, heartbeat, PDO, EMCY and
+SDO codecs, and per-joint scaling. CiA 402's states and controlwords are drivers/cia402.py's.
 
 Pure functions over bytes and numbers, no I/O. Decoders never raise on wire data: they
 return None for a frame of the wrong length, so the caller can count it and move on.
@@ -28,51 +29,10 @@ HB_STOPPED = 0x04
 HB_OPERATIONAL = 0x05
 HB_PRE_OPERATIONAL = 0x7F
 
-# CiA 402 controlword commands
-CW_DISABLE_VOLTAGE = 0x0000
-CW_QUICK_STOP = 0x0002
-CW_SHUTDOWN = 0x0006
-CW_SWITCH_ON = 0x0007
-CW_ENABLE_OPERATION = 0x000F
-CW_FAULT_RESET = 0x0080
-
-# CiA 402 states: (statusword & mask) == value
-SW_NOT_READY = (0x4F, 0x00)
-SW_SWITCH_ON_DISABLED = (0x4F, 0x40)
-SW_READY_TO_SWITCH_ON = (0x6F, 0x21)
-SW_SWITCHED_ON = (0x6F, 0x23)
-SW_OPERATION_ENABLED = (0x6F, 0x27)
-SW_QUICK_STOP_ACTIVE = (0x6F, 0x07)
-SW_FAULT_REACTION_ACTIVE = (0x4F, 0x0F)
-SW_FAULT = (0x4F, 0x08)
-
-MODE_CST = 10  # cyclic synchronous torque
-
 _TPDO1_S = struct.Struct("<Hih")
 _RPDO1 = struct.Struct("<Hh")    # controlword u16, target torque i16
 _EMCY = struct.Struct("<HB5s")
 _SDO = struct.Struct("<BHB4s")   # command, index, subindex, data
-
-
-def sw_is(statusword: int, state: tuple[int, int]) -> bool:
-    mask, value = state
-    return (statusword & mask) == value
-
-
-def state_name(statusword: int) -> str:
-    for name, state in (
-        ("fault", SW_FAULT),
-        ("fault reaction active", SW_FAULT_REACTION_ACTIVE),
-        ("operation enabled", SW_OPERATION_ENABLED),
-        ("quick stop active", SW_QUICK_STOP_ACTIVE),
-        ("switched on", SW_SWITCHED_ON),
-        ("ready to switch on", SW_READY_TO_SWITCH_ON),
-        ("switch on disabled", SW_SWITCH_ON_DISABLED),
-        ("not ready to switch on", SW_NOT_READY),
-    ):
-        if sw_is(statusword, state):
-            return name
-    return f"unknown (0x{statusword:04X})"
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import canopen
 import pytest
 from design_map import design_mapped
 
-from drivers import protocol
+from drivers import cia402, protocol
 
 
 def eventually(predicate, timeout_s: float = 5.0) -> bool:
@@ -89,23 +89,23 @@ def test_canopen_master_enables_cst_and_moves_both_joints(network):
         with pytest.raises(canopen.SdoAbortedError) as err:
             node.sdo.upload(0x2100, 0)
         assert err.value.code == protocol.SDO_ABORT_NO_OBJECT
-        node.sdo.download(0x6060, 0, struct.pack("<b", protocol.MODE_CST))
-        assert struct.unpack("<b", node.sdo.upload(0x6061, 0))[0] == protocol.MODE_CST
+        node.sdo.download(0x6060, 0, struct.pack("<b", cia402.MODE_CST))
+        assert struct.unpack("<b", node.sdo.upload(0x6061, 0))[0] == cia402.MODE_CST
         node.sdo.download(0x1017, 0, struct.pack("<H", 50))
     network.nmt.send_command(protocol.NMT_START)
     for node in nodes.values():  # the state-change heartbeat, seen by canopen's NMT master
         assert eventually(lambda node=node: node.nmt.state == "OPERATIONAL")
 
     encoders = Encoders(network, (1, 2))
-    for controlword in (protocol.CW_SHUTDOWN, protocol.CW_SWITCH_ON, protocol.CW_ENABLE_OPERATION):
+    for controlword in (cia402.CW_SHUTDOWN, cia402.CW_SWITCH_ON, cia402.CW_ENABLE_OPERATION):
         encoders.cycle(network, controlword, {})
-    start = encoders.cycle(network, protocol.CW_ENABLE_OPERATION, {1: 300, 2: -300})
-    assert all(protocol.sw_is(start[n][0], protocol.SW_OPERATION_ENABLED) for n in (1, 2))
+    start = encoders.cycle(network, cia402.CW_ENABLE_OPERATION, {1: 300, 2: -300})
+    assert all(cia402.state_of(start[n][0]) is cia402.OPERATION_ENABLED for n in (1, 2))
     for node in nodes.values():
         statusword = struct.unpack("<H", node.sdo.upload(0x6041, 0))[0]
-        assert protocol.sw_is(statusword, protocol.SW_OPERATION_ENABLED)
+        assert cia402.state_of(statusword) is cia402.OPERATION_ENABLED
     for _ in range(200):
-        last = encoders.cycle(network, protocol.CW_ENABLE_OPERATION, {1: 300, 2: -300})
+        last = encoders.cycle(network, cia402.CW_ENABLE_OPERATION, {1: 300, 2: -300})
     assert last[1][2] == 300 and last[2][2] == -300  # torque actual
     assert last[1][1] > start[1][1] + 100  # joint 1 turned positive, joint 2 negative (counts)
     assert last[2][1] < start[2][1] - 100

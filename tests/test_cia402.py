@@ -7,16 +7,15 @@ import struct
 import pytest
 
 import configs
-from drivers import protocol
-from drivers.sr800sim.cia402 import (
+from drivers import cia402, protocol
+from drivers.sr800sim.cia402 import Drive, DriveSettings
+from drivers.sr800sim.power import (
     FAULT,
     OPERATION_ENABLED,
     QUICK_STOP_ACTIVE,
     READY_TO_SWITCH_ON,
     SWITCH_ON_DISABLED,
     SWITCHED_ON,
-    Drive,
-    DriveSettings,
     next_state,
 )
 
@@ -120,9 +119,9 @@ class Rig:
 
     def enable(self, torque: int = 0) -> None:
         """CST, NMT start, shutdown -> switch on -> enable, each through RPDO1 + SYNC."""
-        assert self.write(0x6060, 0, "<b", protocol.MODE_CST) == 0
+        assert self.write(0x6060, 0, "<b", cia402.MODE_CST) == 0
         self.start()
-        for controlword in (protocol.CW_SHUTDOWN, protocol.CW_SWITCH_ON, protocol.CW_ENABLE_OPERATION):
+        for controlword in (cia402.CW_SHUTDOWN, cia402.CW_SWITCH_ON, cia402.CW_ENABLE_OPERATION):
             self.rpdo(controlword, torque)
             self.sync()
         assert self.drive.state == OE
@@ -133,19 +132,15 @@ def tpdo(frames: list[tuple[int, bytes]]) -> tuple[int, int, int]:
     return protocol.decode_tpdo1(data)
 
 
-def test_statusword_per_state_matches_the_protocol_masks():
-    rig = Rig()
-    d = rig.drive
-    expected = {SOD: protocol.SW_SWITCH_ON_DISABLED, RTSO: protocol.SW_READY_TO_SWITCH_ON,
-                SO: protocol.SW_SWITCHED_ON, OE: protocol.SW_OPERATION_ENABLED,
-                QSA: protocol.SW_QUICK_STOP_ACTIVE, FAULT: protocol.SW_FAULT}
-    for state, mask_value in expected.items():
+def test_statusword_bits_beside_the_state():
+    """The state bits are held to the master's table in tests/test_cia402_profile.py."""
+    d = Rig().drive
+    for state in (SOD, RTSO, SO, OE, QSA, FAULT):
         d.state = state
-        assert protocol.sw_is(d.statusword, mask_value), (state, hex(d.statusword))
         assert d.statusword & 0x0200  # remote
     d.state = OE
     assert not d.statusword & 0x1000  # mode 0: not following a torque target
-    d.mode = protocol.MODE_CST
+    d.mode = cia402.MODE_CST
     assert d.statusword == 0x1237
 
 
@@ -255,12 +250,12 @@ def test_rpdo_applies_from_the_next_sync():
     rig = Rig()
     rig.enable()
     d = rig.drive
-    rig.rpdo(protocol.CW_ENABLE_OPERATION, 500)
+    rig.rpdo(cia402.CW_ENABLE_OPERATION, 500)
     assert d.torque_actual == 0 and d.torque_nm == 0.0  # stored, not yet applied
     assert tpdo(rig.sync()) == (0x1237, 0, 500)
     assert d.torque_nm == pytest.approx(500 * 40.0 / 1000)
-    rig.rpdo(protocol.CW_ENABLE_OPERATION, 100)
-    rig.rpdo(protocol.CW_ENABLE_OPERATION, -200)  # the last one before SYNC wins
+    rig.rpdo(cia402.CW_ENABLE_OPERATION, 100)
+    rig.rpdo(cia402.CW_ENABLE_OPERATION, -200)  # the last one before SYNC wins
     assert tpdo(rig.sync())[2] == -200
     assert tpdo(rig.sync())[2] == -200  # one missed RPDO: the target holds
 
@@ -269,21 +264,21 @@ def test_torque_saturates_at_max_torque_and_halt_and_mode():
     rig = Rig()
     rig.enable()
     assert rig.write(0x6072, 0, "<H", 300) == 0
-    rig.rpdo(protocol.CW_ENABLE_OPERATION, -800)
+    rig.rpdo(cia402.CW_ENABLE_OPERATION, -800)
     sw, _, torque = tpdo(rig.sync())
     assert torque == -300 and sw & 0x0800  # internal limit active
     assert rig.read(0x6077, 0, "<h") == -300
-    rig.rpdo(protocol.CW_ENABLE_OPERATION | 0x100, 200)  # halt
+    rig.rpdo(cia402.CW_ENABLE_OPERATION | 0x100, 200)  # halt
     sw, _, torque = tpdo(rig.sync())
-    assert torque == 0 and protocol.sw_is(sw, protocol.SW_OPERATION_ENABLED) and not sw & 0x0800
+    assert torque == 0 and cia402.state_of(sw) is cia402.OPERATION_ENABLED and not sw & 0x0800
     rig2 = Rig()
     rig2.start()
-    enable = protocol.CW_ENABLE_OPERATION
-    for controlword in (protocol.CW_SHUTDOWN, protocol.CW_SWITCH_ON, enable, enable):
+    enable = cia402.CW_ENABLE_OPERATION
+    for controlword in (cia402.CW_SHUTDOWN, cia402.CW_SWITCH_ON, enable, enable):
         rig2.rpdo(controlword, 200)
         sw, _, torque = tpdo(rig2.sync())
     # mode 0: no torque
-    assert protocol.sw_is(sw, protocol.SW_OPERATION_ENABLED) and torque == 0 and not sw & 0x1000
+    assert cia402.state_of(sw) is cia402.OPERATION_ENABLED and torque == 0 and not sw & 0x1000
 
 
 def test_heartbeat_producer_period():
@@ -310,7 +305,7 @@ def emcy(frames: list[tuple[int, bytes]]) -> list[int]:
 def test_rpdo_loss_reaction_counted_in_syncs(option, state):
     rig = Rig(abort_connection_option=option, rpdo_loss_syncs=10)
     rig.enable()
-    rig.rpdo(protocol.CW_ENABLE_OPERATION, 400)  # the last RPDO
+    rig.rpdo(cia402.CW_ENABLE_OPERATION, 400)  # the last RPDO
     assert tpdo(rig.sync())[2] == 400  # applied at this SYNC
     for _ in range(9):  # nine SYNCs without RPDO: still enabled, torque held
         frames = rig.sync()
@@ -318,7 +313,7 @@ def test_rpdo_loss_reaction_counted_in_syncs(option, state):
     frames = rig.sync()  # the tenth
     assert emcy(frames) == [protocol.EMCY_RPDO_TIMEOUT]
     sw, _, torque = tpdo(frames)
-    assert torque == 0 and not protocol.sw_is(sw, protocol.SW_OPERATION_ENABLED)
+    assert torque == 0 and cia402.state_of(sw) is not cia402.OPERATION_ENABLED
     assert rig.drive.state == state and rig.drive.torque_nm == 0.0
     assert [cob for cob, _ in frames] == [0x081, 0x181]
     assert rig.read(0x1001, 0, "<B") == 0x11  # generic + communication
@@ -336,39 +331,39 @@ def test_fault_reset_on_rising_edge_and_error_reset_emcy():
     rig.sync()
     assert emcy(rig.sync()) == [protocol.EMCY_RPDO_TIMEOUT]
     assert rig.drive.state == FAULT and rig.read(0x603F, 0, "<H") == protocol.EMCY_RPDO_TIMEOUT
-    rig.rpdo(protocol.CW_ENABLE_OPERATION)
-    assert protocol.sw_is(tpdo(rig.sync())[0], protocol.SW_FAULT)  # enable does nothing in fault
-    rig.rpdo(protocol.CW_FAULT_RESET)
+    rig.rpdo(cia402.CW_ENABLE_OPERATION)
+    assert cia402.state_of(tpdo(rig.sync())[0]) is cia402.FAULT  # enable does nothing in fault
+    rig.rpdo(cia402.CW_FAULT_RESET)
     frames = rig.sync()
-    assert protocol.sw_is(tpdo(frames)[0], protocol.SW_SWITCH_ON_DISABLED)
+    assert cia402.state_of(tpdo(frames)[0]) is cia402.SWITCH_ON_DISABLED
     assert emcy(frames) == [protocol.EMCY_NO_ERROR]
     assert rig.read(0x603F, 0, "<H") == 0 and rig.read(0x1001, 0, "<B") == 0
     rig.drive.inject_fault(protocol.EMCY_MOTOR)
     assert emcy(rig.frames()) == [protocol.EMCY_MOTOR]
-    rig.rpdo(protocol.CW_FAULT_RESET)  # bit 7 still set from before: no edge
-    assert protocol.sw_is(tpdo(rig.sync())[0], protocol.SW_FAULT)
-    rig.rpdo(protocol.CW_DISABLE_VOLTAGE)
+    rig.rpdo(cia402.CW_FAULT_RESET)  # bit 7 still set from before: no edge
+    assert cia402.state_of(tpdo(rig.sync())[0]) is cia402.FAULT
+    rig.rpdo(cia402.CW_DISABLE_VOLTAGE)
     rig.sync()
-    rig.rpdo(protocol.CW_FAULT_RESET)
-    assert protocol.sw_is(tpdo(rig.sync())[0], protocol.SW_SWITCH_ON_DISABLED)
+    rig.rpdo(cia402.CW_FAULT_RESET)
+    assert cia402.state_of(tpdo(rig.sync())[0]) is cia402.SWITCH_ON_DISABLED
 
 
 def test_master_heartbeat_loss():
     rig = Rig(consumer_heartbeat_ms=50, abort_connection_option=2)
     rig.enable(torque=100)
     for _ in range(200):  # no master heartbeat yet: not supervised
-        rig.rpdo(protocol.CW_ENABLE_OPERATION, 100)
+        rig.rpdo(cia402.CW_ENABLE_OPERATION, 100)
         assert emcy(rig.sync()) == []
     for _ in range(5):
         rig.drive.on_heartbeat(127, rig.now_us)
         for _ in range(20):
-            rig.rpdo(protocol.CW_ENABLE_OPERATION, 100)
+            rig.rpdo(cia402.CW_ENABLE_OPERATION, 100)
             assert emcy(rig.sync()) == []
     last = rig.now_us - 20_000  # the last heartbeat was 20 SYNCs ago
     rig.drive.on_heartbeat(5, rig.now_us)  # another node's heartbeat does not count
     lost_at = None
     for _ in range(60):
-        rig.rpdo(protocol.CW_ENABLE_OPERATION, 100)
+        rig.rpdo(cia402.CW_ENABLE_OPERATION, 100)
         frames = rig.sync()
         if emcy(frames):
             lost_at = rig.now_us

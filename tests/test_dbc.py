@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import configs
-from drivers import protocol
+from drivers import cia402, protocol
 
 DBC = Path(__file__).resolve().parent.parent / "configs" / "sr800.dbc"
 db = cantools.database.load_file(str(DBC))
@@ -94,9 +94,9 @@ def test_sdo(j, index, sub, value, code):
 def test_value_tables_name_the_protocol_constants():
     rpdo = db.get_message_by_frame_id(ids.rpdo1(1))
     choices = {str(v): k for k, v in rpdo.get_signal_by_name("Controlword_J1").choices.items()}
-    assert choices == {"DisableVoltage": protocol.CW_DISABLE_VOLTAGE, "QuickStop": protocol.CW_QUICK_STOP,
-                       "Shutdown": protocol.CW_SHUTDOWN, "SwitchOn": protocol.CW_SWITCH_ON,
-                       "EnableOperation": protocol.CW_ENABLE_OPERATION, "FaultReset": protocol.CW_FAULT_RESET}
+    assert choices == {"DisableVoltage": cia402.CW_DISABLE_VOLTAGE, "QuickStop": cia402.CW_QUICK_STOP,
+                       "Shutdown": cia402.CW_SHUTDOWN, "SwitchOn": cia402.CW_SWITCH_ON,
+                       "EnableOperation": cia402.CW_ENABLE_OPERATION, "FaultReset": cia402.CW_FAULT_RESET}
     hb = db.get_message_by_frame_id(ids.heartbeat(1)).get_signal_by_name("NMT_State_J1").choices
     assert {str(v): k for k, v in hb.items()} == {
         "BootUp": protocol.HB_BOOTUP, "Stopped": protocol.HB_STOPPED,

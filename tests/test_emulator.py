@@ -12,7 +12,7 @@ from design_map import design_mapped
 
 import configs
 from configs import Config
-from drivers import protocol
+from drivers import cia402, protocol
 from drivers.sr800sim.bus import SR800SimBus
 from drivers.sr800sim.emulator import Emulator
 from drivers.sr800sim.plant import SR800Plant
@@ -39,11 +39,11 @@ def ready(emu: Emulator, torque: tuple[int, int] = (0, 0)) -> None:
     for node in (1, 2):
         emu.receive(msg(0x600 + node, protocol.encode_sdo_download(0x6060, 0, b"\x0a")))
     emu.receive(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
-    for controlword in (protocol.CW_SHUTDOWN, protocol.CW_SWITCH_ON, protocol.CW_ENABLE_OPERATION):
+    for controlword in (cia402.CW_SHUTDOWN, cia402.CW_SWITCH_ON, cia402.CW_ENABLE_OPERATION):
         emu.receive(SYNC)
         rpdos(emu, controlword, torque)
     emu.receive(SYNC)
-    assert all(protocol.sw_is(d.statusword, protocol.SW_OPERATION_ENABLED) for d in emu.drives)
+    assert all(cia402.state_of(d.statusword) is cia402.OPERATION_ENABLED for d in emu.drives)
 
 
 def rpdos(emu: Emulator, controlword: int, torque: tuple[int, int]) -> None:
@@ -72,7 +72,7 @@ def test_power_on_nmt_and_sync_frames_with_wire_timing():
     assert frames[0][2] == protocol.encode_tpdo1(0x0240, c1, 0)
     assert frames[1][2] == protocol.encode_tpdo1(0x0240, c2, 0)
     assert emu.time_s == pytest.approx(0.001) and emu.k == 1
-    rpdos(emu, protocol.CW_SHUTDOWN, (0, 0))
+    rpdos(emu, cia402.CW_SHUTDOWN, (0, 0))
     emu.receive(SYNC)
     assert emu.bus_load == pytest.approx(0.525)  # SYNC + 2 TPDO + 2 RPDO
     assert [t for t, _, _ in drain(emu)] == pytest.approx([2200 * US, 2335 * US])
@@ -102,7 +102,7 @@ def test_torque_acts_from_the_sync_after_the_rpdo():
     active = (0.0, 0.0)
     for k in range(300):
         units = (200 + k, -150)
-        rpdos(emu, protocol.CW_ENABLE_OPERATION, units)
+        rpdos(emu, cia402.CW_ENABLE_OPERATION, units)
         emu.receive(SYNC)
         plant.step(active, 0.001)
         active = (sc[0].units_to_nm(units[0]), sc[1].units_to_nm(units[1]))
@@ -123,7 +123,7 @@ def test_lockstep_runs_are_bit_for_bit_identical():
         emu = Emulator(cfg)
         ready(emu, (100, 50))
         for k in range(500):
-            rpdos(emu, protocol.CW_ENABLE_OPERATION, (300 - k, 100))
+            rpdos(emu, cia402.CW_ENABLE_OPERATION, (300 - k, 100))
             emu.receive(SYNC)
             while emu.release(None):  # jitter holds frames until the master listens
                 pass
@@ -167,7 +167,7 @@ def test_master_heartbeat_supervision_through_the_emulator():
     emu.receive(msg(0x77F, b"\x05"))
     drain(emu)
     for _ in range(51):
-        rpdos(emu, protocol.CW_ENABLE_OPERATION, (100, 100))
+        rpdos(emu, cia402.CW_ENABLE_OPERATION, (100, 100))
         emu.receive(SYNC)
     emcy = [(cob, protocol.decode_emcy(data)[0]) for _, cob, data in drain(emu) if cob in (0x81, 0x82)]
     assert emcy == [(0x81, protocol.EMCY_HEARTBEAT), (0x82, protocol.EMCY_HEARTBEAT)]
@@ -182,7 +182,7 @@ def test_wallclock_supervision_takes_torque_off_when_syncs_stop():
     drain(emu)
     k = emu.k
     for i in range(100):  # SYNCs keep coming (slowly): wall time does not matter
-        rpdos(emu, protocol.CW_ENABLE_OPERATION, (300, 300))
+        rpdos(emu, cia402.CW_ENABLE_OPERATION, (300, 300))
         emu.receive(SYNC)
         emu.supervise_wallclock(200.0 + 0.01 * i)
     assert emu.k == k + 100 and emu.stats["free_run_ticks"] == 0

@@ -6,7 +6,7 @@ import pytest
 from design_map import design_mapped
 
 from configs import Config, ConfigError
-from drivers import protocol
+from drivers import cia402, protocol
 from drivers.sr800sim.emulator import Emulator
 from tests.test_emulator import SYNC, drain, ready, rpdos
 
@@ -30,7 +30,7 @@ def run(cfg: Config, cycles: int = 1000, torque: tuple[int, int] = (50, 50)) -> 
         emu.stats[key] = 0
     per_cycle = []
     for _ in range(cycles):
-        rpdos(emu, protocol.CW_ENABLE_OPERATION, torque)
+        rpdos(emu, cia402.CW_ENABLE_OPERATION, torque)
         emu.receive(SYNC)
         while emu.release(None):  # the master listens through its receive window
             pass
@@ -105,7 +105,7 @@ def test_drive_fault_at_time_sends_emcy_once():
     assert emu.time_s - (399 - k) * 1e-3 == pytest.approx(0.2)
     for cob in (0x181, 0x182):
         sw, _, torque = protocol.decode_tpdo1(tpdos(cycles[k], cob)[0][2])
-        assert protocol.sw_is(sw, protocol.SW_FAULT) and torque == 0
+        assert cia402.state_of(sw) is cia402.FAULT and torque == 0
     assert emu.stats["drive_faults"] == 2 and emu.stats["emcy"] == 2
 
 

@@ -19,14 +19,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from configs import load as load_config
-from drivers import protocol
+from drivers import cia402, protocol
 from drivers.canopen_startup import DriveParameters
+from drivers.cia402 import Cia402State, state_of
 from drivers.encoder_gate import EncoderGate
-from drivers.hardware import (
-    Cia402State,
-    JointHardware,
-    cia402_state,
-)
+from drivers.hardware import JointHardware
 from drivers.protocol import JointScaling, ProtocolIds
 from hil.runtime.pacing import LockstepPacer
 from hil.runtime.run import build_hardware
@@ -123,12 +120,12 @@ def test_write_quantises_to_drive_units_and_reports_the_torque_sent(rig) -> None
     bus, hw = rig
     hw.write(10.03, -0.9)
     assert hw.state.tau_sent.tolist() == [10.0, -0.875]      # 80 and 14 units
-    assert bus.sent[-2:] == [(IDS.rpdo1(1), struct.pack("<Hh", protocol.CW_SHUTDOWN, 80)),
-                             (IDS.rpdo1(2), struct.pack("<Hh", protocol.CW_SHUTDOWN, 14))]
+    assert bus.sent[-2:] == [(IDS.rpdo1(1), struct.pack("<Hh", cia402.CW_SHUTDOWN, 80)),
+                             (IDS.rpdo1(2), struct.pack("<Hh", cia402.CW_SHUTDOWN, 14))]
     hw.write(1e6, float("nan"))                              # saturated at 250 %; NaN sends nothing
     assert hw.state.tau_sent.tolist() == [312.5, 0.0]
-    assert bus.sent[-2:] == [(IDS.rpdo1(1), struct.pack("<Hh", protocol.CW_SHUTDOWN, 2500)),
-                             (IDS.rpdo1(2), struct.pack("<Hh", protocol.CW_SHUTDOWN, 0))]
+    assert bus.sent[-2:] == [(IDS.rpdo1(1), struct.pack("<Hh", cia402.CW_SHUTDOWN, 2500)),
+                             (IDS.rpdo1(2), struct.pack("<Hh", cia402.CW_SHUTDOWN, 0))]
 
 
 @given(st.floats(-400.0, 400.0), st.floats(-200.0, 200.0))
@@ -190,7 +187,7 @@ def test_any_encoder_payload_gives_a_sample_kind_and_never_a_wrong_position(payl
             assert (s.kind[j] == MISSING) == (tpdo1 is None)
             assert accepted == s.fresh[j] and (s.age[j] == 0) == accepted
             if accepted:
-                assert cia402_state(tpdo1[0]) is not Cia402State.UNKNOWN
+                assert state_of(tpdo1[0]) is not Cia402State.UNKNOWN
                 assert s.q[j] == (J1, J2)[j].counts_to_rad(tpdo1[1])
             else:
                 assert s.q[j] == before[j]
@@ -201,23 +198,6 @@ def test_any_encoder_payload_gives_a_sample_kind_and_never_a_wrong_position(payl
 
 
 MONITOR = SafetyMonitor(load_config())
-
-
-def test_every_statusword_decodes_to_the_one_state_it_matches() -> None:
-    patterns = {
-        Cia402State.NOT_READY: protocol.SW_NOT_READY,
-        Cia402State.SWITCH_ON_DISABLED: protocol.SW_SWITCH_ON_DISABLED,
-        Cia402State.READY_TO_SWITCH_ON: protocol.SW_READY_TO_SWITCH_ON,
-        Cia402State.SWITCHED_ON: protocol.SW_SWITCHED_ON,
-        Cia402State.OPERATION_ENABLED: protocol.SW_OPERATION_ENABLED,
-        Cia402State.QUICK_STOP_ACTIVE: protocol.SW_QUICK_STOP_ACTIVE,
-        Cia402State.FAULT_REACTION_ACTIVE: protocol.SW_FAULT_REACTION_ACTIVE,
-        Cia402State.FAULT: protocol.SW_FAULT,
-    }
-    for sw in range(0x10000):
-        matches = [s for s, pattern in patterns.items() if protocol.sw_is(sw, pattern)]
-        assert [cia402_state(sw)] == (matches or [Cia402State.UNKNOWN]), hex(sw)
-    assert Cia402State.QUICK_STOP_ACTIVE.label == protocol.state_name(0x07) == "quick stop active"
 
 
 @pytest.mark.parametrize(("statusword", "kind", "detail"), [
@@ -232,7 +212,7 @@ def test_a_drive_leaving_operation_enabled_is_a_fact_the_monitor_trips_on(rig, s
     trip = MONITOR.check_drives(hw.state, Cia402State.OPERATION_ENABLED)
     assert (trip.kind, trip.detail) == (kind, detail)
     cycle(bus, hw, tpdo(1, OP, 0, 0))                        # drive 2 silent: its last state is old news
-    assert hw.state.drive_state[1] == cia402_state(statusword)
+    assert hw.state.drive_state[1] == state_of(statusword)
     assert MONITOR.check_drives(hw.state, Cia402State.OPERATION_ENABLED) is None
 
 
@@ -279,7 +259,7 @@ def test_the_start_pose_needs_consecutive_consistent_frames() -> None:
     assert hw.state.q.tolist() == [101 * COUNT, 201 * COUNT] and hw.state.kind.tolist() == [FRESH] * 2
     assert hw.state.drive_state == [Cia402State.OPERATION_ENABLED] * 2
     # zero torque, not enabled
-    assert bus.sent[-1] == (IDS.rpdo1(2), struct.pack("<Hh", protocol.CW_SHUTDOWN, 0))
+    assert bus.sent[-1] == (IDS.rpdo1(2), struct.pack("<Hh", cia402.CW_SHUTDOWN, 0))
     bus.shutdown()
 
 
@@ -300,7 +280,7 @@ def test_configure_activate_control_and_deactivate_the_emulated_drives(torque_of
         hw.activate(torque_off, 2.0)
         wanted = Cia402State.SWITCHED_ON if torque_off else Cia402State.OPERATION_ENABLED
         assert hw.holding_state == wanted
-        assert all(cia402_state(d.statusword) == wanted for d in drives)
+        assert all(state_of(d.statusword) == wanted for d in drives)
         pose = hw.settle_pose(3, 0.1)
         scales = hw.scaling
         assert pose == tuple(sc.counts_to_rad(sc.rad_to_counts(q)) for sc, q in
@@ -314,14 +294,14 @@ def test_configure_activate_control_and_deactivate_the_emulated_drives(torque_of
         applied = [0.0, 0.0] if torque_off else [2.0, -1.0]   # only an enabled drive applies torque
         assert [d.torque_nm for d in drives] == applied == hw.state.torque  # and reports it back
         hw.deactivate()
-        assert all(cia402_state(d.statusword) == Cia402State.SWITCH_ON_DISABLED for d in drives)
+        assert all(state_of(d.statusword) == Cia402State.SWITCH_ON_DISABLED for d in drives)
         assert all(d.nmt == protocol.HB_PRE_OPERATIONAL for d in drives)
         assert hw.state.tau_sent.tolist() == [0.0, 0.0]
         rpdo1 = [data for i, data, _ in frames if i == IDS.rpdo1(1)]
-        holding = protocol.CW_SWITCH_ON if torque_off else protocol.CW_ENABLE_OPERATION
+        holding = cia402.CW_SWITCH_ON if torque_off else cia402.CW_ENABLE_OPERATION
         assert [protocol.decode_rpdo1(d) for d in rpdo1[-4:]] == [
-            (holding, 0), (protocol.CW_SHUTDOWN, 0), (protocol.CW_DISABLE_VOLTAGE, 0),
-            (protocol.CW_DISABLE_VOLTAGE, 0)]
+            (holding, 0), (cia402.CW_SHUTDOWN, 0), (cia402.CW_DISABLE_VOLTAGE, 0),
+            (cia402.CW_DISABLE_VOLTAGE, 0)]
         assert frames[-1][:2] == (IDS.nmt_id, protocol.encode_nmt(protocol.NMT_PRE_OPERATIONAL))
     finally:
         bus.shutdown()

@@ -79,30 +79,29 @@ def test_the_rule_checker_sees_a_broken_import(tmp_path: Path) -> None:
     assert any(within(n, "hil.runtime") for n in imports_of(bad))
 
 
-# The loop works in SI units and CiA 402 states (drivers.hardware): statusword and controlword
-# bits are the hardware interface's business, so hil/runtime never names them.
-WIRE_WORDS = ("SW_", "CW_", "sw_is", "state_name")
+# The loop works in SI units and CiA 402 states (drivers.cia402.Cia402State, as the hardware
+# interface decodes them): statusword and controlword bits are the hardware interface's
+# business, so hil/runtime names nothing of the profile but its states.
+PROFILE = "drivers.cia402"
+STATES = "Cia402State"
 
 
 def wire_words_used(path: Path) -> set[str]:
-    """drivers.protocol's statusword/controlword names that `path` imports or reads."""
+    """drivers.cia402's statusword/controlword names that `path` imports or reads."""
     tree = ast.parse(path.read_text(), str(path))
     aliases: set[str] = set()
     used: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            aliases.update(a.asname or a.name for a in node.names if a.name == "drivers.protocol")
+            aliases.update(a.asname or a.name for a in node.names if a.name == PROFILE)
         elif isinstance(node, ast.ImportFrom) and node.level == 0:
             if node.module == "drivers":
-                aliases.update(a.asname or a.name for a in node.names if a.name == "protocol")
-            elif node.module == "drivers.protocol":
-                used.update(a.name for a in node.names if a.name.startswith(WIRE_WORDS))
+                aliases.update(a.asname or a.name for a in node.names if a.name == "cia402")
+            elif node.module == PROFILE:
+                used.update(a.name for a in node.names if a.name != STATES)
     for node in ast.walk(tree):
-        if isinstance(node, ast.Attribute) and node.attr.startswith(WIRE_WORDS):
-            base = node.value
-            name = ast.unparse(base)
-            if name in aliases:
-                used.add(node.attr)
+        if isinstance(node, ast.Attribute) and node.attr != STATES and ast.unparse(node.value) in aliases:
+            used.add(node.attr)
     return used
 
 
@@ -116,12 +115,40 @@ def test_the_runtime_never_sees_statuswords_or_controlwords(path: Path) -> None:
 
 def test_the_wire_word_checker_sees_each_way_of_naming_them(tmp_path: Path) -> None:
     for source, found in [
-        ("from drivers.protocol import SW_FAULT, JointScaling\n", {"SW_FAULT"}),
-        ("from drivers import protocol as p\nx = p.CW_ENABLE_OPERATION\n", {"CW_ENABLE_OPERATION"}),
-        ("import drivers.protocol\ny = drivers.protocol.sw_is(1, (2, 3))\n", {"sw_is"}),
-        ("from drivers import protocol\nprotocol.state_name(0)\n", {"state_name"}),
-        ("from drivers.protocol import JointScaling, ProtocolIds\n", set()),
+        ("from drivers.cia402 import FAULT, Cia402State\n", {"FAULT"}),
+        ("from drivers import cia402 as p\nx = p.CW_ENABLE_OPERATION\n", {"CW_ENABLE_OPERATION"}),
+        ("import drivers.cia402\ny = drivers.cia402.state_of(1)\n", {"state_of"}),
+        ("from drivers import cia402\ncia402.state_name(0)\n", {"state_name"}),
+        ("from drivers import cia402\nx = cia402.Cia402State.FAULT\n", set()),
+        ("from drivers.cia402 import Cia402State\nfrom drivers.protocol import JointScaling\n", set()),
     ]:
         bad = tmp_path / "mod.py"
         bad.write_text(source)
         assert wire_words_used(bad) == found, source
+
+
+# CiA 402 is spelled in two places only: the master's profile and the emulated drive's own.
+PROFILE_WORDS = ("CW_", "SW_", "STATUSWORD", "MODE_")
+PROFILE_HOMES = ("drivers.cia402", "drivers.sr800sim.power")
+
+
+def profile_words_defined(path: Path) -> set[str]:
+    """Module-level names of `path` that spell part of the CiA 402 profile."""
+    names = set()
+    for node in ast.parse(path.read_text(), str(path)).body:
+        targets = node.targets if isinstance(node, ast.Assign) else [getattr(node, "target", None)]
+        names.update(t.id for t in targets if isinstance(t, ast.Name) and t.id.startswith(PROFILE_WORDS))
+    return names
+
+
+@pytest.mark.parametrize("path", [p for p in MODULES if module_name(p) not in PROFILE_HOMES],
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_cia402_is_spelled_in_its_two_homes_only(path: Path) -> None:
+    assert not profile_words_defined(path), sorted(profile_words_defined(path))
+
+
+def test_the_profile_checker_sees_a_second_spelling(tmp_path: Path) -> None:
+    bad = tmp_path / "mod.py"
+    bad.write_text("CW_SHUTDOWN = 6\nSW_FAULT: tuple = (0x4F, 8)\nSTATUSWORD = ()\nx = 1\n")
+    assert profile_words_defined(bad) == {"CW_SHUTDOWN", "SW_FAULT", "STATUSWORD"}
+    assert profile_words_defined(ROOT / "drivers" / "cia402.py") >= {"CW_SHUTDOWN", "STATUSWORD", "MODE_CST"}

@@ -24,7 +24,7 @@ from log_writers import log_writers
 
 import configs
 from configs import load as load_config
-from drivers import protocol
+from drivers import cia402, protocol
 from drivers.canopen_master import DriveLink
 from drivers.frames import DIR_TX
 from drivers.sr800sim.bus import SR800SimBus
@@ -326,7 +326,7 @@ def cycles_through_the_master(delay_us: float, node: int | None, n: int) -> tupl
         link.send_sync()
         got = link.collect(cfg.loop.recv_timeout_s)
         seen.append((got, [d.late for d in link.drives]))
-        link.send_torques(protocol.CW_SHUTDOWN, 0, 0)
+        link.send_torques(cia402.CW_SHUTDOWN, 0, 0)
     bus.shutdown()
     return link, seen
 

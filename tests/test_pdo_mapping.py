@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 import configs
 from configs import ConfigError
 from configs.pdo import OBJ_TORQUE_ACTUAL
-from drivers import protocol
+from drivers import cia402, protocol
 from drivers.canopen_startup import StartupError
 from drivers.sr800sim.cia402 import Drive, DriveSettings
 from hil.runtime.pacing import LockstepPacer
@@ -38,9 +38,9 @@ def emulator_rig() -> Rig:
 
 def enable_factory_mapped(rig: Rig) -> None:
     """The CiA 402 enable sequence in the factory RPDO1 layout: target torque, controlword."""
-    assert rig.write(0x6060, 0, "<b", protocol.MODE_CST) == 0
+    assert rig.write(0x6060, 0, "<b", cia402.MODE_CST) == 0
     rig.start()
-    for controlword in (protocol.CW_SHUTDOWN, protocol.CW_SWITCH_ON, protocol.CW_ENABLE_OPERATION):
+    for controlword in (cia402.CW_SHUTDOWN, cia402.CW_SWITCH_ON, cia402.CW_ENABLE_OPERATION):
         assert rig.drive.on_rpdo(struct.pack("<hH", 40, controlword))
         rig.sync()
 
@@ -48,7 +48,7 @@ def enable_factory_mapped(rig: Rig) -> None:
 def test_a_factory_mapped_drive_sends_and_takes_its_own_layout() -> None:
     rig = emulator_rig()
     enable_factory_mapped(rig)
-    assert rig.drive.on_rpdo(struct.pack("<hH", 40, protocol.CW_ENABLE_OPERATION))
+    assert rig.drive.on_rpdo(struct.pack("<hH", 40, cia402.CW_ENABLE_OPERATION))
     (data,) = [d for cob, d in rig.sync(position=123456) if cob == 0x181]
     assert struct.unpack("<HhI", data) == (rig.drive.statusword, 40, 123456)  # statusword, torque, position
     assert rig.read(0x1A00, 0, "<B") == 3 and rig.read(0x1A00, 3, "<I") == 0x60640020

@@ -97,14 +97,6 @@ def test_wrong_lengths_decode_to_none(eight, four, two, one):
     assert protocol.decode_heartbeat(one) is None
 
 
-def test_state_names_cover_the_table():
-    table = {0x00: "not ready to switch on", 0x40: "switch on disabled", 0x21: "ready to switch on",
-             0x23: "switched on", 0x27: "operation enabled", 0x07: "quick stop active",
-             0x0F: "fault reaction active", 0x08: "fault"}
-    for statusword, name in table.items():
-        assert protocol.state_name(statusword | 0x0200) == name
-
-
 def test_ids_of_the_default_profile():
     ids = protocol.ProtocolIds.from_config(configs.load().protocol)
     assert ids.master_ids() == [0x181, 0x081, 0x701, 0x581, 0x182, 0x082, 0x702, 0x582]

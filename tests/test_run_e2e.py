@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers import protocol
+from drivers import cia402
 from hil.log.mcapio import read_log
 from hil.log.record import FLAG_TORQUE_OFF
 
@@ -173,11 +173,11 @@ def test_torque_off_reads_encoders_and_never_enables_the_drives(tmp_path):
     rec = data.records
     assert np.all(rec["tau_cmd"] == 0.0)
     assert np.all(rec["flags"] & FLAG_TORQUE_OFF)
-    assert all(protocol.sw_is(int(s), protocol.SW_SWITCHED_ON) for s in rec["statusword"][:, 0])
+    assert all(cia402.state_of(int(s)) is cia402.SWITCHED_ON for s in rec["statusword"][:, 0])
     assert np.ptp(rec["q"][:, 0]) > 0.01          # the push by hand is seen by the encoder
     rpdo = data.frames[(data.frames["can_id"] == 0x201) & (data.frames["direction"] == 1)]
     controlwords = {int(f["data"][0]) | int(f["data"][1]) << 8 for f in rpdo}
-    assert protocol.CW_ENABLE_OPERATION not in controlwords
+    assert cia402.CW_ENABLE_OPERATION not in controlwords
 
 
 def test_dtsmnac_weights_are_logged_as_they_learn(tmp_path):

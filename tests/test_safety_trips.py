@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from configs import load as load_config
-from drivers import protocol
+from drivers import cia402, protocol
 from drivers.frames import DIR_RX, DIR_TX
 from hil.log.mcapio import read_log
 from hil.log.record import FLAG_STOPPING
@@ -90,12 +90,12 @@ def assert_safe_stop(log_path: Path, kind: str, start_frame, max_syncs: int) -> 
     for node_rpdo, node_tpdo in zip(RPDO, TPDO, strict=True):
         last_rpdo = frames[frames_of(frames, node_rpdo, DIR_TX)[-1]]
         assert rpdo_torque(last_rpdo) == 0
-        assert rpdo_controlword(last_rpdo) == protocol.CW_DISABLE_VOLTAGE
+        assert rpdo_controlword(last_rpdo) == cia402.CW_DISABLE_VOLTAGE
         tpdos = frames_of(frames, node_tpdo, DIR_RX)
         if len(tpdos) and tpdos[-1] > start:  # a silent drive says nothing more
             status = tpdo_statusword(frames[tpdos[-1]])
-            stopped = (protocol.sw_is(status, protocol.SW_SWITCH_ON_DISABLED)
-                       or protocol.sw_is(status, protocol.SW_FAULT))
+            stopped = (cia402.state_of(status) is cia402.SWITCH_ON_DISABLED
+                       or cia402.state_of(status) is cia402.FAULT)
             assert stopped, hex(status)
     nmt = frames[frames_of(frames, NMT, DIR_TX)[-1]]
     assert bytes(nmt["data"][:2]) == bytes((protocol.NMT_PRE_OPERATIONAL, 0))
@@ -316,7 +316,7 @@ def test_sigterm_stops_orderly_with_exit_143(tmp_path):
     frames = data.frames
     for node_rpdo in RPDO:
         last = frames[frames_of(frames, node_rpdo, DIR_TX)[-1]]
-        assert rpdo_torque(last) == 0 and rpdo_controlword(last) == protocol.CW_DISABLE_VOLTAGE
+        assert rpdo_torque(last) == 0 and rpdo_controlword(last) == cia402.CW_DISABLE_VOLTAGE
     assert data.summary["exit_code"] == 128 + signal.SIGTERM
 
 

@@ -17,7 +17,7 @@ import pytest
 from virtual_drives import emulated_drives
 
 from configs import load as load_config
-from drivers import protocol
+from drivers import cia402, protocol
 from drivers.canopen_master import DriveLink
 from drivers.canopen_startup import (
     DriveParameters,
@@ -68,7 +68,7 @@ def test_drives_that_never_enable_end_each_step_after_its_seconds() -> None:
     with pytest.raises(StartupError, match=r"did not reach 'ready to switch on' within 2 s"):
         enable_drives(link, fake.idle, 2.0, fake.clock)
     # one shutdown to start the sequence, then 2 s of 0.25 s cycles
-    assert fake.cycles == [protocol.CW_SHUTDOWN] * (1 + 8)
+    assert fake.cycles == [cia402.CW_SHUTDOWN] * (1 + 8)
     link.bus.shutdown()
 
 

@@ -11,10 +11,9 @@ What it models (docs/design.md §3):
   after each NMT state change, so a master can see "operational" without waiting 0x1017.
 - Heartbeat producer (0x1017, ms of emulated time) and consumer of the master (0x1016
   sub 1 = node << 16 | ms; supervision starts with the first heartbeat, as CiA 301 says).
-- The power state machine driven by the controlword, fault reset on the rising edge of
-  bit 7. The fault reaction is instantaneous (torque off at once), so "fault reaction
-  active" is never reported. Quick stop in torque mode: torque off at once, the drive stays
-  in quick stop active (0x605A = 6 behaviour) until disable voltage or enable operation.
+- The power state machine driven by the controlword (drivers/sr800sim/power.py). Quick
+  stop in torque mode: torque off at once, the drive stays in quick stop active (0x605A = 6
+  behaviour) until disable voltage or enable operation.
 - SYNC cycle: RPDO1 (controlword, target torque) is stored and applied at the next SYNC;
   then the encoder is latched and TPDO1 sent. Both PDOs carry what 0x1A00 / 0x1600 map
   (drivers/sr800sim/pdo.py: CiA 301's mapping rules); at power-on and after reset
@@ -39,15 +38,19 @@ from configs.schema import EmulatorConfig, JointConfig, ProtocolConfig
 from drivers import protocol
 from drivers.protocol import JointScaling, ProtocolIds
 from drivers.sr800sim.pdo import Pdo, mapping_problem
-
-# Power drive states (CiA 402). "Not ready to switch on" passes on its own at power-on.
-SWITCH_ON_DISABLED, READY_TO_SWITCH_ON, SWITCHED_ON, OPERATION_ENABLED, QUICK_STOP_ACTIVE, FAULT = range(6)
-
-# Statusword per state: state bits, voltage enabled (bit 4) where powered, remote (bit 9).
-STATUSWORD = (0x0240, 0x0231, 0x0233, 0x0237, 0x0217, 0x0208)
-SW_INTERNAL_LIMIT = 0x0800   # bit 11: target torque saturated at 0x6072
-SW_FOLLOWING = 0x1000        # bit 12 in CST: the drive follows the target torque
-CW_HALT = 0x0100
+from drivers.sr800sim.power import (
+    CW_HALT,
+    FAULT,
+    MODE_CST,
+    OPERATION_ENABLED,
+    QUICK_STOP_ACTIVE,
+    STATUSWORD,
+    SW_FOLLOWING,
+    SW_INTERNAL_LIMIT,
+    SWITCH_ON_DISABLED,
+    fault_reset,
+    next_state,
+)
 
 DEVICE_TYPE = 0x00020192     # CiA 402 servo drive
 SUPPORTED_MODES = 1 << 9     # 0x6502: cyclic synchronous torque only
@@ -59,28 +62,6 @@ ERR_GENERIC = 0x01
 ERR_COMMUNICATION = 0x10
 ERR_PROFILE = 0x20
 EMCY_COMM = 0x8100           # communication, generic (PDO traffic ended while enabled)
-
-
-def next_state(state: int, controlword: int, previous: int) -> int:
-    """Power state after `controlword` (previous controlword for the fault-reset edge)."""
-    if state == FAULT:
-        return SWITCH_ON_DISABLED if controlword & 0x80 and not previous & 0x80 else FAULT
-    if controlword & 0x80:
-        return state  # fault reset outside fault: no command
-    if not controlword & 0x02:  # disable voltage
-        return SWITCH_ON_DISABLED
-    if not controlword & 0x04:  # quick stop
-        if state in (OPERATION_ENABLED, QUICK_STOP_ACTIVE):
-            return QUICK_STOP_ACTIVE
-        return SWITCH_ON_DISABLED
-    if not controlword & 0x01:  # shutdown
-        return state if state == QUICK_STOP_ACTIVE else READY_TO_SWITCH_ON
-    if controlword & 0x08:  # (switch on +) enable operation
-        return OPERATION_ENABLED if state != SWITCH_ON_DISABLED else state
-    # switch on / disable operation
-    if state in (READY_TO_SWITCH_ON, OPERATION_ENABLED):
-        return SWITCHED_ON
-    return state
 
 
 @dataclass(frozen=True)
@@ -417,7 +398,7 @@ class Drive:
             self._set_controlword(value)
             self._update_torque()
         elif attr == "mode":
-            if value != protocol.MODE_CST:
+            if value != MODE_CST:
                 return protocol.SDO_ABORT_VALUE_RANGE
             self.mode = value
         elif attr == "abort_connection_option":
@@ -449,7 +430,7 @@ class Drive:
     @property
     def statusword(self) -> int:
         sw = STATUSWORD[self.state]
-        if self.state == OPERATION_ENABLED and self.mode == protocol.MODE_CST:
+        if self.state == OPERATION_ENABLED and self.mode == MODE_CST:
             sw |= SW_FOLLOWING
         if self.limit_active:
             sw |= SW_INTERNAL_LIMIT
@@ -459,14 +440,14 @@ class Drive:
         previous, self.controlword = self.controlword, controlword
         old = self.state
         self.state = next_state(old, controlword, previous)
-        if controlword & 0x80 and not previous & 0x80:
+        if fault_reset(controlword, previous):
             self._clear_error()  # fault reset also acknowledges errors that caused no fault
         if self.state == OPERATION_ENABLED and old != OPERATION_ENABLED:
             self._missed_syncs = 0
 
     def _update_torque(self) -> None:
         """Torque applied from now on: the target in operation enabled + CST, else zero."""
-        if (self.state == OPERATION_ENABLED and self.mode == protocol.MODE_CST
+        if (self.state == OPERATION_ENABLED and self.mode == MODE_CST
                 and not self.controlword & CW_HALT):
             limit = self.max_torque
             units = self.target_torque

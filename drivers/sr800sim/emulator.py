@@ -55,6 +55,7 @@ from drivers.bustiming import ERROR_FRAME_BITS, BusLoad, frame_time_s
 from drivers.sr800sim.cia402 import Drive, DriveSettings
 from drivers.sr800sim.faults import FaultInjector
 from drivers.sr800sim.plant import SR800Plant
+from drivers.sr800sim.power import NAMES
 
 # Error frame as SocketCAN reports one: protocol violation (0x08) | bus error (0x80), stuff error.
 ERROR_FRAME_ID = 0x088
@@ -393,7 +394,7 @@ class Emulator:
             **self.stats,
             "time_s": self.time_s,
             "drives": [
-                {"node": d.node, "nmt": d.nmt, "state": protocol.state_name(d.statusword),
+                {"node": d.node, "nmt": d.nmt, "state": NAMES[d.state],
                  "statusword": d.statusword, "position": d.position, "torque_actual": d.torque_actual,
                  "error_code": d.error_code}
                 for d in self.drives

@@ -1,0 +1,69 @@
+"""CiA 402 in one table: the master's profile (drivers/cia402.py: decode, names, transitions,
+sequences) and the emulated drive's own spelling of it (drivers/sr800sim/power.py) held to it."""
+
+from __future__ import annotations
+
+import pytest
+
+from drivers import cia402
+from drivers.cia402 import Cia402State
+from drivers.sr800sim import power
+from tests.test_cia402 import Rig
+
+# The emulated drive's states as the master names them (the two numberings differ on purpose).
+EMULATED = {
+    power.SWITCH_ON_DISABLED: Cia402State.SWITCH_ON_DISABLED,
+    power.READY_TO_SWITCH_ON: Cia402State.READY_TO_SWITCH_ON,
+    power.SWITCHED_ON: Cia402State.SWITCHED_ON,
+    power.OPERATION_ENABLED: Cia402State.OPERATION_ENABLED,
+    power.QUICK_STOP_ACTIVE: Cia402State.QUICK_STOP_ACTIVE,
+    power.FAULT: Cia402State.FAULT,
+}
+MASTER = {state: emulated for emulated, state in EMULATED.items()}
+
+
+def test_every_statusword_decodes_to_the_one_state_it_matches() -> None:
+    for sw in range(0x10000):
+        matches = [s for s, (mask, value) in cia402.STATUSWORD.items() if sw & mask == value]
+        assert [cia402.state_of(sw)] == (matches or [Cia402State.UNKNOWN]), hex(sw)
+
+
+def test_state_names_cover_the_table() -> None:
+    table = {0x00: "not ready to switch on", 0x40: "switch on disabled", 0x21: "ready to switch on",
+             0x23: "switched on", 0x27: "operation enabled", 0x07: "quick stop active",
+             0x0F: "fault reaction active", 0x08: "fault"}
+    for statusword, name in table.items():
+        assert cia402.state_name(statusword | 0x0200) == name
+    assert cia402.state_name(0x0001) == "unknown (0x0001)"
+    assert Cia402State.QUICK_STOP_ACTIVE.label == "quick stop active"
+
+
+@pytest.mark.parametrize("mode", [0, cia402.MODE_CST])
+@pytest.mark.parametrize("limit", [False, True])
+def test_each_emulated_state_reports_the_statusword_the_master_decodes_to_it(mode: int, limit: bool) -> None:
+    drive = Rig().drive
+    drive.mode, drive.limit_active = mode, limit
+    for emulated, state in EMULATED.items():
+        drive.state = emulated
+        assert cia402.state_of(drive.statusword) is state, (state, hex(drive.statusword))
+        assert cia402.state_name(drive.statusword) == power.NAMES[emulated] == state.label
+
+
+@pytest.mark.parametrize(("step", "controlword"), cia402.TRANSITIONS.items(),
+                         ids=[f"{a.label} -> {b.label}" for a, b in cia402.TRANSITIONS])
+def test_every_transition_of_the_master_leads_the_emulated_drive_there(step, controlword) -> None:
+    before, after = step
+    assert power.next_state(MASTER[before], controlword, 0) == MASTER[after]
+
+
+def test_the_sequences_walk_the_emulated_drive_up_and_down() -> None:
+    state, previous = power.FAULT, 0
+    for controlword in cia402.FAULT_RESET:
+        state, previous = power.next_state(state, controlword, previous), controlword
+    assert state == power.SWITCH_ON_DISABLED
+    for controlword, reached in cia402.ENABLE:
+        state, previous = power.next_state(state, controlword, previous), controlword
+        assert EMULATED[state] is reached
+    for controlword in cia402.SHUT_DOWN:
+        state, previous = power.next_state(state, controlword, previous), controlword
+    assert EMULATED[state] is Cia402State.SWITCH_ON_DISABLED
