@@ -6,7 +6,7 @@ package's profiles/p402.py).
 One table, so that the start-up's waits, the safety monitor's trips (`JointState.drive_state`)
 and the state names in messages cannot disagree about what a statusword means. CiA 301 (NMT,
 SDO, PDO, EMCY) is drivers/protocol.py's. The emulated drive (drivers/sr800sim/power.py)
-spells the profile on its own; tests/test_cia402.py holds the two to this table.
+spells the profile on its own; tests/test_cia402_profile.py holds the two to this table.
 """
 
 from __future__ import annotations

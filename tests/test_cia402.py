@@ -238,7 +238,7 @@ def test_reset_node_and_reset_communication():
     assert rig.write(0x1017, 0, "<H", 20) == 0
     rig.drive.on_nmt(protocol.NMT_RESET_COMMUNICATION, rig.now_us)
     assert rig.frames() == [(0x701, b"\x00")]
-    assert rig.drive.nmt == protocol.HB_PRE_OPERATIONAL
+    assert rig.drive.nmt.state == protocol.HB_PRE_OPERATIONAL
     assert rig.read(0x1017, 0, "<H") == 100  # communication area back to power-on values
     assert rig.read(0x6061, 0, "<b") == 10  # application area kept
     rig.drive.on_nmt(protocol.NMT_RESET_NODE, rig.now_us)
@@ -388,7 +388,8 @@ def test_no_emcy_in_stopped():
     rig.drive.on_nmt(protocol.NMT_STOP, rig.now_us)
     rig.frames()
     rig.drive.inject_fault(protocol.EMCY_MOTOR)
-    assert rig.frames() == [] and rig.drive.state == FAULT and rig.drive.error_code == protocol.EMCY_MOTOR
+    assert rig.frames() == [] and rig.drive.state == FAULT
+    assert rig.drive.emcy.error_code == protocol.EMCY_MOTOR
 
 
 def test_a_tpdo_mapping_of_one_object_still_packs_a_tuple_of_values() -> None:

@@ -8,8 +8,8 @@ import canopen
 import pytest
 
 import configs
-from drivers.sr800sim.cia402 import OBJECTS
 from drivers.sr800sim.eds import SHIPPED, eds_text, main
+from drivers.sr800sim.objects import OBJECTS
 
 CONFIG = configs.load()
 

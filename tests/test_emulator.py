@@ -216,7 +216,7 @@ def test_can_bus_sr800sim_from_dict_path_and_defaults(tmp_path):
     for config, beat_ms in ((None, 100), (str(profile), 10), (configs.load(profile), 10)):
         with can.Bus(interface="sr800sim", channel="sr800", config=config) as bus:
             assert isinstance(bus, SR800SimBus)
-            assert bus.emulator.drives[0].producer_heartbeat_ms == beat_ms
+            assert bus.emulator.drives[0].heartbeat.producer_ms == beat_ms
             assert "sr800sim" in bus.channel_info
             got = bus.recv(0.0)
             assert (got.arbitration_id, bytes(got.data), got.channel) == (0x701, b"\x00", "sr800")

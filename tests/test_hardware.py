@@ -276,7 +276,7 @@ def test_configure_activate_control_and_deactivate_the_emulated_drives(torque_of
                             lambda t, i, n, direction, f, d: frames.append((i, bytes(d[:n]), direction)))
         drives = bus.emulator.drives
         assert hw.configure(2.0) == []
-        assert all(d.nmt == protocol.HB_OPERATIONAL for d in drives)
+        assert all(d.nmt.state == protocol.HB_OPERATIONAL for d in drives)
         hw.activate(torque_off, 2.0)
         wanted = Cia402State.SWITCHED_ON if torque_off else Cia402State.OPERATION_ENABLED
         assert hw.holding_state == wanted
@@ -295,7 +295,7 @@ def test_configure_activate_control_and_deactivate_the_emulated_drives(torque_of
         assert [d.torque_nm for d in drives] == applied == hw.state.torque  # and reports it back
         hw.deactivate()
         assert all(state_of(d.statusword) == Cia402State.SWITCH_ON_DISABLED for d in drives)
-        assert all(d.nmt == protocol.HB_PRE_OPERATIONAL for d in drives)
+        assert all(d.nmt.state == protocol.HB_PRE_OPERATIONAL for d in drives)
         assert hw.state.tau_sent.tolist() == [0.0, 0.0]
         rpdo1 = [data for i, data, _ in frames if i == IDS.rpdo1(1)]
         holding = cia402.CW_SWITCH_ON if torque_off else cia402.CW_ENABLE_OPERATION

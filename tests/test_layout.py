@@ -27,7 +27,13 @@ FORBIDDEN = [
     # hil.live serves whatever channels it is given (hil.log.livefeed feeds it)
     ("hil.live", "hil.log"), ("hil.live", "hil.runtime"), ("hil.live", "hil.offline"),
     ("hil.live", "hil.sweep"), ("hil.live", "drivers"), ("hil.live", "controller"),
-] + [(pkg, other) for pkg in SHIPPED for other in ("tools", "tests", "bench")]
+    # the emulated drive spells CiA 402 on its own (drivers/sr800sim/power.py says why) and
+    # raises its own errors (drivers/sr800sim/errors.py), not the config loader's
+    ("drivers.sr800sim", "drivers.cia402"), ("drivers.sr800sim", "configs.build"),
+] + [(pkg, other) for pkg in SHIPPED for other in ("tools", "tests", "bench")] + [
+    # the master's side never reaches into the emulator
+    (f"drivers.{m}", "drivers.sr800sim")
+    for m in ("protocol", "cia402", "canopen_master", "canopen_startup", "hardware", "encoder_gate")]
 
 
 def module_name(path: Path) -> str:

@@ -16,6 +16,8 @@ from configs.pdo import OBJ_TORQUE_ACTUAL
 from drivers import cia402, protocol
 from drivers.canopen_startup import StartupError
 from drivers.sr800sim.cia402 import Drive, DriveSettings
+from drivers.sr800sim.emulator import Emulator
+from drivers.sr800sim.errors import EmulatorError
 from hil.runtime.pacing import LockstepPacer
 from hil.runtime.run import build_hardware
 from tests.test_cia402 import Rig
@@ -197,3 +199,9 @@ def test_a_reordered_mapping_with_an_extra_object_is_decoded_by_its_own_codec() 
 def test_a_bad_emulator_factory_mapping_is_a_config_error_naming_the_key() -> None:
     with pytest.raises(can.CanInitializationError, match="emulator.tpdo1_map"):
         can.Bus(interface="sr800sim", config={"emulator": {"tpdo1_map": [0x60400010]}})
+    cfg = configs.from_mapping({"emulator": {"rpdo1_map": [0x60400010] * 9}})
+    with pytest.raises(EmulatorError) as refused:  # the emulator's own error, a ConfigError
+        Emulator(cfg)
+    assert isinstance(refused.value, ConfigError)
+    assert str(refused.value) == ("config key 'emulator.rpdo1_map': the emulated drive refuses this "
+                                  "mapping (more than 8 entries)")

@@ -1,5 +1,5 @@
 """The EDS (CiA 306) of the emulated SR-800 drive, written from its object dictionary
-(drivers/sr800sim/cia402.py `OBJECTS`): one source, so the file a CANopen tool loads and the
+(drivers/sr800sim/objects.py `OBJECTS`): one source, so the file a CANopen tool loads and the
 drive that answers never disagree (tests/test_eds.py reads every object back over SDO).
 
 Default values are a freshly powered-up drive's as configs/default.yaml commissions joint 1;
@@ -9,13 +9,22 @@ node-dependent ones are written as $NODEID expressions. Regenerate after changin
 
 from __future__ import annotations
 
-import struct
 import sys
 from pathlib import Path
 
 import configs
 from configs.schema import Config
-from drivers.sr800sim.cia402 import OBJECT_NAMES, OBJECTS, RX_MAPPABLE, TX_MAPPABLE, Drive, DriveSettings
+from drivers.sr800sim.cia402 import Drive, DriveSettings
+from drivers.sr800sim.objects import (
+    OBJECT_NAMES,
+    OBJECTS,
+    PRODUCT_CODE,
+    REVISION,
+    RX_MAPPABLE,
+    TX_MAPPABLE,
+    VENDOR_ID,
+    Entry,
+)
 
 SHIPPED = Path(configs.__file__).resolve().parent / "sr800-drive.eds"
 # CiA 301 data type codes of the struct formats the dictionary uses.
@@ -25,8 +34,9 @@ _SUB_NAMES = {0: "Highest sub-index supported"}
 _NODE_RELATIVE = {(0x1018, 4), (0x1400, 1), (0x1800, 1)}  # serial number, PDO COB-IDs: base + node
 
 
-def _value(drive: Drive, index: int, sub: int, kind: struct.Struct, attr: str) -> str:
-    value = drive.value_of(attr)
+def _value(drive: Drive, index: int, sub: int, entry: Entry) -> str:
+    value = entry.read(drive)
+    kind = entry.kind
     if (index, sub) in _NODE_RELATIVE:
         base = value - drive.node
         return f"$NODEID+0x{base:X}"
@@ -42,10 +52,11 @@ def _access(index: int, writable: bool) -> str:
 
 
 def _variable(drive: Drive, index: int, sub: int, name: str) -> list[str]:
-    kind, attr, writable = OBJECTS[(index, sub)]
+    entry = OBJECTS[(index, sub)]
     mappable = sub == 0 and (index in TX_MAPPABLE or index in RX_MAPPABLE)
-    return [f"ParameterName={name}", "ObjectType=0x7", f"DataType=0x{DATA_TYPES[kind.format]:04X}",
-            f"AccessType={_access(index, writable)}", f"DefaultValue={_value(drive, index, sub, kind, attr)}",
+    return [f"ParameterName={name}", "ObjectType=0x7", f"DataType=0x{DATA_TYPES[entry.kind.format]:04X}",
+            f"AccessType={_access(index, entry.write is not None)}",
+            f"DefaultValue={_value(drive, index, sub, entry)}",
             f"PDOMapping={int(mappable)}"]
 
 
@@ -61,9 +72,9 @@ def eds_text(config: Config, joint: int = 0) -> str:
     lines = ["[FileInfo]", "FileName=sr800-drive.eds", "FileVersion=1", "FileRevision=0", "EDSVersion=4.0",
              "Description=Emulated SR-800 servo amplifier: CiA 402 cyclic synchronous torque (sr800-hil)",
              "CreatedBy=drivers/sr800sim/eds.py", "",
-             "[DeviceInfo]", "VendorName=sr800-hil emulator", f"VendorNumber=0x{drive.vendor_id:08X}",
-             "ProductName=SR-800 emulated servo amplifier", f"ProductNumber=0x{drive.product_code:08X}",
-             f"RevisionNumber=0x{drive.revision:08X}", "OrderCode=none",
+             "[DeviceInfo]", "VendorName=sr800-hil emulator", f"VendorNumber=0x{VENDOR_ID:08X}",
+             "ProductName=SR-800 emulated servo amplifier", f"ProductNumber=0x{PRODUCT_CODE:08X}",
+             f"RevisionNumber=0x{REVISION:08X}", "OrderCode=none",
              *(f"BaudRate_{k}={int(k == 1000)}" for k in (10, 20, 50, 125, 250, 500, 800, 1000)),
              "SimpleBootUpMaster=0", "SimpleBootUpSlave=1", "Granularity=8", "DynamicChannelsSupported=0",
              "GroupMessaging=0", "NrOfRXPDO=1", "NrOfTXPDO=1", "LSS_Supported=0", "",

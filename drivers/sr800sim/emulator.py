@@ -394,9 +394,9 @@ class Emulator:
             **self.stats,
             "time_s": self.time_s,
             "drives": [
-                {"node": d.node, "nmt": d.nmt, "state": NAMES[d.state],
+                {"node": d.node, "nmt": d.nmt.state, "state": NAMES[d.state],
                  "statusword": d.statusword, "position": d.position, "torque_actual": d.torque_actual,
-                 "error_code": d.error_code}
+                 "error_code": d.emcy.error_code}
                 for d in self.drives
             ],
         }

@@ -4,8 +4,8 @@ each, and the next state a controlword commands.
 Deliberately its own spelling of the profile, not the master's drivers/cia402.py: the
 emulator stands in for a drive from another vendor, as its plant stands in for the arm, and a
 drive that shared the master's table would agree with any mistake in it.
-tests/test_cia402.py holds the two to one table: every state's statusword here decodes to the
-same state there, and every transition there leads here where it says.
+tests/test_cia402_profile.py holds the two to one table: every state's statusword here
+decodes to the same state there, and every transition there leads here where it says.
 
 "Not ready to switch on" passes on its own at power-on, and the fault reaction is
 instantaneous (torque off at once), so neither is ever reported.
