@@ -347,7 +347,8 @@ def _run_study(args: argparse.Namespace, missing: str, work: Callable[[Any], Any
     signal (as in hil run, also where a shell left SIGINT ignored) says to run it again for the
     `missing` rest."""
     from hil.sweep.engine import WORKER_STDERR
-    from hil.sweep.executor import ExecutorError, make_executor
+    from hil.sweep.executor import ExecutorError
+    from hil.sweep.executors import make_executor
     from hil.sweep.journal import JournalError
 
     if args.workers is not None and (args.workers < 1 or args.scheduler):

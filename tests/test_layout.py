@@ -24,6 +24,9 @@ FORBIDDEN = [
     # (SWEEP_MAY_IMPORT); only the CLI imports it.
     ("hil.log", "hil.sweep"), ("hil.offline", "hil.sweep"), ("hil.runtime", "hil.sweep"),
     ("configs", "hil.sweep"), ("hil.sweep", "hil.log"), ("hil.sweep", "controller"),
+    # the executors implement hil.sweep.executor's contract; hil.sweep.executors picks one
+    ("hil.sweep.executor", "hil.sweep.local"), ("hil.sweep.executor", "hil.sweep.cluster"),
+    ("hil.sweep.executor", "hil.sweep.executors"),
     # hil.live serves whatever channels it is given (hil.log.livefeed feeds it)
     ("hil.live", "hil.log"), ("hil.live", "hil.runtime"), ("hil.live", "hil.offline"),
     ("hil.live", "hil.sweep"), ("hil.live", "drivers"), ("hil.live", "controller"),
