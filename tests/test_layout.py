@@ -18,6 +18,8 @@ FORBIDDEN = [
     ("numeric", "hil"), ("numeric", "drivers"), ("numeric", "controller"),
     ("configs", "hil"), ("configs", "drivers"), ("configs", "controller"), ("configs", "numeric"),
     ("hil.log", "hil.runtime"), ("hil.log", "hil.offline"),
+    # the writer process's code knows nothing of the loop's side that feeds it
+    ("hil.log.writer", "hil.log.logger"),
     ("hil.offline", "hil.runtime"),
     ("hil.runtime", "hil.offline"),
     # hil.sweep runs points through hil.runtime.run's API and reads them with hil.offline.summary

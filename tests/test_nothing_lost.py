@@ -282,7 +282,7 @@ def test_the_writer_runs_this_trees_code_not_the_current_directorys(tmp_path):
     fake.mkdir(parents=True)
     (tmp_path / "hil" / "__init__.py").write_text("")
     (fake / "__init__.py").write_text("")
-    (fake / "logger.py").write_text("import pathlib\npathlib.Path('FAKE_WRITER_RAN').write_text('x')\n")
+    (fake / "writer.py").write_text("import pathlib\npathlib.Path('FAKE_WRITER_RAN').write_text('x')\n")
     entry = Path(sys.executable).parent / "hil"  # the installed command: its sys.path[0] is bin/
     out = subprocess.run([str(entry), "run", "--no-progress", "--duration", "0.2", "--log", "x.mcap"],
                          cwd=tmp_path, capture_output=True, text=True, timeout=300)

@@ -4,7 +4,7 @@ Per drain the writer hands over the records it wrote; this writes the robot mode
 robot time 0), FrameTransforms every `log.transforms_every` cycles and, every
 `log.paths_every` cycles, a segment of the reference and measured tool paths made of those
 same decimated points. It returns its bytes so the writer's count of the open chunk stays
-an upper bound (hil.log.logger closes its chunks by that count)."""
+an upper bound (hil.log.writer closes its chunks by that count)."""
 
 from __future__ import annotations
 

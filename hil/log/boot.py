@@ -21,7 +21,7 @@ MAX_FDS = 8  # descriptors the writer takes over its socket: the log file and fo
 # This tree first, never the cwd. The writer ends with os._exit once its file is closed and its
 # last line said: an interpreter's teardown there costs the bridge 60-120 ms of waiting for nothing.
 _WRITER_BOOT = ("import os, sys; sys.path[0] = sys.argv[1]; "
-                "from hil.log.logger import writer_main; code = writer_main(int(sys.argv[2])); "
+                "from hil.log.writer import writer_main; code = writer_main(int(sys.argv[2])); "
                 "sys.stdout.flush(); sys.stderr.flush(); os._exit(code)")
 _PKG_ROOT = str(Path(__file__).resolve().parent.parent.parent)
 
