@@ -145,10 +145,11 @@ def bench_config(sets=(), **over) -> configs.Config:
 
 
 class NullLogger:
-    """A CycleLogger stand-in that keeps nothing: the loop 'without logging'."""
+    """A hil.log.interface.Logger that keeps nothing: the loop 'without logging'."""
 
     dropped_records = 0
     dropped_frames = 0
+    lost = None
 
     def record(self, rec) -> bool:
         return True

@@ -138,6 +138,7 @@ class JointHardware:
         recv_timeout_s: float,
         sync_clock: bool,
         simulated_bus: bool,
+        bitrate_bps: float,
         pace: Callable[[], object] | None = None,
         on_frame: FrameHook | None = None,
     ) -> None:
@@ -146,7 +147,8 @@ class JointHardware:
         live on the SYNC count (an emulator in this process), so the start-up's cyclic steps
         count their deadlines on it and a lockstep bring-up is reproducible; on any other bus
         those deadlines are monotonic seconds, however long a cycle waits. `pace` is called
-        before each cycle without control (real time); None runs them back to back (lockstep)."""
+        before each cycle without control (real time); None runs them back to back (lockstep).
+        `bitrate_bps`: the bus's bit rate, for `bus_load`."""
         self.period = drives.period_s
         self.parameters = drives
         self.scaling = tuple(joints)
@@ -164,6 +166,7 @@ class JointHardware:
         self._holding = protocol.CW_SHUTDOWN  # the controlword of every torque frame; set by activate
         self.holding_state = Cia402State.OPERATION_ENABLED  # what an active drive reports
         self.inv_period = 1.0 / self.period
+        self._load_per_bit = 1.0 / (bitrate_bps * self.period)  # one bit time's share of a period
         self._q = [0.0, 0.0]     # state.q as plain floats: the gate's arithmetic stays cheap
         self._since = [0, 0]     # periods since the last accepted sample
 
@@ -171,6 +174,12 @@ class JointHardware:
     def counters(self) -> Counters:
         """Frames the master ignored, by reason (drivers.canopen_master.Counters)."""
         return self.link.counters
+
+    @property
+    def bus_load(self) -> float:
+        """The share of this cycle's period the wire was busy so far (every frame since its
+        SYNC, at its worst-case stuffed length: drivers.bustiming)."""
+        return self.state.bus_bits * self._load_per_bit
 
     def robot_time(self) -> float:
         """The plant's clock: one period per SYNC on an emulated plant, else the wall clock."""

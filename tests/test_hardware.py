@@ -36,6 +36,7 @@ from hil.runtime.safety import (
     TRIP_DRIVE_FAULT,
     TRIP_EMCY,
     TRIP_HEARTBEAT,
+    SafetyLimits,
     SafetyMonitor,
 )
 from numeric.samples import FRESH, LATE, MISSING, REJECTED
@@ -81,7 +82,7 @@ def make_hardware(bus: can.BusABC) -> JointHardware:
     drives = DriveParameters(period_s=PERIOD, producer_heartbeat_ms=100, consumer_heartbeat_ms=50,
                              abort_connection_option=2)
     return JointHardware(bus, IDS, [J1, J2], gate, drives, sync_counter=True, master_heartbeat_ms=20.0,
-                         recv_timeout_s=1e-4, sync_clock=True, simulated_bus=True)
+                         recv_timeout_s=1e-4, sync_clock=True, simulated_bus=True, bitrate_bps=1e6)
 
 
 def settled(bus: ScriptedDrives) -> JointHardware:
@@ -129,6 +130,14 @@ def test_write_quantises_to_drive_units_and_reports_the_torque_sent(rig) -> None
     assert hw.state.tau_sent.tolist() == [312.5, 0.0]
     assert bus.sent[-2:] == [(IDS.rpdo1(1), struct.pack("<Hh", protocol.CW_SHUTDOWN, 2500)),
                              (IDS.rpdo1(2), struct.pack("<Hh", protocol.CW_SHUTDOWN, 0))]
+
+
+def test_bus_load_is_the_share_of_the_period_the_cycles_frames_take(rig) -> None:
+    bus, hw = rig
+    cycle(bus, hw, tpdo(1, OP, 0, 0), tpdo(2, OP, 1000, 0))
+    assert hw.bus_load == pytest.approx((65 + 2 * 135) * 1e-6 / PERIOD)  # SYNC + 2 TPDO1 at 1 Mbit/s
+    hw.write(1.0, 1.0)
+    assert hw.bus_load == pytest.approx(0.525)                            # + 2 RPDO1: docs/design.md §3
 
 
 @given(st.floats(-400.0, 400.0), st.floats(-200.0, 200.0))
@@ -200,7 +209,7 @@ def test_any_encoder_payload_gives_a_sample_kind_and_never_a_wrong_position(payl
 # --- the drives' facts, and the trips the safety monitor makes of them ---------------------
 
 
-MONITOR = SafetyMonitor(load_config())
+MONITOR = SafetyMonitor(SafetyLimits.of(load_config()))
 
 
 def test_every_statusword_decodes_to_the_one_state_it_matches() -> None:

@@ -30,7 +30,8 @@ from drivers.frames import DIR_TX
 from drivers.sr800sim.bus import SR800SimBus
 from drivers.sr800sim.emulator import Emulator
 from drivers.sr800sim.serve import serve
-from hil.log.logger import CHECK_EVERY, CycleLogger, LogLost
+from hil.log.interface import LogLost
+from hil.log.logger import CHECK_EVERY, CycleLogger
 from hil.log.mcapio import LogError, PartialLogWarning, read_log
 from hil.log.record import FLAG_STOPPING, new_record
 from tests.test_run_e2e import HIL, hil, inspect

@@ -17,6 +17,7 @@ from hil.runtime.safety import (
     TRIP_SATURATED,
     TRIP_SPEED,
     TRIP_TRACKING,
+    SafetyLimits,
     SafetyMonitor,
     TorqueShaper,
     Trip,
@@ -51,7 +52,7 @@ def test_slew_reaches_target_in_the_expected_number_of_cycles():
 
 
 def test_monitor_trips():
-    m = SafetyMonitor(CONFIG)
+    m = SafetyMonitor(SafetyLimits.of(CONFIG))
     assert m.check_joint(0, 0.0, 0.0, 0) is None
     assert m.check_joint(0, 3.0, 0.0, 0).kind == TRIP_POSITION
     assert m.check_joint(1, 0.0, 3.5, 0).kind == TRIP_SPEED
@@ -67,7 +68,7 @@ def test_monitor_trips():
 
 
 def monitor(*sets: str) -> SafetyMonitor:
-    m = SafetyMonitor(load_config(sets=list(sets)))
+    m = SafetyMonitor(SafetyLimits.of(load_config(sets=list(sets))))
     m.reset_control()
     return m
 

@@ -26,7 +26,7 @@ from drivers import protocol
 from drivers.frames import DIR_RX, DIR_TX
 from hil.log.mcapio import read_log
 from hil.log.record import FLAG_STOPPING
-from hil.runtime.safety import SafetyMonitor
+from hil.runtime.safety import SafetyLimits, SafetyMonitor
 
 CONFIG = load_config()
 RAMP = CONFIG.loop.stop_ramp_cycles
@@ -221,7 +221,7 @@ def tripped_joint(detail: str) -> int:
 def replayed_trip(records: np.ndarray, *sets: str):
     """(cycle, trip) of a fresh SafetyMonitor fed the logged cycles as the loop feeds it: the
     tracking error, the controller's wish and the torque in force (sent the cycle before)."""
-    monitor = SafetyMonitor(load_config(sets=list(sets)))
+    monitor = SafetyMonitor(SafetyLimits.of(load_config(sets=list(sets))))
     monitor.reset_control()
     e, want = records["e"].tolist(), records["tau_ctrl"].tolist()
     sent = [[0.0, 0.0], *records["tau_cmd"].tolist()]

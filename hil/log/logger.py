@@ -35,6 +35,7 @@ from configs import Config, to_dict
 from hil.log import arm3d, livefeed, logfile
 from hil.log import channels as ch
 from hil.log.boot import WriterBoot
+from hil.log.interface import LogLost
 from hil.log.logfile import LogFile
 from hil.log.record import CYCLE_DTYPE
 from hil.log.ring import Ring
@@ -44,15 +45,6 @@ CLOSE_TIMEOUT_S = 30.0  # close() waits at most this long for the writer to fini
 CHECK_EVERY = 100      # records between two looks at the writer (0.1 s at 1 kHz): cheap and bounded
 WRITER_STALL_S = 5.0   # a writer that takes nothing from a non-empty ring for this long is stuck
                        # (the default rings hold ~16 s, so nothing is dropped before it counts)
-
-
-class LogLost(Exception):
-    """The writer died, failed or stalled during the run: the log ends early; the message names
-    the cause and says how much of the run the log keeps. `k`: the cycle whose record found it."""
-
-    def __init__(self, message: str, k: int) -> None:
-        super().__init__(message)
-        self.k = k
 
 
 @dataclass(frozen=True)
@@ -67,7 +59,8 @@ class RingSizes:
 
 
 class CycleLogger:
-    """What the loop calls: cheap, never blocking (unless asked to), counting what it drops.
+    """The `hil.log.interface.Logger` of a run: cheap, never blocking (unless asked to),
+    counting what it drops.
 
     `blocking=True` makes `record()` wait for room instead of dropping: right for lockstep
     pacing, where there is no deadline and a complete log matters more than speed.

@@ -24,7 +24,7 @@ from controller.base import Controller, Samples
 from controller.kinematics import forward
 from controller.trajectory import JointReference
 from drivers.hardware import JointHardware
-from hil.log.logger import LogLost
+from hil.log.interface import Logger, LogLost
 from hil.log.record import (
     CYCLE_DTYPE,
     EVENT_CONTROL_START,
@@ -37,9 +37,30 @@ from hil.log.record import (
     control_start_detail,
 )
 from hil.runtime.pacing import LockstepPacer, RealtimePacer
-from hil.runtime.safety import SafetyMonitor, TorqueShaper, Trip
+from hil.runtime.safety import SafetyLimits, SafetyMonitor, TorqueShaper, Trip
 
 TRIP_LOG_LOST = "log_lost"  # the log writer died, failed or stalled: a run without its log stops
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """What the loop is told, gathered once where the run is assembled (`of`): its period and
+    length in cycles, how often the NN weights are logged, the arm's link lengths (the
+    record's Cartesian position), the progress bar, and the safety limits."""
+
+    period_s: float
+    cycles: int         # loop.duration_s in periods, the approach included
+    weights_every: int  # log.weights_every: cycles between two weights records
+    l1_m: float
+    l2_m: float
+    progress: bool      # the bar on stderr
+    limits: SafetyLimits
+
+    @classmethod
+    def of(cls, config: Config) -> LoopSettings:
+        loop = config.loop
+        return cls(loop.period_s, round(loop.duration_s / loop.period_s), config.log.weights_every,
+                   config.robot.l1_m, config.robot.l2_m, loop.progress, SafetyLimits.of(config))
 
 
 @dataclass
@@ -60,34 +81,32 @@ class ControlLoop:
 
     def __init__(
         self,
-        config: Config,
+        settings: LoopSettings,
         hardware: JointHardware,
         controller: Controller,
         reference: JointReference,
         pacer: LockstepPacer | RealtimePacer,
-        logger,
+        logger: Logger,
         torque_off: bool = False,
-        progress: bool = False,
     ) -> None:
-        self.config = config
         self.hardware = hardware
         self.controller = controller
         self.reference = reference
         self.pacer = pacer
         self.logger = logger
         self.torque_off = torque_off
-        self.progress = progress
-        self.period = config.loop.period_s
-        self.cycles_wanted = round(config.loop.duration_s / self.period)
-        self.weights_every = config.log.weights_every
-        self.bitrate = float(config.bus.bitrate)
-        self.l1, self.l2 = config.robot.l1_m, config.robot.l2_m
-        self.safety = SafetyMonitor(config)
+        self.progress = settings.progress
+        self.period = settings.period_s
+        self.cycles_wanted = settings.cycles
+        self.weights_every = settings.weights_every
+        self.l1, self.l2 = settings.l1_m, settings.l2_m
+        limits = settings.limits
+        self.safety = SafetyMonitor(limits)
         state = hardware.state
         # The controller reads the hardware's own arrays, loaned as they are (nothing is copied).
         self.samples = Samples()
         self.samples.kind, self.samples.age = state.kind, state.age
-        self.shaper = TorqueShaper(config.safety.torque_limit_nm, config.safety.torque_slew_nm_per_cycle)
+        self.shaper = TorqueShaper(limits.safety.torque_limit_nm, limits.safety.torque_slew_nm_per_cycle)
         self.stats = LoopStats()
         self.stop_signal: int | None = None
         # preallocated state of the cycle (q and the torque in force are the hardware's)
@@ -99,7 +118,6 @@ class ControlLoop:
         self.rec_buf = bytearray(RECORD_SIZE)
         self.rec = np.frombuffer(self.rec_buf, dtype=CYCLE_DTYPE).reshape(())
         self.pack_into = RECORD_STRUCT.pack_into
-        self.load_per_bit = 1.0 / (self.bitrate * self.period)
         self.prev_t0 = 0
         self.next_k = 0  # the k after the last record written: the stop ramp's first
 
@@ -260,7 +278,7 @@ class ControlLoop:
             x, y, x_ref, y_ref, *self.controller.internals.tolist(),
             k, t_mono,
             jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, sync_to_sync_ns * 1e-3,
-            state.bus_bits * self.load_per_bit,
+            self.hardware.bus_load,
             missed[0], missed[1], sw[0], sw[1], overrun if overrun < U16_MAX else U16_MAX, flags,
             kind0 | (kind1 << 2),
         )

@@ -40,10 +40,11 @@ from drivers.hardware import JointHardware
 from drivers.protocol import JointScaling, ProtocolIds
 from hil.log import logfile
 from hil.log.boot import WriterBoot, take_early
+from hil.log.interface import Logger
 from hil.log.logfile import LogFile
 from hil.log.logger import CycleLogger
 from hil.log.mcapio import special_file
-from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopStats
+from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopSettings, LoopStats
 from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
 from hil.runtime.safety import TRIP_BUS_DOWN, TRIP_ENCODER_TIMEOUT, Trip
 
@@ -129,7 +130,7 @@ class Assembly:
 
     config: Config
     bus: can.BusABC
-    logger: Any
+    logger: Logger
     hardware: JointHardware
     loop: ControlLoop
     log: Path | None
@@ -165,6 +166,7 @@ def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | Realt
                          master_heartbeat_ms=float(proto.master_heartbeat_ms),
                          recv_timeout_s=loop.recv_timeout_s,
                          sync_clock=lockstep or emulated, simulated_bus=emulated,
+                         bitrate_bps=float(config.bus.bitrate),
                          pace=None if lockstep else pace, on_frame=on_frame)
 
 
@@ -220,7 +222,7 @@ def _start_logger(config: Config, log: LogFile, controller: Any, metadata: dict 
 @contextmanager
 def assemble(config: Config, *, metadata: dict | None = None, config_text: str = "",
              torque_off: bool = False, bus: can.BusABC | None = None,
-             logger: Any = None) -> Iterator[Assembly]:
+             logger: Logger | None = None) -> Iterator[Assembly]:
     """Build a run: controller, reference, bus, logger, the joints' hardware, control loop. The
     logger (with `summary`) and the bus are closed on every way out, an exception included.
 
@@ -270,8 +272,8 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
             pacer = make_pacer(config.loop)
             hardware = build_hardware(config, bus, pacer,
                                       logger.frame_sink if config.log.raw_frames else None)
-            loop = ControlLoop(config, hardware, controller, reference, pacer, logger,
-                               torque_off=torque_off, progress=config.loop.progress)
+            loop = ControlLoop(LoopSettings.of(config), hardware, controller, reference, pacer,
+                               logger, torque_off=torque_off)
             assembly = Assembly(config, bus, logger, hardware, loop, path)
             yield assembly
         finally:
@@ -375,7 +377,7 @@ def run(config: Config, config_text: str = "", argv: Sequence[str] = (), torque_
     return summary
 
 
-def bring_up_and_run(config: Config, bridge: ControlLoop, logger) -> LoopStats:
+def bring_up_and_run(config: Config, bridge: ControlLoop, logger: Logger) -> LoopStats:
     """Drives configured (NMT, SDO) and activated (the CiA 402 enable sequence), a settled start
     pose inside the limits, then the control loop; a failure is a trip (the caller's safe stop
     follows). A signal during the start-up ends its wait within STOP_CHECK_S, whatever the
@@ -395,7 +397,7 @@ def bring_up_and_run(config: Config, bridge: ControlLoop, logger) -> LoopStats:
         link.stop_requested = None  # the safe stop's cycles run to their end
 
 
-def _bring_up(config: Config, bridge: ControlLoop, logger) -> LoopStats:
+def _bring_up(config: Config, bridge: ControlLoop, logger: Logger) -> LoopStats:
     timeout = config.loop.startup_timeout_s
     hardware, torque_off = bridge.hardware, bridge.torque_off
     try:

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 from configs import Config
+from configs.schema import SafetyConfig
 from drivers.hardware import Cia402State, JointState
 
 # Trip reasons (event kinds in the log).
@@ -39,6 +40,34 @@ class Trip:
 
     kind: str
     detail: str
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """What the safety checks are told, gathered once from four sections where the run is
+    assembled: the monitor's own section (safety.*), the joints' position window (its margin
+    applied) and speed limits, the loop's period and trip counts, the drives' heartbeat
+    timeout."""
+
+    safety: SafetyConfig
+    low_rad: tuple[float, float]   # the joints' position window, narrowed by the margin
+    high_rad: tuple[float, float]
+    speed_rad_s: tuple[float, float]
+    period_s: float
+    missed_frames_trip: int        # loop.*: cycles in a row without an encoder frame, overruns
+    overruns_trip: int
+    heartbeat_timeout_s: float     # protocol.heartbeat_timeout_ms
+
+    @classmethod
+    def of(cls, config: Config) -> SafetyLimits:
+        margin = config.safety.position_margin_rad
+        j1, j2 = config.joints
+        return cls(config.safety,
+                   (j1.position_limit_rad[0] + margin, j2.position_limit_rad[0] + margin),
+                   (j1.position_limit_rad[1] - margin, j2.position_limit_rad[1] - margin),
+                   (j1.speed_limit_rad_s, j2.speed_limit_rad_s),
+                   config.loop.period_s, config.loop.missed_frames_trip, config.loop.overruns_trip,
+                   config.protocol.heartbeat_timeout_ms * 1e-3)
 
 
 class TorqueShaper:
@@ -145,18 +174,15 @@ class SafetyMonitor:
     starts it afresh.
     """
 
-    def __init__(self, config: Config) -> None:
-        """The limits of a whole run: safety.*, the joints' limits, the loop's trip counts and
-        the drives' heartbeat timeout."""
-        safety, loop = config.safety, config.loop
-        margin = safety.position_margin_rad
-        self.low = [j.position_limit_rad[0] + margin for j in config.joints]
-        self.high = [j.position_limit_rad[1] - margin for j in config.joints]
-        self.speed = [j.speed_limit_rad_s for j in config.joints]
-        self.period = loop.period_s
-        self.missed_trip = loop.missed_frames_trip
-        self.overruns_trip = loop.overruns_trip
-        self.heartbeat_timeout = config.protocol.heartbeat_timeout_ms * 1e-3
+    def __init__(self, limits: SafetyLimits) -> None:
+        safety = limits.safety
+        self.low = list(limits.low_rad)
+        self.high = list(limits.high_rad)
+        self.speed = list(limits.speed_rad_s)
+        self.period = limits.period_s
+        self.missed_trip = limits.missed_frames_trip
+        self.overruns_trip = limits.overruns_trip
+        self.heartbeat_timeout = limits.heartbeat_timeout_s
         # windows in seconds in the config (validated >= one period), in cycles here
         saturation = round(safety.saturation_trip_s / self.period)
         window = round(safety.oscillation_window_s / self.period)
