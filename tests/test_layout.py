@@ -18,8 +18,11 @@ FORBIDDEN = [
     ("numeric", "hil"), ("numeric", "drivers"), ("numeric", "controller"),
     ("configs", "hil"), ("configs", "drivers"), ("configs", "controller"), ("configs", "numeric"),
     ("hil.log", "hil.runtime"), ("hil.log", "hil.offline"),
-    # the writer process's code knows nothing of the loop's side that feeds it
-    ("hil.log.writer", "hil.log.logger"),
+    # the writer process's code knows nothing of the loop's side that feeds it; the loop knows
+    # the logger by its contract (hil.log.interface), which names no implementation
+    ("hil.log.writer", "hil.log.logger"), ("hil.runtime.loop", "hil.log.logger"),
+    ("hil.runtime.loop", "hil.log.writer"), ("hil.log.interface", "hil.log.logger"),
+    ("hil.log.interface", "hil.log.writer"),
     ("hil.offline", "hil.runtime"),
     ("hil.runtime", "hil.offline"),
     # hil.sweep runs points through hil.runtime.run's API and reads them with hil.offline.summary
@@ -29,6 +32,11 @@ FORBIDDEN = [
     # the executors implement hil.sweep.executor's contract; hil.sweep.executors picks one
     ("hil.sweep.executor", "hil.sweep.local"), ("hil.sweep.executor", "hil.sweep.cluster"),
     ("hil.sweep.executor", "hil.sweep.executors"),
+    # hil.tune runs its trials on hil.sweep's engine; only the CLI imports it
+    ("hil.tune", "hil.runtime"), ("hil.tune", "hil.log"), ("hil.tune", "hil.offline"),
+    ("hil.tune", "hil.live"), ("hil.tune", "drivers"), ("hil.tune", "controller"),
+    ("hil.runtime", "hil.tune"), ("hil.log", "hil.tune"), ("hil.offline", "hil.tune"),
+    ("hil.sweep", "hil.tune"), ("hil.live", "hil.tune"),
     # hil.live serves whatever channels it is given (hil.log.livefeed feeds it)
     ("hil.live", "hil.log"), ("hil.live", "hil.runtime"), ("hil.live", "hil.offline"),
     ("hil.live", "hil.sweep"), ("hil.live", "drivers"), ("hil.live", "controller"),
@@ -82,6 +90,28 @@ def test_the_rule_checker_sees_a_broken_import(tmp_path: Path) -> None:
     bad = tmp_path / "bad.py"
     bad.write_text("def f():\n    from hil.runtime.loop import ControlLoop\n")
     assert any(within(n, "hil.runtime") for n in imports_of(bad))
+
+
+# What the shipped packages may take from the mcap library: its documented API (mcap.dev's
+# reference), never the helpers below it (stream_reader's, writer's module constants): they
+# carry no promise from one release to the next, and the pin is open above.
+MCAP_DOCUMENTED_MODULES = ("mcap.reader", "mcap.records", "mcap.opcode", "mcap.exceptions",
+                           "mcap.well_known", "mcap.decoder", "mcap.summary")
+MCAP_DOCUMENTED_NAMES = {
+    "mcap", "mcap.data_stream", "mcap.data_stream.ReadDataStream", "mcap.writer", "mcap.writer.Writer",
+    "mcap.writer.CompressionType", "mcap.writer.IndexType", "mcap.stream_reader",
+    "mcap.stream_reader.StreamReader",
+}
+
+
+def documented_mcap(name: str) -> bool:
+    return name in MCAP_DOCUMENTED_NAMES or any(within(name, m) for m in MCAP_DOCUMENTED_MODULES)
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_only_the_mcap_librarys_documented_api_is_used(path: Path) -> None:
+    private = sorted(n for n in imports_of(path) if within(n, "mcap") and not documented_mcap(n))
+    assert not private, private
 
 
 # The loop works in SI units and CiA 402 states (drivers.hardware): statusword and controlword

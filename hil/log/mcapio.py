@@ -11,11 +11,13 @@ attachment failing its CRC) is passed over and named, so what follows it is stil
 damage that hides where the next record starts is passed over up to the next intact chunk,
 compressed or not.
 
-It is built on the library's own pieces (`Opcode`, the record classes' `read`, its chunk
-decompression and CRC check) but not on `StreamReader`: that one parses every
-MessageIndex record entry by entry in Python (771k entries in a 10-minute log, +1.1 s on a
-~1.6 s read) although a reader in file order never needs them, and it cannot say where a
-torn record starts.
+It is built on the library's documented API only (`Opcode`, the record classes and their
+`read` from a `ReadDataStream`, the `Writer`); the file's magic and the chunk's
+decompression and CRC check follow the MCAP specification here, not the library's
+undocumented helpers, which carry no promise from one release to the next. Not on
+`StreamReader`: that one parses every MessageIndex record entry by entry in Python (771k
+entries in a 10-minute log, +1.1 s on a ~1.6 s read) although a reader in file order never
+needs them, and it cannot say where a torn record starts.
 """
 
 from __future__ import annotations
@@ -42,8 +44,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, Footer, Metadata, Schema
-from mcap.stream_reader import MAGIC_SIZE, CRCValidationError
-from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
+from mcap.writer import CompressionType, Writer
 from zstandard import ZstdError
 
 from configs.schema import MAX_CHUNK_SIZE
@@ -173,6 +174,8 @@ class LogWriter:
 # ---------------------------------------------------------------------------------------
 # Reading
 
+MAGIC = b"\x89MCAP0\r\n"  # the specification's magic, at the start and the end of every file
+MAGIC_SIZE = len(MAGIC)
 MSG_HEAD = struct.Struct("<HIQQ")    # a message record's header: channel id, sequence, log_time, publish_time
 _RECORD_HEAD = struct.Struct("<BQ")  # every MCAP record: opcode, length of its body
 
@@ -253,7 +256,8 @@ def _chunk_records(body: memoryview) -> bytes:
     if len(data) != size:
         raise ValueError(f"decompresses to more or less than the {size} bytes it claims")
     if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise CRCValidationError(chunk.uncompressed_crc, zlib.crc32(data), chunk)
+        raise ValueError(f"crc validation failed in Chunk, expected: {chunk.uncompressed_crc}, "
+                         f"calculated: {zlib.crc32(data)}")
     return data
 
 
@@ -328,7 +332,7 @@ def walk(path: Path, res: WalkResult) -> Iterator[RawChunk]:
             raise LogError(f"{path}: cannot read ({err.strerror})") from None
         buf = memoryview(mm)
         try:
-            if bytes(buf[:MAGIC_SIZE]) != MCAP0_MAGIC:
+            if bytes(buf[:MAGIC_SIZE]) != MAGIC:
                 raise LogError(f"{path}: not an MCAP file")
             yield from _walk_records(buf, res)
         finally:
@@ -339,7 +343,7 @@ def walk(path: Path, res: WalkResult) -> Iterator[RawChunk]:
 def _finished(buf: memoryview) -> bool:
     """Does the file end as a finished MCAP does: a footer record, then the magic."""
     n = len(buf)
-    if n < 2 * MAGIC_SIZE + _FOOTER_RECORD or bytes(buf[n - MAGIC_SIZE:]) != MCAP0_MAGIC:
+    if n < 2 * MAGIC_SIZE + _FOOTER_RECORD or bytes(buf[n - MAGIC_SIZE:]) != MAGIC:
         return False
     return _RECORD_HEAD.unpack_from(buf, n - MAGIC_SIZE - _FOOTER_RECORD) == (Opcode.FOOTER, 20)
 
@@ -469,7 +473,7 @@ def _footer(buf: memoryview, end: int, res: WalkResult) -> None:
     """The walk's end at a footer that ends at `end`: complete only when the closing magic
     follows and nothing after it (a file two runs wrote at once held one log, then the
     other's bytes: those are named, not passed over in silence)."""
-    closed = bytes(buf[end:end + MAGIC_SIZE]) == MCAP0_MAGIC
+    closed = bytes(buf[end:end + MAGIC_SIZE]) == MAGIC
     res.good_bytes = end + MAGIC_SIZE if closed else end
     res.after_footer = len(buf) - res.good_bytes if closed else 0
     res.complete = closed and not res.after_footer
