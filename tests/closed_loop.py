@@ -113,3 +113,17 @@ def run(cfg: Config, duration_s: float | None = None, controller: Controller | N
             wmax[k] = np.max(np.abs(w_now))
         plant.step(active, period)
     return Run(t=np.arange(n) * period, weights=wmax, controller=ctrl, **out)
+
+
+LAP_CYCLES = 10_000  # one lap of the ellipse at 1 kHz
+APPROACH = 2_000  # the approach before the first lap
+
+
+def last_lap_um(r, lost: frozenset[tuple[int, int]] = frozenset()) -> float:
+    """RMS Cartesian error of the second lap, [12 s, 22 s), over the cycles with a measurement."""
+    err = r.cartesian_error()
+    keep = np.ones(err.size, dtype=bool)
+    for k, _ in lost:
+        keep[k] = False
+    lap = slice(APPROACH + LAP_CYCLES, APPROACH + 2 * LAP_CYCLES)
+    return float(np.sqrt(np.mean(err[lap][keep[lap]] ** 2))) * 1e6

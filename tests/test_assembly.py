@@ -1,5 +1,6 @@
-"""One place assembles a run (hil.runtime.run.assemble): the bus and the logger are closed on
-every way out, and `run(config)` is the Python API of `hil run`."""
+"""hil/runtime/run.py (assemble, run): one place assembles a run (hil.runtime.run.assemble): the
+bus and the logger are closed on every way out, and `run(config)` is the Python API of `hil
+run`."""
 
 from __future__ import annotations
 

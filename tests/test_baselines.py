@@ -1,7 +1,7 @@
-"""The practitioner's baselines, PID with nominal feedforward and computed torque: their tuning
-follows the documented procedure, they converge, are deterministic, are CLI choices, and
-`hil replay` reproduces their logged torques. Their coasting on stale samples is tested with
-PID's in tests/test_sensor_faults.py."""
+"""controller/pid.py and controller/computed_torque.py: the practitioner's baselines, PID with
+nominal feedforward and computed torque: their tuning follows the documented procedure, they
+converge, are deterministic, are CLI choices, and `hil replay` reproduces their logged torques.
+Their coasting on stale samples is tested with PID's in tests/test_sensor_faults.py."""
 
 from __future__ import annotations
 
@@ -13,10 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from closed_loop import config, run
+from closed_loop import config, last_lap_um, run
 from hypothesis import given
 from hypothesis import strategies as st
-from test_sensor_faults import last_lap_um
 
 from configs import CONTROLLERS
 from controller import nominal

@@ -1,5 +1,6 @@
-"""Smoke test of the benchmark suite: `python -m bench.run_all --quick` runs every part and
-writes a report with every section. Behaviour only: no timing thresholds (docs/design.md §10)."""
+"""bench/run_all.py: smoke test of the benchmark suite: `python -m bench.run_all --quick` runs
+every part and writes a report with every section. Behaviour only: no timing thresholds
+(docs/design.md §10)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Bus arithmetic (drivers/bustiming.py) and bus opening with role filters (drivers/bus.py)."""
+"""drivers/bustiming.py and drivers/bus.py: bus arithmetic, and bus opening with role filters."""
 
 from __future__ import annotations
 

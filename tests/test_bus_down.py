@@ -1,6 +1,6 @@
-"""The bus going away mid-run (`ip link set can0 down`, the adapter unplugged, the socket
-closed, a transmit queue that never drains): a safe stop named `bus_down`, with the cycle
-numbers right everywhere — the summary's cycles are the log's control records, the stop
+"""`hil run`: the bus going away mid-run (`ip link set can0 down`, the adapter unplugged, the
+socket closed, a transmit queue that never drains): a safe stop named `bus_down`, with the
+cycle numbers right everywhere — the summary's cycles are the log's control records, the stop
 ramp's records continue k after the last of them, the events are stamped at that k.
 
 On the embedded bus through a real path: the sr800sim interface raises python-can's

@@ -1,6 +1,7 @@
-"""A second master on the bus: before it sends anything, the bridge listens, and refuses
-(exit 1, one line, no frame sent, no log file) when it hears another master's SYNC,
-heartbeat, NMT, RPDO or SDO, or drives already operational.
+"""drivers/busowner.py through `hil run` and `hil doctor`: a second master on the bus: before it
+sends anything, the bridge listens, and refuses (exit 1, one line, no frame sent, no log file)
+when it hears another master's SYNC, heartbeat, NMT, RPDO or SDO, or drives already
+operational.
 
 The other master here is the `canopen` package's Network on python-can's `virtual`
 interface (a third-party master), and `hil emulate`'s drives left operational by a master

@@ -1,124 +1,53 @@
-"""A third-party CANopen master (the `canopen` package) drives the emulated SR-800 over sr800sim.
-
-Its Notifier thread receives while this thread sends: the plugin has to be thread-safe and
-wake a blocked recv(). No knowledge of the emulator's internals is used, only CiA 301/402.
-"""
+"""drivers/canopen_master.py (DriveLink): DriveLink.handle takes any frame a bus can deliver: it
+books it or counts it, never raises."""
 
 from __future__ import annotations
 
-import struct
-import threading
-import time
-
 import can
-import canopen
-import pytest
-from design_map import design_mapped
+from hypothesis import given
+from hypothesis import strategies as st
 
-from drivers import cia402, protocol
-
-
-def eventually(predicate, timeout_s: float = 5.0) -> bool:
-    """Poll a condition another thread makes true (no timing is asserted)."""
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.001)
-    return True
+from drivers.canopen_master import DriveLink
+from drivers.protocol import ProtocolIds
 
 
-@pytest.fixture
-def network():
-    bus = can.Bus(interface="sr800sim", channel="sr800", config=design_mapped())
-    net = canopen.Network(bus)
-    net.NOTIFIER_CYCLE = 0.05  # a quick disconnect
-    net.connect()
-    yield net
-    net.disconnect()
+def make_link() -> DriveLink:
+    # handle() never touches the bus: a python-can virtual bus stands for one
+    return DriveLink(can.Bus(interface="virtual", channel="test-drives"), ProtocolIds())
 
 
-class Encoders:
-    """The latest TPDO1 of each node, and an event per SYNC once both arrived."""
-
-    def __init__(self, net: canopen.Network, nodes: tuple[int, ...]) -> None:
-        self.latest: dict[int, tuple[int, int, int]] = {}
-        self.pending: set[int] = set()
-        self.nodes = nodes
-        self.both = threading.Event()
-        self.lock = threading.Lock()
-        for node in nodes:
-            net.subscribe(0x180 + node, self.on_tpdo)
-
-    def on_tpdo(self, cob_id: int, data: bytearray, timestamp: float) -> None:
-        with self.lock:
-            self.latest[cob_id - 0x180] = struct.unpack("<Hih", bytes(data))
-            self.pending.discard(cob_id - 0x180)
-            if not self.pending:
-                self.both.set()
-
-    def cycle(self, net: canopen.Network, controlword: int, torques: dict[int, int]) -> dict:
-        """SYNC, wait for every encoder frame, then send the torque frames for the next SYNC."""
-        with self.lock:
-            self.pending = set(self.nodes)
-            self.both.clear()
-        net.sync.transmit()
-        assert self.both.wait(5.0), "no encoder frames after SYNC"
-        for node in self.nodes:
-            net.send_message(0x200 + node, struct.pack("<Hh", controlword, torques.get(node, 0)))
-        return dict(self.latest)
+@st.composite
+def frames(draw) -> can.Message:
+    fd = draw(st.booleans())
+    extended = draw(st.booleans())
+    data = draw(st.binary(max_size=64 if fd else 8))
+    can_id = draw(st.integers(0, 0x1FFFFFFF if extended else 0x7FF))
+    return can.Message(arbitration_id=can_id, data=data, is_fd=fd, is_extended_id=extended,
+                       is_remote_frame=draw(st.booleans()) and not fd,
+                       is_error_frame=draw(st.booleans()), check=False)
 
 
-def test_canopen_master_enables_cst_and_moves_both_joints(network):
-    nodes = {n: network.add_node(canopen.RemoteNode(n, canopen.ObjectDictionary())) for n in (1, 2)}
-    booted = {n: threading.Event() for n in nodes}
+@given(st.lists(frames(), max_size=20))
+def test_any_frame_is_booked_or_counted(msgs: list[can.Message]) -> None:
+    link = make_link()
+    try:
+        for msg in msgs:
+            before = sum(link.counters.as_dict().values())
+            fresh = link.handle(msg)
+            counted = sum(link.counters.as_dict().values()) - before
+            assert fresh in (0, 1, 2)
+            assert counted <= 1
+    finally:
+        link.bus.shutdown()
 
-    def on_heartbeat(cob_id: int, data: bytearray, timestamp: float) -> None:
-        if data[0] == protocol.HB_BOOTUP:
-            booted[cob_id - 0x700].set()
 
-    for n in nodes:  # (the emulator answers at once: listen before asking)
-        network.subscribe(0x700 + n, on_heartbeat)
-    network.nmt.state = "RESET COMMUNICATION"
-    for n, node in nodes.items():
-        assert booted[n].wait(5.0), f"no boot-up from node {n}"
-        assert struct.unpack("<I", node.sdo.upload(0x1000, 0))[0] & 0xFFFF == 402  # a CiA 402 device
-        with pytest.raises(canopen.SdoAbortedError) as err:
-            node.sdo.download(0x6060, 0, struct.pack("<b", 1))  # profile position: refused
-        assert err.value.code == protocol.SDO_ABORT_VALUE_RANGE
-        with pytest.raises(canopen.SdoAbortedError) as err:
-            node.sdo.upload(0x2100, 0)
-        assert err.value.code == protocol.SDO_ABORT_NO_OBJECT
-        node.sdo.download(0x6060, 0, struct.pack("<b", cia402.MODE_CST))
-        assert struct.unpack("<b", node.sdo.upload(0x6061, 0))[0] == cia402.MODE_CST
-        node.sdo.download(0x1017, 0, struct.pack("<H", 50))
-    network.nmt.send_command(protocol.NMT_START)
-    for node in nodes.values():  # the state-change heartbeat, seen by canopen's NMT master
-        assert eventually(lambda node=node: node.nmt.state == "OPERATIONAL")
-
-    encoders = Encoders(network, (1, 2))
-    for controlword in (cia402.CW_SHUTDOWN, cia402.CW_SWITCH_ON, cia402.CW_ENABLE_OPERATION):
-        encoders.cycle(network, controlword, {})
-    start = encoders.cycle(network, cia402.CW_ENABLE_OPERATION, {1: 300, 2: -300})
-    assert all(cia402.state_of(start[n][0]) is cia402.OPERATION_ENABLED for n in (1, 2))
-    for node in nodes.values():
-        statusword = struct.unpack("<H", node.sdo.upload(0x6041, 0))[0]
-        assert cia402.state_of(statusword) is cia402.OPERATION_ENABLED
-    for _ in range(200):
-        last = encoders.cycle(network, cia402.CW_ENABLE_OPERATION, {1: 300, 2: -300})
-    assert last[1][2] == 300 and last[2][2] == -300  # torque actual
-    assert last[1][1] > start[1][1] + 100  # joint 1 turned positive, joint 2 negative (counts)
-    assert last[2][1] < start[2][1] - 100
-    torque_actual = struct.unpack("<h", nodes[1].sdo.upload(0x6077, 0))[0]
-    assert torque_actual == 300
-
-    # The master goes quiet. The next SYNC applies its last RPDO1; after protocol.rpdo_loss_syncs
-    # more SYNCs without one the drive lets go.
-    emcy: list[int] = []
-    network.subscribe(0x081, lambda cob, data, ts: emcy.append(struct.unpack("<H", bytes(data[:2]))[0]))
-    for _ in range(10):
-        network.sync.transmit()
-    assert struct.unpack("<h", nodes[1].sdo.upload(0x6077, 0))[0] == 300
-    network.sync.transmit()
-    assert struct.unpack("<h", nodes[1].sdo.upload(0x6077, 0))[0] == 0
-    assert eventually(lambda: emcy == [protocol.EMCY_RPDO_TIMEOUT])
+def test_an_fd_frame_on_an_encoder_id_is_malformed_not_a_crash() -> None:
+    link = make_link()
+    try:
+        tpdo1 = link.ids.tpdo1(link.drives[0].node)
+        assert link.handle(can.Message(arbitration_id=tpdo1, data=bytes(64), is_fd=True,
+                                       is_extended_id=False)) == 0
+        assert link.counters.malformed == 1
+        assert not link.drives[0].fresh
+    finally:
+        link.bus.shutdown()

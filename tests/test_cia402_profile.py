@@ -1,14 +1,14 @@
-"""CiA 402 in one table: the master's profile (drivers/cia402.py: decode, names, transitions,
-sequences) and the emulated drive's own spelling of it (drivers/sr800sim/power.py) held to it."""
+"""drivers/cia402.py and drivers/sr800sim/power.py: CiA 402 in one table, the master's profile
+(decode, names, transitions, sequences) and the emulated drive's own spelling of it held to it."""
 
 from __future__ import annotations
 
 import pytest
+from drive_rig import Rig
 
 from drivers import cia402
 from drivers.cia402 import Cia402State
 from drivers.sr800sim import power
-from tests.test_cia402 import Rig
 
 # The emulated drive's states as the master names them (the two numberings differ on purpose).
 EMULATED = {

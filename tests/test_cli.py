@@ -1,5 +1,6 @@
-"""The command line as a user meets it (issue 18): real `hil` processes (the console script and
-`python -m hil`), real logs, real signals and pipes. Exit codes, output formats, null metrics."""
+"""`hil` (hil/cli.py): the command line as a user meets it (issue 18): real `hil` processes (the
+console script and `python -m hil`), real logs, real signals and pipes. Exit codes, output
+formats, null metrics."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Config loading: defaults, profile, --set, and one-line errors naming the key."""
+"""configs/ (configs.load): config loading: defaults, profile, --set, and one-line errors naming
+the key."""
 
 from __future__ import annotations
 

@@ -1,20 +1,20 @@
-"""Damaged and foreign logs through every offline tool (issue 14): a real log from `hil run`,
-damaged byte by byte; MCAP files written by the mcap library as another program would;
-a FIFO and a pipe as LOG; outputs that are the input by another name. Each case ends in a
-clear result: exit 2 with one line, or the salvaged part with a warning naming what was
-skipped (exit 1). Never a traceback, a hang or a silent exit 0."""
+"""hil/offline/ and hil/log/mcapio.py: damaged and foreign logs through every offline tool (issue
+14): a real log from `hil run`, damaged byte by byte; MCAP files written by the mcap library as
+another program would; a FIFO and a pipe as LOG; outputs that are the input by another name.
+Each case ends in a clear result: exit 2 with one line, or the salvaged part with a warning
+naming what was skipped (exit 1). Never a traceback, a hang or a silent exit 0."""
 
 from __future__ import annotations
 
 import json
 import os
 import subprocess
-import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from damaged_logs import chunked_log, damage, damaged, hil, one_line_error
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -30,20 +30,6 @@ from hil.offline.plot import plot_log
 from hil.offline.recover import recover_log
 from hil.offline.replay import replay_log
 from hil.offline.summary import inspect_log, summarize_log
-
-HIL = [sys.executable, "-m", "hil.cli"]
-
-
-def hil(*args: str, stdin=None) -> subprocess.CompletedProcess:
-    return subprocess.run([*HIL, *args], capture_output=True, text=True, timeout=120, stdin=stdin)
-
-
-def chunked_log(path: Path, duration_s: float, chunk_size: int) -> Path:
-    """A real lockstep log from `hil run` at `path`, in chunks of chunk_size bytes."""
-    r = hil("run", "--no-progress", "--duration", str(duration_s), "--set", f"log.chunk_size={chunk_size}",
-            "--log", str(path))
-    assert r.returncode == 0, r.stderr
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -84,12 +70,6 @@ def flipped(src: Path, dst: Path, at: int, n: int = 8) -> Path:
     b[at:at + n] = bytes(x ^ 0xFF for x in b[at:at + n])
     dst.write_bytes(bytes(b))
     return dst
-
-
-def one_line_error(r: subprocess.CompletedProcess) -> str:
-    assert r.returncode == 2, (r.returncode, r.stderr)
-    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    return r.stderr
 
 
 # --- a damaged chunk ------------------------------------------------------------------------
@@ -258,31 +238,6 @@ TOOLS = {
 
 def run_tool(tool: str, path: Path, out_dir: Path) -> None:
     _run(lambda: TOOLS[tool](path, out_dir))
-
-
-damage = st.lists(
-    st.tuples(st.sampled_from(["flip", "zero", "random", "cut", "drop"]), st.floats(0, 1),
-              st.integers(1, 64), st.binary(min_size=64, max_size=64)),
-    min_size=1, max_size=3)
-
-
-def damaged(src: Path, damage: list, dst: Path) -> Path:
-    """`src` with each (kind, where, n, noise) of `damage` done to its bytes, written to dst."""
-    b = bytearray(src.read_bytes())
-    for kind, where, n, noise in damage:
-        at = int(where * (len(b) - 1))
-        if kind == "flip":
-            b[at:at + n] = bytes(x ^ 0xFF for x in b[at:at + n])
-        elif kind == "zero":
-            b[at:at + n] = bytes(len(b[at:at + n]))
-        elif kind == "random":
-            b[at:at + n] = noise[:len(b[at:at + n])]
-        elif kind == "cut":
-            del b[at:]
-        else:
-            del b[at:at + n]
-    dst.write_bytes(bytes(b))
-    return dst
 
 
 @pytest.fixture(scope="module")

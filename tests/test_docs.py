@@ -1,5 +1,6 @@
-"""The docs stand on their own: no tracked file points at notes outside the repository, and
-every "docs/design.md §N" a file cites is a section docs/design.md has."""
+"""docs/*.md and every tracked file: the docs stand on their own: no tracked file points at notes
+outside the repository, and every "docs/design.md §N" a file cites is a section docs/design.md
+has."""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
-"""DTSMNAC in the closed-loop harness (and once through `hil run`): accuracy, learning,
-boundedness, determinism, and one test per errata choice that fails if it is reversed."""
+"""controller/dtsmnac.py: DTSMNAC in the closed-loop harness (and once through `hil run`):
+accuracy, learning, boundedness, determinism, and one test per errata choice that fails if it
+is reversed."""
 
 from __future__ import annotations
 

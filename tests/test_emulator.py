@@ -1,4 +1,5 @@
-"""The emulator core (drivers/sr800sim/emulator.py), its python-can plugin (sr800sim) and its node loop."""
+"""drivers/sr800sim/emulator.py, bus.py and serve.py: the emulator core, its python-can plugin
+(sr800sim) and its node loop."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import can
 import pytest
 import yaml
 from design_map import design_mapped
+from emulator_frames import SYNC, drain, msg, ready, rpdos
 
 import configs
 from configs import Config
@@ -19,36 +21,6 @@ from drivers.sr800sim.plant import SR800Plant
 from drivers.sr800sim.serve import serve
 
 US = 1e-6
-
-
-def msg(cob: int, data: bytes) -> can.Message:
-    return can.Message(arbitration_id=cob, data=data, is_extended_id=False)
-
-
-SYNC = msg(0x080, b"\x01")
-
-
-def drain(emu: Emulator) -> list[tuple[float, int, bytes]]:
-    out = [(m.timestamp, m.arbitration_id, bytes(m.data)) for m in emu.outbox]
-    emu.outbox.clear()
-    return out
-
-
-def ready(emu: Emulator, torque: tuple[int, int] = (0, 0)) -> None:
-    """CST over SDO, NMT start, then shutdown / switch on / enable through RPDO1 + SYNC."""
-    for node in (1, 2):
-        emu.receive(msg(0x600 + node, protocol.encode_sdo_download(0x6060, 0, b"\x0a")))
-    emu.receive(msg(0x000, protocol.encode_nmt(protocol.NMT_START)))
-    for controlword in (cia402.CW_SHUTDOWN, cia402.CW_SWITCH_ON, cia402.CW_ENABLE_OPERATION):
-        emu.receive(SYNC)
-        rpdos(emu, controlword, torque)
-    emu.receive(SYNC)
-    assert all(cia402.state_of(d.statusword) is cia402.OPERATION_ENABLED for d in emu.drives)
-
-
-def rpdos(emu: Emulator, controlword: int, torque: tuple[int, int]) -> None:
-    emu.receive(msg(0x201, protocol.encode_rpdo1(controlword, torque[0])))
-    emu.receive(msg(0x202, protocol.encode_rpdo1(controlword, torque[1])))
 
 
 def counts(cfg: Config, plant: SR800Plant) -> tuple[int, int]:

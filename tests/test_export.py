@@ -11,6 +11,7 @@ import sys
 import can
 import numpy as np
 import pytest
+from synthetic_logs import records, write_log
 
 from configs import CONTROLLERS, to_dict
 from configs import load as load_config
@@ -21,7 +22,6 @@ from hil.log.channels import FRAME_DTYPE, METADATA_NAME
 from hil.log.mcapio import LogError, LogWriter
 from hil.log.record import FIELDS
 from hil.offline.export import INTERNALS_COLUMNS, RECORD_COLUMNS, csv_columns, export_log
-from tests.test_offline_tools import records, write_log
 
 DTSMNAC_HEADER = (
     "t_s,q1_rad,q2_rad,q_ref1_rad,q_ref2_rad,e1_rad,e2_rad,s1_rad,s2_rad,tau_ctrl1_Nm,tau_ctrl2_Nm,"

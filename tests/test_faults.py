@@ -1,14 +1,15 @@
-"""Fault injection (drivers/sr800sim/faults.py through the emulator): seeded, reproducible, counted."""
+"""drivers/sr800sim/faults.py: fault injection through the emulator, seeded, reproducible,
+counted."""
 
 from __future__ import annotations
 
 import pytest
 from design_map import design_mapped
+from emulator_frames import SYNC, drain, ready, rpdos
 
 from configs import Config, ConfigError
 from drivers import cia402, protocol
 from drivers.sr800sim.emulator import Emulator
-from tests.test_emulator import SYNC, drain, ready, rpdos
 
 US = 1e-6
 

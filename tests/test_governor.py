@@ -1,4 +1,4 @@
-"""The recovery governor (controller/governor.py): exact arithmetic alone, and in the closed loop
+"""controller/governor.py, the recovery governor: exact arithmetic alone, and in the closed loop
 the jolts it exists for, a payload picked up at moments the one-step law alone cannot take."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The joints' hardware interface (drivers.hardware.JointHardware): SI units in and out, the
+"""drivers/hardware.py (JointHardware), the joints' hardware interface: SI units in and out, the
 sample kinds, the drives' facts, the life cycle.
 
 The unit tests script the drives' side of the bus (each SYNC the master sends releases the

@@ -4,17 +4,17 @@ the loop has a deadline."""
 
 from __future__ import annotations
 
+import hil_runs
 import numpy as np
+from hil_runs import KEPT, finish, hil, last_line, start_run
 
 from configs import load as load_config
 from hil.log.mcapio import read_log
 from hil.runtime.run import run
-from tests import test_nothing_lost
-from tests.test_nothing_lost import KEPT, finish, last_line, start_run
-from tests.test_run_e2e import hil
 from tools.logdiff import differences
 
-tiny_disk = test_nothing_lost.tiny_disk  # the fixture: a 2 MB tmpfs
+tiny_disk = hil_runs.tiny_disk  # the fixture: a 2 MB tmpfs
+
 SETS = ["loop.duration_s=4", "loop.progress=false", "faults.drop_rate=0.01", "plant.encoder_noise_counts=1"]
 
 

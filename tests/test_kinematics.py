@@ -1,4 +1,5 @@
-"""Forward/inverse kinematics agree over the whole reachable workspace, both elbows."""
+"""controller/kinematics.py: forward/inverse kinematics agree over the whole reachable workspace,
+both elbows."""
 
 import math
 

@@ -1,5 +1,6 @@
-"""The one-way import rules of the layout (README, "Architecture in one page"), checked on
-every import statement of the shipped packages, function-local ones included."""
+"""The shipped packages' imports (hil, drivers, controller, numeric, configs): the one-way rules
+of the layout (README, "Architecture in one page"), checked on every import statement,
+function-local ones included."""
 
 from __future__ import annotations
 
@@ -97,6 +98,29 @@ def test_the_rule_checker_sees_a_broken_import(tmp_path: Path) -> None:
     bad.write_text("def f():\n    from hil.runtime.loop import ControlLoop\n")
     assert any(within(n, "hil.runtime") for n in imports_of(bad))
 
+
+
+# Test modules import helpers (tests/closed_loop.py, drive_rig.py, hil_runs.py, ...), never each
+# other: a rig shared from a test module is found only by who reads that module, and importing
+# it runs that module a second time under another name.
+TEST_MODULES = sorted((ROOT / "tests").rglob("test_*.py"))
+
+
+def imported_test_modules(path: Path) -> list[str]:
+    return sorted(n for n in imports_of(path) if any(part.startswith("test_") for part in n.split(".")))
+
+
+@pytest.mark.parametrize("path", TEST_MODULES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_test_module_imports_another(path: Path) -> None:
+    assert imported_test_modules(path) == []
+
+
+def test_the_test_import_checker_sees_each_way_of_importing_a_test_module(tmp_path: Path) -> None:
+    for line in ("from tests.test_emulator import SYNC", "import tests.test_emulator",
+                 "from tests import test_emulator", "from test_emulator import SYNC"):
+        bad = tmp_path / "test_bad.py"
+        bad.write_text(f"def f():\n    {line}\n")
+        assert imported_test_modules(bad), line
 
 # What the shipped packages may take from the mcap library: its documented API (mcap.dev's
 # reference), never the helpers below it (stream_reader's, writer's module constants): they

@@ -1,7 +1,8 @@
-"""What a log claims is checked against what a bridge log can hold (issue 27): a zstd bomb is
-refused before it is decompressed, in bounded memory; a log is complete only when it holds
-every record its writer's summary counts; `hil recover` writes only what `hil inspect` then
-accepts, and refuses (one line, exit 2, nothing left behind) an input with nothing to recover."""
+"""hil/log/mcapio.py, `hil inspect` and `hil recover`: what a log claims is checked against what a
+bridge log can hold (issue 27): a zstd bomb is refused before it is decompressed, in bounded
+memory; a log is complete only when it holds every record its writer's summary counts; `hil
+recover` writes only what `hil inspect` then accepts, and refuses (one line, exit 2, nothing
+left behind) an input with nothing to recover."""
 
 from __future__ import annotations
 
@@ -13,10 +14,10 @@ import warnings
 from pathlib import Path
 
 import pytest
+from damaged_logs import chunked_log, damage, damaged, hil, one_line_error
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
-from test_damaged_logs import chunked_log, damage, damaged, hil, one_line_error
 
 from configs import ConfigError
 from configs import load as load_config

@@ -1,4 +1,5 @@
-"""CycleLogger end to end: a real writer process, a real MCAP file, read back exactly."""
+"""hil/log/logger.py and hil/log/writer.py: CycleLogger end to end: a real writer process, a real
+MCAP file, read back exactly."""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
-"""Third-party decoding: every message of every channel decodes with the mcap library and
-mcap-ros2-support (cdr) or json, and the decoded values are the ones written."""
+"""hil/log/channels.py's encodings: third-party decoding: every message of every channel decodes
+with the mcap library and mcap-ros2-support (cdr) or json, and the decoded values are the ones
+written."""
 
 from __future__ import annotations
 

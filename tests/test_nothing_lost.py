@@ -1,12 +1,11 @@
-"""Nothing lost at run time (issue 14), with real processes, signals, files and a real tmpfs:
-a dead, failing or stalled log writer is a safe stop that says what the log keeps; fault
-delays deliver frames later in robot time; signals end a run in every phase; no shared
-memory outlives the run; the writer never runs code from the current directory."""
+"""`hil run`: nothing lost at run time (issue 14), with real processes, signals, files and a real
+tmpfs: a dead, failing or stalled log writer is a safe stop that says what the log keeps; fault
+delays deliver frames later in robot time; signals end a run in every phase; no shared memory
+outlives the run; the writer never runs code from the current directory."""
 
 from __future__ import annotations
 
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -16,8 +15,10 @@ import warnings
 from pathlib import Path
 
 import can
+import hil_runs
 import numpy as np
 import pytest
+from hil_runs import KEPT, finish, hil, inspect, last_line, start_run
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from log_writers import log_writers
@@ -34,15 +35,10 @@ from hil.log.interface import LogLost
 from hil.log.logger import CHECK_EVERY, CycleLogger
 from hil.log.mcapio import LogError, PartialLogWarning, read_log
 from hil.log.record import FLAG_STOPPING, new_record
-from tests.test_run_e2e import HIL, hil, inspect
+
+tiny_disk = hil_runs.tiny_disk  # the fixture: a 2 MB tmpfs
 
 ROOT = Path(__file__).resolve().parent.parent
-KEPT = re.compile(r"the log keeps at least the first (\d+) cycle records")
-
-
-def start_run(log: Path, *args: str, cwd: Path | None = None) -> subprocess.Popen:
-    return subprocess.Popen([*HIL, "run", "--no-progress", "--log", str(log), *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True, cwd=cwd)
 
 
 def wait_for_log(log: Path, size: int, proc: subprocess.Popen) -> None:
@@ -58,15 +54,6 @@ def writer_of(proc: subprocess.Popen) -> int:
     writers = log_writers(proc.pid)
     assert len(writers) == 1, writers
     return writers[0]
-
-
-def finish(proc: subprocess.Popen) -> tuple[int, str, str]:
-    out, err = proc.communicate(timeout=120)  # a hang guard, not a threshold
-    return proc.returncode, out, err
-
-
-def last_line(err: str) -> str:
-    return err.strip().splitlines()[-1]
 
 
 # --- the writer dies, fails or stalls -----------------------------------------------------------
@@ -118,17 +105,6 @@ def test_a_stopped_writer_is_noticed_as_stalled(tmp_path, monkeypatch):
             rec["k"] = k
             log.record(rec)
     assert log.close({})["error"] == log.lost
-
-
-@pytest.fixture
-def tiny_disk(tmp_path):
-    mnt = tmp_path / "tiny"
-    mnt.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2M", "tmpfs", str(mnt)],
-                      capture_output=True).returncode != 0:
-        pytest.skip("needs root to mount a tmpfs")
-    yield mnt
-    subprocess.run(["umount", "-l", str(mnt)], check=True)
 
 
 def test_a_full_disk_is_a_safe_stop_that_says_what_the_log_keeps(tiny_disk):

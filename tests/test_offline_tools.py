@@ -1,5 +1,6 @@
-"""Offline tools on synthetic logs with known answers: analysis, inspect, compare and recover
-of a torn file (plot: test_plot.py; export: test_export.py)."""
+"""hil/offline/ (analysis, summary, compare, recover): offline tools on synthetic logs with known
+answers: analysis, inspect, compare and recover of a torn file (plot: test_plot.py; export:
+test_export.py)."""
 
 from __future__ import annotations
 
@@ -9,59 +10,14 @@ import math
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from synthetic_logs import T0, records, write_log
 
-from configs import load as load_config
-from configs import to_dict
-from hil.log import channels as ch
-from hil.log.channels import FRAME_DTYPE, METADATA_NAME, robot_ns, weights_dtype
-from hil.log.mcapio import LogError, LogWriter, read_log
-from hil.log.record import CYCLE_DTYPE, FLAG_APPROACH, FLAG_STOPPING
+from hil.log.channels import FRAME_DTYPE, robot_ns, weights_dtype
+from hil.log.mcapio import LogError, read_log
+from hil.log.record import FLAG_STOPPING
 from hil.offline import analysis
 from hil.offline.recover import recover_log
 from hil.offline.summary import format_inspect, inspect_log
-
-T0 = 0.001
-
-
-def records(n: int, approach: int = 0, e=(0.01, -0.02), dxy=(0.003, 0.004)) -> np.ndarray:
-    r = np.zeros(n, CYCLE_DTYPE)
-    r["k"] = np.arange(n)
-    r["t"] = r["k"] * T0
-    r["e"] = e
-    r["xy_ref"] = np.stack([np.cos(r["t"]), np.sin(r["t"])], axis=1)
-    r["xy"] = r["xy_ref"] + dxy
-    r["tau_cmd"] = np.stack([np.linspace(-3, 2, n), np.full(n, 1.5)], axis=1)
-    r["compute_us"] = np.arange(n) % 100
-    r["cycle_us"] = 1000.0
-    r["bus_load"] = 0.5
-    r["flags"][:approach] = FLAG_APPROACH
-    r["e"][:approach] = (1.0, 1.0)  # huge approach error: must not count
-    return r
-
-
-def write_log(path, recs, frames=None, events=(), weights=None, summary=None, flush_every=0, config=None):
-    cfg = to_dict(config or load_config())
-    out = LogWriter(path, "zstd", 65536)
-    out.add_standard_channels(ch.LogShape(0 if weights is None else weights.dtype["w"].shape[0], True))
-    out.metadata(METADATA_NAME, {"config": cfg, "git_commit": "deadbee"})
-    out.attachment("config.yaml", "application/yaml", b"loop: {}\n")
-    step = flush_every or len(recs) or 1
-    for i in range(0, len(recs), step):
-        out.write(ch.CYCLE, recs[i:i + step])
-        out.write(ch.JOINT_STATES, recs[i:i + step][::10], ["j1", "j2"])
-        if flush_every:
-            out.flush()
-    if frames is not None:
-        out.write(ch.FRAMES, frames, 0)
-    out.write(ch.EVENTS, ch.event_slots(events))
-    if weights is not None:
-        out.write(ch.WEIGHTS, weights)
-    if summary is None:
-        out.mcap.flush()  # leave it unfinished: no summary, no footer
-        out._file.close()
-        return path
-    out.finish(summary)
-    return path
 
 
 def test_constant_errors_give_known_rms_and_approach_is_excluded():

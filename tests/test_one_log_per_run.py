@@ -1,6 +1,6 @@
-"""One run, one log file (issue 27): a log is claimed exclusively before the bus is touched,
-an existing one is refused (exit 2, one line) unless --overwrite, a replacing run never
-shares a file with another, and default names of runs started in the same second differ."""
+"""`hil run`: one run, one log file (issue 27): a log is claimed exclusively before the bus is
+touched, an existing one is refused (exit 2, one line) unless --overwrite, a replacing run
+never shares a file with another, and default names of runs started in the same second differ."""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
-"""A non-editable install must carry every file the code reads at run time (a robot PC may
-`pip install` the project instead of using the README's editable venv)."""
+"""pyproject.toml (the wheel's contents): a non-editable install must carry every file the code
+reads at run time (a robot PC may `pip install` the project instead of using the README's
+editable venv)."""
 
 from __future__ import annotations
 

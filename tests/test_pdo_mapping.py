@@ -1,5 +1,6 @@
-"""PDO mapping (issue 17): the emulated drive keeps CiA 301's rules, the bridge maps it at
-bring-up and reads every object back, and a drive left unmapped stops the bring-up by name."""
+"""configs/pdo.py, drivers/canopen_startup.py and drivers/sr800sim/pdo.py: PDO mapping (issue 17):
+the emulated drive keeps CiA 301's rules, the bridge maps it at bring-up and reads every object
+back, and a drive left unmapped stops the bring-up by name."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import struct
 
 import can
 import pytest
+from drive_rig import Rig
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -20,7 +22,6 @@ from drivers.sr800sim.emulator import Emulator
 from drivers.sr800sim.errors import EmulatorError
 from hil.runtime.pacing import LockstepPacer
 from hil.runtime.run import build_hardware
-from tests.test_cia402 import Rig
 
 CFG = configs.load()
 SW_POS_TQ = list(protocol.TPDO1_LAYOUT)

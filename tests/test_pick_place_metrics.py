@@ -1,5 +1,5 @@
-"""pick_place's per-move metrics (hil/offline/moves.py): known answers on synthetic records,
-then end to end through `hil run` and `hil inspect --json`."""
+"""hil/offline/moves.py, pick_place's per-move metrics: known answers on synthetic records, then
+end to end through `hil run` and `hil inspect --json`."""
 
 from __future__ import annotations
 

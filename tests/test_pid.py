@@ -1,4 +1,5 @@
-"""PID baseline: derived gains follow the documented procedure and the loop converges."""
+"""controller/pid.py: PID baseline: derived gains follow the documented procedure and the loop
+converges."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Behaviour of the emulator's true SR-800 plant (drivers/sr800sim/plant.py), with numbers."""
+"""drivers/sr800sim/plant.py: behaviour of the emulator's true SR-800 plant, with numbers."""
 
 from __future__ import annotations
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from matplotlib.collections import LineCollection
+from synthetic_logs import records, write_log
 
 from configs import load as load_config
 from hil.log.channels import weights_dtype
@@ -16,7 +17,6 @@ from hil.log.record import FLAG_STOPPING
 from hil.offline import plot
 from hil.offline.compare import compare_logs, compare_plots, format_compare
 from hil.offline.summary import summarize_log
-from tests.test_offline_tools import records, write_log
 
 EVENTS = [(0.0, "control_start", "{}"), (14.5, "emcy", "node 2: EMCY 0x7120, error register 0x21"),
           (14.5, "safe_stop", "after cycle 14500: torque to zero, drives disabled")]

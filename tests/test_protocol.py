@@ -1,4 +1,4 @@
-"""Codecs and scaling of drivers/protocol.py: every frame round-trips, wrong lengths give None."""
+"""drivers/protocol.py: codecs and scaling, every frame round-trips, wrong lengths give None."""
 
 from __future__ import annotations
 

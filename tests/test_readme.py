@@ -1,4 +1,4 @@
-"""Every example command of the README runs, as it is written (issue 18), so none drifts again.
+"""README.md: every example command runs, as it is written (issue 18), so none drifts again.
 
 The commands are the lines of the README's ```sh blocks, its ```python block, and the commands
 in backticks of the numbered steps "Running on the real robot". Each one runs here unless it

@@ -1,4 +1,5 @@
-"""The shared-memory ring: order, wraparound, full -> counted drops, never corrupt data."""
+"""hil/log/ring.py: the shared-memory ring: order, wraparound, full -> counted drops, never
+corrupt data."""
 
 from __future__ import annotations
 

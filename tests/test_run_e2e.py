@@ -6,28 +6,16 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hil_runs import HIL, hil, inspect
 
 from drivers import cia402
 from hil.log.mcapio import read_log
 from hil.log.record import FLAG_TORQUE_OFF
-
-HIL = [sys.executable, "-m", "hil.cli"]
-
-
-def hil(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([*HIL, *args], capture_output=True, text=True, timeout=timeout)
-
-
-def inspect(log: Path) -> dict:
-    out = hil("inspect", str(log), "--json")
-    assert out.returncode == 0, out.stderr
-    return json.loads(out.stdout)
 
 
 @pytest.fixture(scope="module")

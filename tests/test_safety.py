@@ -1,4 +1,4 @@
-"""Torque shaping and safety checks (pure)."""
+"""hil/runtime/safety.py: torque shaping and safety checks (pure)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""Every safety trip, driven by the emulator's fault injection or plant scenario (or a
-destabilising gain), ends in a safe stop.
+"""hil/runtime/safety.py in a run: every safety trip, driven by the emulator's fault injection or
+plant scenario (or a destabilising gain), ends in a safe stop.
 
 Each run is a real `hil run` process on the embedded emulator. From its log we check that
 the stop came within the stated number of cycles, that the last torque frames carry zero

@@ -1,4 +1,5 @@
-"""Control that survives real sensors: lost, late and rejected encoder samples, and noise.
+"""drivers/encoder_gate.py and the controllers: control that survives real sensors: lost, late and
+rejected encoder samples, and noise.
 
 Each controller coasts on its own prediction for a joint whose sample is stale; the loop
 tells it which samples are stale (controller.base.Samples), rejects physically impossible
@@ -15,7 +16,7 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
-from closed_loop import config, run
+from closed_loop import config, last_lap_um, run
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -31,24 +32,12 @@ from hil.offline.analysis import torque_at_clamp_share
 from hil.offline.summary import clamp_of, inspect_log
 from numeric.samples import FRESH, LATE, MISSING, REJECTED
 
-LAP_CYCLES = 10_000
-APPROACH = 2_000
 NOISE_2 = "plant.encoder_noise_counts=2"
 
 
 def lost_samples(rate: float, cycles: int, seed: int = 1) -> frozenset[tuple[int, int]]:
     rng = random.Random(seed)
     return frozenset((k, j) for k in range(1, cycles) for j in (0, 1) if rng.random() < rate)
-
-
-def last_lap_um(r, lost: frozenset[tuple[int, int]] = frozenset()) -> float:
-    """RMS Cartesian error of the lap [12 s, 22 s) over the cycles with a measurement."""
-    err = r.cartesian_error()
-    keep = np.ones(err.size, dtype=bool)
-    for k, _ in lost:
-        keep[k] = False
-    lap = slice(APPROACH + LAP_CYCLES, APPROACH + 2 * LAP_CYCLES)
-    return float(np.sqrt(np.mean(err[lap][keep[lap]] ** 2))) * 1e6
 
 
 def clamp_share(r, cfg: Config) -> float:

@@ -1,6 +1,6 @@
-"""Every start-up bound is seconds (loop.startup_timeout_s), never a count of cycles: a cycle
-that waits out a long receive window (1 s in User-Mode Linux) must not stretch a 60 s bound
-into 60 000 cycles, about 17 hours.
+"""drivers/canopen_startup.py and hil/runtime/run.py: every start-up bound is seconds
+(loop.startup_timeout_s), never a count of cycles: a cycle that waits out a long receive window
+(1 s in User-Mode Linux) must not stretch a 60 s bound into 60 000 cycles, about 17 hours.
 
 The cyclic steps run on a clock they are given: here a fake one that a cycle advances by its
 receive window, so the counts are exact. The waits without SYNC (boot-up, SDO) are monotonic;

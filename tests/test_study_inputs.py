@@ -1,7 +1,7 @@
-"""Sweep and tune specs are outside input: a FIFO, a device, a huge file, an alias bomb, a
-study of 10⁹ points are each refused with one line and exit 2, in bounded time and memory
-(the point count is computed from the axes' lengths before anything is built), and no
-error line is built from a whole value."""
+"""hil/sweep/spec.py and hil/tune/spec.py: sweep and tune specs are outside input: a FIFO, a
+device, a huge file, an alias bomb, a study of 10⁹ points are each refused with one line and
+exit 2, in bounded time and memory (the point count is computed from the axes' lengths before
+anything is built), and no error line is built from a whole value."""
 
 from __future__ import annotations
 

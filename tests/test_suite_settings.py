@@ -1,4 +1,4 @@
-"""The suite's own settings (tests/conftest.py), checked on what was collected."""
+"""tests/conftest.py: the suite's own settings, checked on what was collected."""
 
 from __future__ import annotations
 

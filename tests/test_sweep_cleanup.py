@@ -1,8 +1,8 @@
-"""What a sweep leaves behind, with real processes and real signals: SIGINT or SIGTERM mid-point
-ends it with 128 + signal and no run.mcap in the temporary directory; a worker killed
-mid-point (an exception in the sweep) too; a SIGKILL of the sweep's process group leaves a
-scratch directory that the next sweep removes; and no process of a sweep holds a named
-semaphore (/dev/shm/sem.*), so none can outlive it."""
+"""`hil sweep` (hil/sweep/engine.py, hil/sweep/scratch.py): what a sweep leaves behind, with real
+processes and real signals: SIGINT or SIGTERM mid-point ends it with 128 + signal and no
+run.mcap in the temporary directory; a worker killed mid-point (an exception in the sweep) too;
+a SIGKILL of the sweep's process group leaves a scratch directory that the next sweep removes;
+and no process of a sweep holds a named semaphore (/dev/shm/sem.*), so none can outlive it."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
-"""The metrics beyond RMS in `hil inspect --json` (hil/offline/analysis.py), on records with
-known answers: IAE, ISE, max error, torque total variation, control energy; null, never 0,
-over no samples."""
+"""hil/offline/analysis.py: the metrics beyond RMS in `hil inspect --json`, on records with known
+answers: IAE, ISE, max error, torque total variation, control energy; null, never 0, over no
+samples."""
 
 from __future__ import annotations
 

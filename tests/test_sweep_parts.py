@@ -1,5 +1,6 @@
-"""The sweep's pieces one at a time: the journal (resume), the table (exact CSV and
-Parquet, nulls), the progress line, the summary, flattening inspect objects."""
+"""hil/sweep/ (journal, table, progress, report, point): the sweep's pieces one at a time: the
+journal (resume), the table (exact CSV and Parquet, nulls), the progress line, the summary,
+flattening inspect objects."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Trajectory: eq. (60) exactly, a true figure-eight, and a smooth approach."""
+"""controller/trajectory.py: trajectory: eq. (60) exactly, a true figure-eight, and a smooth
+approach."""
 
 import math
 

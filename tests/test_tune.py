@@ -1,5 +1,5 @@
-"""hil tune: a tiny real tune is the same bit for bit on 1 and 2 workers and after a kill and
-resume; every controller gets the same budget; a bad spec is one line and exit 2."""
+"""`hil tune` (hil/tune/): a tiny real tune is the same bit for bit on 1 and 2 workers and after a
+kill and resume; every controller gets the same budget; a bad spec is one line and exit 2."""
 
 from __future__ import annotations
 
