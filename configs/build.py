@@ -17,6 +17,7 @@ from dataclasses import MISSING, fields, is_dataclass
 from functools import cache
 from typing import Any
 
+from configs.model import mass_matrix_problem
 from configs.pdo import RPDO_ROLES, TPDO_ROLES, layout_problem
 from configs.schema import MIN_JERK_PEAK_ACCEL, MIN_JERK_PEAK_SPEED, Check, Config
 
@@ -226,6 +227,9 @@ def check_relations(c: Config) -> None:
     for i, d in enumerate(c.plant.disturbance):
         if d.kind == "sine" and d.freq_hz <= 0.0:
             fail(f"plant.disturbance[{i}].freq_hz", "must be > 0 for a sine")
+    problem = mass_matrix_problem(c.model, c.joints[1].position_limit_rad)
+    if problem is not None:
+        fail("model", problem)
     if c.trajectory.kind == "pick_place":
         _check_pick_place(c)
 

@@ -121,6 +121,19 @@ trajectory:
     max_accel_m_s2: 2.0      # ... or above this (5.7735 D/T²)
     settle_tolerance_m: 5e-5 # settled: within this of the target (hil inspect's settling time)
 
+# The arm the model-based controllers (dtsmnac, pid_ff, computed_torque) and PID's tuning
+# rule assume (docs/controller.md, "The model"). Default: the paper's eq. (2) as printed, its
+# non-symmetric row 2 included; `hil identify` writes a profile of the user's own arm (form base).
+model:
+  form: paper                # paper: eq. (2) as printed (row 2 from m21_kgm2); base: M21 = M12, C from M
+  a1_kgm2: 1.7277            # M11 = a1 + 2 b cos q2
+  a2_kgm2: 0.0918            # M12 = a2 + b cos q2
+  a3_kgm2: 0.9184            # M22 = a3
+  b_kgm2: 0.0954
+  m21_kgm2: [0.3340, 0.3418] # form paper only: M21 = m21[0] + m21[1] cos q2, C21 = m21[1] sin q2 q̇1
+  viscous_nms_rad: [31.8192, 12.5783]   # the printed C's constant diagonal
+  coulomb_nm: [1.0256, 1.7842]
+
 controller:
   kind: dtsmnac              # dtsmnac | pid | pid_ff | computed_torque (--controller sets it)
   pid:

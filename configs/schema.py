@@ -279,6 +279,23 @@ class ControllerConfig:
 
 
 @dataclass(frozen=True)
+class ModelConfig:
+    """The controllers' model of the arm (controller/nominal.py; docs/controller.md, "The model"):
+    M11 = a1 + 2b cos q2, M12 = a2 + b cos q2, M22 = a3, viscous B and Coulomb friction per joint.
+    `form: base` is that arm (M21 = M12, C from M's Christoffel symbols); `form: paper` is eq. (2)
+    as printed, whose row 2 is its own: M21 = m21[0] + m21[1] cos q2, C21 = m21[1] sin q2 q̇1."""
+
+    form: str = choice("paper", "base")
+    a1_kgm2: float = _pos(1e4)
+    a2_kgm2: float = num(-1e4, 1e4)
+    a3_kgm2: float = _pos(1e4)
+    b_kgm2: float = num(-1e4, 1e4)
+    m21_kgm2: tuple[float, float] = num(-1e4, 1e4)      # form paper only
+    viscous_nms_rad: tuple[float, float] = num(0.0, 1e5)
+    coulomb_nm: tuple[float, float] = num(0.0, 1e4)
+
+
+@dataclass(frozen=True)
 class PlantScale:
     inertia: float = _pos(100.0)
     viscous: float = num(0.0, 100.0)
@@ -384,6 +401,7 @@ class Config:
     robot: RobotConfig
     safety: SafetyConfig
     trajectory: TrajectoryConfig
+    model: ModelConfig
     controller: ControllerConfig
     plant: PlantConfig
     faults: FaultsConfig

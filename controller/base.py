@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from configs.schema import Config, RobotConfig, TrajectoryConfig
+from configs.schema import Config, ModelConfig, RobotConfig, TrajectoryConfig
 from numeric.samples import FRESH
 
 N_INTERNALS = 8
@@ -41,17 +41,20 @@ class Samples:
 @dataclass(frozen=True)
 class ControlTask:
     """What every controller is told of its job besides its own parameters: the cycle, the
-    arm's geometry, the path (its tuning and its neurons' placement follow it) and the torque
-    it may ask for (anti-windup)."""
+    arm's geometry, the path (its tuning and its neurons' placement follow it), the torque
+    it may ask for (anti-windup) and the model of the arm (controller/nominal.py)."""
 
     period_s: float
     robot: RobotConfig
     trajectory: TrajectoryConfig
     torque_limit_nm: tuple[float, float]
+    model: ModelConfig
 
     @classmethod
     def of(cls, config: Config) -> ControlTask:
-        return cls(config.loop.period_s, config.robot, config.trajectory, config.safety.torque_limit_nm)
+        return cls(config.loop.period_s, config.robot, config.trajectory, config.safety.torque_limit_nm,
+                   config.model)
+
 
 
 class Controller(ABC):

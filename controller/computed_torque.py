@@ -2,7 +2,7 @@
 
     τ = M̂(q) (q̈_ref + Kp e + Ki Σe T0 + Kd ė) + Ĉ(q, q̇) q̇ + f̂(q̇),   e = q_ref − q
 
-M̂, Ĉ, f̂ are the paper's nominal model (eq. (2), controller/nominal.py); q̈_ref is the
+M̂, Ĉ, f̂ are the configured model (config `model`, controller/nominal.py; eq. (2) by default); q̈_ref is the
 reference's at t_{k+1.5}, where τ(k) acts (controller/reference_rates.py); q̇ and ė are
 PID's filtered differences, and a stale sample coasts as in PID (the PID arithmetic is
 controller.pid.PidCore, in rad/s² here).
@@ -51,6 +51,7 @@ class ComputedTorque(Controller):
         accel_limit = [lim / j for lim, j in zip(self.limit, mid_pose_inertia(task), strict=True)]
         self.core = PidCore(kp, ki, kd, task.period_s, params.derivative_filter_hz, accel_limit)
         self.rates = ReferenceRates(task.period_s)
+        self.model = nominal.coefficients(task.model)
         self._v = [0.0, 0.0]
         self.governor = RecoveryGovernor.of(params, task.period_s)
 
@@ -66,7 +67,7 @@ class ComputedTorque(Controller):
         core, v = self.core, self._v
         for j in (0, 1):
             v[j] = acc[j] + core.p[j] + i[j] + core.d[j]
-        return nominal.inverse_dynamics(core.q[1], core.v[0], core.v[1], v[0], v[1])
+        return nominal.inverse_dynamics(self.model, core.q[1], core.v[0], core.v[1], v[0], v[1])
 
     def step(
         self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray,

@@ -175,6 +175,7 @@ class DTSMNAC(Controller):
         self._ring_xi = np.zeros((depth, 2 * m))   # [ξ_F, ξ_G] of the past steps
         self._ring_chi = np.zeros((depth, md))      # χ of the past steps
         self._c = self._constants(p, task.torque_limit_nm, t0)
+        self._model = nominal.coefficients(task.model)
         self._st = np.zeros(_UPS + _ups_size(n) + 2 * n)
         self._est = self._st[_EST : _EST + 4]
         # tau, s and internals as views of one array: the step writes them in one call
@@ -253,7 +254,7 @@ class DTSMNAC(Controller):
         samples: Samples,
     ) -> np.ndarray:
         q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
-        _step(self._c, self._st, self._k, q, q_ref, q_ref_next, tau_last, samples.age, self._out,
+        _step(self._c, self._model, self._st, self._k, q, q_ref, q_ref_next, tau_last, samples.age, self._out,
               self._zeta_net.table, self._fg.theta, self._fg.y, self._ring_xi,
               self._ups_net.table, self._d.theta, self._d.y, self._ring_chi)
         self._k += 1
@@ -308,13 +309,14 @@ def _adapt(c: np.ndarray, st: np.ndarray, xi: np.ndarray, fg_theta: np.ndarray, 
         rbf.update(d_theta, chi, ad, keep, c[_BOUND2_D : _BOUND2_D + 1])
 
 
-@kernel("void(f8[::1], f8[::1], i8, f8[:], f8[:], f8[:], f8[:], i8[::1], f8[::1], f8[:, ::1],"
+@kernel("void(f8[::1], f8[::1], f8[::1], i8, f8[:], f8[:], f8[:], f8[:], i8[::1], f8[::1], f8[:, ::1],"
         " f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1])")
-def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarray,
+def _step(c: np.ndarray, model: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarray,
           q_ref_next: np.ndarray, tau_last: np.ndarray, age: np.ndarray, out: np.ndarray,
           zeta_table: np.ndarray, fg_theta: np.ndarray, fg_y: np.ndarray, ring_xi: np.ndarray,
           ups_table: np.ndarray, d_theta: np.ndarray, d_y: np.ndarray, ring_chi: np.ndarray) -> None:
-    """Cycle k of the law on the arrays of one DTSMNAC; out = [τ(k), S(k), internals].
+    """Cycle k of the law on the arrays of one DTSMNAC (model: controller/nominal.py's
+    coefficients); out = [τ(k), S(k), internals].
 
     A joint whose sample is stale (age > 0) coasts: its q(k) is the model's prediction
     q̂(k|k−1), so the filter makes no correction and the weights learn nothing from it."""
@@ -358,7 +360,7 @@ def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarra
     y1, y2 = es[2] + al * nu1, es[3] + al * nu2
     es[0], es[1] = y1, y2
     # prediction of q(k+1) with eq. (6), τ(k−1) and last cycle's net outputs
-    f1, f2, g11, g12, g21, g22 = nominal.discrete_fg(y1, y2, p1, p2, t0)
+    f1, f2, g11, g12, g21, g22 = nominal.discrete_fg(model, y1, y2, p1, p2, t0)
     fn1, fn2, gn1, gn2 = fg_y[0], fg_y[1], fg_y[2], fg_y[3]
     dn1, dn2 = d_y[0], d_y[1]
     a1, a2 = fn1 + dn1, fn2 + dn2
@@ -391,7 +393,7 @@ def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarra
         rbf.output(d_theta, chi, d_y)
         dn1, dn2 = d_y[0], d_y[1]
     # F̂(k+1), Ĝ(k+1), δ̂(k+1) on the nominal prior
-    F1, F2, G11, G12, G21, G22 = nominal.discrete_fg(x1, x2, y1, y2, t0)
+    F1, F2, G11, G12, G21, G22 = nominal.discrete_fg(model, x1, x2, y1, y2, t0)
     c1, c2 = G11 * fn1 + G12 * fn2, G21 * fn1 + G22 * fn2
     d1, d2 = G11 * dn1 + G12 * dn2, G21 * dn1 + G22 * dn2
     # (25) at k+1
@@ -402,7 +404,7 @@ def _step(c: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarra
     mu2 = c[_MU + 1] * (hs2 - (y2 - r2) - c[_LAM + 1] * so2)
     v1 = (-(F1 + c1) - d1 + w1 - c[_RHO] * he1 - c[_KDT] * hs1 - rob1 + mu1) / (1.0 + gn1)
     v2 = (-(F2 + c2) - d2 + w2 - c[_RHO + 1] * he2 - c[_KDT + 1] * hs2 - rob2 + mu2) / (1.0 + gn2)
-    mm11, mm12, mm21, mm22 = nominal.mass_matrix(x2)
+    mm11, mm12, mm21, mm22 = nominal.mass_matrix(model, x2)
     it = c[_INV_T0_2]
     lim1, lim2 = c[_LIM], c[_LIM + 1]
     out[0] = min(max((mm11 * v1 + mm12 * v2) * it, -lim1), lim1)

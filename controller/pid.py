@@ -1,7 +1,7 @@
 """PID baseline: the paper's "static PID designed for a linearized model", per joint.
 
 Tuning procedure (controller.pid.kp/ki/kd = 0 means "derive"; all numbers for the defaults):
-1. Linearise each joint of the nominal model (eq. 2) at the mid pose, the inverse
+1. Linearise each joint of the model (config `model`, default eq. 2) at the mid pose, the inverse
    kinematics of the trajectory centre (q2 = 1.642 rad for the default config), as
    J_i s² + b_i s with J_i the diagonal of M̂ there (J = 1.7141, 0.9184 kg·m²) and
    b_i the constant diagonal of Ĉ (31.8192, 12.5783 N·m·s/rad).
@@ -63,7 +63,7 @@ def bandwidth_rad_s(bandwidth_hz: float, t0: float, derivative_filter_hz: float)
 
 def mid_pose_inertia(task: ControlTask) -> tuple[float, float]:
     """J_i of step 1: the diagonal of M̂ at the mid pose."""
-    m11, _, _, m22 = nominal.mass_matrix(mid_pose_q2(task))
+    m11, _, _, m22 = nominal.mass_matrix(nominal.coefficients(task.model), mid_pose_q2(task))
     return m11, m22
 
 
@@ -75,7 +75,7 @@ def configured_or_derived(given: tuple[float, float], derived: list[float]) -> l
 def derive_gains(pid: PidConfig, task: ControlTask) -> Gains:
     """(kp, ki, kd, ω) per joint; a configured non-zero gain replaces the derived one."""
     w = bandwidth_rad_s(pid.bandwidth_hz, task.period_s, pid.derivative_filter_hz)
-    inertia, damping = mid_pose_inertia(task), (nominal.C11_0, nominal.C22_0)
+    inertia, damping = mid_pose_inertia(task), task.model.viscous_nms_rad
     kp = [3.0 * j * w * w for j in inertia]
     ki = [j * w ** 3 for j in inertia]
     kd = [max(3.0 * j * w - b, 0.0) for j, b in zip(inertia, damping, strict=True)]

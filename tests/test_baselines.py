@@ -70,7 +70,7 @@ def test_pid_ff_adds_the_nominal_inverse_dynamics_of_the_reference_to_pids_torqu
         tp = pid.step(q, refs[k], refs[k + 1], pid.tau, Samples()).copy()
         tf = ff.step(q, refs[k], refs[k + 1], ff.tau, Samples())
         _, q2, v1, v2, a1, a2 = rates.update(refs[k], refs[k + 1])
-        want = nominal.inverse_dynamics(q2, v1, v2, a1, a2)
+        want = nominal.inverse_dynamics(nominal.coefficients(config().model), q2, v1, v2, a1, a2)
         assert tf == pytest.approx(tp + np.array(want), rel=1e-12)
         assert ff.internals[6:8] == pytest.approx(want, rel=1e-12)
     assert abs(want[0]) > 1.0        # the feedforward is not negligible here

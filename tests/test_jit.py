@@ -46,6 +46,10 @@ def step_in(tree: Path, cache_dir: Path | None = None, kernels: str = "jit") -> 
     return out.stdout
 
 
+# An edit to one of nominal.py's kernels that changes DTSMNAC's torque.
+EDIT = ("    c = math.cos(q2)\n", "    c = math.cos(q2) * 1.5\n")
+
+
 def test_an_edit_to_a_called_kernel_recompiles_its_callers(tmp_path: Path) -> None:
     """numba checks a cached kernel against its own file only; _step (dtsmnac.py) calls
     nominal.py's kernels, so an edit there must not load the stale _step from the cache."""
@@ -55,8 +59,8 @@ def test_an_edit_to_a_called_kernel_recompiles_its_callers(tmp_path: Path) -> No
     assert list((tmp_path / "controller" / "__pycache__").glob("dtsmnac._step-*.nbi"))
     nominal = tmp_path / "controller" / "nominal.py"
     text = nominal.read_text()
-    assert "M22_0 = 0.9184\n" in text
-    nominal.write_text(text.replace("M22_0 = 0.9184\n", "M22_0 = 1.91840\n"))
+    assert EDIT[0] in text
+    nominal.write_text(text.replace(*EDIT))
     after = step_in(tmp_path)
     assert after != before
     assert after == step_in(tmp_path, cache_dir=tmp_path / "fresh")   # all of it recompiled
@@ -91,7 +95,7 @@ def test_the_ahead_of_time_module_is_used_without_numba_and_an_edit_makes_it_sta
     assert in_tree(tmp_path, KERNELS_USED) == "ahead-of-time False\n"
     assert step_in(tmp_path, kernels="aot") == jit_step
     nominal = tmp_path / "controller" / "nominal.py"
-    nominal.write_text(nominal.read_text().replace("M22_0 = 0.9184\n", "M22_0 = 1.91840\n"))
+    nominal.write_text(nominal.read_text().replace(*EDIT))
     assert in_tree(tmp_path, KERNELS_USED) == "numba JIT True\n"
     assert step_in(tmp_path, kernels="aot") != jit_step
 
