@@ -232,6 +232,23 @@ def check_relations(c: Config) -> None:
         fail("model", problem)
     if c.trajectory.kind == "pick_place":
         _check_pick_place(c)
+    if c.trajectory.kind == "excitation":
+        _check_excitation(c)
+
+
+def _check_excitation(c: Config) -> None:
+    """Each joint's swing within its position limits (less the safety margin) and its speed limit."""
+    ex, key, margin = c.trajectory.excitation, "trajectory.excitation", c.safety.position_margin_rad
+    for i, j in enumerate(c.joints):
+        low, high = j.position_limit_rad
+        lo, hi = ex.centre_rad[i] - ex.amplitude_rad[i], ex.centre_rad[i] + ex.amplitude_rad[i]
+        if lo < low + margin or hi > high - margin:
+            fail(f"{key}.amplitude_rad[{i}]", f"joint {i + 1} would swing over [{lo:g}, {hi:g}] rad, beyond "
+                 f"joints[{i}].position_limit_rad less safety.position_margin_rad ([{low + margin:g}, "
+                 f"{high - margin:g}]): move centre_rad[{i}] or lower the amplitude")
+        if ex.max_speed_rad_s[i] > j.speed_limit_rad_s:
+            fail(f"{key}.max_speed_rad_s[{i}]", f"{ex.max_speed_rad_s[i]:g} rad/s is beyond "
+                 f"joints[{i}].speed_limit_rad_s ({j.speed_limit_rad_s:g})")
 
 
 def _check_pick_place(c: Config) -> None:

@@ -106,7 +106,8 @@ safety:
   oscillation_window_s: 1.0
 
 trajectory:
-  kind: ellipse              # ellipse = eq. (60) as printed; eight = 2:1 Lissajous, same centre/amplitudes
+  kind: ellipse              # ellipse = eq. (60) as printed; eight = 2:1 Lissajous, same centre/amplitudes;
+                             # pick_place; excitation (for `hil identify`)
   period_s: 10.0
   centre_m: [0.0, 0.55]
   amplitude_m: [0.30, 0.20]
@@ -120,6 +121,15 @@ trajectory:
     max_speed_m_s: 1.0       # a period whose moves peak above this (1.875 D/T) is refused
     max_accel_m_s2: 2.0      # ... or above this (5.7735 D/T²)
     settle_tolerance_m: 5e-5 # settled: within this of the target (hil inspect's settling time)
+  excitation:                # kind excitation: the identification run (`hil identify`, docs/robot.md): per joint a
+                             # Fourier series of 1/period_s, coefficients chosen for a well-conditioned regressor
+    harmonics: 5             # up to 5/period_s (0.5 Hz at 10 s)
+    centre_rad: [0.9, 1.6]   # the middle of each joint's swing (near the ellipse's mid pose)
+    amplitude_rad: [1.0, 0.8]      # each joint stays within centre ± amplitude
+    max_speed_rad_s: [1.2, 1.5]
+    max_accel_rad_s2: [4.0, 6.0]
+    candidates: 64           # seeded random coefficient sets tried; the best-conditioned is kept
+    seed: 1
 
 # The arm the model-based controllers (dtsmnac, pid_ff, computed_torque) and PID's tuning
 # rule assume (docs/controller.md, "The model"). Default: the paper's eq. (2) as printed, its

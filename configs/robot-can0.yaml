@@ -59,6 +59,12 @@ trajectory:
                              # (emulated: 5.1 / 4.2 N·m peak with PID); at 20 s joint 2 needs more
                              # than 5 N·m and the saturation trip stops the run
   approach_s: 5.0
+  excitation:                # the first identification run, at low limits (docs/robot.md):
+    centre_rad: [1.0, 1.0]   # where the arm stands (the approach to it is then short); swing ±0.5 rad
+    amplitude_rad: [0.5, 0.5]
+    max_speed_rad_s: [0.15, 0.1]    # viscous and Coulomb friction take most of the 10 / 5 N·m here
+    max_accel_rad_s2: [0.5, 0.5]
 
 log:
   dir: logs/robot
+

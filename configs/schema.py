@@ -177,13 +177,29 @@ class PickPlaceConfig:
 
 
 @dataclass(frozen=True)
+class ExcitationConfig:
+    """`trajectory.kind: excitation`: a Fourier series of `harmonics` harmonics of 1/period_s per
+    joint about centre_rad, for `hil identify`; its coefficients are chosen for a well-conditioned
+    regressor (numeric/excitation.py)."""
+
+    harmonics: int = num(1, 50)
+    centre_rad: tuple[float, float] = num(-100.0, 100.0)
+    amplitude_rad: tuple[float, float] = _pos(100.0)       # q_j within centre ± amplitude
+    max_speed_rad_s: tuple[float, float] = _pos(1e3)
+    max_accel_rad_s2: tuple[float, float] = _pos(1e5)
+    candidates: int = num(1, 10_000)                       # seeded draws tried, the best kept
+    seed: int = num(0, 2**32 - 1)
+
+
+@dataclass(frozen=True)
 class TrajectoryConfig:
-    kind: str = choice("ellipse", "eight", "pick_place")
+    kind: str = choice("ellipse", "eight", "pick_place", "excitation")
     period_s: float = num(0.1, 1e5)              # one lap; shorter ones no arm follows
     centre_m: tuple[float, float] = num(-20.0, 20.0)
     amplitude_m: tuple[float, float] = num(0.0, 20.0)
     approach_s: float = num(0.0, 1e5)
     pick_place: PickPlaceConfig = field()
+    excitation: ExcitationConfig = field()
 
     def mid_point(self) -> tuple[float, float]:
         """The middle of the path (m), where the controllers take their mid pose: the centre of

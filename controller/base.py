@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from configs.schema import Config, ModelConfig, RobotConfig, TrajectoryConfig
+from controller.kinematics import inverse
 from numeric.samples import FRESH
 
 N_INTERNALS = 8
@@ -55,6 +56,13 @@ class ControlTask:
         return cls(config.loop.period_s, config.robot, config.trajectory, config.safety.torque_limit_nm,
                    config.model)
 
+    def mid_pose(self) -> tuple[float, float]:
+        """The joint pose the controllers linearise at and centre on: the inverse kinematics
+        of the path's middle, or the excitation's own joint centre."""
+        tr, rb = self.trajectory, self.robot
+        if tr.kind == "excitation":
+            return tr.excitation.centre_rad
+        return inverse(*tr.mid_point(), rb.l1_m, rb.l2_m, rb.elbow)
 
 
 class Controller(ABC):

@@ -78,7 +78,6 @@ from configs.schema import DtsmnacConfig
 from controller import nominal, rbf
 from controller.base import N_INTERNALS, Controller, ControlTask, Samples
 from controller.governor import RecoveryGovernor
-from controller.kinematics import inverse
 from controller.rbf import RBFLayer, RBFWeights
 from controller.trajectory import JointReference
 from numeric.jit import kernel
@@ -151,9 +150,7 @@ class DTSMNAC(Controller):
         self.t0 = t0 = task.period_s
         m, md, n = p.neurons, p.neurons_delta, p.history
         self.m, self.n = m, n
-        rb = task.robot
-        cx, cy = task.trajectory.mid_point()
-        self._qc = inverse(cx, cy, rb.l1_m, rb.l2_m, rb.elbow)
+        self._qc = task.mid_pose()
         rng = np.random.default_rng(p.seed)
         drawn = rng.uniform(-1.0, 1.0, size=(md, _ups_size(n)))
         cd = _centres(p.centres_delta, drawn, "centres_delta")

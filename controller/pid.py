@@ -35,7 +35,6 @@ from configs.schema import PidConfig
 from controller import nominal
 from controller.base import Controller, ControlTask, Samples
 from controller.governor import RecoveryGovernor
-from controller.kinematics import inverse
 
 PHASE_BUDGET_RAD = math.pi / 6.0
 Gains = tuple[list[float], list[float], list[float], float]   # kp, ki, kd per joint; ω
@@ -43,9 +42,7 @@ Gains = tuple[list[float], list[float], list[float], float]   # kp, ki, kd per j
 
 def mid_pose_q2(task: ControlTask) -> float:
     """Elbow angle at the trajectory centre: the linearisation point of the tuning."""
-    rb = task.robot
-    cx, cy = task.trajectory.mid_point()
-    return inverse(cx, cy, rb.l1_m, rb.l2_m, rb.elbow)[1]
+    return task.mid_pose()[1]
 
 
 def default_bandwidth_rad_s(t0: float, derivative_filter_hz: float) -> float:

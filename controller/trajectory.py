@@ -12,6 +12,9 @@ and place_m, minimum-jerk moves with a dwell at each end, starting at the pick p
     (X, Y) = pick + σ(t) (place − pick)
 with σ the lap's fraction of the way (numeric/pick_place.py, which the plant's gripper and
 the log's analysis time themselves by too).
+`excitation` is defined in joint space: per joint a Fourier series of the lap's frequency
+whose coefficients make the identification well conditioned (numeric/excitation.py); its
+Cartesian reference is the forward kinematics of it.
 
 Approach: the arm starts wherever it is. Over trajectory.approach_s the reference blends
 from the measured pose q0 onto the moving joint trajectory,
@@ -29,12 +32,13 @@ import numpy as np
 
 from configs.schema import Config, RobotConfig, TrajectoryConfig
 from controller.kinematics import angles, elbow_cosine, forward, inverse
+from numeric.excitation import checked, joint_point
 from numeric.jit import kernel
 from numeric.pick_place import fraction, min_jerk
 
 # The reference's numbers, in one array for its compiled fill.
 (_T0, _OMEGA, _FX, _CX, _CY, _AX, _AY, _L1, _L2, _ELBOW, _TA, _Q01, _Q02,
- _PP, _LAP, _DWELL, _MOVE, _PX, _PY, _DX, _DY, _N) = range(22)
+ _PP, _LAP, _DWELL, _MOVE, _PX, _PY, _DX, _DY, _EXC, _N) = range(23)   # excitation's series after _N
 
 
 class JointReference:
@@ -45,7 +49,9 @@ class JointReference:
         self.period_s = tr.period_s  # one lap (s)
         self.l1, self.l2 = robot.l1_m, robot.l2_m
         self.elbow = robot.elbow
-        self._p = p = np.zeros(_N)  # everything else the path needs lives only here
+        series = self._excitation(tr) if tr.kind == "excitation" else np.zeros(0)
+        self._p = p = np.zeros(_N + len(series))  # everything else the path needs lives only here
+        p[_EXC], p[_N:] = float(len(series) > 0), series
         p[_T0], p[_OMEGA], p[_FX] = period_s, 2.0 * math.pi / tr.period_s, 2.0 if tr.kind == "eight" else 1.0
         p[_CX], p[_CY] = tr.centre_m
         p[_AX], p[_AY] = tr.amplitude_m
@@ -55,6 +61,11 @@ class JointReference:
             p[_PP], p[_LAP], p[_DWELL], p[_MOVE] = 1.0, tr.period_s, tr.pick_place.dwell_s, tr.move_s()
             p[_PX], p[_PY], p[_DX], p[_DY] = ax, ay, bx - ax, by - ay
         self._check_reachable()
+
+    @staticmethod
+    def _excitation(tr: TrajectoryConfig) -> np.ndarray:
+        """The designed series, packed; ValueError (a config error) if it cannot identify the arm."""
+        return checked(tr.excitation, tr.period_s).packed()
 
     @classmethod
     def of(cls, config: Config) -> JointReference:
@@ -71,7 +82,10 @@ class JointReference:
         return _path(self._p, t)
 
     def q_traj(self, t: float) -> tuple[float, float]:
-        """Joint trajectory (no approach) at time t: inverse kinematics of the path."""
+        """Joint trajectory (no approach) at time t: inverse kinematics of the path (the
+        excitation's own series)."""
+        if self._p[_EXC] != 0.0:
+            return joint_point(self._p[_N:], t)
         x, y = self.xy(t)
         return inverse(x, y, self.l1, self.l2, self.elbow)
 
@@ -87,6 +101,9 @@ class JointReference:
 
 @kernel()
 def _path(p: np.ndarray, t: float) -> tuple[float, float]:
+    if p[_EXC] != 0.0:
+        q1, q2 = joint_point(p[_N:], t)
+        return forward(q1, q2, p[_L1], p[_L2])
     if p[_PP] != 0.0:
         f = fraction(t, p[_LAP], p[_DWELL], p[_MOVE])
         return p[_PX] + f * p[_DX], p[_PY] + f * p[_DY]
@@ -98,8 +115,12 @@ def _path(p: np.ndarray, t: float) -> tuple[float, float]:
 def _point(p: np.ndarray, t: float) -> tuple[float, float, float, float]:
     """(q_ref1, q_ref2, x, y) at time t: the approach blend and the path point (a point of
     the path is reachable: the constructor checked)."""
-    x, y = _path(p, t)
-    a, b = angles(x, y, elbow_cosine(x, y, p[_L1], p[_L2]), p[_L1], p[_L2], p[_ELBOW])
+    if p[_EXC] != 0.0:
+        a, b = joint_point(p[_N:], t)
+        x, y = forward(a, b, p[_L1], p[_L2])
+    else:
+        x, y = _path(p, t)
+        a, b = angles(x, y, elbow_cosine(x, y, p[_L1], p[_L2]), p[_L1], p[_L2], p[_ELBOW])
     ta = p[_TA]
     if t >= ta:
         return a, b, x, y

@@ -311,6 +311,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         if loading:
             sys.stderr.write("\r" + " " * 80 + "\r")
         check_log_folder(log_path(config))
+        if config.trajectory.kind == "excitation":
+            from numeric.excitation import checked
+
+            try:
+                excitation = checked(config.trajectory.excitation, config.trajectory.period_s)
+                print(excitation.describe(), file=sys.stderr)
+            except ValueError as err:
+                raise ConfigError(str(err)) from None
     except KeyboardInterrupt:
         print("\nhil run: interrupted (SIGINT) before the run started; nothing was run", file=sys.stderr)
         return EXIT_SIGINT

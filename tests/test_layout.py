@@ -27,6 +27,10 @@ FORBIDDEN = [
     # hil.live serves whatever channels it is given (hil.log.livefeed feeds it)
     ("hil.live", "hil.log"), ("hil.live", "hil.runtime"), ("hil.live", "hil.offline"),
     ("hil.live", "hil.sweep"), ("hil.live", "drivers"), ("hil.live", "controller"),
+    # identification fits its own regressor (numeric.regressor) to the logs: never the
+    # controllers' model nor the emulator's plant it is checked against
+    ("hil.offline.identify", "controller"), ("hil.offline.identify", "drivers"),
+    ("numeric.identification", "controller"), ("numeric.regressor", "controller"),
 ] + [(pkg, other) for pkg in SHIPPED for other in ("tools", "tests", "bench")]
 
 
