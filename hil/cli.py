@@ -127,6 +127,19 @@ def _args_compare(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="DIR", help="also write overlaid plots here (default: none)")
 
 
+def _args_identify(p: argparse.ArgumentParser) -> None:
+    p.add_argument("logs", nargs="+", metavar="LOG",
+                   help="logs to fit (an excitation run: trajectory.kind: excitation)")
+    p.add_argument("--out", metavar="PROFILE.yaml", required=True,
+                   help="write the identified model section here")
+    p.add_argument("--validate", metavar="LOG",
+                   help="predict the torque of this run (not fitted on), with a plot")
+    p.add_argument("--plot", metavar="PNG", help="the validation plot (default: PROFILE-validation.png)")
+    p.add_argument("--cutoff-hz", type=float, default=10.0,
+                   help="zero-phase smoothing cutoff (default: 10 Hz)")
+    _json_arg(p, "the parameters, their standard deviations, the residual and the validation")
+
+
 def _args_replay(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", metavar="LOG")
     _json_arg(p, "the result")
@@ -462,6 +475,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    from hil.offline.identify import format_identify, run_identify
+
+    validate, plot = (Path(p) if p else None for p in (args.validate, args.plot))
+    result = run_identify([Path(p) for p in args.logs], Path(args.out), args.cutoff_hz, validate, plot)
+    _print(result, args.json, format_identify)
+    return 0
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     from hil.offline.compare import compare_logs, compare_plots, format_compare
 
@@ -562,6 +584,8 @@ COMMANDS = [
     Command("plot", "figures of a log (PNG)", _args_plot, cmd_plot),
     Command("compare", "two or more logs side by side", _args_compare, cmd_compare),
     Command("replay", "re-run the logged controller on the logged inputs", _args_replay, cmd_replay),
+    Command("identify", "identify the arm's model from logs into a --config profile (docs/robot.md)",
+            _args_identify, cmd_identify),
     Command("export", "export frames (candump) or cycle records (csv)", _args_export, cmd_export),
     Command("recover", "rewrite an unfinished log as a complete one", _args_recover, cmd_recover),
     Command("view", "serve a log over the Foxglove WebSocket protocol, with playback", _args_view, cmd_view),

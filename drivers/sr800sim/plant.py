@@ -114,6 +114,12 @@ class SR800Plant:
         cq = math.cos(q2)
         return float(c[_A1]) + 2.0 * b * cq, float(c[_A2]) + b * cq, float(c[_A3])
 
+    def base_parameters(self) -> tuple[float, ...]:
+        """(a1, a2, a3, b, B1, B2, Fc1, Fc2) with the current payload: the `model` section's
+        numbers (form base) that `hil identify` should find for this arm."""
+        c = self._c
+        return tuple(float(c[i]) for i in (_A1, _A2, _A3, _B, _VISC1, _VISC2, _FC1, _FC2))
+
     def coriolis(self, q2: float, dq1: float, dq2: float) -> tuple[float, float]:
         """C(q, q̇) q̇ (N·m), from the Christoffel symbols of `mass_matrix`."""
         h = -float(self._c[_B]) * math.sin(q2)
