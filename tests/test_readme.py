@@ -48,6 +48,9 @@ SKIP = {
     "hil run --config configs/robot-can0.yaml --torque-off --duration 30": ROBOT,
     "hil plot LOG": ROBOT + " (LOG: the torque-off run's log)",
     "hil run --config configs/robot-can0.yaml --controller pid --duration 10": ROBOT,
+    "hil run --config configs/robot-can0.yaml --controller pid --set trajectory.kind=excitation "
+    "--duration 85": ROBOT + " (tests/test_excitation.py runs the profile's excitation on the emulator)",
+    "hil identify LOG --out my-arm.yaml --validate STEP5LOG": ROBOT + " (LOG: the excitation run's log)",
     ".venv/bin/python -m bench.robustness":
         "the README's whole study (~730 runs, about an hour on 2 cores); tests/test_robustness.py runs "
         "the same code end to end on tiny specs and checks the README is the rendering of its JSON",
