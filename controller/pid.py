@@ -61,7 +61,7 @@ def bandwidth_rad_s(bandwidth_hz: float, t0: float, derivative_filter_hz: float)
 def mid_pose_inertia(task: ControlTask) -> tuple[float, float]:
     """J_i of step 1: the diagonal of M̂ at the mid pose."""
     m11, _, _, m22 = nominal.mass_matrix(nominal.coefficients(task.model), mid_pose_q2(task))
-    return m11, m22
+    return float(m11), float(m22)   # plain floats: numpy scalars in the gains would slow every step
 
 
 def configured_or_derived(given: tuple[float, float], derived: list[float]) -> list[float]:
