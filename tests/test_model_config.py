@@ -72,6 +72,7 @@ def test_pids_gain_rule_reads_the_models_inertia_and_damping() -> None:
     kp, _, kd, w = derive_gains(cfg.controller.pid, ControlTask.of(cfg))
     assert kp[1] == pytest.approx(3.0 * 1.8368 * w * w)
     assert kd[1] == pytest.approx(3.0 * 1.8368 * w)
+    assert all(type(g) is float for g in kp + kd)   # numpy scalars would slow every step
 
 
 @pytest.mark.parametrize("sets", [
