@@ -17,6 +17,7 @@ from dataclasses import MISSING, fields, is_dataclass
 from functools import cache
 from typing import Any
 
+from configs.model import mass_matrix_problem
 from configs.pdo import RPDO_ROLES, TPDO_ROLES, layout_problem
 from configs.schema import MIN_JERK_PEAK_ACCEL, MIN_JERK_PEAK_SPEED, Check, Config
 
@@ -226,8 +227,28 @@ def check_relations(c: Config) -> None:
     for i, d in enumerate(c.plant.disturbance):
         if d.kind == "sine" and d.freq_hz <= 0.0:
             fail(f"plant.disturbance[{i}].freq_hz", "must be > 0 for a sine")
+    problem = mass_matrix_problem(c.model, c.joints[1].position_limit_rad)
+    if problem is not None:
+        fail("model", problem)
     if c.trajectory.kind == "pick_place":
         _check_pick_place(c)
+    if c.trajectory.kind == "excitation":
+        _check_excitation(c)
+
+
+def _check_excitation(c: Config) -> None:
+    """Each joint's swing within its position limits (less the safety margin) and its speed limit."""
+    ex, key, margin = c.trajectory.excitation, "trajectory.excitation", c.safety.position_margin_rad
+    for i, j in enumerate(c.joints):
+        low, high = j.position_limit_rad
+        lo, hi = ex.centre_rad[i] - ex.amplitude_rad[i], ex.centre_rad[i] + ex.amplitude_rad[i]
+        if lo < low + margin or hi > high - margin:
+            fail(f"{key}.amplitude_rad[{i}]", f"joint {i + 1} would swing over [{lo:g}, {hi:g}] rad, beyond "
+                 f"joints[{i}].position_limit_rad less safety.position_margin_rad ([{low + margin:g}, "
+                 f"{high - margin:g}]): move centre_rad[{i}] or lower the amplitude")
+        if ex.max_speed_rad_s[i] > j.speed_limit_rad_s:
+            fail(f"{key}.max_speed_rad_s[{i}]", f"{ex.max_speed_rad_s[i]:g} rad/s is beyond "
+                 f"joints[{i}].speed_limit_rad_s ({j.speed_limit_rad_s:g})")
 
 
 def _check_pick_place(c: Config) -> None:

@@ -106,7 +106,8 @@ safety:
   oscillation_window_s: 1.0
 
 trajectory:
-  kind: ellipse              # ellipse = eq. (60) as printed; eight = 2:1 Lissajous, same centre/amplitudes
+  kind: ellipse              # ellipse = eq. (60) as printed; eight = 2:1 Lissajous, same centre/amplitudes;
+                             # pick_place; excitation (for `hil identify`)
   period_s: 10.0
   centre_m: [0.0, 0.55]
   amplitude_m: [0.30, 0.20]
@@ -120,6 +121,28 @@ trajectory:
     max_speed_m_s: 1.0       # a period whose moves peak above this (1.875 D/T) is refused
     max_accel_m_s2: 2.0      # ... or above this (5.7735 D/T²)
     settle_tolerance_m: 5e-5 # settled: within this of the target (hil inspect's settling time)
+  excitation:                # kind excitation: the identification run (`hil identify`, docs/robot.md): per joint a
+                             # Fourier series of 1/period_s, coefficients chosen for a well-conditioned regressor
+    harmonics: 5             # up to 5/period_s (0.5 Hz at 10 s)
+    centre_rad: [0.9, 1.6]   # the middle of each joint's swing (near the ellipse's mid pose)
+    amplitude_rad: [1.0, 0.8]      # each joint stays within centre ± amplitude
+    max_speed_rad_s: [1.2, 1.5]
+    max_accel_rad_s2: [4.0, 6.0]
+    candidates: 64           # seeded random coefficient sets tried; the best-conditioned is kept
+    seed: 1
+
+# The arm the model-based controllers (dtsmnac, pid_ff, computed_torque) and PID's tuning
+# rule assume (docs/controller.md, "The model"). Default: the paper's eq. (2) as printed, its
+# non-symmetric row 2 included; `hil identify` writes a profile of the user's own arm (form base).
+model:
+  form: paper                # paper: eq. (2) as printed (row 2 from m21_kgm2); base: M21 = M12, C from M
+  a1_kgm2: 1.7277            # M11 = a1 + 2 b cos q2
+  a2_kgm2: 0.0918            # M12 = a2 + b cos q2
+  a3_kgm2: 0.9184            # M22 = a3
+  b_kgm2: 0.0954
+  m21_kgm2: [0.3340, 0.3418] # form paper only: M21 = m21[0] + m21[1] cos q2, C21 = m21[1] sin q2 q̇1
+  viscous_nms_rad: [31.8192, 12.5783]   # the printed C's constant diagonal
+  coulomb_nm: [1.0256, 1.7842]
 
 controller:
   kind: dtsmnac              # dtsmnac | pid | pid_ff | computed_torque (--controller sets it)

@@ -177,13 +177,29 @@ class PickPlaceConfig:
 
 
 @dataclass(frozen=True)
+class ExcitationConfig:
+    """`trajectory.kind: excitation`: a Fourier series of `harmonics` harmonics of 1/period_s per
+    joint about centre_rad, for `hil identify`; its coefficients are chosen for a well-conditioned
+    regressor (numeric/excitation.py)."""
+
+    harmonics: int = num(1, 50)
+    centre_rad: tuple[float, float] = num(-100.0, 100.0)
+    amplitude_rad: tuple[float, float] = _pos(100.0)       # q_j within centre ± amplitude
+    max_speed_rad_s: tuple[float, float] = _pos(1e3)
+    max_accel_rad_s2: tuple[float, float] = _pos(1e5)
+    candidates: int = num(1, 10_000)                       # seeded draws tried, the best kept
+    seed: int = num(0, 2**32 - 1)
+
+
+@dataclass(frozen=True)
 class TrajectoryConfig:
-    kind: str = choice("ellipse", "eight", "pick_place")
+    kind: str = choice("ellipse", "eight", "pick_place", "excitation")
     period_s: float = num(0.1, 1e5)              # one lap; shorter ones no arm follows
     centre_m: tuple[float, float] = num(-20.0, 20.0)
     amplitude_m: tuple[float, float] = num(0.0, 20.0)
     approach_s: float = num(0.0, 1e5)
     pick_place: PickPlaceConfig = field()
+    excitation: ExcitationConfig = field()
 
     def mid_point(self) -> tuple[float, float]:
         """The middle of the path (m), where the controllers take their mid pose: the centre of
@@ -276,6 +292,23 @@ class ControllerConfig:
     pid_ff: PidConfig = field()                 # PID's keys: the feedback is PID's
     computed_torque: ComputedTorqueConfig = field()
     dtsmnac: DtsmnacConfig = field()
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The controllers' model of the arm (controller/nominal.py; docs/controller.md, "The model"):
+    M11 = a1 + 2b cos q2, M12 = a2 + b cos q2, M22 = a3, viscous B and Coulomb friction per joint.
+    `form: base` is that arm (M21 = M12, C from M's Christoffel symbols); `form: paper` is eq. (2)
+    as printed, whose row 2 is its own: M21 = m21[0] + m21[1] cos q2, C21 = m21[1] sin q2 q̇1."""
+
+    form: str = choice("paper", "base")
+    a1_kgm2: float = _pos(1e4)
+    a2_kgm2: float = num(-1e4, 1e4)
+    a3_kgm2: float = _pos(1e4)
+    b_kgm2: float = num(-1e4, 1e4)
+    m21_kgm2: tuple[float, float] = num(-1e4, 1e4)      # form paper only
+    viscous_nms_rad: tuple[float, float] = num(0.0, 1e5)
+    coulomb_nm: tuple[float, float] = num(0.0, 1e4)
 
 
 @dataclass(frozen=True)
@@ -384,6 +417,7 @@ class Config:
     robot: RobotConfig
     safety: SafetyConfig
     trajectory: TrajectoryConfig
+    model: ModelConfig
     controller: ControllerConfig
     plant: PlantConfig
     faults: FaultsConfig

@@ -44,6 +44,10 @@ FORBIDDEN = [
     # the emulated drive spells CiA 402 on its own (drivers/sr800sim/power.py says why) and
     # raises its own errors (drivers/sr800sim/errors.py), not the config loader's
     ("drivers.sr800sim", "drivers.cia402"), ("drivers.sr800sim", "configs.build"),
+    # identification fits its own regressor (numeric.regressor) to the logs: never the
+    # controllers' model nor the emulator's plant it is checked against
+    ("hil.offline.identify", "controller"), ("hil.offline.identify", "drivers"),
+    ("numeric.identification", "controller"), ("numeric.regressor", "controller"),
 ] + [(pkg, other) for pkg in SHIPPED for other in ("tools", "tests", "bench")] + [
     # the master's side never reaches into the emulator
     (f"drivers.{m}", "drivers.sr800sim")
