@@ -43,15 +43,30 @@ def read_yaml(text: bytes | str, where: str) -> Any:
     try:
         data = yaml12.load(text)
     except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        line = f" line {mark.line + 1}" if mark else ""
-        raise ConfigError(f"{where}:{line} is not valid YAML") from None
+        raise ConfigError(f"{where}: {_yaml_problem(err)}") from None
     except RecursionError:
         raise ConfigError(f"{where}: nested too deeply") from None
     except ValueError:   # PyYAML's int() of a number past Python's 4300 digits
         raise ConfigError(f"{where}: a number too long to read") from None
     _bounded(data, where)
     return data
+
+
+def _yaml_problem(err: yaml.YAMLError) -> str:
+    """PyYAML's error in one line: where, what, and what it was inside of (an unclosed `{` is
+    named where it opened), e.g. "line 2, column 5 is not valid YAML: expected ',' or '}', but
+    got ':' (while parsing a flow mapping that starts at line 1, column 7)"."""
+    mark = getattr(err, "problem_mark", None)
+    at = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "the document"
+    problem = " ".join(str(getattr(err, "problem", None) or "").split())
+    text = f"{at} is not valid YAML" + (f": {problem}" if problem else "")
+    context, start = getattr(err, "context", None), getattr(err, "context_mark", None)
+    if context:
+        text += f" ({' '.join(str(context).split())}"
+        if start is not None and (mark is None or (start.line, start.column) != (mark.line, mark.column)):
+            text += f" that starts at line {start.line + 1}, column {start.column + 1}"
+        text += ")"
+    return text
 
 
 def _bounded(data: Any, where: str) -> None:

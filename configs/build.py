@@ -117,7 +117,7 @@ def convert(tp: Any, value: Any, key: str, check: Check | None) -> Any:
     if origin is tuple:
         args = typing.get_args(tp)
         if not isinstance(value, (list, tuple)):
-            fail(key, f"expected a list, got {describe(value)}")
+            fail(key, f"expected a list{_list_form(key, args, value)}, got {describe(value)}")
         if args[-1] is not Ellipsis and len(value) != len(args):
             fail(key, f"expected {len(args)} values, got {len(value)}")
         item_type = args[0]
@@ -275,3 +275,13 @@ def _check_ids(c: Config) -> None:
         if cob in owners:
             fail(key, f"{what} would be COB-ID 0x{cob:03X}, already the {owners[cob]}")
         owners[cob] = what
+
+
+def _list_form(key: str, args: tuple, value: Any) -> str:
+    """How a list for `key` is written: a pair is per joint ([j1, j2]), or a point's x, y where
+    the key is in metres; a scalar given for it is shown as the pair it might have meant."""
+    if len(args) != 2 or args[-1] is Ellipsis:
+        return " such as [a, b, ...]"
+    names = "[x, y]" if key.endswith("_m") else "[j1, j2]"
+    example = f", e.g. [{value}, {value}]" if isinstance(value, int | float) and not isinstance(value, bool) else ""
+    return f" {names}{example}"

@@ -15,3 +15,5 @@ other; `live/` imports no other room; `sweep/` uses only `hil.runtime.run` and
 `hil.offline.summary`, `tune/` only `sweep/`, and only the CLI imports either
 (tests/test_layout.py). Below hil/ sit drivers/, controller/, numeric/ and configs/.
 """
+
+__version__ = "0.1.0"  # the distribution's (pyproject.toml reads it from here)

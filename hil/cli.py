@@ -2,6 +2,12 @@
 
 One function adds each command's arguments (`_args_run`, ...) and one runs it (`cmd_run`, ...);
 `COMMANDS` lists them in the order `hil --help` shows. A new command is two functions and a row.
+
+Importing this module imports only the standard library: `hil --version` and `hil --help`
+import nothing else, a command's arguments are added only for that command (their help shows
+configs/default.yaml's values), and each command imports what it runs when it runs
+(BENCHMARKS.md, "Start-up"). A command whose optional part is not installed says which extra
+brings it (hil/extras.py).
 """
 
 from __future__ import annotations
@@ -10,6 +16,7 @@ import argparse
 import json
 import math
 import os
+import re
 import signal
 import sys
 import warnings
@@ -18,18 +25,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import configs
-from configs import CONTROLLERS, ConfigError, get_dotted, to_dict, yaml12
-from configs import load as load_config
-from drivers.bus import BusOpenError
-from hil.log.mcapio import LogError, PartialLogWarning
+from hil.extras import MissingExtra, extra_of, require
 
 EXIT_PARTIAL = 1  # an offline command's result is partial: the log was damaged or foreign in part
 EXIT_BAD_INPUT = 2
 EXIT_SIGINT = 128 + signal.SIGINT
 EXIT_SIGPIPE = 128 + signal.SIGPIPE  # what a Unix tool's shell status is when its reader went away
 OFFLINE = {"inspect", "plot", "compare", "replay", "export", "recover"}
-UML_PROFILE = configs.DEFAULT_PATH.parent / "vcan-uml.yaml"  # wall-clock supervision inside UML
 REPO_ROOT = Path(__file__).resolve().parents[1]
 VCAN_LAUNCHER = REPO_ROOT / "tools" / "vcan" / "launch.py"  # in a clone only: tools/ is not shipped
 
@@ -48,16 +50,24 @@ class BadInput(Exception):
 
 def _default(key: str) -> Any:
     """A key's value in configs/default.yaml, for the help text (shown, never copied)."""
-    return get_dotted(configs.defaults(), key)
+    import configs
+
+    return configs.get_dotted(configs.defaults(), key)
+
+
+def _uml_profile() -> Path:
+    """configs/vcan-uml.yaml: the wall-clock supervision inside User-Mode Linux."""
+    import configs
+
+    return configs.DEFAULT_PATH.parent / "vcan-uml.yaml"
 
 
 def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
+    """The installed version (pyproject.toml takes it from hil.__version__): read without
+    importlib.metadata, whose import alone costs more than the rest of `hil --version`."""
+    from hil import __version__
 
-    try:
-        return version("sr800-hil")
-    except PackageNotFoundError:  # run from a tree that was never installed
-        return "unknown (not installed)"
+    return __version__
 
 
 # --- each command's arguments --------------------------------------------------------------
@@ -79,6 +89,8 @@ def _json_arg(p: argparse.ArgumentParser, what: str) -> None:
 
 
 def _args_run(p: argparse.ArgumentParser) -> None:
+    from configs import CONTROLLERS
+
     _config_args(p)
     p.add_argument("--controller", choices=list(CONTROLLERS),
                    help=f"controller.kind (default {_default('controller.kind')})")
@@ -103,6 +115,10 @@ def _args_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--live", metavar="[HOST:]PORT",
                    help="serve the run over the Foxglove WebSocket protocol (host 127.0.0.1 unless given; "
                         "default: off)")
+
+
+def _args_config(p: argparse.ArgumentParser) -> None:
+    _config_args(p)
 
 
 def _args_emulate(p: argparse.ArgumentParser) -> None:
@@ -201,7 +217,10 @@ def _args_vcan(p: argparse.ArgumentParser) -> None:
 
 def _uml_sets() -> list[str]:
     """configs/vcan-uml.yaml as --set items (laid under the user's own)."""
-    data = configs.read_yaml(UML_PROFILE.read_bytes(), str(UML_PROFILE))
+    import configs
+
+    profile = _uml_profile()
+    data = configs.read_yaml(profile.read_bytes(), str(profile))
 
     def flat(d: dict, prefix: str) -> list[str]:
         out = []
@@ -212,16 +231,19 @@ def _uml_sets() -> list[str]:
     return flat(data, "")
 
 
-def _load(args: argparse.Namespace, extra: list[str]) -> tuple[configs.Config, str]:
+def _load(args: argparse.Namespace, extra: list[str]) -> tuple[Any, str]:
     """The effective config and its text (the header says where every value came from). Inside
     User-Mode Linux (HIL_VCAN=uml, set by `hil vcan`) on a real bus the UML profile's keys come
     before the user's --set items."""
+    from configs import load as load_config
+    from configs import to_dict, yaml12
+
     sets = list(args.sets) + extra
     config = load_config(args.config, sets)
     if os.environ.get("HIL_VCAN") == "uml" and config.bus.interface != "sr800sim":
         uml = _uml_sets()
         print(f"hil {args.command}: inside User-Mode Linux (HIL_VCAN=uml): wall-clock supervision widened by "
-              f"{UML_PROFILE.name}: {' '.join('--set ' + s for s in uml)} (your --set items still win)",
+              f"{_uml_profile().name}: {' '.join('--set ' + s for s in uml)} (your --set items still win)",
               file=sys.stderr)
         sets = uml + sets
         config = load_config(args.config, sets)
@@ -236,6 +258,9 @@ def _bus_sets(spec: str | None) -> list[str]:
     interface, _, channel = spec.partition(":")
     if not interface:
         raise BadInput(f"--bus {spec!r}: expected INTERFACE:CHANNEL, e.g. socketcan:vcan0")
+    if not channel and re.fullmatch(r"(v|vx|sl)?can\d+", interface):  # a SocketCAN device's name
+        raise BadInput(f"--bus {spec!r}: {interface} is a channel, not a python-can interface: "
+                       f"expected INTERFACE:CHANNEL, e.g. --bus socketcan:{interface}")
     sets = [f"bus.interface={interface}"]
     if channel:
         sets.append(f"bus.channel={channel}")
@@ -247,8 +272,10 @@ def _live_sets(spec: str | None) -> list[str]:
     if spec is None:
         return []
     host, _, port = spec.rpartition(":")
-    if not (port.isascii() and port.isdigit()) or int(port) > 65535 or (":" in spec and not host):
+    if not (port.isascii() and port.isdigit()) or (":" in spec and not host):
         raise BadInput(f"--live {spec!r}: expected [HOST:]PORT, e.g. 8765 or 0.0.0.0:8765")
+    if int(port) > 65535:
+        raise BadInput(f"--live {spec!r}: port {int(port)} is out of range (1-65535, or 0 for any free port)")
     return [f"live.port={int(port)}"] + ([f"live.host={json.dumps(host.strip('[]'))}"] if host else [])
 
 
@@ -302,6 +329,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     each one line, never a traceback."""
     try:
         config, text = _load(args, _run_sets(args))
+        if config.live.port is not None:
+            require("run --live", "live")
         loading = config.loop.progress and sys.stderr.isatty()
         if loading:  # the first run on a machine compiles the loop's arithmetic for seconds
             sys.stderr.write("hil run: loading (the first run on a machine compiles the loop, ~5 s) …")
@@ -346,6 +375,7 @@ def _run_study(args: argparse.Namespace, missing: str, work: Callable[[Any], Any
     then its summary, `tally(result)` and its files. Both resume, so an executor failure or a
     signal (as in hil run, also where a shell left SIGINT ignored) says to run it again for the
     `missing` rest."""
+    require(args.command, "study", *(["cluster"] if args.scheduler else []))
     from hil.sweep.engine import WORKER_STDERR
     from hil.sweep.executor import ExecutorError
     from hil.sweep.executors import make_executor
@@ -378,6 +408,7 @@ def _run_study(args: argparse.Namespace, missing: str, work: Callable[[Any], Any
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    require("sweep", "study", *(["cluster"] if args.scheduler else []))
     from hil.sweep.engine import run_sweep
     from hil.sweep.spec import load_spec
 
@@ -388,6 +419,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
+    require("tune", "study", *(["cluster"] if args.scheduler else []))
     from hil.tune.run import run_tune
     from hil.tune.spec import load_tune_spec, with_trials
 
@@ -396,6 +428,14 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return _run_study(args, "trials", lambda executor: run_tune(
         tune, Path(args.out), executor, progress=not args.no_progress),
         lambda r: f"{r.runs} runs: {r.done_before} done before, {r.runs - r.done_before} run now")
+
+
+def cmd_config(args: argparse.Namespace) -> int:
+    """The effective configuration, checked as a run checks it, as YAML: saved to a file it is
+    a profile that `--config FILE` loads back to the same configuration."""
+    _, text = _load(args, [])
+    print(text, end="")
+    return 0
 
 
 def cmd_emulate(args: argparse.Namespace) -> int:
@@ -428,6 +468,7 @@ def _finite(value: Any) -> Any:
 def cmd_inspect(args: argparse.Namespace) -> int:
     """One log: its object / table. Several: a list / one row each; a file that is not a log
     is named on stderr and the others are still shown (exit 2)."""
+    from hil.log.mcapio import LogError
     from hil.offline.summary import format_inspect, format_inspect_rows, inspect_log
 
     if len(args.logs) == 1:
@@ -446,6 +487,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    require("plot", "plot")
     from hil.offline.plot import plot_log
 
     log = Path(args.log)
@@ -460,6 +502,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     if len(args.logs) < 2:
         raise BadInput("expected two or more logs (ratios are to the first)")
+    if args.out:
+        require("compare --out", "plot")
     logs = [Path(p) for p in args.logs]
     result = compare_logs(*logs)
     plots = compare_plots(logs[0], logs[1], Path(args.out), more=logs[2:]) if args.out else []
@@ -498,6 +542,7 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 def cmd_view(args: argparse.Namespace) -> int:
     """Serves until SIGINT or SIGTERM, its only way to end: exit 0 then."""
+    require("view", "live")
     from hil.offline.view import view_log
 
     if not 0 <= args.port <= 65535:
@@ -550,6 +595,8 @@ class Command:
 COMMANDS = [
     Command("run", "run the control loop (default: embedded emulator, DTSMNAC, 30 s, lockstep)",
             _args_run, cmd_run),
+    Command("config", "print the effective configuration (--config, --set) as YAML, a profile --config "
+            "loads", _args_config, cmd_config),
     Command("emulate", "run the emulated SR-800 drives on a CAN bus", _args_emulate, cmd_emulate),
     Command("inspect", "summarise one or more logs", _args_inspect, cmd_inspect),
     Command("plot", "figures of a log (PNG)", _args_plot, cmd_plot),
@@ -567,17 +614,43 @@ COMMANDS = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _Version(argparse.Action):
+    """--version: the installed distribution's version, looked up only when asked for."""
+
+    def __init__(self, option_strings: list[str], dest: str = argparse.SUPPRESS,
+                 default: str = argparse.SUPPRESS, help: str = "show the version and exit") -> None:
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:  # type: ignore[override]
+        print(f"hil {_version()}")
+        parser.exit()
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """Every command's parser; with `only`, only that command's arguments are added (the others
+    are listed, as `hil --help` shows them): their help text reads configs/default.yaml."""
     parser = _Parser(prog="hil", description="SR-800 hardware-in-the-loop CAN bridge. "
                      "`hil COMMAND --help` for a command's flags.")
-    parser.add_argument("--version", action="version", version=f"hil {_version()}")
+    parser.add_argument("--version", action=_Version)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for c in COMMANDS:
-        c.args(sub.add_parser(c.name, help=c.help, description=c.help))
+        p = sub.add_parser(c.name, help=c.help, description=c.help)
+        if only is None or c.name == only:
+            c.args(p)
     return parser
 
 
+def _command_of(argv: list[str]) -> str:
+    """The command an argument list names (its first word; the top level has only flags), or
+    "" for none: the only one whose arguments the parser needs."""
+    return argv[0] if argv and not argv[0].startswith("-") else ""
+
+
 def _run(args: argparse.Namespace) -> int:
+    from configs import ConfigError
+    from drivers.bus import BusOpenError
+    from hil.log.mcapio import LogError
+
     try:
         return next(c for c in COMMANDS if c.name == args.command).run(args)
     except BusOpenError as err:
@@ -585,12 +658,23 @@ def _run(args: argparse.Namespace) -> int:
         if getattr(err.__cause__, "errno", None) == 97:  # EAFNOSUPPORT: no CAN in this kernel
             hint = ("; run it inside User-Mode Linux with `hil vcan --uml -- hil ...`, "
                     "and see what this machine lacks with `hil doctor`")
+        elif "Unknown interface type" in str(err):
+            hint = "; --bus takes INTERFACE:CHANNEL, e.g. socketcan:vcan0 (python-can's interface names)"
         print(f"hil {args.command}: {err}{hint}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:  # an OSError, but no bad input: main() ends quietly
         raise
     except (ConfigError, BadInput, LogError, OSError) as err:
         print(f"hil {args.command}: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except MissingExtra as err:
+        print(err, file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ModuleNotFoundError as err:  # an optional library a check did not foresee: its extra
+        extra = extra_of(err.name)
+        if extra is None:
+            raise
+        print(MissingExtra(args.command, extra, [err.name.split(".")[0]]), file=sys.stderr)
         return EXIT_BAD_INPUT
 
 
@@ -608,11 +692,14 @@ def main(argv: list[str] | None = None) -> int:
     exits EXIT_PARTIAL: the result is there, but it is not the whole log (docs/logs.md).
     A command that ends in bad input says only its one line; a closed stdout ends it quietly
     (128 + SIGPIPE, as a Unix tool), a SIGINT with one line (128 + SIGINT)."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(only=_command_of(argv))
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
+    from hil.log.mcapio import PartialLogWarning
+
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", PartialLogWarning)

@@ -304,3 +304,80 @@ def test_json_output_is_strict_json_with_null_for_what_is_not_finite() -> None:
 
     assert json.loads(text, parse_constant=refuse) == {
         "energy": [None, 2.5], "rms": None, "nested": {"tv": [None]}, "cycles": 3, "exit_reason": "done"}
+
+
+# --- start-up, messages and the effective configuration (issue 29) ------------------------------
+
+HEAVY = ("numpy", "can", "yaml", "mcap", "zstandard", "numba", "configs", "drivers", "controller",
+         "matplotlib", "pyarrow", "importlib.metadata")
+
+
+@pytest.mark.parametrize("flag", ["--version", "--help"])
+def test_version_and_help_import_only_what_they_print(flag):
+    """`python -X importtime` names every module imported: none of the project's libraries,
+    configs or drivers (BENCHMARKS.md, "Start-up", has the times)."""
+    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "hil", flag], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout
+    imported = {ln.split("|")[-1].strip() for ln in r.stderr.splitlines() if ln.startswith("import time:")}
+    assert "hil.cli" in imported
+    assert not [m for m in imported if m.split(".")[0] in HEAVY or m in HEAVY], sorted(imported)
+
+
+def test_a_commands_help_still_shows_the_defaults():
+    r = hil("run", "--help")
+    assert r.returncode == 0 and "default 30.0" in r.stdout and "dtsmnac" in r.stdout
+
+
+@pytest.mark.parametrize(("args", "says"), [
+    (["run", "--bus", "vcan0"], "--bus 'vcan0': vcan0 is a channel, not a python-can interface: "
+                                "expected INTERFACE:CHANNEL, e.g. --bus socketcan:vcan0"),
+    (["run", "--bus", "nosuchbus"], "--bus takes INTERFACE:CHANNEL, e.g. socketcan:vcan0"),
+    (["run", "--set", "safety.torque_limit_nm=500"],
+     "config key 'safety.torque_limit_nm': expected a list [j1, j2], e.g. [500, 500], got 500"),
+    (["run", "--set", "trajectory.centre_m=0.5"], "expected a list [x, y], e.g. [0.5, 0.5], got 0.5"),
+    (["run", "--live", "99999"],
+     "--live '99999': port 99999 is out of range (1-65535, or 0 for any free port)"),
+    (["config", "--set", "plant.payload_kgs=1"], "(did you mean plant.payload_kg?)"),
+])
+def test_bad_input_names_the_fix_in_one_line(tmp_path, args, says):
+    r = hil(*args, "--duration", "1", cwd=tmp_path) if args[0] == "run" else hil(*args, cwd=tmp_path)
+    assert r.returncode == 2 and says in one_line(r.stderr), r.stderr
+    assert not list(tmp_path.rglob("*.mcap"))
+
+
+def test_a_spec_with_an_unclosed_brace_names_the_problem_and_where_it_opened(tmp_path):
+    (tmp_path / "s.yaml").write_text("base: {loop.duration_s: 1\ngrid: {controller.kind: [pid]}\n")
+    r = hil("sweep", "s.yaml", "--out", "out", cwd=tmp_path)
+    err = one_line(r.stderr)
+    assert r.returncode == 2 and "s.yaml: line 2, column 5 is not valid YAML: " in err
+    assert "expected ',' or '}'" in err and "flow mapping that starts at line 1, column 7" in err
+
+
+def test_a_misspelled_tune_space_key_gets_the_nearest_one(tmp_path):
+    spec = (Path(__file__).resolve().parents[1] / "studies" / "tune.yaml").read_text()
+    typo = spec.replace("controller.pid.bandwidth_hz:", "controller.pid.bandwith_hz:")
+    (tmp_path / "t.yaml").write_text(typo)
+    r = hil("tune", "t.yaml", "--out", "out", cwd=tmp_path)
+    assert r.returncode == 2
+    assert one_line(r.stderr).endswith("controller.pid.bandwith_hz is not a numeric config key "
+                                       "(did you mean controller.pid.bandwidth_hz?)")
+
+
+def test_hil_config_prints_a_profile_that_loads_back_to_the_same_config(tmp_path):
+    from configs import load
+
+    sets = ["plant.payload_kg=2.5", "controller.kind=pid", "safety.torque_limit_nm=[15, 8]",
+            "trajectory.kind=eight", "loop.duration_s=1e-1"]
+    r = hil("config", "--config", str(Path(cli.__file__).parents[1] / "configs" / "robot-can0.yaml"),
+            *[a for s in sets for a in ("--set", s)], cwd=tmp_path)
+    assert r.returncode == 0 and r.stderr == ""
+    assert r.stdout.startswith("# effective configuration; profile: ")
+    assert "# --set plant.payload_kg=2.5" in r.stdout
+    (tmp_path / "profile.yaml").write_text(r.stdout)
+    want = load(str(Path(cli.__file__).parents[1] / "configs" / "robot-can0.yaml"), sets)
+    assert load(str(tmp_path / "profile.yaml"), []) == want
+    again = hil("config", "--config", "profile.yaml", cwd=tmp_path)
+    assert again.stdout.splitlines()[1:] == r.stdout.splitlines()[1 + len(sets):]  # header aside, the same
+    r = hil("config", "--set", "loop.pacing=sometimes", cwd=tmp_path)
+    assert r.returncode == 2 and "loop.pacing" in one_line(r.stderr)

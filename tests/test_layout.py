@@ -44,6 +44,8 @@ FORBIDDEN = [
     # raises its own errors (drivers/sr800sim/errors.py), not the config loader's
     ("drivers.sr800sim", "drivers.cia402"), ("drivers.sr800sim", "configs.build"),
 ] + [(pkg, other) for pkg in SHIPPED for other in ("tools", "tests", "bench")] + [
+    # which extra brings what (hil.extras) is read before any of the project is imported
+    ("hil.extras", pkg) for pkg in SHIPPED] + [
     # the master's side never reaches into the emulator
     (f"drivers.{m}", "drivers.sr800sim")
     for m in ("protocol", "cia402", "canopen_master", "canopen_startup", "hardware", "encoder_gate")]

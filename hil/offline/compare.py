@@ -9,7 +9,6 @@ from typing import Any
 
 from configs import get_dotted
 from hil.log.mcapio import read_log
-from hil.offline import plot
 from hil.offline.outputs import check_output, check_output_dir
 from hil.offline.summary import summarize_log
 
@@ -120,6 +119,8 @@ def compare_plots(a: str | Path, b: str | Path, out_dir: str | Path,
                   more: Sequence[str | Path] = ()) -> list[Path]:
     """The runs (A, B and any more) overlaid: XY paths with their magnified normal errors, the
     error curves with the per-lap RMS, and the torques sent against the clamp."""
+    from hil.offline import plot  # matplotlib: the [plot] extra, needed only for the figures
+
     inputs = [a, b, *more]
     out = Path(out_dir)
     check_output_dir(out)

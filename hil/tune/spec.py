@@ -21,6 +21,7 @@ its space goes through `configs.load`, so a typo is one line and exit 2.
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -126,8 +127,23 @@ def _param(key: str, value: Any, where: str) -> Param:
         raise SpecError(f"spec: {where}: expected low < high" + (" and low > 0 (log)" if log else ""))
     default = configs.get_dotted(configs.defaults(), key, None)
     if default is None or isinstance(default, dict):
-        raise SpecError(f"spec: {where}: {key} is not a numeric config key")
+        raise SpecError(f"spec: {where}: {key} is not a numeric config key{_did_you_mean(key)}")
     return Param(key, low, high, log, len(default) if isinstance(default, list) else 0)
+
+
+def _did_you_mean(key: str) -> str:
+    """ " (did you mean K?)" for the numeric config key nearest a misspelled one, as --set says."""
+    def leaves(d: dict, prefix: str) -> list[str]:
+        return [k for name, v in d.items() for k in (leaves(v, f"{prefix}{name}.") if isinstance(v, dict)
+                                                     else [f"{prefix}{name}"] if _numeric(v) else [])]
+
+    near = difflib.get_close_matches(key, leaves(configs.defaults(), ""), n=1)
+    return f" (did you mean {near[0]}?)" if near else ""
+
+
+def _numeric(value: Any) -> bool:
+    items = value if isinstance(value, list) else [value]
+    return bool(items) and all(isinstance(v, int | float) and not isinstance(v, bool) for v in items)
 
 
 def _study(name: str, value: Any) -> Study:
