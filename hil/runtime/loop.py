@@ -53,14 +53,24 @@ class LoopSettings:
     weights_every: int  # log.weights_every: cycles between two weights records
     l1_m: float
     l2_m: float
-    progress: bool      # the bar on stderr
+    progress: bool      # the bar on stderr: loop.progress, and only where stderr is a terminal
     limits: SafetyLimits
 
     @classmethod
     def of(cls, config: Config) -> LoopSettings:
         loop = config.loop
         return cls(loop.period_s, round(loop.duration_s / loop.period_s), config.log.weights_every,
-                   config.robot.l1_m, config.robot.l2_m, loop.progress, SafetyLimits.of(config))
+                   config.robot.l1_m, config.robot.l2_m, loop.progress and _stderr_is_a_terminal(),
+                   SafetyLimits.of(config))
+
+
+def _stderr_is_a_terminal() -> bool:
+    """As the CLI checks: a bar redrawn into a pipe or a file (a script's, a notebook's, a
+    service's log) is only noise."""
+    try:
+        return sys.stderr is not None and sys.stderr.isatty()
+    except (AttributeError, ValueError):  # replaced by an object without isatty, or closed
+        return False
 
 
 @dataclass

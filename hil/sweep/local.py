@@ -30,6 +30,10 @@ from hil.sweep.executor import ExecutorError, Task
 from hil.sweep.scratch import Scratch, hold
 
 POLL_S = 0.5  # how often a worker checks its sweep is alive, and the sweep its workers
+MAIN_REENTERED = 86  # the exit code of a worker whose start re-ran a script that starts a sweep
+GUARD_HINT = ("a worker starts by importing the main script again (multiprocessing's spawn), and this "
+              "script starts a sweep when it is imported: put its top-level code under "
+              "`if __name__ == \"__main__\":` (docs/sweep.md, \"From Python\")")
 
 
 def _redirect_stderr(path: str | None) -> None:
@@ -89,6 +93,10 @@ class LocalExecutor:
     """`workers` processes on this machine; `run` yields (key, row) as points finish."""
 
     def __init__(self, workers: int, stderr: Path | None = None) -> None:
+        if getattr(mp.current_process(), "_inheriting", False):
+            # multiprocessing's own flag while a spawned process re-runs the parent's main
+            # script: this is a worker being started, not a sweep. Its parent says why.
+            os._exit(MAIN_REENTERED)
         where = None if stderr is None else str(stderr)
         self._workers: list[_Worker] = []
         self._scratch = Scratch()
@@ -131,6 +139,8 @@ class LocalExecutor:
     @staticmethod
     def _died(worker: _Worker) -> ExecutorError:
         worker.proc.join(POLL_S)
+        if worker.proc.exitcode == MAIN_REENTERED:
+            return ExecutorError(f"worker {worker.proc.name} could not start: {GUARD_HINT}")
         return ExecutorError(f"worker {worker.proc.name} died (exit code {worker.proc.exitcode})")
 
     def close(self, abort: bool = False) -> None:
