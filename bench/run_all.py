@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench import bench_cycle, bench_live, bench_peer_canopen, bench_realtime, bench_scaling  # noqa: E402
+from bench import bench_cycle, bench_live, bench_peer_canopen, bench_realtime, bench_scaling, bench_startup  # noqa: E402
 from bench.bench_cycle import PARTS, loadavg, machine  # noqa: E402
 
 SECTIONS = (
@@ -47,6 +47,7 @@ SECTIONS = (
     "## 9. Real-time pacing: wake-up jitter and overruns, beside the machine's floor",
     "## 10. Sweeps: 2 local workers against 1",
     "## 11. Live view: loop-side cost with and without a client",
+    "## 12. Start-up: the commands that print and exit",
     "## How it was measured",
 )
 
@@ -133,6 +134,7 @@ def run(quick: bool) -> dict:
     step("realtime", lambda: bench_realtime.measure(2_000 if quick else 100_000, 1_000 if quick else 30_000))
     step("sweep", lambda: sweep_speedup(quick))
     step("live", lambda: bench_live.measure(1 if quick else 3, 3.0 if quick else 5.0))  # > the 2 s approach
+    step("startup", lambda: bench_startup.measure(3 if quick else 15))
     res["loadavg"]["end"] = loadavg()
     res["finished"] = dt.datetime.now().astimezone().isoformat(timespec="seconds")
     return res
@@ -719,6 +721,7 @@ def report(res: dict, command: str) -> str:  # noqa: C901 (one linear document)
 
     _section(add, "## 10. Sweeps: 2 local workers against 1", res.get("sweep"), _sweep_section)
     _section(add, "## 11. Live view: loop-side cost with and without a client", res.get("live"), _live_section)
+    _section(add, "## 12. Start-up: the commands that print and exit", res.get("startup"), _startup_section)
 
     add("## How it was measured")
     add("")
@@ -852,6 +855,17 @@ def _live_section(add: Callable[[str], None], lv: dict) -> None:
         "the same in all three cases.")
     add("")
     for line in bench_live.table(lv):
+        add(line)
+
+
+def _startup_section(add: Callable[[str], None], st: dict) -> None:
+    add(f"`bench/bench_startup.py`: each command as a real process, {st['repeats']} times, interleaved, wall time "
+        "from start to exit (median, min); beside it what `python -X importtime` says it imports (modules, and "
+        "the cumulative time of `hil.cli`). `hil --version` and `hil --help` import only the standard library "
+        "and the CLI's own modules (hil.cli, hil.extras); `hil run --help` also reads configs/default.yaml for its defaults. Side by side with "
+        "another commit: `.venv/bin/python -m bench.bench_startup --ref COMMIT --md`.")
+    add("")
+    for line in bench_startup.table(st):
         add(line)
 
 
