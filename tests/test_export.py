@@ -18,9 +18,9 @@ from controller.base import N_INTERNALS
 from drivers.frames import FLAG_ERROR_FRAME, FLAG_EXTENDED_ID, FLAG_REMOTE_FRAME
 from hil.log import channels as ch
 from hil.log.channels import FRAME_DTYPE, METADATA_NAME
-from hil.log.mcapio import LogError, LogWriter
+from hil.log.mcapio import LogError, LogWriter, read_log
 from hil.log.record import FIELDS
-from hil.offline.export import INTERNALS_COLUMNS, RECORD_COLUMNS, csv_columns, export_log
+from hil.offline.export import INTERNALS_COLUMNS, RECORD_COLUMNS, candump_times, csv_columns, export_log
 from tests.test_offline_tools import records, write_log
 
 DTSMNAC_HEADER = (
@@ -90,15 +90,16 @@ def frames() -> np.ndarray:
     return f
 
 
-def _log(path, channel: object = "vcan0", clock=None):
+def _log(path, channel: object = "vcan0", clock=None, pacing="realtime", recs=None, fr=None):
     cfg = to_dict(load_config())
     cfg["bus"]["channel"] = channel
+    cfg["loop"]["pacing"] = pacing
     meta = {"config": cfg} | ({"clock": clock} if clock is not None else {})
     out = LogWriter(path, "zstd", 65536)
     out.add_standard_channels(ch.LogShape(0, True))
     out.metadata(METADATA_NAME, meta)
-    out.write(ch.CYCLE, records(10))
-    out.write(ch.FRAMES, frames(), 0)
+    out.write(ch.CYCLE, records(10) if recs is None else recs)
+    out.write(ch.FRAMES, frames() if fr is None else fr, 0)
     out.finish({})
     return path
 
@@ -170,3 +171,49 @@ def test_the_channel_is_the_runs_or_can0_where_a_line_cannot_carry_it(tmp_path, 
     p = _log(tmp_path / "a.mcap", channel=channel)
     export_log(p, "candump", tmp_path / "a.log")
     assert (tmp_path / "a.log").read_text().splitlines()[0] == f"(1.000000) {written} 080#07 T"
+
+
+def _lockstep_run(tmp_path, clock=None):
+    """5 cycles of 1 ms robot time that took 0.2 ms each on the host (a fast lockstep machine),
+    two boot frames 1.5 s before the loop, two frames per cycle and one after the loop."""
+    r = records(5)
+    r["mono_ns"] = 7_000_000_000 + np.arange(5) * 200_000
+    f = np.zeros(2 + 2 * 5 + 1, FRAME_DTYPE)
+    boot = [5_500_000_000, 5_500_300_000]
+    cycles = [m + d for m in r["mono_ns"].tolist() for d in (0, 50_000)]
+    f["t_ns"] = boot + cycles + [r["mono_ns"][-1] + 400_000]
+    f["can_id"], f["dlc"], f["direction"] = 0x080, 0, 1
+    return _log(tmp_path / "ls.mcap", pacing="lockstep", recs=r, fr=f, clock=clock)
+
+
+def test_candump_of_a_lockstep_log_is_on_robot_time(tmp_path):
+    p = _lockstep_run(tmp_path)
+    log = read_log(p)
+    assert candump_times(log, False)[1] == (
+        "lockstep run: robot time, cycle k's frames at 2.000000 + k × 0.001 s "
+        "(frames before and after the loop keep their host spacing)")
+    out = tmp_path / "ls.log"
+    assert export_log(p, "candump", out) == 13
+    lines = out.read_text().splitlines()
+    stamps = [line.split()[0] for line in lines]
+    # boot: 1.5 s and 1.4997 s before cycle 0 (host spacing); lead 2 s puts the first at 0.5 s
+    assert stamps[:2] == ["(0.500000)", "(0.500300)"]
+    # each cycle at 2 s + k ms; its second frame, 50 µs of a 200 µs host cycle later: +250 µs
+    assert stamps[2:10] == [f"(2.{k:03d}{d})" for k in range(4) for d in ("000", "250")]
+    # after the last cycle's SYNC there is no next one: host spacing (50 µs, 400 µs)
+    assert stamps[10:] == ["(2.004000)", "(2.004050)", "(2.004400)"]
+    back = list(can.LogReader(out))
+    assert len(back) == 13
+    assert round((back[10].timestamp - back[2].timestamp) * 1e6) == 4000
+
+
+def test_candump_of_a_lockstep_log_with_absolute_time_puts_cycle_0_at_its_epoch(tmp_path):
+    epoch, mono = 1_760_000_000_000_000_000, 6_000_000_000
+    p = _lockstep_run(tmp_path, clock={"epoch_ns": epoch, "monotonic_ns": mono})
+    out = tmp_path / "ls.log"
+    export_log(p, "candump", out, absolute_time=True)
+    lines = out.read_text().splitlines()
+    # cycle 0's SYNC at host 7 s = 1 s after the clock pair; cycle 4 4 ms of robot time later
+    assert lines[2].split()[0] == "(1760000001.000000)"
+    assert lines[10].split()[0] == "(1760000001.004000)"
+    assert lines[0].split()[0] == "(1759999999.500000)"

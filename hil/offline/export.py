@@ -2,9 +2,16 @@
 
 candump -L lines, `(seconds.micro) vcan0 181#0102030405060708 R`, replay with can-utils'
 canplayer and read back with python-can's `can.LogReader`. The interface is the one the
-run used (`bus.channel` of the stored config). Times are the loop's monotonic clock, as
-candump's own; `absolute=True` gives epoch times instead, through the wall/monotonic pair
-the run stored (metadata `clock`). The trailing R/T is the direction (python-can reads it;
+run used (`bus.channel` of the stored config). A realtime run's times are the loop's
+monotonic clock, as candump's own, the bus's times. A lockstep run's host times say how fast
+this machine computed, not when the robot sent (a 5 s run may take 0.87 s), so its frames are
+stamped with robot time: between two cycles' SYNCs a frame's host time is mapped linearly
+onto their robot times (k·T0), so cycle k's frames are at LEAD + k·T0 in the order sent;
+the frames before the loop (boot) and after it keep their host spacing, and LEAD is the
+whole seconds that puts the first frame at or after 0 (no comment line says so: python-can's
+reader takes every line for a frame; docs/logs.md does). `absolute=True` gives epoch
+times instead, through the wall/monotonic pair the run stored (metadata `clock`; in
+lockstep cycle 0 is at its host epoch time). The trailing R/T is the direction (python-can reads it;
 canplayer ignores it). Error frames carry CAN_ERR_FLAG in the id (8 hex digits), remote
 frames `#R<dlc>`, ids above 0x7FF or with flags bit2 set are written as 29-bit ids.
 
@@ -113,8 +120,48 @@ def epoch_offset_ns(log: LogData) -> int:
     return pair[0] - pair[1]
 
 
-def _write_candump(frames: np.ndarray, f: TextIO, channel: str, offset_ns: int) -> int:
-    t_ns = frames["t_ns"].astype(np.int64) + np.int64(offset_ns)
+def robot_times_ns(frames_t_ns: np.ndarray, records: np.ndarray) -> tuple[np.ndarray, int]:
+    """A lockstep run's frame times on robot time: (times ns, LEAD ns) as the module says.
+    Host time is mapped through the records' (mono_ns, t) pairs; outside them host spacing."""
+    host = frames_t_ns.astype(np.int64)
+    mono = records["mono_ns"].astype(np.int64)
+    robot = np.round(records["t"].astype(np.float64) * 1e9).astype(np.int64)
+    keep = np.concatenate([[True], np.diff(mono) > 0])  # np.interp needs increasing x
+    mono, robot = mono[keep], robot[keep]
+    out = np.round(np.interp(host, mono, robot)).astype(np.int64)
+    before, after = host < mono[0], host > mono[-1]
+    out[before] = robot[0] - (mono[0] - host[before])
+    out[after] = robot[-1] + (host[after] - mono[-1])
+    first = int(out.min()) if len(out) else 0
+    lead = -(first // 1_000_000_000) * 1_000_000_000 if first < 0 else 0
+    return out + lead, lead
+
+
+def candump_times(log: LogData, absolute: bool) -> tuple[np.ndarray, str]:
+    """The frames' candump times (ns) and what they are, in words."""
+    frames = log.frames
+    host = frames["t_ns"].astype(np.int64)
+    lockstep = get_dotted(log.config, "loop.pacing") == "lockstep"
+    if lockstep and len(log.records):
+        period = float(get_dotted(log.config, "loop.period_s") or 0.0)
+        times, lead = robot_times_ns(host, log.records)
+        step = f" + k × {period:g} s" if period > 0 else " + k·T0"
+        what = (f"lockstep run: robot time, cycle k's frames at {lead / 1e9:.6f}{step} "
+                "(frames before and after the loop keep their host spacing)")
+        if absolute:
+            mono0 = int(log.records["mono_ns"][0]) - int(round(float(log.records["t"][0]) * 1e9)) - lead
+            times = times + np.int64(epoch_offset_ns(log) + mono0)
+            what += "; since the epoch, cycle 0 at its host time"
+        return times, what
+    what = "lockstep run without cycle records: host times" if lockstep else \
+        "realtime run: the bus's times (the loop's monotonic clock)"
+    if absolute:
+        host = host + np.int64(epoch_offset_ns(log))
+        what += ", since the epoch"
+    return host, what
+
+
+def _write_candump(frames: np.ndarray, f: TextIO, channel: str, t_ns: np.ndarray) -> int:
     lines = [
         candump_line(t, cid, bytes(d[:n]), dr, fl, channel)
         for t, cid, n, dr, fl, d in zip(t_ns.tolist(), frames["can_id"].tolist(),
@@ -153,7 +200,7 @@ def _write_csv(records: np.ndarray, f: TextIO, controller: str | None) -> int:
 def export_log(path: str | Path, fmt: str, out: str | Path, absolute_time: bool = False) -> int:
     """Write `fmt` ("candump" or "csv") of the log at `path` to `out` ("-" = stdout); rows written.
 
-    `absolute_time`: candump times since the epoch instead of the monotonic clock."""
+    `absolute_time`: candump times since the epoch (the module says what the times are)."""
     if fmt not in ("candump", "csv"):
         raise LogError(f"--format {fmt}: must be candump or csv")
     if absolute_time and fmt != "candump":
@@ -161,8 +208,9 @@ def export_log(path: str | Path, fmt: str, out: str | Path, absolute_time: bool 
     if str(out) != "-":
         check_output(out, path)
     log = read_log(path)
-    offset = epoch_offset_ns(log) if absolute_time else 0
+    if fmt == "candump":
+        t_ns, _what = candump_times(log, absolute_time)
     with _open_out(out) as f:
         if fmt == "candump":
-            return _write_candump(log.frames, f, channel_of(log), offset)
+            return _write_candump(log.frames, f, channel_of(log), t_ns)
         return _write_csv(log.records, f, get_dotted(log.config, "controller.kind"))
