@@ -147,6 +147,34 @@ def test_every_log_has_the_3d_channels(tmp_path: Path) -> None:
     assert [lt for _, lt, _ in msgs["/cycle"]] == [origin + round(t * 1e9) for t in log.records["t"].tolist()]
 
 
+def _stamp_ns(ts: dict) -> int:
+    return ts["sec"] * 10**9 + ts["nsec"]
+
+
+def test_every_channels_timestamps_are_on_the_log_time_base(tmp_path: Path) -> None:
+    """One time base inside every message: each `timestamp` field of /joint_states, /events,
+    /tf, /robot and /paths is the message's own log time (wall-clock origin + robot time);
+    robot time is in `robot_time` (and the reader still gives events on robot time)."""
+    path = tmp_path / "run.mcap"
+    assert main(["run", "--no-progress", "--duration", "0.5", "--log", str(path)]) == 0
+    log = read_log(path)
+    origin = log.metadata["time_origin_ns"]
+    assert origin > 1_500_000_000 * 10**9
+    seen: dict[str, int] = {}
+    with open(path, "rb") as f:
+        for _, channel, m in make_reader(f).iter_messages(
+                topics=["/joint_states", "/events", "/tf", "/robot", "/paths"]):
+            msg = json.loads(m.data)
+            stamps = [msg["timestamp"]] if "timestamp" in msg else \
+                [x["timestamp"] for x in msg.get("transforms", msg.get("entities", []))]
+            assert stamps and all(_stamp_ns(ts) == m.log_time for ts in stamps), channel.topic
+            if "robot_time" in msg:
+                assert _stamp_ns(msg["robot_time"]) == m.log_time - origin
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+    assert set(seen) == {"/joint_states", "/events", "/tf", "/robot", "/paths"}
+    assert log.events and all(0 <= e["t"] < 1 for e in log.events)  # robot time, not the wall clock
+
+
 def test_robot_time_as_log_time_on_request(tmp_path: Path) -> None:
     path = tmp_path / "zero.mcap"
     assert main(["run", "--no-progress", "--duration", "0.2", "--set", "log.time_origin=zero",
@@ -223,36 +251,87 @@ def test_a_busy_port_is_one_line_and_exit_2(tmp_path: Path, capsys) -> None:
     assert code == 2 and len(err.splitlines()) == 1 and f"--live 127.0.0.1:{port}: cannot serve" in err
 
 
-def test_hil_view_plays_a_log_back_over_the_protocol(tmp_path: Path) -> None:
-    """`hil view` (foxglove-sdk's server, with playback control) plays the log's own messages:
-    the first FrameTransforms a client gets is the log's first, at its log time."""
+def _view_adverts(ws) -> dict[str, dict]:
+    info = json.loads(ws.recv(timeout=10))
+    assert info["op"] == "serverInfo" and "playbackControl" in info["capabilities"]
+    adverts: list[dict] = []
+    while not {"/tf", "/robot"} <= {c["topic"] for c in adverts}:  # one advertise per channel, or all in one
+        msg = json.loads(ws.recv(timeout=10))
+        adverts += msg.get("channels", []) if msg["op"] == "advertise" else []
+    return {c["topic"]: c for c in adverts}
+
+
+def _first_data(ws, subs: set[int]) -> dict[int, bytes]:
+    """The first message-data frame of each subscription id in `subs`."""
+    got: dict[int, bytes] = {}
+    while set(got) != subs:
+        frame = ws.recv(timeout=10)
+        if isinstance(frame, bytes) and frame[0] == 1:
+            got.setdefault(struct.unpack_from("<I", frame, 1)[0], frame)
+    return got
+
+
+@pytest.mark.parametrize("subprotocol", ["foxglove.sdk.v1", "foxglove.websocket.v1"])
+def test_hil_view_waits_for_its_first_client_and_latches_the_robot(tmp_path: Path, subprotocol: str) -> None:
+    """`hil view` (foxglove-sdk's server, with playback control, behind a front that takes both
+    names of the protocol): a client that offers either name and connects after the whole log
+    would have played gets `/robot` and the log's first FrameTransforms, at their log times;
+    a second client that subscribes to `/robot` once playback has ended gets it too."""
     import signal
+    import time
 
     path = tmp_path / "run.mcap"
     assert main(["run", "--no-progress", "--duration", "0.5", "--log", str(path)]) == 0
     with open(path, "rb") as f:
-        first_tf = next(m for _, _, m in make_reader(f).iter_messages(topics=["/tf"]))
+        firsts, last_tf = {}, 0
+        for _, channel, m in make_reader(f).iter_messages(topics=["/tf", "/robot"]):
+            firsts.setdefault(channel.topic, m)
+            last_tf = m.log_time if channel.topic == "/tf" else last_tf
     proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "view", str(path), "--port", "0"], cwd=ROOT,
                             stderr=subprocess.PIPE, text=True)
     url = re.search(r"view: (ws://127\.0\.0\.1:\d+)", proc.stderr.readline())[1]
-    with connect(url, subprotocols=["foxglove.sdk.v1", SUBPROTOCOL]) as ws:  # what the SDK speaks
-        info = json.loads(ws.recv())
-        assert info["op"] == "serverInfo" and "playbackControl" in info["capabilities"]
-        adverts = []
-        while not any(c["topic"] == "/tf" for c in adverts):  # one advertise per channel, or all in one
-            msg = json.loads(ws.recv(timeout=10))
-            adverts += msg.get("channels", []) if msg["op"] == "advertise" else []
-        assert "/can/frames" not in {c["topic"] for c in adverts}
-        tf = next(c for c in adverts if c["topic"] == "/tf")
-        assert (tf["schemaName"], tf["encoding"]) == ("foxglove.FrameTransforms", "json")
-        ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": tf["id"]}]}))
-        frame = ws.recv(timeout=10)
-        while not isinstance(frame, bytes) or frame[0] != 1:
-            frame = ws.recv(timeout=10)
-    proc.send_signal(signal.SIGINT)
-    assert proc.wait(30) == 0
-    op, sub, log_time = struct.unpack_from("<BIQ", frame)
-    assert (sub, log_time, frame[13:]) == (7, first_tf.log_time, first_tf.data)
+    time.sleep(1.5)  # three times the log's length: a player that started with the server has ended
+    try:
+        with connect(url, subprotocols=[subprotocol]) as ws:
+            assert ws.subprotocol == subprotocol
+            adverts = _view_adverts(ws)
+            assert "/can/frames" not in adverts
+            tf, robot = adverts["/tf"], adverts["/robot"]
+            assert (tf["schemaName"], tf["encoding"]) == ("foxglove.FrameTransforms", "json")
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": tf["id"]},
+                                                                     {"id": 8, "channelId": robot["id"]}]}))
+            got = _first_data(ws, {7, 8})
+            # playback to the log's last transform, then a second client subscribes to the robot alone
+            frame = got[7]
+            while not (isinstance(frame, bytes) and frame[0] == 1
+                       and struct.unpack_from("<BIQ", frame)[1:] == (7, last_tf)):
+                frame = ws.recv(timeout=10)
+            with connect(url, subprotocols=[subprotocol]) as late:
+                robot2 = _view_adverts(late)["/robot"]
+                late.send(json.dumps({"op": "subscribe",
+                                      "subscriptions": [{"id": 3, "channelId": robot2["id"]}]}))
+                again = _first_data(late, {3})[3]
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(30) == 0
+    for sub, topic in ((7, "/tf"), (8, "/robot")):
+        _op, _sub, log_time = struct.unpack_from("<BIQ", got[sub])
+        assert (log_time, got[sub][13:]) == (firsts[topic].log_time, firsts[topic].data)
+    assert struct.unpack_from("<Q", again, 5)[0] == firsts["/robot"].log_time
+    assert again[13:] == firsts["/robot"].data
+
+
+@pytest.mark.parametrize("subprotocol", ["foxglove.sdk.v1", "foxglove.websocket.v1"])
+def test_the_live_server_takes_either_name_of_the_protocol(subprotocol: str) -> None:
+    server = LiveServer("127.0.0.1", 0, CHANNELS, 16, 2)
+    _host, port = server.start()
+    try:
+        with connect(f"ws://127.0.0.1:{port}", subprotocols=[subprotocol]) as ws:
+            assert ws.subprotocol == subprotocol
+            assert json.loads(ws.recv(timeout=10))["op"] == "serverInfo"
+            assert json.loads(ws.recv(timeout=10))["op"] == "advertise"
+    finally:
+        server.close()
 
 
 def test_the_shipped_layout_is_the_one_built_and_names_the_logs_topics() -> None:

@@ -8,7 +8,8 @@ subscriber's queue and, when a queue is full, drops its oldest message and count
 client that reads slowly or not at all fills its own queue and nobody else's; the
 publisher (the log writer) never waits for a socket.
 
-Protocol (github.com/foxglove/ws-protocol, subprotocol `foxglove.websocket.v1`): on connect
+Protocol (github.com/foxglove/ws-protocol, subprotocol `foxglove.websocket.v1`, which
+foxglove-sdk names `foxglove.sdk.v1`: one protocol, and a client offering either is served): on connect
 `serverInfo` and `advertise` (JSON text), then `subscribe` / `unsubscribe` from the client,
 and for each message to a subscription a binary frame: opcode 0x01, uint32 subscription id,
 uint64 log time (ns), the payload, little-endian.
@@ -36,6 +37,7 @@ from websockets.asyncio.server import ServerConnection, serve
 from websockets.exceptions import WebSocketException
 
 SUBPROTOCOL = "foxglove.websocket.v1"
+SUBPROTOCOLS = (SUBPROTOCOL, "foxglove.sdk.v1")  # the protocol's two names (the SDK's is the newer)
 _MESSAGE_DATA = struct.Struct("<BIQ")  # opcode 0x01, subscription id, log time
 _OP_MESSAGE_DATA = 0x01
 # A subscribe to every channel is a few hundred bytes; anything much longer is no request.
@@ -80,23 +82,14 @@ class _Client:
         self.ready.set()
 
 
-class LiveServer:
-    """The server in a thread of its own: `start()` binds (OSError if it cannot), `publish()`
-    from any thread, `close()` returns the counts (clients seen, messages sent, dropped)."""
+class ThreadedServer:
+    """A websockets server on an event loop in a thread of its own, serving `_session` under
+    both names of the protocol: `start()` binds (OSError if it cannot), `stop()` ends it."""
 
-    def __init__(self, host: str, port: int, channels: list[ServedChannel], queue_messages: int,
-                 max_clients: int, name: str = "sr800_hil"):
-        self.host, self.port, self.name = host, port, name
-        self.channels = {c.id: c for c in channels}
-        self.limit = queue_messages
-        self.max_clients = max_clients
-        self.clients: list[_Client] = []
-        self.connected = 0  # read by the publisher's thread: publish() does nothing without a client
-        self.clients_seen = 0
-        self._retired = {"sent": 0, "dropped": 0}
-        self._latched = {c.id: collections.deque(maxlen=c.latched) for c in channels if c.latched}
+    def __init__(self, host: str, port: int, thread_name: str):
+        self.host, self.port = host, port
         self._loop = asyncio.new_event_loop()
-        self._thread = threading.Thread(target=self._loop.run_forever, name="hil-live", daemon=True)
+        self._thread = threading.Thread(target=self._loop.run_forever, name=thread_name, daemon=True)
         self._server: Any = None
 
     def start(self) -> tuple[str, int]:
@@ -112,8 +105,45 @@ class LiveServer:
         return host, port
 
     async def _serve(self) -> Any:
-        return await serve(self._session, self.host, self.port, subprotocols=[SUBPROTOCOL], compression=None,
-                           ping_interval=None, max_size=MAX_MESSAGE)
+        return await serve(self._session, self.host, self.port, subprotocols=list(SUBPROTOCOLS),
+                           compression=None, ping_interval=None, max_size=MAX_MESSAGE)
+
+    async def _session(self, connection: ServerConnection) -> None:
+        raise NotImplementedError
+
+    def stop(self) -> None:
+        """Stop serving (clients are disconnected) and the thread."""
+        if self._server is not None:
+            with contextlib.suppress(Exception):
+                asyncio.run_coroutine_threadsafe(self._shutdown(), self._loop).result(5.0)
+        self._stop_loop()
+
+    def _stop_loop(self) -> None:
+        if self._thread.is_alive():
+            self._loop.call_soon_threadsafe(self._loop.stop)
+            self._thread.join(5.0)
+
+    async def _shutdown(self) -> None:
+        self._server.close()
+        await asyncio.wait_for(self._server.wait_closed(), 3.0)
+
+
+class LiveServer(ThreadedServer):
+    """The server in a thread of its own: `start()` binds (OSError if it cannot), `publish()`
+    from any thread, `close()` returns the counts (clients seen, messages sent, dropped)."""
+
+    def __init__(self, host: str, port: int, channels: list[ServedChannel], queue_messages: int,
+                 max_clients: int, name: str = "sr800_hil"):
+        super().__init__(host, port, "hil-live")
+        self.name = name
+        self.channels = {c.id: c for c in channels}
+        self.limit = queue_messages
+        self.max_clients = max_clients
+        self.clients: list[_Client] = []
+        self.connected = 0  # read by the publisher's thread: publish() does nothing without a client
+        self.clients_seen = 0
+        self._retired = {"sent": 0, "dropped": 0}
+        self._latched = {c.id: collections.deque(maxlen=c.latched) for c in channels if c.latched}
 
     # -- the publisher's side ------------------------------------------------------------------
 
@@ -125,22 +155,10 @@ class LiveServer:
 
     def close(self) -> dict[str, int]:
         """Stop serving (clients are disconnected) and return the counts."""
-        if self._server is not None:
-            with contextlib.suppress(Exception):
-                asyncio.run_coroutine_threadsafe(self._shutdown(), self._loop).result(5.0)
-        self._stop_loop()
+        self.stop()
         sent = self._retired["sent"] + sum(c.sent for c in self.clients)
         dropped = self._retired["dropped"] + sum(c.dropped for c in self.clients)
         return {"live_clients": self.clients_seen, "live_sent": sent, "live_dropped": dropped}
-
-    def _stop_loop(self) -> None:
-        if self._thread.is_alive():
-            self._loop.call_soon_threadsafe(self._loop.stop)
-            self._thread.join(5.0)
-
-    async def _shutdown(self) -> None:
-        self._server.close()
-        await asyncio.wait_for(self._server.wait_closed(), 3.0)
 
     # -- the server's thread -------------------------------------------------------------------
 

@@ -198,6 +198,7 @@ LOG_JSONSCHEMA = {
     "type": "object",
     "properties": {
         "timestamp": _TIME_SCHEMA,
+        "robot_time": _TIME_SCHEMA,
         "level": {
             "title": "foxglove.LogLevel",
             "type": "integer",
@@ -226,13 +227,15 @@ def event_slots(events: Iterable[tuple[float, str, str]]) -> np.ndarray:
                     dtype=EVENT_DTYPE)
 
 
-def pack_events(events: np.ndarray) -> Iterator[Message]:
-    """One foxglove.Log message per EVENT_DTYPE slot (robot time; the kind is the log's name)."""
+def pack_events(events: np.ndarray, origin_ns: int = 0) -> Iterator[Message]:
+    """One foxglove.Log message per EVENT_DTYPE slot (the kind is the log's name). Its
+    `timestamp` is the log time (origin + robot time, as every channel's), `robot_time` the
+    robot time the reader takes."""
     for e in events:
         t_ns = robot_ns(float(e["t"]))
         kind, detail = e["kind"].decode(errors="replace"), e["detail"].decode(errors="replace")
-        msg = {"timestamp": _stamp(t_ns), "level": event_level(kind), "message": detail,
-               "name": kind, "file": "", "line": 0}
+        msg = {"timestamp": _stamp(origin_ns + t_ns), "robot_time": _stamp(t_ns), "level": event_level(kind),
+               "message": detail, "name": kind, "file": "", "line": 0}
         yield t_ns, json.dumps(msg).encode(), t_ns, 0
 
 
@@ -245,7 +248,7 @@ class _EventsDecoder:
         for o in offsets:
             try:
                 m = json.loads(chunk.data[o:chunk.data_end(o)])
-                ts = m["timestamp"]
+                ts = m.get("robot_time") or m["timestamp"]  # logs before robot_time: timestamp was robot time
                 event = {"t": float(ts["sec"]) + float(ts["nsec"]) * 1e-9, "kind": m["name"],
                          "detail": m["message"], "level": int(m["level"])}
             except (ValueError, TypeError, KeyError, OverflowError, RecursionError):
@@ -306,6 +309,7 @@ JOINTS_JSONSCHEMA = {
     "type": "object",
     "properties": {
         "timestamp": _TIME_SCHEMA,
+        "robot_time": _TIME_SCHEMA,
         "joints": {
             "type": "array",
             "items": {
@@ -324,14 +328,16 @@ JOINTS_JSONSCHEMA = {
 }
 
 
-def pack_joint_states(recs: np.ndarray, names: list[str]) -> Iterator[Message]:
-    """For Foxglove's 3D and Plot panels only: the reader takes the same values from /cycle."""
+def pack_joint_states(recs: np.ndarray, names: list[str], origin_ns: int = 0) -> Iterator[Message]:
+    """For Foxglove's 3D and Plot panels only: the reader takes the same values from /cycle.
+    `timestamp` is the log time (origin + robot time), `robot_time` the record's t."""
     for rec in recs.tolist():  # tuples in CYCLE_DTYPE field order
         r = dict(zip(CYCLE_DTYPE.names, rec, strict=True))
         t_ns = robot_ns(r["t"])
         joints = [{"name": nm, "position": float(r["q"][j]), "effort": float(r["tau_act"][j])}
                   for j, nm in enumerate(names)]
-        yield t_ns, json.dumps({"timestamp": _stamp(t_ns), "joints": joints}).encode(), t_ns, 0
+        msg = {"timestamp": _stamp(origin_ns + t_ns), "robot_time": _stamp(t_ns), "joints": joints}
+        yield t_ns, json.dumps(msg).encode(), t_ns, 0
 
 
 # --- the table --------------------------------------------------------------------------

@@ -73,7 +73,7 @@ class LiveFeed:
         """The drained records and events: decimated records to their channels, every event
         (nothing is even packed while no client is connected)."""
         if len(events):
-            self._publish(ch.EVENTS, events)
+            self._publish(ch.EVENTS, events, self.origin)
         if not self.server.connected:
             self.pending.clear()
             return
@@ -81,7 +81,7 @@ class LiveFeed:
         sel = recs[recs["k"] % self.every == 0] if len(recs) else recs
         if len(sel):
             batch += self._messages(ch.CYCLE, sel)
-            batch += self._messages(ch.JOINT_STATES, sel, self.names)
+            batch += self._messages(ch.JOINT_STATES, sel, self.names, self.origin)
             batch += self._messages(ch.TRANSFORMS, sel, self.geometry, self.origin)
             self.pending.append(sel)
         if len(recs) and np.any(recs["k"] % self.paths_every == 0) and self.pending:

@@ -118,7 +118,7 @@ class RingWriter:
         n = 0
         evt = self.rings["events"].pop_all()
         if len(evt):
-            self.out.write(ch.EVENTS, evt)
+            self.out.write(ch.EVENTS, evt, self.out.time_origin_ns)
             self.chunk_bytes += len(evt) * _JSON_MESSAGE_BOUND
         n += len(evt)
         recs = self.rings["records"].pop_all(self.batch)
@@ -128,7 +128,7 @@ class RingWriter:
             if self.js_every:
                 sel = recs[recs["k"] % self.js_every == 0]
                 if len(sel):
-                    self.out.write(ch.JOINT_STATES, sel, self.job["joint_names"])
+                    self.out.write(ch.JOINT_STATES, sel, self.job["joint_names"], self.out.time_origin_ns)
                     self.chunk_bytes += len(sel) * _JSON_MESSAGE_BOUND
             self.chunk_bytes += self.arm.write(recs)
             last = recs[-1]

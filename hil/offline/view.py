@@ -6,6 +6,13 @@ and shows the log as the live view shows a run. The log is read as the offline t
 it (`mcapio.walk`: unfinished and damaged files too) and its messages are replayed in log
 time order at the requested speed; the raw CAN frames are left out (bulky, and Foxglove's
 panels have no use for them: `hil export` gives them to can tools).
+
+Playback waits for the first client: nothing plays until a client subscribes, so one who
+opens Foxglove a minute later still sees the log from its start. The latched channels
+(LATCHED: the robot model `/robot`, sent once at the log's start) are sent again to whoever
+subscribes to them later, so every client has the arm. The SDK's server accepts only the
+subprotocol `foxglove.sdk.v1`; it listens on a loopback port of its own behind
+`hil.live.front`, which serves the user's address under both names of the protocol.
 """
 
 from __future__ import annotations
@@ -17,9 +24,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hil.live.front import SubprotocolFront
 from hil.log.mcapio import LogError, WalkResult, walk
 
 SKIPPED_TOPICS = {"/can/frames"}
+LATCHED = {"/robot"}  # static data sent once: sent again to each client that subscribes later
 TICK_S = 0.02  # the player's step: messages due within it go out together
 
 
@@ -53,6 +62,8 @@ class Player:
         self.position = 0  # index of the next message
         self.now = self.start
         self.speed, self.playing, self.seeked = 1.0, True, False
+        self.started = False  # set by the first subscription: until then the clock stands still
+        self.resend: set[str] = set()  # latched topics a client subscribed to since the last step
 
     def control(self, request: Any) -> Any:
         from foxglove.websocket import PlaybackCommand
@@ -75,11 +86,22 @@ class Player:
         return PlaybackState(status=status, current_time=self.now, playback_speed=self.speed, did_seek=seeked,
                              request_id=request_id)
 
+    def subscribed(self, topic: str) -> None:
+        with self.lock:
+            self.started = True
+            if topic in LATCHED:
+                self.resend.add(topic)
+
+    def take_resend(self) -> set[str]:
+        with self.lock:
+            topics, self.resend = self.resend, set()
+            return topics
+
     def step(self, dt_s: float) -> tuple[int, int]:
         """Advance by dt_s of wall time; the range of message indices now due."""
         with self.lock:
             first = self.position
-            if self.playing:
+            if self.playing and self.started:
                 self.now = min(self.end, self.now + round(dt_s * self.speed * 1e9))
                 self.position = bisect.bisect_right(self.times, self.now)
             return first, self.position
@@ -98,6 +120,9 @@ def view_log(path: Path, port: int, host: str = "127.0.0.1", stop: threading.Eve
         def on_playback_control_request(self, request: Any) -> Any:
             return player.control(request)
 
+        def on_subscribe(self, client: Any, channel: Any) -> None:
+            player.subscribed(channel.topic)
+
     context = foxglove.Context()
     channels: dict[int, Any] = {}
     for cid in {m[1] for m in messages}:
@@ -106,10 +131,18 @@ def view_log(path: Path, port: int, host: str = "127.0.0.1", stop: threading.Eve
         schema = None if sch is None else foxglove.Schema(name=sch.name, encoding=sch.encoding, data=sch.data)
         channels[cid] = foxglove.Channel(ch.topic, schema=schema, message_encoding=ch.message_encoding,
                                          context=context)
-    server = foxglove.start_server(name=f"hil view {path.name}", host=host, port=port, context=context,
+    latched = {cid: [(t, m) for t, c, m in messages if c == cid]
+               for cid in channels if res.channels[cid].topic in LATCHED}
+    server = foxglove.start_server(name=f"hil view {path.name}", host="127.0.0.1", port=0, context=context,
                                    capabilities=[Capability.Time], server_listener=Listener(),
                                    playback_time_range=(player.start, player.end))
-    print(f"view: ws://{host}:{server.port} ({path.name}: {len(messages)} messages, "
+    front = SubprotocolFront(host, port, server.port)
+    try:
+        host, bound = front.start()
+    except OSError as err:  # the CLI says it in one line, as it does the SDK's
+        server.stop()
+        raise RuntimeError(f"{host}:{port}: {err.strerror or err}") from None
+    print(f"view: ws://{host}:{bound} ({path.name}: {len(messages)} messages, "
           f"{(player.end - player.start) * 1e-9:.1f} s; Foxglove: open connection, Foxglove WebSocket)",
           file=sys.stderr, flush=True)
     stop = stop or threading.Event()
@@ -120,11 +153,16 @@ def view_log(path: Path, port: int, host: str = "127.0.0.1", stop: threading.Eve
             now = time.monotonic()
             first, due = player.step(now - last)
             last = now
+            for topic in player.take_resend():
+                for cid in (c for c in latched if res.channels[c].topic == topic):
+                    for log_time, payload in latched[cid]:
+                        channels[cid].log(payload, log_time=log_time)
             for log_time, cid, payload in messages[first:due]:
                 channels[cid].log(payload, log_time=log_time)
             server.broadcast_time(player.now)
             if first != due and due >= len(times):
                 server.broadcast_playback_state(player.state())
     finally:
+        front.stop()
         server.stop()
     return 0
