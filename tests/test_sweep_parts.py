@@ -98,3 +98,21 @@ def test_the_summary_counts_failures_and_takes_statistics_over_finished_runs(tmp
     assert sorted(p.name for p in files) == ["envelope.png", "error_by_scenario.png", "summary.md"]
     assert all(p.stat().st_size > 1000 for p in files if p.suffix == ".png")
     json.dumps(summarize(rows))  # plain data
+
+
+def test_a_run_shorter_than_a_lap_is_said_where_its_last_lap_figure_is(tmp_path):
+    """flatten keeps last_lap_partial (1/0) as a column; summary.md marks the group's last-lap
+    cells and says below the table that those figures are over the whole run."""
+    flat = flatten({"last_lap_partial": True, "other_flag": True, "x": 1.5})
+    assert flat == {"last_lap_partial": 1, "x": 1.5}
+    rows = [{"scenario": "s", "controller.kind": "pid", "exit_code": 0, "last_lap_partial": 1,
+             "rms_cartesian_error_last_lap_m": 4e-6, "max_cartesian_error_m": 9e-6},
+            {"scenario": "s", "controller.kind": "dtsmnac", "exit_code": 0, "last_lap_partial": 0,
+             "rms_cartesian_error_last_lap_m": 3e-6, "max_cartesian_error_m": 8e-6}]
+    summary = summarize(rows)
+    assert [s["shorter_than_a_lap"] for s in summary] == [1, 0]
+    text = format_summary(summary)
+    assert "| s | pid | 1 | 0 | 4.00 * | 4.00 * | 4.00 * | 9.00 |" in text
+    assert "| s | dtsmnac | 1 | 0 | 3.00 | 3.00 | 3.00 | 8.00 |" in text
+    assert "1 finished run(s) were shorter than a lap" in text
+    assert "shorter than a lap" not in format_summary(summarize(rows[1:]))

@@ -29,6 +29,9 @@ TEMPORARY_LOG_SETS = ("log.compression=none",)
 _ONE_AT_A_TIME = threading.Lock()
 
 
+PARTIAL = "last_lap_partial"  # 1: the run was shorter than a lap, its "last lap" is the whole run
+
+
 def flatten(inspect: dict[str, Any], prefix: str = "") -> dict[str, int | float]:
     """The numeric metrics of an inspect object under their JSON names: `a.b` inside
     objects, `a[i]` inside lists of numbers. Null metrics are left out (null in the table)."""
@@ -36,6 +39,8 @@ def flatten(inspect: dict[str, Any], prefix: str = "") -> dict[str, int | float]
     for key, value in inspect.items():
         name = f"{prefix}{key}"
         if isinstance(value, bool):
+            if name == PARTIAL:  # a figure's caveat the tables must carry
+                out[name] = int(value)
             continue
         if isinstance(value, (int, float)):
             out[name] = value

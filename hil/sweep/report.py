@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 ERROR = "rms_cartesian_error_last_lap_m"
+PARTIAL = "last_lap_partial"  # hil.sweep.point's column: 1 where the run was shorter than a lap
 MAX_ERROR = "max_cartesian_error_m"
 UM = 1e6
 
@@ -53,8 +54,10 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                          worst_um=float(err.max() * UM))
         if mx.size:
             stats["worst_max_um"] = float(mx.max() * UM)
+        partial = sum(bool(r.get(PARTIAL)) for r in group if r.get("exit_code") == 0)
         out.append({"scenario": scenario, "controller": controller, "runs": len(group),
-                    "failed": sum(r.get("exit_code") != 0 for r in group), **stats})
+                    "failed": sum(r.get("exit_code") != 0 for r in group), "shorter_than_a_lap": partial,
+                    **stats})
     return out
 
 
@@ -66,8 +69,14 @@ def format_summary(summary: list[dict[str, Any]]) -> str:
     """The summary as a Markdown table."""
     lines = ["| scenario | controller | runs | failed | last-lap RMS median µm | p95 µm | worst µm "
              "| worst max error µm |", "|---|---|---:|---:|---:|---:|---:|---:|"]
-    lines += [f"| {s['scenario']} | {s['controller']} | {s['runs']} | {s['failed']} | {_um(s['median_um'])} "
-              f"| {_um(s['p95_um'])} | {_um(s['worst_um'])} | {_um(s['worst_max_um'])} |" for s in summary]
+    mark = lambda s: " *" if s.get("shorter_than_a_lap") else ""  # noqa: E731
+    lines += [f"| {s['scenario']} | {s['controller']} | {s['runs']} | {s['failed']} | {_um(s['median_um'])}"
+              f"{mark(s)} | {_um(s['p95_um'])}{mark(s)} | {_um(s['worst_um'])}{mark(s)} "
+              f"| {_um(s['worst_max_um'])} |" for s in summary]
+    short = sum(s.get("shorter_than_a_lap", 0) for s in summary)
+    if short:
+        lines += ["", f"\\* {short} finished run(s) were shorter than a lap: their \"last-lap\" RMS is "
+                  "over the whole run (approach excluded), not over a lap."]
     return "\n".join(lines) + "\n"
 
 
