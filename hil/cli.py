@@ -354,6 +354,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             sys.stderr.write("\r" + " " * 80 + "\r")
         check_log_folder(log_path(config))
         if config.trajectory.kind == "excitation":
+            from configs import ConfigError
             from numeric.excitation import checked
 
             try:
@@ -521,6 +522,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_identify(args: argparse.Namespace) -> int:
     from hil.offline.identify import format_identify, run_identify
 
+    if args.plot:
+        require("identify --plot", "plot")
     validate, plot = (Path(p) if p else None for p in (args.validate, args.plot))
     result = run_identify([Path(p) for p in args.logs], Path(args.out), args.cutoff_hz, validate, plot)
     _print(result, args.json, format_identify)
