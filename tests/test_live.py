@@ -335,10 +335,10 @@ def test_the_live_server_takes_either_name_of_the_protocol(subprotocol: str) -> 
 
 
 def test_the_shipped_layout_is_the_one_built_and_names_the_logs_topics() -> None:
-    from hil.live.layout import layout_json
+    from hil.live.layout import SHIPPED, layout_json
     from hil.log.channels import BY_TOPIC
 
-    text = (ROOT / "layouts" / "sr800-hil.json").read_text()
+    text = SHIPPED.read_text()
     assert json.loads(text) == json.loads(layout_json())
     topics = set(re.findall(r'"(/[a-z_/]+)[.\[]?', text))
     assert topics and topics <= set(BY_TOPIC)

@@ -12,7 +12,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 NEEDED = ("configs/default.yaml", "configs/robot-can0.yaml", "configs/sr800.dbc", "numeric/jit.py",
-          "hil/runtime/loop.py", "hil/log/mcapio.py", "hil/offline/summary.py", "drivers/canopen_master.py")
+          "hil/runtime/loop.py", "hil/log/mcapio.py", "hil/offline/summary.py", "drivers/canopen_master.py",
+          "hil/live/sr800-hil.json")
 
 
 def test_the_wheel_carries_the_configs_the_dbc_and_the_entry_points(tmp_path: Path) -> None:

@@ -1,4 +1,4 @@
-"""The README's picture of the layout (layouts/sr800-hil.json) drawn from a real log, with
+"""The README's picture of the layout (hil/live/sr800-hil.json) drawn from a real log, with
 matplotlib, because no Foxglove app runs here: the 3D panel's scene (the log's /robot boxes
 placed by its /tf at one moment, the /paths line strips) and the joint and error plots.
 
@@ -81,7 +81,7 @@ def draw(path: str, out: str, at_s: float | None) -> None:
             axp.plot(t, arr[:, 1], style, lw=1, label=f"{label.split()[0]} 2")
         axp.set(ylabel=label, xlabel="robot time (s)" if i else None)
         axp.grid(alpha=0.3)
-    fig.suptitle(f"layouts/sr800-hil.json drawn from {log.path.name} with matplotlib (not the Foxglove app)")
+    fig.suptitle(f"hil/live/sr800-hil.json drawn from {log.path.name} with matplotlib (not the Foxglove app)")
     fig.tight_layout()
     fig.savefig(out, dpi=90)
 

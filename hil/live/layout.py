@@ -1,11 +1,17 @@
-"""The Foxglove layout shipped as layouts/sr800-hil.json, built with foxglove-sdk's layout
-types: the 3D view (robot model, frames, both tool paths) beside joint and error plots and
-the event log. The same for a log and for a live run: both have these topics.
+"""The Foxglove layout shipped as hil/live/sr800-hil.json (package data: a pip install carries
+it; `python -m hil.live.layout --path` prints where), built with foxglove-sdk's layout types:
+the 3D view (robot model, frames, both tool paths) beside joint and error plots and the event
+log. The same for a log and for a live run: both have these topics.
 
-    python -m hil.live.layout > layouts/sr800-hil.json
+    python -m hil.live.layout > hil/live/sr800-hil.json
 """
 
 from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+SHIPPED = Path(__file__).with_name("sr800-hil.json")
 
 
 def layout_json() -> str:
@@ -32,4 +38,4 @@ def layout_json() -> str:
 
 
 if __name__ == "__main__":
-    print(layout_json())
+    print(SHIPPED if sys.argv[1:] == ["--path"] else layout_json())
