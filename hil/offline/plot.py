@@ -490,6 +490,8 @@ def _log_hist(ax: Axes, data: np.ndarray, deadline_us: float, title: str, xlabel
         lo = max(float(data.min()), 0.1)
         hi = max(float(data.max()), deadline_us * 1.5)
         ax.hist(data, bins=np.geomspace(lo, hi, 120), log=True)
+    else:  # nothing to draw: a positive range, so the log axis has something to scale
+        ax.set_xlim(0.1, deadline_us * 1.5)
     ax.set_xscale("log")
     ax.axvline(deadline_us, color="red", ls="--", lw=1.0, gid="deadline",
                label=f"deadline T0 = {deadline_us:g} µs")
