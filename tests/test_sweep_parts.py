@@ -117,3 +117,92 @@ def test_a_run_shorter_than_a_lap_is_said_where_its_last_lap_figure_is(tmp_path)
     assert "| s | dtsmnac | 1 | 0 | 3.00 | 3.00 | 3.00 | 8.00 |" in text
     assert "1 finished run(s) were shorter than a lap" in text
     assert "shorter than a lap" not in format_summary(summarize(rows[1:]))
+
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _runs(kinds=("pid", "dtsmnac"), payloads=(0.0, 1.0, 2.0), seeds=(1, 2), base=18e-6):
+    return [{"scenario": "nominal", "controller.kind": kind, "plant.payload_kg": pay, "seed": seed,
+             "exit_code": 0,
+             "rms_cartesian_error_last_lap_m": base * (1 + 0.1 * j + 0.05 * pay + 0.01 * seed),
+             "max_cartesian_error_m": 3e-5}
+            for j, kind in enumerate(kinds) for pay in payloads for seed in seeds]
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+@pytest.mark.parametrize("seeds", [(1,), (1, 2)])
+def test_the_error_boxes_have_a_colour_per_controller_a_visible_median_and_plain_ticks(tmp_path, seeds):
+    """One run per group (a flat box) or two: each controller its own fixed colour, the median
+    black on it, the log axis labelled 18, 20, ... (never 1.8×10¹)."""
+    from matplotlib.colors import to_rgba
+
+    from hil.sweep.report import plot_errors
+    from hil.sweep.style import CONTROLLER_COLOURS
+
+    fig = plot_errors(_runs(payloads=(0.0,), seeds=seeds), tmp_path / "e.png")
+    assert (tmp_path / "e.png").read_bytes().startswith(PNG)
+    ax = fig.axes[0]
+    faces = {p.get_gid(): to_rgba(p.get_facecolor()) for p in ax.patches if p.get_gid()}
+    assert faces == {"box:pid": to_rgba(CONTROLLER_COLOURS["pid"], 1.0),
+                     "box:dtsmnac": to_rgba(CONTROLLER_COLOURS["dtsmnac"], 1.0)}
+    medians = {line.get_gid(): to_rgba(line.get_color()) for line in ax.lines
+               if (line.get_gid() or "").startswith("median:")}
+    assert set(medians) == {"median:pid", "median:dtsmnac"}
+    for kind in ("pid", "dtsmnac"):
+        assert medians[f"median:{kind}"] != faces[f"box:{kind}"]
+    labels = [t.get_text() for t in ax.get_yticklabels(which="both") if t.get_text()]
+    assert labels and all(_is_number(t) for t in labels), labels
+    lo, hi = ax.get_ylim()
+    assert len([t for t in ax.get_yticks() if lo <= t <= hi]) >= 2  # within one decade, still labelled
+
+
+def test_plain_log_ticks_label_a_few_decades_with_their_2s_and_5s():
+    from matplotlib.figure import Figure
+
+    from hil.sweep.style import plain_log_ticks
+
+    fig = Figure()
+    ax = fig.subplots()
+    ax.plot([1, 2], [12.0, 900.0])
+    ax.set_yscale("log")
+    plain_log_ticks(ax.yaxis)
+    fig.canvas.draw()
+    lo, hi = ax.get_ylim()
+    shown = {t.get_text() for t in ax.get_yticklabels(which="both")
+             if t.get_text() and lo <= t.get_position()[1] <= hi}
+    assert {"20", "50", "100", "200", "500"} <= shown
+    assert all(_is_number(t) for t in shown)
+
+
+def test_a_numeric_grid_key_gets_the_error_against_it_a_line_per_controller(tmp_path):
+    from matplotlib.colors import to_rgba
+
+    from hil.sweep.report import plot_by_param
+    from hil.sweep.style import CONTROLLER_COLOURS
+
+    rows = _runs()
+    _, files = write_report(rows, tmp_path, ["controller.kind", "plant.payload_kg"])
+    assert [p.name for p in files] == ["summary.md", "error_by_scenario.png", "envelope.png",
+                                       "error_by_plant.payload_kg.png"]
+    assert (tmp_path / "error_by_plant.payload_kg.png").read_bytes().startswith(PNG)
+    fig = plot_by_param(rows, "plant.payload_kg", ["scenario", "controller.kind"], tmp_path / "p.png")
+    lines = {line.get_gid(): line for line in fig.axes[0].lines if line.get_gid()}
+    assert sorted(lines) == ["line:dtsmnac, scenario=nominal", "line:pid, scenario=nominal"]
+    pid = lines["line:pid, scenario=nominal"]
+    assert list(pid.get_xdata()) == [0.0, 1.0, 2.0]
+    assert to_rgba(pid.get_color()) == to_rgba(CONTROLLER_COLOURS["pid"])
+    # a median of the two seeds at each payload, in µm
+    assert pid.get_ydata()[0] == pytest.approx(18 * 1.015)
+    # no numeric grid key (only the controller; or one value only): no such figure
+    out = tmp_path / "none"
+    out.mkdir()
+    _, files = write_report(_runs(payloads=(1.0,)), out, ["controller.kind", "plant.payload_kg"])
+    assert not [p for p in files if p.name.startswith("error_by_") and p.name != "error_by_scenario.png"]

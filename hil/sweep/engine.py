@@ -49,6 +49,18 @@ def table_of(points: list[Point], done: dict[str, dict[str, Any]]) -> pa.Table:
     return to_arrow(rows, columns_of(rows, labels_of(points)))
 
 
+def grid_of(points: list[Point]) -> list[str]:
+    """The grid's keys among the labels: hil.sweep.spec.expand puts them after `scenario` and
+    before `draw` (then the random keys) and `seed`."""
+    keys = []
+    for key in labels_of(points):
+        if key in ("draw", "seed"):
+            break
+        if key != "scenario":
+            keys.append(key)
+    return keys
+
+
 def tasks_of(points: list[Point], out: Path, keep_logs: bool) -> list[Task]:
     return [(p.id, list(p.sets), str(out / LOGS / f"{p.id}.mcap") if keep_logs else None) for p in points]
 
@@ -90,5 +102,5 @@ def run_sweep(points: list[Point], out: Path, executor: Executor, *, keep_logs: 
         executor.close(abort=aborted)
         table = table_of(points, journal.load())  # the journal is the truth, also mid-append
         files = write_tables(table, out)
-    summary, figures = write_report(table.to_pylist(), out)
+    summary, figures = write_report(table.to_pylist(), out, grid_of(points))
     return SweepResult(len(points), before, len(todo), table, summary, files + figures)
