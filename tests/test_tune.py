@@ -66,6 +66,7 @@ def one_worker(spec, tmp_path_factory) -> Path:
     proc = hil_tune(spec, out, "--workers", "1")
     assert proc.returncode == 0, proc.stderr
     assert f"{RUNS} runs: 0 done before, {RUNS} run now" in proc.stderr
+    assert "were shorter than a lap" in proc.stdout  # the CLI prints summary.md, the note with it
     return out
 
 
@@ -196,3 +197,68 @@ def test_any_range_is_a_parameter_or_one_spec_error(rng):
         parse(spec)
     except SpecError as err:
         assert "\n" not in str(err)
+
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def test_runs_shorter_than_a_lap_are_said_where_the_figures_are_and_the_plots_are_beside(one_worker):
+    """2.5 s runs are shorter than a lap: summary.md marks the best objectives and held-out
+    figures with * and says below that they are over the whole run; history.png and a
+    params_<controller>.png per controller stand beside it."""
+    text = (one_worker / "summary.md").read_text()
+    best_rows = [line for line in text.splitlines() if line.startswith(("| pid |", "| dtsmnac |"))]
+    assert len(best_rows) == 2 and all(" * |" in line for line in best_rows)
+    assert "| eight | " in text and text.split("| eight | ")[1].split("\n")[0].count(" *") == 4
+    assert "12 of the 12 training runs and 4 of the 4 held-out runs were shorter than a lap" in text
+    for name in ("history.png", "params_pid.png", "params_dtsmnac.png"):
+        assert (one_worker / name).read_bytes().startswith(PNG), name
+
+
+def _train_rows(partial: int) -> list[dict]:
+    return [{"phase": "train", "study": study, "trial": t, "scenario": sc, "exit_code": 0,
+             "last_lap_partial": partial,
+             LAST: (20 - 3 * t + (k == "noisy")) * 1e-6 * (1 + i), **params(t)}
+            for i, (study, params) in enumerate((
+                ("pid", lambda t: {"controller.pid.bandwidth_hz": 5.0 + t}),
+                ("dtsmnac", lambda t: {"controller.dtsmnac.lambda": 20.0 * (t + 1),
+                                       "controller.dtsmnac.reaching_memory": 0.1 * t})))
+            for t in range(3) for sc, k in (("nominal", "nominal"), ("noisy", "noisy"))]
+
+
+def test_the_tune_plots_draw_each_trial_the_best_so_far_and_each_parameter(tmp_path):
+    from matplotlib.colors import to_rgba
+
+    from hil.sweep.style import CONTROLLER_COLOURS
+    from hil.tune.plots import plot_history, plot_params, trials_of
+
+    tune = parse(TINY)
+    trials = trials_of(tune, _train_rows(0))
+    assert [n for n, _, _ in trials["pid"]] == [0, 1, 2]
+    assert trials["pid"][0][1] == pytest.approx(20.5e-6)  # the mean over the training scenarios
+    fig = plot_history(tune, trials, tmp_path / "h.png")
+    lines = {line.get_gid(): line for line in fig.axes[0].lines if line.get_gid()}
+    assert list(lines["best:pid"].get_ydata()) == pytest.approx([20.5, 17.5, 14.5])
+    assert to_rgba(lines["trials:dtsmnac"].get_color()) == to_rgba(CONTROLLER_COLOURS["dtsmnac"])
+    assert to_rgba(lines["trials:pid"].get_color()) != to_rgba(lines["trials:dtsmnac"].get_color())
+    labels = [t.get_text() for t in fig.axes[0].get_yticklabels(which="both") if t.get_text()]
+    assert labels and all(text.replace(".", "", 1).isdigit() for text in labels), labels
+    study = tune.studies[1]
+    fig = plot_params(tune, study, trials["dtsmnac"], tmp_path / "p.png")
+    assert [ax.get_xlabel() for ax in fig.axes] == [p.key for p in study.space]
+    for name in ("h.png", "p.png"):
+        assert (tmp_path / name).read_bytes().startswith(PNG)
+
+
+def test_the_tune_summary_has_no_lap_note_when_every_run_tracked_a_lap():
+    from hil.tune.report import format_summary
+
+    tune = parse(TINY)
+    best = {"pid": {"trial": 2, "objective": 14.5e-6, "params": {"controller.pid.bandwidth_hz": 7.0}},
+            "dtsmnac": {"trial": 2, "objective": 29e-6, "params": {}}}
+    held = [{"study": s, "gains": g, "scenario": "eight", "exit_code": 0, "last_lap_partial": 0, LAST: 2e-5}
+            for s in ("pid", "dtsmnac") for g in ("tuned", "default")]
+    assert "shorter than a lap" not in format_summary(tune, best, held, _train_rows(0))
+    assert " * |" not in format_summary(tune, best, held, _train_rows(0))
+    short = format_summary(tune, best, held, _train_rows(1))
+    assert "12 of the 12 training runs and 0 of the 4 held-out runs were shorter than a lap" in short

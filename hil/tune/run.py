@@ -108,6 +108,8 @@ def run_tune(tune: TuneSpec, out: Path, executor: Executor, *, progress: bool = 
         runner.bar.close()
         executor.close(abort=aborted)
         done = runner.journal.load()
-        files = write_tables(table_of(runner.points, done), out)
-    summary, more = write_report(tune, best, table_of(heldout, done), out)
+        everything = table_of(runner.points, done)
+        files = write_tables(everything, out)
+    train = [r for r in everything.to_pylist() if r.get("phase") == "train"]
+    summary, more = write_report(tune, best, table_of(heldout, done), out, train)
     return TuneResult(len(runner.points), runner.before, best, summary, files + more)
