@@ -294,4 +294,4 @@ def test_the_kernels_check_names_the_ahead_of_time_module_or_the_command_that_bu
     probes.kernels = lambda: None
     check = doctor(probes, None)["kernels"]
     assert check.status == "warn" and "numba compiles at start-up" in check.detail
-    assert check.fix.startswith(".venv/bin/python -m numeric.aot")
+    assert check.fix.startswith("in a clone: .venv/bin/python -m numeric.aot") and "pip install" in check.fix

@@ -180,7 +180,8 @@ def check_compiled_kernels(probes: Probes) -> Check:
         "kernels",
         "warn",
         "no ahead-of-time module for these sources: numba compiles at start-up (~1 s a command)",
-        ".venv/bin/python -m numeric.aot (scripts/setup does this; it needs a C compiler)",
+        "in a clone: .venv/bin/python -m numeric.aot (scripts/setup does this; it needs a C compiler); "
+        "a pip install runs the kernels on numba's JIT, as here",
     )
 
 
