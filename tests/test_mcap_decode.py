@@ -89,7 +89,9 @@ def test_every_channel_decodes_and_matches(logfile):
 
     (name, _, ev), = got["/events"]
     assert name == "foxglove.Log"
-    assert ev == {"timestamp": {"sec": 0, "nsec": 250_000_000}, "level": 4,
+    at = origin + robot_ns(0.25)   # every channel's own timestamp is the log time; robot time beside it
+    assert ev == {"timestamp": {"sec": at // 10**9, "nsec": at % 10**9},
+                  "robot_time": {"sec": 0, "nsec": 250_000_000}, "level": 4,
                   "message": "EMCY node 2: 0x8130", "name": "fault", "file": "", "line": 0}
 
     weights = got["/weights"]
@@ -99,6 +101,9 @@ def test_every_channel_decodes_and_matches(logfile):
     js = got["/joint_states"]
     assert {s for s, _, _ in js} == {"foxglove.JointStates"}
     first = js[1][2]
+    at = origin + robot_ns(10e-3)
+    assert first["timestamp"] == {"sec": at // 10**9, "nsec": at % 10**9}
+    assert first["robot_time"] == {"sec": 0, "nsec": 10_000_000}
     assert [j["name"] for j in first["joints"]] == ["j1", "j2"]
     assert first["joints"][0]["position"] == pytest.approx(1.0)  # k = 10
     assert first["joints"][1]["effort"] == 20.0

@@ -248,7 +248,8 @@ class _EventsDecoder:
         for o in offsets:
             try:
                 m = json.loads(chunk.data[o:chunk.data_end(o)])
-                ts = m.get("robot_time") or m["timestamp"]  # logs before robot_time: timestamp was robot time
+                # logs before robot_time carried robot time in timestamp
+                ts = m["robot_time"] if "robot_time" in m else m["timestamp"]
                 event = {"t": float(ts["sec"]) + float(ts["nsec"]) * 1e-9, "kind": m["name"],
                          "detail": m["message"], "level": int(m["level"])}
             except (ValueError, TypeError, KeyError, OverflowError, RecursionError):
