@@ -389,13 +389,20 @@ def _pick_events(runs: list[dict[str, Any]]) -> list[dict[str, dict[str, Any]]]:
     return [by for (_, path), by in pick_rows(runs).items() if path != "pick_place" and "dtsmnac" in by]
 
 
-def _no_worse(runs: list[dict[str, Any]], other: str) -> Cases:
+def _last_lap(r: dict[str, Any]) -> float | None:
+    return r.get(LAST_LAP)
+
+
+def _no_worse(runs: list[dict[str, Any]], other: str,
+              metric: Callable[[dict[str, Any]], float | None] = _last_lap) -> Cases:
+    """DTSMNAC against `other` per event on `metric` (a trip or a missing figure of `other` is
+    DTSMNAC's; events where DTSMNAC finished without the figure are left out)."""
     cases = []
     for by in _pick_events(runs):
         a, b = by["dtsmnac"], by.get(other)
-        if b is None:
+        if b is None or (a["exit_code"] == 0 and metric(a) is None):
             continue
-        ok = a["exit_code"] == 0 and (b["exit_code"] != 0 or a[LAST_LAP] <= b[LAST_LAP])
+        ok = a["exit_code"] == 0 and (b["exit_code"] != 0 or metric(b) is None or metric(a) <= metric(b))
         cases.append((f"{a['scenario']} {a['trajectory.kind']}: {_pick_cell(a)} against {_pick_cell(b)}", ok))
     return cases
 
@@ -404,12 +411,10 @@ def event_lap_lines(runs: list[dict[str, Any]]) -> list[str]:
     """How often DTSMNAC's event lap is at or below each other kind's (informative, no criterion)."""
     lines = []
     for other in ("pid_ff", "computed_torque", "tuned"):
-        pairs = [(by["dtsmnac"], by[other]) for by in _pick_events(runs)
-                 if other in by and event_lap(by["dtsmnac"]) is not None]
-        held = sum(a["exit_code"] == 0 and (b["exit_code"] != 0 or event_lap(b) is None
-                                            or event_lap(a) <= event_lap(b)) for a, b in pairs)
-        if pairs:
-            lines.append(f"DTSMNAC's event lap at or below {PICK_COLUMNS[other]}'s: {held} of {len(pairs)}")
+        cases = _no_worse(runs, other, event_lap)
+        if cases:
+            held = sum(ok for _, ok in cases)
+            lines.append(f"DTSMNAC's event lap at or below {PICK_COLUMNS[other]}'s: {held} of {len(cases)}")
     return lines
 
 
