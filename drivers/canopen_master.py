@@ -33,6 +33,10 @@ class SdoError(RuntimeError):
     """An SDO transfer was aborted by the drive or got no answer."""
 
 
+class SdoTimeout(SdoError):
+    """No answer at all (not an abort): the drive may not serve SDO yet."""
+
+
 class WaitInterrupted(RuntimeError):
     """A stop was asked for (a signal) while the master waited: the wait gave up early."""
 
@@ -86,6 +90,11 @@ class DriveState:
     late: bool = False  # the encoder frame of the previous SYNC came after its cycle's window
     heartbeat_state: int | None = None
     heartbeat_t: float = 0.0
+    # Heartbeat frames (boot-ups among them) heard so far: the start-up asks what came after its
+    # NMT reset. A state alone cannot say: a drive's first heartbeat may follow its boot-up
+    # within a millisecond, before the other drive's boot-up is in (canopen's LocalNode does).
+    heartbeats: int = 0
+    bootups: int = 0
     emcy: list[tuple[int, int]] = field(default_factory=list)
 
 
@@ -251,6 +260,8 @@ class DriveLink:
                 return 0
             drive.heartbeat_state = state
             drive.heartbeat_t = self.clock()
+            drive.heartbeats += 1
+            drive.bootups += state == protocol.HB_BOOTUP
         elif kind == _KIND_EMCY:
             emcy = protocol.decode_emcy(data)
             if emcy is None:
@@ -342,7 +353,7 @@ class DriveLink:
         if self.sdo_deadline is not None:
             timeout_s = self.sdo_deadline - time.monotonic()
         if not self.wait_for(lambda: self.sdo_reply[i] is not None, timeout_s):
-            raise SdoError(f"node {node}: no SDO response")
+            raise SdoTimeout(f"node {node}: no SDO response")
         reply = self.sdo_reply[i]
         assert reply is not None
         if reply[0] == protocol.SDO_ABORT:

@@ -20,7 +20,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from drivers import protocol
-from drivers.canopen_master import DriveLink, SdoError
+from drivers.canopen_master import DriveLink, SdoError, SdoTimeout
 from drivers.cia402 import (
     CW_ENABLE_OPERATION,
     CW_SHUTDOWN,
@@ -63,26 +63,25 @@ class DriveParameters:
     rpdo1_map: tuple[int, ...] = protocol.RPDO1_LAYOUT  # 0x1600 entries
 
 
+SDO_RETRY_S = 0.1  # how long the first SDO to a drive waits before it is asked again
+
+
 def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], params: DriveParameters,
                      timeout_s: float) -> list[str]:
     """Reset communication, wait for boot-up, write the drive parameters; returns notes. The
     boot-up and then the whole SDO configuration each get `timeout_s` of monotonic time."""
-    link.send_nmt(protocol.NMT_RESET_COMMUNICATION)
-    booted = link.wait_for(lambda: all(d.heartbeat_state == protocol.HB_BOOTUP for d in link.drives),
-                           timeout_s)
-    if not booted:
-        missing = [d.node for d in link.drives if d.heartbeat_state != protocol.HB_BOOTUP]
-        raise StartupError(f"no boot-up frame from node(s) {missing} after NMT reset communication "
-                           f"within {timeout_s:g} s")
+    before = [d.bootups for d in link.drives]
+    await_bootup(link, timeout_s)
     period_us = round(params.period_s * 1e6)
     consumer = (link.ids.master_node_id << 16) | params.consumer_heartbeat_ms
     notes = []
-    link.sdo_deadline = time.monotonic() + timeout_s
+    deadline = time.monotonic() + timeout_s
     try:
         for i, d in enumerate(link.drives):
             joint = joints[i]
             try:
-                link.sdo_download(i, 0x6060, 0, struct.pack("<b", MODE_CST))
+                first_answer(link, i, deadline, timeout_s)
+                link.sdo_deadline = deadline
                 link.sdo_download(i, 0x1006, 0, struct.pack("<I", period_us))
                 link.sdo_download(i, 0x1017, 0, struct.pack("<H", params.producer_heartbeat_ms))
                 link.sdo_download(i, 0x1016, 1, struct.pack("<I", consumer))
@@ -93,6 +92,8 @@ def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], p
                 map_pdos(link, i, params)
             except SdoError as err:
                 raise StartupError(str(err)) from None
+            finally:
+                link.sdo_deadline = None
             if mode != MODE_CST:
                 raise StartupError(f"node {d.node}: mode of operation display is {mode}, not 10 (CST)")
             rated_cfg = joint.rated_torque_nm * 1000.0
@@ -103,7 +104,42 @@ def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], p
                 )
     finally:
         link.sdo_deadline = None
+    notes += [f"node {d.node}: sent no boot-up after NMT reset communication; its heartbeat was taken instead"
+              for d, b in zip(link.drives, before, strict=True) if d.bootups == b]
     return notes
+
+
+def await_bootup(link: DriveLink, timeout_s: float) -> None:
+    """NMT reset communication, then every drive heard from within `timeout_s`: its boot-up,
+    or its heartbeat from a drive that sends no boot-up (one powered on before the bridge that
+    announces itself only at power-on). Each is counted per frame: a drive's heartbeat may
+    follow its boot-up before the other drive's boot-up is in. A drive whose heartbeat says
+    it is operational or stopped (it ignored the reset) is sent to pre-operational."""
+    heard = [d.heartbeats for d in link.drives]
+    link.send_nmt(protocol.NMT_RESET_COMMUNICATION)
+    if not link.wait_for(lambda: all(d.heartbeats > h for d, h in zip(link.drives, heard, strict=True)),
+                         timeout_s):
+        missing = [d.node for d, h in zip(link.drives, heard, strict=True) if d.heartbeats == h]
+        raise StartupError(f"no boot-up frame from node(s) {missing} after NMT reset communication "
+                           f"within {timeout_s:g} s, nor a heartbeat")
+    for d in link.drives:
+        if d.heartbeat_state in (protocol.HB_OPERATIONAL, protocol.HB_STOPPED):
+            link.send_nmt(protocol.NMT_PRE_OPERATIONAL, d.node)
+
+
+def first_answer(link: DriveLink, i: int, deadline: float, timeout_s: float) -> None:
+    """The drive's first SDO (0x6060 = CST), asked again every SDO_RETRY_S while it gets no
+    answer, until the monotonic `deadline`: after a reset a drive may take time before it
+    serves SDO (CiA 301 bounds none), and one that never does is named."""
+    request = struct.pack("<b", MODE_CST)
+    while True:
+        try:
+            link.sdo_download(i, 0x6060, 0, request, timeout_s=min(SDO_RETRY_S, deadline - time.monotonic()))
+            return
+        except SdoTimeout:
+            if time.monotonic() >= deadline:
+                raise SdoTimeout(f"node {link.drives[i].node}: no SDO response within {timeout_s:g} s "
+                                 f"of NMT reset communication (asked every {SDO_RETRY_S:g} s)") from None
 
 
 def start_operation(link: DriveLink, idle: IdleCycle, timeout_s: float, clock: Clock) -> None:
