@@ -253,6 +253,10 @@ faults:
 emulator:
   tpdo1_map: [0x60410010, 0x60770010, 0x60640020]  # statusword, torque actual, position actual
   rpdo1_map: [0x60710010, 0x60400010]              # target torque, controlword
+  # Quirks of real drives (docs/robot.md, "Drive quirks"), all off by default:
+  fixed_pdo_mapping: false     # true: the mapping above cannot be written (SDO abort 0x06010002)
+  bootup_frame: true           # false: no boot-up frame after power-on or NMT reset, its heartbeat instead
+  sdo_ignored_after_reset: 0   # SDO requests left unanswered after power-on and each NMT reset
 
 log:
   dir: logs

@@ -373,6 +373,9 @@ class EmulatorConfig:
 
     tpdo1_map: tuple[int, ...] = num(0, U32)    # 0x1A00 at power-on / reset communication
     rpdo1_map: tuple[int, ...] = num(0, U32)    # 0x1600 at power-on / reset communication
+    fixed_pdo_mapping: bool = field()           # 0x1600 / 0x1A00 read-only (abort 0x06010002)
+    bootup_frame: bool = field()                # false: a heartbeat where the boot-up frame would be
+    sdo_ignored_after_reset: int = num(0, 100_000)  # SDO requests unanswered after each reset
 
 
 # The largest chunk the log writer closes, bytes: a crash loses at most one (docs/logs.md), and a

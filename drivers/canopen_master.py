@@ -90,6 +90,7 @@ class DriveState:
     late: bool = False  # the encoder frame of the previous SYNC came after its cycle's window
     heartbeat_state: int | None = None
     heartbeat_t: float = 0.0
+    heartbeat_mono: float = 0.0  # the same moment on the monotonic clock (DriveLink.handle)
     # Heartbeat frames (boot-ups among them) heard so far: the start-up asks what came after its
     # NMT reset. A state alone cannot say: a drive's first heartbeat may follow its boot-up
     # within a millisecond, before the other drive's boot-up is in (canopen's LocalNode does).
@@ -260,6 +261,7 @@ class DriveLink:
                 return 0
             drive.heartbeat_state = state
             drive.heartbeat_t = self.clock()
+            drive.heartbeat_mono = time.monotonic()
             drive.heartbeats += 1
             drive.bootups += state == protocol.HB_BOOTUP
         elif kind == _KIND_EMCY:

@@ -67,9 +67,10 @@ SDO_RETRY_S = 0.1  # how long the first SDO to a drive waits before it is asked 
 
 
 def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], params: DriveParameters,
-                     timeout_s: float) -> list[str]:
-    """Reset communication, wait for boot-up, write the drive parameters; returns notes. The
-    boot-up and then the whole SDO configuration each get `timeout_s` of monotonic time."""
+                     timeout_s: float) -> list[tuple[str, str]]:
+    """Reset communication, wait for boot-up, write the drive parameters; returns notes for
+    the log as (event kind, text). The boot-up and then the whole SDO configuration each get
+    `timeout_s` of monotonic time."""
     before = [d.bootups for d in link.drives]
     await_bootup(link, timeout_s)
     period_us = round(params.period_s * 1e6)
@@ -98,13 +99,13 @@ def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], p
                 raise StartupError(f"node {d.node}: mode of operation display is {mode}, not 10 (CST)")
             rated_cfg = joint.rated_torque_nm * 1000.0
             if rated_mnm and abs(rated_mnm - rated_cfg) > 0.5:
-                notes.append(
-                    f"node {d.node}: drive reports rated torque {rated_mnm / 1000:.3f} N·m, "
-                    f"config says {rated_cfg / 1000:.3f} N·m (config is used for scaling)"
-                )
+                notes.append(("config_mismatch",
+                              f"node {d.node}: drive reports rated torque {rated_mnm / 1000:.3f} N·m, "
+                              f"config says {rated_cfg / 1000:.3f} N·m (config is used for scaling)"))
     finally:
         link.sdo_deadline = None
-    notes += [f"node {d.node}: sent no boot-up after NMT reset communication; its heartbeat was taken instead"
+    notes += [("warning", f"node {d.node}: sent no boot-up after NMT reset communication; "
+                          "its heartbeat was taken instead")
               for d, b in zip(link.drives, before, strict=True) if d.bootups == b]
     return notes
 
@@ -210,7 +211,10 @@ def map_pdos(link: DriveLink, i: int, params: DriveParameters) -> None:
         if write:
             link.sdo_download(i, comm, 1, u32(cob | protocol.PDO_INVALID))  # the PDO stops existing
             link.sdo_download(i, comm, 2, u8(protocol.PDO_SYNC_EVERY))
-            link.sdo_download(i, mapping, 0, u8(0))
+            try:
+                link.sdo_download(i, mapping, 0, u8(0))
+            except SdoError as err:  # the first write a drive with a fixed mapping refuses
+                raise StartupError(f"{err}: {_fixed_mapping_hint(link, i)}") from None
             for sub, entry in enumerate(entries, 1):
                 link.sdo_download(i, mapping, sub, u32(entry))
             link.sdo_download(i, mapping, 0, u8(len(entries)))
@@ -227,3 +231,21 @@ def map_pdos(link: DriveLink, i: int, params: DriveParameters) -> None:
                        "map the drive, or set protocol.pdo_mapping=write")
                 raise StartupError(f"node {node}: PDO object 0x{index:04X}:{sub} reads 0x{got:X}, "
                                    f"expected 0x{want:X} ({what}): {fix}")
+
+
+FIXED_MAPPING = "the drive's PDO mapping cannot be written"
+
+
+def _fixed_mapping_hint(link: DriveLink, i: int) -> str:
+    """What to do about a drive that refuses to be mapped: take its mapping as it is, read
+    from it, in the config items (--set form) that say so."""
+    items = ["protocol.pdo_mapping=check"]
+    try:
+        for mapping, key in ((0x1A00, "tpdo1_map"), (0x1600, "rpdo1_map")):
+            count = int.from_bytes(link.sdo_upload(i, mapping, 0), "little")
+            entries = [int.from_bytes(link.sdo_upload(i, mapping, sub), "little")
+                       for sub in range(1, count + 1)]
+            items.append(f"protocol.{key}=[{','.join(f'0x{e:08X}' for e in entries)}]")
+    except SdoError:
+        return f"{FIXED_MAPPING}: map it with its vendor's tool, then set {items[0]}"
+    return f"{FIXED_MAPPING}: to use it as it is, set " + " ".join(items)

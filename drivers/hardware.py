@@ -116,6 +116,10 @@ class JointHardware:
         self.link = DriveLink(bus, ids, sync_counter=sync_counter, on_frame=on_frame,
                               clock=self.robot_time, send_grace_s=self.period)
         self.startup_clock: Callable[[], float] = self._sync_time if simulated_bus else time.monotonic
+        # Lockstep on a real bus: a drive with a clock of its own (any but the emulator, whose
+        # clock is the SYNC) sends its heartbeat on wall time, which a lockstep run faster than
+        # real time outpaces; a heartbeat is lost only once it is overdue on both clocks.
+        self._wall_heartbeats = sync_clock and not simulated_bus
         self.codec = protocol.PdoCodec.of(drives.tpdo1_map, drives.rpdo1_map)
         self.ids = ids
         self.state = JointState(ids.nodes)
@@ -148,10 +152,10 @@ class JointHardware:
 
     # --- life cycle ------------------------------------------------------------------------
 
-    def configure(self, timeout_s: float) -> list[str]:
+    def configure(self, timeout_s: float) -> list[tuple[str, str]]:
         """Communication up: NMT reset, boot-up, SDO parameters, NMT start, operational
-        heartbeats, each step within `timeout_s`. Returns notes (a drive disagreeing with the
-        config); StartupError if not."""
+        heartbeats, each step within `timeout_s`. Returns notes for the log as (event kind, text): a
+        drive disagreeing with the config, one that sent no boot-up; StartupError if not."""
         notes = configure_drives(self.link, self.scaling, self.parameters, timeout_s)
         self.link.use_codec(self.codec)  # the drives now send and take the configured mapping
         start_operation(self.link, self._idle, timeout_s, self.startup_clock)
@@ -290,6 +294,10 @@ class JointHardware:
         d0, d1 = link.drives
         st.heartbeat_age[0] = now - d0.heartbeat_t
         st.heartbeat_age[1] = now - d1.heartbeat_t
+        if self._wall_heartbeats:
+            mono = time.monotonic()
+            st.heartbeat_age[0] = min(st.heartbeat_age[0], mono - d0.heartbeat_mono)
+            st.heartbeat_age[1] = min(st.heartbeat_age[1], mono - d1.heartbeat_mono)
         st.bus_bits = link.cycle_bits
 
     def _take_emcy(self) -> None:

@@ -37,7 +37,8 @@ def serve(bus: object, config: configs.Config, stop: threading.Event) -> dict:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m drivers.peer402.serve", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m drivers.peer402.serve",
+                                     description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", default=None)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--bus", default=None, metavar="INTERFACE:CHANNEL")

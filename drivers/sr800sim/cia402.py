@@ -23,6 +23,9 @@ What it models (docs/design.md §3):
   `emulator.*_map`, not the bridge's layout, so a master must map them.
   Torque acts only in operation enabled and mode 10, not while the halt bit (8) is set,
   saturated at 0x6072.
+- Quirks of real drives, off unless `emulator.*` selects them: a fixed PDO mapping (0x1600 /
+  0x1A00 read-only), no boot-up frame (its heartbeat instead), SDO unanswered for the first
+  requests after a reset.
 - Communication loss: `rpdo_loss_syncs` SYNCs in a row without RPDO1 in operation
   enabled, or the master's heartbeat missing for 0x1016's time -> EMCY 0x8250 / 0x8130 and
   the 0x6007 reaction (1 fault, 2 disable voltage, 3 quick stop; 0 "no action" is refused).
@@ -73,6 +76,9 @@ class DriveSettings:
     abort_connection_option: int
     tpdo1_map: tuple[int, ...]
     rpdo1_map: tuple[int, ...]
+    fixed_pdo_mapping: bool = False    # quirks (EmulatorConfig): the mapping cannot be written,
+    bootup_frame: bool = True          # a heartbeat instead of the boot-up frame,
+    sdo_ignored_after_reset: int = 0   # SDO requests unanswered after each reset
 
     @classmethod
     def commissioned(cls, proto: ProtocolConfig, joint: JointConfig, index: int,
@@ -88,7 +94,11 @@ class DriveSettings:
             if code:
                 raise EmulatorError(f"{where}.{key}", "the emulated drive refuses this mapping "
                                     f"({protocol.SDO_ABORT_MEANING.get(code, 'more than 8 entries')})")
+        quirks = {} if emulator is None else {
+            "fixed_pdo_mapping": emulator.fixed_pdo_mapping, "bootup_frame": emulator.bootup_frame,
+            "sdo_ignored_after_reset": emulator.sdo_ignored_after_reset}
         return cls(
+            **quirks,
             tpdo1_map=tuple(maps.tpdo1_map),
             rpdo1_map=tuple(maps.rpdo1_map),
             node=ids.nodes[index],
@@ -124,6 +134,7 @@ class Drive:
         self.position = 0
         self.velocity = 0
         self.now_us = 0
+        self._sdo_ignored = 0
         self.nmt = NmtSlave()
         self.emcy = EmcyProducer(node, ids.emcy(node), self.nmt, tx)
         self.heartbeat = Heartbeat(node, ids.heartbeat(node), tx)
@@ -172,11 +183,14 @@ class Drive:
                             attrs.index("target_torque") if "target_torque" in attrs else None)
 
     def boot(self, now_us: int) -> None:
-        """Send the boot-up frame and enter pre-operational (power-on, after a reset)."""
+        """Send the boot-up frame and enter pre-operational (power-on, after a reset); a drive
+        without boot-up frame sends the heartbeat of the state it enters instead, and one still
+        initialising leaves the first SDO requests unanswered."""
         self.now_us = now_us
         self._rpdo = None
+        self._sdo_ignored = self.settings.sdo_ignored_after_reset
         self.nmt.state = protocol.HB_PRE_OPERATIONAL
-        self.heartbeat.send(protocol.HB_BOOTUP, now_us)
+        self.heartbeat.send(protocol.HB_BOOTUP if self.settings.bootup_frame else self.nmt.state, now_us)
 
     # --- what the drive hears ------------------------------------------------------------
 
@@ -248,6 +262,9 @@ class Drive:
 
     def on_sdo(self, data: bytes) -> bool:
         """Serve one expedited SDO request; False if it was malformed."""
+        if self._sdo_ignored and self.nmt.serves_sdo:
+            self._sdo_ignored -= 1
+            return True
         return self.sdo.on_request(data)
 
     def inject_fault(self, code: int) -> None:
@@ -264,7 +281,10 @@ class Drive:
         return 0
 
     def write_pdo(self, pdo: Pdo, field: str, value: int) -> int:
-        """A PDO parameter: the PDO checks it, then the codecs follow the mapping."""
+        """A PDO parameter: the PDO checks it, then the codecs follow the mapping. A drive
+        with a fixed mapping refuses its mapping objects as read-only."""
+        if self.settings.fixed_pdo_mapping and (field == "count" or field.startswith("entries")):
+            return protocol.SDO_ABORT_READ_ONLY
         code = pdo.set(field, value)
         self._remap()
         return code

@@ -401,8 +401,8 @@ def _bring_up(config: Config, bridge: ControlLoop, logger: Logger) -> LoopStats:
     timeout = config.loop.startup_timeout_s
     hardware, torque_off = bridge.hardware, bridge.torque_off
     try:
-        for note in hardware.configure(timeout):
-            logger.event(0.0, "config_mismatch", note)
+        for kind, note in hardware.configure(timeout):
+            logger.event(0.0, kind, note)
         logger.event(0.0, "drives_operational", "NMT operational, heartbeats seen")
         for node, code, register in hardware.forget_emcy():
             logger.event(0.0, "emcy_before_enable",
