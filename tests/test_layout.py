@@ -44,6 +44,12 @@ FORBIDDEN = [
     # the emulated drive spells CiA 402 on its own (drivers/sr800sim/power.py says why) and
     # raises its own errors (drivers/sr800sim/errors.py), not the config loader's
     ("drivers.sr800sim", "drivers.cia402"), ("drivers.sr800sim", "configs.build"),
+    # so does the drive on the canopen package (drivers/peer402/profile.py), a third reader of
+    # the standard: neither the master's profile and services nor the emulator's; the plant only
+    ("drivers.peer402", "drivers.cia402"), ("drivers.peer402", "drivers.canopen_master"),
+    ("drivers.peer402", "drivers.canopen_startup"), ("drivers.peer402", "drivers.hardware"),
+    ("drivers.peer402", "drivers.sr800sim.power"), ("drivers.peer402", "drivers.sr800sim.cia402"),
+    ("drivers.peer402", "drivers.sr800sim.emulator"),
     # identification fits its own regressor (numeric.regressor) to the logs: never the
     # controllers' model nor the emulator's plant it is checked against
     ("hil.offline.identify", "controller"), ("hil.offline.identify", "drivers"),
@@ -51,8 +57,8 @@ FORBIDDEN = [
 ] + [(pkg, other) for pkg in SHIPPED for other in ("tools", "tests", "bench")] + [
     # which extra brings what (hil.extras) is read before any of the project is imported
     ("hil.extras", pkg) for pkg in SHIPPED] + [
-    # the master's side never reaches into the emulator
-    (f"drivers.{m}", "drivers.sr800sim")
+    # the master's side never reaches into the emulator, nor into the drive on canopen
+    (f"drivers.{m}", drive) for drive in ("drivers.sr800sim", "drivers.peer402")
     for m in ("protocol", "cia402", "canopen_master", "canopen_startup", "hardware", "encoder_gate")]
 
 
@@ -198,9 +204,10 @@ def test_the_wire_word_checker_sees_each_way_of_naming_them(tmp_path: Path) -> N
         assert wire_words_used(bad) == found, source
 
 
-# CiA 402 is spelled in two places only: the master's profile and the emulated drive's own.
+# CiA 402 is spelled in three places only: the master's profile, the emulated drive's own and
+# the canopen-based drive's own.
 PROFILE_WORDS = ("CW_", "SW_", "STATUSWORD", "MODE_")
-PROFILE_HOMES = ("drivers.cia402", "drivers.sr800sim.power")
+PROFILE_HOMES = ("drivers.cia402", "drivers.sr800sim.power", "drivers.peer402.profile")
 
 
 def profile_words_defined(path: Path) -> set[str]:
@@ -214,7 +221,7 @@ def profile_words_defined(path: Path) -> set[str]:
 
 @pytest.mark.parametrize("path", [p for p in MODULES if module_name(p) not in PROFILE_HOMES],
                          ids=lambda p: str(p.relative_to(ROOT)))
-def test_cia402_is_spelled_in_its_two_homes_only(path: Path) -> None:
+def test_cia402_is_spelled_in_its_three_homes_only(path: Path) -> None:
     assert not profile_words_defined(path), sorted(profile_words_defined(path))
 
 

@@ -93,9 +93,11 @@ class BootsButNeverAnswersSdo(can.BusABC):
 def test_an_sdo_that_never_answers_ends_the_configuration_at_its_deadline() -> None:
     bus = BootsButNeverAnswersSdo()
     link = DriveLink(bus, IDS)
-    with pytest.raises(StartupError, match=r"^node 1: no SDO response$"):
+    with pytest.raises(StartupError, match=r"^node 1: no SDO response within 0.2 s of NMT reset "
+                                           r"communication \(asked every 0.1 s\)$"):
         configure_drives(link, JOINTS, PARAMS, 0.2)
-    assert bus.sent == [IDS.nmt_id, IDS.sdo_request(1)]   # the first transfer waited out the bound
+    # the first transfer, asked again while unanswered, waited out the bound; node 2 never asked
+    assert bus.sent[0] == IDS.nmt_id and set(bus.sent[1:]) == {IDS.sdo_request(1)}
     assert link.sdo_deadline is None
 
 

@@ -48,10 +48,12 @@ class PeerDrive:
 
     def __init__(self, node_id: int, scaling: JointScaling, tpdo1_map: Sequence[int],
                  rpdo1_map: Sequence[int]) -> None:
-        """`tpdo1_map`, `rpdo1_map`: the mapping it powers up with (the dictionary's values,
-        as a DCF would commission them)."""
+        """`tpdo1_map`, `rpdo1_map`: the mapping it powers up with; that and the joint's
+        rated torque are the dictionary's values, as a DCF would commission them (the EDS's
+        defaults are joint 1's)."""
         self.node = node = canopen.LocalNode(node_id, str(EDS))
         od = node.object_dictionary
+        od[0x6076].value = round(scaling.rated_torque_nm * 1000.0)
         for index, entries in ((0x1A00, tpdo1_map), (0x1600, rpdo1_map)):
             od[index][0].value = len(entries)
             for sub in range(1, 9):
@@ -61,7 +63,8 @@ class PeerDrive:
         self._live = {0x6041: lambda: self.statusword, 0x6061: lambda: self.mode,
                       0x6064: lambda: self.position, 0x606C: lambda: self.velocity,
                       0x6077: lambda: self.torque_actual, 0x6040: lambda: self.controlword,
-                      0x6071: lambda: self.target_torque, 0x603F: lambda: self.error_code}
+                      0x6071: lambda: self.target_torque, 0x6072: lambda: self.max_torque,
+                      0x603F: lambda: self.error_code}
         node.add_read_callback(self._read)
         node.add_write_callback(self._write)
         self.rpdo = node.rpdo.map[1]
