@@ -21,7 +21,8 @@ from hil.log.mcapio import read_log
 from hil.runtime.run import run
 
 IDS = protocol.ProtocolIds()
-FACTORY = ["emulator.tpdo1_map=[0x60410010,0x60770010,0x60640020]", "emulator.rpdo1_map=[0x60710010,0x60400010]"]
+FACTORY = ["emulator.tpdo1_map=[0x60410010,0x60770010,0x60640020]",
+           "emulator.rpdo1_map=[0x60710010,0x60400010]"]
 # Real time in the test's process: the drives' canopen threads share the process (and its GIL)
 # with the loop on a shared machine, so the loop runs at 4 ms, unpinned, at normal priority,
 # and overruns are counted, not tripped on (timing is bench/'s business, not this test's); the
@@ -32,7 +33,8 @@ REALTIME = ["loop.pacing=realtime", "loop.period_s=0.004", "loop.recv_timeout_s=
 
 
 def _sets(channel: str, log: Path, *more: str) -> list[str]:
-    return ["bus.interface=virtual", f"bus.channel={channel}", "loop.progress=false", f"log.path={log}", *more]
+    return ["bus.interface=virtual", f"bus.channel={channel}", "loop.progress=false", f"log.path={log}",
+            *more]
 
 
 def _sdo_downloads(frames: np.ndarray, node: int) -> set[int]:
@@ -57,7 +59,8 @@ def test_the_bridge_maps_and_runs_the_canopen_drives_closed_loop_in_real_time(tm
     assert set(data.records["statusword"].ravel().tolist()) == {0x8437}
     assert cia402.state_of(0x8437) is cia402.Cia402State.OPERATION_ENABLED
     assert np.abs(data.records["tau_act"]).max(axis=0).min() > 0  # the drives applied torque
-    assert [(d["nmt"], d["state"]) for d in drives["drives"]] == [("PRE-OPERATIONAL", "switch on disabled")] * 2
+    final = [(d["nmt"], d["state"]) for d in drives["drives"]]
+    assert final == [("PRE-OPERATIONAL", "switch on disabled")] * 2
 
 
 def test_drives_mapped_before_the_bridge_came_pass_check_and_run_to_the_end(tmp_path: Path) -> None:
