@@ -46,7 +46,7 @@ def hil(*args: str) -> list[str]:
     return [sys.executable, "-m", "hil.cli", *args]
 
 
-def _sets(sets: list[str]) -> list[str]:
+def set_args(sets: list[str]) -> list[str]:
     return [a for s in sets for a in ("--set", s)]
 
 
@@ -55,8 +55,12 @@ class Emulator:
 
     READY = "hil emulate:"
 
+    @staticmethod
+    def command(sets: list[str]) -> list[str]:
+        return hil("emulate", "--bus", BUS, *set_args(sets))
+
     def __init__(self, sets: list[str] = (), timeout_s: float = 60.0) -> None:
-        self.proc = subprocess.Popen(hil("emulate", "--bus", BUS, *_sets([*SLOW_BUS_SETS, *sets])),
+        self.proc = subprocess.Popen(self.command([*SLOW_BUS_SETS, *sets]),
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.stderr: list[str] = []
         ready = threading.Event()
@@ -72,7 +76,7 @@ class Emulator:
         threading.Thread(target=pump, daemon=True).start()
         if not ready.wait(timeout_s) or self.proc.poll() is not None:
             self.proc.kill()
-            raise RuntimeError(f"hil emulate did not come up: {''.join(self.stderr)}")
+            raise RuntimeError(f"{self.READY} did not come up: {''.join(self.stderr)}")
 
     def kill(self) -> None:
         self.proc.send_signal(signal.SIGKILL)
@@ -99,7 +103,7 @@ def start_bridge(log: Path, duration_s: float, pacing: str = "lockstep", sets: l
                  extra: list[str] = ()) -> subprocess.Popen[str]:
     """`hil run` on vcan0; stdout and stderr together (its summary table, or the error)."""
     args = hil("run", "--bus", BUS, "--pacing", pacing, "--duration", str(duration_s), "--log", str(log),
-               "--no-progress", *extra, *_sets([*SLOW_BUS_SETS, *sets]))
+               "--no-progress", *extra, *set_args([*SLOW_BUS_SETS, *sets]))
     return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 

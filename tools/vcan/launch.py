@@ -76,7 +76,7 @@ def native_vcan0() -> str | None:
     """Bring vcan0 up on this kernel if we can; returns why not, or None when it is up."""
     root = os.geteuid() == 0
     if root and _have("modprobe"):
-        subprocess.run(["modprobe", "-q", "-a", "can_raw", "vcan"], check=False)
+        subprocess.run(["modprobe", "-q", "-a", "can_raw", "can_bcm", "vcan"], check=False)
     if not af_can_works():
         return "the kernel has no CAN sockets (AF_CAN)"
     if not Path("/sys/class/net/vcan0").exists():

@@ -22,8 +22,11 @@ from collections import deque
 from pathlib import Path
 
 UML = "/usr/bin/linux.uml"
+# can-bcm: the kernel's broadcast manager, which python-can's send_periodic uses on SocketCAN
+# (the canopen package's heartbeat producer, drivers/peer402)
 MODULES = (
-    "net/can/can.ko", "net/can/can-raw.ko", "drivers/net/can/dev/can-dev.ko", "drivers/net/can/vcan.ko",
+    "net/can/can.ko", "net/can/can-raw.ko", "net/can/can-bcm.ko", "drivers/net/can/dev/can-dev.ko",
+    "drivers/net/can/vcan.ko",
 )
 SHIM_SOURCE = Path(__file__).with_name("uml_xstate.c")
 SETUP_FAILED = 125  # status the init script writes when vcan0 could not be set up
