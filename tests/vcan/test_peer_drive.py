@@ -42,14 +42,15 @@ def test_a_closed_loop_lockstep_run_maps_and_drives_the_canopen_drives(tmp_path:
 
 
 def test_a_sync_paced_realtime_run_checks_a_premapped_drive_and_completes(tmp_path: Path) -> None:
-    """Real time at the rate User-Mode Linux sustains (50 Hz, torque off, overruns counted),
+    """Real time at a rate User-Mode Linux sustains for these drives (20 Hz: canopen's Python
+    per frame costs more there than the emulator's 50 Hz; torque off, overruns counted),
     pdo_mapping: check against drives that power up with the bridge's layout."""
-    rate = ["loop.period_s=0.02", "loop.recv_timeout_s=0.015", "loop.overruns_trip=1000000"]
+    rate = ["loop.period_s=0.05", "loop.recv_timeout_s=0.04", "loop.overruns_trip=1000000"]
     mapped = ["emulator.tpdo1_map=[0x60410010,0x60640020,0x60770010]",
               "emulator.rpdo1_map=[0x60400010,0x60710010]"]
     log = tmp_path / "peer-rt.mcap"
     with PeerDrives([*rate, *mapped]) as drives:
-        out = finish(start_bridge(log, 2.0, pacing="realtime", sets=[*rate, "protocol.pdo_mapping=check"],
+        out = finish(start_bridge(log, 5.0, pacing="realtime", sets=[*rate, "protocol.pdo_mapping=check"],
                                   extra=["--torque-off"]))
         rc, report = drives.stop()
     assert rc == 0 and report is not None, out
