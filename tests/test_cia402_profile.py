@@ -21,7 +21,6 @@ EMULATED = {
     power.QUICK_STOP_ACTIVE: Cia402State.QUICK_STOP_ACTIVE,
     power.FAULT: Cia402State.FAULT,
 }
-MASTER = {state: emulated for emulated, state in EMULATED.items()}
 
 
 def test_every_statusword_decodes_to_the_one_state_it_matches() -> None:
@@ -51,26 +50,6 @@ def test_each_emulated_state_reports_the_statusword_the_master_decodes_to_it(mod
         assert cia402.state_name(drive.statusword) == power.NAMES[emulated] == state.label
 
 
-@pytest.mark.parametrize(("step", "controlword"), cia402.TRANSITIONS.items(),
-                         ids=[f"{a.label} -> {b.label}" for a, b in cia402.TRANSITIONS])
-def test_every_transition_of_the_master_leads_the_emulated_drive_there(step, controlword) -> None:
-    before, after = step
-    assert power.next_state(MASTER[before], controlword, 0) == MASTER[after]
-
-
-def test_the_sequences_walk_the_emulated_drive_up_and_down() -> None:
-    state, previous = power.FAULT, 0
-    for controlword in cia402.FAULT_RESET:
-        state, previous = power.next_state(state, controlword, previous), controlword
-    assert state == power.SWITCH_ON_DISABLED
-    for controlword, reached in cia402.ENABLE:
-        state, previous = power.next_state(state, controlword, previous), controlword
-        assert EMULATED[state] is reached
-    for controlword in cia402.SHUT_DOWN:
-        state, previous = power.next_state(state, controlword, previous), controlword
-    assert EMULATED[state] is Cia402State.SWITCH_ON_DISABLED
-
-
 # --- the canopen-based drive (drivers/peer402/profile.py): a third spelling ----------------------
 
 PEER = {
@@ -81,7 +60,6 @@ PEER = {
     peer.QUICK_STOP_ACTIVE: Cia402State.QUICK_STOP_ACTIVE,
     peer.FAULT: Cia402State.FAULT,
 }
-TO_PEER = {state: name for name, state in PEER.items()}
 
 
 def test_each_peer_state_reports_a_statusword_the_master_decodes_to_it_vendor_bits_and_all() -> None:
@@ -91,21 +69,31 @@ def test_each_peer_state_reports_a_statusword_the_master_decodes_to_it_vendor_bi
         assert cia402.state_name(statusword) == name == state.label
 
 
+# Each drive's own spelling: its module (next_state, FAULT, SWITCH_ON_DISABLED) and its states as
+# the master names them.
+SPELLINGS = {"emulated": (power, EMULATED), "peer402": (peer, PEER)}
+
+
+@pytest.mark.parametrize("spelling", SPELLINGS)
 @pytest.mark.parametrize(("step", "controlword"), cia402.TRANSITIONS.items(),
                          ids=[f"{a.label} -> {b.label}" for a, b in cia402.TRANSITIONS])
-def test_every_transition_of_the_master_leads_the_peer_drive_there(step, controlword) -> None:
+def test_every_transition_of_the_master_leads_each_drive_there(spelling: str, step, controlword) -> None:
+    module, states = SPELLINGS[spelling]
+    own = {state: name for name, state in states.items()}
     before, after = step
-    assert peer.next_state(TO_PEER[before], controlword, 0) == TO_PEER[after]
+    assert module.next_state(own[before], controlword, 0) == own[after]
 
 
-def test_the_sequences_walk_the_peer_drive_up_and_down() -> None:
-    state, previous = peer.FAULT, 0
+@pytest.mark.parametrize("spelling", SPELLINGS)
+def test_the_sequences_walk_each_drive_up_and_down(spelling: str) -> None:
+    module, states = SPELLINGS[spelling]
+    state, previous = module.FAULT, 0
     for controlword in cia402.FAULT_RESET:
-        state, previous = peer.next_state(state, controlword, previous), controlword
-    assert state == peer.SWITCH_ON_DISABLED
+        state, previous = module.next_state(state, controlword, previous), controlword
+    assert state == module.SWITCH_ON_DISABLED
     for controlword, reached in cia402.ENABLE:
-        state, previous = peer.next_state(state, controlword, previous), controlword
-        assert PEER[state] is reached
+        state, previous = module.next_state(state, controlword, previous), controlword
+        assert states[state] is reached
     for controlword in cia402.SHUT_DOWN:
-        state, previous = peer.next_state(state, controlword, previous), controlword
-    assert PEER[state] is Cia402State.SWITCH_ON_DISABLED
+        state, previous = module.next_state(state, controlword, previous), controlword
+    assert states[state] is Cia402State.SWITCH_ON_DISABLED
