@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import struct
+import time
 from collections import deque
 
 import can
@@ -74,12 +75,12 @@ def tpdo(node: int, statusword: int, counts: int, units: int) -> can.Message:
     return frame(IDS.tpdo1(node), protocol.encode_tpdo1(statusword, counts, units))
 
 
-def make_hardware(bus: can.BusABC) -> JointHardware:
+def make_hardware(bus: can.BusABC, simulated_bus: bool = True) -> JointHardware:
     gate = EncoderGate(PERIOD, [200.0, 200.0], [3.0, 3.0], [30 * COUNT, 30 * COUNT], 50.0)
     drives = DriveParameters(period_s=PERIOD, producer_heartbeat_ms=100, consumer_heartbeat_ms=50,
                              abort_connection_option=2)
     return JointHardware(bus, IDS, [J1, J2], gate, drives, sync_counter=True, master_heartbeat_ms=20.0,
-                         recv_timeout_s=1e-4, sync_clock=True, simulated_bus=True, bitrate_bps=1e6)
+                         recv_timeout_s=1e-4, sync_clock=True, simulated_bus=simulated_bus, bitrate_bps=1e6)
 
 
 def settled(bus: ScriptedDrives) -> JointHardware:
@@ -254,6 +255,22 @@ def test_heartbeat_ages_are_counted_in_periods_on_the_sync_clock(rig) -> None:
         cycle(bus, hw, frame(IDS.heartbeat(1), protocol.encode_heartbeat(protocol.HB_OPERATIONAL)))
     trip = MONITOR.check_drives(hw.state, Cia402State.OPERATION_ENABLED)
     assert (trip.kind, trip.detail) == (TRIP_HEARTBEAT, "node 2: no heartbeat for 301 ms")
+
+
+def test_in_lockstep_on_a_real_bus_a_heartbeat_is_as_old_as_the_younger_of_its_two_ages() -> None:
+    """A drive with a clock of its own (any but the emulator) beats on wall time: the SYNCs of
+    a lockstep run faster than real time are not that much of its time (drivers/peer402's
+    heartbeat read as lost after 300 SYNCs). The age is the smaller of robot and monotonic."""
+    bus = ScriptedDrives()
+    hw = make_hardware(bus, simulated_bus=False)
+    start = time.monotonic()
+    cycle(bus, hw, *(frame(IDS.heartbeat(n), protocol.encode_heartbeat(protocol.HB_OPERATIONAL))
+                     for n in IDS.nodes))
+    for _ in range(400):
+        cycle(bus, hw)
+    wall = time.monotonic() - start
+    assert all(0.0 < age <= min(400 * PERIOD, wall) + 1e-12 for age in hw.state.heartbeat_age)
+    bus.shutdown()
 
 
 def test_the_start_pose_needs_consecutive_consistent_frames() -> None:
