@@ -1,9 +1,11 @@
 """Bringing the drives up and down (docs/design.md §6).
 
-Up: NMT reset communication, boot-up seen, drives configured over SDO (CST mode, cycle
-period, heartbeats, comm-loss reaction, then the PDO mapping: written and read back, or only
-read back), NMT start, heartbeats seen, then the CiA 402 enable sequence driven by the
-controlword of the cyclic torque frame with zero torque.
+Up: NMT reset communication, boot-up seen (or a heartbeat, from a drive that sends none),
+drives configured over SDO (CST mode, asked again while a drive still initialising does not
+answer; cycle period, heartbeats, comm-loss reaction, then the PDO mapping: written and read
+back, or only read back), NMT start, heartbeats seen, then the CiA 402 enable sequence driven
+by the controlword of the cyclic torque frame with zero torque. docs/robot.md §7 has the
+drive quirks these steps allow for.
 Down: zero torque for a few SYNCs, disable, NMT pre-operational.
 
 Every bound is seconds on a clock, never a count of cycles (a cycle that waits out a long
@@ -77,33 +79,30 @@ def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], p
     consumer = (link.ids.master_node_id << 16) | params.consumer_heartbeat_ms
     notes = []
     deadline = time.monotonic() + timeout_s
-    try:
-        for i, d in enumerate(link.drives):
-            joint = joints[i]
-            try:
-                first_answer(link, i, deadline, timeout_s)
-                link.sdo_deadline = deadline
-                link.sdo_download(i, 0x1006, 0, struct.pack("<I", period_us))
-                link.sdo_download(i, 0x1017, 0, struct.pack("<H", params.producer_heartbeat_ms))
-                link.sdo_download(i, 0x1016, 1, struct.pack("<I", consumer))
-                link.sdo_download(i, 0x6007, 0, struct.pack("<h", params.abort_connection_option))
-                link.sdo_download(i, 0x6072, 0, struct.pack("<H", joint.max_torque_permille))
-                mode = struct.unpack("<b", link.sdo_upload(i, 0x6061, 0)[:1])[0]
-                rated_mnm = struct.unpack("<I", link.sdo_upload(i, 0x6076, 0).ljust(4, b"\0"))[0]
-                map_pdos(link, i, params)
-            except SdoError as err:
-                raise StartupError(str(err)) from None
-            finally:
-                link.sdo_deadline = None
-            if mode != MODE_CST:
-                raise StartupError(f"node {d.node}: mode of operation display is {mode}, not 10 (CST)")
-            rated_cfg = joint.rated_torque_nm * 1000.0
-            if rated_mnm and abs(rated_mnm - rated_cfg) > 0.5:
-                notes.append(("config_mismatch",
-                              f"node {d.node}: drive reports rated torque {rated_mnm / 1000:.3f} N·m, "
-                              f"config says {rated_cfg / 1000:.3f} N·m (config is used for scaling)"))
-    finally:
-        link.sdo_deadline = None
+    for i, d in enumerate(link.drives):
+        joint = joints[i]
+        try:
+            first_answer(link, i, deadline, timeout_s)
+            link.sdo_deadline = deadline  # every later transfer shares the one bound
+            link.sdo_download(i, 0x1006, 0, struct.pack("<I", period_us))
+            link.sdo_download(i, 0x1017, 0, struct.pack("<H", params.producer_heartbeat_ms))
+            link.sdo_download(i, 0x1016, 1, struct.pack("<I", consumer))
+            link.sdo_download(i, 0x6007, 0, struct.pack("<h", params.abort_connection_option))
+            link.sdo_download(i, 0x6072, 0, struct.pack("<H", joint.max_torque_permille))
+            mode = struct.unpack("<b", link.sdo_upload(i, 0x6061, 0)[:1])[0]
+            rated_mnm = struct.unpack("<I", link.sdo_upload(i, 0x6076, 0).ljust(4, b"\0"))[0]
+            map_pdos(link, i, params)
+        except SdoError as err:
+            raise StartupError(str(err)) from None
+        finally:
+            link.sdo_deadline = None
+        if mode != MODE_CST:
+            raise StartupError(f"node {d.node}: mode of operation display is {mode}, not 10 (CST)")
+        rated_cfg = joint.rated_torque_nm * 1000.0
+        if rated_mnm and abs(rated_mnm - rated_cfg) > 0.5:
+            notes.append(("config_mismatch",
+                          f"node {d.node}: drive reports rated torque {rated_mnm / 1000:.3f} N·m, "
+                          f"config says {rated_cfg / 1000:.3f} N·m (config is used for scaling)"))
     notes += [("warning", f"node {d.node}: sent no boot-up after NMT reset communication; "
                           "its heartbeat was taken instead")
               for d, b in zip(link.drives, before, strict=True) if d.bootups == b]
