@@ -11,12 +11,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import can
+import canopen
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from virtual_drives import peer_drives
 
 from configs import load as load_config
 from drivers import cia402, protocol
 from drivers.frames import DIR_TX
+from drivers.peer402.drive import PeerArm
+from drivers.peer402.profile import STATUSWORD, SWITCH_ON_DISABLED
 from hil.log.mcapio import read_log
 from hil.runtime.run import run
 
@@ -78,3 +84,47 @@ def test_drives_mapped_before_the_bridge_came_pass_check_and_run_to_the_end(tmp_
         assert not {0x1400, 0x1600, 0x1800, 0x1A00} & _sdo_downloads(data.frames, node)
     assert np.abs(data.records["tau_act"]).max(axis=0).min() > 0
     assert data.records["missed"].max() == 0
+
+
+NMT_COMMANDS = (protocol.NMT_START, protocol.NMT_STOP, protocol.NMT_PRE_OPERATIONAL, protocol.NMT_RESET_NODE,
+                protocol.NMT_RESET_COMMUNICATION)
+FRAMES = st.lists(st.one_of(
+    st.tuples(st.sampled_from([IDS.sync_id, IDS.rpdo1(1), IDS.rpdo1(2)]), st.binary(max_size=8)),
+    st.tuples(st.just(IDS.nmt_id), st.tuples(st.sampled_from(NMT_COMMANDS), st.sampled_from([0, 1, 2]))
+              .map(bytes))), max_size=40)
+
+
+@settings(max_examples=100)
+@given(frames=FRAMES)
+def test_frames_of_any_content_are_counted_or_served_and_the_drives_still_answer(frames) -> None:
+    """SYNCs and RPDO1s of any length and NMT commands in any order, handed to the drives as
+    canopen's listener hands them: an RPDO1 of another length than mapped is counted (while
+    PDOs are live), nothing raises, and after a reset node each drive answers SDO."""
+    bus, listener = (can.Bus(interface="virtual", channel="t_peer_frames") for _ in range(2))
+    network = canopen.Network(bus)
+    arm = PeerArm(load_config(None, []), network)
+    try:
+        network.notify(IDS.nmt_id, bytearray((protocol.NMT_START, 0)), 0.0)
+        live, wrong = {1: True, 2: True}, {1: 0, 2: 0}
+        for cob, data in frames:
+            network.notify(cob, bytearray(data), 0.0)
+            if cob == IDS.nmt_id:
+                for node in live if data[1] == 0 else [data[1]]:
+                    live[node] = data[0] == protocol.NMT_START
+            elif cob != IDS.sync_id and live[cob - IDS.rpdo1(0)] and len(data) != 4:
+                wrong[cob - IDS.rpdo1(0)] += 1
+        assert {d.node.id: d.malformed for d in arm.drives} == wrong
+        network.notify(IDS.nmt_id, bytearray((protocol.NMT_RESET_NODE, 0)), 0.0)
+        while listener.recv(0.0) is not None:
+            pass
+        for node in IDS.nodes:
+            network.notify(IDS.sdo_request(node), bytearray(protocol.encode_sdo_upload(0x6041, 0)), 0.0)
+            reply = listener.recv(1.0)
+            while reply.arbitration_id != IDS.sdo_response(node):
+                reply = listener.recv(1.0)
+            assert bytes(reply.data) == protocol.encode_sdo_upload_response(
+                0x6041, 0, STATUSWORD[SWITCH_ON_DISABLED].to_bytes(2, "little"))
+    finally:
+        arm.close()
+        bus.shutdown()
+        listener.shutdown()

@@ -22,7 +22,9 @@ from pathlib import Path
 import canopen
 from canopen.sdo import SdoAbortedError
 
+import configs
 from configs.schema import Config
+from drivers import protocol
 from drivers.peer402.profile import (
     FAULT_RESET_BIT,
     HALT_BIT,
@@ -36,10 +38,8 @@ from drivers.peer402.profile import (
 from drivers.protocol import JointScaling, ProtocolIds
 from drivers.sr800sim.plant import SR800Plant
 
-EDS = Path(__file__).resolve().parents[2] / "configs" / "sr800-drive.eds"
-NMT_START, NMT_RESET_NODE, NMT_RESET_COMMUNICATION = 0x01, 0x81, 0x82
+EDS = Path(configs.__file__).resolve().parent / "sr800-drive.eds"  # the emulated drive's, shipped
 EMCY_LEFT_OPERATIONAL = 0x8100  # communication: PDO traffic ended while torque was on
-ABORT_VALUE_RANGE = 0x06090030
 _U16, _I8, _I16 = struct.Struct("<H"), struct.Struct("<b"), struct.Struct("<h")
 
 
@@ -70,6 +70,7 @@ class PeerDrive:
         self.rpdo = node.rpdo.map[1]
         self.tpdo = node.tpdo.map[1]
         self.rpdo.add_callback(self._rpdo_received)
+        self.malformed = 0  # RPDO1 frames of another length than mapped: counted, ignored
         self.position = self.velocity = 0
         self._reset_application()
 
@@ -79,7 +80,7 @@ class PeerDrive:
         self.mode = 0
         self.max_torque = self.scaling.max_torque_permille
         self.torque_nm = 0.0
-        self._rpdo_pending = False
+        self._rpdo: bytes | None = None
         self._pdo_live = False
 
     # --- canopen's hooks -----------------------------------------------------------------
@@ -98,19 +99,19 @@ class PeerDrive:
         if len(data) != 2 or data[1] not in (0, self.node.id):
             return
         command = data[0]
-        if command in (NMT_RESET_NODE, NMT_RESET_COMMUNICATION):
+        if command in (protocol.NMT_RESET_NODE, protocol.NMT_RESET_COMMUNICATION):
             self._leave_operational()
-            for index in [i for i in self.node.data_store if i < 0x2000 or command == NMT_RESET_NODE]:
+            node_reset = command == protocol.NMT_RESET_NODE  # else only the communication area
+            for index in [i for i in self.node.data_store if i < 0x2000 or node_reset]:
                 del self.node.data_store[index]  # power-on values again (the dictionary's)
-            if command == NMT_RESET_NODE:
+            if node_reset:
                 self._reset_application()
-            self._pdo_live = False
             self._boot()
-        elif command == NMT_START:
+        elif command == protocol.NMT_START:
             self.node.tpdo.read()  # the mapping the master left in the dictionary
             self.node.rpdo.read()
             self._pdo_live = True
-        else:
+        elif command in (protocol.NMT_STOP, protocol.NMT_PRE_OPERATIONAL):
             self._leave_operational()
 
     def _leave_operational(self) -> None:
@@ -120,6 +121,7 @@ class PeerDrive:
             self.state = SWITCH_ON_DISABLED
             self._update_torque()
         self._pdo_live = False
+        self._rpdo = None
 
     def _read(self, index: int, subindex: int, od: object) -> int | None:
         live = self._live.get(index)
@@ -131,15 +133,23 @@ class PeerDrive:
         elif index == 0x6060:
             mode = _I8.unpack(data)[0]
             if mode != MODE_CST:
-                raise SdoAbortedError(ABORT_VALUE_RANGE)
+                raise SdoAbortedError(protocol.SDO_ABORT_VALUE_RANGE)
             self.mode = mode
         elif index == 0x6071:
             self.target_torque = _I16.unpack(data)[0]
         elif index == 0x6072:
             self.max_torque = _U16.unpack(data)[0]
 
-    def _rpdo_received(self, pdo: object) -> None:
-        self._rpdo_pending = True
+    def _rpdo_received(self, pdo: canopen.pdo.PdoMap) -> None:
+        """canopen keeps the last RPDO1 as it came; only one of the mapped length is applied
+        (at the next SYNC), one of another length is counted and leaves the last good one.
+        Outside NMT operational PDOs do not exist: canopen still hands them over, unheeded."""
+        if not self._pdo_live:
+            return
+        if len(pdo.data) * 8 == pdo.length:
+            self._rpdo = bytes(pdo.data)
+        else:
+            self.malformed += 1
 
     # --- the drive cycle -----------------------------------------------------------------
 
@@ -169,8 +179,8 @@ class PeerDrive:
             return
         if self.state == QUICK_STOP_ACTIVE:  # the quick stop ends: the drive is disabled
             self.state = SWITCH_ON_DISABLED
-        if self._rpdo_pending:
-            self._rpdo_pending = False
+        if self._rpdo is not None:
+            self.rpdo.data, self._rpdo = bytearray(self._rpdo), None
             for var in self.rpdo.map:
                 self.node.set_data(var.index, var.subindex, var.get_data())
         self._update_torque()
@@ -220,4 +230,5 @@ class PeerArm:
         return {"syncs": self.syncs,
                 "drives": [{"node": d.node.id, "nmt": d.node.nmt.state, "state": d.state,
                             "statusword": d.statusword, "position": d.position,
-                            "torque_actual": d.torque_actual} for d in self.drives]}
+                            "torque_actual": d.torque_actual, "malformed": d.malformed}
+                           for d in self.drives]}
