@@ -354,7 +354,8 @@ class DriveLink:
                                is_extended_id=False))
         if self.sdo_deadline is not None:
             timeout_s = self.sdo_deadline - time.monotonic()
-        if not self.wait_for(lambda: self.sdo_reply[i] is not None, timeout_s):
+        asked = request[1:4]  # index and sub-index, as the response repeats them
+        if not self.wait_for(lambda: self._sdo_answers(i, asked), timeout_s):
             raise SdoTimeout(f"node {node}: no SDO response")
         reply = self.sdo_reply[i]
         assert reply is not None
@@ -364,6 +365,18 @@ class DriveLink:
             raise SdoError(f"node {node}: SDO 0x{reply[1]:04X}:{reply[2]} aborted, code 0x{code:08X}"
                            + (f" ({meaning})" if meaning else ""))
         return reply
+
+    def _sdo_answers(self, i: int, asked: bytes) -> bool:
+        """Whether drive i's SDO reply answers the request for object `asked`. One for another
+        object is a late answer to an earlier request (one asked again after its timeout, whose
+        answer came after all): dropped, or every later transfer would take its predecessor's."""
+        reply = self.sdo_reply[i]
+        if reply is None:
+            return False
+        if struct.pack("<HB", reply[1], reply[2]) != asked:
+            self.sdo_reply[i] = None
+            return False
+        return True
 
     def sdo_download(self, i: int, index: int, sub: int, value: bytes, timeout_s: float = 0.5) -> None:
         self._sdo(i, protocol.encode_sdo_download(index, sub, value), timeout_s)

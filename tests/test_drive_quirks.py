@@ -115,3 +115,39 @@ def test_a_drive_that_ignored_the_reset_and_is_operational_is_sent_to_pre_operat
     await_bootup(link, 0.5)
     assert bus.sent == [(IDS.nmt_id, b"\x82\x00"), (IDS.nmt_id, bytes((protocol.NMT_PRE_OPERATIONAL, 2)))]
     assert [d.bootups for d in link.drives] == [1, 0]
+
+
+
+class AnswersTwice(can.BusABC):
+    """A drive whose answer to the master's previous request (one the master asked again after
+    its timeout) comes after all, just before its answer to the present one."""
+
+    def __init__(self) -> None:
+        super().__init__(channel="twice")
+        self.queue: list[can.Message] = []
+        self.previous: tuple[int, int] | None = None
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        index, sub = int.from_bytes(msg.data[1:3], "little"), msg.data[3]
+        if self.previous is not None:
+            self.queue.append(self._response(*self.previous, 0xEE))
+        self.queue.append(self._response(index, sub, sub))
+        self.previous = (index, sub)
+
+    @staticmethod
+    def _response(index: int, sub: int, value: int) -> can.Message:
+        return can.Message(arbitration_id=IDS.sdo_response(1), is_extended_id=False,
+                           data=protocol.encode_sdo_upload_response(index, sub, bytes([value])))
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return (self.queue.pop(0) if self.queue else None), False
+
+
+def test_a_late_answer_to_an_earlier_request_is_not_taken_for_the_next_one() -> None:
+    """The master used to take whatever SDO response came next: once a request had been asked
+    again, the late answer to its first asking was taken for the next transfer, and every
+    transfer after it for its predecessor's (in User-Mode Linux: 0x1400:1 read as 0)."""
+    bus = AnswersTwice()
+    link = DriveLink(bus, IDS)
+    assert [link.sdo_upload(0, 0x1A00, sub) for sub in (1, 2, 3)] == [b"\x01", b"\x02", b"\x03"]
+    bus.shutdown()
