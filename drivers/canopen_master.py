@@ -1,7 +1,7 @@
 """The master's side of the two CiA 402 drives on one python-can bus.
 
 `DriveLink` owns the cyclic I/O (SYNC, encoder frames, torque frames, master heartbeat)
-and the acyclic services the start-up needs (NMT, expedited SDO). Frames are built once and
+and the acyclic services the start-up needs (NMT, SDO: expedited and segmented). Frames are built once and
 their payload rewritten in place each cycle; every frame in or out is handed to the logger;
 malformed, unknown and late frames are counted and ignored, never raised. Logged frames
 are stamped on the loop's monotonic clock when the loop handled them, the same clock as the
@@ -30,7 +30,13 @@ CAN_ERR_BUSOFF = 0x40
 
 
 class SdoError(RuntimeError):
-    """An SDO transfer was aborted by the drive or got no answer."""
+    """An SDO transfer was aborted (by the drive or the master) or got no answer: `node`, and
+    the abort `code` (None: no answer)."""
+
+    def __init__(self, message: str, node: int = 0, code: int | None = None) -> None:
+        super().__init__(message)
+        self.node = node
+        self.code = code
 
 
 class WaitInterrupted(RuntimeError):
@@ -56,6 +62,8 @@ def describe_error(err: can.CanError) -> str:
     return f"{text} ({name})" if name else text
 
 
+SDO_RETRIES = 2         # an SDO transfer that got no answer is tried again this often at most
+SDO_MAX_UPLOAD = 4096   # bytes: a drive's upload announcing more is aborted (memory stays bounded)
 STOP_CHECK_S = 0.05  # the longest a wait goes without asking whether a stop was requested
 
 
@@ -129,7 +137,7 @@ class DriveLink:
             self.route[self.ids.emcy(d.node)] = (_KIND_EMCY, i)
             self.route[self.ids.heartbeat(d.node)] = (_KIND_HEARTBEAT, i)
             self.route[self.ids.sdo_response(d.node)] = (_KIND_SDO, i)
-        self.sdo_reply: list[tuple[int, int, int, bytes] | None] = [None, None]
+        self.sdo_reply: list[bytes | None] = [None, None]  # each drive's last SDO answer
         self.bus_off = False
         self.bus_down: str | None = None  # why nothing can be sent or received any more
         self.send_grace_s = send_grace_s
@@ -264,7 +272,7 @@ class DriveLink:
             if sdo is None:
                 self.counters.malformed += 1
                 return 0
-            self.sdo_reply[i] = sdo
+            self.sdo_reply[i] = bytes(data)
         return 0
 
     def drain(self) -> None:
@@ -333,28 +341,133 @@ class DriveLink:
         return True
 
     # --- SDO -----------------------------------------------------------------------------
+    # CiA 301 §7.2.4.3: up to 4 bytes expedited, longer values in 7-byte segments with a
+    # toggle bit. What is retried: an initiate that got no answer (the drive may have been
+    # busy, or the frame lost), and a segmented transfer whose segment got none, which starts
+    # again from its initiate; SDO_RETRIES times at most. An abort is the drive's answer and
+    # is never retried; a wrong toggle, an unexpected answer or an oversized upload make the
+    # master abort the transfer itself. Every wait is `timeout_s` at most and ends at
+    # `sdo_deadline` when one is set.
 
-    def _sdo(self, i: int, request: bytes, timeout_s: float) -> tuple[int, int, int, bytes]:
+    def _ask(self, i: int, request: bytes, accept: Callable[[bytes], bool], timeout_s: float) -> bytes | None:
+        """Send one SDO request and wait for an answer `accept` takes or an abort; None if
+        none came. Answers neither (a late one to an earlier request) are passed over."""
         node = self.drives[i].node
         self.sdo_reply[i] = None
         self._send(can.Message(arbitration_id=self.ids.sdo_request(node), data=request,
                                is_extended_id=False))
         if self.sdo_deadline is not None:
-            timeout_s = self.sdo_deadline - time.monotonic()
-        if not self.wait_for(lambda: self.sdo_reply[i] is not None, timeout_s):
-            raise SdoError(f"node {node}: no SDO response")
+            timeout_s = min(timeout_s, self.sdo_deadline - time.monotonic())
+
+        def answered() -> bool:
+            reply = self.sdo_reply[i]
+            if reply is not None and reply[0] != protocol.SDO_ABORT and not accept(reply):
+                self.sdo_reply[i] = None
+            return self.sdo_reply[i] is not None
+
+        if not self.wait_for(answered, timeout_s):
+            return None
         reply = self.sdo_reply[i]
-        assert reply is not None
-        if reply[0] == protocol.SDO_ABORT:
-            code = struct.unpack("<I", reply[3])[0]
-            meaning = protocol.SDO_ABORT_MEANING.get(code)
-            raise SdoError(f"node {node}: SDO 0x{reply[1]:04X}:{reply[2]} aborted, code 0x{code:08X}"
-                           + (f" ({meaning})" if meaning else ""))
+        if reply is not None and reply[0] == protocol.SDO_ABORT:
+            code = struct.unpack_from("<I", reply, 4)[0]
+            raise SdoError(self._where(i, reply) + f" aborted, {protocol.abort_text(code)}",
+                           node, code)
         return reply
 
+    def _where(self, i: int, reply: bytes) -> str:
+        index, sub = struct.unpack_from("<HB", reply, 1)
+        return f"node {self.drives[i].node}: SDO 0x{index:04X}:{sub}"
+
+    def _send_abort(self, i: int, index: int, sub: int, code: int) -> None:
+        """Abort the transfer on the wire: the drive forgets it."""
+        self._send(can.Message(arbitration_id=self.ids.sdo_request(self.drives[i].node),
+                               data=protocol.encode_sdo_abort(index, sub, code), is_extended_id=False))
+
+    def _abort(self, i: int, index: int, sub: int, code: int, what: str) -> SdoError:
+        """Abort the transfer on the wire and say why."""
+        node = self.drives[i].node
+        self._send_abort(i, index, sub, code)
+        return SdoError(f"node {node}: SDO 0x{index:04X}:{sub} {what}: aborted by the master, "
+                        f"{protocol.abort_text(code)}", node, code)
+
+    def _transfer(self, i: int, index: int, sub: int, once: Callable[[], bytes | None]) -> bytes:
+        """`once()` (one whole transfer, None when an answer did not come) with its retries."""
+        tries = 0
+        while True:
+            tries += 1
+            result = once()
+            if result is not None:
+                return result
+            out_of_time = self.sdo_deadline is not None and time.monotonic() >= self.sdo_deadline
+            if tries > SDO_RETRIES or out_of_time:
+                break
+        self._send_abort(i, index, sub, protocol.SDO_ABORT_TIMEOUT)
+        node = self.drives[i].node
+        raise SdoError(f"node {node}: no SDO response to 0x{index:04X}:{sub} "
+                       f"({tries} {'try' if tries == 1 else 'tries'})", node, None)
+
     def sdo_download(self, i: int, index: int, sub: int, value: bytes, timeout_s: float = 0.5) -> None:
-        self._sdo(i, protocol.encode_sdo_download(index, sub, value), timeout_s)
+        """Write `value` to the drive's object: expedited for 1 to 4 bytes, else segmented."""
+        if 1 <= len(value) <= protocol.SDO_EXPEDITED_MAX:
+            request = protocol.encode_sdo_download(index, sub, value)
+            self._transfer(i, index, sub, lambda: self._ask(i, request, _initiated(0x60, request), timeout_s))
+            return
+        self._transfer(i, index, sub, lambda: self._download_segments(i, index, sub, value, timeout_s))
+
+    def _download_segments(self, i: int, index: int, sub: int, value: bytes,
+                           timeout_s: float) -> bytes | None:
+        request = protocol.encode_sdo_initiate_download(index, sub, len(value))
+        if self._ask(i, request, _initiated(0x60, request), timeout_s) is None:
+            return None
+        for segment in protocol.sdo_segments(value):
+            toggle = segment[0] & protocol.SDO_TOGGLE
+            ack = self._ask(i, segment, lambda r: r[0] & 0xE0 == 0x20, timeout_s)
+            if ack is None:
+                return None
+            if ack[0] & protocol.SDO_TOGGLE != toggle:
+                raise self._abort(i, index, sub, protocol.SDO_ABORT_TOGGLE, "segment answered out of turn")
+        return b""
 
     def sdo_upload(self, i: int, index: int, sub: int, timeout_s: float = 0.5) -> bytes:
-        command, _, _, data = self._sdo(i, protocol.encode_sdo_upload(index, sub), timeout_s)
-        return protocol.sdo_expedited_payload(command, data)
+        """Read the drive's object: expedited or segmented, as the drive answers; an upload
+        that announces (or sends) more than SDO_MAX_UPLOAD bytes is aborted."""
+        return self._transfer(i, index, sub, lambda: self._upload(i, index, sub, timeout_s))
+
+    def _upload(self, i: int, index: int, sub: int, timeout_s: float) -> bytes | None:
+        request = protocol.encode_sdo_upload(index, sub)
+        reply = self._ask(i, request, _initiated(0x40, request), timeout_s)
+        if reply is None:
+            return None
+        command, _, _, data4 = protocol.decode_sdo(reply)  # type: ignore[misc]
+        if command & 0x02:
+            return protocol.sdo_expedited_payload(command, data4)
+        size = struct.unpack("<I", data4)[0] if command & 0x01 else None
+        if size is not None and size > SDO_MAX_UPLOAD:
+            raise self._abort(i, index, sub, protocol.SDO_ABORT_MEMORY,
+                              f"announces {size} bytes, more than {SDO_MAX_UPLOAD}")
+        value = bytearray()
+        toggle = 0
+        while True:
+            segment = self._ask(i, protocol.encode_sdo_segment_request(toggle),
+                                lambda r: protocol.decode_sdo_segment(r) is not None, timeout_s)
+            if segment is None:
+                return None
+            got, chunk, last = protocol.decode_sdo_segment(segment)  # type: ignore[misc]
+            if got != toggle:
+                raise self._abort(i, index, sub, protocol.SDO_ABORT_TOGGLE, "segment out of turn")
+            value += chunk
+            if len(value) > (SDO_MAX_UPLOAD if size is None else size):
+                raise self._abort(i, index, sub, protocol.SDO_ABORT_LENGTH,
+                                  f"sent more than {size if size is not None else SDO_MAX_UPLOAD} bytes")
+            if last:
+                break
+            toggle ^= protocol.SDO_TOGGLE
+        if size is not None and len(value) != size:
+            raise self._abort(i, index, sub, protocol.SDO_ABORT_LENGTH,
+                              f"sent {len(value)} bytes, announced {size}")
+        return bytes(value)
+
+
+def _initiated(scs: int, request: bytes) -> Callable[[bytes], bool]:
+    """Whether an answer is the initiate response `scs` (top 3 bits) to `request`'s object."""
+    return lambda reply: reply[0] & 0xE0 == scs and reply[1:4] == request[1:4]

@@ -240,33 +240,67 @@ def decode_emcy(data: bytes) -> tuple[int, int, bytes] | None:
     return _EMCY.unpack(data)
 
 
-# --- SDO (expedited only) ---------------------------------------------------------------
+# --- SDO (CiA 301 §7.2.4.3: expedited and segmented transfers) ---------------------------
 
 SDO_ABORT = 0x80
+SDO_ABORT_TOGGLE = 0x05030000          # toggle bit not alternated
+SDO_ABORT_TIMEOUT = 0x05040000         # SDO protocol timed out
+SDO_ABORT_COMMAND = 0x05040001         # command specifier not valid
+SDO_ABORT_MEMORY = 0x05040005          # out of memory
 SDO_ABORT_UNSUPPORTED = 0x06010000     # unsupported access to an object
 SDO_ABORT_READ_ONLY = 0x06010002
 SDO_ABORT_NO_OBJECT = 0x06020000
-SDO_ABORT_VALUE_RANGE = 0x06090030     # value range of parameter exceeded
-SDO_ABORT_NO_SUBINDEX = 0x06090011
-SDO_ABORT_LENGTH = 0x06070010          # data type / length of service parameter does not match
-SDO_ABORT_COMMAND = 0x05040001         # command specifier not valid
-SDO_ABORT_GENERAL = 0x08000000
-SDO_ABORT_STATE = 0x08000022           # cannot transfer because of present device state
 SDO_ABORT_NOT_MAPPABLE = 0x06040041    # object cannot be mapped to the PDO
 SDO_ABORT_PDO_LENGTH = 0x06040042      # number and length of mapped objects exceed the PDO length
+SDO_ABORT_LENGTH = 0x06070010          # data type / length of service parameter does not match
+SDO_ABORT_NO_SUBINDEX = 0x06090011
+SDO_ABORT_VALUE_RANGE = 0x06090030     # value range of parameter exceeded
+SDO_ABORT_GENERAL = 0x08000000
+SDO_ABORT_STATE = 0x08000022           # cannot transfer because of present device state
+# CiA 301 table 22, every code it defines: an abort is named in every message that reports it.
 SDO_ABORT_MEANING = {
-    SDO_ABORT_UNSUPPORTED: "unsupported access to an object",
-    SDO_ABORT_READ_ONLY: "attempt to write a read-only object",
-    SDO_ABORT_NO_OBJECT: "object does not exist",
-    SDO_ABORT_VALUE_RANGE: "value range of parameter exceeded",
-    SDO_ABORT_NO_SUBINDEX: "sub-index does not exist",
-    SDO_ABORT_LENGTH: "data type or length does not match",
+    SDO_ABORT_TOGGLE: "toggle bit not alternated",
+    SDO_ABORT_TIMEOUT: "SDO protocol timed out",
     SDO_ABORT_COMMAND: "command specifier not valid",
-    SDO_ABORT_GENERAL: "general error",
-    SDO_ABORT_STATE: "not possible in the present device state",
+    0x05040002: "invalid block size",
+    0x05040003: "invalid sequence number",
+    0x05040004: "CRC error",
+    SDO_ABORT_MEMORY: "out of memory",
+    SDO_ABORT_UNSUPPORTED: "unsupported access to an object",
+    0x06010001: "attempt to read a write-only object",
+    SDO_ABORT_READ_ONLY: "attempt to write a read-only object",
+    SDO_ABORT_NO_OBJECT: "object does not exist in the object dictionary",
     SDO_ABORT_NOT_MAPPABLE: "object cannot be mapped to the PDO",
     SDO_ABORT_PDO_LENGTH: "mapped objects exceed the PDO length",
+    0x06040043: "general parameter incompatibility",
+    0x06040047: "general internal incompatibility in the device",
+    0x06060000: "access failed due to a hardware error",
+    SDO_ABORT_LENGTH: "data type or length does not match",
+    0x06070012: "data type does not match, length too high",
+    0x06070013: "data type does not match, length too low",
+    SDO_ABORT_NO_SUBINDEX: "sub-index does not exist",
+    SDO_ABORT_VALUE_RANGE: "value range of parameter exceeded",
+    0x06090031: "value of parameter written too high",
+    0x06090032: "value of parameter written too low",
+    0x06090036: "maximum value is less than minimum value",
+    0x060A0023: "resource not available: SDO connection",
+    SDO_ABORT_GENERAL: "general error",
+    0x08000020: "data cannot be transferred or stored to the application",
+    0x08000021: "data cannot be transferred or stored because of local control",
+    SDO_ABORT_STATE: "not possible in the present device state",
+    0x08000023: "no object dictionary present",
+    0x08000024: "no data available",
 }
+SDO_EXPEDITED_MAX = 4     # bytes an initiate frame carries itself
+SDO_SEGMENT_BYTES = 7     # bytes a segment carries
+SDO_TOGGLE = 0x10         # the segment's toggle bit t
+_SDO_SEGMENT = struct.Struct("<B7s")
+
+
+def abort_text(code: int) -> str:
+    """An abort code as messages give it: 'code 0x06020000 (object does not exist ...)'."""
+    meaning = SDO_ABORT_MEANING.get(code)
+    return f"code 0x{code:08X}" + (f" ({meaning})" if meaning else "")
 
 
 def encode_sdo_download(index: int, sub: int, value: bytes) -> bytes:
@@ -294,6 +328,53 @@ def encode_sdo_download_response(index: int, sub: int) -> bytes:
 
 def encode_sdo_abort(index: int, sub: int, code: int) -> bytes:
     return _SDO.pack(SDO_ABORT, index, sub, struct.pack("<I", code))
+
+
+def encode_sdo_initiate_download(index: int, sub: int, size: int) -> bytes:
+    """Initiate a segmented download of `size` bytes (e = 0, s = 1: the size indicated)."""
+    return _SDO.pack(0x21, index, sub, struct.pack("<I", size))
+
+
+def encode_sdo_initiate_upload_response(index: int, sub: int, size: int) -> bytes:
+    """The server's answer to an upload of `size` bytes, more than 4: segments follow."""
+    return _SDO.pack(0x41, index, sub, struct.pack("<I", size))
+
+
+def encode_sdo_segment(toggle: int, chunk: bytes, last: bool) -> bytes:
+    """A segment (download request or upload response, command specifier 0): up to 7 bytes,
+    n = the unused bytes, c = this is the last (only the one segment of an empty value carries
+    none)."""
+    n = SDO_SEGMENT_BYTES - len(chunk)
+    if not 0 <= n <= SDO_SEGMENT_BYTES:
+        raise ValueError("an SDO segment carries 0 to 7 bytes")
+    return _SDO_SEGMENT.pack((toggle & SDO_TOGGLE) | (n << 1) | int(last), chunk.ljust(7, b"\0"))
+
+
+def decode_sdo_segment(data: bytes) -> tuple[int, bytes, bool] | None:
+    """(toggle bit, the bytes carried, last) of a segment frame, None if it is none (wrong
+    length, another command specifier)."""
+    if len(data) != 8 or data[0] & 0xE0:
+        return None
+    n = (data[0] >> 1) & 0x07
+    return data[0] & SDO_TOGGLE, bytes(data[1:8 - n]), bool(data[0] & 0x01)
+
+
+def encode_sdo_segment_request(toggle: int) -> bytes:
+    """The client's request for the next upload segment (ccs 3)."""
+    return _SDO_SEGMENT.pack(0x60 | (toggle & SDO_TOGGLE), b"")
+
+
+def encode_sdo_segment_ack(toggle: int) -> bytes:
+    """The server's answer to a download segment (scs 1)."""
+    return _SDO_SEGMENT.pack(0x20 | (toggle & SDO_TOGGLE), b"")
+
+
+def sdo_segments(value: bytes) -> list[bytes]:
+    """`value` as its download or upload segments, toggle from 0 (an empty value: one empty
+    last segment)."""
+    chunks = [value[i:i + SDO_SEGMENT_BYTES] for i in range(0, len(value), SDO_SEGMENT_BYTES)] or [b""]
+    return [encode_sdo_segment(SDO_TOGGLE if k % 2 else 0, chunk, k == len(chunks) - 1)
+            for k, chunk in enumerate(chunks)]
 
 
 def decode_sdo(data: bytes) -> tuple[int, int, int, bytes] | None:

@@ -127,10 +127,12 @@ def test_sdo_aborts():
         assert rig.write(index, 0, fmt, value) == protocol.SDO_ABORT_VALUE_RANGE, (hex(index), value)
     assert rig.write(0x6040, 0, "<B", 6) == protocol.SDO_ABORT_LENGTH
     assert rig.write(0x6060, 0, "<H", 10) == protocol.SDO_ABORT_LENGTH
-    # block upload (ccs 5), an upload segment without a transfer, and a segmented download
-    for command in (0xA0, 0x60):
+    # block upload (ccs 5), an upload segment without a transfer, a download segment without one,
+    # a segmented download announcing more than the object's length, and one without a size
+    for command in (0xA0, 0x60, 0x00):
         assert rig.abort(bytes((command, 0x41, 0x60, 0, 0, 0, 0, 0))) == protocol.SDO_ABORT_COMMAND
-    assert rig.abort(bytes((0x21, 0x40, 0x60, 0, 2, 0, 0, 0))) == protocol.SDO_ABORT_COMMAND
+    assert rig.abort(bytes((0x21, 0x40, 0x60, 0, 3, 0, 0, 0))) == 0x06070012
+    assert rig.abort(bytes((0x20, 0x40, 0x60, 0, 0, 0, 0, 0))) == protocol.SDO_ABORT_LENGTH
     assert rig.read(0x6061, 0, "<b") == 0  # a refused mode leaves the mode alone
     assert not rig.drive.on_sdo(b"\x40\x41\x60\x00")  # malformed: no answer
     assert rig.frames() == []

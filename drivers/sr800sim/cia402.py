@@ -143,6 +143,7 @@ class Drive:
         self.target_torque = 0
         self.max_torque = self.settings.scaling.max_torque_permille
         self.abort_connection_option = self.settings.abort_connection_option
+        self.commissioning_record = b""  # 0x2001: what a DCF left in the drive
         self.torque_actual = 0
         self.torque_nm = 0.0
         self.limit_active = False
@@ -154,6 +155,7 @@ class Drive:
         """Power-on values of the 0x1000 area; heartbeat supervision restarts."""
         s = self.settings
         self.cycle_period_us = s.cycle_period_us
+        self.sdo.forget()
         self.heartbeat.reset(s.producer_heartbeat_ms, s.consumer_heartbeat)
         self.tpdo.reset()
         self.rpdo.reset()

@@ -28,9 +28,11 @@ from drivers.sr800sim.objects import (
 
 SHIPPED = Path(configs.__file__).resolve().parent / "sr800-drive.eds"
 # CiA 301 data type codes of the struct formats the dictionary uses.
-DATA_TYPES = {"<b": 0x0002, "<h": 0x0003, "<i": 0x0004, "<B": 0x0005, "<H": 0x0006, "<I": 0x0007}
+DATA_TYPES = {"<b": 0x0002, "<h": 0x0003, "<i": 0x0004, "<B": 0x0005, "<H": 0x0006, "<I": 0x0007,
+              "VISIBLE_STRING": 0x0009, "OCTET_STRING": 0x000A}
 MANDATORY = (0x1000, 0x1001, 0x1018)
 _SUB_NAMES = {0: "Highest sub-index supported"}
+_CONST = {0x1000, 0x1008, 0x100A}  # never change: device type, name, software version
 _NODE_RELATIVE = {(0x1018, 4), (0x1400, 1), (0x1800, 1)}  # serial number, PDO COB-IDs: base + node
 
 
@@ -40,6 +42,10 @@ def _value(drive: Drive, index: int, sub: int, entry: Entry) -> str:
     if (index, sub) in _NODE_RELATIVE:
         base = value - drive.node
         return f"$NODEID+0x{base:X}"
+    if kind.format == "VISIBLE_STRING":
+        return value.decode("ascii")
+    if kind.format == "OCTET_STRING":
+        return value.hex().upper()
     if kind.format in ("<b", "<h", "<i"):
         return str(value)
     return f"0x{value:0{kind.size * 2}X}"
@@ -48,7 +54,7 @@ def _value(drive: Drive, index: int, sub: int, entry: Entry) -> str:
 def _access(index: int, writable: bool) -> str:
     if index in RX_MAPPABLE:
         return "rww"
-    return "rw" if writable else ("const" if index == 0x1000 else "ro")
+    return "rw" if writable else ("const" if index in _CONST else "ro")
 
 
 def _variable(drive: Drive, index: int, sub: int, name: str) -> list[str]:
@@ -68,7 +74,8 @@ def eds_text(config: Config, joint: int = 0) -> str:
     subs: dict[int, list[int]] = {}
     for index, sub in OBJECTS:
         subs.setdefault(index, []).append(sub)
-    optional = [i for i in sorted(subs) if i not in MANDATORY]
+    manufacturer = [i for i in sorted(subs) if 0x2000 <= i <= 0x5FFF]
+    optional = [i for i in sorted(subs) if i not in MANDATORY and i not in manufacturer]
     lines = ["[FileInfo]", "FileName=sr800-drive.eds", "FileVersion=1", "FileRevision=0", "EDSVersion=4.0",
              "Description=Emulated SR-800 servo amplifier: CiA 402 cyclic synchronous torque (sr800-hil)",
              "CreatedBy=drivers/sr800sim/eds.py", "",
@@ -80,7 +87,7 @@ def eds_text(config: Config, joint: int = 0) -> str:
              "GroupMessaging=0", "NrOfRXPDO=1", "NrOfTXPDO=1", "LSS_Supported=0", "",
              "[DummyUsage]", *(f"Dummy000{i}=0" for i in range(1, 8)), ""]
     for section, indices in (("MandatoryObjects", MANDATORY), ("OptionalObjects", optional),
-                             ("ManufacturerObjects", ())):
+                             ("ManufacturerObjects", manufacturer)):
         lines += [f"[{section}]", f"SupportedObjects={len(indices)}"]
         lines += [f"{n}=0x{index:04X}" for n, index in enumerate(indices, 1)] + [""]
     for index in sorted(subs):

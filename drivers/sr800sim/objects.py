@@ -13,7 +13,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from operator import attrgetter
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from configs.pdo import OBJ_CONTROLWORD, OBJ_TARGET_TORQUE
 from drivers import protocol
@@ -22,40 +22,64 @@ from drivers.sr800sim.power import MODE_CST
 if TYPE_CHECKING:
     from drivers.sr800sim.cia402 import Drive
 
-Reader = Callable[["Drive"], int]
-Writer = Callable[["Drive", int], int]
+Reader = Callable[["Drive"], Any]   # an int, or bytes for an Octets kind
+Writer = Callable[["Drive", Any], int]
 
 DEVICE_TYPE = 0x00020192     # CiA 402 servo drive
 SUPPORTED_MODES = 1 << 9     # 0x6502: cyclic synchronous torque only
 VENDOR_ID = 0x00000000       # an emulator has no CiA vendor id
 PRODUCT_CODE = 0x00000800    # "SR-800"
 REVISION = 0x00010000
+DEVICE_NAME = b"SR-800 emulated servo amplifier"   # 0x1008: the EDS's ProductName
+SOFTWARE_VERSION = b"sr800sim 1.0"                 # 0x100A: revision 1.0
+RECORD_LIMIT = 1024          # bytes 0x2001 (the commissioning record) holds at most
 
 _U8, _U16, _U32 = struct.Struct("<B"), struct.Struct("<H"), struct.Struct("<I")
 _I8, _I16, _I32 = struct.Struct("<b"), struct.Struct("<h"), struct.Struct("<i")
 
 
 @dataclass(frozen=True)
+class Octets:
+    """A string type (CiA 301 VISIBLE_STRING or OCTET_STRING, `format` naming it): its value
+    is bytes of any length up to `limit`, so SDO carries it segmented beyond 4 bytes."""
+
+    format: str
+    limit: int
+
+    def pack(self, value: bytes) -> bytes:
+        return value
+
+    def unpack(self, data: bytes) -> tuple[bytes]:
+        return (bytes(data),)
+
+
+Kind = struct.Struct | Octets
+
+
+@dataclass(frozen=True)
 class Entry:
     """One object (index, sub): its type, its reader, and its writer (None: read-only)."""
 
-    kind: struct.Struct
+    kind: Kind
     read: Reader
     write: Writer | None = None
 
 
-def _const(kind: struct.Struct, value: int) -> Entry:
+_TEXT = Octets("VISIBLE_STRING", 255)
+
+
+def _const(kind: Kind, value: int | bytes) -> Entry:
     return Entry(kind, lambda drive: value)
 
 
-def _value(kind: struct.Struct, attr: str) -> Entry:
+def _value(kind: Kind, attr: str) -> Entry:
     """A read-only value: the drive's attribute `attr` (a dotted path)."""
     return Entry(kind, attrgetter(attr))
 
 
-def _parameter(kind: struct.Struct, attr: str, valid: Callable[[int], bool]) -> Entry:
+def _parameter(kind: Kind, attr: str, valid: Callable[[Any], bool]) -> Entry:
     """A plain parameter: kept if `valid`, else refused as out of range."""
-    def write(drive: Drive, value: int) -> int:
+    def write(drive: Drive, value: Any) -> int:
         if not valid(value):
             return protocol.SDO_ABORT_VALUE_RANGE
         setattr(drive, attr, value)
@@ -87,6 +111,8 @@ OBJECTS: dict[tuple[int, int], Entry] = {
     (0x1000, 0): _const(_U32, DEVICE_TYPE),
     (0x1001, 0): _value(_U8, "emcy.error_register"),
     (0x1006, 0): _parameter(_U32, "cycle_period_us", lambda value: value != 0),
+    (0x1008, 0): _const(_TEXT, DEVICE_NAME),
+    (0x100A, 0): _const(_TEXT, SOFTWARE_VERSION),
     (0x1016, 0): _const(_U8, 1),
     (0x1016, 1): Entry(_U32, attrgetter("heartbeat.consumer"),
                        lambda drive, value: drive.heartbeat.write_consumer(value)),
@@ -97,6 +123,7 @@ OBJECTS: dict[tuple[int, int], Entry] = {
     (0x1018, 2): _const(_U32, PRODUCT_CODE),
     (0x1018, 3): _const(_U32, REVISION),
     (0x1018, 4): _value(_U32, "node"),  # serial number
+    (0x2001, 0): _parameter(Octets("OCTET_STRING", RECORD_LIMIT), "commissioning_record", lambda value: True),
     (0x603F, 0): _value(_U16, TX_ATTRS[0x603F]),
     (0x6007, 0): _parameter(_I16, "abort_connection_option", lambda value: 1 <= value <= 3),
     (0x6040, 0): Entry(_U16, attrgetter("controlword"), lambda drive, value: drive.write_controlword(value)),
@@ -118,6 +145,8 @@ INDICES = frozenset(index for index, _ in OBJECTS)
 # Names as the EDS gives them.
 OBJECT_NAMES = {
     0x1000: "Device type", 0x1001: "Error register", 0x1006: "Communication cycle period",
+    0x1008: "Manufacturer device name", 0x100A: "Manufacturer software version",
+    0x2001: "Commissioning record",
     0x1016: "Consumer heartbeat time", 0x1017: "Producer heartbeat time", 0x1018: "Identity object",
     0x1400: "RPDO1 communication parameter", 0x1600: "RPDO1 mapping parameter",
     0x1800: "TPDO1 communication parameter", 0x1A00: "TPDO1 mapping parameter",
