@@ -266,8 +266,8 @@ def _check_pick_place(c: Config) -> None:
     inner, outer = abs(c.robot.l1_m - c.robot.l2_m), c.robot.l1_m + c.robot.l2_m
     for name, (x, y) in (("pick_m", pp.pick_m), ("place_m", pp.place_m)):
         if not inner <= math.hypot(x, y) <= outer:
-            fail(f"{key}.{name}", f"({x:g}, {y:g}) m is out of reach: the arm reaches {inner:g} to {outer:g} m "
-                 "from its base (robot.l1_m, robot.l2_m)")
+            fail(f"{key}.{name}", f"({x:g}, {y:g}) m is out of reach: the arm reaches {inner:g} to "
+                 f"{outer:g} m from its base (robot.l1_m, robot.l2_m)")
     u = min(max(-(ax * dx + ay * dy) / distance / distance, 0.0), 1.0)   # the point nearest the base
     if math.hypot(ax + u * dx, ay + u * dy) < inner:
         fail(f"{key}.place_m", f"the line from pick_m passes within {inner:g} m of the base, out of reach")
@@ -304,5 +304,6 @@ def _list_form(key: str, args: tuple, value: Any) -> str:
     if len(args) != 2 or args[-1] is Ellipsis:
         return " such as [a, b, ...]"
     names = "[x, y]" if key.endswith("_m") else "[j1, j2]"
-    example = f", e.g. [{value}, {value}]" if isinstance(value, int | float) and not isinstance(value, bool) else ""
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    example = f", e.g. [{value}, {value}]" if number else ""
     return f" {names}{example}"
