@@ -53,6 +53,14 @@ protocol:                    # CiA 301/402 ids (docs/design.md §3)
   pdo_mapping: write
   tpdo1_map: [0x60410010, 0x60640020, 0x60770010]  # statusword, position actual, torque actual (+ others, ignored)
   rpdo1_map: [0x60400010, 0x60710010]              # controlword, target torque
+  # Commissioning (docs/robot.md §3): a DCF (CiA 306) per node, in `nodes`' order, or null. At
+  # bring-up, in pre-operational, before the PDO mapping, every object of it with a
+  # ParameterValue is written by SDO in the file's order and read back (a refusal or a
+  # difference: exit 1). Checked before anything is sent (exit 2): the object in
+  # configs/sr800-drive.eds, writable, its value of its type and in range, and the objects the
+  # bridge writes itself (0x6060, 0x1006, 0x1016, 0x1017, 0x6007, 0x6072, the PDOs) only
+  # with the value the bridge writes. `python -m drivers.dcfgen` writes that DCF.
+  dcf: [null, null]
 
 # Per-joint scaling. ASSUMPTIONS: no SR-800 datasheet was found; 2048-line encoders (x4),
 # 50:1 gears, 40 / 20 N·m rated, 250 % max torque. Change them for your drives.

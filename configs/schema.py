@@ -119,6 +119,7 @@ class ProtocolConfig:
     pdo_mapping: str = choice("write", "check")      # write 0x1400/0x1600/0x1800/0x1A00, or only read back
     tpdo1_map: tuple[int, ...] = num(0, U32)         # 0x1A00:1.. entries (configs/pdo.py checks them)
     rpdo1_map: tuple[int, ...] = num(0, U32)         # 0x1600:1.. entries
+    dcf: tuple[str | None, str | None] = field()     # a DCF per node (drivers/dcf.py checks it)
 
 
 @dataclass(frozen=True)

@@ -95,6 +95,7 @@ class DriveState:
     heartbeat_state: int | None = None
     heartbeat_t: float = 0.0
     emcy: list[tuple[int, int]] = field(default_factory=list)
+    identity: dict | None = None  # read at bring-up (drivers/identity.py); None: not read
 
 
 class DriveLink:

@@ -1,9 +1,11 @@
 """Bringing the drives up and down (docs/design.md §6).
 
-Up: NMT reset communication, boot-up seen, drives configured over SDO (CST mode, cycle
-period, heartbeats, comm-loss reaction, then the PDO mapping: written and read back, or only
-read back), NMT start, heartbeats seen, then the CiA 402 enable sequence driven by the
-controlword of the cyclic torque frame with zero torque.
+Up: NMT reset communication, boot-up seen, then in pre-operational over SDO: each drive's
+identity read (0x1018, 0x1008, 0x100A), its DCF's objects written and read back
+(drivers/dcf.py), the bridge's own parameters (CST mode, cycle period, heartbeats, comm-loss
+reaction, max torque, then the PDO mapping: written and read back, or only read back); NMT
+start, heartbeats seen, then the CiA 402 enable sequence driven by the controlword of the
+cyclic torque frame with zero torque.
 Down: zero torque for a few SYNCs, disable, NMT pre-operational.
 
 Every bound is seconds on a clock, never a count of cycles (a cycle that waits out a long
@@ -19,6 +21,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from configs.schema import Config
 from drivers import protocol
 from drivers.canopen_master import DriveLink, SdoError
 from drivers.cia402 import (
@@ -33,6 +36,7 @@ from drivers.cia402 import (
     state_name,
     state_of,
 )
+from drivers.identity import read_identity
 
 
 class StartupError(RuntimeError):
@@ -52,7 +56,8 @@ def until(clock: Clock, timeout_s: float) -> Callable[[], bool]:
 @dataclass(frozen=True)
 class DriveParameters:
     """What the start-up writes to every drive besides its joint's max torque (config keys
-    loop.period_s and protocol.*)."""
+    loop.period_s and protocol.*), and each drive's commissioning (its DCF's objects, in
+    protocol.nodes' order)."""
 
     period_s: float                # 0x1006 communication cycle period
     producer_heartbeat_ms: int     # 0x1017
@@ -61,12 +66,68 @@ class DriveParameters:
     pdo_mapping: str = "write"     # "write": map the PDOs and read back; "check": only read back
     tpdo1_map: tuple[int, ...] = protocol.TPDO1_LAYOUT  # 0x1A00 entries
     rpdo1_map: tuple[int, ...] = protocol.RPDO1_LAYOUT  # 0x1600 entries
+    commission: tuple[tuple[Commission, ...], ...] = ((), ())
+
+    @classmethod
+    def from_config(cls, config: Config,
+                    commission: tuple[tuple[Commission, ...], ...] = ((), ())) -> DriveParameters:
+        proto = config.protocol
+        return cls(period_s=config.loop.period_s, producer_heartbeat_ms=proto.producer_heartbeat_ms,
+                   consumer_heartbeat_ms=proto.consumer_heartbeat_ms,
+                   abort_connection_option=proto.abort_connection_option,
+                   pdo_mapping=proto.pdo_mapping, tpdo1_map=proto.tpdo1_map, rpdo1_map=proto.rpdo1_map,
+                   commission=commission)
+
+
+@dataclass(frozen=True)
+class Commission:
+    """One object a DCF sets: written by SDO at bring-up and read back (drivers/dcf.py)."""
+
+    index: int
+    sub: int
+    value: bytes
+    where: str       # the DCF it came from, for messages
+
+    @property
+    def name(self) -> str:
+        return f"0x{self.index:04X}:{self.sub}"
+
+
+@dataclass(frozen=True)
+class Write:
+    """One parameter the bridge writes to a drive: its object, type, value and config key."""
+
+    index: int
+    sub: int
+    kind: struct.Struct
+    value: int
+    key: str
+
+    def data(self) -> bytes:
+        return self.kind.pack(self.value)
+
+
+_I8, _I16, _U16, _U32 = struct.Struct("<b"), struct.Struct("<h"), struct.Struct("<H"), struct.Struct("<I")
+
+
+def parameter_writes(ids: protocol.ProtocolIds, joint: protocol.JointScaling,
+                     params: DriveParameters) -> list[Write]:
+    """The bridge's own parameters of one drive, in the order it writes them (before the PDOs)."""
+    return [Write(0x6060, 0, _I8, MODE_CST, "(CST, mode 10)"),
+            Write(0x1006, 0, _U32, round(params.period_s * 1e6), "loop.period_s"),
+            Write(0x1017, 0, _U16, params.producer_heartbeat_ms, "protocol.producer_heartbeat_ms"),
+            Write(0x1016, 1, _U32, (ids.master_node_id << 16) | params.consumer_heartbeat_ms,
+                  "protocol.consumer_heartbeat_ms, protocol.master_node_id"),
+            Write(0x6007, 0, _I16, params.abort_connection_option, "protocol.abort_connection_option"),
+            Write(0x6072, 0, _U16, joint.max_torque_permille, "joints[].max_torque_permille")]
 
 
 def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], params: DriveParameters,
                      timeout_s: float) -> list[str]:
-    """Reset communication, wait for boot-up, write the drive parameters; returns notes. The
-    boot-up and then the whole SDO configuration each get `timeout_s` of monotonic time."""
+    """Reset communication, wait for boot-up, read each drive's identity (kept in
+    link.drives[i].identity), write its DCF's objects, then the drive parameters; returns
+    notes. The boot-up and then the whole SDO configuration each get `timeout_s` of
+    monotonic time."""
     link.send_nmt(protocol.NMT_RESET_COMMUNICATION)
     booted = link.wait_for(lambda: all(d.heartbeat_state == protocol.HB_BOOTUP for d in link.drives),
                            timeout_s)
@@ -74,20 +135,16 @@ def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], p
         missing = [d.node for d in link.drives if d.heartbeat_state != protocol.HB_BOOTUP]
         raise StartupError(f"no boot-up frame from node(s) {missing} after NMT reset communication "
                            f"within {timeout_s:g} s")
-    period_us = round(params.period_s * 1e6)
-    consumer = (link.ids.master_node_id << 16) | params.consumer_heartbeat_ms
     notes = []
     link.sdo_deadline = time.monotonic() + timeout_s
     try:
         for i, d in enumerate(link.drives):
             joint = joints[i]
             try:
-                link.sdo_download(i, 0x6060, 0, struct.pack("<b", MODE_CST))
-                link.sdo_download(i, 0x1006, 0, struct.pack("<I", period_us))
-                link.sdo_download(i, 0x1017, 0, struct.pack("<H", params.producer_heartbeat_ms))
-                link.sdo_download(i, 0x1016, 1, struct.pack("<I", consumer))
-                link.sdo_download(i, 0x6007, 0, struct.pack("<h", params.abort_connection_option))
-                link.sdo_download(i, 0x6072, 0, struct.pack("<H", joint.max_torque_permille))
+                d.identity = read_identity(link, i)
+                commission(link, i, params.commission[i] if i < len(params.commission) else ())
+                for write in parameter_writes(link.ids, joint, params):
+                    link.sdo_download(i, write.index, write.sub, write.data())
                 mode = struct.unpack("<b", link.sdo_upload(i, 0x6061, 0)[:1])[0]
                 rated_mnm = struct.unpack("<I", link.sdo_upload(i, 0x6076, 0).ljust(4, b"\0"))[0]
                 map_pdos(link, i, params)
@@ -104,6 +161,22 @@ def configure_drives(link: DriveLink, joints: Sequence[protocol.JointScaling], p
     finally:
         link.sdo_deadline = None
     return notes
+
+
+def commission(link: DriveLink, i: int, objects: Sequence[Commission]) -> None:
+    """Write a DCF's objects to drive i in their order and read each back: a refusal or a
+    value that does not read back stops the bring-up, naming the node, object and abort code."""
+    node = link.drives[i].node
+    for obj in objects:
+        try:
+            link.sdo_download(i, obj.index, obj.sub, obj.value)
+            got = link.sdo_upload(i, obj.index, obj.sub)
+        except SdoError as err:
+            code = "no answer" if err.code is None else protocol.abort_text(err.code)
+            raise StartupError(f"node {node}: DCF {obj.where}: object {obj.name} refused: {code}") from None
+        if got != obj.value:
+            raise StartupError(f"node {node}: DCF {obj.where}: object {obj.name} wrote "
+                               f"0x{obj.value.hex().upper()}, reads back 0x{got.hex().upper()}")
 
 
 def start_operation(link: DriveLink, idle: IdleCycle, timeout_s: float, clock: Clock) -> None:
@@ -157,20 +230,34 @@ def shut_down(link: DriveLink, idle: IdleCycle, holding: int = CW_ENABLE_OPERATI
 _Pdo = tuple[int, int, int, tuple[int, ...], str]
 
 
-def _pdos(link: DriveLink, node: int, params: DriveParameters) -> tuple[_Pdo, _Pdo]:
+def _pdos(ids: protocol.ProtocolIds, node: int, params: DriveParameters) -> tuple[_Pdo, _Pdo]:
     """(communication index, mapping index, COB-ID, entries, config key) of RPDO1 and TPDO1."""
-    ids = link.ids
     return ((0x1400, 0x1600, ids.rpdo1(node), params.rpdo1_map, "protocol.rpdo1_map"),
             (0x1800, 0x1A00, ids.tpdo1(node), params.tpdo1_map, "protocol.tpdo1_map"))
+
+
+def pdo_objects(ids: protocol.ProtocolIds, node: int, params: DriveParameters) -> list[Write]:
+    """Every PDO object as the bring-up leaves it (what it writes, or with `check` expects)."""
+    return [w for pdo in _pdos(ids, node, params) for w in _pdo_objects(*pdo)]
+
+
+def _pdo_objects(comm: int, mapping: int, cob: int, entries: tuple[int, ...], key: str) -> list[Write]:
+    """One PDO's objects: the COB-ID valid, every SYNC, the count and the entries."""
+    u8 = struct.Struct("<B")
+    return [Write(comm, 1, _U32, cob, "COB-ID, PDO valid"),
+            Write(comm, 2, u8, protocol.PDO_SYNC_EVERY, "every SYNC"),
+            Write(mapping, 0, u8, len(entries), f"{len(entries)} entries, {key}"),
+            *(Write(mapping, sub, _U32, e, f"{key}[{sub - 1}]") for sub, e in enumerate(entries, 1))]
 
 
 def map_pdos(link: DriveLink, i: int, params: DriveParameters) -> None:
     """CiA 301's mapping sequence for RPDO1 and TPDO1 (unless only checking), then every
     object read back: a drive that kept anything else stops the bring-up, naming it."""
     node = link.drives[i].node
-    u8, u32 = struct.Struct("<B").pack, struct.Struct("<I").pack
+    u8, u32 = struct.Struct("<B").pack, _U32.pack
     write = params.pdo_mapping == "write"
-    for comm, mapping, cob, entries, key in _pdos(link, node, params):
+    for pdo in _pdos(link.ids, node, params):
+        comm, mapping, cob, entries, _ = pdo
         if write:
             link.sdo_download(i, comm, 1, u32(cob | protocol.PDO_INVALID))  # the PDO stops existing
             link.sdo_download(i, comm, 2, u8(protocol.PDO_SYNC_EVERY))
@@ -179,15 +266,12 @@ def map_pdos(link: DriveLink, i: int, params: DriveParameters) -> None:
                 link.sdo_download(i, mapping, sub, u32(entry))
             link.sdo_download(i, mapping, 0, u8(len(entries)))
             link.sdo_download(i, comm, 1, u32(cob))
-        wanted = [(comm, 1, cob, "COB-ID, PDO valid"), (comm, 2, protocol.PDO_SYNC_EVERY, "every SYNC"),
-                  (mapping, 0, len(entries), f"{len(entries)} entries, {key}")]
-        wanted += [(mapping, sub, e, f"{key}[{sub - 1}]") for sub, e in enumerate(entries, 1)]
-        for index, sub, want, what in wanted:
-            got = int.from_bytes(link.sdo_upload(i, index, sub), "little")
-            if index == comm and sub == 1:
+        for want in _pdo_objects(*pdo):
+            got = int.from_bytes(link.sdo_upload(i, want.index, want.sub), "little")
+            if want.index == comm and want.sub == 1:
                 got &= ~protocol.PDO_NO_RTR
-            if got != want:
+            if got != want.value:
                 fix = ("the drive did not keep what was written" if write else
                        "map the drive, or set protocol.pdo_mapping=write")
-                raise StartupError(f"node {node}: PDO object 0x{index:04X}:{sub} reads 0x{got:X}, "
-                                   f"expected 0x{want:X} ({what}): {fix}")
+                raise StartupError(f"node {node}: PDO object 0x{want.index:04X}:{want.sub} reads 0x{got:X}, "
+                                   f"expected 0x{want.value:X} ({want.key}): {fix}")

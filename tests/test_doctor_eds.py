@@ -17,8 +17,9 @@ from hypothesis import strategies as st
 
 import configs
 from configs import ConfigError
+from drivers.dcffile import MAX_BYTES, MAX_SECTIONS, MAX_SUBS, Eds
 from drivers.sr800sim.eds import SHIPPED
-from hil.runtime.edscheck import MAX_BYTES, MAX_SECTIONS, MAX_SUBS, Eds, check_eds
+from hil.runtime.edscheck import check_eds
 
 
 def doctor(path: Path) -> subprocess.CompletedProcess[str]:
@@ -112,7 +113,7 @@ def test_a_compact_sub_object_count_past_cia_306_is_one_line(tmp_path: Path) -> 
     text = SHIPPED.read_text().replace("[1A00]\n", "[1A00]\nCompactSubObj=1000000000\n", 1)
     path = tmp_path / "bomb.dcf"
     path.write_text(text)
-    assert path.stat().st_size < 8000
+    assert path.stat().st_size < 9000   # the shipped EDS and one line
     r = doctor(path)
     assert (r.returncode, r.stdout) == (2, ""), r.stderr
     assert r.stderr == (f"hil doctor: --eds {path}: [1A00] CompactSubObj=1000000000: expected 0..{MAX_SUBS} "

@@ -93,7 +93,7 @@ class BootsButNeverAnswersSdo(can.BusABC):
 def test_an_sdo_that_never_answers_ends_the_configuration_at_its_deadline() -> None:
     bus = BootsButNeverAnswersSdo()
     link = DriveLink(bus, IDS)
-    with pytest.raises(StartupError, match=r"^node 1: no SDO response to 0x6060:0 \(1 try\)$"):
+    with pytest.raises(StartupError, match=r"^node 1: no SDO response to 0x1018:1 \(1 try\)$"):
         configure_drives(link, JOINTS, PARAMS, 0.2)
     # the first transfer waited out the bound (no time left for a retry), then aborted it
     assert bus.sent == [IDS.nmt_id, IDS.sdo_request(1), IDS.sdo_request(1)]

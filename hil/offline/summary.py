@@ -14,6 +14,7 @@ import numpy as np
 
 import configs
 from configs import ConfigError, get_dotted
+from drivers.identity import describe as describe_identity
 from drivers.protocol import JointScaling
 from hil.log.mcapio import LogData, read_log
 from hil.log.record import FLAG_STOPPING
@@ -83,6 +84,8 @@ def summarize_log(log: LogData) -> dict[str, Any]:
     d["frames"] = log.frame_count
     d["frames_ignored"] = dict(s.get("frames_ignored", {}))  # malformed, unknown, late, error frames, ...
     d["glitches"] = int(s.get("glitches", 0))
+    drives = s.get("drives")  # each drive's identity as read at bring-up (null: not read)
+    d["drives"] = [x if isinstance(x, dict) else None for x in drives] if isinstance(drives, list) else None
     if "live_clients" in s:  # a `hil run --live`: what the WebSocket clients got and lost
         d["live"] = {k: int(s.get(f"live_{k}", 0)) for k in ("clients", "sent", "dropped")}
     d["weights_samples"] = 0 if log.weights is None else int(len(log.weights))
@@ -171,6 +174,9 @@ def format_inspect(d: dict[str, Any]) -> str:
                     + (f", {d['missing_records']} records missing" if d["missing_records"] else "")),
         ("events", str(len(d["events"]))),
     ]
+    if any(d["drives"] or ()):
+        rows.insert(-1, ("drives", "; ".join(f"node {x.get('node')}: {describe_identity(x)}"
+                                             for x in d["drives"] if x)))
     if "live" in d:
         rows.insert(-1, ("live view", f"{d['live']['clients']} clients, {d['live']['sent']} messages sent, "
                                       f"{d['live']['dropped']} dropped (slow clients' oldest)"))

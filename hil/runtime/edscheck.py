@@ -3,40 +3,22 @@ the bridge before it is ever powered? Every object the bring-up and the loop use
 there with its data type and access, the PDOs must exist and hold the configured mapping
 (`protocol.tpdo1_map`, `protocol.rpdo1_map`), and every object mapped must be mappable.
 
-Read with configparser, not the `canopen` package (a test-only dependency): section names
-are hex indices ("6071", "1A00sub2"); a DCF's CompactSubObj stands for subs 1..N, kept as
-that one range, never spelled out. The file is outside input, bounded before it is parsed:
-a regular file of at most MAX_BYTES, at most MAX_SECTIONS sections, and CompactSubObj at
-most MAX_SUBS (CiA 306: sub-indices 1..0xFE); anything past is one line and exit 2.
+The file is read by drivers/dcffile.py (bounded: MAX_BYTES, MAX_SECTIONS, MAX_SUBS; anything
+past is one line and exit 2). A DCF's values (ParameterValue) are checked too: against the
+type, range and access its own sections give, and against what the config makes the bridge
+write (drivers/dcf.py, the same check a run makes of protocol.dcf).
 """
 
 from __future__ import annotations
 
-import configparser
 from dataclasses import dataclass
 from pathlib import Path
 
-from configs import Config, ConfigError
-from configs.build import short
-from configs.files import read_regular
+from configs import Config
 from configs.pdo import split_entry
-
-MAX_BYTES = 4 << 20     # vendors' EDS files with every object described run to a few hundred KB
-MAX_SECTIONS = 65_536   # an object dictionary has 65 536 indices; a real file names a few hundred
-MAX_SUBS = 0xFE         # CiA 306: CompactSubObj names sub-indices 1..N, N at most 254
-
-# CiA 301 data types by code, and what the bridge reads or writes (r, w).
-TYPE_NAMES = {
-    0x0002: "INTEGER8",
-    0x0003: "INTEGER16",
-    0x0004: "INTEGER32",
-    0x0005: "UNSIGNED8",
-    0x0006: "UNSIGNED16",
-    0x0007: "UNSIGNED32",
-}
-_BITS = {0x0002: 8, 0x0003: 16, 0x0004: 32, 0x0005: 8, 0x0006: 16, 0x0007: 32}
-READS = {"ro", "rw", "rwr", "rww", "const"}
-WRITES = {"rw", "wo", "rwr", "rww"}
+from drivers.dcffile import BITS as _BITS
+from drivers.dcffile import READS, TYPE_NAMES, WRITES, Eds, read_text
+from drivers.dcffile import to_int as _int
 
 
 @dataclass(frozen=True)
@@ -110,60 +92,6 @@ def _pdo_needs(config: Config) -> list[Need]:
     return needs
 
 
-class Eds:
-    """The objects of one EDS or DCF: (index, sub) -> its section's keys (lower case)."""
-
-    def __init__(self, text: str, where: str) -> None:
-        parser = configparser.RawConfigParser(strict=False, interpolation=None)
-        try:
-            parser.read_string(text, where)
-        except configparser.Error as err:
-            raise ConfigError(f"--eds {where}: not an EDS/DCF ({type(err).__name__})") from None
-        if not parser.has_section("DeviceInfo") and not parser.has_section("deviceinfo"):
-            raise ConfigError(f"--eds {where}: not an EDS/DCF (no [DeviceInfo] section)")
-        self.device = {
-            k.lower(): v
-            for k, v in (
-                parser["DeviceInfo"] if parser.has_section("DeviceInfo") else parser["deviceinfo"]
-            ).items()
-        }
-        if len(parser.sections()) > MAX_SECTIONS:
-            raise ConfigError(f"--eds {where}: more than {MAX_SECTIONS} sections (objects)")
-        self.objects: dict[tuple[int, int], dict[str, str]] = {}
-        self.compact: dict[int, tuple[int, dict[str, str]]] = {}   # index -> (N, keys of subs 1..N)
-        for name in parser.sections():
-            head, _, sub = name.lower().partition("sub")
-            try:
-                index = int(head, 16)
-                sub_n = int(sub, 16) if sub else 0
-            except ValueError:
-                continue
-            keys = {k.lower(): v.strip() for k, v in parser[name].items()}
-            if sub or _int(keys.get("objecttype"), 0x7) == 0x7:  # not the head of a record or array
-                self.objects.setdefault((index, sub_n), keys)
-            compact = _int(keys.get("compactsubobj"), 0)
-            if not 0 <= compact <= MAX_SUBS:
-                raise ConfigError(f"--eds {where}: [{name[:40]}] CompactSubObj={short(compact)}: "
-                                  f"expected 0..{MAX_SUBS} sub-indices (CiA 306)")
-            if compact and index not in self.compact:
-                self.compact[index] = (compact, keys)
-
-    def variable(self, index: int, sub: int) -> dict[str, str] | None:
-        """The object's keys; a VAR at sub 0 is its index's own section; a sub of a compact
-        array or record, its head's."""
-        keys = self.objects.get((index, sub))
-        if keys is None and index in self.compact and 1 <= sub <= self.compact[index][0]:
-            return self.compact[index][1]
-        return keys
-
-
-def _int(text: str | None, default: int | None = None) -> int | None:
-    try:
-        return int(text, 0) if text else default
-    except ValueError:
-        return default
-
-
 def _check_need(eds: Eds, need: Need, mapped: str | None) -> tuple[str, str, str, str]:
     """(name, status, detail, fix) of one needed object; `mapped`: the PDO it must go in."""
     name = f"0x{need.index:04X}:{need.sub}"
@@ -201,15 +129,14 @@ def _check_extra(eds: Eds, entry: int, pdo: str) -> tuple[str, str, str, str]:
 
 
 def read_eds(path: str | Path) -> str:
-    """The text of an EDS/DCF file, bounded (MAX_BYTES, a regular file); bytes that are not
-    UTF-8 (a vendor's Latin-1 names) become U+FFFD: only the ASCII keys matter here."""
-    return read_regular(path, f"--eds {path}", MAX_BYTES).decode("utf-8", errors="replace")
+    """The text of an EDS/DCF file, bounded (drivers/dcffile.py)."""
+    return read_text(path, f"--eds {path}")
 
 
 def check_eds(text: str, where: str, config: Config) -> list[tuple[str, str, str, str]]:
     """One (name, status, detail, fix) per object the bridge needs, then the mapped objects
     the config adds and whether the PDOs hold the mapping."""
-    eds = Eds(text, where)
+    eds = Eds(text, f"--eds {where}")
     proto = config.protocol
     mapped_in = {split_entry(e)[0]: "TPDO1" for e in proto.tpdo1_map}
     mapped_in |= {split_entry(e)[0]: "RPDO1" for e in proto.rpdo1_map}

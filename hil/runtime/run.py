@@ -34,6 +34,7 @@ from drivers.bus import open_bus
 from drivers.busowner import BusOwned, listen, listen_window_s, tally, verdict
 from drivers.canopen_master import BusDown, WaitInterrupted
 from drivers.canopen_startup import DriveParameters, StartupError
+from drivers.dcf import Commissioning, commissioning
 from drivers.encoder_gate import EncoderGate
 from drivers.frames import FrameHook
 from drivers.hardware import JointHardware
@@ -138,20 +139,19 @@ class Assembly:
 
 
 def build_hardware(config: Config, bus: can.BusABC, pacer: LockstepPacer | RealtimePacer,
-                   on_frame: FrameHook | None) -> JointHardware:
+                   on_frame: FrameHook | None, commission: Commissioning | None = None) -> JointHardware:
     """The joints' hardware interface from the config: ids, scalings, the glitch gate's limits,
-    what the start-up writes to the drives, the master's timing."""
+    what the start-up writes to the drives (their DCFs' objects: `commission`, read from
+    protocol.dcf when not given), the master's timing."""
+    if commission is None:
+        commission = commissioning(config)
     loop, proto, safety = config.loop, config.protocol, config.safety
     period = loop.period_s
     joints = [JointScaling.from_config(j) for j in config.joints]
     gate = EncoderGate(period, safety.max_accel_rad_s2, [j.speed_limit_rad_s for j in config.joints],
                        [safety.encoder_gate_counts * sc.rad_per_count for sc in joints],
                        safety.absurd_speed_rad_s)
-    drives = DriveParameters(period_s=period, producer_heartbeat_ms=proto.producer_heartbeat_ms,
-                             consumer_heartbeat_ms=proto.consumer_heartbeat_ms,
-                             abort_connection_option=proto.abort_connection_option,
-                             pdo_mapping=proto.pdo_mapping, tpdo1_map=proto.tpdo1_map,
-                             rpdo1_map=proto.rpdo1_map)
+    drives = DriveParameters.from_config(config, commission)
     lockstep = loop.pacing == "lockstep"
     emulated = _embedded(bus)
 
@@ -249,6 +249,7 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
             reference = JointReference.of(config)
         except ValueError as err:
             raise ConfigError(str(err)) from None
+        commission = commissioning(config)   # every DCF checked before the bus is opened
         bus = bus if bus is not None else open_bus(config, role="master")
         ensure_bus_free(config, bus)  # before anything is logged: a refused run leaves no log
     except BaseException:
@@ -271,7 +272,7 @@ def assemble(config: Config, *, metadata: dict | None = None, config_text: str =
         try:
             pacer = make_pacer(config.loop)
             hardware = build_hardware(config, bus, pacer,
-                                      logger.frame_sink if config.log.raw_frames else None)
+                                      logger.frame_sink if config.log.raw_frames else None, commission)
             loop = ControlLoop(LoopSettings.of(config), hardware, controller, reference, pacer,
                                logger, torque_off=torque_off)
             assembly = Assembly(config, bus, logger, hardware, loop, path)
@@ -333,6 +334,7 @@ def execute(run: Assembly, signals: _Signals) -> dict:
         "dropped_frames": logger.dropped_frames,
         "frames_ignored": hardware.counters.as_dict(),
         "wall_s": wall,
+        "drives": [d.identity for d in hardware.link.drives],  # read at bring-up; null: not read
     })
     return run.summary
 
