@@ -14,6 +14,8 @@ RT_OK = {
     "mlockall": {"ok": True, "detail": "MCL_CURRENT|MCL_FUTURE"},
 }
 EPERM = {"ok": False, "detail": "EPERM: no CAP_SYS_NICE"}
+IDENTITY = {"node": 1, "vendor_id": 0x1A2B, "product_code": 0x800, "revision": 0x10000, "serial_number": 7,
+            "device_name": "SR-800 servo", "software_version": None}
 
 
 def write(root: Path, rel: str, text: str) -> None:
@@ -77,6 +79,7 @@ def machine(tmp_path: Path):
         rtprio_limit=0,
         kernels=lambda: "_aot_0123456789abcdef",
         bus_listen=lambda *_: {},
+        bus_identity=lambda *_: [(1, IDENTITY), (2, "node 2: no SDO response to 0x1018:1 (3 tries)")],
     )
     return probes, links, root
 
@@ -102,13 +105,25 @@ def test_healthy_can0_is_all_ok(machine) -> None:
         "error_state": "ok",
         "txqueuelen": "ok",
         "bus_free": "ok",
+        "drive 1": "ok",
+        "drive 2": "fail",
         "sched_fifo": "ok",
         "mlockall": "ok",
         "cpu_governor": "ok",
         "isolated_cpus": "ok",
         "kernels": "ok",
     }
-    assert format_checks(list(checks.values())).endswith("all checks passed")
+    assert checks["drive 1"].detail == ("vendor 0x00001A2B, product 0x00000800, revision 0x00010000, serial "
+                                        "0x00000007, device name 'SR-800 servo', software version absent")
+    assert checks["drive 2"].detail == "node 2: no SDO response to 0x1018:1 (3 tries)"
+    assert "node id in protocol.nodes" in checks["drive 2"].fix
+
+
+def test_a_drive_identity_is_read_only_once_no_other_master_was_heard(machine) -> None:
+    probes, _, _ = machine
+    probes.bus_listen = lambda *_: {"sync": 3}
+    checks = doctor(probes, "socketcan:can0")
+    assert checks["bus_free"].status == "fail" and "drive 1" not in checks
 
 
 def test_emulator_has_nothing_to_check(machine) -> None:

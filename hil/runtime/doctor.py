@@ -1,4 +1,5 @@
-"""`hil doctor`: is this machine and its CAN interface ready for a 1 kHz loop?
+"""`hil doctor`: is this machine and its CAN interface ready for a 1 kHz loop, and which
+drives answer on it (their identity, read by SDO once no other master was heard)?
 
 Every check says what it saw and, when it is not ok, the command that fixes it. Nothing
 here may crash on a missing file or tool: a doctor that dies on an odd machine is useless
@@ -103,6 +104,31 @@ def listen_on(config: Config, interface: str, channel: str) -> dict[str, int]:
         bus.shutdown()
 
 
+DriveAnswer = tuple[int, "dict | str"]   # (node, its identity, or why it could not be read)
+
+
+def read_identities(config: Config, interface: str, channel: str) -> list[DriveAnswer]:
+    """Each drive's identity by SDO (drivers/identity.py), on a bus of its own, opened and
+    closed here. BusOpenError if it cannot be opened."""
+    from drivers.bus import open_bus
+    from drivers.canopen_master import DriveLink, SdoError
+    from drivers.identity import read_identity
+    from drivers.protocol import ProtocolIds
+
+    bus = open_bus(config, "master", interface, channel)
+    try:
+        link = DriveLink(bus, ProtocolIds.from_config(config.protocol))
+        answers: list[DriveAnswer] = []
+        for i, drive in enumerate(link.drives):
+            try:
+                answers.append((drive.node, read_identity(link, i)))
+            except SdoError as err:
+                answers.append((drive.node, str(err)))
+        return answers
+    finally:
+        bus.shutdown()
+
+
 @dataclass
 class Probes:
     """Where the doctor looks; tests swap in a fake /sys tree and canned answers."""
@@ -117,6 +143,7 @@ class Probes:
     rtprio_limit: int = field(default_factory=lambda: resource.getrlimit(resource.RLIMIT_RTPRIO)[0])
     kernels: Callable[[], str | None] = lambda: _aot_in_use()
     bus_listen: Callable[[Config, str, str], dict[str, int]] = listen_on
+    bus_identity: Callable[[Config, str, str], list[DriveAnswer]] = read_identities
 
 
 def _read(path: Path) -> str | None:
@@ -406,6 +433,22 @@ def check_bus_free(probes: Probes, config: Config, interface: str, channel: str)
                  f"runs, cansend {channel} 000#8000 (NMT pre-operational, all nodes)")
 
 
+def check_identity(probes: Probes, config: Config, interface: str, channel: str) -> list[Check]:
+    """Each drive's identity read by SDO: vendor, product, revision, serial (0x1018), device
+    name (0x1008) and software version (0x100A), an object the drive lacks printed absent."""
+    from drivers.bus import BusOpenError
+    from drivers.identity import describe
+
+    try:
+        answers = probes.bus_identity(config, interface, channel)
+    except BusOpenError as err:
+        return [Check("identity", "fail", str(err), "fix the lines above, then run the doctor again")]
+    fix = ("is the drive powered and wired, its node id in protocol.nodes, its bit rate bus.bitrate, "
+           "its SDO ids protocol.sdo_request_base / sdo_response_base?")
+    return [Check(f"drive {node}", "ok", describe(answer)) if isinstance(answer, dict)
+            else Check(f"drive {node}", "fail", answer, fix) for node, answer in answers]
+
+
 def parse_bus(config: Config, bus_spec: str | None) -> tuple[str, str]:
     """INTERFACE:CHANNEL (or the config's bus.*) as (interface, channel)."""
     if not bus_spec:
@@ -423,11 +466,15 @@ def run_doctor(config: Config, bus_spec: str | None, probes: Probes | None = Non
     if interface == EMULATOR:
         checks.append(Check("bus", "ok", f"{EMULATOR}: embedded emulator, nothing to check (its bus is "
                                          "the run's own: no other master can be on it)"))
+        if bus_spec:
+            checks.extend(check_identity(probes, config, interface, channel))
     elif interface == "socketcan":
         checks.append(check_can_support(probes))
         checks.extend(check_interface(probes, channel, config.bus.bitrate))
         if all(c.status != "fail" for c in checks[1:]):
             checks.append(check_bus_free(probes, config, interface, channel))
+            if checks[-1].status == "ok":
+                checks.extend(check_identity(probes, config, interface, channel))
     else:
         checks.append(
             Check(
@@ -438,6 +485,8 @@ def run_doctor(config: Config, bus_spec: str | None, probes: Probes | None = Non
             )
         )
         checks.append(check_bus_free(probes, config, interface, channel))
+        if checks[-1].status == "ok":
+            checks.extend(check_identity(probes, config, interface, channel))
     checks.extend(check_permissions(probes, rt.priority))
     checks.append(check_governor(probes))
     checks.append(check_isolation(probes, rt.cpu))

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from configs import Config
+from configs.build import short
 from configs.pdo import split_entry
 from drivers.dcffile import BITS as _BITS
 from drivers.dcffile import READS, TYPE_NAMES, WRITES, Eds, read_text
@@ -128,6 +129,32 @@ def _check_extra(eds: Eds, entry: int, pdo: str) -> tuple[str, str, str, str]:
     return _check_need(eds, Need(index, sub, TYPE_NAMES[code], False, what, fix), pdo)
 
 
+def _check_values(eds: Eds, config: Config) -> list[tuple[str, str, str, str]]:
+    """A DCF's ParameterValues: each of its object's type, within its range, writable, and
+    not contradicting what the bridge writes (drivers/dcf.py's check of protocol.dcf)."""
+    from drivers.dcf import bridge_objects, check_object
+
+    nodes = config.protocol.nodes
+    said = _int(eds.commissioning.get("nodeid"))
+    joint = nodes.index(said) if said in nodes else 0
+    bridge = bridge_objects(config, joint)
+    results = []
+    for (index, sub), keys in eds.objects.items():
+        if "parametervalue" not in keys:
+            continue
+        name = f"0x{index:04X}:{sub}"
+        try:
+            check_object(keys, keys, index, sub, nodes[joint], bridge)
+        except ValueError as err:
+            results.append((name, "fail", f"DCF value: {str(err).replace('the EDS', 'this file')}",
+                            "correct the ParameterValue, or remove it (and let the bridge write its own)"))
+            continue
+        type_name = TYPE_NAMES.get(_int(keys.get("datatype")), "?")
+        results.append((name, "ok", f"DCF value {short(keys['parametervalue'])}: {type_name} "
+                                    f"{keys.get('accesstype', '').lower()}, in range", ""))
+    return results
+
+
 def read_eds(path: str | Path) -> str:
     """The text of an EDS/DCF file, bounded (drivers/dcffile.py)."""
     return read_text(path, f"--eds {path}")
@@ -159,4 +186,4 @@ def check_eds(text: str, where: str, config: Config) -> list[tuple[str, str, str
                 "" if ok else _PDO_FIX.format(pdo=pdo),
             )
         )
-    return results
+    return results + _check_values(eds, config)
