@@ -25,6 +25,7 @@ from drivers.dcffile import BITS, SIGNED, TYPE_NAMES, WRITES, Eds, read_text, to
 from drivers.protocol import JointScaling, ProtocolIds
 
 SHIPPED_EDS = Path(configs.__file__).resolve().parent / "sr800-drive.eds"
+MAX_PATH = 4096                          # a path longer than PATH_MAX is named in part
 PDO_PARAMETERS = range(0x1400, 0x1C00)   # RPDO/TPDO communication and mapping objects
 _NODEID = re.compile(r"\+?\$NODEID\+?", re.IGNORECASE)
 
@@ -115,7 +116,7 @@ def check_object(eds_keys: dict[str, str] | None, keys: dict[str, str], index: i
 
 def load_dcf(path: str, config: Config, joint: int, eds: Eds) -> tuple[Commission, ...]:
     """The objects one node's DCF writes, in its order, every one checked (ConfigError)."""
-    where = f"config key protocol.dcf[{joint}] ({short(path)})"
+    where = f"config key protocol.dcf[{joint}] ({path if len(path) <= MAX_PATH else short(path)})"
     dcf = Eds(read_text(path, where), where, strict=True)
     node = config.protocol.nodes[joint]
     said = _integer(dcf.commissioning.get("nodeid"), node)
