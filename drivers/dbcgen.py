@@ -10,11 +10,10 @@ a change of `joints[]`; configs/sr800.dbc is this module's output for configs/de
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import configs
-from configs import Config, ConfigError
+from configs import Config
 from configs.pdo import (
     OBJ_CONTROLWORD,
     OBJ_POSITION_ACTUAL,
@@ -23,6 +22,7 @@ from configs.pdo import (
     OBJ_TORQUE_ACTUAL,
     split_entry,
 )
+from drivers.genfile import emit
 from drivers.protocol import JointScaling, ProtocolIds
 
 SHIPPED = Path(configs.__file__).resolve().parent / "sr800.dbc"
@@ -227,16 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--out", metavar="PATH", help="write here (default: stdout)")
     args = parser.parse_args(argv)
-    try:
-        text = dbc_text(configs.load(args.config, args.sets))
-        if args.out:
-            Path(args.out).write_text(text)
-        else:
-            sys.stdout.write(text)
-    except (ConfigError, OSError) as err:
-        print(f"dbcgen: {err}", file=sys.stderr)
-        return 2
-    return 0
+    return emit("dbcgen", lambda: dbc_text(configs.load(args.config, args.sets)), args.out)
 
 
 if __name__ == "__main__":

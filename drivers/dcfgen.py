@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import argparse
 import re
-import sys
-from pathlib import Path
 
 import configs
 from configs import Config, ConfigError
 from drivers.dcf import SHIPPED_EDS, bridge_objects
 from drivers.dcffile import read_text
+from drivers.genfile import emit
 
 _SECTION = re.compile(r"^\[([0-9A-Fa-f]{4})(?:sub([0-9A-Fa-f]{1,2}))?\]\s*$")
 
@@ -70,17 +69,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="the drive's node id (default: protocol.nodes[0])")
     parser.add_argument("--out", metavar="PATH", help="write here (default: stdout)")
     args = parser.parse_args(argv)
-    try:
+
+    def make() -> str:
         config = configs.load(args.config, args.sets)
-        text = dcf_text(config, config.protocol.nodes[0] if args.node is None else args.node)
-        if args.out:
-            Path(args.out).write_text(text)
-        else:
-            sys.stdout.write(text)
-    except (ConfigError, OSError) as err:
-        print(f"dcfgen: {err}", file=sys.stderr)
-        return 2
-    return 0
+        return dcf_text(config, config.protocol.nodes[0] if args.node is None else args.node)
+
+    return emit("dcfgen", make, args.out)
 
 
 if __name__ == "__main__":
