@@ -182,10 +182,12 @@ def dbc_text(config: Config) -> str:
             'applied from the next SYNC on.";',
             f'CM_ SG_ {rp} TargetTorque_{s} "Raw value 0x6071: 0.1 % of rated torque ({rated}); the '
             f'drive saturates it at 0x6072 ({joint.max_torque_permille / 10:g} %).";',
-            f'CM_ BO_ {ids.sdo_response(node)} "Expedited SDO response of joint {j + 1} (CiA 301); an abort '
-            '(command 0x80) carries its abort code in Data.";',
-            f'CM_ BO_ {ids.sdo_request(node)} "Expedited SDO request of joint {j + 1} (CiA 301); an abort '
-            '(command 0x80) carries its abort code in Data.";',
+            f'CM_ BO_ {ids.sdo_response(node)} "SDO response of joint {j + 1} (CiA 301), as an initiate '
+            'or expedited frame; a segment (command bits 5-7 zero) carries 7 bytes after its command '
+            'instead; an abort (command 0x80) carries its abort code in Data.";',
+            f'CM_ BO_ {ids.sdo_request(node)} "SDO request of joint {j + 1} (CiA 301), as an initiate or '
+            'expedited frame; a download segment (command bits 5-7 zero) carries 7 bytes after its '
+            'command instead; an abort (command 0x80) carries its abort code in Data.";',
             f'CM_ BO_ {ids.heartbeat(node)} "Heartbeat of joint {j + 1} every 0x1017 ms '
             f'({proto.producer_heartbeat_ms} by default), also right after each NMT state change.";',
         ]
