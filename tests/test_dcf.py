@@ -10,11 +10,14 @@ import re
 import struct
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import can
 import canopen
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import configs
 from configs import ConfigError
@@ -220,3 +223,24 @@ def test_doctor_on_the_emulator_prints_the_identity_read_by_segmented_sdo() -> N
     assert lines == [f"OK   drive {n}       vendor 0x00000000, product 0x00000800, revision 0x00010000, "
                      f"serial 0x0000000{n}, device name 'SR-800 emulated servo amplifier', "
                      "software version 'sr800sim 1.0'" for n in (1, 2)]
+
+
+keys = st.sampled_from(["ParameterValue", "DataType", "AccessType", "LowLimit", "HighLimit", "NodeID", "x"])
+values = st.one_of(st.text(max_size=12), st.integers(-2**40, 2**40).map(str), st.integers(0, 2**32).map(hex))
+sections = st.sampled_from(["DeviceInfo", "DeviceComissioning", "2001", "6071", "1017", "1A00sub2",
+                            "1A00sub9", "1000", "2002", "6060", "zz", "6071sub0"])
+
+
+@settings(max_examples=200)
+@given(st.lists(st.tuples(sections, st.lists(st.tuples(keys, values), max_size=3)), max_size=6))
+def test_any_dcf_is_commissioned_or_one_config_error(doc: list[tuple[str, list[tuple[str, str]]]]) -> None:
+    text = "".join(f"[{name}]\n" + "".join(f"{k}={v}\n" for k, v in body) for name, body in doc)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "any.dcf"
+        path.write_text(text, errors="surrogatepass")
+        try:
+            objects = commissioning(load(str(path), None))[0]
+        except ConfigError as err:
+            assert "\n" not in str(err) and str(err).startswith(f"config key protocol.dcf[0] ({path}): ")
+            return
+    assert all(isinstance(o, Commission) and o.value is not None for o in objects)

@@ -209,3 +209,45 @@ def test_the_master_against_the_canopen_packages_sdo_server(canopen_drive) -> No
     with pytest.raises(SdoError, match=r"^node 1: SDO 0x2002:0 aborted, code 0x06020000 "
                                        r"\(object does not exist in the object dictionary\)$"):
         link.sdo_upload(0, 0x2002, 0)
+
+
+class ScriptedDrive(can.BusABC):
+    """A drive that answers each SDO request of node 1 with the next of `answers` (then
+    nothing): the master meets whatever a drive may send."""
+
+    def __init__(self, answers: list[bytes]) -> None:
+        super().__init__(channel="scripted")
+        self.answers = list(answers)
+        self.queue: list[can.Message] = []
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if msg.arbitration_id == 0x601 and msg.data[0] != protocol.SDO_ABORT and self.answers:
+            self.queue.append(can.Message(arbitration_id=0x581, data=self.answers.pop(0),
+                                          is_extended_id=False))
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return (self.queue.pop(0) if self.queue else None), False
+
+
+answer = st.one_of(st.binary(min_size=8, max_size=8),
+                   st.builds(lambda t, chunk, last: protocol.encode_sdo_segment(t, chunk, last),
+                             st.sampled_from([0, 0x10]), st.binary(max_size=7), st.booleans()),
+                   st.builds(lambda size: protocol.encode_sdo_initiate_upload_response(0x1008, 0, size),
+                             st.integers(0, 0xFFFFFFFF)))
+
+
+@settings(max_examples=150)
+@given(st.lists(answer, max_size=12), st.booleans())
+def test_any_answers_end_in_a_value_or_a_named_error(answers: list[bytes], upload: bool) -> None:
+    bus = ScriptedDrive(answers)
+    link = DriveLink(bus, ProtocolIds())
+    try:
+        if upload:
+            value = link.sdo_upload(0, 0x1008, 0, timeout_s=0.001)
+            assert len(value) <= SDO_MAX_UPLOAD
+        else:
+            link.sdo_download(0, RECORD, 0, bytes(20), timeout_s=0.001)
+    except SdoError as err:
+        assert str(err).startswith("node 1: ") and "\n" not in str(err)
+    finally:
+        bus.shutdown()
