@@ -113,7 +113,7 @@ _I8, _I16, _U16, _U32 = struct.Struct("<b"), struct.Struct("<h"), struct.Struct(
 def parameter_writes(ids: protocol.ProtocolIds, joint: protocol.JointScaling,
                      params: DriveParameters) -> list[Write]:
     """The bridge's own parameters of one drive, in the order it writes them (before the PDOs)."""
-    return [Write(0x6060, 0, _I8, MODE_CST, "(CST, mode 10)"),
+    return [Write(0x6060, 0, _I8, MODE_CST, "CST: the one mode the bridge runs"),
             Write(0x1006, 0, _U32, round(params.period_s * 1e6), "loop.period_s"),
             Write(0x1017, 0, _U16, params.producer_heartbeat_ms, "protocol.producer_heartbeat_ms"),
             Write(0x1016, 1, _U32, (ids.master_node_id << 16) | params.consumer_heartbeat_ms,

@@ -322,8 +322,9 @@ def test_a_delay_within_the_window_is_on_time_past_it_late_past_the_period_a_cyc
 
 @pytest.mark.parametrize(("delay", "code", "reason"), [
     # every state it reads is late; which step it stops at depends on how long the start-up's SDO
-    # exchanges (the PDO mapping included) keep the emulated wire busy before the first SYNC
-    ("700", 1, "startup_failed: drives did not reach '"),
+    # exchanges (the identity reads and the PDO mapping included) keep the emulated wire busy
+    # before the first SYNC
+    ("700", 1, "encoder_timeout: no consistent encoder reading of an arm at rest before control"),
     ("1e7", 1, "startup_failed: no boot-up frame from node(s) [1, 2] after NMT reset communication"),
     ("1e9", 2, "hil run: config key 'faults.delay_us': must be in [0, 1e+07], got 1000000000.0"),
 ])
