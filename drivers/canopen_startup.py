@@ -174,7 +174,9 @@ def commission(link: DriveLink, i: int, objects: Sequence[Commission]) -> None:
         except SdoError as err:
             code = "no answer" if err.code is None else protocol.abort_text(err.code)
             raise StartupError(f"node {node}: DCF {obj.where}: object {obj.name} refused: {code}") from None
-        if got != obj.value:
+        # an expedited answer without its size carries 4 bytes: the value and padding
+        padded = len(got) == protocol.SDO_EXPEDITED_MAX > len(obj.value)
+        if got != obj.value and not (padded and got[:len(obj.value)] == obj.value):
             raise StartupError(f"node {node}: DCF {obj.where}: object {obj.name} wrote "
                                f"0x{obj.value.hex().upper()}, reads back 0x{got.hex().upper()}")
 
