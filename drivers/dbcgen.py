@@ -10,11 +10,10 @@ a change of `joints[]`; configs/sr800.dbc is this module's output for configs/de
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import configs
-from configs import Config, ConfigError
+from configs import Config
 from configs.pdo import (
     OBJ_CONTROLWORD,
     OBJ_POSITION_ACTUAL,
@@ -23,6 +22,7 @@ from configs.pdo import (
     OBJ_TORQUE_ACTUAL,
     split_entry,
 )
+from drivers.genfile import emit
 from drivers.protocol import JointScaling, ProtocolIds
 
 SHIPPED = Path(configs.__file__).resolve().parent / "sr800.dbc"
@@ -182,10 +182,12 @@ def dbc_text(config: Config) -> str:
             'applied from the next SYNC on.";',
             f'CM_ SG_ {rp} TargetTorque_{s} "Raw value 0x6071: 0.1 % of rated torque ({rated}); the '
             f'drive saturates it at 0x6072 ({joint.max_torque_permille / 10:g} %).";',
-            f'CM_ BO_ {ids.sdo_response(node)} "Expedited SDO response of joint {j + 1} (CiA 301); an abort '
-            '(command 0x80) carries its abort code in Data.";',
-            f'CM_ BO_ {ids.sdo_request(node)} "Expedited SDO request of joint {j + 1} (CiA 301); an abort '
-            '(command 0x80) carries its abort code in Data.";',
+            f'CM_ BO_ {ids.sdo_response(node)} "SDO response of joint {j + 1} (CiA 301), as an initiate '
+            'or expedited frame; a segment (command bits 5-7 zero) carries 7 bytes after its command '
+            'instead; an abort (command 0x80) carries its abort code in Data.";',
+            f'CM_ BO_ {ids.sdo_request(node)} "SDO request of joint {j + 1} (CiA 301), as an initiate or '
+            'expedited frame; a download segment (command bits 5-7 zero) carries 7 bytes after its '
+            'command instead; an abort (command 0x80) carries its abort code in Data.";',
             f'CM_ BO_ {ids.heartbeat(node)} "Heartbeat of joint {j + 1} every 0x1017 ms '
             f'({proto.producer_heartbeat_ms} by default), also right after each NMT state change.";',
         ]
@@ -227,16 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--out", metavar="PATH", help="write here (default: stdout)")
     args = parser.parse_args(argv)
-    try:
-        text = dbc_text(configs.load(args.config, args.sets))
-        if args.out:
-            Path(args.out).write_text(text)
-        else:
-            sys.stdout.write(text)
-    except (ConfigError, OSError) as err:
-        print(f"dbcgen: {err}", file=sys.stderr)
-        return 2
-    return 0
+    return emit("dbcgen", lambda: dbc_text(configs.load(args.config, args.sets)), args.out)
 
 
 if __name__ == "__main__":

@@ -61,12 +61,13 @@ def test_a_drive_slow_to_serve_sdo_after_the_reset_is_asked_again(tmp_path: Path
     log = tmp_path / "slow.mcap"
     rc, line = _run(log, "emulator.sdo_ignored_after_reset=3")
     assert rc == 0, line
-    for node in IDS.nodes:  # the first request four times, answered the fourth
+    probe = protocol.encode_sdo_upload(0x1018, 1)
+    timed_out = protocol.encode_sdo_abort(0x1018, 1, protocol.SDO_ABORT_TIMEOUT)
+    for node in IDS.nodes:  # the first request three times unanswered, aborted, answered the fourth
         requests = _frames(log, IDS.sdo_request(node), DIR_TX)
-        assert requests[:5] == [protocol.encode_sdo_download(0x6060, 0, b"\x0a")] * 4 + [requests[4]]
-        assert requests[4] != requests[0]
+        assert requests[:5] == [probe] * 3 + [timed_out, probe]
         first = _frames(log, IDS.sdo_response(node), DIR_RX)[0]
-        assert first == protocol.encode_sdo_download_response(0x6060, 0)
+        assert first[:4] == bytes([0x43, 0x18, 0x10, 0x01])  # 0x1018:1, 4 bytes, expedited
 
 
 def test_a_drive_that_never_serves_sdo_is_named_within_the_bound(tmp_path: Path) -> None:
