@@ -1,11 +1,13 @@
 """Computed torque: PID in acceleration on the arm feedback-linearised by the nominal model.
 
-    τ = M̂(q) (q̈_ref + Kp e + Ki Σe T0 + Kd ė) + Ĉ(q, q̇) q̇ + f̂(q̇),   e = q_ref − q
+    τ = M̂(q) (q̈_ref + Kp e + Ki Σe T0 + Kd ė) + Ĉ(q, q̇) q̇ + f̂(q̇_ref),   e = q_ref − q
 
-M̂, Ĉ, f̂ are the configured model (config `model`, controller/nominal.py; eq. (2) by default); q̈_ref is the
-reference's at t_{k+1.5}, where τ(k) acts (controller/reference_rates.py); q̇ and ė are
+M̂, Ĉ, f̂ are the configured model (config `model`, controller/nominal.py; eq. (2) by default); q̇_ref and
+q̈_ref are the reference's at t_{k+1.5}, where τ(k) acts (controller/reference_rates.py); q̇ and ė are
 PID's filtered differences, and a stale sample coasts as in PID (the PID arithmetic is
-controller.pid.PidCore, in rad/s² here).
+controller.pid.PidCore, in rad/s² here). Coulomb friction's sign is the reference's speed, not the
+measured one: a joint stuck at a reversal measures q̇ = 0, so f̂(q̇) = 0 just when the breakaway needs
+it (and on a noisy q̇ the sign chatters); f̂(q̇_ref) switches when the reference turns, as pid_ff's does.
 
 Tuning (controller.computed_torque.kp/ki/kd = 0 means "derive"): if the model were exact each
 joint would be a double integrator s²; the triple pole at −ω of s³ + Kd s² + Kp s + Ki gives
@@ -63,11 +65,15 @@ class ComputedTorque(Controller):
         self.s[:] = 0.0
         self.internals[:] = 0.0
 
-    def _torque(self, acc: tuple[float, float], i: list[float]) -> tuple[float, float]:
-        core, v = self.core, self._v
+    def _torque(self, rates: tuple[float, ...], i: list[float]) -> tuple[float, float]:
+        """M̂(q) v + Ĉ(q, q̇) q̇ + f̂(q̇_ref), v = q̈_ref + P + I + D; rates as ReferenceRates.update."""
+        core, v, m = self.core, self._v, self.model
         for j in (0, 1):
-            v[j] = acc[j] + core.p[j] + i[j] + core.d[j]
-        return nominal.inverse_dynamics(self.model, core.q[1], core.v[0], core.v[1], v[0], v[1])
+            v[j] = rates[4 + j] + core.p[j] + i[j] + core.d[j]
+        t1, t2 = nominal.inverse_dynamics(m, core.q[1], core.v[0], core.v[1], v[0], v[1])
+        f1, f2 = nominal.friction(m, core.v[0], core.v[1])   # inverse_dynamics' f̂(q̇), replaced
+        g1, g2 = nominal.friction(m, rates[2], rates[3])
+        return t1 - f1 + g1, t2 - f2 + g2
 
     def step(
         self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray,
@@ -77,8 +83,7 @@ class ComputedTorque(Controller):
         q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
         core.update(q, q_ref, samples.age.tolist())
         rates = self.rates.update(q_ref, q_ref_next)
-        acc = (rates[4], rates[5])
-        tau = self._torque(acc, core.i_try)
+        tau = self._torque(rates, core.i_try)
         held = False
         for j in (0, 1):
             e = core.e[j]
@@ -86,7 +91,7 @@ class ComputedTorque(Controller):
                 core.hold(j)
                 held = True
         if held:
-            tau = self._torque(acc, core.i_try)
+            tau = self._torque(rates, core.i_try)
         for j in (0, 1):
             out[j] = min(max(tau[j], -lim[j]), lim[j])
             self.s[j] = -core.e[j]
