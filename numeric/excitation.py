@@ -49,10 +49,12 @@ class Excitation:
         return _rates(self.centre, self.omega, self.sin_coef, self.cos_coef, t)
 
     def describe(self) -> str:
-        """One line for the user: the band and the condition number the design reached."""
+        """One line for the user: the band and the condition number the design reached. It is the
+        config check's verdict, printed before the run starts (a run may still fail after it)."""
         n, f = self.sin_coef.shape[1], self.omega / (2.0 * math.pi)
-        return (f"excitation: {n} harmonics of {f:.4g} Hz (up to {n * f:.4g} Hz), regressor condition number "
-                f"{self.condition:.3g} (columns scaled to unit norm, one lap)")
+        return (f"config check: trajectory.excitation accepted: {n} harmonics of {f:.4g} Hz (up to "
+                f"{n * f:.4g} Hz), regressor condition number {self.condition:.3g} (columns scaled to unit "
+                f"norm, one lap; at most {MAX_CONDITION:g} accepted)")
 
     def packed(self) -> np.ndarray:
         """[ω, N, c1, c2, A_1·, B_1·, A_2·, B_2·]: the numbers `joint_point` reads."""

@@ -74,7 +74,7 @@ def test_pid_follows_the_robot_profiles_low_limit_excitation_on_the_emulator(tmp
               "--set", "bus.channel=sr800", "--set", "loop.pacing=lockstep",
               "--set", "realtime.require=false")
     assert out.returncode == 0, out.stderr
-    assert "regressor condition number" in out.stderr
+    assert "config check: trajectory.excitation accepted" in out.stderr and "condition number" in out.stderr
     result = json.loads(hil("inspect", str(log), "--json").stdout)
     assert result["exit_reason"] == "done"
     assert max(result["torque_at_clamp_share"]) == 0.0
