@@ -1,6 +1,7 @@
 """`hil identify`: the emulator's true base parameters from excitation runs on plants off
 nominal (inertia, friction scaled, payloads, encoder noise), their torque predicted on runs
-not fitted on, a profile every controller loads, and bad logs refused in one line."""
+not fitted on, a profile every controller loads and that makes the model-based controllers
+track better than the paper's constants, and bad logs refused in one line."""
 
 from __future__ import annotations
 
@@ -12,17 +13,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from configs import load
+from configs import load, override
 from drivers.sr800sim.plant import COULOMB, VISCOUS, SR800Plant
+from hil.offline.identify import Identified
 from numeric.identification import correlation_length, fit, smooth
 from numeric.regressor import PARAMETERS, regressor
-from tests.closed_loop import run
+from tests.closed_loop import last_lap_um, run
 
 ROOT = Path(__file__).resolve().parents[1]
 CUTOFF_HZ = 10.0
 
 # Plants off nominal that no other test names: (inertia, viscous, coulomb scales, payload kg, noise counts)
 PLANTS = [(1.22, 0.83, 1.37, 2.6, 0.0), (0.91, 1.27, 0.74, 0.35, 0.0), (1.08, 1.06, 1.61, 3.3, 1.0)]
+TRACKING_PLANT = (1.35, 0.8, 1.6, 2.4, 0.0)   # heavier, less viscous, more Coulomb: where a model matters
 
 
 def plant_sets(inertia: float, viscous: float, coulomb: float, payload: float, noise: float) -> list[str]:
@@ -71,6 +74,26 @@ def test_identifies_the_true_base_parameters_and_predicts_a_run_it_did_not_see(p
     pred = regressor(other.q[:, 1], other.v, other.a) @ f.theta
     err = (other.tau - pred)[other.use]
     assert np.sqrt(np.mean(err ** 2) / np.mean(other.tau[other.use] ** 2)) < 0.05
+
+
+@pytest.fixture(scope="module")
+def identified() -> dict[str, object]:
+    """The `model` section `hil identify` would write from a PID excitation run on TRACKING_PLANT, as
+    dotted keys."""
+    found = smoothed_run(["trajectory.kind=excitation", *plant_sets(*TRACKING_PLANT)], 32.0)
+    f = fit(*found.rows(), correlation_length(CUTOFF_HZ, 0.001))
+    return {f"model.{k}": v for k, v in Identified((), CUTOFF_HZ, f).model().items()}
+
+
+@pytest.mark.parametrize(("kind", "better_by"), [("computed_torque", 2.0), ("pid_ff", 2.0), ("dtsmnac", 1.0)])
+def test_the_identified_model_tracks_better_than_the_papers(identified: dict[str, object], kind: str,
+                                                            better_by: float) -> None:
+    """The issue's bar on clean encoders (measured 2.43×, 2.72×, 1.57×): the last lap's RMS error with the
+    paper's constants over the one with the identified model."""
+    cfg = load(None, [f"controller.kind={kind}", *plant_sets(*TRACKING_PLANT)])
+    paper = last_lap_um(run(cfg, duration_s=22.0))
+    ours = last_lap_um(run(override(cfg, identified), duration_s=22.0))
+    assert paper / ours >= better_by, (paper, ours)
 
 
 def hil(*args: str) -> subprocess.CompletedProcess:

@@ -1,7 +1,5 @@
-"""What an identified model buys: on a plant off nominal, computed torque and PID + feedforward track
-at least 2× better with the identified `model` than with the paper's constants and DTSMNAC no worse;
-and bench/truth.py, which gives the README's table the arm's true error beside the measured one,
-retraces a log's true path exactly."""
+"""bench/truth.py, which gives the README's identification table the arm's true tracking error beside
+the measured one: it retraces a log's true path exactly, and refuses a log it cannot retrace."""
 
 from __future__ import annotations
 
@@ -13,34 +11,13 @@ import numpy as np
 import pytest
 
 from bench.truth import true_positions, true_summary
-from configs import load, override
+from configs import load
 from drivers.protocol import JointScaling
 from hil.log.mcapio import read_log
-from hil.offline.identify import Identified
 from hil.offline.summary import inspect_log
-from numeric.identification import correlation_length, fit
-from tests.closed_loop import last_lap_um, run
-from tests.test_identify import CUTOFF_HZ, plant_sets, smoothed_run
 
 ROOT = Path(__file__).resolve().parents[1]
-PLANT = plant_sets(1.35, 0.8, 1.6, 2.4, 0.0)   # heavier, less viscous, more Coulomb, a 2.4 kg payload
-
-
-@pytest.fixture(scope="module")
-def identified() -> dict[str, object]:
-    """The `model` section `hil identify` would write from a PID excitation run on PLANT, as dotted keys."""
-    found = smoothed_run(["trajectory.kind=excitation", *PLANT], 32.0)
-    f = fit(*found.rows(), correlation_length(CUTOFF_HZ, 0.001))
-    return {f"model.{k}": v for k, v in Identified((), CUTOFF_HZ, f).model().items()}
-
-
-@pytest.mark.parametrize(("kind", "better_by"), [("computed_torque", 2.0), ("pid_ff", 2.0), ("dtsmnac", 1.0)])
-def test_the_identified_model_tracks_better_than_the_papers(identified: dict[str, object], kind: str,
-                                                            better_by: float) -> None:
-    cfg = load(None, [f"controller.kind={kind}", *PLANT])
-    paper = last_lap_um(run(cfg, duration_s=22.0))
-    ours = last_lap_um(run(override(cfg, identified), duration_s=22.0))
-    assert paper / ours >= better_by, (paper, ours)
+PLANT = ("plant.scale.inertia=1.35", "plant.scale.viscous=0.8", "plant.payload_kg=2.4")
 
 
 def hil_run(log: Path, *sets: str) -> None:
