@@ -11,7 +11,7 @@ measures it (from the encoder) and as the arm really tracked (bench/truth.py ret
 encoder noise the measured error holds the sensor's noise, which no model can remove.
 The tables go into README.md between the identify markers; nothing else changes.
 
-    .venv/bin/python -m bench.identify [--out DIR]      # ~5 min on 2 cores
+    .venv/bin/python -m bench.identify [--out DIR]      # ~6 min (its runs one after another)
 """
 
 from __future__ import annotations

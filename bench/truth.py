@@ -6,7 +6,7 @@ emulator knows where the arm really was, but the log (like a real robot's) does 
 emulator's plant is deterministic and the drives report the torque that acted (torque actual in
 TPDO1 at SYNC k: the torque over [t_k, t_k+1]), so integrating `SR800Plant.of(config)` from its
 power-on pose under the logged `tau_act` retraces the arm's true path: on a clean log it gives the
-logged encoder counts bit for bit (tests/test_identify_tracking.py). Only a lockstep run on the
+logged encoder counts bit for bit (tests/test_truth.py). Only a lockstep run on the
 embedded emulator with every record and every sample fresh retraces: a lost frame leaves a stale
 torque in the log.
 """
