@@ -153,7 +153,7 @@ def _last_group_open(signature: str) -> int:
     raise ValueError(f"not a signature: {signature}")
 
 
-_DTYPES = {"f8": np.dtype(np.float64), "i8": np.dtype(np.int64)}
+_DTYPES = {"f8": np.dtype(np.float64), "i8": np.dtype(np.int64), "u1": np.dtype(np.uint8)}
 
 
 def guarded(compiled: Callable[..., Any], name: str, signature: str) -> Callable[..., Any]:

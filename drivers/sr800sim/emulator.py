@@ -56,6 +56,7 @@ from drivers.sr800sim.cia402 import Drive, DriveSettings
 from drivers.sr800sim.faults import FaultInjector
 from drivers.sr800sim.plant import SR800Plant
 from drivers.sr800sim.power import NAMES
+from drivers.sr800sim.steady import SteadyCycle, enabled
 
 # Error frame as SocketCAN reports one: protocol violation (0x08) | bus error (0x80), stuff error.
 ERROR_FRAME_ID = 0x088
@@ -93,14 +94,14 @@ class Emulator:
         settings = config.faults
         self.faults = FaultInjector(settings, self.stats)
         self._tx: list[tuple[int, int, bytes]] = []
-        self.drives = tuple(
+        self._drives = tuple(
             Drive(DriveSettings.commissioned(proto, config.joints[i], i, self.period_s, config.emulator),
                   self._tx)
             for i in range(2))
         self._velocity_factor = tuple(
-            d.settings.scaling.direction / d.settings.scaling.rad_per_count for d in self.drives
+            d.settings.scaling.direction / d.settings.scaling.rad_per_count for d in self._drives
         )
-        self._rad_to_counts = tuple(d.settings.scaling.rad_to_counts for d in self.drives)
+        self._rad_to_counts = tuple(d.settings.scaling.rad_to_counts for d in self._drives)
         self._noise = config.plant.encoder_noise_counts
         self._noise_rng = random.Random(f"{settings.seed}:encoder")
         self.outbox: deque[can.Message] = deque()
@@ -123,7 +124,7 @@ class Emulator:
         self._tpdo_ids = frozenset(ids.tpdo1(n) for n in ids.nodes)
         self._emcy_ids = frozenset(ids.emcy(n) for n in ids.nodes)
         self._routes = {ids.nmt_id: self._on_nmt}
-        for d in self.drives:
+        for d in self._drives:
             self._routes[ids.rpdo1(d.node)] = partial(self._on_rpdo, d)
             self._routes[ids.sdo_request(d.node)] = partial(self._on_sdo, d)
         self.free_run_after_s = max(proto.rpdo_loss_syncs * self.period_s, proto.consumer_heartbeat_ms * 1e-3)
@@ -131,10 +132,27 @@ class Emulator:
         self._wall_ref = 0.0
         self._wall_k = 0
         q, dq = self.plant.q.tolist(), self.plant.dq.tolist()
-        for i, d in enumerate(self.drives):
+        for i, d in enumerate(self._drives):
             d.position, d.velocity = self._encoder(i, q[i], dq[i])
             d.boot(0)
         self._emit(0.0)
+        # The steady SYNC compiled (steady.py), unless a fault draws at random per cycle or
+        # per frame (the Python path keeps their streams) or HIL_EMULATOR=python.
+        random_faults = (self.faults.frame_faults or self._timed or self._noise > 0.0
+                         or settings.error_frame_rate > 0)
+        self._steady = None if random_faults or not enabled() else SteadyCycle(
+            self._drives, self.plant, self.period_s, self._frame_s, bitrate, self._velocity_factor)
+
+    @property
+    def drives(self) -> tuple[Drive, ...]:
+        """The two drives, their state up to date (handed back by the compiled cycle)."""
+        self._hand_back()
+        return self._drives
+
+    def _hand_back(self) -> None:
+        """Before the Python path reads or changes a drive: the compiled cycle's state to it."""
+        if self._steady is not None and self._steady.active:
+            self._steady.leave()
 
     @property
     def time_s(self) -> float:
@@ -168,7 +186,7 @@ class Emulator:
         node = cob - self.ids.heartbeat_base
         if 0 < node < 128 and node not in self.ids.nodes and len(data) == 1:
             now_us = self.k * self._period_us
-            for d in self.drives:
+            for d in self._drives:
                 if not self.faults.silenced(d.node, now_us):
                     d.on_heartbeat(node, now_us)
             return
@@ -177,6 +195,8 @@ class Emulator:
     def _on_sync(self, data: bytes) -> None:
         if protocol.decode_sync(data) is False:
             self.stats["rx_malformed"] += 1
+            return
+        if self._steady is not None and self._steady_sync(len(data)):
             return
         self.stats["syncs"] += 1
         self.bus_load = self._load.end_cycle()
@@ -188,14 +208,36 @@ class Emulator:
             self._heard_until, self._hear_limit = t, t + self._window_s
         self._cycle(True)
 
+    def _steady_sync(self, sync_len: int) -> bool:
+        """The SYNC as one compiled call if both drives are steady; False: the Python path's."""
+        steady = self._steady
+        if not steady.active and not steady.enter(self.faults.next_cycle_fault_us()):
+            return False
+        k = self.k + 1
+        sent, bits, bus_t, bus_load, plant_t = steady.sync(k, self._bus_t, self._load.bits, sync_len)
+        if sent < 0:
+            steady.leave()
+            return False
+        stats = self.stats
+        stats["syncs"] += 1
+        stats["tx"] += sent
+        self.k, self._bus_t, self._load.bits, self.bus_load, self.plant.t = k, bus_t, bits, bus_load, plant_t
+        d0, d1 = self._drives
+        d0._rpdo = d1._rpdo = None
+        outbox = self.outbox
+        for stamp, cob, data in steady.frames(sent):
+            outbox.append(_frame(stamp, cob, data))
+        return True
+
     def _on_nmt(self, data: bytes) -> None:
         nmt = protocol.decode_nmt(data)
         if nmt is None:
             self.stats["rx_malformed"] += 1
             return
+        self._hand_back()
         command, target = nmt
         now_us = self.k * self._period_us
-        for d in self.drives:
+        for d in self._drives:
             if target in (0, d.node) and self._hears(d, now_us):
                 d.on_nmt(command, now_us)
         self._emit(self._bus_t)
@@ -212,6 +254,7 @@ class Emulator:
     def _on_sdo(self, drive: Drive, data: bytes) -> None:
         if not self._hears(drive, self.k * self._period_us):
             return
+        self._hand_back()
         if not drive.on_sdo(data):
             self.stats["rx_malformed"] += 1
         self._emit(self._bus_t)
@@ -226,8 +269,9 @@ class Emulator:
 
     def _cycle(self, sync: bool) -> None:
         """Advance one period: plant, faults due, each drive's cycle, then its frames."""
+        self._hand_back()
         now_us = self.k * self._period_us
-        d0, d1 = self.drives
+        d0, d1 = self._drives
         plant = self.plant
         plant.step((d0.torque_nm, d1.torque_nm), self.period_s)
         q0, q1, dq0, dq1 = plant.x.tolist()
@@ -235,7 +279,7 @@ class Emulator:
         faults = self.faults
         if self._cycle_faults:
             if faults.drive_fault_due(now_us):
-                for d in self.drives:
+                for d in self._drives:
                     if faults.hits(d.node):
                         self.stats["drive_faults"] += 1
                         d.inject_fault(protocol.EMCY_MOTOR)
@@ -390,6 +434,7 @@ class Emulator:
 
     def report(self) -> dict:
         """Counters and each drive's final state, JSON-ready."""
+        self._hand_back()
         return {
             **self.stats,
             "time_s": self.time_s,
@@ -397,6 +442,6 @@ class Emulator:
                 {"node": d.node, "nmt": d.nmt.state, "state": NAMES[d.state],
                  "statusword": d.statusword, "position": d.position, "torque_actual": d.torque_actual,
                  "error_code": d.emcy.error_code}
-                for d in self.drives
+                for d in self._drives
             ],
         }

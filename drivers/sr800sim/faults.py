@@ -62,6 +62,12 @@ class FaultInjector:
         self._fault_us = None
         return True
 
+    def next_cycle_fault_us(self) -> int | None:
+        """When the next fault that acts in the drive cycle is due (the drive fault not yet
+        injected, the cable pull), None if there is none."""
+        due = [us for us in (self._fault_us, self._silence_us) if us is not None]
+        return min(due) if due else None
+
     def delay_s(self, node: int) -> float:
         """Extra latency of one reply: faults.delay_us plus uniform [0, jitter_us)."""
         if not self.hits(node):

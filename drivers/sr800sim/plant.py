@@ -160,6 +160,11 @@ class SR800Plant:
         _substeps(self.x, self._c, self._dist, t1, t2, t0, h, k, n)
         self.t = t0 + n * h
 
+    def next_event_s(self) -> float:
+        """Robot time of the next payload change or gripper event (inf: none left); `step`
+        splits the step it falls in."""
+        return min(self._changes[0][0] if self._changes else math.inf, self._grip_at)
+
     def _apply_next_change(self) -> None:
         """The earlier of the next payload change and the next gripper event (a tie: the
         payload change first); the tip then carries the payload plus the part if held."""

@@ -1,0 +1,272 @@
+"""The emulator's steady cycle compiled: one SYNC of two operation-enabled drives in one call.
+
+In a lockstep run nearly every SYNC does the same thing: the plant's substeps, each drive
+latching its encoder, applying the RPDO1 it got, packing TPDO1, now and then a heartbeat, and
+the frames stamped on the wire model. Interpreted, that is most of the emulator's time; here
+it is `_steady_sync`, one compiled call over preallocated arrays. Everything else stays where
+it is readable (cia402.py, emulator.py): bring-up, NMT, SDO, every fault, a controlword that
+changes the state, a missed RPDO reaching the loss count, a lost master heartbeat, a payload
+change or gripper event due. The kernel checks all of those first and, if any applies, changes
+nothing and answers -1: the Python path then runs that cycle from the same state.
+
+Who owns what. While the steady cycle runs (`active`), the drives' cyclic values (the ones in
+`_DRIVE_STATE`: time, encoder latch, target and actual torque, the limit bit, the RPDO loss
+count, the TPDO and heartbeat countdowns) live in the arrays; `leave()` writes them back, and
+the emulator calls it before anything of the Python path reads or changes a drive (NMT, SDO,
+its own cycle, `report()`, `Emulator.drives`). Everything else stays the Python objects' own
+and is read per SYNC (the received RPDO1, when the master's heartbeat was last heard, the
+plant's state and time): RPDO and heartbeat reception are unchanged.
+
+`HIL_EMULATOR=python` switches the compiled cycle off: the same run on the Python path alone,
+frame for frame the same (tests/test_steady_cycle.py compares the two), the debugging tool
+when a steady-state question needs print statements.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from configs.pdo import split_entry
+from drivers.bustiming import FRAME_BITS
+from drivers.sr800sim.cia402 import Drive
+from drivers.sr800sim.objects import TX_ATTRS
+from drivers.sr800sim.plant import SR800Plant, _substeps
+from drivers.sr800sim.power import (
+    CW_HALT,
+    MODE_CST,
+    OPERATION_ENABLED,
+    STATUSWORD,
+    SW_FOLLOWING,
+    SW_INTERNAL_LIMIT,
+)
+from numeric.jit import kernel
+
+ENV = "HIL_EMULATOR"
+
+# What a TPDO entry carries (its source code in the layout): TX_ATTRS' names.
+_SOURCES = ("emcy.error_code", "statusword", "mode", "position", "velocity", "torque_actual")
+_ERROR_CODE, _STATUS, _MODE, _POSITION, _VELOCITY, _TORQUE_ACTUAL = range(6)
+
+# The int array: globals, then one block per drive.
+_PERIOD_US, _UNTIL_US, _SUBSTEPS = range(3)
+_FRAME_BITS = 3                       # FRAME_BITS[0..8]
+_GLOBALS = _FRAME_BITS + 9
+# per drive: the state it owns while active (written back by leave), then constants
+_DRIVE_STATE = ("now_us", "position", "velocity", "target_torque", "torque_actual", "limit_active",
+                "_missed_syncs", "_syncs_to_tpdo", "heartbeat._next_us")
+(_NOW, _POS, _VEL, _TARGET, _TQ_ACT, _LIMIT, _MISSED, _TO_TPDO, _HB_NEXT,
+ _CW, _MAX_TQ, _DMODE, _TPDO_TYPE, _LOSS, _PRODUCER_MS, _CONSUMER_MS, _TPDO_COB, _HB_COB, _NMT_STATE,
+ _ERROR, _ZERO, _DIRECTION, _TPDO_N) = range(23)
+_LAYOUT = 23                          # 8 × (source, bytes)
+_BLOCK = _LAYOUT + 16
+# The float array: globals, then per drive.
+_PERIOD_S, _BITRATE, _EVENT_AT = range(3)
+_FRAME_S = 3                          # frame_time_s(0..8)
+_FGLOBALS = _FRAME_S + 9
+_TORQUE_NM, _NM_PER_UNIT, _RAD_PER_COUNT, _VEL_FACTOR = range(4)
+_FBLOCK = 4
+_NO_LIMIT = np.iinfo(np.int64).max
+
+
+def enabled() -> bool:
+    """Whether the compiled cycle may run (HIL_EMULATOR=python: never)."""
+    return os.environ.get(ENV) != "python"
+
+
+class SteadyCycle:
+    """The arrays of the compiled cycle, the hand-over to and from the drives, and its call."""
+
+    def __init__(self, drives: tuple[Drive, Drive], plant: SR800Plant, period_s: float,
+                 frame_s: tuple[float, ...], bitrate: float, velocity_factor: tuple[float, float]) -> None:
+        self.drives = drives
+        self.plant = plant
+        self.active = False
+        self.si = np.zeros(_GLOBALS + 2 * _BLOCK, dtype=np.int64)
+        self.sf = np.zeros(_FGLOBALS + 2 * _FBLOCK)
+        # ≤ 4 frames a SYNC (two TPDO1, two heartbeats): (id, length), end stamps, 8 data bytes
+        # each, the last in a bytearray whose slices become the frames' data without a copy
+        self.out = np.zeros(8, dtype=np.int64)
+        self.stamps = np.zeros(4)
+        self.buffer = bytearray(32)
+        self.data = np.frombuffer(self.buffer, dtype=np.uint8)
+        si, sf = self.si, self.sf
+        si[_PERIOD_US] = round(period_s * 1e6)
+        si[_SUBSTEPS] = plant.substeps
+        si[_FRAME_BITS:_FRAME_BITS + 9] = FRAME_BITS
+        sf[_PERIOD_S], sf[_BITRATE] = period_s, bitrate
+        sf[_FRAME_S:_FRAME_S + 9] = frame_s
+        for i, d in enumerate(drives):
+            sc = d.settings.scaling
+            b, fb = _GLOBALS + i * _BLOCK, _FGLOBALS + i * _FBLOCK
+            si[b + _ZERO], si[b + _DIRECTION] = sc.zero_offset_counts, sc.direction
+            sf[fb + _NM_PER_UNIT] = d._nm_per_unit
+            sf[fb + _RAD_PER_COUNT], sf[fb + _VEL_FACTOR] = sc.rad_per_count, velocity_factor[i]
+
+    def enter(self, until_us: int | None) -> bool:
+        """Take the drives' state into the arrays if both are steady; `until_us`: when the
+        next per-cycle fault acts (None: never)."""
+        if not all(_steady(d) for d in self.drives):
+            return False
+        si, sf = self.si, self.sf
+        si[_UNTIL_US] = _NO_LIMIT if until_us is None else until_us
+        sf[_EVENT_AT] = self.plant.next_event_s()
+        for i, d in enumerate(self.drives):
+            b, fb = _GLOBALS + i * _BLOCK, _FGLOBALS + i * _FBLOCK
+            hb = d.heartbeat
+            si[b:b + len(_DRIVE_STATE)] = (d.now_us, d.position, d.velocity, d.target_torque, d.torque_actual,
+                                           d.limit_active, d._missed_syncs, d._syncs_to_tpdo, hb._next_us)
+            si[b + _CW:b + _ZERO] = (d.controlword, d.max_torque, d.mode, d.tpdo.type,
+                                       d.settings.rpdo_loss_syncs, hb.producer_ms, hb.consumer & 0xFFFF,
+                                       d._tpdo_id, hb.cob_id, d.nmt.state, d.emcy.error_code)
+            layout = _tpdo_layout(d)
+            si[b + _TPDO_N] = len(layout)
+            si[b + _LAYOUT:b + _LAYOUT + 2 * len(layout)] = [v for entry in layout for v in entry]
+            sf[fb + _TORQUE_NM] = d.torque_nm
+        self.active = True
+        return True
+
+    def leave(self) -> None:
+        """Hand the drives' cyclic state back to the Python objects."""
+        self.active = False
+        for i, d in enumerate(self.drives):
+            b = _GLOBALS + i * _BLOCK
+            (d.now_us, d.position, d.velocity, d.target_torque, d.torque_actual, limit, d._missed_syncs,
+             d._syncs_to_tpdo, d.heartbeat._next_us) = self.si[b:b + len(_DRIVE_STATE)].tolist()
+            d.limit_active = bool(limit)
+            d.torque_nm = float(self.sf[_FGLOBALS + i * _FBLOCK + _TORQUE_NM])
+
+    def sync(self, k: int, bus_t: float, bits: int, sync_len: int) -> tuple[int, int, float, float, float]:
+        """SYNC k in the arrays: (frames sent, -1 if this cycle is not steady; the bus-load bits,
+        the wire's cursor, the last cycle's bus load, the plant's time). The frames are in
+        `frames(n)`; with -1 nothing has changed."""
+        d0, d1 = self.drives
+        r0, r1 = d0._rpdo, d1._rpdo
+        m0, m1 = d0.heartbeat._master_us, d1.heartbeat._master_us
+        return _steady_sync(self.si, self.sf, self.plant.x, self.plant._c, self.plant._dist, self.out,
+                            self.stamps, self.data, k, sync_len, bus_t, self.plant.t, bits,
+                            -1 if r0 is None else r0[0], 0 if r0 is None else r0[1], -1 if m0 is None else m0,
+                            -1 if r1 is None else r1[0], 0 if r1 is None else r1[1], -1 if m1 is None else m1)
+
+    def frames(self, n: int) -> list[tuple[float, int, bytearray]]:
+        """The n frames of the last steady SYNC in wire order: (end stamp, id, data)."""
+        out, stamps, buffer = self.out.tolist(), self.stamps.tolist(), self.buffer
+        return [(stamps[j], out[2 * j], buffer[8 * j:8 * j + out[2 * j + 1]]) for j in range(n)]
+
+
+def _steady(d: Drive) -> bool:
+    """Operational, operation enabled, both PDOs mapped with controlword and target torque in
+    RPDO1: the drive states the compiled cycle keeps (it hands any other back)."""
+    return (d.nmt.operational and d.state == OPERATION_ENABLED and d._tpdo_pack is not None
+            and d._rpdo_struct is not None and None not in d._rpdo_where)
+
+
+def _tpdo_layout(d: Drive) -> list[tuple[int, int]]:
+    """TPDO1's entries as (source, bytes). Every value fits its type in a steady cycle (the
+    kernel checks the one that could not, the velocity), so packing needs no range."""
+    indices = [split_entry(entry)[0] for entry in d.tpdo.entries[1:d.tpdo.count + 1]]
+    return [(_SOURCES.index(TX_ATTRS[i]), d.tpdo.types[i].size) for i in indices]
+
+
+@kernel("Tuple((i8, i8, f8, f8, f8))(i8[::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], i8[::1], f8[::1], "
+        "u1[::1], i8, i8, f8, f8, i8, i8, i8, i8, i8, i8, i8)")
+def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, c: np.ndarray, dist: np.ndarray,
+                 out: np.ndarray, stamps: np.ndarray, data: np.ndarray, k: int, sync_len: int, bus_t: float,
+                 t0: float, bits: int, cw0: int, tq0: int, m0: int, cw1: int, tq1: int,
+                 m1: int) -> tuple[int, int, float, float, float]:
+    """Emulator._on_sync, _cycle, Drive.on_sync and _send_all for a steady SYNC k (cw < 0: no
+    RPDO1 received; m < 0: no master heartbeat heard yet). -1 and nothing changed if it is not."""
+    none = (-1, bits, bus_t, 0.0, t0)
+    period_s = sf[_PERIOD_S]
+    now_us = k * si[_PERIOD_US]
+    n = si[_SUBSTEPS]
+    h = period_s / n
+    if now_us >= si[_UNTIL_US] or sf[_EVENT_AT] <= t0 + (n - 1) * h:
+        return none
+    for i in range(2):
+        b = _GLOBALS + i * _BLOCK
+        cw, master = (cw0, m0) if i == 0 else (cw1, m1)
+        if cw < 0 and si[b + _MISSED] + 1 >= si[b + _LOSS]:
+            return none           # RPDO1 loss: EMCY and the 0x6007 reaction
+        if cw >= 0 and cw != si[b + _CW]:
+            return none           # a controlword that may change the state
+        if master >= 0 and now_us - master > si[b + _CONSUMER_MS] * 1000:
+            return none           # the master's heartbeat lost
+    x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
+    _substeps(x, c, dist, sf[_FGLOBALS + _TORQUE_NM], sf[_FGLOBALS + _FBLOCK + _TORQUE_NM], t0, h, 0, n)
+    counts = np.empty(2, dtype=np.int64)
+    speed = np.empty(2, dtype=np.int64)
+    for i in range(2):
+        b, fb = _GLOBALS + i * _BLOCK, _FGLOBALS + i * _FBLOCK
+        raw = si[b + _DIRECTION] * x[i] / sf[fb + _RAD_PER_COUNT] + 1e-6
+        v = x[2 + i] * sf[fb + _VEL_FACTOR]
+        if not (-4e18 < raw < 4e18 and -0x80000000 <= v <= 0x7FFFFFFF):
+            x[0], x[1], x[2], x[3] = x0, x1, x2, x3   # (the Python path raises on such a velocity)
+            return none
+        p = math.floor(raw) + si[b + _ZERO]
+        counts[i] = p if -0x80000000 <= p <= 0x7FFFFFFF else (0x7FFFFFFF if p > 0 else -0x80000000)
+        speed[i] = round(v)
+    # the SYNC on the wire (Emulator._on_sync)
+    load = bits / (period_s * sf[_BITRATE])
+    t = k * period_s
+    bus_t = (t if t > bus_t else bus_t) + sf[_FRAME_S + sync_len]
+    bits = si[_FRAME_BITS + sync_len]
+    frames = 0
+    for i in range(2):       # Drive.on_sync of each, in node order
+        b, fb = _GLOBALS + i * _BLOCK, _FGLOBALS + i * _FBLOCK
+        cw, tq = (cw0, tq0) if i == 0 else (cw1, tq1)
+        si[b + _NOW], si[b + _POS], si[b + _VEL] = now_us, counts[i], speed[i]
+        if cw >= 0:
+            si[b + _MISSED] = 0
+            si[b + _TARGET] = tq
+        else:
+            si[b + _MISSED] += 1
+        units = 0
+        limited = False
+        if si[b + _DMODE] == MODE_CST and not si[b + _CW] & CW_HALT:      # Drive._update_torque
+            limit, units = si[b + _MAX_TQ], si[b + _TARGET]
+            limited = not -limit <= units <= limit
+            if limited:
+                units = limit if units > 0 else -limit
+        si[b + _LIMIT], si[b + _TQ_ACT] = limited, units
+        sf[fb + _TORQUE_NM] = units * sf[fb + _NM_PER_UNIT]
+        si[b + _TO_TPDO] -= 1
+        if si[b + _TO_TPDO] == 0:
+            si[b + _TO_TPDO] = si[b + _TPDO_TYPE]
+            status = STATUSWORD[OPERATION_ENABLED]
+            if si[b + _DMODE] == MODE_CST:
+                status |= SW_FOLLOWING
+            if limited:
+                status |= SW_INTERNAL_LIMIT
+            at = 8 * frames
+            for e in range(si[b + _TPDO_N]):     # little-endian, two's complement (struct "<")
+                src, size = si[b + _LAYOUT + 2 * e], si[b + _LAYOUT + 2 * e + 1]
+                value = (si[b + _ERROR] if src == _ERROR_CODE else status if src == _STATUS
+                         else si[b + _DMODE] if src == _MODE else counts[i] if src == _POSITION
+                         else speed[i] if src == _VELOCITY else units)
+                for byte in range(size):
+                    data[at] = (value >> (8 * byte)) & 0xFF
+                    at += 1
+            out[2 * frames], out[2 * frames + 1] = si[b + _TPDO_COB], at - 8 * frames
+            frames += 1
+        if si[b + _PRODUCER_MS] and now_us >= si[b + _HB_NEXT]:
+            out[2 * frames], out[2 * frames + 1] = si[b + _HB_COB], 1
+            data[8 * frames] = si[b + _NMT_STATE]
+            si[b + _HB_NEXT] = now_us + si[b + _PRODUCER_MS] * 1000
+            frames += 1
+    for j in range(1, frames):    # lowest id first, stable (Emulator._send_all's sort)
+        m = j
+        while m > 0 and out[2 * (m - 1)] > out[2 * m]:
+            for f in range(2):
+                out[2 * m + f], out[2 * (m - 1) + f] = out[2 * (m - 1) + f], out[2 * m + f]
+            for f in range(8):
+                data[8 * m + f], data[8 * (m - 1) + f] = data[8 * (m - 1) + f], data[8 * m + f]
+            m -= 1
+    for j in range(frames):
+        size = out[2 * j + 1]
+        bus_t += sf[_FRAME_S + size]
+        bits += si[_FRAME_BITS + size]
+        stamps[j] = bus_t
+    return frames, bits, bus_t, load, t0 + n * h
