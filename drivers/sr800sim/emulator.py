@@ -214,7 +214,8 @@ class Emulator:
         if not steady.active and not steady.enter(self.faults.next_cycle_fault_us()):
             return False
         k = self.k + 1
-        sent, bits, bus_t, bus_load, plant_t = steady.sync(k, self._bus_t, self._load.bits, sync_len)
+        sent, bits, bus_t, bus_load, plant_t, stamps, frames = steady.sync(k, self._bus_t, self._load.bits,
+                                                                             sync_len)
         if sent < 0:
             steady.leave()
             return False
@@ -224,9 +225,9 @@ class Emulator:
         self.k, self._bus_t, self._load.bits, self.bus_load, self.plant.t = k, bus_t, bits, bus_load, plant_t
         d0, d1 = self._drives
         d0._rpdo = d1._rpdo = None
-        outbox = self.outbox
-        for stamp, cob, data in steady.frames(sent):
-            outbox.append(_frame(stamp, cob, data))
+        append, buffer = self.outbox.append, steady.buffer
+        for j in range(sent):
+            append(_frame(stamps[j], frames[2 * j], buffer[8 * j:8 * j + frames[2 * j + 1]]))
         return True
 
     def _on_nmt(self, data: bytes) -> None:

@@ -86,10 +86,8 @@ class SteadyCycle:
         self.active = False
         self.si = np.zeros(_GLOBALS + 2 * _BLOCK, dtype=np.int64)
         self.sf = np.zeros(_FGLOBALS + 2 * _FBLOCK)
-        # ≤ 4 frames a SYNC (two TPDO1, two heartbeats): (id, length), end stamps, 8 data bytes
-        # each, the last in a bytearray whose slices become the frames' data without a copy
-        self.out = np.zeros(8, dtype=np.int64)
-        self.stamps = np.zeros(4)
+        # the data of ≤ 4 frames a SYNC (two TPDO1, two heartbeats), 8 bytes each, in a
+        # bytearray: its slices become the frames' data without another copy
         self.buffer = bytearray(32)
         self.data = np.frombuffer(self.buffer, dtype=np.uint8)
         si, sf = self.si, self.sf
@@ -138,22 +136,19 @@ class SteadyCycle:
             d.limit_active = bool(limit)
             d.torque_nm = float(self.sf[_FGLOBALS + i * _FBLOCK + _TORQUE_NM])
 
-    def sync(self, k: int, bus_t: float, bits: int, sync_len: int) -> tuple[int, int, float, float, float]:
-        """SYNC k in the arrays: (frames sent, -1 if this cycle is not steady; the bus-load bits,
-        the wire's cursor, the last cycle's bus load, the plant's time). The frames are in
-        `frames(n)`; with -1 nothing has changed."""
+    def sync(self, k: int, bus_t: float, bits: int, sync_len: int) -> Steady:
+        """SYNC k in the arrays: frames sent (-1 if this cycle is not steady: then nothing has
+        changed), the bus-load bits, the wire's cursor, the last cycle's bus load, the plant's
+        time, the frames' end stamps and (id, length) pairs, their data 8 bytes apart in `buffer`."""
         d0, d1 = self.drives
         r0, r1 = d0._rpdo, d1._rpdo
         m0, m1 = d0.heartbeat._master_us, d1.heartbeat._master_us
-        return _steady_sync(self.si, self.sf, self.plant.x, self.plant._c, self.plant._dist, self.out,
-                            self.stamps, self.data, k, sync_len, bus_t, self.plant.t, bits,
+        plant = self.plant
+        return _steady_sync(self.si, self.sf, plant.x, plant._c, plant._dist, self.data, k, sync_len, bus_t,
+                            plant.t, bits,
                             -1 if r0 is None else r0[0], 0 if r0 is None else r0[1], -1 if m0 is None else m0,
                             -1 if r1 is None else r1[0], 0 if r1 is None else r1[1], -1 if m1 is None else m1)
 
-    def frames(self, n: int) -> list[tuple[float, int, bytearray]]:
-        """The n frames of the last steady SYNC in wire order: (end stamp, id, data)."""
-        out, stamps, buffer = self.out.tolist(), self.stamps.tolist(), self.buffer
-        return [(stamps[j], out[2 * j], buffer[8 * j:8 * j + out[2 * j + 1]]) for j in range(n)]
 
 
 def _steady(d: Drive) -> bool:
@@ -170,15 +165,19 @@ def _tpdo_layout(d: Drive) -> list[tuple[int, int]]:
     return [(_SOURCES.index(TX_ATTRS[i]), d.tpdo.types[i].size) for i in indices]
 
 
-@kernel("Tuple((i8, i8, f8, f8, f8))(i8[::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], i8[::1], f8[::1], "
-        "u1[::1], i8, i8, f8, f8, i8, i8, i8, i8, i8, i8, i8)")
+Steady = tuple[int, int, float, float, float, tuple[float, ...], tuple[int, ...]]
+
+
+@kernel("Tuple((i8, i8, f8, f8, f8, UniTuple(f8, 4), UniTuple(i8, 8)))(i8[::1], f8[::1], f8[::1], f8[::1], "
+        "f8[:, ::1], u1[::1], i8, i8, f8, f8, i8, i8, i8, i8, i8, i8, i8)")
 def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, c: np.ndarray, dist: np.ndarray,
-                 out: np.ndarray, stamps: np.ndarray, data: np.ndarray, k: int, sync_len: int, bus_t: float,
-                 t0: float, bits: int, cw0: int, tq0: int, m0: int, cw1: int, tq1: int,
-                 m1: int) -> tuple[int, int, float, float, float]:
+                 data: np.ndarray, k: int, sync_len: int, bus_t: float, t0: float, bits: int,
+                 cw0: int, tq0: int, m0: int, cw1: int, tq1: int, m1: int) -> Steady:
     """Emulator._on_sync, _cycle, Drive.on_sync and _send_all for a steady SYNC k (cw < 0: no
     RPDO1 received; m < 0: no master heartbeat heard yet). -1 and nothing changed if it is not."""
-    none = (-1, bits, bus_t, 0.0, t0)
+    stamps = np.zeros(4)
+    out = np.zeros(8, dtype=np.int64)
+    none = (-1, bits, bus_t, 0.0, t0, (0.0, 0.0, 0.0, 0.0), (0, 0, 0, 0, 0, 0, 0, 0))
     period_s = sf[_PERIOD_S]
     now_us = k * si[_PERIOD_US]
     n = si[_SUBSTEPS]
@@ -269,4 +268,5 @@ def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, c: np.ndarray, d
         bus_t += sf[_FRAME_S + size]
         bits += si[_FRAME_BITS + size]
         stamps[j] = bus_t
-    return frames, bits, bus_t, load, t0 + n * h
+    return (frames, bits, bus_t, load, t0 + n * h, (stamps[0], stamps[1], stamps[2], stamps[3]),
+            (out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7]))
