@@ -5,11 +5,13 @@ optionally against another commit, interleaved in one run.
 
 The master's frames of one default lockstep run (DTSMNAC) are recorded once
 (bench_instructions' `recorded_frames`), then replayed into a fresh default `Emulator` per
-run: every `receive()` and the outbox drained after it, timed as a whole, divided by the
-SYNCs. The cases alternate run by run: this tree (compiled steady cycle), this tree with
-HIL_EMULATOR=python, and with --ref the same replay in a worktree of REF (its own kernels,
-built first). Each prints the fingerprint of the frames it sent back (stamps, ids, data):
-the same run gives the same fingerprint, whatever path made it.
+run: every `receive()` and the outbox emptied after it, timed as a whole in CPU time (these
+VMs are shared: wall time counts the other tenants too), divided by the SYNCs; then once
+more, untimed, keeping the replies. The cases alternate run by run: this tree (compiled
+steady cycle), this tree with HIL_EMULATOR=python, and with --ref the same replay in a
+worktree of REF (its own kernels, built first). Each prints the fingerprint of the frames
+it sent back (stamps, ids, data): the same run gives the same fingerprint, whatever path
+made it.
 """
 
 from __future__ import annotations
@@ -38,14 +40,17 @@ from drivers.sr800sim.emulator import Emulator
 frames = [(cob, bytes.fromhex(data)) for cob, data in json.load(open(sys.argv[1]))]
 msgs = [can.Message(arbitration_id=cob, data=data, is_extended_id=False) for cob, data in frames]
 emulator = Emulator(bench_config())
-outbox, receive, out = emulator.outbox, emulator.receive, []
-keep = out.append
-t0 = time.perf_counter()
+outbox, receive = emulator.outbox, emulator.receive
+t0 = time.process_time()
 for msg in msgs:
     receive(msg)
-    while outbox:
-        keep(outbox.popleft())
-seconds = time.perf_counter() - t0
+    outbox.clear()
+seconds = time.process_time() - t0
+emulator, out = Emulator(bench_config()), []   # again, untimed, keeping what it sends
+for msg in msgs:
+    emulator.receive(msg)
+    out.extend(emulator.outbox)
+    emulator.outbox.clear()
 digest = hashlib.sha1(repr([(m.timestamp, m.arbitration_id, bytes(m.data)) for m in out]).encode())
 print(seconds / emulator.stats["syncs"] * 1e6, digest.hexdigest()[:16])
 """
