@@ -51,8 +51,8 @@ _SOURCES = ("emcy.error_code", "statusword", "mode", "position", "velocity", "to
 _ERROR_CODE, _STATUS, _MODE, _POSITION, _VELOCITY, _TORQUE_ACTUAL = range(6)
 
 # The int array: globals, then one block per drive.
-_PERIOD_US, _UNTIL_US, _SUBSTEPS = range(3)
-_FRAME_BITS = 3                       # FRAME_BITS[0..8]
+_PERIOD_US, _UNTIL_US, _SUBSTEPS, _DIST_ROWS = range(4)
+_FRAME_BITS = 4                       # FRAME_BITS[0..8]
 _GLOBALS = _FRAME_BITS + 9
 # per drive: the state it owns while active (written back by leave), then constants
 _DRIVE_STATE = ("now_us", "position", "velocity", "target_torque", "torque_actual", "limit_active",
@@ -62,12 +62,16 @@ _DRIVE_STATE = ("now_us", "position", "velocity", "target_torque", "torque_actua
  _ERROR, _ZERO, _DIRECTION, _TPDO_N) = range(23)
 _LAYOUT = 23                          # 8 × (source, bytes)
 _BLOCK = _LAYOUT + 16
-# The float array: globals, then per drive.
+# The float array: globals, a copy of the plant's constants (its payload changes only on the
+# Python path), per drive, then the plant's disturbance rows (fewer arrays: each costs the
+# call an unboxing).
 _PERIOD_S, _BITRATE, _EVENT_AT = range(3)
 _FRAME_S = 3                          # frame_time_s(0..8)
-_FGLOBALS = _FRAME_S + 9
+_PLANT_C = _FRAME_S + 9               # SR800Plant._c
+_FGLOBALS = _PLANT_C + 12
 _TORQUE_NM, _NM_PER_UNIT, _RAD_PER_COUNT, _VEL_FACTOR = range(4)
 _FBLOCK = 4
+_DIST = _FGLOBALS + 2 * _FBLOCK       # SR800Plant._dist, row after row
 _NO_LIMIT = np.iinfo(np.int64).max
 
 
@@ -85,17 +89,18 @@ class SteadyCycle:
         self.plant = plant
         self.active = False
         self.si = np.zeros(_GLOBALS + 2 * _BLOCK, dtype=np.int64)
-        self.sf = np.zeros(_FGLOBALS + 2 * _FBLOCK)
+        self.sf = np.zeros(_DIST + plant._dist.size)
         # the data of ≤ 4 frames a SYNC (two TPDO1, two heartbeats), 8 bytes each, in a
         # bytearray: its slices become the frames' data without another copy
         self.buffer = bytearray(32)
         self.data = np.frombuffer(self.buffer, dtype=np.uint8)
         si, sf = self.si, self.sf
         si[_PERIOD_US] = round(period_s * 1e6)
-        si[_SUBSTEPS] = plant.substeps
+        si[_SUBSTEPS], si[_DIST_ROWS] = plant.substeps, plant._dist.shape[0]
         si[_FRAME_BITS:_FRAME_BITS + 9] = FRAME_BITS
         sf[_PERIOD_S], sf[_BITRATE] = period_s, bitrate
         sf[_FRAME_S:_FRAME_S + 9] = frame_s
+        sf[_DIST:] = plant._dist.ravel()
         for i, d in enumerate(drives):
             sc = d.settings.scaling
             b, fb = _GLOBALS + i * _BLOCK, _FGLOBALS + i * _FBLOCK
@@ -111,6 +116,7 @@ class SteadyCycle:
         si, sf = self.si, self.sf
         si[_UNTIL_US] = _NO_LIMIT if until_us is None else until_us
         sf[_EVENT_AT] = self.plant.next_event_s()
+        sf[_PLANT_C:_PLANT_C + 12] = self.plant._c
         for i, d in enumerate(self.drives):
             b, fb = _GLOBALS + i * _BLOCK, _FGLOBALS + i * _FBLOCK
             hb = d.heartbeat
@@ -144,8 +150,7 @@ class SteadyCycle:
         r0, r1 = d0._rpdo, d1._rpdo
         m0, m1 = d0.heartbeat._master_us, d1.heartbeat._master_us
         plant = self.plant
-        return _steady_sync(self.si, self.sf, plant.x, plant._c, plant._dist, self.data, k, sync_len, bus_t,
-                            plant.t, bits,
+        return _steady_sync(self.si, self.sf, plant.x, self.data, k, sync_len, bus_t, plant.t, bits,
                             -1 if r0 is None else r0[0], 0 if r0 is None else r0[1], -1 if m0 is None else m0,
                             -1 if r1 is None else r1[0], 0 if r1 is None else r1[1], -1 if m1 is None else m1)
 
@@ -168,11 +173,11 @@ def _tpdo_layout(d: Drive) -> list[tuple[int, int]]:
 Steady = tuple[int, int, float, float, float, tuple[float, ...], tuple[int, ...]]
 
 
-@kernel("Tuple((i8, i8, f8, f8, f8, UniTuple(f8, 4), UniTuple(i8, 8)))(i8[::1], f8[::1], f8[::1], f8[::1], "
-        "f8[:, ::1], u1[::1], i8, i8, f8, f8, i8, i8, i8, i8, i8, i8, i8)")
-def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, c: np.ndarray, dist: np.ndarray,
-                 data: np.ndarray, k: int, sync_len: int, bus_t: float, t0: float, bits: int,
-                 cw0: int, tq0: int, m0: int, cw1: int, tq1: int, m1: int) -> Steady:
+@kernel("Tuple((i8, i8, f8, f8, f8, UniTuple(f8, 4), UniTuple(i8, 8)))(i8[::1], f8[::1], f8[::1], u1[::1], "
+        "i8, i8, f8, f8, i8, i8, i8, i8, i8, i8, i8)")
+def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, data: np.ndarray, k: int, sync_len: int,
+                 bus_t: float, t0: float, bits: int, cw0: int, tq0: int, m0: int, cw1: int, tq1: int,
+                 m1: int) -> Steady:
     """Emulator._on_sync, _cycle, Drive.on_sync and _send_all for a steady SYNC k (cw < 0: no
     RPDO1 received; m < 0: no master heartbeat heard yet). -1 and nothing changed if it is not."""
     stamps = np.zeros(4)
@@ -194,7 +199,9 @@ def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, c: np.ndarray, d
         if master >= 0 and now_us - master > si[b + _CONSUMER_MS] * 1000:
             return none           # the master's heartbeat lost
     x0, x1, x2, x3 = x[0], x[1], x[2], x[3]
-    _substeps(x, c, dist, sf[_FGLOBALS + _TORQUE_NM], sf[_FGLOBALS + _FBLOCK + _TORQUE_NM], t0, h, 0, n)
+    dist = sf[_DIST:_DIST + 6 * si[_DIST_ROWS]].reshape(si[_DIST_ROWS], 6)
+    tau1, tau2 = sf[_FGLOBALS + _TORQUE_NM], sf[_FGLOBALS + _FBLOCK + _TORQUE_NM]
+    _substeps(x, sf[_PLANT_C:_PLANT_C + 12], dist, tau1, tau2, t0, h, 0, n)
     counts = np.empty(2, dtype=np.int64)
     speed = np.empty(2, dtype=np.int64)
     for i in range(2):
