@@ -31,6 +31,11 @@ each wait of the master lets that much robot time pass. So a delay past the wind
 as late frames, one past the period as stale or missing ones and, past the timeouts, as a
 trip; a delay past the start-up's timeouts fails the start-up.
 
+Steady SYNCs. With both drives operation enabled and nothing due (no state change, fault,
+SDO, NMT or plant event), a SYNC is one compiled call (steady.py): the same arithmetic in the
+same order, so the same frames; everything else, and every run with a fault that draws at
+random, is the code below. HIL_EMULATOR=python keeps every SYNC on it.
+
 Standalone processes call `supervise_wallclock(now_s)`: while SYNCs keep coming nothing
 changes; once the master has sent none for `free_run_after_s` of wall time, the drives'
 clock follows the wall clock (ticks without SYNC), so heartbeat supervision and the RPDO
