@@ -236,3 +236,25 @@ def test_any_master_gives_the_same_frames_on_both_paths(actions):
 
     with pytest.MonkeyPatch.context() as monkeypatch:
         same_both_ways(design_mapped(), [cycles(5), play, cycles(5)], monkeypatch, compiled_at_least=5)
+
+
+def test_a_drive_held_across_syncs_reads_what_the_python_path_shows(monkeypatch):
+    """Its time, encoder latch, torques and statusword are written back after every SYNC."""
+    held = []
+    for python_path in (False, True):
+        if python_path:
+            monkeypatch.setenv(steady.ENV, "python")
+        else:
+            monkeypatch.delenv(steady.ENV, raising=False)
+        emu = Emulator(design_mapped())
+        ready(emu)
+        drives, seen = emu.drives, []
+        for k in range(60):
+            emu.receive(SYNC)
+            seen.append([(d.now_us, d.position, d.velocity, d.target_torque, d.torque_actual, d.torque_nm,
+                          d.statusword) for d in drives])
+            rpdos(emu, cia402.CW_ENABLE_OPERATION, (3000 if k % 9 == 0 else 40 * k, -25 * k))
+            emu.receive(HEARTBEAT)
+        held.append(seen)
+    assert held[0] == held[1]
+    assert any(sw & 0x0800 for row in held[0] for *_, sw in row)   # the limit bit: 3000 > 2500 ‰

@@ -228,8 +228,6 @@ class Emulator:
         stats["syncs"] += 1
         stats["tx"] += sent
         self.k, self._bus_t, self._load.bits, self.bus_load, self.plant.t = k, bus_t, bits, bus_load, plant_t
-        d0, d1 = self._drives
-        d0._rpdo = d1._rpdo = None
         append, buffer = self.outbox.append, steady.buffer
         for j in range(sent):
             append(_frame(stamps[j], frames[2 * j], buffer[8 * j:8 * j + frames[2 * j + 1]]))

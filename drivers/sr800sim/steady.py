@@ -10,12 +10,14 @@ change or gripper event due. The kernel checks all of those first and, if any ap
 nothing and answers -1: the Python path then runs that cycle from the same state.
 
 Who owns what. While the steady cycle runs (`active`), the drives' cyclic values (the ones in
-`_DRIVE_STATE`: time, encoder latch, target and actual torque, the limit bit, the RPDO loss
-count, the TPDO and heartbeat countdowns) live in the arrays; `leave()` writes them back, and
-the emulator calls it before anything of the Python path reads or changes a drive (NMT, SDO,
-its own cycle, `report()`, `Emulator.drives`). Everything else stays the Python objects' own
-and is read per SYNC (the received RPDO1, when the master's heartbeat was last heard, the
-plant's state and time): RPDO and heartbeat reception are unchanged.
+`_DRIVE_STATE`) are worked on in the arrays. What anyone may read of a drive (its time,
+encoder latch, target and actual torque, the limit bit, the torque in N·m) is written back to
+it after every SYNC, so a drive held across SYNCs reads what the Python path would show; its
+countdowns (RPDO loss count, TPDO and heartbeat) stay in the arrays, and `leave()` writes
+them back before anything of the Python path reads or changes a drive (NMT, SDO, its own
+cycle, `report()`, `Emulator.drives`). Everything else stays the Python objects' own and is
+read per SYNC (the received RPDO1, when the master's heartbeat was last heard, the plant's
+state and time): RPDO and heartbeat reception are unchanged.
 
 `HIL_EMULATOR=python` switches the compiled cycle off: the same run on the Python path alone,
 frame for frame the same (tests/test_steady_cycle.py compares the two), the debugging tool
@@ -87,6 +89,7 @@ class SteadyCycle:
                  frame_s: tuple[float, ...], bitrate: float, velocity_factor: tuple[float, float]) -> None:
         self.drives = drives
         self.plant = plant
+        self.period_us = round(period_s * 1e6)
         self.active = False
         self.si = np.zeros(_GLOBALS + 2 * _BLOCK, dtype=np.int64)
         self.sf = np.zeros(_DIST + plant._dist.size)
@@ -150,9 +153,20 @@ class SteadyCycle:
         r0, r1 = d0._rpdo, d1._rpdo
         m0, m1 = d0.heartbeat._master_us, d1.heartbeat._master_us
         plant = self.plant
-        return _steady_sync(self.si, self.sf, plant.x, self.data, k, sync_len, bus_t, plant.t, bits,
-                            -1 if r0 is None else r0[0], 0 if r0 is None else r0[1], -1 if m0 is None else m0,
-                            -1 if r1 is None else r1[0], 0 if r1 is None else r1[1], -1 if m1 is None else m1)
+        sent, bits, bus_t, load, t, stamps, frames, (p0, v0, u0, l0, p1, v1, u1, l1), (n0, n1) = _steady_sync(
+            self.si, self.sf, plant.x, self.data, k, sync_len, bus_t, plant.t, bits,
+            -1 if r0 is None else r0[0], 0 if r0 is None else r0[1], -1 if m0 is None else m0,
+            -1 if r1 is None else r1[0], 0 if r1 is None else r1[1], -1 if m1 is None else m1)
+        if sent >= 0:   # what anyone may read of a drive, current after every SYNC
+            d0.now_us = d1.now_us = k * self.period_us
+            d0.position, d0.velocity, d0.torque_actual, d0.torque_nm = p0, v0, u0, n0
+            d1.position, d1.velocity, d1.torque_actual, d1.torque_nm = p1, v1, u1, n1
+            d0.limit_active, d1.limit_active = l0 != 0, l1 != 0
+            if r0 is not None:
+                d0.target_torque, d0._rpdo = r0[1], None
+            if r1 is not None:
+                d1.target_torque, d1._rpdo = r1[1], None
+        return sent, bits, bus_t, load, t, stamps, frames
 
 
 
@@ -173,16 +187,17 @@ def _tpdo_layout(d: Drive) -> list[tuple[int, int]]:
 Steady = tuple[int, int, float, float, float, tuple[float, ...], tuple[int, ...]]
 
 
-@kernel("Tuple((i8, i8, f8, f8, f8, UniTuple(f8, 4), UniTuple(i8, 8)))(i8[::1], f8[::1], f8[::1], u1[::1], "
-        "i8, i8, f8, f8, i8, i8, i8, i8, i8, i8, i8)")
+@kernel("Tuple((i8, i8, f8, f8, f8, UniTuple(f8, 4), UniTuple(i8, 8), UniTuple(i8, 8), UniTuple(f8, 2)))"
+        "(i8[::1], f8[::1], f8[::1], u1[::1], i8, i8, f8, f8, i8, i8, i8, i8, i8, i8, i8)")
 def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, data: np.ndarray, k: int, sync_len: int,
                  bus_t: float, t0: float, bits: int, cw0: int, tq0: int, m0: int, cw1: int, tq1: int,
-                 m1: int) -> Steady:
+                 m1: int) -> tuple:
     """Emulator._on_sync, _cycle, Drive.on_sync and _send_all for a steady SYNC k (cw < 0: no
     RPDO1 received; m < 0: no master heartbeat heard yet). -1 and nothing changed if it is not."""
     stamps = np.zeros(4)
     out = np.zeros(8, dtype=np.int64)
-    none = (-1, bits, bus_t, 0.0, t0, (0.0, 0.0, 0.0, 0.0), (0, 0, 0, 0, 0, 0, 0, 0))
+    eight = (0, 0, 0, 0, 0, 0, 0, 0)
+    none = (-1, bits, bus_t, 0.0, t0, (0.0, 0.0, 0.0, 0.0), eight, eight, (0.0, 0.0))
     period_s = sf[_PERIOD_S]
     now_us = k * si[_PERIOD_US]
     n = si[_SUBSTEPS]
@@ -275,5 +290,9 @@ def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, data: np.ndarray
         bus_t += sf[_FRAME_S + size]
         bits += si[_FRAME_BITS + size]
         stamps[j] = bus_t
+    b0, b1 = _GLOBALS, _GLOBALS + _BLOCK
     return (frames, bits, bus_t, load, t0 + n * h, (stamps[0], stamps[1], stamps[2], stamps[3]),
-            (out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7]))
+            (out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7]),
+            (si[b0 + _POS], si[b0 + _VEL], si[b0 + _TQ_ACT], si[b0 + _LIMIT],
+             si[b1 + _POS], si[b1 + _VEL], si[b1 + _TQ_ACT], si[b1 + _LIMIT]),
+            (sf[_FGLOBALS + _TORQUE_NM], sf[_FGLOBALS + _FBLOCK + _TORQUE_NM]))
