@@ -176,12 +176,10 @@ class DriveLink:
     def send_sync(self) -> bool:
         """Start one cycle. Frames already queued are drained first (late ones are counted
         and flag their drive as late for this cycle)."""
-        for d in self.drives:
-            d.late = False
+        for d in self.drives:  # a late frame drain() finds leaves its drive late, not fresh
+            d.late = d.fresh = False
         self.drain()
         self.cycle_bits = 0
-        for d in self.drives:
-            d.fresh = False
         if self.sync_counter_on:
             self.sync_counter = protocol.next_sync_counter(self.sync_counter)
             self.sync_msg.data[0] = self.sync_counter

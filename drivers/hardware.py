@@ -59,6 +59,7 @@ class JointState:
     def __init__(self, nodes: tuple[int, int]) -> None:
         self.nodes = nodes
         self.q = np.zeros(2)                    # rad: the last accepted sample per joint
+        self.q_floats = [0.0, 0.0]              # q as plain floats: the checks and the record read these
         self.dq = [0.0, 0.0]                    # rad/s between the last two accepted samples
         self.torque = [0.0, 0.0]                # N·m: torque actual of the last accepted frame
         self.kind = np.zeros(2, dtype=np.int64)  # FRESH .. REJECTED, this cycle
@@ -72,6 +73,7 @@ class JointState:
         self.bus_down: str | None = None        # why the bus cannot be used any more (gone, closed)
         self.emcy: tuple[int, int, int] | None = None  # (node, code, register) of an error EMCY
         self.tau_sent = np.zeros(2)             # N·m: the torque last written, as quantised
+        self.sent_floats = [0.0, 0.0]           # tau_sent as plain floats
         self.bus_bits = 0                       # bits on the wire since this cycle's SYNC
         self.received_ns = 0                    # perf_counter_ns once the cycle's frames were in
         self.glitches = 0                       # rejected samples since the start pose
@@ -122,9 +124,12 @@ class JointHardware:
         self._holding = CW_SHUTDOWN  # the controlword of every torque frame; set by activate
         self.holding_state = Cia402State.OPERATION_ENABLED  # what an active drive reports
         self.inv_period = 1.0 / self.period
-        self._load_per_bit = 1.0 / (bitrate_bps * self.period)  # one bit time's share of a period
-        self._q = [0.0, 0.0]     # state.q as plain floats: the gate's arithmetic stays cheap
+        self.load_per_bit = 1.0 / (bitrate_bps * self.period)  # one bit time's share of a period
         self._since = [0, 0]     # periods since the last accepted sample
+        # Per joint, what read() and write() convert with: JointScaling's own factors, read
+        # once (its counts_to_rad, units_to_nm and nm_to_units, evaluated inline per frame).
+        self._factors = tuple((sc.direction, sc.zero_offset_counts, sc.rad_per_count, sc.nm_per_unit)
+                              for sc in self.scaling)
 
     @property
     def counters(self) -> Counters:
@@ -135,7 +140,7 @@ class JointHardware:
     def bus_load(self) -> float:
         """The share of this cycle's period the wire was busy so far (every frame since its
         SYNC, at its worst-case stuffed length: drivers.bustiming)."""
-        return self.state.bus_bits * self._load_per_bit
+        return self.state.bus_bits * self.load_per_bit
 
     def robot_time(self) -> float:
         """The plant's clock: one period per SYNC on an emulated plant, else the wall clock."""
@@ -201,7 +206,7 @@ class JointHardware:
     def _start_from(self, q0: float, q1: float) -> None:
         st = self.state
         st.q[0], st.q[1] = q0, q1
-        self._q[:] = (q0, q1)
+        st.q_floats[:] = (q0, q1)
         st.dq[:] = (0.0, 0.0)
         self._since[:] = (0, 0)
         st.missed[:] = (0, 0)
@@ -216,6 +221,7 @@ class JointHardware:
         """Zero torque applied (one SYNC after it was sent, still in the holding state), drives
         disabled, NMT pre-operational."""
         self.state.tau_sent[:] = 0.0
+        self.state.sent_floats[:] = (0.0, 0.0)
         shut_down(self.link, self._idle, self._holding)
 
     def _idle(self, controlword: int) -> None:
@@ -249,28 +255,32 @@ class JointHardware:
         link.collect(self.recv_timeout)
         st = self.state
         st.received_ns = time.perf_counter_ns()
-        gate, scaling, inv_period = self.gate, self.scaling, self.inv_period
-        q, q_float, dq, torque = st.q, self._q, st.dq, st.torque
+        plausible, inv_period = self.gate.plausible, self.inv_period
+        q, q_float, dq, torque = st.q, st.q_floats, st.dq, st.torque
         missed, since, fresh = st.missed, self._since, st.fresh
         kind, age, drive_state, statusword = st.kind, st.age, st.drive_state, st.statusword
-        for j, d in enumerate(link.drives):
+        j = 0
+        for d in link.drives:
             periods = since[j] + gap
             if d.fresh:
-                sc = scaling[j]
-                qn = sc.counts_to_rad(d.position)
-                state = STATE_OF_BITS[d.statusword & STATE_BITS]  # UNKNOWN (0) is garbage
-                if state and gate.plausible(j, qn, q_float[j], dq[j], periods):
+                direction, offset, rad_per_count, nm_per_unit = self._factors[j]
+                qn = direction * (d.position - offset) * rad_per_count  # JointScaling.counts_to_rad
+                sw = d.statusword
+                state = STATE_OF_BITS[sw & STATE_BITS]  # UNKNOWN (0) is garbage
+                if state and plausible(j, qn, q_float[j], dq[j], periods):
                     dq[j] = (qn - q_float[j]) * inv_period / periods
                     q_float[j] = qn
                     q[j] = qn
                     drive_state[j] = state
-                    statusword[j] = d.statusword
-                    torque[j] = sc.units_to_nm(d.torque)
-                    fresh[j] = True
+                    statusword[j] = sw
+                    torque[j] = direction * d.torque * nm_per_unit  # JointScaling.units_to_nm
                     missed[j] = 0
                     since[j] = 0
-                    kind[j] = FRESH
-                    age[j] = 0
+                    if not fresh[j]:  # kind and age are FRESH and 0 already after a fresh sample
+                        fresh[j] = True
+                        kind[j] = FRESH
+                        age[j] = 0
+                    j += 1
                     continue
                 st.glitches += 1
                 kind[j] = REJECTED
@@ -282,6 +292,7 @@ class JointHardware:
                 missed[j] += 1
             since[j] = periods
             age[j] = periods
+            j += 1
         st.bus_off = link.bus_off
         st.bus_down = link.bus_down
         if link.new_emcy:
@@ -308,9 +319,15 @@ class JointHardware:
         sc0, sc1 = self.scaling
         u0 = sc0.nm_to_units(tau0_nm)
         u1 = sc1.nm_to_units(tau1_nm)
-        sent = self.state.tau_sent
-        sent[0] = sc0.units_to_nm(u0)
-        sent[1] = sc1.units_to_nm(u1)
+        st = self.state
+        (dir0, _, _, nm0), (dir1, _, _, nm1) = self._factors
+        c0 = dir0 * u0 * nm0  # JointScaling.units_to_nm
+        c1 = dir1 * u1 * nm1
+        st.sent_floats[0] = c0
+        st.sent_floats[1] = c1
+        sent = st.tau_sent
+        sent[0] = c0
+        sent[1] = c1
         link = self.link
         link.send_torques(self._holding, u0, u1)
-        self.state.bus_bits = link.cycle_bits
+        st.bus_bits = link.cycle_bits

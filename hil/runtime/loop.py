@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,9 +128,8 @@ class ControlLoop:
         self.xy_ref = np.zeros(2)
         self.rec_buf = bytearray(RECORD_SIZE)
         self.rec = np.frombuffer(self.rec_buf, dtype=CYCLE_DTYPE).reshape(())
-        self.pack_into = RECORD_STRUCT.pack_into
-        self.prev_t0 = 0
         self.next_k = 0  # the k after the last record written: the stop ramp's first
+        self._record = self._recorder()
 
     # --- the control loop ----------------------------------------------------------------
 
@@ -167,7 +167,8 @@ class ControlLoop:
         state = hardware.state
         q, q_ref, q_ref_next = self.q, self.q_ref, self.q_ref_next
         xy_ref, tau_sent = self.xy_ref, self.tau_sent
-        dq, missed = state.dq, state.missed
+        q_floats, sent_floats = state.q_floats, state.sent_floats
+        check_sensed = safety.check_sensed
         samples = self.samples
         period = self.period
         torque_off = self.torque_off
@@ -178,6 +179,7 @@ class ControlLoop:
         has_weights = controller.weights() is not None
         perf_ns = time.perf_counter_ns
         sense, actuate, record = self._sense, self._actuate, self._record
+        shape = shaper.shape
         controller.reset(q)  # q is the settled start pose (JointHardware.settle_pose)
         safety.reset_control()
         reference.start(q)
@@ -195,14 +197,10 @@ class ControlLoop:
                 break
             jitter_ns, t_mono, t0, t_rx = sense(k % heartbeat_every == 0, gap)
             t = k * period
-            # The checks take plain floats: one conversion each, cheaper than numpy scalars
-            q0, q1 = q.tolist()
-            sent0, sent1 = tau_sent.tolist()
-            trip = (
-                safety.check_joint(0, q0, dq[0], missed[0])
-                or safety.check_joint(1, q1, dq[1], missed[1])
-                or safety.check_drives(state, want_state)
-            )
+            # The checks take plain floats: the hardware keeps q and the torque in force as such too
+            q0, q1 = q_floats
+            sent0, sent1 = sent_floats
+            trip = check_sensed(q0, q1, state, want_state)
             if trip is None:
                 approaching = reference.fill(k, q_ref, q_ref_next, xy_ref)
                 tau0, tau1 = controller.step(q, q_ref, q_ref_next, tau_sent, samples).tolist()
@@ -216,8 +214,8 @@ class ControlLoop:
             if torque_off:
                 out0 = out1 = 0.0
             else:
-                out0 = shaper.shape(tau0, sent0, 0)
-                out1 = shaper.shape(tau1, sent1, 1)
+                out0 = shape(tau0, sent0, 0)
+                out1 = shape(tau1, sent1, 1)
             t_tx = actuate(out0, out1)
             overrun = pacer.finish()
             gap = 1 if sync_clock else 1 + overrun
@@ -267,34 +265,47 @@ class ControlLoop:
         self.stats.glitches = state.glitches
         self.stats.missed_frames = state.missed_frames
 
-    def _record(self, t: float, k: int, t_mono: int, jitter_ns: int, t_rx: int, t_tx: int, t0: int,
-                tau0: float, tau1: float, overrun: int, flags: int) -> None:
-        """Pack this cycle into the preallocated record and hand it to the logger."""
-        q0, q1 = self.q.tolist()  # one conversion each: cheaper than indexing numpy per element
-        r0, r1 = self.q_ref.tolist()
-        c0, c1 = self.tau_sent.tolist()
-        x_ref, y_ref = self.xy_ref.tolist()
-        s0, s1 = self.controller.s.tolist()
-        kind0, kind1 = self.samples.kind.tolist()
+    def _recorder(self) -> Callable[..., None]:
+        """record(t, k, t_mono, jitter_ns, t_rx, t_tx, t0, tau0, tau1, overrun, flags): pack
+        this cycle into the preallocated record and hand it to the logger. Made once with
+        everything it reads bound (the hardware's arrays and plain floats, the controller,
+        the struct): it runs every cycle, and each attribute looked up costs the cycle."""
         state = self.hardware.state
-        sw, missed, torque = state.statusword, state.missed, state.torque
-        x, y = forward(q0, q1, self.l1, self.l2)
-        sync_to_sync_ns = t0 - self.prev_t0 if self.prev_t0 else 0
-        self.prev_t0 = t0
-        self.pack_into(
-            self.rec_buf, 0,
-            t, q0, q1, r0, r1, q0 - r0, q1 - r1, s0, s1, tau0, tau1, c0, c1,
-            torque[0], torque[1],
-            x, y, x_ref, y_ref, *self.controller.internals.tolist(),
-            k, t_mono,
-            jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, sync_to_sync_ns * 1e-3,
-            self.hardware.bus_load,
-            missed[0], missed[1], sw[0], sw[1], overrun if overrun < U16_MAX else U16_MAX, flags,
-            kind0 | (kind1 << 2),
-        )
-        self.next_k = k + 1
-        if not self.logger.record(self.rec):
-            self.stats.dropped_records += 1
+        q_floats, sent_floats, q_ref, xy_ref = state.q_floats, state.sent_floats, self.q_ref, self.xy_ref
+        sw, missed, torque, kind = state.statusword, state.missed, state.torque, self.samples.kind
+        controller, logger, stats = self.controller, self.logger, self.stats
+        load_per_bit = self.hardware.load_per_bit
+        pack_into, buf, rec = RECORD_STRUCT.pack_into, self.rec_buf, self.rec
+        l1, l2 = self.l1, self.l2
+        prev_t0 = 0
+
+        def record(t: float, k: int, t_mono: int, jitter_ns: int, t_rx: int, t_tx: int, t0: int,
+                   tau0: float, tau1: float, overrun: int, flags: int) -> None:
+            nonlocal prev_t0
+            q0, q1 = q_floats
+            r0, r1 = q_ref.tolist()  # one conversion each: cheaper than indexing numpy per element
+            x_ref, y_ref = xy_ref.tolist()
+            s0, s1 = controller.s.tolist()
+            kind0, kind1 = kind.tolist()
+            x, y = forward(q0, q1, l1, l2)
+            sync_to_sync_ns = t0 - prev_t0 if prev_t0 else 0
+            prev_t0 = t0
+            pack_into(
+                buf, 0,
+                t, q0, q1, r0, r1, q0 - r0, q1 - r1, s0, s1, tau0, tau1, sent_floats[0], sent_floats[1],
+                torque[0], torque[1],
+                x, y, x_ref, y_ref, *controller.internals.tolist(),
+                k, t_mono,
+                jitter_ns * 1e-3, (t_tx - t_rx) * 1e-3, (t_tx - t0) * 1e-3, sync_to_sync_ns * 1e-3,
+                state.bus_bits * load_per_bit,
+                missed[0], missed[1], sw[0], sw[1], overrun if overrun < U16_MAX else U16_MAX, flags,
+                kind0 | (kind1 << 2),
+            )
+            self.next_k = k + 1
+            if not logger.record(rec):
+                stats.dropped_records += 1
+
+        return record
 
     # --- safe stop -----------------------------------------------------------------------
 
@@ -303,7 +314,7 @@ class ControlLoop:
         these cycles is logged, flagged as stopping. A signal during the ramp cuts it short:
         zero at once (returns that signal, else None). A log lost here is already said by
         the logger (its `lost`); the ramp goes on."""
-        start0, start1 = float(self.tau_sent[0]), float(self.tau_sent[1])
+        start0, start1 = self.hardware.state.sent_floats
         flags = FLAG_STOPPING | (FLAG_TORQUE_OFF if self.torque_off else 0)
         k = self.next_k
         self.stop_signal = None  # the signal that ended control (if any) is in stats.signal

@@ -205,6 +205,22 @@ class SafetyMonitor:
                 )
         return None
 
+    def check_sensed(self, q0: float, q1: float, hw: JointState, wanted: Cia402State) -> Trip | None:
+        """check_joint of both joints, then check_drives: what the cycle's read says, in one
+        call. The steady cycle is only the comparisons, all of them passing; where any fails
+        (or is NaN) the checks above run in their order and name the trip."""
+        missed, dq, low, high, speed = hw.missed, hw.dq, self.low, self.high, self.speed
+        state, fresh, age, timeout = hw.drive_state, hw.fresh, hw.heartbeat_age, self.heartbeat_timeout
+        if (missed[0] < self.missed_trip and missed[1] < self.missed_trip
+                and low[0] <= q0 <= high[0] and low[1] <= q1 <= high[1]
+                and abs(dq[0]) <= speed[0] and abs(dq[1]) <= speed[1]
+                and hw.bus_down is None and not hw.bus_off and hw.emcy is None
+                and (state[0] == wanted or not fresh[0]) and (state[1] == wanted or not fresh[1])
+                and age[0] <= timeout and age[1] <= timeout):
+            return None
+        return (self.check_joint(0, q0, dq[0], missed[0]) or self.check_joint(1, q1, dq[1], missed[1])
+                or self.check_drives(hw, wanted))
+
     def check_joint(self, j: int, q: float, dq: float, missed: int) -> Trip | None:
         if missed >= self.missed_trip:
             return Trip(TRIP_ENCODER_TIMEOUT, f"joint {j + 1}: no encoder frame for {missed} cycles")
