@@ -187,11 +187,11 @@ class DriveLink:
         return self._send(self.sync_msg)
 
     def send_torques(self, controlword: int, units0: int, units1: int) -> None:
-        pack = self.pack_rpdo_into
-        pack(self.rpdo_msgs[0].data, controlword, units0)
-        pack(self.rpdo_msgs[1].data, controlword, units1)
-        self._send(self.rpdo_msgs[0])
-        self._send(self.rpdo_msgs[1])
+        pack, (msg0, msg1) = self.pack_rpdo_into, self.rpdo_msgs
+        pack(msg0.data, 0, controlword, units0)
+        pack(msg1.data, 0, controlword, units1)
+        self._send(msg0)
+        self._send(msg1)
 
     def send_heartbeat(self) -> None:
         self._send(self.heartbeat_msg)

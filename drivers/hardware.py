@@ -128,8 +128,8 @@ class JointHardware:
         self._since = [0, 0]     # periods since the last accepted sample
         # Per joint, what read() and write() convert with: JointScaling's own factors, read
         # once (its counts_to_rad, units_to_nm and nm_to_units, evaluated inline per frame).
-        self._factors = tuple((sc.direction, sc.zero_offset_counts, sc.rad_per_count, sc.nm_per_unit)
-                              for sc in self.scaling)
+        self._factors = tuple((sc.direction, sc.zero_offset_counts, sc.rad_per_count, sc.nm_per_unit,
+                               sc.unit_limit) for sc in self.scaling)
 
     @property
     def counters(self) -> Counters:
@@ -263,7 +263,7 @@ class JointHardware:
         for d in link.drives:
             periods = since[j] + gap
             if d.fresh:
-                direction, offset, rad_per_count, nm_per_unit = self._factors[j]
+                direction, offset, rad_per_count, nm_per_unit, _ = self._factors[j]
                 qn = direction * (d.position - offset) * rad_per_count  # JointScaling.counts_to_rad
                 sw = d.statusword
                 state = STATE_OF_BITS[sw & STATE_BITS]  # UNKNOWN (0) is garbage
@@ -316,11 +316,13 @@ class JointHardware:
     def write(self, tau0_nm: float, tau1_nm: float) -> None:
         """The torques (N·m) as whole drive units, out in the torque frames with the holding
         controlword; what was sent, back in N·m, is left in state.tau_sent."""
-        sc0, sc1 = self.scaling
-        u0 = sc0.nm_to_units(tau0_nm)
-        u1 = sc1.nm_to_units(tau1_nm)
+        (dir0, _, _, nm0, limit0), (dir1, _, _, nm1, limit1) = self._factors
+        # JointScaling.nm_to_units inline: NaN never reaches the wire; rounded, saturated
+        u0 = 0 if tau0_nm != tau0_nm else round(dir0 * tau0_nm / nm0)
+        u0 = -limit0 if u0 < -limit0 else (limit0 if u0 > limit0 else u0)
+        u1 = 0 if tau1_nm != tau1_nm else round(dir1 * tau1_nm / nm1)
+        u1 = -limit1 if u1 < -limit1 else (limit1 if u1 > limit1 else u1)
         st = self.state
-        (dir0, _, _, nm0), (dir1, _, _, nm1) = self._factors
         c0 = dir0 * u0 * nm0  # JointScaling.units_to_nm
         c1 = dir1 * u1 * nm1
         st.sent_floats[0] = c0

@@ -188,12 +188,14 @@ class PdoCodec:
     when it configures the drives; per frame it is one struct call, as the fixed layout was).
 
     `unpack(data)` gives (statusword, position, torque actual) of a TPDO1 of `tpdo_length`
-    bytes; `pack_rpdo_into(buffer, controlword, torque)` rewrites an RPDO1 of `rpdo_length`."""
+    bytes; `pack_rpdo_into(buffer, offset, controlword, torque)` rewrites an RPDO1 of
+    `rpdo_length`. In the table's layouts both are the struct's own methods (no Python call
+    around them: the cycle packs and unpacks two frames each)."""
 
     tpdo_length: int
     rpdo_length: int
     unpack: Callable[[bytes], tuple[int, ...]]
-    pack_rpdo_into: Callable[[bytearray, int, int], None]
+    pack_rpdo_into: Callable[[bytearray, int, int, int], None]
 
     @classmethod
     def of(cls, tpdo: Sequence[int] = TPDO1_LAYOUT, rpdo: Sequence[int] = RPDO1_LAYOUT) -> PdoCodec:
@@ -210,13 +212,10 @@ class PdoCodec:
 
             def unpack(data: bytes) -> tuple[int, ...]:
                 return pick(raw_unpack(data))
-        pack_into = r_struct.pack_into
-        if r_where == (0, 1):
-            def pack_rpdo_into(buffer: bytearray, controlword: int, torque: int) -> None:
-                pack_into(buffer, 0, controlword, torque)
-        else:
-            def pack_rpdo_into(buffer: bytearray, controlword: int, torque: int) -> None:
-                pack_into(buffer, 0, torque, controlword)
+        pack_rpdo_into = pack_into = r_struct.pack_into
+        if r_where != (0, 1):
+            def pack_rpdo_into(buffer: bytearray, offset: int, controlword: int, torque: int) -> None:
+                pack_into(buffer, offset, torque, controlword)
         return cls(t_struct.size, r_struct.size, unpack, pack_rpdo_into)
 
 
@@ -338,13 +337,13 @@ class JointScaling:
     rad_per_count: float = field(init=False, repr=False, compare=False)
     nm_per_unit: float = field(init=False, repr=False, compare=False)
     max_torque_nm: float = field(init=False, repr=False, compare=False)
-    _unit_limit: int = field(init=False, repr=False, compare=False)
+    unit_limit: int = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         derived = {
             "rad_per_count": 2.0 * math.pi / (self.counts_per_rev * self.gear_ratio),
             "nm_per_unit": self.rated_torque_nm / 1000.0,
-            "_unit_limit": min(self.max_torque_permille, 0x7FFF),
+            "unit_limit": min(self.max_torque_permille, 0x7FFF),
         }
         derived["max_torque_nm"] = self.max_torque_permille * derived["nm_per_unit"]
         for name, value in derived.items():
@@ -369,7 +368,7 @@ class JointScaling:
         if nm != nm:  # NaN never reaches the wire
             return 0
         units = round(self.direction * nm / self.nm_per_unit)
-        limit = self._unit_limit
+        limit = self.unit_limit
         return -limit if units < -limit else (limit if units > limit else units)
 
     def units_to_nm(self, units: int) -> float:

@@ -182,7 +182,7 @@ def test_a_reordered_mapping_with_an_extra_object_is_decoded_by_its_own_codec() 
     codec = protocol.PdoCodec.of((0x60770010, 0x60640020, 0x60410010), (0x60710010, 0x60400010))
     assert codec.unpack(struct.pack("<hiH", -5, 70000, 0x1237)) == (0x1237, 70000, -5)
     buf = bytearray(4)
-    codec.pack_rpdo_into(buf, 0x000F, -300)
+    codec.pack_rpdo_into(buf, 0, 0x000F, -300)
     assert struct.unpack("<hH", buf) == (-300, 0x000F)
     sets = [
         "protocol.tpdo1_map=[0x60770010, 0x60640020, 0x60410010]",

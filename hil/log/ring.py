@@ -35,7 +35,8 @@ _HEAD, _DROPPED = 0, 1            # u64 indices: the producer's cache line (byte
 _TAIL, _DURABLE = 8, 9            # the consumer's line (bytes 64-127): tail, then 2 durable marks
 
 
-# Ring.packer's put, written out for its arity ({values} = v0, v1, …).
+# Ring.packer's put, written out for its arity ({values} = v0, v1, …) and how it fills the
+# slot at `offset` ({store}: a struct's pack_into, or push's copy of an item's bytes).
 _PUT = """
 def put({values}):
     if not ring.producing:
@@ -44,7 +45,8 @@ def put({values}):
     if head - ring._tail_seen >= capacity and not ring.has_room():  # looks only when full
         ring._ctr[_DROPPED] += 1
         return False
-    pack_into(ring._buf, _HEADER + (head % capacity) * itemsize, {values})
+    offset = _HEADER + (head % capacity) * itemsize
+    {store}
     ring._head = head + 1
     ring._ctr[_HEAD] = head + 1
     return True
@@ -70,9 +72,11 @@ class Ring:
         self._tail_seen = int(self._ctr[_TAIL])
         self.producing = True  # False: every push is refused, uncounted (the consumer is gone)
         # push(item): one element of the ring's dtype (a 0-d array or a scalar of it) copied
-        # into the next slot as bytes; False (and a drop counted) if the ring is full. The
-        # packer itself, not a method around it: one call a record less in the loop.
-        self.push: Callable[[np.ndarray], bool] = self.packer(self._put, 1)
+        # into the next slot as bytes (a memcpy: a third of numpy's element copy); False (and
+        # a drop counted) if the ring is full. A put of its own, not a method around one: the
+        # loop pushes a record every cycle.
+        self.push: Callable[[np.ndarray], bool] = self._put_maker(
+            "v0", "ring._buf[offset : offset + itemsize] = v0", None)
 
     @classmethod
     def create(cls, dtype: np.dtype, capacity: int) -> Ring:
@@ -97,18 +101,20 @@ class Ring:
 
     # -- producer side ------------------------------------------------------------------
 
-    def _put(self, buf: mmap.mmap, offset: int, item: np.ndarray) -> None:
-        buf[offset : offset + self._itemsize] = item  # a memcpy: a third of numpy's element copy
-
     def packer(self, pack_into: Callable[..., None], arity: int) -> Callable[..., bool]:
         """`put(v0, …)` of `arity` values: fills the next slot with `pack_into(buffer, offset,
         v0, …)` (a struct's: cheaper than building a numpy element for a CAN frame) and
         publishes it; False if the ring is full (a drop, counted), closed or no longer
         producing. One call a slot: the loop logs five frames a cycle through one. Made for its
         arity (`_PUT`): a star-call would build a tuple and miss the vectorcall, ~110 ns a slot."""
+        values = ", ".join(f"v{i}" for i in range(arity))
+        return self._put_maker(values, f"pack_into(ring._buf, offset, {values})", pack_into)
+
+    def _put_maker(self, values: str, store: str,
+                   pack_into: Callable[..., None] | None) -> Callable[..., bool]:
         env = {"ring": self, "capacity": self.capacity, "itemsize": self._itemsize,
                "pack_into": pack_into, "_HEADER": _HEADER, "_HEAD": _HEAD, "_DROPPED": _DROPPED}
-        exec(_PUT.format(values=", ".join(f"v{i}" for i in range(arity))), env)
+        exec(_PUT.format(values=values, store=store), env)
         return env["put"]
 
     def has_room(self) -> bool:

@@ -178,8 +178,10 @@ class ControlLoop:
         weights_every = self.weights_every
         has_weights = controller.weights() is not None
         perf_ns = time.perf_counter_ns
-        sense, actuate, record = self._sense, self._actuate, self._record
-        shape = shaper.shape
+        record, shape = self._record, shaper.shape
+        # _sense and _actuate, inline: their collaborators bound once for the whole run
+        wait, finish, read, write = pacer.wait, pacer.finish, hardware.read, hardware.write
+        monotonic_ns = time.monotonic_ns
         controller.reset(q)  # q is the settled start pose (JointHardware.settle_pose)
         safety.reset_control()
         reference.start(q)
@@ -195,7 +197,11 @@ class ControlLoop:
             if self.stop_signal is not None:
                 stats.signal = self.stop_signal
                 break
-            jitter_ns, t_mono, t0, t_rx = sense(k % heartbeat_every == 0, gap)
+            jitter_ns = wait()
+            t_mono = monotonic_ns()
+            t0 = perf_ns()
+            read(gap, k % heartbeat_every == 0)
+            t_rx = state.received_ns
             t = k * period
             # The checks take plain floats: the hardware keeps q and the torque in force as such too
             q0, q1 = q_floats
@@ -216,8 +222,9 @@ class ControlLoop:
             else:
                 out0 = shape(tau0, sent0, 0)
                 out1 = shape(tau1, sent1, 1)
-            t_tx = actuate(out0, out1)
-            overrun = pacer.finish()
+            write(out0, out1)
+            t_tx = perf_ns()
+            overrun = finish()
             gap = 1 if sync_clock else 1 + overrun
             record(t, k, t_mono, jitter_ns, t_rx, t_tx, t0, tau0, tau1, overrun,
                    flag_base | (FLAG_APPROACH if approaching else 0))
