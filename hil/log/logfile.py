@@ -24,6 +24,23 @@ _OPEN = os.O_WRONLY | os.O_NONBLOCK | os.O_CLOEXEC  # non-blocking: a FIFO must 
 MAX_SUFFIX = 1000  # default paths tried in one second before giving up (a runaway loop of runs)
 
 
+_SPECIAL = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a device"),
+            (stat.S_ISBLK, "a device"), (stat.S_ISSOCK, "a socket"))
+
+
+def special_file(path: str | Path) -> str | None:
+    """What `path` is when it exists but is not a regular file ("a FIFO", "a directory", ...),
+    else None: where a file is to be written, opening a FIFO blocks until a reader comes, a
+    device takes the bytes somewhere else, a directory fails only once the work is done."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None  # nothing there (or unreachable, which the write reports)
+    if stat.S_ISREG(mode):
+        return None
+    return next((what for test, what in _SPECIAL if test(mode)), "not a regular file")
+
+
 class LogFile:
     """An open, locked log file that this run owns; `fd` is its descriptor."""
 

@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,7 +39,9 @@ from hil.log.interface import LogLost
 from hil.log.logfile import LogFile
 from hil.log.record import CYCLE_DTYPE
 from hil.log.ring import Ring
-from hil.log.writer import RingWriter
+
+if TYPE_CHECKING:  # the writer (and mcap's) is imported only where a run writes inline
+    from hil.log.writer import RingWriter
 
 CLOSE_TIMEOUT_S = 30.0  # close() waits at most this long for the writer to finish the file
 CHECK_EVERY = 100      # records between two looks at the writer (0.1 s at 1 kHz): cheap and bounded
@@ -334,6 +336,8 @@ class InlineCycleLogger(CycleLogger):
 
     @classmethod
     def begin(cls, rings: dict[str, Ring], job: dict, raw_frames: bool) -> InlineCycleLogger:
+        from hil.log.writer import RingWriter
+
         try:
             writer = RingWriter(job, rings)
         except Exception as err:  # the same one line as a writer process that cannot open the log

@@ -44,7 +44,6 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, Footer, Metadata, Schema
-from mcap.writer import CompressionType, Writer
 from zstandard import ZstdError
 
 from configs.schema import MAX_CHUNK_SIZE
@@ -64,7 +63,10 @@ from hil.log.channels import (
     LogShape,
 )
 
-COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+# The log's compressions by config name (log.compression). mcap's writer is imported only
+# where a log is written (the writer process, `hil recover`): a process that only reads
+# logs, `hil run`'s own among them, goes without its import.
+COMPRESSIONS = ("zstd", "lz4", "none")
 
 
 class LogError(Exception):
@@ -80,23 +82,6 @@ def _meta_strings(d: dict[str, Any]) -> dict[str, str]:
     return {str(k): v if isinstance(v, str) else json.dumps(v, default=str) for k, v in d.items()}
 
 
-_SPECIAL = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a device"),
-            (stat.S_ISBLK, "a device"), (stat.S_ISSOCK, "a socket"))
-
-
-def special_file(path: str | Path) -> str | None:
-    """What `path` is when it exists but is not a regular file ("a FIFO", "a directory", ...),
-    else None: where a file is to be written, opening a FIFO blocks until a reader comes, a
-    device takes the bytes somewhere else, a directory fails only once the work is done."""
-    try:
-        mode = os.stat(path).st_mode
-    except OSError:
-        return None  # nothing there (or unreachable, which the write reports)
-    if stat.S_ISREG(mode):
-        return None
-    return next((what for test, what in _SPECIAL if test(mode)), "not a regular file")
-
-
 class LogWriter:
     """Writes one bridge log; used by the writer process and by `hil recover`.
 
@@ -107,12 +92,14 @@ class LogWriter:
 
     def __init__(self, target: Path | int, compression: str = "zstd", chunk_size: int = 262144,
                  time_origin_ns: int = 0):
+        from mcap.writer import CompressionType, Writer
+
         self.time_origin_ns = time_origin_ns
         self._file = open(target, "wb")  # noqa: SIM115 - closed in finish()
         self.mcap = Writer(
             self._file,
             chunk_size=chunk_size,
-            compression=COMPRESSIONS[compression],
+            compression=CompressionType[compression.upper()],
         )
         self.mcap.start(profile="", library="sr800_hil")
         self.channels: dict[str, int] = {}

@@ -5,7 +5,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from hil.log.mcapio import LogError, special_file
+from hil.log.logfile import special_file
+from hil.log.mcapio import LogError
 
 
 def check_output(out: str | Path, *inputs: str | Path) -> None:

@@ -41,9 +41,8 @@ from drivers.protocol import JointScaling, ProtocolIds
 from hil.log import logfile
 from hil.log.boot import WriterBoot, take_early
 from hil.log.interface import Logger
-from hil.log.logfile import LogFile
+from hil.log.logfile import LogFile, special_file
 from hil.log.logger import CycleLogger
-from hil.log.mcapio import special_file
 from hil.runtime.loop import TRIP_LOG_LOST, ControlLoop, LoopSettings, LoopStats
 from hil.runtime.pacing import LockstepPacer, RealtimePacer, make_pacer
 from hil.runtime.safety import TRIP_BUS_DOWN, TRIP_ENCODER_TIMEOUT, Trip
