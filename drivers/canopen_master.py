@@ -180,9 +180,10 @@ class DriveLink:
             d.late = d.fresh = False
         self.drain()
         self.cycle_bits = 0
-        if self.sync_counter_on:
-            self.sync_counter = protocol.next_sync_counter(self.sync_counter)
-            self.sync_msg.data[0] = self.sync_counter
+        if self.sync_counter_on:  # protocol.next_sync_counter, inline: 1..240, then 1 again
+            counter = self.sync_counter
+            self.sync_counter = counter = 1 if counter >= 240 else counter + 1
+            self.sync_msg.data[0] = counter
         self.syncs_sent += 1
         return self._send(self.sync_msg)
 
@@ -290,16 +291,21 @@ class DriveLink:
             return got
         recv = self.bus.recv
         deadline = time.perf_counter() + timeout_s
-        while got != 3:
-            remaining = deadline - time.perf_counter()
+        remaining = timeout_s  # the clock is read again only while frames are still due
+        while True:
             try:
-                msg = recv(remaining if remaining > 0.0 else 0.0)
+                msg = recv(remaining)
             except can.CanError as err:
                 self._lose_bus("cannot receive", err)
                 break
             if msg is None:
                 break
             got |= self.handle(msg)
+            if got == 3:
+                break
+            remaining = deadline - time.perf_counter()
+            if remaining < 0.0:
+                remaining = 0.0
         return got
 
     def check_stop(self) -> None:

@@ -297,7 +297,7 @@ class JointHardware:
         st.bus_down = link.bus_down
         if link.new_emcy:
             self._take_emcy()
-        now = self.robot_time()
+        now = link.syncs_sent * self.period if self.sync_clock else time.monotonic()  # robot_time()
         d0, d1 = link.drives
         st.heartbeat_age[0] = now - d0.heartbeat_t
         st.heartbeat_age[1] = now - d1.heartbeat_t

@@ -168,7 +168,8 @@ class ControlLoop:
         q, q_ref, q_ref_next = self.q, self.q_ref, self.q_ref_next
         xy_ref, tau_sent = self.xy_ref, self.tau_sent
         q_floats, sent_floats = state.q_floats, state.sent_floats
-        check_sensed = safety.check_sensed
+        check_sensed, check_output = safety.check_sensed, safety.check_output
+        check_torque = safety.check_torque
         samples = self.samples
         period = self.period
         torque_off = self.torque_off
@@ -210,10 +211,11 @@ class ControlLoop:
             if trip is None:
                 approaching = reference.fill(k, q_ref, q_ref_next, xy_ref)
                 tau0, tau1 = controller.step(q, q_ref, q_ref_next, tau_sent, samples).tolist()
-                trip = safety.check_torque(tau0, tau1)
-                if trip is None and not torque_off:
+                if torque_off:
+                    trip = check_torque(tau0, tau1)
+                else:
                     r0, r1 = q_ref.tolist()
-                    trip = safety.check_control(q0 - r0, q1 - r1, tau0, tau1, sent0, sent1)
+                    trip = check_output(tau0, tau1, q0 - r0, q1 - r1, sent0, sent1)
             if trip is not None:  # this cycle sends nothing new: the safe stop takes over
                 record(t, k, t_mono, 0, t_rx, perf_ns(), t0, 0.0, 0.0, 0, FLAG_STOPPING | flag_base)
                 break

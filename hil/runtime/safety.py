@@ -233,6 +233,13 @@ class SafetyMonitor:
             return Trip(TRIP_SPEED, f"joint {j + 1} at {dq:.3f} rad/s beyond {self.speed[j]:.3f}")
         return None
 
+    def check_output(self, tau0: float, tau1: float, e0: float, e1: float,
+                     sent0: float, sent1: float) -> Trip | None:
+        """check_torque, then check_control: what the controller asked for, in one call."""
+        if tau0 - tau0 == 0.0 and tau1 - tau1 == 0.0:  # both finite (inf - inf and NaN are NaN)
+            return self.check_control(e0, e1, tau0, tau1, sent0, sent1)
+        return self.check_torque(tau0, tau1)
+
     def check_torque(self, tau0: float, tau1: float) -> Trip | None:
         if not (math.isfinite(tau0) and math.isfinite(tau1)):
             return Trip(TRIP_BAD_VALUE, f"controller returned torque ({tau0}, {tau1})")
