@@ -293,8 +293,10 @@ def instrument(bridge: ControlLoop, bus, logger, timer: PartTimer) -> None:
         object.__setattr__(sc, "units_to_nm", w("encode", sc.units_to_nm))
     safety = bridge.safety
     for name in (
+        "check_sensed",
         "check_joint",
         "check_drives",
+        "check_output",
         "check_torque",
         "check_control",
         "check_heartbeat",
@@ -317,8 +319,9 @@ def instrument(bridge: ControlLoop, bus, logger, timer: PartTimer) -> None:
 
 
 @contextlib.contextmanager
-def _loop_globals(timer: PartTimer):
-    """Time the record's forward kinematics and pack inside hil.runtime.loop (module globals)."""
+def _loop_globals(timer: PartTimer, bridge: ControlLoop):
+    """Time the record's forward kinematics and pack inside hil.runtime.loop (module globals;
+    the loop's recorder, which binds the struct when it is made, is made again under them)."""
     fwd, rs = hloop.forward, hloop.RECORD_STRUCT
 
     class _Packer:
@@ -327,6 +330,7 @@ def _loop_globals(timer: PartTimer):
 
     hloop.forward = timer.wrap("log", fwd)
     hloop.RECORD_STRUCT = _Packer()
+    bridge._record = bridge._recorder()
     try:
         yield
     finally:
@@ -371,7 +375,7 @@ def run_cycles(kind: str, cycles: int, log: bool, tmp: Path, split: bool, sets=(
         if split:
             timer = PartTimer(cycles)
             instrument(bridge, bus, logger, timer)
-            ctx = _loop_globals(timer)
+            ctx = _loop_globals(timer, bridge)
         else:
             clock = _CycleClock(bridge.pacer, cycles)
             ctx = contextlib.nullcontext()

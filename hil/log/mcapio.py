@@ -264,11 +264,16 @@ def _decompressed(chunk: Chunk) -> bytes:
     raise ValueError(f"unknown compression {chunk.compression[:20]!r}")
 
 
-def _index_chunk(data: bytes, res: WalkResult) -> RawChunk:
+def _index_chunk(data: bytes, res: WalkResult, indexes: list[tuple[int, bytes]] | None = None) -> RawChunk:
     """Message offsets per channel; schemas and channels found inside the chunk go to `res`.
+    The chunk's message `indexes` (`_message_indexes`) give them at once where they account
+    for the whole chunk; else it is walked record by record.
 
     Raises ValueError for records that do not tile the chunk (a file written without CRCs
     can carry damage past the decompressor)."""
+    indexed = _indexed(data, indexes) if indexes else None
+    if indexed is not None:
+        return RawChunk(data, indexed)
     messages: dict[int, list[int]] = {}
     pos, n = 0, len(data)
     head, msg_head = _RECORD_HEAD.unpack_from, MSG_HEAD.size
@@ -294,6 +299,61 @@ def _index_chunk(data: bytes, res: WalkResult) -> RawChunk:
     if pos != n:  # a record ran past the end, or bytes too few for one are left
         raise ValueError(f"records do not tile the chunk ({pos - n:+d} bytes at its end)")
     return RawChunk(data, messages)
+
+
+_INDEX_HEAD = struct.Struct("<HI")  # a message index's body: channel id, bytes of its (time, offset) entries
+
+
+def _message_indexes(buf: memoryview, pos: int) -> list[tuple[int, bytes]]:
+    """The message index records that follow a chunk ending at `pos`: (channel id, its
+    entries' bytes) each; [] where one is cut off or malformed (the chunk is then walked)."""
+    out = []
+    n = len(buf)
+    while pos + _RECORD_HEAD.size <= n:
+        op, ln = _RECORD_HEAD.unpack_from(buf, pos)
+        body = pos + _RECORD_HEAD.size
+        if op != Opcode.MESSAGE_INDEX:
+            break
+        if ln < _INDEX_HEAD.size or body + ln > n:
+            return []
+        cid, size = _INDEX_HEAD.unpack_from(buf, body)
+        if size != ln - _INDEX_HEAD.size or size % 16:
+            return []
+        out.append((cid, bytes(buf[body + _INDEX_HEAD.size:body + ln])))
+        pos = body + ln
+    return out
+
+
+def _indexed(data: bytes, indexes: list[tuple[int, bytes]]) -> dict[int, list[int]] | None:
+    """What walking the chunk would find, from its message indexes (numpy over every entry at
+    once, where the walk costs a Python step per message): the data offsets per channel, in
+    the chunk's order, channels by first appearance. Only if the indexed records are
+    messages of the indexed channels that tile the chunk from its first byte to its last;
+    None otherwise (schema or channel records inside it, an index that disagrees: walk it)."""
+    n, head, msg = len(data), _RECORD_HEAD.size, MSG_HEAD.size
+    entries = [np.frombuffer(e, dtype="<u8")[1::2] for _, e in indexes]  # (log time, offset) pairs
+    counts = [len(e) for e in entries]
+    if n < head + msg + 2 or not sum(counts):
+        return None
+    starts = np.concatenate(entries)
+    cids = np.repeat(np.array([c for c, _ in indexes], dtype=np.int64), counts)
+    order = np.argsort(starts, kind="stable")
+    starts, cids = starts[order], cids[order]
+    if starts[0] != 0 or starts[-1] > n - head - msg:
+        return None
+    starts = starts.astype(np.int64)
+    lengths = np.ndarray((n - head + 1,), "<u8", data, offset=1, strides=(1,))[starts]
+    channels = np.ndarray((n - head - 1,), "<u2", data, offset=head, strides=(1,))[starts]
+    ops = np.frombuffer(data, dtype=np.uint8)[starts]
+    if not ((ops == Opcode.MESSAGE.value).all() and (channels == cids).all()
+            and (lengths >= msg).all() and (lengths <= n).all()):
+        return None
+    ends = starts + head + lengths.astype(np.int64)
+    if ends[-1] != n or not np.array_equal(ends[:-1], starts[1:]):
+        return None
+    at = starts + head + msg
+    first = np.unique(cids, return_index=True)
+    return {c: at[cids == c].tolist() for c in first[0][np.argsort(first[1])].tolist()}
 
 
 def walk(path: Path, res: WalkResult) -> Iterator[RawChunk]:
@@ -433,7 +493,7 @@ def _walk_records(buf: memoryview, res: WalkResult) -> Iterator[RawChunk]:
         try:
             with buf[body:end] as rec:
                 if op == Opcode.CHUNK:
-                    chunk = _index_chunk(_chunk_records(rec), res)
+                    chunk = _index_chunk(_chunk_records(rec), res, _message_indexes(buf, end))
                 elif op == Opcode.SCHEMA:
                     s = Schema.read(_stream(rec))
                     res.schemas[s.id] = s
