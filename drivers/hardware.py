@@ -63,6 +63,7 @@ class JointState:
         self.dq = [0.0, 0.0]                    # rad/s between the last two accepted samples
         self.torque = [0.0, 0.0]                # N·m: torque actual of the last accepted frame
         self.kind = np.zeros(2, dtype=np.int64)  # FRESH .. REJECTED, this cycle
+        self.kind_codes = [FRESH, FRESH]         # kind as plain ints: the record reads these
         self.age = np.zeros(2, dtype=np.int64)   # periods since q[j] was measured: 0 when fresh
         self.fresh = [False, False]             # kind == FRESH, as plain bools
         self.missed = [0, 0]                    # consecutive cycles without an accepted sample
@@ -211,6 +212,7 @@ class JointHardware:
         self._since[:] = (0, 0)
         st.missed[:] = (0, 0)
         st.kind[:] = FRESH
+        st.kind_codes[:] = (FRESH, FRESH)
         st.age[:] = 0
         st.fresh[:] = (True, True)
         for j, d in enumerate(self.link.drives):  # the settling frames' states (known ones)
@@ -259,6 +261,7 @@ class JointHardware:
         q, q_float, dq, torque = st.q, st.q_floats, st.dq, st.torque
         missed, since, fresh = st.missed, self._since, st.fresh
         kind, age, drive_state, statusword = st.kind, st.age, st.drive_state, st.statusword
+        codes = st.kind_codes
         j = 0
         for d in link.drives:
             periods = since[j] + gap
@@ -278,15 +281,15 @@ class JointHardware:
                     since[j] = 0
                     if not fresh[j]:  # kind and age are FRESH and 0 already after a fresh sample
                         fresh[j] = True
-                        kind[j] = FRESH
+                        kind[j] = codes[j] = FRESH
                         age[j] = 0
                     j += 1
                     continue
                 st.glitches += 1
-                kind[j] = REJECTED
+                kind[j] = codes[j] = REJECTED
             else:
                 st.missed_frames += 1
-                kind[j] = LATE if d.late else MISSING
+                kind[j] = codes[j] = LATE if d.late else MISSING
             fresh[j] = False
             if missed[j] < MISSED_MAX:
                 missed[j] += 1

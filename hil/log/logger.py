@@ -171,13 +171,16 @@ class CycleLogger:
         self._until_check -= 1
         if self._until_check <= 0:
             self._watch(rec)
-        ring = self._rec
-        if self._blocking and not ring.has_room():
+        if not self._blocking:
+            return self._rec.push(rec)
+        pushed = self._rec.try_push(rec)
+        if pushed is None:  # full: wait for room
             self.waited_records += 1
-            while not ring.has_room():  # bounded: a writer that takes nothing is stalled
+            while not self._rec.has_room():  # bounded: a writer that takes nothing is stalled
                 self._watch(rec)
                 time.sleep(0.0002)
-        return ring.push(rec)
+            pushed = self._rec.push(rec)
+        return pushed
 
     def frame(self, t_ns: int, can_id: int, data: bytes, direction: int, flags: int = 0) -> bool:
         """One raw classic CAN frame (t_ns on the clock of the record's mono_ns; data beyond 8 bytes

@@ -27,6 +27,7 @@ import contextlib
 import mmap
 import os
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -35,16 +36,17 @@ _HEAD, _DROPPED = 0, 1            # u64 indices: the producer's cache line (byte
 _TAIL, _DURABLE = 8, 9            # the consumer's line (bytes 64-127): tail, then 2 durable marks
 
 
-# Ring.packer's put, written out for its arity ({values} = v0, v1, …) and how it fills the
-# slot at `offset` ({store}: a struct's pack_into, or push's copy of an item's bytes).
+# Ring.packer's put, written out for its arity ({values} = v0, v1, …), how it fills the slot
+# at `offset` ({store}: a struct's pack_into, or push's copy of an item's bytes) and what a
+# full ring makes of it ({full}: a drop, counted, or try_push's None).
+_DROP = "ring._ctr[_DROPPED] += 1\n        return False"
 _PUT = """
 def put({values}):
     if not ring.producing:
         return False
     head = ring._head
     if head - ring._tail_seen >= capacity and not ring.has_room():  # looks only when full
-        ring._ctr[_DROPPED] += 1
-        return False
+        {full}
     offset = _HEADER + (head % capacity) * itemsize
     {store}
     ring._head = head + 1
@@ -75,8 +77,11 @@ class Ring:
         # into the next slot as bytes (a memcpy: a third of numpy's element copy); False (and
         # a drop counted) if the ring is full. A put of its own, not a method around one: the
         # loop pushes a record every cycle.
-        self.push: Callable[[np.ndarray], bool] = self._put_maker(
-            "v0", "ring._buf[offset : offset + itemsize] = v0", None)
+        copy = "ring._buf[offset : offset + itemsize] = v0"
+        self.push: Callable[[np.ndarray], bool] = self._put_maker("v0", copy, None)
+        # try_push(item): push, but a full ring is None and no drop (a blocking producer waits
+        # for room, then pushes): the room is looked at by the push itself, not once more before.
+        self.try_push: Callable[[np.ndarray], bool | None] = self._put_maker("v0", copy, None, "return None")
 
     @classmethod
     def create(cls, dtype: np.dtype, capacity: int) -> Ring:
@@ -110,11 +115,11 @@ class Ring:
         values = ", ".join(f"v{i}" for i in range(arity))
         return self._put_maker(values, f"pack_into(ring._buf, offset, {values})", pack_into)
 
-    def _put_maker(self, values: str, store: str,
-                   pack_into: Callable[..., None] | None) -> Callable[..., bool]:
+    def _put_maker(self, values: str, store: str, pack_into: Callable[..., None] | None,
+                   full: str = _DROP) -> Callable[..., Any]:
         env = {"ring": self, "capacity": self.capacity, "itemsize": self._itemsize,
                "pack_into": pack_into, "_HEADER": _HEADER, "_HEAD": _HEAD, "_DROPPED": _DROPPED}
-        exec(_PUT.format(values=values, store=store), env)
+        exec(_PUT.format(values=values, store=store, full=full), env)
         return env["put"]
 
     def has_room(self) -> bool:

@@ -281,7 +281,7 @@ class ControlLoop:
         the struct): it runs every cycle, and each attribute looked up costs the cycle."""
         state = self.hardware.state
         q_floats, sent_floats, q_ref, xy_ref = state.q_floats, state.sent_floats, self.q_ref, self.xy_ref
-        sw, missed, torque, kind = state.statusword, state.missed, state.torque, self.samples.kind
+        sw, missed, torque, kinds = state.statusword, state.missed, state.torque, state.kind_codes
         controller, logger, stats = self.controller, self.logger, self.stats
         load_per_bit = self.hardware.load_per_bit
         pack_into, buf, rec = RECORD_STRUCT.pack_into, self.rec_buf, self.rec
@@ -295,7 +295,7 @@ class ControlLoop:
             r0, r1 = q_ref.tolist()  # one conversion each: cheaper than indexing numpy per element
             x_ref, y_ref = xy_ref.tolist()
             s0, s1 = controller.s.tolist()
-            kind0, kind1 = kind.tolist()
+            kind0, kind1 = kinds
             x, y = forward(q0, q1, l1, l2)
             sync_to_sync_ns = t0 - prev_t0 if prev_t0 else 0
             prev_t0 = t0
