@@ -52,6 +52,21 @@ def test_full_ring_drops_and_counts_without_overwriting():
         ring.close()
 
 
+def test_try_push_on_a_full_ring_is_none_and_no_drop():
+    """The blocking logger's push: a full ring says so (None) without counting a drop, and
+    the item goes in once the consumer has made room."""
+    ring = Ring.create(CYCLE_DTYPE, 4)
+    try:
+        results = [ring.try_push(_rec(k)) for k in range(6)]
+        assert results == [True] * 4 + [None] * 2 and ring.dropped == 0
+        assert ring.pop_all()["k"].tolist() == [0, 1, 2, 3]
+        assert ring.try_push(_rec(7)) is True and ring.pop_all()["k"].tolist() == [7]
+        ring.producing = False
+        assert ring.try_push(_rec(8)) is False and ring.dropped == 0
+    finally:
+        ring.close()
+
+
 def test_attach_sees_what_the_creator_pushed_and_shares_counters():
     ring = Ring.create(FRAME_DTYPE, 16)
     other = Ring.attach(os.dup(ring.fd), FRAME_DTYPE, 16)

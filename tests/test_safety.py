@@ -8,6 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from configs import load as load_config
+from drivers.cia402 import Cia402State
+from drivers.hardware import JointState
 from hil.runtime.safety import (
     TRIP_ENCODER_TIMEOUT,
     TRIP_HEARTBEAT,
@@ -209,3 +211,42 @@ def test_oscillation_trips_exactly_where_the_naive_definition_does(levels, rever
     expected = reference_oscillation_trip(sent, SWING[1], reversals, window)
     assert (found[0] if found else None) == expected
     assert found is None or found[1].kind == TRIP_OSCILLATION
+
+
+_FLOATS = st.floats(allow_nan=True, allow_infinity=True)
+_STATES = st.sampled_from(list(Cia402State))
+
+
+@settings(max_examples=400, deadline=None)
+@given(q=st.tuples(_FLOATS, _FLOATS), dq=st.tuples(_FLOATS, _FLOATS),
+       missed=st.tuples(st.integers(0, 10), st.integers(0, 10)), states=st.tuples(_STATES, _STATES),
+       fresh=st.tuples(st.booleans(), st.booleans()), ages=st.tuples(_FLOATS, _FLOATS),
+       bus_off=st.booleans(), bus_down=st.sampled_from([None, "gone"]),
+       emcy=st.sampled_from([None, (1, 0x7120, 0x21)]))
+def test_the_fused_sensed_check_is_the_detailed_checks_in_their_order(q, dq, missed, states, fresh, ages,
+                                                                      bus_off, bus_down, emcy):
+    """check_sensed = check_joint(0) or check_joint(1) or check_drives, whatever the read says:
+    the same trip (kind and message) or none."""
+    m = SafetyMonitor(SafetyLimits.of(CONFIG))
+    hw = JointState((1, 2))
+    hw.dq[:], hw.missed[:], hw.drive_state[:], hw.fresh[:] = dq, missed, states, fresh
+    hw.heartbeat_age[:], hw.bus_off, hw.bus_down, hw.emcy = ages, bus_off, bus_down, emcy
+    want = Cia402State.OPERATION_ENABLED
+    detailed = (m.check_joint(0, q[0], dq[0], missed[0]) or m.check_joint(1, q[1], dq[1], missed[1])
+                or m.check_drives(hw, want))
+    assert m.check_sensed(q[0], q[1], hw, want) == detailed
+
+
+@settings(max_examples=300, deadline=None)
+@given(cycles=st.lists(st.tuples(_FLOATS, _FLOATS, st.floats(-0.03, 0.03), st.floats(-0.03, 0.03),
+                                 st.floats(-200, 200), st.floats(-200, 200)), min_size=1, max_size=40))
+def test_the_fused_output_check_is_check_torque_then_check_control(cycles):
+    """check_output over a run of cycles trips where check_torque, then check_control, does
+    (two monitors fed the same cycles: the control watch has state)."""
+    fused, detailed = SafetyMonitor(SafetyLimits.of(CONFIG)), SafetyMonitor(SafetyLimits.of(CONFIG))
+    for tau0, tau1, e0, e1, sent0, sent1 in cycles:
+        want = detailed.check_torque(tau0, tau1) or detailed.check_control(e0, e1, tau0, tau1, sent0, sent1)
+        got = fused.check_output(tau0, tau1, e0, e1, sent0, sent1)
+        assert got == want
+        if got is not None:
+            break
