@@ -195,24 +195,23 @@ class DriveLink:
     def send_sync(self) -> bool:
         """Start one cycle. Frames already queued are drained first (late ones are counted
         and flag their drive as late for this cycle)."""
-        for d in self.drives:
-            d.late = False
+        for d in self.drives:  # a late frame drain() finds leaves its drive late, not fresh
+            d.late = d.fresh = False
         self.drain()
         self.cycle_bits = 0
-        for d in self.drives:
-            d.fresh = False
-        if self.sync_counter_on:
-            self.sync_counter = protocol.next_sync_counter(self.sync_counter)
-            self.sync_msg.data[0] = self.sync_counter
+        if self.sync_counter_on:  # protocol.next_sync_counter, inline: 1..240, then 1 again
+            counter = self.sync_counter
+            self.sync_counter = counter = 1 if counter >= 240 else counter + 1
+            self.sync_msg.data[0] = counter
         self.syncs_sent += 1
         return self._send(self.sync_msg)
 
     def send_torques(self, controlword: int, units0: int, units1: int) -> None:
-        pack = self.pack_rpdo_into
-        pack(self.rpdo_msgs[0].data, controlword, units0)
-        pack(self.rpdo_msgs[1].data, controlword, units1)
-        self._send(self.rpdo_msgs[0])
-        self._send(self.rpdo_msgs[1])
+        pack, (msg0, msg1) = self.pack_rpdo_into, self.rpdo_msgs
+        pack(msg0.data, 0, controlword, units0)
+        pack(msg1.data, 0, controlword, units1)
+        self._send(msg0)
+        self._send(msg1)
 
     def send_heartbeat(self) -> None:
         self._send(self.heartbeat_msg)
@@ -314,16 +313,21 @@ class DriveLink:
             return got
         recv = self.bus.recv
         deadline = time.perf_counter() + timeout_s
-        while got != 3:
-            remaining = deadline - time.perf_counter()
+        remaining = timeout_s  # the clock is read again only while frames are still due
+        while True:
             try:
-                msg = recv(remaining if remaining > 0.0 else 0.0)
+                msg = recv(remaining)
             except can.CanError as err:
                 self._lose_bus("cannot receive", err)
                 break
             if msg is None:
                 break
             got |= self.handle(msg)
+            if got == 3:
+                break
+            remaining = deadline - time.perf_counter()
+            if remaining < 0.0:
+                remaining = 0.0
         return got
 
     def check_stop(self) -> None:

@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,7 +39,9 @@ from hil.log.interface import LogLost
 from hil.log.logfile import LogFile
 from hil.log.record import CYCLE_DTYPE
 from hil.log.ring import Ring
-from hil.log.writer import RingWriter
+
+if TYPE_CHECKING:  # the writer (and mcap's) is imported only where a run writes inline
+    from hil.log.writer import RingWriter
 
 CLOSE_TIMEOUT_S = 30.0  # close() waits at most this long for the writer to finish the file
 CHECK_EVERY = 100      # records between two looks at the writer (0.1 s at 1 kHz): cheap and bounded
@@ -169,12 +171,16 @@ class CycleLogger:
         self._until_check -= 1
         if self._until_check <= 0:
             self._watch(rec)
-        if self._blocking and not self._rec.has_room():
+        if not self._blocking:
+            return self._rec.push(rec)
+        pushed = self._rec.try_push(rec)
+        if pushed is None:  # full: wait for room
             self.waited_records += 1
             while not self._rec.has_room():  # bounded: a writer that takes nothing is stalled
                 self._watch(rec)
                 time.sleep(0.0002)
-        return self._rec.push(rec)
+            pushed = self._rec.push(rec)
+        return pushed
 
     def frame(self, t_ns: int, can_id: int, data: bytes, direction: int, flags: int = 0) -> bool:
         """One raw classic CAN frame (t_ns on the clock of the record's mono_ns; data beyond 8 bytes
@@ -333,6 +339,8 @@ class InlineCycleLogger(CycleLogger):
 
     @classmethod
     def begin(cls, rings: dict[str, Ring], job: dict, raw_frames: bool) -> InlineCycleLogger:
+        from hil.log.writer import RingWriter
+
         try:
             writer = RingWriter(job, rings)
         except Exception as err:  # the same one line as a writer process that cannot open the log
