@@ -127,6 +127,13 @@ def test_no_test_module_imports_another(path: Path) -> None:
     assert imported_test_modules(path) == []
 
 
+def test_every_test_module_has_its_own_basename() -> None:
+    """tests/ has no __init__.py: pytest imports each test module by its basename, so a second
+    module of the same name in another directory (tests/vcan/) fails the run's collection."""
+    names = [p.name for p in TEST_MODULES]
+    assert sorted({n for n in names if names.count(n) > 1}) == []
+
+
 def test_the_test_import_checker_sees_each_way_of_importing_a_test_module(tmp_path: Path) -> None:
     for line in ("from tests.test_emulator import SYNC", "import tests.test_emulator",
                  "from tests import test_emulator", "from test_emulator import SYNC"):
