@@ -174,7 +174,7 @@ def format_inspect(d: dict[str, Any]) -> str:
                     + (f", {d['missing_records']} records missing" if d["missing_records"] else "")),
         ("events", str(len(d["events"]))),
     ]
-    if any(d["drives"] or ()):
+    if any(d.get("drives") or ()):  # absent from logs older than the identity read
         rows.insert(-1, ("drives", "; ".join(f"node {x.get('node')}: {describe_identity(x)}"
                                              for x in d["drives"] if x)))
     if "live" in d:

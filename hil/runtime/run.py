@@ -346,6 +346,7 @@ def run(config: Config, config_text: str = "", argv: Sequence[str] = (), torque_
     during the run (LogLost, or a writer that could not finish it) makes a run that was
     otherwise done exit 1; `log_lost` then says why and how much the log keeps."""
     signals = _Signals()
+    report = None
     try:
         rt_report = None
         if config.loop.pacing == "realtime":
@@ -369,6 +370,10 @@ def run(config: Config, config_text: str = "", argv: Sequence[str] = (), torque_
             return {"exit_code": EXIT_STOPPED, "log": None, "exit_reason": f"{TRIP_BUS_OWNED}: {err}"}
     finally:
         signals.restore()
+        if report is not None:  # the caller's process goes on (the API, a sweep's worker, a test):
+            from hil.runtime.rtsetup import restore_realtime  # its GC, affinity, locks as they were
+
+            restore_realtime(report)
     summary["log"] = str(assembly.log)
     lost = summary["log_lost"] = assembly.logger.lost
     if lost is not None and not summary["exit_reason"].startswith(TRIP_LOG_LOST):
