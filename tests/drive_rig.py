@@ -1,4 +1,4 @@
-"""One emulated drive (drivers/sr800sim/cia402.py's Drive) on a test bench: its frames, SDO
+"""One emulated drive (drivers/sr800sim/drive.py's Drive) on a test bench: its frames, SDO
 reads and writes, RPDO1 and SYNC, and its clock in integer µs. Shared by the tests of the drive,
 of the master's CiA 402 profile against it, and of PDO mapping."""
 
@@ -8,7 +8,7 @@ import struct
 
 import configs
 from drivers import cia402, protocol
-from drivers.sr800sim.cia402 import Drive, DriveSettings
+from drivers.sr800sim.drive import Drive, DriveSettings
 from drivers.sr800sim.power import OPERATION_ENABLED
 
 

@@ -1,4 +1,4 @@
-"""drivers/sr800sim/cia402.py (Drive): one emulated drive's state machine, SDO objects, NMT,
+"""drivers/sr800sim/drive.py (Drive): one emulated drive's state machine, SDO objects, NMT,
 heartbeats, comm loss."""
 
 from __future__ import annotations
@@ -330,7 +330,7 @@ def test_a_tpdo_mapping_of_one_object_still_packs_a_tuple_of_values() -> None:
     """attrgetter of a single name returns the bare value; the TPDO packer needs a tuple."""
     from types import SimpleNamespace
 
-    from drivers.sr800sim.cia402 import _values_of
+    from drivers.sr800sim.drive import _values_of
 
     drive = SimpleNamespace(statusword=0x1237, position=-5)
     assert _values_of(("statusword",))(drive) == (0x1237,)

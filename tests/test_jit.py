@@ -106,7 +106,7 @@ def test_the_stamp_covers_every_pure_source_subpackages_included() -> None:
     from numeric import jit
 
     stamped = {name for name, _ in jit._sources_stamp()}
-    for pure in ("drivers/sr800sim/plant.py", "drivers/sr800sim/cia402.py", "controller/trajectory.py",
+    for pure in ("drivers/sr800sim/plant.py", "drivers/sr800sim/drive.py", "controller/trajectory.py",
                  "numeric/jit.py"):
         assert pure in stamped
 

@@ -48,7 +48,7 @@ FORBIDDEN = [
     # the standard: neither the master's profile and services nor the emulator's; the plant only
     ("drivers.peer402", "drivers.cia402"), ("drivers.peer402", "drivers.canopen_master"),
     ("drivers.peer402", "drivers.canopen_startup"), ("drivers.peer402", "drivers.hardware"),
-    ("drivers.peer402", "drivers.sr800sim.power"), ("drivers.peer402", "drivers.sr800sim.cia402"),
+    ("drivers.peer402", "drivers.sr800sim.power"), ("drivers.peer402", "drivers.sr800sim.drive"),
     ("drivers.peer402", "drivers.sr800sim.emulator"),
     # identification fits its own regressor (numeric.regressor) to the logs: never the
     # controllers' model nor the emulator's plant it is checked against

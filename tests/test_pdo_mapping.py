@@ -17,7 +17,7 @@ from configs import ConfigError
 from configs.pdo import OBJ_TORQUE_ACTUAL
 from drivers import cia402, protocol
 from drivers.canopen_startup import StartupError
-from drivers.sr800sim.cia402 import Drive, DriveSettings
+from drivers.sr800sim.drive import Drive, DriveSettings
 from drivers.sr800sim.emulator import Emulator
 from drivers.sr800sim.errors import EmulatorError
 from hil.runtime.pacing import LockstepPacer

@@ -7,7 +7,7 @@ One emulator, four faces, each named for what it is to its user:
   on its other side, in the same process (lockstep runs, the benchmarks);
 - `serve.serve`: the drives as a node on any real python-can bus (vcan0, a second adapter);
 - `hil emulate`: that node as a command (hil/runtime/emulate.py).
-Behind the model: `cia402` (one drive, its services a module each: `nmt`, `sdo` on the
+Behind the model: `drive` (one drive, its services a module each: `nmt`, `sdo` on the
 dictionary `objects`, `heartbeat`, `emcy`, `pdo`, and `power`, its own CiA 402 state
 machine), `plant` (the true arm, deliberately not the controller's nominal model) and
 `faults` (seeded injection); `errors` is what the emulator refuses.

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import configs
 from configs.schema import Config
-from drivers.sr800sim.cia402 import Drive, DriveSettings
+from drivers.sr800sim.drive import Drive, DriveSettings
 from drivers.sr800sim.objects import (
     OBJECT_NAMES,
     OBJECTS,

@@ -1,6 +1,6 @@
 """The SR-800's two servo amplifiers and the arm they move, as a frames-in/frames-out core.
 
-`Emulator(config)` holds two CiA 402 drives (drivers/sr800sim/cia402.py), the true plant
+`Emulator(config)` holds two CiA 402 drives (drivers/sr800sim/drive.py), the true plant
 (drivers/sr800sim/plant.py), the fault injector and a model of the wire. It does no I/O: frames
 come in through `receive(msg)`, frames go out through the deque `outbox` in wire order.
 bus.py wraps it as a python-can bus, serve.py runs it on a real one.
@@ -57,7 +57,7 @@ import can
 from configs.schema import Config
 from drivers import protocol
 from drivers.bustiming import ERROR_FRAME_BITS, BusLoad, frame_time_s
-from drivers.sr800sim.cia402 import Drive, DriveSettings
+from drivers.sr800sim.drive import Drive, DriveSettings
 from drivers.sr800sim.faults import FaultInjector
 from drivers.sr800sim.plant import SR800Plant
 from drivers.sr800sim.power import NAMES

@@ -1,7 +1,7 @@
 """The emulated drive's NMT slave (CiA 301): its state, which the heartbeat carries, the state
 a command leads to, and which services each state lets through.
 
-Resets are the drive's (drivers/sr800sim/cia402.py): they restore its object values.
+Resets are the drive's (drivers/sr800sim/drive.py): they restore its object values.
 """
 
 from __future__ import annotations

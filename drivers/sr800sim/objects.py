@@ -20,7 +20,7 @@ from drivers import protocol
 from drivers.sr800sim.power import MODE_CST
 
 if TYPE_CHECKING:
-    from drivers.sr800sim.cia402 import Drive
+    from drivers.sr800sim.drive import Drive
 
 Reader = Callable[["Drive"], Any]   # an int, or bytes for an Octets kind
 Writer = Callable[["Drive", Any], int]

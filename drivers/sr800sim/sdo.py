@@ -12,7 +12,7 @@ from drivers import protocol
 from drivers.sr800sim.objects import INDICES, OBJECTS, Entry, Octets
 
 if TYPE_CHECKING:
-    from drivers.sr800sim.cia402 import Drive
+    from drivers.sr800sim.drive import Drive
 
 # client command specifiers (bits 5..7)
 _SEGMENT_DOWNLOAD, _DOWNLOAD, _UPLOAD, _SEGMENT_UPLOAD = 0, 1, 2, 3

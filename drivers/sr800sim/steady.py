@@ -4,7 +4,7 @@ In a lockstep run nearly every SYNC does the same thing: the plant's substeps, e
 latching its encoder, applying the RPDO1 it got, packing TPDO1, now and then a heartbeat, and
 the frames stamped on the wire model. Interpreted, that is most of the emulator's time; here
 it is `_steady_sync`, one compiled call over preallocated arrays. Everything else stays where
-it is readable (cia402.py, emulator.py): bring-up, NMT, SDO, every fault, a controlword that
+it is readable (drive.py, emulator.py): bring-up, NMT, SDO, every fault, a controlword that
 changes the state, a missed RPDO reaching the loss count, a lost master heartbeat, a payload
 change or gripper event due. The kernel checks all of those first and, if any applies, changes
 nothing and answers -1: the Python path then runs that cycle from the same state.
@@ -33,7 +33,7 @@ import numpy as np
 
 from configs.pdo import split_entry
 from drivers.bustiming import FRAME_BITS
-from drivers.sr800sim.cia402 import Drive
+from drivers.sr800sim.drive import Drive
 from drivers.sr800sim.objects import TX_ATTRS
 from drivers.sr800sim.plant import SR800Plant, _substeps
 from drivers.sr800sim.power import (
