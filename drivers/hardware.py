@@ -131,10 +131,10 @@ class JointHardware:
         self.inv_period = 1.0 / self.period
         self.load_per_bit = 1.0 / (bitrate_bps * self.period)  # one bit time's share of a period
         self._since = [0, 0]     # periods since the last accepted sample
-        # Per joint, what read() and write() convert with: JointScaling's own factors, read
-        # once (its counts_to_rad, units_to_nm and nm_to_units, evaluated inline per frame).
-        self._factors = tuple((sc.direction, sc.zero_offset_counts, sc.rad_per_count, sc.nm_per_unit,
-                               sc.unit_limit) for sc in self.scaling)
+        # Per joint, what read() and write() convert with: JointScaling's own methods, bound once.
+        self._to_rad = tuple(sc.counts_to_rad for sc in self.scaling)
+        self._to_nm = tuple(sc.units_to_nm for sc in self.scaling)
+        self._to_units = tuple(sc.nm_to_units for sc in self.scaling)
 
     @property
     def counters(self) -> Counters:
@@ -270,8 +270,7 @@ class JointHardware:
         for d in link.drives:
             periods = since[j] + gap
             if d.fresh:
-                direction, offset, rad_per_count, nm_per_unit, _ = self._factors[j]
-                qn = direction * (d.position - offset) * rad_per_count  # JointScaling.counts_to_rad
+                qn = self._to_rad[j](d.position)
                 sw = d.statusword
                 state = STATE_OF_BITS[sw & STATE_BITS]  # UNKNOWN (0) is garbage
                 if state and plausible(j, qn, q_float[j], dq[j], periods):
@@ -280,7 +279,7 @@ class JointHardware:
                     q[j] = qn
                     drive_state[j] = state
                     statusword[j] = sw
-                    torque[j] = direction * d.torque * nm_per_unit  # JointScaling.units_to_nm
+                    torque[j] = self._to_nm[j](d.torque)
                     missed[j] = 0
                     since[j] = 0
                     if not fresh[j]:  # kind and age are FRESH and 0 already after a fresh sample
@@ -327,15 +326,10 @@ class JointHardware:
     def write(self, tau0_nm: float, tau1_nm: float) -> None:
         """The torques (N·m) as whole drive units, out in the torque frames with the holding
         controlword; what was sent, back in N·m, is left in state.tau_sent."""
-        (dir0, _, _, nm0, limit0), (dir1, _, _, nm1, limit1) = self._factors
-        # JointScaling.nm_to_units inline: NaN never reaches the wire; rounded, saturated
-        u0 = 0 if tau0_nm != tau0_nm else round(dir0 * tau0_nm / nm0)
-        u0 = -limit0 if u0 < -limit0 else (limit0 if u0 > limit0 else u0)
-        u1 = 0 if tau1_nm != tau1_nm else round(dir1 * tau1_nm / nm1)
-        u1 = -limit1 if u1 < -limit1 else (limit1 if u1 > limit1 else u1)
+        to_units, to_nm = self._to_units, self._to_nm
+        u0, u1 = to_units[0](tau0_nm), to_units[1](tau1_nm)
         st = self.state
-        c0 = dir0 * u0 * nm0  # JointScaling.units_to_nm
-        c1 = dir1 * u1 * nm1
+        c0, c1 = to_nm[0](u0), to_nm[1](u1)
         st.sent_floats[0] = c0
         st.sent_floats[1] = c1
         sent = st.tau_sent
