@@ -21,7 +21,9 @@ from hil.sweep.engine import JOURNAL
 from hil.sweep.scratch import PREFIX, Scratch, remove_stale
 
 ROOT = Path(__file__).resolve().parent.parent
-SPEC = {"base": {"loop.duration_s": 2.5}, "seeds": 6}
+# Points long enough (about a second each on a fast machine) that the window the test waits
+# for, a point journalled while another's log is open, lasts rounds rather than milliseconds.
+SPEC = {"base": {"loop.duration_s": 12}, "seeds": 6}
 
 
 def start(tmp_path: Path, workers: int = 2, **popen) -> tuple[subprocess.Popen, Path]:
@@ -39,6 +41,9 @@ def start(tmp_path: Path, workers: int = 2, **popen) -> tuple[subprocess.Popen, 
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and not (journal.exists() and journal.read_text().count("\n") >= 1
                                                and list(tmp.rglob("run.mcap"))):
+        if sweep.poll() is not None:
+            out, err = sweep.communicate()
+            pytest.fail(f"the sweep ended (exit {sweep.returncode}) before a run was mid-point:\n{err}")
         time.sleep(0.02)
     assert list(tmp.rglob("run.mcap")), "no run was ever mid-point"
     return sweep, tmp
