@@ -367,9 +367,11 @@ class DriveLink:
     # master abort the transfer itself. Every wait is `timeout_s` at most and ends at
     # `sdo_deadline` when one is set.
 
-    def _ask(self, i: int, request: bytes, accept: Callable[[bytes], bool], timeout_s: float) -> bytes | None:
-        """Send one SDO request and wait for an answer `accept` takes or an abort; None if
-        none came. Answers neither (a late one to an earlier request) are passed over."""
+    def _ask(self, i: int, index: int, sub: int, request: bytes, accept: Callable[[bytes], bool],
+             timeout_s: float) -> bytes | None:
+        """Send one SDO request of the transfer of object index:sub and wait for an answer
+        `accept` takes or an abort of that transfer; None if none came. Answers neither (a late
+        one to an earlier request, an abort of another object's) are passed over."""
         node = self.drives[i].node
         self.sdo_reply[i] = None
         self._send(can.Message(arbitration_id=self.ids.sdo_request(node), data=request,
@@ -379,7 +381,8 @@ class DriveLink:
 
         def answered() -> bool:
             reply = self.sdo_reply[i]
-            if reply is not None and reply[0] != protocol.SDO_ABORT and not accept(reply):
+            if reply is not None and not (_aborts(reply, index, sub) if reply[0] == protocol.SDO_ABORT
+                                          else accept(reply)):
                 self.sdo_reply[i] = None
             return self.sdo_reply[i] is not None
 
@@ -388,13 +391,9 @@ class DriveLink:
         reply = self.sdo_reply[i]
         if reply is not None and reply[0] == protocol.SDO_ABORT:
             code = struct.unpack_from("<I", reply, 4)[0]
-            raise SdoError(self._where(i, reply) + f" aborted, {protocol.abort_text(code)}",
+            raise SdoError(f"node {node}: SDO 0x{index:04X}:{sub} aborted, {protocol.abort_text(code)}",
                            node, code)
         return reply
-
-    def _where(self, i: int, reply: bytes) -> str:
-        index, sub = struct.unpack_from("<HB", reply, 1)
-        return f"node {self.drives[i].node}: SDO 0x{index:04X}:{sub}"
 
     def _send_abort(self, i: int, index: int, sub: int, code: int) -> None:
         """Abort the transfer on the wire: the drive forgets it."""
@@ -428,18 +427,19 @@ class DriveLink:
         """Write `value` to the drive's object: expedited for 1 to 4 bytes, else segmented."""
         if 1 <= len(value) <= protocol.SDO_EXPEDITED_MAX:
             request = protocol.encode_sdo_download(index, sub, value)
-            self._transfer(i, index, sub, lambda: self._ask(i, request, _initiated(0x60, request), timeout_s))
+            self._transfer(i, index, sub, lambda: self._ask(i, index, sub, request, _initiated(0x60, request),
+                                                               timeout_s))
             return
         self._transfer(i, index, sub, lambda: self._download_segments(i, index, sub, value, timeout_s))
 
     def _download_segments(self, i: int, index: int, sub: int, value: bytes,
                            timeout_s: float) -> bytes | None:
         request = protocol.encode_sdo_initiate_download(index, sub, len(value))
-        if self._ask(i, request, _initiated(0x60, request), timeout_s) is None:
+        if self._ask(i, index, sub, request, _initiated(0x60, request), timeout_s) is None:
             return None
         for segment in protocol.sdo_segments(value):
             toggle = segment[0] & protocol.SDO_TOGGLE
-            ack = self._ask(i, segment, lambda r: r[0] & 0xE0 == 0x20, timeout_s)
+            ack = self._ask(i, index, sub, segment, lambda r: r[0] & 0xE0 == 0x20, timeout_s)
             if ack is None:
                 return None
             if ack[0] & protocol.SDO_TOGGLE != toggle:
@@ -453,7 +453,7 @@ class DriveLink:
 
     def _upload(self, i: int, index: int, sub: int, timeout_s: float) -> bytes | None:
         request = protocol.encode_sdo_upload(index, sub)
-        reply = self._ask(i, request, _initiated(0x40, request), timeout_s)
+        reply = self._ask(i, index, sub, request, _initiated(0x40, request), timeout_s)
         if reply is None:
             return None
         command, _, _, data4 = protocol.decode_sdo(reply)  # type: ignore[misc]
@@ -466,7 +466,7 @@ class DriveLink:
         value = bytearray()
         toggle = 0
         while True:
-            segment = self._ask(i, protocol.encode_sdo_segment_request(toggle),
+            segment = self._ask(i, index, sub, protocol.encode_sdo_segment_request(toggle),
                                 lambda r: protocol.decode_sdo_segment(r) is not None, timeout_s)
             if segment is None:
                 return None
@@ -484,6 +484,13 @@ class DriveLink:
             raise self._abort(i, index, sub, protocol.SDO_ABORT_LENGTH,
                               f"sent {len(value)} bytes, announced {size}")
         return bytes(value)
+
+
+def _aborts(reply: bytes, index: int, sub: int) -> bool:
+    """Whether an abort frame ends the transfer of index:sub: its multiplexer names it, or is
+    0000:0 (what some drives send once a segmented transfer is under way)."""
+    got = reply[1:4]
+    return got == struct.pack("<HB", index, sub) or got == b"\x00\x00\x00"
 
 
 def _initiated(scs: int, request: bytes) -> Callable[[bytes], bool]:

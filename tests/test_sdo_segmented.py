@@ -182,6 +182,24 @@ def test_an_answer_to_another_request_is_passed_over(tampered) -> None:
     assert link.sdo_upload(0, 0x6041, 0) is not None
 
 
+def test_an_abort_of_another_object_is_passed_over(tampered) -> None:
+    """A late abort (of an earlier transfer's object) does not end this one: an upload of 0x6064
+    answered by an abort of 0x2001 has had no answer; one answered by an abort naming 0x6064,
+    or 0000:0 as some drives do mid-transfer, is refused with its code."""
+    link, use, _ = tampered
+    late = protocol.encode_sdo_abort(0x2001, 0, 0x06010002)
+    use(lambda request, response: late if request == protocol.encode_sdo_upload(0x6064, 0) else response)
+    with pytest.raises(SdoError, match=r"^node 1: no SDO response to 0x6064:0 \(3 tries\)$"):
+        link.sdo_upload(0, 0x6064, 0, timeout_s=0.02)
+    for index in (0x6064, 0):
+        abort = protocol.encode_sdo_abort(index, 0, 0x06010002)
+        use(lambda request, response, abort=abort: abort if request == protocol.encode_sdo_upload(0x6064, 0)
+            else response)
+        with pytest.raises(SdoError, match=r"^node 1: SDO 0x6064:0 aborted, code 0x06010002") as err:
+            link.sdo_upload(0, 0x6064, 0, timeout_s=0.02)
+        assert err.value.code == 0x06010002
+
+
 @pytest.fixture
 def canopen_drive() -> Iterator[tuple[DriveLink, canopen.LocalNode]]:
     """A drive on the `canopen` package's responder side (its SDO server), loaded from the
