@@ -1,6 +1,6 @@
 """A/B of the lockstep loop against another commit, interleaved in one run.
 
-    .venv/bin/python -m bench.bench_ab REF [--runs 3] [--kinds dtsmnac pid] [--commands 30 2]
+    .venv/bin/python -m bench.bench_ab REF [--runs 3] [--kinds dtsmnac pid] [--commands 30 2] [--sweep 48]
 
 These VMs drift by ±20 % within an hour, so a speed-up is only a speed-up when both
 versions run side by side: REF is checked out into a temporary git worktree, and the 30 s
@@ -66,6 +66,20 @@ def one_command(tree: Path, seconds: float, tmp: Path) -> tuple[float, float]:
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+def one_sweep(tree: Path, points: int, tmp: Path) -> tuple[float, float]:
+    """(wall s, CPU s of it and its workers) of `hil sweep` of `points` default runs in `tree`."""
+    spec, out = tmp / "sweep.yaml", tmp / f"sweep-{time.monotonic_ns()}"
+    spec.write_text(f"base: {{loop.duration_s: 30}}\nseeds: {points}\n")
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    entry = "hil" if (tree / "hil" / "__main__.py").is_file() else "hil.cli"
+    subprocess.run([sys.executable, "-m", entry, "sweep", str(spec), "--out", str(out), "--workers", "2",
+                    "--no-progress"], cwd=tree, capture_output=True, check=True, timeout=3600)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("ref", help="the commit to compare with (any git revision)")
@@ -73,6 +87,8 @@ def main() -> int:
     ap.add_argument("--kinds", nargs="+", default=list(CONTROLLERS), choices=list(CONTROLLERS))
     ap.add_argument("--commands", nargs="*", type=float, default=[30.0, 2.0], metavar="SECONDS",
                     help="durations of the whole-command runs (none: skip them)")
+    ap.add_argument("--sweep", type=int, default=0, metavar="POINTS",
+                    help="also time `hil sweep` of this many default runs on 2 workers (0: skip)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="hil-ab-") as tmp:
         other = Path(tmp) / "ref"
@@ -96,6 +112,10 @@ def main() -> int:
                 for d in args.commands:
                     for name, tree in trees.items():
                         commands[(name, d)].append(one_command(tree, d, Path(tmp)))
+            sweeps: dict[str, list[tuple[float, float]]] = {name: [] for name in trees}
+            for _ in range(args.runs if args.sweep else 0):
+                for name, tree in trees.items():
+                    sweeps[name].append(one_sweep(tree, args.sweep, Path(tmp)))
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(other)], check=False)
     for (name, kind), runs in results.items():
@@ -110,6 +130,12 @@ def main() -> int:
               f"(median {wall:.2f}, "
               f"{d / wall:.1f}× real time)   CPU s {' '.join(f'{c:5.2f}' for c in cpus)} "
               f"(median {statistics.median(cpus):.2f})")
+    for name, runs in sweeps.items():
+        if runs:
+            rates, cpus = [args.sweep * 3600.0 / w for w, _ in runs], [c for _, c in runs]
+            print(f"{name:>12} hil sweep {args.sweep} points: points per hour "
+                  f"{' '.join(f'{r:6.0f}' for r in rates)} (median {statistics.median(rates):.0f})   CPU s "
+                  f"{' '.join(f'{c:6.1f}' for c in cpus)} (median {statistics.median(cpus):.1f})")
     return 0
 
 
