@@ -69,14 +69,24 @@ ERROR_FRAME_DATA = bytes((0, 0, 0x04, 0, 0, 0, 0, 0))
 
 _by_id = itemgetter(1)
 _Message = can.Message
+_new_message = can.Message.__new__
 
 
-def _frame(stamp: float, cob: int, data: bytes) -> can.Message:
-    """A received classic data frame with an 11-bit id, stamped `stamp`. The arguments are
-    python-can's positional order (timestamp, arbitration_id, is_extended_id,
-    is_remote_frame, is_error_frame, channel, dlc, data): keywords cost the emulator's two
-    frames a cycle ~1 µs more. tests/test_emulator.py holds it to the keyword form."""
-    return _Message(stamp, cob, False, False, False, None, None, data)
+def _frame(stamp: float, cob: int, data: bytes | bytearray) -> can.Message:
+    """A received classic data frame with an 11-bit id, stamped `stamp`: every field set as
+    `can.Message(timestamp=stamp, arbitration_id=cob, is_extended_id=False, data=data)` sets
+    it, without its call (the emulator makes two to four of these a SYNC; the keyword call
+    costs twice as much). tests/test_emulator.py holds it to that form, field by field."""
+    msg = _new_message(_Message)
+    msg.timestamp = stamp
+    msg.arbitration_id = cob
+    msg.is_extended_id = msg.is_remote_frame = msg.is_error_frame = msg.is_fd = False
+    msg.bitrate_switch = msg.error_state_indicator = False
+    msg.is_rx = True
+    msg.channel = None
+    msg.data = data if isinstance(data, bytearray) else bytearray(data)
+    msg.dlc = len(data)
+    return msg
 
 STAT_KEYS = ("rx", "rx_ignored", "rx_malformed", "syncs", "free_run_ticks", "tx", "emcy")
 
@@ -147,6 +157,7 @@ class Emulator:
                          or settings.error_frame_rate > 0)
         self._steady = None if random_faults or not enabled() else SteadyCycle(
             self._drives, self.plant, self.period_s, self._frame_s, bitrate, self._velocity_factor)
+        self._steady_rx = {} if self._steady is None else self._steady.rx_at   # (empty while not active)
 
     @property
     def drives(self) -> tuple[Drive, ...]:
@@ -184,6 +195,12 @@ class Emulator:
         now = self.k * self.period_s
         self._bus_t = (self._bus_t if self._bus_t > now else now) + self._frame_s[n]
         self._load.add(n)
+        rx = self._steady_rx.get(cob)       # while the compiled cycle runs, a mapped RPDO1 of
+        if rx is not None and n == rx[2] - rx[1]:   # its size: its bytes to the cycle's arrays
+            buffer, start, end, new = rx
+            buffer[start:end] = data
+            buffer[new] = 1
+            return
         handler = self._routes.get(cob)
         if handler is not None:
             handler(data)

@@ -10,14 +10,17 @@ change or gripper event due. The kernel checks all of those first and, if any ap
 nothing and answers -1: the Python path then runs that cycle from the same state.
 
 Who owns what. While the steady cycle runs (`active`), the drives' cyclic values (the ones in
-`_DRIVE_STATE`) are worked on in the arrays. What anyone may read of a drive (its time,
-encoder latch, target and actual torque, the limit bit, the torque in N·m) is written back to
-it after every SYNC, so a drive held across SYNCs reads what the Python path would show; its
-countdowns (RPDO loss count, TPDO and heartbeat) stay in the arrays, and `leave()` writes
-them back before anything of the Python path reads or changes a drive (NMT, SDO, its own
-cycle, `report()`, `Emulator.drives`). Everything else stays the Python objects' own and is
-read per SYNC (the received RPDO1, when the master's heartbeat was last heard, the plant's
-state and time): RPDO and heartbeat reception are unchanged.
+`_DRIVE_STATE`, and the torque in N·m) live in the arrays and nowhere else: the drive is a
+`HeldDrive` then (its class switched, so whoever holds it keeps the same object), whose
+cyclic values read from the arrays when someone reads them and hand the drive back when
+someone writes one. `leave()` writes them all back and makes it a `Drive` again before
+anything of the Python path reads or changes a drive (NMT, SDO, its own cycle, `report()`,
+`Emulator.drives`). RPDO1 reception is the arrays' too: the emulator copies a mapped RPDO1's
+bytes into `buffer` where they arrive (`rx_at`: by COB-ID, where its bytes go) and the kernel
+decodes them at the SYNC; one that came and was not yet applied when the cycle is handed
+back goes to its drive as if it had just arrived (`Drive.on_rpdo`). Everything else stays
+the Python objects' own and is read per SYNC (when the master's heartbeat was last heard,
+the plant's state and time): heartbeat reception is unchanged.
 
 `HIL_EMULATOR=python` switches the compiled cycle off: the same run on the Python path alone,
 frame for frame the same (tests/test_steady_cycle.py compares the two), the debugging tool
@@ -28,6 +31,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 
 import numpy as np
 
@@ -61,8 +65,8 @@ _DRIVE_STATE = ("now_us", "position", "velocity", "target_torque", "torque_actua
                 "_missed_syncs", "_syncs_to_tpdo", "heartbeat._next_us")
 (_NOW, _POS, _VEL, _TARGET, _TQ_ACT, _LIMIT, _MISSED, _TO_TPDO, _HB_NEXT,
  _CW, _MAX_TQ, _DMODE, _TPDO_TYPE, _LOSS, _PRODUCER_MS, _CONSUMER_MS, _TPDO_COB, _HB_COB, _NMT_STATE,
- _ERROR, _ZERO, _DIRECTION, _TPDO_N) = range(23)
-_LAYOUT = 23                          # 8 × (source, bytes)
+ _ERROR, _ZERO, _DIRECTION, _TPDO_N, _CW_AT, _TQ_AT) = range(25)
+_LAYOUT = 25                          # 8 × (source, bytes)
 _BLOCK = _LAYOUT + 16
 # The float array: globals, a copy of the plant's constants (its payload changes only on the
 # Python path), per drive, then the plant's disturbance rows (fewer arrays: each costs the
@@ -75,6 +79,13 @@ _TORQUE_NM, _NM_PER_UNIT, _RAD_PER_COUNT, _VEL_FACTOR = range(4)
 _FBLOCK = 4
 _DIST = _FGLOBALS + 2 * _FBLOCK       # SR800Plant._dist, row after row
 _NO_LIMIT = np.iinfo(np.int64).max
+# The byte buffer: the data of <= 4 frames out a SYNC (two TPDO1, two heartbeats), 8 bytes
+# each; then each drive's RPDO1 as received, 8 bytes each; then one byte a drive, set when an
+# RPDO1 came since the last SYNC.
+_RX = 32
+_RX_NEW = _RX + 16
+_BUFFER = _RX_NEW + 2
+_U16, _I16 = struct.Struct("<H"), struct.Struct("<h")   # RPDO1's controlword, target torque
 
 
 def enabled() -> bool:
@@ -93,10 +104,11 @@ class SteadyCycle:
         self.active = False
         self.si = np.zeros(_GLOBALS + 2 * _BLOCK, dtype=np.int64)
         self.sf = np.zeros(_DIST + plant._dist.size)
-        # the data of ≤ 4 frames a SYNC (two TPDO1, two heartbeats), 8 bytes each, in a
-        # bytearray: its slices become the frames' data without another copy
-        self.buffer = bytearray(32)
+        # a bytearray (_RX, _RX_NEW): its slices become the frames' data without another copy
+        self.buffer = bytearray(_BUFFER)
         self.data = np.frombuffer(self.buffer, dtype=np.uint8)
+        # while active: RPDO1 COB-ID -> (buffer, first byte, end, its flag), for Emulator.receive
+        self.rx_at: dict[int, tuple[bytearray, int, int, int]] = {}
         si, sf = self.si, self.sf
         si[_PERIOD_US] = round(period_s * 1e6)
         si[_SUBSTEPS], si[_DIST_ROWS] = plant.substeps, plant._dist.shape[0]
@@ -131,43 +143,83 @@ class SteadyCycle:
             layout = _tpdo_layout(d)
             si[b + _TPDO_N] = len(layout)
             si[b + _LAYOUT:b + _LAYOUT + 2 * len(layout)] = [v for entry in layout for v in entry]
+            cw_at, tq_at = si[b + _CW_AT], si[b + _TQ_AT] = _rpdo_offsets(d)
             sf[fb + _TORQUE_NM] = d.torque_nm
+            start = _RX + 8 * i
+            self.rx_at[d.rpdo.wired_id] = (self.buffer, start, start + d._rpdo_struct.size, _RX_NEW + i)
+            if d._rpdo is not None:   # received on the Python path: where the kernel reads it
+                _U16.pack_into(self.buffer, start + cw_at, d._rpdo[0])
+                _I16.pack_into(self.buffer, start + tq_at, d._rpdo[1])
+                self.buffer[_RX_NEW + i] = 1
+                d._rpdo = None
+            d._held_by, d.__class__ = (self, i), HeldDrive
         self.active = True
         return True
 
     def leave(self) -> None:
-        """Hand the drives' cyclic state back to the Python objects."""
+        """Hand the drives' cyclic state back to the Python objects (and an RPDO1 received
+        since the last SYNC to its drive)."""
         self.active = False
+        self.rx_at.clear()
+        buffer = self.buffer
         for i, d in enumerate(self.drives):
             b = _GLOBALS + i * _BLOCK
+            d.__class__ = Drive
+            del d._held_by
             (d.now_us, d.position, d.velocity, d.target_torque, d.torque_actual, limit, d._missed_syncs,
              d._syncs_to_tpdo, d.heartbeat._next_us) = self.si[b:b + len(_DRIVE_STATE)].tolist()
             d.limit_active = bool(limit)
             d.torque_nm = float(self.sf[_FGLOBALS + i * _FBLOCK + _TORQUE_NM])
+            if buffer[_RX_NEW + i]:
+                buffer[_RX_NEW + i] = 0
+                start = _RX + 8 * i
+                d.on_rpdo(bytes(buffer[start:start + d._rpdo_struct.size]))
+
+    def value(self, i: int, name: str) -> int | float | bool:
+        """Drive i's cyclic value `name` as the arrays hold it (HeldDrive reads it here)."""
+        if name == "torque_nm":
+            return float(self.sf[_FGLOBALS + i * _FBLOCK + _TORQUE_NM])
+        held = int(self.si[_GLOBALS + i * _BLOCK + _DRIVE_STATE.index(name)])
+        return bool(held) if name == "limit_active" else held
 
     def sync(self, k: int, bus_t: float, bits: int, sync_len: int) -> Steady:
         """SYNC k in the arrays: frames sent (-1 if this cycle is not steady: then nothing has
         changed), the bus-load bits, the wire's cursor, the last cycle's bus load, the plant's
         time, the frames' end stamps and (id, length) pairs, their data 8 bytes apart in `buffer`."""
-        d0, d1 = self.drives
-        r0, r1 = d0._rpdo, d1._rpdo
-        m0, m1 = d0.heartbeat._master_us, d1.heartbeat._master_us
+        m0, m1 = self.drives[0].heartbeat._master_us, self.drives[1].heartbeat._master_us
         plant = self.plant
-        sent, bits, bus_t, load, t, stamps, frames, (p0, v0, u0, l0, p1, v1, u1, l1), (n0, n1) = _steady_sync(
-            self.si, self.sf, plant.x, self.data, k, sync_len, bus_t, plant.t, bits,
-            -1 if r0 is None else r0[0], 0 if r0 is None else r0[1], -1 if m0 is None else m0,
-            -1 if r1 is None else r1[0], 0 if r1 is None else r1[1], -1 if m1 is None else m1)
-        if sent >= 0:   # what anyone may read of a drive, current after every SYNC
-            d0.now_us = d1.now_us = k * self.period_us
-            d0.position, d0.velocity, d0.torque_actual, d0.torque_nm = p0, v0, u0, n0
-            d1.position, d1.velocity, d1.torque_actual, d1.torque_nm = p1, v1, u1, n1
-            d0.limit_active, d1.limit_active = l0 != 0, l1 != 0
-            if r0 is not None:
-                d0.target_torque, d0._rpdo = r0[1], None
-            if r1 is not None:
-                d1.target_torque, d1._rpdo = r1[1], None
-        return sent, bits, bus_t, load, t, stamps, frames
+        return _steady_sync(self.si, self.sf, plant.x, self.data, k, sync_len, bus_t, plant.t, bits,
+                            -1 if m0 is None else m0, -1 if m1 is None else m1)
 
+
+class _Held:
+    """One cyclic value of a HeldDrive: read from the arrays; written: the drive is handed
+    back first (then it is a plain attribute again)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, drive: HeldDrive | None, owner: type | None = None) -> object:
+        if drive is None:
+            return self
+        steady, i = drive._held_by
+        return steady.value(i, self.name)
+
+    def __set__(self, drive: HeldDrive, value: object) -> None:
+        drive._held_by[0].leave()
+        setattr(drive, self.name, value)
+
+
+class HeldDrive(Drive):
+    """A drive whose cyclic values the compiled cycle holds (SteadyCycle.enter to leave)."""
+
+    now_us = _Held()
+    position = _Held()
+    velocity = _Held()
+    target_torque = _Held()
+    torque_actual = _Held()
+    limit_active = _Held()
+    torque_nm = _Held()
 
 
 def _steady(d: Drive) -> bool:
@@ -184,29 +236,42 @@ def _tpdo_layout(d: Drive) -> list[tuple[int, int]]:
     return [(_SOURCES.index(TX_ATTRS[i]), d.tpdo.types[i].size) for i in indices]
 
 
+def _rpdo_offsets(d: Drive) -> tuple[int, int]:
+    """Where RPDO1's controlword and target torque start in its frame (the first of each if
+    mapped twice, as `Drive.on_rpdo` takes them): both are 16 bits (objects.py)."""
+    sizes = [d.rpdo.types[split_entry(entry)[0]].size for entry in d.rpdo.entries[1:d.rpdo.count + 1]]
+    cw, tq = d._rpdo_where
+    return sum(sizes[:cw]), sum(sizes[:tq])
+
+
 Steady = tuple[int, int, float, float, float, tuple[float, ...], tuple[int, ...]]
 
 
-@kernel("Tuple((i8, i8, f8, f8, f8, UniTuple(f8, 4), UniTuple(i8, 8), UniTuple(i8, 8), UniTuple(f8, 2)))"
-        "(i8[::1], f8[::1], f8[::1], u1[::1], i8, i8, f8, f8, i8, i8, i8, i8, i8, i8, i8)")
+@kernel("Tuple((i8, i8, f8, f8, f8, UniTuple(f8, 4), UniTuple(i8, 8)))"
+        "(i8[::1], f8[::1], f8[::1], u1[::1], i8, i8, f8, f8, i8, i8, i8)")
 def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, data: np.ndarray, k: int, sync_len: int,
-                 bus_t: float, t0: float, bits: int, cw0: int, tq0: int, m0: int, cw1: int, tq1: int,
-                 m1: int) -> tuple:
-    """Emulator._on_sync, _cycle, Drive.on_sync and _send_all for a steady SYNC k (cw < 0: no
-    RPDO1 received; m < 0: no master heartbeat heard yet). -1 and nothing changed if it is not."""
+                 bus_t: float, t0: float, bits: int, m0: int, m1: int) -> tuple:
+    """Emulator._on_sync, _cycle, Drive.on_rpdo's decoding, Drive.on_sync and _send_all for a
+    steady SYNC k (m < 0: no master heartbeat heard yet). -1 and nothing changed if it is not."""
     stamps = np.zeros(4)
     out = np.zeros(8, dtype=np.int64)
-    eight = (0, 0, 0, 0, 0, 0, 0, 0)
-    none = (-1, bits, bus_t, 0.0, t0, (0.0, 0.0, 0.0, 0.0), eight, eight, (0.0, 0.0))
+    none = (-1, bits, bus_t, 0.0, t0, (0.0, 0.0, 0.0, 0.0), (0, 0, 0, 0, 0, 0, 0, 0))
     period_s = sf[_PERIOD_S]
     now_us = k * si[_PERIOD_US]
     n = si[_SUBSTEPS]
     h = period_s / n
     if now_us >= si[_UNTIL_US] or sf[_EVENT_AT] <= t0 + (n - 1) * h:
         return none
+    rpdo = np.full(4, -1, dtype=np.int64)     # (controlword, target torque) of each; -1: none came
     for i in range(2):
         b = _GLOBALS + i * _BLOCK
-        cw, master = (cw0, m0) if i == 0 else (cw1, m1)
+        if data[_RX_NEW + i]:                  # little-endian: controlword u16, target torque i16
+            at = _RX + 8 * i
+            cw_at, tq_at = at + si[b + _CW_AT], at + si[b + _TQ_AT]
+            rpdo[2 * i] = np.int64(data[cw_at]) | np.int64(data[cw_at + 1]) << 8
+            tq = np.int64(data[tq_at]) | np.int64(data[tq_at + 1]) << 8
+            rpdo[2 * i + 1] = tq - 0x10000 if tq & 0x8000 else tq
+        cw, master = rpdo[2 * i], m0 if i == 0 else m1
         if cw < 0 and si[b + _MISSED] + 1 >= si[b + _LOSS]:
             return none           # RPDO1 loss: EMCY and the 0x6007 reaction
         if cw >= 0 and cw != si[b + _CW]:
@@ -237,7 +302,8 @@ def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, data: np.ndarray
     frames = 0
     for i in range(2):       # Drive.on_sync of each, in node order
         b, fb = _GLOBALS + i * _BLOCK, _FGLOBALS + i * _FBLOCK
-        cw, tq = (cw0, tq0) if i == 0 else (cw1, tq1)
+        cw, tq = rpdo[2 * i], rpdo[2 * i + 1]
+        data[_RX_NEW + i] = 0
         si[b + _NOW], si[b + _POS], si[b + _VEL] = now_us, counts[i], speed[i]
         if cw >= 0:
             si[b + _MISSED] = 0
@@ -290,9 +356,5 @@ def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, data: np.ndarray
         bus_t += sf[_FRAME_S + size]
         bits += si[_FRAME_BITS + size]
         stamps[j] = bus_t
-    b0, b1 = _GLOBALS, _GLOBALS + _BLOCK
     return (frames, bits, bus_t, load, t0 + n * h, (stamps[0], stamps[1], stamps[2], stamps[3]),
-            (out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7]),
-            (si[b0 + _POS], si[b0 + _VEL], si[b0 + _TQ_ACT], si[b0 + _LIMIT],
-             si[b1 + _POS], si[b1 + _VEL], si[b1 + _TQ_ACT], si[b1 + _LIMIT]),
-            (sf[_FGLOBALS + _TORQUE_NM], sf[_FGLOBALS + _FBLOCK + _TORQUE_NM]))
+            (out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7]))
