@@ -195,9 +195,9 @@ class Emulator:
         now = self.k * self.period_s
         self._bus_t = (self._bus_t if self._bus_t > now else now) + self._frame_s[n]
         self._load.add(n)
-        rx = self._steady_rx.get(cob)       # while the compiled cycle runs, a mapped RPDO1 of
-        if rx is not None and n == rx[2] - rx[1]:   # its size: its bytes to the cycle's arrays
-            buffer, start, end, new = rx
+        rx = self._steady_rx.get(cob)  # while the compiled cycle runs, a mapped RPDO1 of its
+        if rx is not None and rx[0] == n:   # size: its bytes to the cycle's arrays
+            _, buffer, start, end, new = rx
             buffer[start:end] = data
             buffer[new] = 1
             return
@@ -236,8 +236,8 @@ class Emulator:
         if not steady.active and not steady.enter(self.faults.next_cycle_fault_us()):
             return False
         k = self.k + 1
-        sent, bits, bus_t, bus_load, plant_t, stamps, frames = steady.sync(k, self._bus_t, self._load.bits,
-                                                                             sync_len)
+        sent, bits, bus_t, bus_load, plant_t, stamps, ids, ends = steady.sync(k, self._bus_t, self._load.bits,
+                                                                                sync_len)
         if sent < 0:
             steady.leave()
             return False
@@ -245,9 +245,9 @@ class Emulator:
         stats["syncs"] += 1
         stats["tx"] += sent
         self.k, self._bus_t, self._load.bits, self.bus_load, self.plant.t = k, bus_t, bits, bus_load, plant_t
-        append, buffer = self.outbox.append, steady.buffer
+        append, buffer, starts = self.outbox.append, steady.buffer, steady.starts
         for j in range(sent):
-            append(_frame(stamps[j], frames[2 * j], buffer[8 * j:8 * j + frames[2 * j + 1]]))
+            append(_frame(stamps[j], ids[j], buffer[starts[j]:ends[j]]))
         return True
 
     def _on_nmt(self, data: bytes) -> None:

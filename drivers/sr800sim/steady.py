@@ -56,9 +56,11 @@ ENV = "HIL_EMULATOR"
 _SOURCES = ("emcy.error_code", "statusword", "mode", "position", "velocity", "torque_actual")
 _ERROR_CODE, _STATUS, _MODE, _POSITION, _VELOCITY, _TORQUE_ACTUAL = range(6)
 
-# The int array: globals, then one block per drive.
-_PERIOD_US, _UNTIL_US, _SUBSTEPS, _DIST_ROWS = range(4)
-_FRAME_BITS = 4                       # FRAME_BITS[0..8]
+# One buffer, the kernel's only array besides the plant's state (each array costs the call an
+# unboxing): the int array, the float array, then the bytes, 8-byte aligned; the kernel views
+# them in it. The int array: globals, one block per drive, then the kernel's scratch.
+_PERIOD_US, _UNTIL_US, _SUBSTEPS, _DIST_ROWS, _BYTES_AT = range(5)
+_FRAME_BITS = 5                       # FRAME_BITS[0..8]
 _GLOBALS = _FRAME_BITS + 9
 # per drive: the state it owns while active (written back by leave), then constants
 _DRIVE_STATE = ("now_us", "position", "velocity", "target_torque", "torque_actual", "limit_active",
@@ -68,23 +70,27 @@ _DRIVE_STATE = ("now_us", "position", "velocity", "target_torque", "torque_actua
  _ERROR, _ZERO, _DIRECTION, _TPDO_N, _CW_AT, _TQ_AT) = range(25)
 _LAYOUT = 25                          # 8 × (source, bytes)
 _BLOCK = _LAYOUT + 16
+_OUT = _GLOBALS + 2 * _BLOCK          # scratch: the frames' (id, length), 4 ×
+_RPDO = _OUT + 8                      # (controlword, target torque) received, 2 × (-1: none)
+_COUNTS = _RPDO + 4                   # the encoders' position and velocity, 2 ×
+_SI_LEN = _COUNTS + 4
 # The float array: globals, a copy of the plant's constants (its payload changes only on the
-# Python path), per drive, then the plant's disturbance rows (fewer arrays: each costs the
-# call an unboxing).
+# Python path), per drive, then the plant's disturbance rows.
 _PERIOD_S, _BITRATE, _EVENT_AT = range(3)
-_FRAME_S = 3                          # frame_time_s(0..8)
+_STAMPS = 3                           # scratch: the frames' end stamps, 4 ×
+_FRAME_S = 7                          # frame_time_s(0..8)
 _PLANT_C = _FRAME_S + 9               # SR800Plant._c
 _FGLOBALS = _PLANT_C + 12
 _TORQUE_NM, _NM_PER_UNIT, _RAD_PER_COUNT, _VEL_FACTOR = range(4)
 _FBLOCK = 4
 _DIST = _FGLOBALS + 2 * _FBLOCK       # SR800Plant._dist, row after row
 _NO_LIMIT = np.iinfo(np.int64).max
-# The byte buffer: the data of <= 4 frames out a SYNC (two TPDO1, two heartbeats), 8 bytes
-# each; then each drive's RPDO1 as received, 8 bytes each; then one byte a drive, set when an
-# RPDO1 came since the last SYNC.
+# The bytes: the data of <= 4 frames out a SYNC (two TPDO1, two heartbeats), 8 bytes each;
+# then each drive's RPDO1 as received, 8 bytes each; then one byte a drive, set when an RPDO1
+# came since the last SYNC.
 _RX = 32
 _RX_NEW = _RX + 16
-_BUFFER = _RX_NEW + 2
+_BYTES = _RX_NEW + 2
 _U16, _I16 = struct.Struct("<H"), struct.Struct("<h")   # RPDO1's controlword, target torque
 
 
@@ -102,15 +108,18 @@ class SteadyCycle:
         self.plant = plant
         self.period_us = round(period_s * 1e6)
         self.active = False
-        self.si = np.zeros(_GLOBALS + 2 * _BLOCK, dtype=np.int64)
-        self.sf = np.zeros(_DIST + plant._dist.size)
-        # a bytearray (_RX, _RX_NEW): its slices become the frames' data without another copy
-        self.buffer = bytearray(_BUFFER)
-        self.data = np.frombuffer(self.buffer, dtype=np.uint8)
-        # while active: RPDO1 COB-ID -> (buffer, first byte, end, its flag), for Emulator.receive
-        self.rx_at: dict[int, tuple[bytearray, int, int, int]] = {}
-        si, sf = self.si, self.sf
-        si[_PERIOD_US] = round(period_s * 1e6)
+        sf_len = _DIST + plant._dist.size
+        # a bytearray: its slices become the frames' data without another copy
+        self.bytes_at = 8 * (_SI_LEN + sf_len)    # where the bytes start
+        self.starts = tuple(self.bytes_at + 8 * j for j in range(4))   # the frames' data
+        self.buffer = bytearray(self.bytes_at + _BYTES)
+        self.whole = np.frombuffer(self.buffer, dtype=np.uint8)
+        self.si = si = np.frombuffer(self.buffer, dtype=np.int64, count=_SI_LEN)
+        self.sf = sf = np.frombuffer(self.buffer, dtype=np.float64, count=sf_len, offset=8 * _SI_LEN)
+        # while active: RPDO1 COB-ID -> (its size, buffer, first byte, end, its flag), for
+        # Emulator.receive
+        self.rx_at: dict[int, tuple[int, bytearray, int, int, int]] = {}
+        si[_PERIOD_US], si[_BYTES_AT] = round(period_s * 1e6), self.bytes_at
         si[_SUBSTEPS], si[_DIST_ROWS] = plant.substeps, plant._dist.shape[0]
         si[_FRAME_BITS:_FRAME_BITS + 9] = FRAME_BITS
         sf[_PERIOD_S], sf[_BITRATE] = period_s, bitrate
@@ -145,12 +154,13 @@ class SteadyCycle:
             si[b + _LAYOUT:b + _LAYOUT + 2 * len(layout)] = [v for entry in layout for v in entry]
             cw_at, tq_at = si[b + _CW_AT], si[b + _TQ_AT] = _rpdo_offsets(d)
             sf[fb + _TORQUE_NM] = d.torque_nm
-            start = _RX + 8 * i
-            self.rx_at[d.rpdo.wired_id] = (self.buffer, start, start + d._rpdo_struct.size, _RX_NEW + i)
+            start, new = self.bytes_at + _RX + 8 * i, self.bytes_at + _RX_NEW + i
+            size = d._rpdo_struct.size
+            self.rx_at[d.rpdo.wired_id] = (size, self.buffer, start, start + size, new)
             if d._rpdo is not None:   # received on the Python path: where the kernel reads it
                 _U16.pack_into(self.buffer, start + cw_at, d._rpdo[0])
                 _I16.pack_into(self.buffer, start + tq_at, d._rpdo[1])
-                self.buffer[_RX_NEW + i] = 1
+                self.buffer[new] = 1
                 d._rpdo = None
             d._held_by, d.__class__ = (self, i), HeldDrive
         self.active = True
@@ -170,9 +180,9 @@ class SteadyCycle:
              d._syncs_to_tpdo, d.heartbeat._next_us) = self.si[b:b + len(_DRIVE_STATE)].tolist()
             d.limit_active = bool(limit)
             d.torque_nm = float(self.sf[_FGLOBALS + i * _FBLOCK + _TORQUE_NM])
-            if buffer[_RX_NEW + i]:
-                buffer[_RX_NEW + i] = 0
-                start = _RX + 8 * i
+            if buffer[self.bytes_at + _RX_NEW + i]:
+                buffer[self.bytes_at + _RX_NEW + i] = 0
+                start = self.bytes_at + _RX + 8 * i
                 d.on_rpdo(bytes(buffer[start:start + d._rpdo_struct.size]))
 
     def value(self, i: int, name: str) -> int | float | bool:
@@ -185,10 +195,11 @@ class SteadyCycle:
     def sync(self, k: int, bus_t: float, bits: int, sync_len: int) -> Steady:
         """SYNC k in the arrays: frames sent (-1 if this cycle is not steady: then nothing has
         changed), the bus-load bits, the wire's cursor, the last cycle's bus load, the plant's
-        time, the frames' end stamps and (id, length) pairs, their data 8 bytes apart in `buffer`."""
+        time, the frames' end stamps, ids and where their data ends in `buffer` (it starts at
+        `starts`)."""
         m0, m1 = self.drives[0].heartbeat._master_us, self.drives[1].heartbeat._master_us
         plant = self.plant
-        return _steady_sync(self.si, self.sf, plant.x, self.data, k, sync_len, bus_t, plant.t, bits,
+        return _steady_sync(self.whole, plant.x, k, sync_len, bus_t, plant.t, bits,
                             -1 if m0 is None else m0, -1 if m1 is None else m1)
 
 
@@ -244,25 +255,28 @@ def _rpdo_offsets(d: Drive) -> tuple[int, int]:
     return sum(sizes[:cw]), sum(sizes[:tq])
 
 
-Steady = tuple[int, int, float, float, float, tuple[float, ...], tuple[int, ...]]
+Steady = tuple[int, int, float, float, float, tuple[float, ...], tuple[int, ...], tuple[int, ...]]
 
 
-@kernel("Tuple((i8, i8, f8, f8, f8, UniTuple(f8, 4), UniTuple(i8, 8)))"
-        "(i8[::1], f8[::1], f8[::1], u1[::1], i8, i8, f8, f8, i8, i8, i8)")
-def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, data: np.ndarray, k: int, sync_len: int,
-                 bus_t: float, t0: float, bits: int, m0: int, m1: int) -> tuple:
+@kernel("Tuple((i8, i8, f8, f8, f8, UniTuple(f8, 4), UniTuple(i8, 4), UniTuple(i8, 4)))"
+        "(u1[::1], f8[::1], i8, i8, f8, f8, i8, i8, i8)")
+def _steady_sync(buffer: np.ndarray, x: np.ndarray, k: int, sync_len: int, bus_t: float, t0: float,
+                 bits: int, m0: int, m1: int) -> tuple:
     """Emulator._on_sync, _cycle, Drive.on_rpdo's decoding, Drive.on_sync and _send_all for a
     steady SYNC k (m < 0: no master heartbeat heard yet). -1 and nothing changed if it is not."""
-    stamps = np.zeros(4)
-    out = np.zeros(8, dtype=np.int64)
-    none = (-1, bits, bus_t, 0.0, t0, (0.0, 0.0, 0.0, 0.0), (0, 0, 0, 0, 0, 0, 0, 0))
+    si = buffer[:8 * _SI_LEN].view(np.int64)
+    sf = buffer[8 * _SI_LEN:si[_BYTES_AT]].view(np.float64)
+    data = buffer[si[_BYTES_AT]:]
+    stamps, out = sf[_STAMPS:_STAMPS + 4], si[_OUT:_OUT + 8]
+    none = (-1, bits, bus_t, 0.0, t0, (0.0, 0.0, 0.0, 0.0), (0, 0, 0, 0), (0, 0, 0, 0))
     period_s = sf[_PERIOD_S]
     now_us = k * si[_PERIOD_US]
     n = si[_SUBSTEPS]
     h = period_s / n
     if now_us >= si[_UNTIL_US] or sf[_EVENT_AT] <= t0 + (n - 1) * h:
         return none
-    rpdo = np.full(4, -1, dtype=np.int64)     # (controlword, target torque) of each; -1: none came
+    rpdo = si[_RPDO:_RPDO + 4]
+    rpdo[:] = -1
     for i in range(2):
         b = _GLOBALS + i * _BLOCK
         if data[_RX_NEW + i]:                  # little-endian: controlword u16, target torque i16
@@ -282,8 +296,7 @@ def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, data: np.ndarray
     dist = sf[_DIST:_DIST + 6 * si[_DIST_ROWS]].reshape(si[_DIST_ROWS], 6)
     tau1, tau2 = sf[_FGLOBALS + _TORQUE_NM], sf[_FGLOBALS + _FBLOCK + _TORQUE_NM]
     _substeps(x, sf[_PLANT_C:_PLANT_C + 12], dist, tau1, tau2, t0, h, 0, n)
-    counts = np.empty(2, dtype=np.int64)
-    speed = np.empty(2, dtype=np.int64)
+    counts, speed = si[_COUNTS:_COUNTS + 2], si[_COUNTS + 2:_COUNTS + 4]
     for i in range(2):
         b, fb = _GLOBALS + i * _BLOCK, _FGLOBALS + i * _FBLOCK
         raw = si[b + _DIRECTION] * x[i] / sf[fb + _RAD_PER_COUNT] + 1e-6
@@ -356,5 +369,6 @@ def _steady_sync(si: np.ndarray, sf: np.ndarray, x: np.ndarray, data: np.ndarray
         bus_t += sf[_FRAME_S + size]
         bits += si[_FRAME_BITS + size]
         stamps[j] = bus_t
+        out[2 * j + 1] = si[_BYTES_AT] + 8 * j + size     # where its data ends in the buffer
     return (frames, bits, bus_t, load, t0 + n * h, (stamps[0], stamps[1], stamps[2], stamps[3]),
-            (out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7]))
+            (out[0], out[2], out[4], out[6]), (out[1], out[3], out[5], out[7]))
