@@ -11,6 +11,8 @@ import pytest
 import yaml
 from design_map import design_mapped
 from emulator_frames import SYNC, drain, msg, ready, rpdos
+from hypothesis import given
+from hypothesis import strategies as st
 
 import configs
 from configs import Config
@@ -301,18 +303,22 @@ def test_serve_counts_send_errors_and_stops_on_a_callable():
     assert result["send_errors"] == 2 and result["sent"] == 0 and result["syncs"] == 1
 
 
-def test_emulated_frames_are_the_keyword_built_message():
-    """The emulator builds its replies with python-can's positional argument order (cheaper):
-    every attribute must be what the keyword form gives, so a reordered signature fails here."""
+@given(st.floats(allow_nan=False), st.integers(0, 0x7FF), st.binary(max_size=8), st.booleans())
+def test_emulated_frames_are_the_keyword_built_message(stamp, cob, data, as_bytearray):
+    """The emulator fills its replies' slots itself instead of calling can.Message(...)
+    (cheaper): every attribute must be what the keyword form gives, a bytearray taken as it
+    is (as the constructor takes it) and bytes copied into one."""
     from drivers.sr800sim.emulator import _frame
 
-    data = bytes(range(8))
-    fast = _frame(0.123, 0x181, data)
-    slow = can.Message(timestamp=0.123, arbitration_id=0x181, data=data, is_extended_id=False)
+    given_data = bytearray(data) if as_bytearray else data
+    fast = _frame(stamp, cob, given_data)
+    slow = can.Message(timestamp=stamp, arbitration_id=cob, data=given_data, is_extended_id=False)
     assert type(fast) is can.Message
     assert {a: getattr(fast, a) for a in can.Message.__slots__ if a != "__weakref__"} == \
         {a: getattr(slow, a) for a in can.Message.__slots__ if a != "__weakref__"}
-    assert isinstance(fast.data, bytearray) and fast.dlc == 8
+    assert type(fast.data) is bytearray and fast.dlc == len(data)
+    assert (fast.data is given_data) == as_bytearray == (slow.data is given_data)
+    assert fast.equals(slow, timestamp_delta=None)
 
 
 def test_recv_waits_out_its_timeout_and_filters():

@@ -6,8 +6,10 @@ ticks. Each scenario runs twice on one script of master frames, once with HIL_EM
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
+import can
 import pytest
 from design_map import design_mapped
 from emulator_frames import SYNC, msg, ready, rpdos
@@ -17,6 +19,7 @@ from hypothesis import strategies as st
 from configs import Config
 from drivers import cia402, protocol
 from drivers.sr800sim import steady
+from drivers.sr800sim.drive import Drive
 from drivers.sr800sim.emulator import Emulator
 from numeric.pick_place import Schedule
 
@@ -258,3 +261,63 @@ def test_a_drive_held_across_syncs_reads_what_the_python_path_shows(monkeypatch)
         held.append(seen)
     assert held[0] == held[1]
     assert any(sw & 0x0800 for row in held[0] for *_, sw in row)   # the limit bit: 3000 > 2500 ‰
+
+
+def test_rpdo1_reception_into_the_arrays_and_every_other_frame_as_before(monkeypatch):
+    """While the compiled cycle runs, a mapped RPDO1 of its size goes into its arrays (the last
+    one before a SYNC wins); one of another length, an extended or remote frame on its id, an
+    unmapped id, one pending when an SDO or report() hands the drives back: today's path."""
+    def odd_frames(emu: Emulator, k: int) -> None:
+        for j in range(12):
+            emu.receive(SYNC)
+            emu.receive(msg(0x201, protocol.encode_rpdo1(cia402.CW_ENABLE_OPERATION, 700)))  # overwritten
+            rpdos(emu, cia402.CW_ENABLE_OPERATION, (-30 * j, 25 * j))
+            emu.receive((msg(0x201, b"\x0f\x00\x01"), msg(0x203, protocol.encode_rpdo1(0, 9)),
+                         can.Message(arbitration_id=0x202, data=bytes(4), is_extended_id=True),
+                         can.Message(arbitration_id=0x201, is_remote_frame=True, is_extended_id=False),
+                         msg(0x601, protocol.encode_sdo_upload(0x6077, 0)), HEARTBEAT)[j % 6])
+            if j % 4 == 3:
+                emu.report()
+
+    same_both_ways(design_mapped(), [cycles(10), odd_frames, cycles(10)], monkeypatch, compiled_at_least=25)
+
+
+def test_a_drive_written_while_held_is_handed_back(monkeypatch):
+    """Writing a cyclic value of a drive the compiled cycle holds hands it back first: the next
+    SYNC acts on the value written, as on the Python path."""
+    def write(emu: Emulator, k: int) -> None:
+        d = drives[0]
+        assert type(d) is (Drive if steady.ENV in os.environ else steady.HeldDrive)
+        d.target_torque = 1234
+        assert type(d) is Drive and d.target_torque == 1234
+
+    drives: list[Drive] = []
+
+    def hold(emu: Emulator, k: int) -> None:
+        drives[:] = emu.drives
+
+    def no_rpdo(emu: Emulator, k: int) -> None:
+        emu.receive(SYNC)
+
+    same_both_ways(design_mapped(), [hold, cycles(10), write, no_rpdo, cycles(10)], monkeypatch,
+                   compiled_at_least=15)
+
+
+def test_the_frames_of_the_compiled_cycle_are_what_can_message_makes():
+    """Every field of every frame out of a steady run is what can.Message(...) gives."""
+    emu = Emulator(design_mapped())
+    ready(emu)
+    emu.outbox.clear()
+    out = []
+    for k in range(30):
+        emu.receive(SYNC)
+        rpdos(emu, cia402.CW_ENABLE_OPERATION, (k, -k))
+        out.extend(emu.outbox)
+        emu.outbox.clear()
+    assert emu._steady.active and len(out) >= 60
+    fields = [a for a in can.Message.__slots__ if a != "__weakref__"]
+    for m in out:
+        made = can.Message(timestamp=m.timestamp, arbitration_id=m.arbitration_id, is_extended_id=False,
+                           data=bytes(m.data))
+        assert type(m) is can.Message
+        assert [getattr(m, a) for a in fields] == [getattr(made, a) for a in fields]
