@@ -185,6 +185,15 @@ class Emulator:
             stats["rx_ignored"] += 1
             return
         cob, data = msg.arbitration_id, msg.data
+        rx = self._steady_rx.get(cob)   # while the compiled cycle runs, a mapped RPDO1 of its
+        if rx is not None and rx[0] == len(data):   # size: its bytes to the cycle's arrays
+            _, buffer, start, end, new, frame_s, bits = rx
+            now = self.k * self.period_s      # the wire as below, with this size's figures
+            self._bus_t = (self._bus_t if self._bus_t > now else now) + frame_s
+            self._load.bits += bits
+            buffer[start:end] = data
+            buffer[new] = 1
+            return
         if cob == self._sync_id:
             self._on_sync(data)
             return
@@ -195,12 +204,6 @@ class Emulator:
         now = self.k * self.period_s
         self._bus_t = (self._bus_t if self._bus_t > now else now) + self._frame_s[n]
         self._load.add(n)
-        rx = self._steady_rx.get(cob)  # while the compiled cycle runs, a mapped RPDO1 of its
-        if rx is not None and rx[0] == n:   # size: its bytes to the cycle's arrays
-            _, buffer, start, end, new = rx
-            buffer[start:end] = data
-            buffer[new] = 1
-            return
         handler = self._routes.get(cob)
         if handler is not None:
             handler(data)

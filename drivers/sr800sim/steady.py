@@ -116,9 +116,10 @@ class SteadyCycle:
         self.whole = np.frombuffer(self.buffer, dtype=np.uint8)
         self.si = si = np.frombuffer(self.buffer, dtype=np.int64, count=_SI_LEN)
         self.sf = sf = np.frombuffer(self.buffer, dtype=np.float64, count=sf_len, offset=8 * _SI_LEN)
-        # while active: RPDO1 COB-ID -> (its size, buffer, first byte, end, its flag), for
-        # Emulator.receive
-        self.rx_at: dict[int, tuple[int, bytearray, int, int, int]] = {}
+        # while active: RPDO1 COB-ID -> (its size, buffer, first byte, end, its flag, its frame
+        # time and bits), for Emulator.receive
+        self.rx_at: dict[int, tuple[int, bytearray, int, int, int, float, int]] = {}
+        self.frame_s = frame_s
         si[_PERIOD_US], si[_BYTES_AT] = round(period_s * 1e6), self.bytes_at
         si[_SUBSTEPS], si[_DIST_ROWS] = plant.substeps, plant._dist.shape[0]
         si[_FRAME_BITS:_FRAME_BITS + 9] = FRAME_BITS
@@ -156,7 +157,8 @@ class SteadyCycle:
             sf[fb + _TORQUE_NM] = d.torque_nm
             start, new = self.bytes_at + _RX + 8 * i, self.bytes_at + _RX_NEW + i
             size = d._rpdo_struct.size
-            self.rx_at[d.rpdo.wired_id] = (size, self.buffer, start, start + size, new)
+            self.rx_at[d.rpdo.wired_id] = (size, self.buffer, start, start + size, new, self.frame_s[size],
+                                           FRAME_BITS[size])
             if d._rpdo is not None:   # received on the Python path: where the kernel reads it
                 _U16.pack_into(self.buffer, start + cw_at, d._rpdo[0])
                 _I16.pack_into(self.buffer, start + tq_at, d._rpdo[1])
