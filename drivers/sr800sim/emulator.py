@@ -69,14 +69,24 @@ ERROR_FRAME_DATA = bytes((0, 0, 0x04, 0, 0, 0, 0, 0))
 
 _by_id = itemgetter(1)
 _Message = can.Message
+_new_message = can.Message.__new__
 
 
-def _frame(stamp: float, cob: int, data: bytes) -> can.Message:
-    """A received classic data frame with an 11-bit id, stamped `stamp`. The arguments are
-    python-can's positional order (timestamp, arbitration_id, is_extended_id,
-    is_remote_frame, is_error_frame, channel, dlc, data): keywords cost the emulator's two
-    frames a cycle ~1 µs more. tests/test_emulator.py holds it to the keyword form."""
-    return _Message(stamp, cob, False, False, False, None, None, data)
+def _frame(stamp: float, cob: int, data: bytes | bytearray) -> can.Message:
+    """A received classic data frame with an 11-bit id, stamped `stamp`: every field set as
+    `can.Message(timestamp=stamp, arbitration_id=cob, is_extended_id=False, data=data)` sets
+    it, without its call (the emulator makes two to four of these a SYNC; the keyword call
+    costs twice as much). tests/test_emulator.py holds it to that form, field by field."""
+    msg = _new_message(_Message)
+    msg.timestamp = stamp
+    msg.arbitration_id = cob
+    msg.is_extended_id = msg.is_remote_frame = msg.is_error_frame = msg.is_fd = False
+    msg.bitrate_switch = msg.error_state_indicator = False
+    msg.is_rx = True
+    msg.channel = None
+    msg.data = data if isinstance(data, bytearray) else bytearray(data)
+    msg.dlc = len(data)
+    return msg
 
 STAT_KEYS = ("rx", "rx_ignored", "rx_malformed", "syncs", "free_run_ticks", "tx", "emcy")
 
@@ -147,6 +157,7 @@ class Emulator:
                          or settings.error_frame_rate > 0)
         self._steady = None if random_faults or not enabled() else SteadyCycle(
             self._drives, self.plant, self.period_s, self._frame_s, bitrate, self._velocity_factor)
+        self._steady_rx = {} if self._steady is None else self._steady.rx_at   # (empty while not active)
 
     @property
     def drives(self) -> tuple[Drive, ...]:
@@ -174,6 +185,15 @@ class Emulator:
             stats["rx_ignored"] += 1
             return
         cob, data = msg.arbitration_id, msg.data
+        rx = self._steady_rx.get(cob)   # while the compiled cycle runs, a mapped RPDO1 of its
+        if rx is not None and rx[0] == len(data):   # size: its bytes to the cycle's arrays
+            _, buffer, start, end, new, frame_s, bits = rx
+            now = self.k * self.period_s      # the wire as below, with this size's figures
+            self._bus_t = (self._bus_t if self._bus_t > now else now) + frame_s
+            self._load.bits += bits
+            buffer[start:end] = data
+            buffer[new] = 1
+            return
         if cob == self._sync_id:
             self._on_sync(data)
             return
@@ -219,8 +239,8 @@ class Emulator:
         if not steady.active and not steady.enter(self.faults.next_cycle_fault_us()):
             return False
         k = self.k + 1
-        sent, bits, bus_t, bus_load, plant_t, stamps, frames = steady.sync(k, self._bus_t, self._load.bits,
-                                                                             sync_len)
+        sent, bits, bus_t, bus_load, plant_t, stamps, ids, ends = steady.sync(k, self._bus_t, self._load.bits,
+                                                                                sync_len)
         if sent < 0:
             steady.leave()
             return False
@@ -228,9 +248,9 @@ class Emulator:
         stats["syncs"] += 1
         stats["tx"] += sent
         self.k, self._bus_t, self._load.bits, self.bus_load, self.plant.t = k, bus_t, bits, bus_load, plant_t
-        append, buffer = self.outbox.append, steady.buffer
+        append, buffer, starts = self.outbox.append, steady.buffer, steady.starts
         for j in range(sent):
-            append(_frame(stamps[j], frames[2 * j], buffer[8 * j:8 * j + frames[2 * j + 1]]))
+            append(_frame(stamps[j], ids[j], buffer[starts[j]:ends[j]]))
         return True
 
     def _on_nmt(self, data: bytes) -> None:
