@@ -75,9 +75,10 @@ from typing import Any
 import numpy as np
 
 from configs.schema import DtsmnacConfig
-from controller import nominal, rbf
+from controller import governor, nominal, rbf
+from controller.arena import Arena, part, part2
 from controller.base import N_INTERNALS, Controller, ControlTask, Samples
-from controller.governor import RecoveryGovernor
+from controller.governor import RecoveryGovernor, governed
 from controller.rbf import RBFLayer, RBFWeights
 from controller.trajectory import JointReference
 from numeric.jit import kernel
@@ -129,6 +130,10 @@ _N_CONST = 41
 # τ(k−2), Ĝ's regressor u, the update's per-row step sizes a (F̂, Ĝ: four; δ̂: two), ζ, then
 # υ and the surface history S(k−1)…S(k−n) (newest first), whose sizes depend on n.
 _EST, _SUM, _TAU_PREV, _U, _A_FG, _A_D, _ZETA, _UPS = 0, 4, 6, 8, 10, 14, 16, 20
+# The parts of the arena (DTSMNAC._arena, controller/arena.py) the compiled cycle cuts out of
+# it: every array of the law, and the recovery governor's buffer.
+(_P_C, _P_MODEL, _P_ST, _P_OUT, _P_ZETA_TABLE, _P_FG_THETA, _P_FG_Y, _P_RING_XI, _P_UPS_TABLE,
+ _P_D_THETA, _P_D_Y, _P_RING_CHI, _P_GOVERNOR) = range(13)
 
 
 @kernel()
@@ -140,7 +145,8 @@ def _ups_size(n: int) -> int:
 class DTSMNAC(Controller):
     """The paper's controller with the nominal model as prior and a one-step-ahead law.
 
-    The arrays live here; one compiled call (`_step`) does a whole cycle on them."""
+    The arrays live here, as parts of one arena; one compiled call (`_cycle`) does a whole
+    cycle on them, the governed reference included."""
 
     name = "dtsmnac"
 
@@ -161,25 +167,29 @@ class DTSMNAC(Controller):
         cf = _centres(p.centres_f, default_f, "centres_f")
         cg = _centres(p.centres_g, default_g, "centres_g")
         widths = np.r_[np.full(m, _width(p.sigma_f, cf)), np.full(m, _width(p.sigma_g, cg))]
-        self._zeta_net = RBFLayer(np.vstack([cf, cg]), widths)
-        self._ups_net = RBFLayer(cd, np.full(md, p.sigma_delta))
-        self._fg = RBFWeights(m, (p.bound_f, p.bound_g / math.sqrt(m)))   # F̂ and Ĝ
-        self._d = RBFWeights(md, (p.bound_delta,))                           # δ̂
+        model = nominal.coefficients(task.model)
+        depth = max(p.pairing_delay, 1)
+        arena = Arena([(_N_CONST,), model.shape, (_UPS + _ups_size(n) + 2 * n,), (4 + N_INTERNALS,),
+                       (2 * m, cf.shape[1] + 1), (4, m), (4,), (depth, 2 * m),
+                       (md, cd.shape[1] + 1), (2, md), (2,), (depth, md), (governor.SIZE,)])
+        self._arena = arena.buffer
+        (self._c, self._model, self._st, self._out, zeta_table, fg_theta, fg_y, self._ring_xi,
+         ups_table, d_theta, d_y, self._ring_chi, governor_buffer) = arena.parts
+        self._zeta_net = RBFLayer(np.vstack([cf, cg]), widths, zeta_table)
+        self._ups_net = RBFLayer(cd, np.full(md, p.sigma_delta), ups_table)
+        self._fg = RBFWeights(m, (p.bound_f, p.bound_g / math.sqrt(m)), fg_theta, fg_y)   # F̂ and Ĝ
+        self._d = RBFWeights(md, (p.bound_delta,), d_theta, d_y)                           # δ̂
         self.net_f, self.net_g = self._fg.nets
         self.net_d = self._d.nets[0]
         self._weights = np.zeros(4 * m + 2 * md)
-        depth = max(p.pairing_delay, 1)
-        self._ring_xi = np.zeros((depth, 2 * m))   # [ξ_F, ξ_G] of the past steps
-        self._ring_chi = np.zeros((depth, md))      # χ of the past steps
-        self._c = self._constants(p, task.torque_limit_nm, t0)
-        self._model = nominal.coefficients(task.model)
-        self._st = np.zeros(_UPS + _ups_size(n) + 2 * n)
+        # _ring_xi: [ξ_F, ξ_G] of the past steps; _ring_chi: χ of the past steps
+        self._c[:] = self._constants(p, task.torque_limit_nm, t0)
+        self._model[:] = model
         self._est = self._st[_EST : _EST + 4]
         # tau, s and internals as views of one array: the step writes them in one call
-        self._out = np.zeros(4 + N_INTERNALS)
         self.tau, self.s, self.internals = self._out[:2], self._out[2:4], self._out[4:]
         self.update_sign = 1.0   # +1: θ̂ moves opposite to (39)-(41)'s θ̃ (derived from (38))
-        self.governor = RecoveryGovernor.of(p, t0)
+        self.governor = RecoveryGovernor.of(p, t0, governor_buffer)
         self.reset(np.zeros(2))
 
     def _constants(self, p: DtsmnacConfig, limit: tuple[float, float], t0: float) -> np.ndarray:
@@ -250,12 +260,10 @@ class DTSMNAC(Controller):
         self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray,
         samples: Samples,
     ) -> np.ndarray:
-        q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
-        _step(self._c, self._model, self._st, self._k, q, q_ref, q_ref_next, tau_last, samples.age, self._out,
-              self._zeta_net.table, self._fg.theta, self._fg.y, self._ring_xi,
-              self._ups_net.table, self._d.theta, self._d.y, self._ring_chi)
+        _cycle(self._arena, self._k, q, q_ref, q_ref_next, tau_last, samples.age)
         self._k += 1
         return self.tau
+
 
 
 @kernel()
@@ -306,8 +314,7 @@ def _adapt(c: np.ndarray, st: np.ndarray, xi: np.ndarray, fg_theta: np.ndarray, 
         rbf.update(d_theta, chi, ad, keep, c[_BOUND2_D : _BOUND2_D + 1])
 
 
-@kernel("void(f8[::1], f8[::1], f8[::1], i8, f8[:], f8[:], f8[:], f8[:], i8[::1], f8[::1], f8[:, ::1],"
-        " f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1])")
+@kernel()
 def _step(c: np.ndarray, model: np.ndarray, st: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarray,
           q_ref_next: np.ndarray, tau_last: np.ndarray, age: np.ndarray, out: np.ndarray,
           zeta_table: np.ndarray, fg_theta: np.ndarray, fg_y: np.ndarray, ring_xi: np.ndarray,
@@ -417,3 +424,15 @@ def _step(c: np.ndarray, model: np.ndarray, st: np.ndarray, k: int, q: np.ndarra
     out[6], out[7] = (1.0 + gn1) * G11 * 1e6, (1.0 + gn1) * G12 * 1e6
     out[8], out[9] = (1.0 + gn2) * G21 * 1e6, (1.0 + gn2) * G22 * 1e6
     out[10], out[11] = d1 * 1e6, d2 * 1e6
+
+
+@kernel("void(f8[::1], i8, f8[:], f8[:], f8[:], f8[:], i8[::1])")
+def _cycle(arena: np.ndarray, k: int, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray,
+           tau_last: np.ndarray, age: np.ndarray) -> None:
+    """DTSMNAC.step over its arena: the governed reference (controller/governor.py), then
+    cycle k of the law (`_step`), in one compiled call of six arrays."""
+    r, rn = governed(part(arena, _P_GOVERNOR), q, q_ref, q_ref_next, age)
+    _step(part(arena, _P_C), part(arena, _P_MODEL), part(arena, _P_ST), k, q, r, rn, tau_last, age,
+          part(arena, _P_OUT), part2(arena, _P_ZETA_TABLE), part2(arena, _P_FG_THETA),
+          part(arena, _P_FG_Y), part2(arena, _P_RING_XI), part2(arena, _P_UPS_TABLE),
+          part2(arena, _P_D_THETA), part(arena, _P_D_Y), part2(arena, _P_RING_CHI))

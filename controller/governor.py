@@ -32,16 +32,23 @@ import numpy as np
 from configs.schema import ComputedTorqueConfig, DtsmnacConfig, PidConfig
 from numeric.jit import kernel
 
-# Layout of the constants (RecoveryGovernor._c): band and limit per joint, the transition matrix.
-_BAND, _LIMIT, _A00, _A01, _A10, _A11, _N_CONST = 0, 2, 4, 5, 6, 7, 8
+# Layout of the constants (RecoveryGovernor._c): band and limit per joint, the transition
+# matrix, whether it is on.
+_BAND, _LIMIT, _A00, _A01, _A10, _A11, _ON, _N_CONST = 0, 2, 4, 5, 6, 7, 8, 9
+# Layout of its one buffer (RecoveryGovernor.buffer): the constants, the state (d1, d2, ḋ1, ḋ2,
+# the count of cycles it moved d), the governed q_ref and q_ref_next.
+_C, _ST, _OUT, _NEXT, SIZE = 0, _N_CONST, _N_CONST + 5, _N_CONST + 7, _N_CONST + 9
 
 
 class RecoveryGovernor:
     """The governed reference q_ref + d(k), q_ref_next + d(k+1), into preallocated arrays."""
 
     def __init__(self, band_rad: tuple[float, float], limit_rad: tuple[float, float], hz: float,
-                 period_s: float) -> None:
-        self._c = c = np.zeros(_N_CONST)
+                 period_s: float, buffer: np.ndarray | None = None) -> None:
+        """`buffer`: SIZE float64s its arrays are views of (a part of a controller's arena,
+        whose compiled step governs through it: `governed`); a new one if None."""
+        self.buffer = np.zeros(SIZE) if buffer is None else buffer
+        self._c = c = self.buffer[_C : _C + _N_CONST]
         c[_BAND], c[_BAND + 1] = band_rad
         c[_LIMIT], c[_LIMIT + 1] = limit_rad
         w = 2.0 * math.pi * hz
@@ -49,16 +56,18 @@ class RecoveryGovernor:
         c[_A00], c[_A01] = x * (1.0 + w * period_s), x * period_s
         c[_A10], c[_A11] = -x * w * w * period_s, x * (1.0 - w * period_s)
         self.enabled = math.isfinite(band_rad[0]) or math.isfinite(band_rad[1])
-        self._st = np.zeros(5)   # d1, d2, ḋ1, ḋ2, the count of cycles it moved d
+        c[_ON] = 1.0 if self.enabled else 0.0
+        self._st = self.buffer[_ST:_OUT]   # d1, d2, ḋ1, ḋ2, the count of cycles it moved d
+        self._st[:] = 0.0
         self.offset = self._st[:2]
-        self.q_ref = np.zeros(2)
-        self.q_ref_next = np.zeros(2)
+        self.q_ref = self.buffer[_OUT:_NEXT]
+        self.q_ref_next = self.buffer[_NEXT:SIZE]
 
     @classmethod
     def of(cls, params: PidConfig | ComputedTorqueConfig | DtsmnacConfig, period_s: float,
-           ) -> RecoveryGovernor:
+           buffer: np.ndarray | None = None) -> RecoveryGovernor:
         """The governor a controller's section configures (its recovery_* keys)."""
-        return cls(params.recovery_band, params.recovery_limit, params.recovery_hz, period_s)
+        return cls(params.recovery_band, params.recovery_limit, params.recovery_hz, period_s, buffer)
 
     def reset(self) -> None:
         self._st[:] = 0.0
@@ -74,13 +83,27 @@ class RecoveryGovernor:
         untouched when the governor is off."""
         if not self.enabled:
             return q_ref, q_ref_next
-        _govern(self._c, self._st, q, q_ref, q_ref_next, age, self.q_ref, self.q_ref_next)
+        _govern(self.buffer, q, q_ref, q_ref_next, age)
         return self.q_ref, self.q_ref_next
 
 
-@kernel("void(f8[::1], f8[::1], f8[:], f8[:], f8[:], i8[::1], f8[::1], f8[::1])")
-def _govern(c: np.ndarray, st: np.ndarray, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray,
-            age: np.ndarray, out: np.ndarray, out_next: np.ndarray) -> None:
+@kernel()
+def governed(g: np.ndarray, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray,
+             age: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For a controller's compiled step: the law's (q_ref, q_ref_next) in the governor's buffer
+    `g`, governed, or exact copies of the given ones when it is off."""
+    out, out_next = g[_OUT:_NEXT], g[_NEXT:SIZE]
+    if g[_C + _ON] != 0.0:
+        govern(g[_C:_ST], g[_ST:_OUT], q, q_ref, q_ref_next, age, out, out_next)
+    else:
+        out[0], out[1] = q_ref[0], q_ref[1]
+        out_next[0], out_next[1] = q_ref_next[0], q_ref_next[1]
+    return out, out_next
+
+
+@kernel()
+def govern(c: np.ndarray, st: np.ndarray, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray,
+           age: np.ndarray, out: np.ndarray, out_next: np.ndarray) -> None:
     """One cycle of RecoveryGovernor over its constants `c` and state `st`."""
     a00, a01, a10, a11 = c[_A00], c[_A01], c[_A10], c[_A11]
     for j in range(2):
@@ -99,3 +122,10 @@ def _govern(c: np.ndarray, st: np.ndarray, q: np.ndarray, q_ref: np.ndarray, q_r
         st[j], st[2 + j] = d, v
         out[j] = q_ref[j] + d
         out_next[j] = q_ref_next[j] + (a00 * d + a01 * v)
+
+
+@kernel("void(f8[::1], f8[:], f8[:], f8[:], i8[::1])")
+def _govern(g: np.ndarray, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, age: np.ndarray) -> None:
+    """RecoveryGovernor.references over its buffer `g` (one array: each array a compiled call
+    takes costs its unboxing)."""
+    govern(g[_C:_ST], g[_ST:_OUT], q, q_ref, q_ref_next, age, g[_OUT:_NEXT], g[_NEXT:SIZE])

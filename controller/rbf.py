@@ -77,13 +77,14 @@ def norm2(xi: np.ndarray, start: int, stop: int) -> float:
 class RBFLayer:
     """m Gaussian neurons over a d-dimensional input, held as the table `activate` reads."""
 
-    def __init__(self, centres: np.ndarray, widths: np.ndarray) -> None:
+    def __init__(self, centres: np.ndarray, widths: np.ndarray, table: np.ndarray | None = None) -> None:
+        """`table`: the (m × d+1) array to hold it in (a controller's arena part); new if None."""
         c = np.asarray(centres, dtype=float)
         m, d = c.shape
         w = np.broadcast_to(np.asarray(widths, dtype=float), (m,))
         if np.any(w <= 0.0):
             raise ValueError("RBF widths must be > 0")
-        self.table = np.empty((m, d + 1))
+        self.table = np.empty((m, d + 1)) if table is None else table
         self.table[:, :d] = c
         self.table[:, d] = 1.0 / (w * w)
         self.centres = self.table[:, :d]
@@ -98,10 +99,13 @@ class RBFWeights:
     `y` their outputs; `bound2` each net's squared ball radius. `nets[j]` views net j's θ
     rows and outputs."""
 
-    def __init__(self, m: int, bounds: tuple[float, ...]) -> None:
+    def __init__(self, m: int, bounds: tuple[float, ...], theta: np.ndarray | None = None,
+                 y: np.ndarray | None = None) -> None:
+        """`theta` (2n × m) and `y` (2n): zeroed arrays to hold them in (a controller's arena
+        parts); new ones if None."""
         n = len(bounds)
-        self.theta = np.zeros((2 * n, m))
-        self.y = np.zeros(2 * n)
+        self.theta = np.zeros((2 * n, m)) if theta is None else theta
+        self.y = np.zeros(2 * n) if y is None else y
         self.bound2 = np.array([b * b for b in bounds])
         self.nets = [NetView(self.theta[2 * j : 2 * j + 2], self.y[2 * j : 2 * j + 2]) for j in range(n)]
 

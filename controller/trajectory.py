@@ -93,10 +93,12 @@ class JointReference:
         """Remember the measured pose at the start of control: the approach starts there."""
         self._p[_Q01], self._p[_Q02] = float(q_measured[0]), float(q_measured[1])
 
-    def fill(self, k: int, q_ref: np.ndarray, q_ref_next: np.ndarray, xy_ref: np.ndarray) -> bool:
-        """q_ref(k), q_ref(k+1) and the Cartesian reference at k; True while approaching.
-        One compiled call: the path, its inverse kinematics and the approach blend."""
-        return _fill(self._p, k, q_ref, q_ref_next, xy_ref)
+    def fill(self, k: int, refs: np.ndarray) -> bool:
+        """refs (3 × 2) = q_ref(k), q_ref(k+1) and the Cartesian reference at k, one row
+        each; True while approaching. One compiled call over two arrays (each array a
+        compiled call takes costs its unboxing): the path, its inverse kinematics and the
+        approach blend."""
+        return _fill(self._p, k, refs)
 
 
 @kernel()
@@ -129,16 +131,16 @@ def _point(p: np.ndarray, t: float) -> tuple[float, float, float, float]:
     return q01 + s * (a - q01), q02 + s * (b - q02), x, y
 
 
-@kernel("b1(f8[::1], i8, f8[::1], f8[::1], f8[::1])")
-def _fill(p: np.ndarray, k: int, q_ref: np.ndarray, q_ref_next: np.ndarray, xy_ref: np.ndarray) -> bool:
+@kernel("b1(f8[::1], i8, f8[:, ::1])")
+def _fill(p: np.ndarray, k: int, refs: np.ndarray) -> bool:
     """JointReference.fill over the reference's numbers `p`."""
     t = k * p[_T0]
     a, b, x, y = _point(p, t)
-    q_ref[0], q_ref[1] = a, b
+    refs[0, 0], refs[0, 1] = a, b
     a1, b1, _, _ = _point(p, (k + 1) * p[_T0])
-    q_ref_next[0], q_ref_next[1] = a1, b1
+    refs[1, 0], refs[1, 1] = a1, b1
     approaching = t < p[_TA]
     if approaching:
         x, y = forward(a, b, p[_L1], p[_L2])
-    xy_ref[0], xy_ref[1] = x, y
+    refs[2, 0], refs[2, 1] = x, y
     return approaching

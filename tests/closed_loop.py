@@ -77,7 +77,8 @@ def run(cfg: Config, duration_s: float | None = None, controller: Controller | N
     l1, l2 = cfg.robot.l1_m, cfg.robot.l2_m
     out = {name: np.zeros((n, 2)) for name in ("q", "q_ref", "xy", "xy_ref", "tau")}
     wmax = np.zeros(n)
-    q, q_ref, q_ref_next, xy_ref = (np.zeros(2) for _ in range(4))
+    q, refs = np.zeros(2), np.zeros((3, 2))
+    q_ref, q_ref_next, xy_ref = refs
     tau_sent = np.zeros(2)
     active = np.zeros(2)
 
@@ -100,7 +101,7 @@ def run(cfg: Config, duration_s: float | None = None, controller: Controller | N
     for k in range(n):
         if k:
             latch(k)
-        ref.fill(k, q_ref, q_ref_next, xy_ref)
+        ref.fill(k, refs)
         want = ctrl.step(q, q_ref, q_ref_next, tau_sent, samples)
         active[:] = tau_sent
         for j, sc in enumerate(scales):

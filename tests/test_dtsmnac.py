@@ -128,9 +128,10 @@ def test_update_pairs_the_error_with_the_regressor_of_two_cycles_back() -> None:
     ref.start(np.array(cfg.plant.q0_rad, dtype=float))
     k0, n = 5000, 12                      # on the path, after the approach
     rs = np.zeros((n + 1, 2))
-    nxt, xy = np.zeros(2), np.zeros(2)
+    refs = np.zeros((3, 2))
     for j in range(n + 1):
-        ref.fill(k0 + j, rs[j], nxt, xy)
+        ref.fill(k0 + j, refs)
+        rs[j] = refs[0]
     c.reset(rs[0])
     tau = np.zeros(2)
     for k in range(n):
@@ -252,9 +253,10 @@ def test_the_state_regressor_is_the_predicted_state_the_law_evaluates_f_at() -> 
     q0 = np.array(cfg.plant.q0_rad, dtype=float)
     c.reset(q0)
     ref.start(q0)
-    qr, qn, xy, tau = np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)
+    refs, tau = np.zeros((3, 2)), np.zeros(2)
+    qr, qn, _ = refs
     for k in range(300):
-        ref.fill(k, qr, qn, xy)
+        ref.fill(k, refs)
         tau[:] = c.step(qr + 1e-5 * np.sin(0.1 * k), qr, qn, tau, ALL_FRESH)
     x, y = c._st[2:4], c._st[0:2]          # q̂(k+1) and the filtered q(k) of the last step
     want = np.r_[x - c._qc, (x - y) / (1e-3 * c.params.velocity_scale)]

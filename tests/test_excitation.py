@@ -48,9 +48,10 @@ def test_the_reference_is_the_series_in_joint_space_and_its_tool_point() -> None
     ref = JointReference.of(cfg)
     ref.start(np.array(cfg.trajectory.excitation.centre_rad))
     ex = design(cfg.trajectory.excitation, cfg.trajectory.period_s)
-    q_ref, q_next, xy = np.zeros(2), np.zeros(2), np.zeros(2)
+    refs = np.zeros((3, 2))
+    q_ref, q_next, xy = refs
     for k in (0, 1234, 7777):
-        ref.fill(k, q_ref, q_next, xy)
+        ref.fill(k, refs)
         q, _, _ = ex.rates(np.array([k * 1e-3]))
         assert q_ref == pytest.approx(q[0], abs=1e-12)
         l1, l2 = cfg.robot.l1_m, cfg.robot.l2_m

@@ -84,12 +84,13 @@ def test_dtsmnac_treats_a_stale_sample_exactly_as_its_own_prediction() -> None:
     for c in (a, b):
         c.reset(q0)
     ref.start(q0)
-    qr, qn, xy, tau = np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)
+    refs, tau = np.zeros((3, 2)), np.zeros(2)
+    qr, qn, _ = refs
     fresh, stale = Samples(), Samples()
     stale.age[1], stale.kind[1] = 1, MISSING
     q = q0.copy()
     for k in range(400):
-        ref.fill(k, qr, qn, xy)
+        ref.fill(k, refs)
         q[:] = qr + 1e-5 * np.sin(0.1 * k)
         if k == 399:
             predicted = q.copy()

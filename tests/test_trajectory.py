@@ -12,8 +12,9 @@ from controller.trajectory import JointReference
 
 
 def _filled(ref: JointReference, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-    q, qn, xy = np.zeros(2), np.zeros(2), np.zeros(2)
-    approaching = ref.fill(k, q, qn, xy)
+    refs = np.zeros((3, 2))
+    approaching = ref.fill(k, refs)
+    q, qn, xy = refs
     return q, qn, xy, approaching
 
 

@@ -58,9 +58,8 @@ def replay_log(path: Path) -> dict:
     controller.reset(q0.copy())
     reference.start(q0.copy())
     q = np.zeros(2)
-    q_ref = np.zeros(2)
-    q_ref_next = np.zeros(2)
-    xy_ref = np.zeros(2)
+    refs = np.zeros((3, 2))   # q_ref, q_ref_next, xy_ref: the rows the reference fills
+    q_ref, q_ref_next, _ = refs
     tau_last = np.zeros(2)
     samples = Samples()
     n = len(rec)
@@ -72,7 +71,7 @@ def replay_log(path: Path) -> dict:
         samples.age[:] = rec["missed"][i]   # cycles since each q was measured
         samples.kind[:] = (rec["samples"][i] & 3, rec["samples"][i] >> 2)
         index = round(float(rec["t"][i]) / period)
-        reference.fill(index, q_ref, q_ref_next, xy_ref)
+        reference.fill(index, refs)
         ref_diff = max(ref_diff, float(np.max(np.abs(q_ref - rec["q_ref"][i]))))
         tau[i] = controller.step(q, q_ref, q_ref_next, tau_last, samples)
         tau_last[:] = rec["tau_cmd"][i]

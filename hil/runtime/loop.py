@@ -123,9 +123,9 @@ class ControlLoop:
         # preallocated state of the cycle (q and the torque in force are the hardware's)
         self.q = state.q
         self.tau_sent = state.tau_sent
-        self.q_ref = np.zeros(2)
-        self.q_ref_next = np.zeros(2)
-        self.xy_ref = np.zeros(2)
+        # q_ref(k), q_ref(k+1), the Cartesian reference: rows of the one array the reference fills
+        self.refs = np.zeros((3, 2))
+        self.q_ref, self.q_ref_next, self.xy_ref = self.refs
         self.rec_buf = bytearray(RECORD_SIZE)
         self.rec = np.frombuffer(self.rec_buf, dtype=CYCLE_DTYPE).reshape(())
         self.next_k = 0  # the k after the last record written: the stop ramp's first
@@ -166,7 +166,7 @@ class ControlLoop:
         hardware = self.hardware
         state = hardware.state
         q, q_ref, q_ref_next = self.q, self.q_ref, self.q_ref_next
-        xy_ref, tau_sent = self.xy_ref, self.tau_sent
+        refs, tau_sent = self.refs, self.tau_sent
         q_floats, sent_floats = state.q_floats, state.sent_floats
         check_sensed, check_output = safety.check_sensed, safety.check_output
         check_torque = safety.check_torque
@@ -209,7 +209,7 @@ class ControlLoop:
             sent0, sent1 = sent_floats
             trip = check_sensed(q0, q1, state, want_state)
             if trip is None:
-                approaching = reference.fill(k, q_ref, q_ref_next, xy_ref)
+                approaching = reference.fill(k, refs)
                 tau0, tau1 = controller.step(q, q_ref, q_ref_next, tau_sent, samples).tolist()
                 if torque_off:
                     trip = check_torque(tau0, tau1)
