@@ -80,7 +80,8 @@ class ComputedTorque(Controller):
         samples: Samples,
     ) -> np.ndarray:
         core, out, internals, lim = self.core, self.tau, self.internals, self.limit
-        q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
+        if self.governor.enabled:   # else the law's inputs are the reference itself
+            q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
         core.update(q, q_ref, samples.age.tolist())
         rates = self.rates.update(q_ref, q_ref_next)
         tau = self._torque(rates, core.i_try)

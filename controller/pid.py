@@ -173,7 +173,8 @@ class PID(Controller):
         samples: Samples,
     ) -> np.ndarray:
         core, out, internals = self.core, self.tau, self.internals
-        q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
+        if self.governor.enabled:   # else the law's inputs are the reference itself
+            q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
         ff = self.feedforward(q_ref, q_ref_next)
         core.update(q, q_ref, samples.age.tolist())   # one conversion: per-joint numpy costs more
         for j in (0, 1):

@@ -17,12 +17,12 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from math import cos, sin
 
 import numpy as np
 
 from configs import Config
 from controller.base import Controller, Samples
-from controller.kinematics import forward
 from controller.trajectory import JointReference
 from drivers.hardware import JointHardware
 from hil.log.interface import Logger, LogLost
@@ -280,7 +280,7 @@ class ControlLoop:
         everything it reads bound (the hardware's arrays and plain floats, the controller,
         the struct): it runs every cycle, and each attribute looked up costs the cycle."""
         state = self.hardware.state
-        q_floats, sent_floats, q_ref, xy_ref = state.q_floats, state.sent_floats, self.q_ref, self.xy_ref
+        q_floats, sent_floats, refs = state.q_floats, state.sent_floats, self.refs
         sw, missed, torque, kinds = state.statusword, state.missed, state.torque, state.kind_codes
         controller, logger, stats = self.controller, self.logger, self.stats
         load_per_bit = self.hardware.load_per_bit
@@ -292,11 +292,11 @@ class ControlLoop:
                    tau0: float, tau1: float, overrun: int, flags: int) -> None:
             nonlocal prev_t0
             q0, q1 = q_floats
-            r0, r1 = q_ref.tolist()  # one conversion each: cheaper than indexing numpy per element
-            x_ref, y_ref = xy_ref.tolist()
+            (r0, r1), _, (x_ref, y_ref) = refs.tolist()  # one conversion: cheaper than indexing numpy
             s0, s1 = controller.s.tolist()
             kind0, kind1 = kinds
-            x, y = forward(q0, q1, l1, l2)
+            a = q0 + q1  # controller.kinematics.forward, inline (the same expressions: the same floats)
+            x, y = l1 * cos(q0) + l2 * cos(a), l1 * sin(q0) + l2 * sin(a)
             sync_to_sync_ns = t0 - prev_t0 if prev_t0 else 0
             prev_t0 = t0
             pack_into(

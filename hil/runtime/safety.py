@@ -195,6 +195,10 @@ class SafetyMonitor:
                 zip(safety.tracking_error_trip_rad, safety.torque_limit_nm, strict=True))
         )
         self._k = 0
+        w0, w1 = self._watch
+        # check_output's steady cycle: per joint |e| within its bound, the wish inside ±clamp,
+        # the torque in force inside ±swing (then a watch only clears its saturation count)
+        self._steady = (w0.bound, w1.bound, w0.clamp, w1.clamp, w0.swing, w1.swing)
 
     def pose_in_limits(self, q: list[float] | tuple[float, ...]) -> Trip | None:
         for j in range(2):
@@ -235,8 +239,19 @@ class SafetyMonitor:
 
     def check_output(self, tau0: float, tau1: float, e0: float, e1: float,
                      sent0: float, sent1: float) -> Trip | None:
-        """check_torque, then check_control: what the controller asked for, in one call."""
+        """check_torque, then check_control: what the controller asked for, in one call. The
+        steady cycle is only comparisons (a joint whose wish is inside its clamp and whose
+        torque in force is inside ±swing can trip nothing but the tracking error); anything
+        else goes through the watches, which name the trip."""
         if tau0 - tau0 == 0.0 and tau1 - tau1 == 0.0:  # both finite (inf - inf and NaN are NaN)
+            bound0, bound1, clamp0, clamp1, swing0, swing1 = self._steady
+            if (-bound0 <= e0 <= bound0 and -bound1 <= e1 <= bound1
+                    and -clamp0 < tau0 < clamp0 and -clamp1 < tau1 < clamp1
+                    and -swing0 < sent0 < swing0 and -swing1 < sent1 < swing1):
+                self._k += 1
+                w0, w1 = self._watch
+                w0.saturated = w1.saturated = 0
+                return None
             return self.check_control(e0, e1, tau0, tau1, sent0, sent1)
         return self.check_torque(tau0, tau1)
 
