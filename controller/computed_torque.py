@@ -26,11 +26,40 @@ from __future__ import annotations
 import numpy as np
 
 from configs.schema import ComputedTorqueConfig
-from controller import nominal
-from controller.base import Controller, ControlTask, Samples
-from controller.governor import RecoveryGovernor
-from controller.pid import Gains, PidCore, bandwidth_rad_s, configured_or_derived, mid_pose_inertia
-from controller.reference_rates import ReferenceRates
+from controller import governor, nominal
+from controller.arena import Arena, part
+from controller.base import N_INTERNALS, Controller, ControlTask, Samples
+from controller.governor import RecoveryGovernor, governed
+from controller.pid import (
+    _D,
+    _E,
+    _ITRY,
+    _LIM,
+    _N_CONST,
+    _N_STATE,
+    _P,
+    _P_CORE_C,
+    _P_CORE_ST,
+    _P_GOVERNOR,
+    _P_MODEL,
+    _P_OUT,
+    _P_RATES,
+    _Q,
+    _T0,
+    _V,
+    Gains,
+    PidCore,
+    bandwidth_rad_s,
+    commit,
+    configured_or_derived,
+    core_update,
+    hold,
+    mid_pose_inertia,
+)
+from controller.reference_rates import N_STATE, ReferenceRates, rates_at
+from numeric.jit import kernel
+
+_P_ACCEL = _P_RATES + 1   # the arena's last part: the commanded acceleration v (rad/s²) per joint
 
 
 def derive_gains(params: ComputedTorqueConfig, task: ControlTask) -> Gains:
@@ -51,11 +80,17 @@ class ComputedTorque(Controller):
         self.limit = list(task.torque_limit_nm)
         kp, ki, kd, _ = derive_gains(params, task)
         accel_limit = [lim / j for lim, j in zip(self.limit, mid_pose_inertia(task), strict=True)]
-        self.core = PidCore(kp, ki, kd, task.period_s, params.derivative_filter_hz, accel_limit)
-        self.rates = ReferenceRates(task.period_s)
-        self.model = nominal.coefficients(task.model)
-        self._v = [0.0, 0.0]
-        self.governor = RecoveryGovernor.of(params, task.period_s)
+        model = nominal.coefficients(task.model)
+        arena = Arena([(_N_CONST,), (_N_STATE,), (4 + N_INTERNALS,), (governor.SIZE,), model.shape,
+                       (N_STATE,), (2,)])
+        self._arena = arena.buffer
+        c, st, out, governor_buffer, self.model, rates, _ = arena.parts
+        self.tau, self.s, self.internals = out[:2], out[2:4], out[4:]
+        self.model[:] = model
+        self.core = PidCore(kp, ki, kd, task.period_s, params.derivative_filter_hz, accel_limit, self.limit,
+                            c, st)
+        self.rates = ReferenceRates(task.period_s, rates)
+        self.governor = RecoveryGovernor.of(params, task.period_s, governor_buffer)
 
     def reset(self, q0: np.ndarray) -> None:
         self.core.reset(q0)
@@ -65,38 +100,50 @@ class ComputedTorque(Controller):
         self.s[:] = 0.0
         self.internals[:] = 0.0
 
-    def _torque(self, rates: tuple[float, ...], i: list[float]) -> tuple[float, float]:
-        """M̂(q) v + Ĉ(q, q̇) q̇ + f̂(q̇_ref), v = q̈_ref + P + I + D; rates as ReferenceRates.update."""
-        core, v, m = self.core, self._v, self.model
-        for j in (0, 1):
-            v[j] = rates[4 + j] + core.p[j] + i[j] + core.d[j]
-        t1, t2 = nominal.inverse_dynamics(m, core.q[1], core.v[0], core.v[1], v[0], v[1])
-        f1, f2 = nominal.friction(m, core.v[0], core.v[1])   # inverse_dynamics' f̂(q̇), replaced
-        g1, g2 = nominal.friction(m, rates[2], rates[3])
-        return t1 - f1 + g1, t2 - f2 + g2
-
     def step(
         self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray,
         samples: Samples,
     ) -> np.ndarray:
-        core, out, internals, lim = self.core, self.tau, self.internals, self.limit
-        if self.governor.enabled:   # else the law's inputs are the reference itself
-            q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
-        core.update(q, q_ref, samples.age.tolist())
-        rates = self.rates.update(q_ref, q_ref_next)
-        tau = self._torque(rates, core.i_try)
-        held = False
-        for j in (0, 1):
-            e = core.e[j]
-            if (tau[j] > lim[j] and e > 0.0) or (tau[j] < -lim[j] and e < 0.0):
-                core.hold(j)
-                held = True
-        if held:
-            tau = self._torque(rates, core.i_try)
-        for j in (0, 1):
-            out[j] = min(max(tau[j], -lim[j]), lim[j])
-            self.s[j] = -core.e[j]
-            internals[j], internals[2 + j], internals[4 + j] = core.p[j], core.i_try[j], core.d[j]
-            internals[6 + j] = self._v[j]
-        core.commit()
-        return out
+        _step(self._arena, q, q_ref, q_ref_next, samples.age)
+        return self.tau
+
+
+@kernel()
+def _torque(st: np.ndarray, m: np.ndarray, v: np.ndarray,
+            rates: tuple[float, float, float, float, float, float]) -> tuple[float, float]:
+    """M̂(q) v + Ĉ(q, q̇) q̇ + f̂(q̇_ref), v = q̈_ref + P + I + D (I proposed); rates as
+    ReferenceRates.update."""
+    for j in range(2):
+        v[j] = rates[4 + j] + st[_P + j] + st[_ITRY + j] + st[_D + j]
+    t1, t2 = nominal.inverse_dynamics(m, st[_Q + 1], st[_V], st[_V + 1], v[0], v[1])
+    f1, f2 = nominal.friction(m, st[_V], st[_V + 1])   # inverse_dynamics' f̂(q̇), replaced
+    g1, g2 = nominal.friction(m, rates[2], rates[3])
+    return t1 - f1 + g1, t2 - f2 + g2
+
+
+@kernel("void(f8[::1], f8[:], f8[:], f8[:], i8[::1])")
+def _step(arena: np.ndarray, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray,
+          age: np.ndarray) -> None:
+    """ComputedTorque.step over its arena in one compiled call: the governed reference, the
+    core's update, the torque, conditional integration where it saturates, out = [τ, S, internals]."""
+    c, st, out = part(arena, _P_CORE_C), part(arena, _P_CORE_ST), part(arena, _P_OUT)
+    m, v = part(arena, _P_MODEL), part(arena, _P_ACCEL)
+    r, rn = governed(part(arena, _P_GOVERNOR), q, q_ref, q_ref_next, age)
+    core_update(c, st, q, r, age)
+    rates = rates_at(part(arena, _P_RATES), c[_T0], r, rn)
+    tau1, tau2 = _torque(st, m, v, rates)
+    held = False
+    for j in range(2):
+        e, t, lim = st[_E + j], tau2 if j else tau1, c[_LIM + j]
+        if (t > lim and e > 0.0) or (t < -lim and e < 0.0):
+            hold(st, j)
+            held = True
+    if held:
+        tau1, tau2 = _torque(st, m, v, rates)
+    for j in range(2):
+        t, lim = tau2 if j else tau1, c[_LIM + j]
+        out[j] = min(max(t, -lim), lim)
+        out[2 + j] = -st[_E + j]
+        out[4 + j], out[6 + j], out[8 + j] = st[_P + j], st[_ITRY + j], st[_D + j]
+        out[10 + j] = v[j]
+    commit(st)

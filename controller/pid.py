@@ -27,14 +27,16 @@ off by default for PID and PID + feedforward: their gains ride a payload's jolt 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from configs.schema import PidConfig
-from controller import nominal
-from controller.base import Controller, ControlTask, Samples
-from controller.governor import RecoveryGovernor
+from controller import governor, nominal
+from controller.arena import Arena, part
+from controller.base import N_INTERNALS, Controller, ControlTask, Samples
+from controller.governor import RecoveryGovernor, governed
+from numeric.jit import kernel
 
 PHASE_BUDGET_RAD = math.pi / 6.0
 Gains = tuple[list[float], list[float], list[float], float]   # kp, ki, kd per joint; ω
@@ -80,73 +82,110 @@ def derive_gains(pid: PidConfig, task: ControlTask) -> Gains:
             configured_or_derived(pid.kd, kd), w)
 
 
+# PidCore's constants and state, arrays of its controller's arena (controller/arena.py) that
+# the compiled step reads and updates: gains, the integrator's clip and the output's clamp per
+# joint, T0 and the derivative filter's pole; then q, q̇, e, P, I (committed), I (proposed),
+# D per joint, and 1 until the first step is committed.
+_KP, _KI, _KD, _ILIM, _LIM, _T0, _A, _N_CONST = 0, 2, 4, 6, 8, 10, 11, 12
+_Q, _V, _E, _P, _I, _ITRY, _D, _FRESH, _N_STATE = 0, 2, 4, 6, 8, 10, 12, 14, 15
+# The parts of a PID-family controller's arena: the core's two, [τ, S, internals], the
+# governor's buffer; a feedforward's model and reference rates' state after them.
+_P_CORE_C, _P_CORE_ST, _P_OUT, _P_GOVERNOR, _P_MODEL, _P_RATES = range(6)
+
+
 class PidCore:
     """The per-joint PID arithmetic PID, PID with feedforward and computed torque share.
 
     e = q_ref − q; P = Kp e; I += Ki T0 e, clipped to ±i_limit; D = Kd ė through a
     first-order filter (pole at ω_f, exact discretisation, no kick on the first step); q̇ the
     same filter on the difference of q. A stale sample is not differenced: the joint coasts
-    on q extrapolated with its filtered speed. `update` proposes the integrator's next value
-    (`i_try`); the caller `hold`s it where its output saturates (conditional integration),
-    then `commit`s the step.
+    on q extrapolated with its filtered speed. `core_update` proposes the integrator's next
+    value (I proposed); the caller `hold`s it where its output saturates (conditional
+    integration), then `commit`s the step. Its numbers live in `c` and `st`, the arrays the
+    controller's compiled step passes to those kernels.
     """
 
     def __init__(self, kp: list[float], ki: list[float], kd: list[float], t0: float,
-                 derivative_filter_hz: float, i_limit: list[float]) -> None:
-        self.kp, self.ki, self.kd, self.t0 = kp, ki, kd, t0
-        self.a = math.exp(-2.0 * math.pi * derivative_filter_hz * t0)
-        self.i_limit = i_limit
-        self.q = [0.0, 0.0]       # the q of this step (measured or coasted)
-        self.v = [0.0, 0.0]       # first-order-filtered joint speed (pole at ω_f), rad/s
-        self.e = [0.0, 0.0]
-        self.p = [0.0, 0.0]
-        self.i = [0.0, 0.0]       # the integrator as committed
-        self.i_try = [0.0, 0.0]   # its value if this step integrates
-        self.d = [0.0, 0.0]
-        self._fresh = True
+                 derivative_filter_hz: float, i_limit: list[float], limit: Sequence[float],
+                 c: np.ndarray, st: np.ndarray) -> None:
+        """`limit`: the output's clamp (N·m, or rad/s² for computed torque's acceleration);
+        `c` (_N_CONST) and `st` (_N_STATE): zeroed arrays to hold the core."""
+        c[_KP : _KP + 2], c[_KI : _KI + 2], c[_KD : _KD + 2] = kp, ki, kd
+        c[_ILIM : _ILIM + 2], c[_LIM : _LIM + 2] = i_limit, limit
+        c[_T0], c[_A] = t0, math.exp(-2.0 * math.pi * derivative_filter_hz * t0)
+        self.c, self.st = c, st
 
     def reset(self, q0: np.ndarray) -> None:
-        self.q = [float(q0[0]), float(q0[1])]
-        self.v = [0.0, 0.0]
-        self.e = [0.0, 0.0]
-        self.p = [0.0, 0.0]
-        self.i = [0.0, 0.0]
-        self.i_try = [0.0, 0.0]
-        self.d = [0.0, 0.0]
-        self._fresh = True
+        st = self.st
+        st[:] = 0.0
+        st[_Q], st[_Q + 1] = float(q0[0]), float(q0[1])
+        st[_FRESH] = 1.0
 
-    def update(self, q: np.ndarray, q_ref: np.ndarray, age: list[int]) -> None:
-        """This step's q, q̇, e, P, D and proposed I, per joint."""
-        a, t0 = self.a, self.t0
-        for j in (0, 1):
-            q_prev = self.q[j]
-            if age[j] == 0 or self._fresh:
-                qj = float(q[j])
-                self.v[j] = a * self.v[j] + (1.0 - a) * (qj - q_prev) / t0
-            else:
-                qj = q_prev + self.v[j] * t0
-            self.q[j] = qj
-            e = float(q_ref[j]) - qj
-            e_prev = e if self._fresh else self.e[j]
-            self.d[j] = a * self.d[j] + self.kd[j] * (1.0 - a) * (e - e_prev) / t0
-            self.p[j] = self.kp[j] * e
-            lim = self.i_limit[j]
-            self.i_try[j] = min(max(self.i[j] + self.ki[j] * t0 * e, -lim), lim)
-            self.e[j] = e
 
-    def hold(self, j: int) -> float:
-        """Keep joint j's integrator where it was (its output saturates); its value."""
-        self.i_try[j] = self.i[j]
-        return self.i[j]
+@kernel()
+def core_update(c: np.ndarray, st: np.ndarray, q: np.ndarray, q_ref: np.ndarray, age: np.ndarray) -> None:
+    """This step's q, q̇, e, P, D and proposed I, per joint."""
+    a, t0 = c[_A], c[_T0]
+    fresh = st[_FRESH] != 0.0
+    for j in range(2):
+        q_prev = st[_Q + j]
+        if age[j] == 0 or fresh:
+            qj = q[j]
+            st[_V + j] = a * st[_V + j] + (1.0 - a) * (qj - q_prev) / t0
+        else:
+            qj = q_prev + st[_V + j] * t0
+        st[_Q + j] = qj
+        e = q_ref[j] - qj
+        e_prev = e if fresh else st[_E + j]
+        st[_D + j] = a * st[_D + j] + c[_KD + j] * (1.0 - a) * (e - e_prev) / t0
+        st[_P + j] = c[_KP + j] * e
+        lim = c[_ILIM + j]
+        st[_ITRY + j] = min(max(st[_I + j] + c[_KI + j] * t0 * e, -lim), lim)
+        st[_E + j] = e
 
-    def commit(self) -> None:
-        self.i[0], self.i[1] = self.i_try
-        self._fresh = False
+
+@kernel()
+def hold(st: np.ndarray, j: int) -> float:
+    """Keep joint j's integrator where it was (its output saturates); its value."""
+    st[_ITRY + j] = st[_I + j]
+    return st[_I + j]
+
+
+@kernel()
+def commit(st: np.ndarray) -> None:
+    st[_I], st[_I + 1] = st[_ITRY], st[_ITRY + 1]
+    st[_FRESH] = 0.0
+
+
+@kernel()
+def pid_law(c: np.ndarray, st: np.ndarray, out: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
+            age: np.ndarray, ff1: float, ff2: float, has_ff: bool) -> None:
+    """PID's step on the (governed) reference: the core's update, the feedforward (ff1, ff2)
+    added inside the saturation check, conditional integration, then out = [τ, S, internals]."""
+    core_update(c, st, q, q_ref, age)
+    for j in range(2):
+        e, prop, i_new, d = st[_E + j], st[_P + j], st[_ITRY + j], st[_D + j]
+        f = ff2 if j else ff1
+        lim = c[_LIM + j]
+        u = prop + i_new + d
+        if has_ff:
+            u = u + f
+        if (u > lim and e > 0.0) or (u < -lim and e < 0.0):
+            i_new = hold(st, j)
+            u = prop + i_new + d
+            if has_ff:
+                u = u + f
+        out[j] = min(max(u, -lim), lim)
+        out[2 + j] = -e
+        out[4 + j], out[6 + j], out[8 + j] = prop, i_new, d
+        out[10 + j] = f if has_ff else -e
+    commit(st)
 
 
 class PID(Controller):
-    """Per-joint PID with filtered derivative and conditional-integration anti-windup;
-    `feedforward` (none here) is added to its output, inside the saturation check."""
+    """Per-joint PID with filtered derivative and conditional-integration anti-windup; a
+    subclass adds a feedforward inside the saturation check (`_law`, its compiled step, and
+    `_parts`, the arena parts it needs besides PID's)."""
 
     name = "pid"
 
@@ -154,8 +193,18 @@ class PID(Controller):
         super().__init__()
         self.limit = list(task.torque_limit_nm)
         kp, ki, kd, _ = derive_gains(params, task)
-        self.core = PidCore(kp, ki, kd, task.period_s, params.derivative_filter_hz, self.limit)
-        self.governor = RecoveryGovernor.of(params, task.period_s)
+        arena = Arena([(_N_CONST,), (_N_STATE,), (4 + N_INTERNALS,), (governor.SIZE,), *self._parts(task)])
+        self._arena, self.arena_parts = arena.buffer, arena.parts
+        c, st, out, governor_buffer = arena.parts[:4]
+        self.tau, self.s, self.internals = out[:2], out[2:4], out[4:]
+        self.core = PidCore(kp, ki, kd, task.period_s, params.derivative_filter_hz, self.limit, self.limit,
+                            c, st)
+        self.governor = RecoveryGovernor.of(params, task.period_s, governor_buffer)
+        self._law: Callable[..., None] = _pid_step
+
+    def _parts(self, task: ControlTask) -> list[tuple[int, ...]]:
+        """The shapes of the arena parts after PID's own (a feedforward's)."""
+        return []
 
     def reset(self, q0: np.ndarray) -> None:
         self.core.reset(q0)
@@ -164,29 +213,17 @@ class PID(Controller):
         self.s[:] = 0.0
         self.internals[:] = 0.0
 
-    def feedforward(self, q_ref: np.ndarray, q_ref_next: np.ndarray) -> Sequence[float] | None:
-        """Torque added to the feedback, per joint; None: nothing is added (plain PID)."""
-        return None
-
     def step(
         self, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray, tau_last: np.ndarray,
         samples: Samples,
     ) -> np.ndarray:
-        core, out, internals = self.core, self.tau, self.internals
-        if self.governor.enabled:   # else the law's inputs are the reference itself
-            q_ref, q_ref_next = self.governor.references(q, q_ref, q_ref_next, samples.age)
-        ff = self.feedforward(q_ref, q_ref_next)
-        core.update(q, q_ref, samples.age.tolist())   # one conversion: per-joint numpy costs more
-        for j in (0, 1):
-            e, prop, i_new, d = core.e[j], core.p[j], core.i_try[j], core.d[j]
-            lim = self.limit[j]
-            u = prop + i_new + d if ff is None else prop + i_new + d + ff[j]
-            if (u > lim and e > 0.0) or (u < -lim and e < 0.0):
-                i_new = core.hold(j)
-                u = prop + i_new + d if ff is None else prop + i_new + d + ff[j]
-            out[j] = min(max(u, -lim), lim)
-            self.s[j] = -e
-            internals[j], internals[2 + j], internals[4 + j] = prop, i_new, d
-            internals[6 + j] = -e if ff is None else ff[j]
-        core.commit()
-        return out
+        self._law(self._arena, q, q_ref, q_ref_next, samples.age)
+        return self.tau
+
+
+@kernel("void(f8[::1], f8[:], f8[:], f8[:], i8[::1])")
+def _pid_step(arena: np.ndarray, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray,
+              age: np.ndarray) -> None:
+    """PID.step over its arena in one compiled call: the governed reference, then the law."""
+    r, _ = governed(part(arena, _P_GOVERNOR), q, q_ref, q_ref_next, age)
+    pid_law(part(arena, _P_CORE_C), part(arena, _P_CORE_ST), part(arena, _P_OUT), q, r, age, 0.0, 0.0, False)

@@ -17,9 +17,12 @@ import numpy as np
 
 from configs.schema import PidConfig
 from controller import nominal
+from controller.arena import part
 from controller.base import ControlTask
-from controller.pid import PID
-from controller.reference_rates import ReferenceRates
+from controller.governor import governed
+from controller.pid import _P_CORE_C, _P_CORE_ST, _P_GOVERNOR, _P_MODEL, _P_OUT, _P_RATES, _T0, PID, pid_law
+from controller.reference_rates import N_STATE, ReferenceRates, rates_at
+from numeric.jit import kernel
 
 
 class PIDFeedforward(PID):
@@ -29,13 +32,27 @@ class PIDFeedforward(PID):
 
     def __init__(self, params: PidConfig, task: ControlTask) -> None:
         super().__init__(params, task)
-        self.rates = ReferenceRates(task.period_s)
-        self.model = nominal.coefficients(task.model)
+        model, rates = self.arena_parts[_P_MODEL], self.arena_parts[_P_RATES]
+        model[:] = nominal.coefficients(task.model)
+        self.model = model
+        self.rates = ReferenceRates(task.period_s, rates)
+        self._law = _pid_ff_step
+
+    def _parts(self, task: ControlTask) -> list[tuple[int, ...]]:
+        return [nominal.coefficients(task.model).shape, (N_STATE,)]
 
     def reset(self, q0: np.ndarray) -> None:
         super().reset(q0)
         self.rates.reset()
 
-    def feedforward(self, q_ref: np.ndarray, q_ref_next: np.ndarray) -> tuple[float, float]:
-        _, q2, v1, v2, a1, a2 = self.rates.update(q_ref, q_ref_next)
-        return nominal.inverse_dynamics(self.model, q2, v1, v2, a1, a2)
+
+@kernel("void(f8[::1], f8[:], f8[:], f8[:], i8[::1])")
+def _pid_ff_step(arena: np.ndarray, q: np.ndarray, q_ref: np.ndarray, q_ref_next: np.ndarray,
+                 age: np.ndarray) -> None:
+    """PIDFeedforward.step over its arena in one compiled call: the governed reference, its
+    rates at t_{k+1.5}, the model's inverse dynamics of them, then PID's law with them added."""
+    c = part(arena, _P_CORE_C)
+    r, rn = governed(part(arena, _P_GOVERNOR), q, q_ref, q_ref_next, age)
+    _, q2, v1, v2, a1, a2 = rates_at(part(arena, _P_RATES), c[_T0], r, rn)
+    ff1, ff2 = nominal.inverse_dynamics(part(arena, _P_MODEL), q2, v1, v2, a1, a2)
+    pid_law(c, part(arena, _P_CORE_ST), part(arena, _P_OUT), q, r, age, ff1, ff2, True)

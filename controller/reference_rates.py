@@ -11,29 +11,46 @@ from __future__ import annotations
 
 import numpy as np
 
+from numeric.jit import kernel
+
+_PREV, _FRESH, N_STATE = 0, 2, 3   # the state: q_ref(k−1) per joint, 1 before the first step
+
 
 class ReferenceRates:
-    """(q1, q2, q̇1, q̇2, q̈1, q̈2) of the reference at t_{k+1.5}, one step at a time."""
+    """(q1, q2, q̇1, q̇2, q̈1, q̈2) of the reference at t_{k+1.5}, one step at a time; its state
+    is an array (`st`) a controller's compiled step hands to `rates_at` itself."""
 
-    def __init__(self, t0: float) -> None:
+    def __init__(self, t0: float, st: np.ndarray | None = None) -> None:
+        """`st`: N_STATE float64s to hold the state (a controller's arena part); new if None."""
         self.t0 = t0
-        self._prev = [0.0, 0.0]   # q_ref(k−1)
-        self._fresh = True
+        self.st = np.zeros(N_STATE) if st is None else st
+        self.reset()
 
     def reset(self) -> None:
-        self._fresh = True
+        self.st[_FRESH] = 1.0
 
     def update(self, q_ref: np.ndarray, q_ref_next: np.ndarray) -> tuple[float, ...]:
         """(q1, q2, q̇1, q̇2, q̈1, q̈2) at t_{k+1.5} from q_ref(k), q_ref(k+1) and the last q_ref."""
-        t0, h = self.t0, 1.5 * self.t0
-        out = []
-        for j in (0, 1):
-            r0, r1 = float(q_ref[j]), float(q_ref_next[j])
-            rm = r0 if self._fresh else self._prev[j]
-            acc = (r1 - 2.0 * r0 + rm) / (t0 * t0)
-            vel = (r1 - rm) / (2.0 * t0)          # at t_k
-            out.append((r0 + h * vel + 0.5 * h * h * acc, vel + h * acc, acc))
-            self._prev[j] = r0
-        self._fresh = False
-        (q1, v1, a1), (q2, v2, a2) = out
-        return q1, q2, v1, v2, a1, a2
+        return rates_at(self.st, self.t0, q_ref, q_ref_next)
+
+
+@kernel()
+def rates_at(st: np.ndarray, t0: float, q_ref: np.ndarray,
+             q_ref_next: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    """ReferenceRates.update over its state `st`."""
+    fresh = st[_FRESH] != 0.0
+    q1, v1, a1 = _rates(q_ref[0], q_ref_next[0], q_ref[0] if fresh else st[_PREV], t0)
+    q2, v2, a2 = _rates(q_ref[1], q_ref_next[1], q_ref[1] if fresh else st[_PREV + 1], t0)
+    st[_PREV], st[_PREV + 1] = q_ref[0], q_ref[1]
+    st[_FRESH] = 0.0
+    return q1, q2, v1, v2, a1, a2
+
+
+@kernel()
+def _rates(r0: float, r1: float, rm: float, t0: float) -> tuple[float, float, float]:
+    """One joint: position, speed and acceleration at t_{k+1.5} of the parabola through
+    rm = q_ref(k−1), r0 = q_ref(k), r1 = q_ref(k+1)."""
+    h = 1.5 * t0
+    acc = (r1 - 2.0 * r0 + rm) / (t0 * t0)
+    vel = (r1 - rm) / (2.0 * t0)          # at t_k
+    return r0 + h * vel + 0.5 * h * h * acc, vel + h * acc, acc
