@@ -265,7 +265,6 @@ class DTSMNAC(Controller):
         return self.tau
 
 
-
 @kernel()
 def _sat(x: float) -> float:
     return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
