@@ -17,12 +17,12 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from math import cos, sin
 
 import numpy as np
 
 from configs import Config
 from controller.base import Controller, Samples
-from controller.kinematics import forward
 from controller.trajectory import JointReference
 from drivers.hardware import JointHardware
 from hil.log.interface import Logger, LogLost
@@ -123,9 +123,9 @@ class ControlLoop:
         # preallocated state of the cycle (q and the torque in force are the hardware's)
         self.q = state.q
         self.tau_sent = state.tau_sent
-        self.q_ref = np.zeros(2)
-        self.q_ref_next = np.zeros(2)
-        self.xy_ref = np.zeros(2)
+        # q_ref(k), q_ref(k+1), the Cartesian reference: rows of the one array the reference fills
+        self.refs = np.zeros((3, 2))
+        self.q_ref, self.q_ref_next, self.xy_ref = self.refs
         self.rec_buf = bytearray(RECORD_SIZE)
         self.rec = np.frombuffer(self.rec_buf, dtype=CYCLE_DTYPE).reshape(())
         self.next_k = 0  # the k after the last record written: the stop ramp's first
@@ -166,7 +166,7 @@ class ControlLoop:
         hardware = self.hardware
         state = hardware.state
         q, q_ref, q_ref_next = self.q, self.q_ref, self.q_ref_next
-        xy_ref, tau_sent = self.xy_ref, self.tau_sent
+        refs, tau_sent = self.refs, self.tau_sent
         q_floats, sent_floats = state.q_floats, state.sent_floats
         check_sensed, check_output = safety.check_sensed, safety.check_output
         check_torque = safety.check_torque
@@ -209,7 +209,7 @@ class ControlLoop:
             sent0, sent1 = sent_floats
             trip = check_sensed(q0, q1, state, want_state)
             if trip is None:
-                approaching = reference.fill(k, q_ref, q_ref_next, xy_ref)
+                approaching = reference.fill(k, refs)
                 tau0, tau1 = controller.step(q, q_ref, q_ref_next, tau_sent, samples).tolist()
                 if torque_off:
                     trip = check_torque(tau0, tau1)
@@ -280,7 +280,7 @@ class ControlLoop:
         everything it reads bound (the hardware's arrays and plain floats, the controller,
         the struct): it runs every cycle, and each attribute looked up costs the cycle."""
         state = self.hardware.state
-        q_floats, sent_floats, q_ref, xy_ref = state.q_floats, state.sent_floats, self.q_ref, self.xy_ref
+        q_floats, sent_floats, refs = state.q_floats, state.sent_floats, self.refs
         sw, missed, torque, kinds = state.statusword, state.missed, state.torque, state.kind_codes
         controller, logger, stats = self.controller, self.logger, self.stats
         load_per_bit = self.hardware.load_per_bit
@@ -292,11 +292,11 @@ class ControlLoop:
                    tau0: float, tau1: float, overrun: int, flags: int) -> None:
             nonlocal prev_t0
             q0, q1 = q_floats
-            r0, r1 = q_ref.tolist()  # one conversion each: cheaper than indexing numpy per element
-            x_ref, y_ref = xy_ref.tolist()
+            (r0, r1), _, (x_ref, y_ref) = refs.tolist()  # one conversion: cheaper than indexing numpy
             s0, s1 = controller.s.tolist()
             kind0, kind1 = kinds
-            x, y = forward(q0, q1, l1, l2)
+            a = q0 + q1  # controller.kinematics.forward, inline (the same expressions: the same floats)
+            x, y = l1 * cos(q0) + l2 * cos(a), l1 * sin(q0) + l2 * sin(a)
             sync_to_sync_ns = t0 - prev_t0 if prev_t0 else 0
             prev_t0 = t0
             pack_into(
