@@ -48,15 +48,15 @@ def frames_of(cfg: Config, script: list[Script], monkeypatch: pytest.MonkeyPatch
     else:
         monkeypatch.delenv(steady.ENV, raising=False)
     compiled = 0
-    real = steady.SteadyCycle.sync
+    real = steady._steady_sync
 
-    def counted(self: steady.SteadyCycle, *args: object) -> tuple:
+    def counted(*args: object) -> tuple:
         nonlocal compiled
-        result = real(self, *args)
+        result = real(*args)
         compiled += result[0] >= 0
         return result
 
-    monkeypatch.setattr(steady.SteadyCycle, "sync", counted)
+    monkeypatch.setattr(steady, "_steady_sync", counted)
     emu = Emulator(cfg)
     ready(emu)
     out = []

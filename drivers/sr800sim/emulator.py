@@ -214,6 +214,8 @@ class Emulator:
             for d in self._drives:
                 if not self.faults.silenced(d.node, now_us):
                     d.on_heartbeat(node, now_us)
+            if self._steady is not None and self._steady.active:
+                self._steady.heard_master()
             return
         stats["rx_ignored"] += 1
 
@@ -221,8 +223,22 @@ class Emulator:
         if protocol.decode_sync(data) is False:
             self.stats["rx_malformed"] += 1
             return
-        if self._steady is not None and self._steady_sync(len(data)):
-            return
+        steady = self._steady   # the SYNC as one compiled call if both drives are steady
+        if steady is not None and (steady.active or steady.enter(self.faults.next_cycle_fault_us())):
+            k = self.k + 1
+            sent, bits, bus_t, bus_load, plant_t, stamps, ids, ends = steady.sync(
+                k, len(data), self._bus_t, self.plant.t, self._load.bits)
+            if sent >= 0:
+                stats = self.stats
+                stats["syncs"] += 1
+                stats["tx"] += sent
+                self.k, self._bus_t, self._load.bits, self.bus_load = k, bus_t, bits, bus_load
+                self.plant.t = plant_t
+                append, buffer, starts = self.outbox.append, steady.buffer, steady.starts
+                for j in range(sent):
+                    append(_frame(stamps[j], ids[j], buffer[starts[j]:ends[j]]))
+                return
+            steady.leave()   # not steady: this SYNC on the Python path
         self.stats["syncs"] += 1
         self.bus_load = self._load.end_cycle()
         self.k += 1
@@ -232,26 +248,6 @@ class Emulator:
         if self._timed:  # the master listens from its SYNC for its receive window
             self._heard_until, self._hear_limit = t, t + self._window_s
         self._cycle(True)
-
-    def _steady_sync(self, sync_len: int) -> bool:
-        """The SYNC as one compiled call if both drives are steady; False: the Python path's."""
-        steady = self._steady
-        if not steady.active and not steady.enter(self.faults.next_cycle_fault_us()):
-            return False
-        k = self.k + 1
-        sent, bits, bus_t, bus_load, plant_t, stamps, ids, ends = steady.sync(k, self._bus_t, self._load.bits,
-                                                                                sync_len)
-        if sent < 0:
-            steady.leave()
-            return False
-        stats = self.stats
-        stats["syncs"] += 1
-        stats["tx"] += sent
-        self.k, self._bus_t, self._load.bits, self.bus_load, self.plant.t = k, bus_t, bits, bus_load, plant_t
-        append, buffer, starts = self.outbox.append, steady.buffer, steady.starts
-        for j in range(sent):
-            append(_frame(stamps[j], ids[j], buffer[starts[j]:ends[j]]))
-        return True
 
     def _on_nmt(self, data: bytes) -> None:
         nmt = protocol.decode_nmt(data)

@@ -19,8 +19,9 @@ anything of the Python path reads or changes a drive (NMT, SDO, its own cycle, `
 bytes into `buffer` where they arrive (`rx_at`: by COB-ID, where its bytes go) and the kernel
 decodes them at the SYNC; one that came and was not yet applied when the cycle is handed
 back goes to its drive as if it had just arrived (`Drive.on_rpdo`). Everything else stays
-the Python objects' own and is read per SYNC (when the master's heartbeat was last heard,
-the plant's state and time): heartbeat reception is unchanged.
+the Python objects' own (the plant's state and time are read per SYNC); heartbeat reception
+is unchanged, and when the master's heartbeat was last heard is copied to the arrays on
+entry and at each one heard (`heard_master`).
 
 `HIL_EMULATOR=python` switches the compiled cycle off: the same run on the Python path alone,
 frame for frame the same (tests/test_steady_cycle.py compares the two), the debugging tool
@@ -32,6 +33,7 @@ from __future__ import annotations
 import math
 import os
 import struct
+from functools import partial
 
 import numpy as np
 
@@ -67,8 +69,8 @@ _DRIVE_STATE = ("now_us", "position", "velocity", "target_torque", "torque_actua
                 "_missed_syncs", "_syncs_to_tpdo", "heartbeat._next_us")
 (_NOW, _POS, _VEL, _TARGET, _TQ_ACT, _LIMIT, _MISSED, _TO_TPDO, _HB_NEXT,
  _CW, _MAX_TQ, _DMODE, _TPDO_TYPE, _LOSS, _PRODUCER_MS, _CONSUMER_MS, _TPDO_COB, _HB_COB, _NMT_STATE,
- _ERROR, _ZERO, _DIRECTION, _TPDO_N, _CW_AT, _TQ_AT) = range(25)
-_LAYOUT = 25                          # 8 × (source, bytes)
+ _ERROR, _ZERO, _DIRECTION, _TPDO_N, _CW_AT, _TQ_AT, _MASTER) = range(26)
+_LAYOUT = 26                          # 8 × (source, bytes)
 _BLOCK = _LAYOUT + 16
 _OUT = _GLOBALS + 2 * _BLOCK          # scratch: the frames' (id, length), 4 ×
 _RPDO = _OUT + 8                      # (controlword, target torque) received, 2 × (-1: none)
@@ -121,6 +123,12 @@ class SteadyCycle:
         self.rx_at: dict[int, tuple[int, bytearray, int, int, int, float, int]] = {}
         self.frame_s = frame_s
         si[_PERIOD_US], si[_BYTES_AT] = round(period_s * 1e6), self.bytes_at
+        # sync(k, sync_len, bus_t, plant time, bus-load bits): SYNC k in the arrays (the
+        # kernel bound to them, no Python call between): frames sent (-1 if this cycle is not
+        # steady: then nothing has changed), the bus-load bits, the wire's cursor, the last
+        # cycle's bus load, the plant's time, the frames' end stamps, ids and where their data
+        # ends in `buffer` (it starts at `starts`)
+        self.sync = partial(_steady_sync, self.whole, plant.x)
         si[_SUBSTEPS], si[_DIST_ROWS] = plant.substeps, plant._dist.shape[0]
         si[_FRAME_BITS:_FRAME_BITS + 9] = FRAME_BITS
         sf[_PERIOD_S], sf[_BITRATE] = period_s, bitrate
@@ -165,8 +173,15 @@ class SteadyCycle:
                 self.buffer[new] = 1
                 d._rpdo = None
             d._held_by, d.__class__ = (self, i), HeldDrive
+        self.heard_master()
         self.active = True
         return True
+
+    def heard_master(self) -> None:
+        """When each drive last heard the master's heartbeat (-1: not yet), for the kernel."""
+        for i, d in enumerate(self.drives):
+            last = d.heartbeat._master_us
+            self.si[_GLOBALS + i * _BLOCK + _MASTER] = -1 if last is None else last
 
     def leave(self) -> None:
         """Hand the drives' cyclic state back to the Python objects (and an RPDO1 received
@@ -193,17 +208,6 @@ class SteadyCycle:
             return float(self.sf[_FGLOBALS + i * _FBLOCK + _TORQUE_NM])
         held = int(self.si[_GLOBALS + i * _BLOCK + _DRIVE_STATE.index(name)])
         return bool(held) if name == "limit_active" else held
-
-    def sync(self, k: int, bus_t: float, bits: int, sync_len: int) -> Steady:
-        """SYNC k in the arrays: frames sent (-1 if this cycle is not steady: then nothing has
-        changed), the bus-load bits, the wire's cursor, the last cycle's bus load, the plant's
-        time, the frames' end stamps, ids and where their data ends in `buffer` (it starts at
-        `starts`)."""
-        m0, m1 = self.drives[0].heartbeat._master_us, self.drives[1].heartbeat._master_us
-        plant = self.plant
-        return _steady_sync(self.whole, plant.x, k, sync_len, bus_t, plant.t, bits,
-                            -1 if m0 is None else m0, -1 if m1 is None else m1)
-
 
 class _Held:
     """One cyclic value of a HeldDrive: read from the arrays; written: the drive is handed
@@ -261,11 +265,11 @@ Steady = tuple[int, int, float, float, float, tuple[float, ...], tuple[int, ...]
 
 
 @kernel("Tuple((i8, i8, f8, f8, f8, UniTuple(f8, 4), UniTuple(i8, 4), UniTuple(i8, 4)))"
-        "(u1[::1], f8[::1], i8, i8, f8, f8, i8, i8, i8)")
+        "(u1[::1], f8[::1], i8, i8, f8, f8, i8)")
 def _steady_sync(buffer: np.ndarray, x: np.ndarray, k: int, sync_len: int, bus_t: float, t0: float,
-                 bits: int, m0: int, m1: int) -> tuple:
+                 bits: int) -> tuple:
     """Emulator._on_sync, _cycle, Drive.on_rpdo's decoding, Drive.on_sync and _send_all for a
-    steady SYNC k (m < 0: no master heartbeat heard yet). -1 and nothing changed if it is not."""
+    steady SYNC k. -1 and nothing changed if it is not."""
     si = buffer[:8 * _SI_LEN].view(np.int64)
     sf = buffer[8 * _SI_LEN:si[_BYTES_AT]].view(np.float64)
     data = buffer[si[_BYTES_AT]:]
@@ -287,7 +291,7 @@ def _steady_sync(buffer: np.ndarray, x: np.ndarray, k: int, sync_len: int, bus_t
             rpdo[2 * i] = np.int64(data[cw_at]) | np.int64(data[cw_at + 1]) << 8
             tq = np.int64(data[tq_at]) | np.int64(data[tq_at + 1]) << 8
             rpdo[2 * i + 1] = tq - 0x10000 if tq & 0x8000 else tq
-        cw, master = rpdo[2 * i], m0 if i == 0 else m1
+        cw, master = rpdo[2 * i], si[b + _MASTER]
         if cw < 0 and si[b + _MISSED] + 1 >= si[b + _LOSS]:
             return none           # RPDO1 loss: EMCY and the 0x6007 reaction
         if cw >= 0 and cw != si[b + _CW]:
