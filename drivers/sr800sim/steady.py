@@ -108,7 +108,6 @@ class SteadyCycle:
                  frame_s: tuple[float, ...], bitrate: float, velocity_factor: tuple[float, float]) -> None:
         self.drives = drives
         self.plant = plant
-        self.period_us = round(period_s * 1e6)
         self.active = False
         sf_len = _DIST + plant._dist.size
         # a bytearray: its slices become the frames' data without another copy
@@ -259,9 +258,6 @@ def _rpdo_offsets(d: Drive) -> tuple[int, int]:
     sizes = [d.rpdo.types[split_entry(entry)[0]].size for entry in d.rpdo.entries[1:d.rpdo.count + 1]]
     cw, tq = d._rpdo_where
     return sum(sizes[:cw]), sum(sizes[:tq])
-
-
-Steady = tuple[int, int, float, float, float, tuple[float, ...], tuple[int, ...], tuple[int, ...]]
 
 
 @kernel("Tuple((i8, i8, f8, f8, f8, UniTuple(f8, 4), UniTuple(i8, 4), UniTuple(i8, 4)))"
