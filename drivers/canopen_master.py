@@ -125,6 +125,7 @@ class DriveLink:
         last before the bus counts as down (a full transmit queue that drains is no loss of
         the bus; one that does not drain within a period is)."""
         self.bus = bus
+        self._robot_timed = bool(getattr(bus, "robot_timed", False))  # sr800sim: its waits are robot time
         self.ids = ids
         self.sync_counter_on = sync_counter
         self.on_frame = on_frame
@@ -325,6 +326,8 @@ class DriveLink:
             got |= self.handle(msg)
             if got == 3:
                 break
+            if self._robot_timed:  # the window is the bus's robot time: the same on any host
+                continue
             remaining = deadline - time.perf_counter()
             if remaining < 0.0:
                 remaining = 0.0

@@ -25,7 +25,7 @@ from log_writers import log_writers
 
 import configs
 from configs import load as load_config
-from drivers import cia402, protocol
+from drivers import canopen_master, cia402, protocol
 from drivers.canopen_master import DriveLink
 from drivers.frames import DIR_TX
 from drivers.sr800sim.bus import SR800SimBus
@@ -318,6 +318,19 @@ def test_a_delay_within_the_window_is_on_time_past_it_late_past_the_period_a_cyc
     assert all(s == (2, [True, False]) for s in late[5:])
     _, next_cycle = cycles_through_the_master(1000.0, 1, 50)  # at +1.2 ms: in the next window
     assert all(s == (3, [False, False]) for s in next_cycle[5:])
+
+
+def test_a_slow_host_hears_the_same_frames_in_robot_time(monkeypatch):
+    """The receive window on the emulated bus is robot time: a host whose clock jumps a whole
+    window between two frames (a preempted process) hears in each cycle what a fast one hears,
+    so a delayed run is the same on any machine. (The master used to pass its wall-clock time
+    left to the emulator, which took it for robot time: node 1's frame, delayed into the
+    window's end, was missed whenever the host was slow there.)"""
+    _, fast = cycles_through_the_master(500.0, 1, 50)
+    clock = iter(range(10**9))
+    monkeypatch.setattr(canopen_master.time, "perf_counter", lambda: next(clock) * 1e-3)  # 1 ms a read
+    _, slow = cycles_through_the_master(500.0, 1, 50)
+    assert slow == fast and all(s == (3, [False, False]) for s in slow[5:])
 
 
 @pytest.mark.parametrize(("delay", "code", "reason"), [

@@ -42,6 +42,11 @@ def emulator_config(config: Config | dict | str | Path | None) -> Config:
 class SR800SimBus(can.BusABC):
     """A python-can bus whose other side is two emulated SR-800 servo amplifiers."""
 
+    # recv(timeout) listens `timeout` of the emulator's robot time past the last frame heard
+    # (a delayed frame comes when the master has listened long enough, whatever the host's
+    # clock did meanwhile): a master keeps its receive window in robot time here, not wall time.
+    robot_timed = True
+
     def __init__(self, channel: Any = "sr800", config: Config | dict | str | Path | None = None,
                  can_filters: can.typechecking.CanFilters | None = None, **kwargs: object) -> None:
         try:
