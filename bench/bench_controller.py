@@ -22,13 +22,14 @@ def _measure_one(kind: str, n: int, sets: list[str]) -> dict[str, float]:
     cfg = load_config(None, [f"controller.kind={kind}", *sets])
     ctrl = make_controller(cfg)
     ref = JointReference.of(cfg)
-    q, qr, qn, xy = (np.zeros(2) for _ in range(4))
+    q, now = np.zeros(2), np.zeros((3, 2))
+    qr, qn = now[0], now[1]
     q[:] = cfg.plant.q0_rad
     ctrl.reset(q)
     ref.start(q)
     refs = np.zeros((n, 2, 2))
     for k in range(n):
-        ref.fill(k % 30000, qr, qn, xy)
+        ref.fill(k % 30000, now)
         refs[k, 0], refs[k, 1] = qr, qn
     tau = np.zeros(2)
     samples = Samples()

@@ -21,9 +21,10 @@ part, like a profiler restricted to a few functions). A cycle is pacer.wait() to
   reference   JointReference.fill (trajectory + inverse kinematics)
   controller  Controller.step
   encode      JointHardware.write: N·m -> drive units -> N·m of what was sent
-  log         forward kinematics for the record, record pack, CycleLogger.record,
-              .frame x5 (raw frames, called from DriveLink), .weights (every 10th)
-  inline      what is left in the loop body itself (loop overhead, inline arithmetic)
+  log         record pack, CycleLogger.record, .frame x5 (raw frames, called from
+              DriveLink), .weights (every 10th)
+  inline      what is left in the loop body itself (loop overhead, inline arithmetic, the
+              record's forward kinematics)
 
 The wrapper's own cost is calibrated (a wrapped no-op) and subtracted per call; the sum of
 the parts is checked against an unwrapped run of the same cycles (reported side by side).
@@ -320,21 +321,21 @@ def instrument(bridge: ControlLoop, bus, logger, timer: PartTimer) -> None:
 
 @contextlib.contextmanager
 def _loop_globals(timer: PartTimer, bridge: ControlLoop):
-    """Time the record's forward kinematics and pack inside hil.runtime.loop (module globals;
-    the loop's recorder, which binds the struct when it is made, is made again under them)."""
-    fwd, rs = hloop.forward, hloop.RECORD_STRUCT
+    """Time the record's pack inside hil.runtime.loop (a module global; the loop's recorder,
+    which binds the struct when it is made, is made again under it). The record's forward
+    kinematics is inline in the recorder, so its time falls in the loop's body."""
+    rs = hloop.RECORD_STRUCT
 
     class _Packer:
         size = rs.size
         pack_into = staticmethod(timer.wrap("log", rs.pack_into))
 
-    hloop.forward = timer.wrap("log", fwd)
     hloop.RECORD_STRUCT = _Packer()
     bridge._record = bridge._recorder()
     try:
         yield
     finally:
-        hloop.forward, hloop.RECORD_STRUCT = fwd, rs
+        hloop.RECORD_STRUCT = rs
 
 
 class _CycleClock:

@@ -136,7 +136,8 @@ class CanopenPeer:
         self.period = config.loop.period_s
         self.q = np.zeros(2)
         self.samples = Samples()  # this peer has no glitch gate: every sample counts as fresh
-        self.q_ref, self.q_ref_next, self.xy = np.zeros(2), np.zeros(2), np.zeros(2)
+        self.refs = np.zeros((3, 2))   # q_ref(k), q_ref(k+1), the Cartesian reference: fill's rows
+        self.q_ref, self.q_ref_next, self.xy = self.refs
         self.tau_sent = np.zeros(2)
         self.pos = [0, 0]
         self.sw = [0, 0]
@@ -210,7 +211,7 @@ class CanopenPeer:
                 self._send(cw, 0, 0)
                 return
         self.k += 1
-        self.reference.fill(self.k, self.q_ref, self.q_ref_next, self.xy)
+        self.reference.fill(self.k, self.refs)
         tau = self.controller.step(q, self.q_ref, self.q_ref_next, self.tau_sent, self.samples)
         out0 = self.shaper.shape(float(tau[0]), self.tau_sent[0], 0)
         out1 = self.shaper.shape(float(tau[1]), self.tau_sent[1], 1)

@@ -49,7 +49,8 @@ def controller_step(m: int, n: int) -> dict:
     cfg = bench_config(["controller.kind=dtsmnac", f"controller.dtsmnac={{neurons: {m}}}"])
     ctrl = make_controller(cfg)
     ref = JointReference.of(cfg)
-    q, qr, qn, xy, tau = (np.zeros(2) for _ in range(5))
+    q, tau, now = np.zeros(2), np.zeros(2), np.zeros((3, 2))
+    qr, qn = now[0], now[1]
     q[:] = cfg.plant.q0_rad
     ctrl.reset(q)
     ref.start(q)
@@ -57,7 +58,7 @@ def controller_step(m: int, n: int) -> dict:
     dt = np.empty(n, np.int64)
     clock = time.perf_counter_ns
     for k in range(n):
-        ref.fill(k, qr, qn, xy)
+        ref.fill(k, now)
         q[:] = qr
         t0 = clock()
         out = ctrl.step(q, qr, qn, tau, samples)

@@ -93,9 +93,10 @@ def test_every_point_of_the_lap_is_reachable_and_the_mid_pose_is_halfway():
 def test_fill_starts_at_rest_at_the_pick_place_when_there_is_no_approach():
     c = load("trajectory.approach_s=0")
     ref = JointReference.of(c)
-    q, qn, xy = np.zeros(2), np.zeros(2), np.zeros(2)
+    refs = np.zeros((3, 2))
+    q, qn, xy = refs   # the rows fill writes: q_ref(k), q_ref(k+1), the Cartesian reference
     ref.start(np.zeros(2))
-    assert ref.fill(0, q, qn, xy) is False
+    assert ref.fill(0, refs) is False
     assert tuple(xy) == (0.30, 0.45) and tuple(q) == tuple(qn) == inverse(0.30, 0.45, 0.45, 0.35, 1)
 
 
