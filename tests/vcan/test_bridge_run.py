@@ -97,8 +97,11 @@ def test_candump_of_the_bus_decodes_to_the_logged_frames(run: Run, tmp_path: Pat
 def test_sync_paced_realtime_run_completes(tmp_path: Path) -> None:
     """Real-time pacing (the drives follow the bridge's SYNCs in wall time) at a rate UML's
     slow system calls sustain: 50 Hz, torque off (the controllers are tuned for T0 = 1 ms),
-    overruns counted but not tripped on (timing is not what this lane checks)."""
-    rate = ["loop.period_s=0.02", "loop.recv_timeout_s=0.015", "loop.overruns_trip=1000000"]
+    overruns and encoder frames that miss their window counted but not tripped on (timing is
+    not what this lane checks: on a slow moment of the host, UML's emulator once missed 5
+    windows in a row, which tripped encoder_timeout)."""
+    rate = ["loop.period_s=0.02", "loop.recv_timeout_s=0.015", "loop.overruns_trip=1000000",
+            "loop.missed_frames_trip=1000"]
     log = tmp_path / "rt.mcap"
     with Emulator(rate) as emu:
         bridge = start_bridge(log, 4.0, pacing="realtime", sets=[*rate], extra=["--torque-off"])
