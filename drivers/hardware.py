@@ -131,14 +131,10 @@ class JointHardware:
         self.inv_period = 1.0 / self.period
         self.load_per_bit = 1.0 / (bitrate_bps * self.period)  # one bit time's share of a period
         self._since = [0, 0]     # periods since the last accepted sample
-        # Per joint, what read() and write() convert with: JointScaling's factors, read once.
-        # The cycle evaluates JointScaling's conversions inline (the same expressions, so the
-        # same floats): four calls a cycle fewer.
-        self._direction = tuple(sc.direction for sc in self.scaling)
-        self._zero = tuple(sc.zero_offset_counts for sc in self.scaling)
-        self._rad_per_count = tuple(sc.rad_per_count for sc in self.scaling)
-        self._nm_per_unit = tuple(sc.nm_per_unit for sc in self.scaling)
-        self._unit_limit = tuple(sc.unit_limit for sc in self.scaling)
+        # Per joint, what read() and write() convert with: JointScaling's own methods, bound once.
+        self._to_rad = tuple(sc.counts_to_rad for sc in self.scaling)
+        self._to_nm = tuple(sc.units_to_nm for sc in self.scaling)
+        self._to_units = tuple(sc.nm_to_units for sc in self.scaling)
 
     @property
     def counters(self) -> Counters:
@@ -270,12 +266,11 @@ class JointHardware:
         missed, since, fresh = st.missed, self._since, st.fresh
         kind, age, drive_state, statusword = st.kind, st.age, st.drive_state, st.statusword
         codes = st.kind_codes
-        direction, zero, rad_per_count = self._direction, self._zero, self._rad_per_count
         j = 0
         for d in link.drives:
             periods = since[j] + gap
             if d.fresh:
-                qn = direction[j] * (d.position - zero[j]) * rad_per_count[j]  # counts_to_rad
+                qn = self._to_rad[j](d.position)
                 sw = d.statusword
                 state = STATE_OF_BITS[sw & STATE_BITS]  # UNKNOWN (0) is garbage
                 if state and plausible(j, qn, q_float[j], dq[j], periods):
@@ -284,7 +279,7 @@ class JointHardware:
                     q[j] = qn
                     drive_state[j] = state
                     statusword[j] = sw
-                    torque[j] = direction[j] * d.torque * self._nm_per_unit[j]  # units_to_nm
+                    torque[j] = self._to_nm[j](d.torque)
                     missed[j] = 0
                     since[j] = 0
                     if not fresh[j]:  # kind and age are FRESH and 0 already after a fresh sample
@@ -331,14 +326,10 @@ class JointHardware:
     def write(self, tau0_nm: float, tau1_nm: float) -> None:
         """The torques (N·m) as whole drive units, out in the torque frames with the holding
         controlword; what was sent, back in N·m, is left in state.tau_sent."""
-        (d0, d1), (n0, n1), (lim0, lim1) = self._direction, self._nm_per_unit, self._unit_limit
-        # JointScaling.nm_to_units (NaN never reaches the wire; rounded, saturated), inline
-        u0 = 0 if tau0_nm != tau0_nm else round(d0 * tau0_nm / n0)
-        u0 = -lim0 if u0 < -lim0 else (lim0 if u0 > lim0 else u0)
-        u1 = 0 if tau1_nm != tau1_nm else round(d1 * tau1_nm / n1)
-        u1 = -lim1 if u1 < -lim1 else (lim1 if u1 > lim1 else u1)
+        to_units, to_nm = self._to_units, self._to_nm
+        u0, u1 = to_units[0](tau0_nm), to_units[1](tau1_nm)
         st = self.state
-        c0, c1 = d0 * u0 * n0, d1 * u1 * n1  # units_to_nm
+        c0, c1 = to_nm[0](u0), to_nm[1](u1)
         st.sent_floats[0] = c0
         st.sent_floats[1] = c1
         sent = st.tau_sent
